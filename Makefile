@@ -1,0 +1,39 @@
+# Everything goes through the virtual environment .venv at the repo root.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
+TSTAMP  := $(VENV)/.installed-test-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
+OUT     ?= runs/demo
+
+.PHONY: demo test bench setup setup-test clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/pip install -q -e .
+	touch $@
+
+$(TSTAMP): $(BIN)/python pyproject.toml
+	$(BIN)/pip install -q -e '.[test,train]'
+	touch $@
+
+setup: $(STAMP)
+setup-test: $(TSTAMP)
+
+## Simulate the default scenario and run the main job on it (no torch needed).
+demo: $(STAMP)
+	$(BIN)/harborwatch demo --out $(OUT)
+
+## The whole test suite.
+test: $(TSTAMP)
+	$(BIN)/python -m pytest -q
+
+## All benchmarks, one table.
+bench: $(TSTAMP)
+	$(BIN)/python benchmarks/run.py
+
+clean:
+	rm -rf $(VENV) runs build *.egg-info src/*.egg-info

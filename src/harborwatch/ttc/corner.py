@@ -1,0 +1,350 @@
+"""The paper's ``corner`` time-to-collision method, vectorised over all pairs of vessels.
+
+Tøttrup et al. (2022), section 3.3, use the method of Jiménez, Naranjo & García (2013), "An improved method
+to calculate the time-to-collision of two vehicles".  That text is not available here; this module follows
+the reconstruction in ``shared/reference/ttc-methods.md``.  **Reconstructed** (not in the paper): the
+corner labels, the exact contents of the two tables of 10 feasible first contacts (the paper only says
+there are 10, split at α = 90°), the face test for contacts that do not happen at a vertex, the mirror
+normalisation and the way a stationary vessel and parallel headings are handled.  **From the paper**: 4
+intersection points of the side lines, 16 signed times to intersection (its eqs. 3-4), collision angle
+α = θ1 - θ2 and the split into α < 90° and α > 90°.
+
+Model.  Each vessel is a rectangle ``length x beam`` whose long axis points along its direction
+θ = atan2(vy, vx) (the method assumes the bow points where the vessel goes; the box angle is *not* used for
+a moving vessel) and moves at its speed ``v = |velocity|``.  Corners A (front-left), B (front-right),
+C (rear-right), D (rear-left); front side AB, right BC, rear CD, left DA; left is the +90° rotation of the
+direction (in image coordinates, y down, that is the right-hand side on screen).  The left line runs through
+A and D, the right line through B and C; P_XY is the intersection of line X of vessel 1 with line Y of
+vessel 2.  The signed distance of corner K of vessel i to P along its motion is D = (P - K) · e_i, and its
+time to intersection is T = D / v_i (eqs. 3-4: |P - K| / v times the sign of (P - K) · v, the same thing
+because K reaches P along its own line).
+
+Choices, documented:
+
+* **Intersections** use the parametric form (distances s, t along the two lines, ``s = ((p2 - p1) x e2) /
+  (e1 x e2)``) written out in the pair's own coordinates, not the paper's tan/cot eqs. 1-2, which divide by
+  tan θ or cot θ and fail in floating point at 0° and 90° headings.
+* **Mirror normalisation**: α is wrapped to (-180°, 180°]; a pair with α < 0 is mirrored (y -> -y), which
+  turns α into -α and swaps A<->B, C<->D and left<->right.  It is done by flipping the sign of the cross
+  products, not by copying coordinates; the reported corner and side names are mapped back.
+* **Stationary vessel** (speed <= ``min_speed``, default 1e-6 px/s, is treated as speed 0): its direction is
+  its box angle (bow or stern does not matter when it does not move).  Its times to intersection are ±inf,
+  so every comparison of the tables is multiplied through by the (non-negative) speeds:
+  ``T_X^j <= T_K^i``  becomes  ``v_i D_X^j <= v_j D_K^i``, and the face test uses
+  ``h = v_F D_K - v_K D_F`` (= v_K v_F g).  For two moving vessels this is the paper's test exactly; as a
+  speed goes to 0 it is its limit, which is the right geometry for a vessel at rest (a side spans a point
+  iff the point lies between its ends).  A side contact whose hitting corner is at rest needs the corner to
+  lie exactly on the other's line and is not counted.  Both at rest: inf unless overlapping now.
+* **Parallel / anti-parallel** headings (|sin α| <= ``parallel_tol``), where the side lines do not meet:
+  a 1-D fallback along the common direction — the lateral offsets must overlap, then the longitudinal gap
+  over the closing speed.  Exact for aligned boxes.
+* **Table split**: Table I for α < 90°, Table II for α > 90°, both at |cos α| <= ``parallel_tol`` (at 90°
+  a corner can meet a corner, the boundary case of both tables).
+* **Overlapping now** (closed: touching counts) -> 0.  Candidates with a time < 0 are in the past and are
+  dropped; none left -> inf.
+
+Where the assumption fails — heading not along the velocity (drift, crabbing, a box angle from a noisy mask)
+— the method's rectangles are the wrong ones and the answer differs from the exact TTC of the real boxes;
+see ``harborwatch.ttc.angle_sweep``.
+
+Example::
+
+    >>> import numpy as np
+    >>> boxes = np.array([[0.0, 0.0, 40.0, 10.0, 0.0], [100.0, -100.0, 20.0, 6.0, -np.pi / 2]])
+    >>> vel = np.array([[5.0, 0.0], [0.0, 5.0]])
+    >>> ttc = ttc_matrix_corner(boxes, vel)
+    >>> round(float(ttc[0, 1]), 6)
+    15.4
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+__all__ = ["CornerDetails", "EVENTS", "ttc_matrix_corner", "ttc_pairs_corner"]
+
+#: The 10 feasible first contacts (reconstructed tables) as (hitting vessel, corner, other's side, kind), in
+#: the normalised frame (α in (0°, 180°)); index 0 is unused so that the numbers match the tables.
+EVENTS: tuple[tuple[int, str, str, str], ...] = (
+    (0, "", "", ""),
+    (1, "A", "right", "side"),  # 1  A1 hits right side of 2 at P_LR          (Table I)
+    (2, "B", "left", "side"),   # 2  B2 hits left side of 1 at P_LR           (Table I)
+    (2, "C", "front", "face"),  # 3  C2 hits front of 1                       (Table I)
+    (1, "D", "front", "face"),  # 4  D1 hits front of 2                       (Table I)
+    (2, "A", "rear", "face"),   # 5  A2 hits rear of 1                        (Table I)
+    (1, "B", "rear", "face"),   # 6  B1 hits rear of 2                        (Table I)
+    (1, "A", "front", "face"),  # 7  A1 hits front of 2                       (Table II)
+    (2, "B", "front", "face"),  # 8  B2 hits front of 1                       (Table II)
+    (2, "A", "left", "side"),   # 9  A2 hits left side of 1 at P_LL           (Table II)
+    (1, "B", "right", "side"),  # 10 B1 hits right side of 2 at P_RR          (Table II)
+)
+#: event code of the parallel-heading fallback, of "overlapping now", and of "no contact / invalid input"
+EVENT_PARALLEL, EVENT_OVERLAP, EVENT_NONE = 11, 0, -1
+_TABLE_I = np.array([False, True, True, True, True, True, True, False, False, False, False])
+_CORNER_NAMES = {"A": "front-left", "B": "front-right", "C": "rear-right", "D": "rear-left"}
+_MIRROR_CORNER = {"A": "B", "B": "A", "C": "D", "D": "C"}
+_MIRROR_SIDE = {"left": "right", "right": "left", "front": "front", "rear": "rear"}
+
+
+@dataclass
+class CornerDetails:
+    """What ``ttc_matrix_corner(..., return_details=True)`` reports besides the times (all (N, N), symmetric).
+
+    ``ttc`` seconds (as returned); ``contact`` (N, N, 2) px, the predicted first contact point (NaN when
+    none; the midpoint of the centres when overlapping now); ``event`` int, 1-10 the table row that gave the
+    first contact, 11 the parallel fallback, 0 overlapping now, -1 none or invalid input; ``hitter`` the
+    index of the vessel whose corner makes the contact (-1 when not applicable); ``corner`` its corner
+    ("front-left", "front-right", "rear-right", "rear-left" or ""), ``side`` the other vessel's side
+    ("front", "right", "rear", "left" or ""), both in the vessel's own frame (left = +90° from its heading).
+    """
+
+    ttc: np.ndarray
+    contact: np.ndarray
+    event: np.ndarray
+    hitter: np.ndarray
+    corner: np.ndarray
+    side: np.ndarray
+
+
+def _prepare(boxes, velocities, min_speed: float):
+    """Per-vessel model: centre (N, 2), direction θ (N,), speed (N,), half length/beam (N,), valid (N,)."""
+    b = np.asarray(boxes, dtype=np.float64)
+    v = np.asarray(velocities, dtype=np.float64)
+    if b.size == 0:
+        b = b.reshape(0, 5)
+    if v.size == 0:
+        v = v.reshape(0, 2)
+    if b.ndim != 2 or b.shape[1] != 5:
+        raise ValueError(f"boxes must have shape (N, 5), got {b.shape}")
+    if v.ndim != 2 or v.shape[1] != 2 or len(v) != len(b):
+        raise ValueError(f"velocities must have shape ({len(b)}, 2), got {v.shape}")
+    valid = np.isfinite(b).all(axis=1) & np.isfinite(v).all(axis=1)
+    b = np.where(valid[:, None], b, 0.0)
+    v = np.where(valid[:, None], v, 0.0)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    moving = speed > min_speed
+    theta = np.where(moving, np.arctan2(v[:, 1], v[:, 0]), b[:, 4])
+    speed = np.where(moving, speed, 0.0)
+    return b[:, :2], theta, speed, 0.5 * np.abs(b[:, 2]), 0.5 * np.abs(b[:, 3]), valid
+
+
+_BIG = 1e300  # stands for "no contact" inside the kernel (inf would turn into NaN in the arithmetic masks)
+
+
+def ttc_pairs_corner(c1, u1, speed1, hl1, hw1, c2, u2, speed2, hl2, hw2,
+                     parallel_tol: float = 1e-7, details: bool = False):
+    """Corner-method TTC of M pairs of velocity-aligned rectangles (the kernel; arrays of shape (M,) or (M, 2)).
+
+    ``c`` centres (M, 2) px; ``u`` unit directions (M, 2) (of motion, or the box axis when at rest);
+    ``speed`` (M,) px/s >= 0; ``hl``/``hw`` (M,) half length / half beam px.  Returns ``ttc`` (M,) seconds
+    (0 overlapping now, inf none) and, with ``details``, ``(ttc, event (M,), point (M, 2), mirrored (M,))``.
+    Expects finite input; call it under ``np.errstate(all="ignore")`` (masked-out lanes may divide by 0).
+    """
+    ex1, ey1, ex2, ey2 = u1[:, 0], u1[:, 1], u2[:, 0], u2[:, 1]
+    dx, dy = c2[:, 0] - c1[:, 0], c2[:, 1] - c1[:, 1]
+    sin_a = ex2 * ey1 - ey2 * ex1  # sin(θ1 - θ2) = e2 x e1
+    C = ex1 * ex2 + ey1 * ey2  # cos α
+    de1 = dx * ex1 + dy * ey1  # d · e1
+    dn1 = dy * ex1 - dx * ey1  # d · n1 (n = e turned +90°) = e1 x d
+    de2 = dx * ex2 + dy * ey2
+    dn2 = dy * ex2 - dx * ey2
+    S = np.abs(sin_a)  # |sin α| = sin α in the mirrored frame
+    aC = np.abs(C)
+    v1, v2 = speed1, speed2
+
+    # ---- overlapping now (separating axes of the two rectangles; closed: touching counts) ----
+    overlap = ((np.abs(de1) <= hl1 + hl2 * aC + hw2 * S) & (np.abs(dn1) <= hw1 + hl2 * S + hw2 * aC)
+               & (np.abs(de2) <= hl2 + hl1 * aC + hw1 * S) & (np.abs(dn2) <= hw2 + hl1 * S + hw1 * aC))
+    parallel = S <= parallel_tol
+    general = ~parallel
+    # ---- the 4 intersection points P_XY = line X of 1 with line Y of 2, as distances along the lines ----
+    # line X of 1: c1 + o1 n1 + s e1, line Y of 2: c2 + o2 n2 + t e2, offsets o = +hw (left), -hw (right)
+    # in the mirrored frame (every cross product times sigma = sign(sin α), so sin α -> |sin α|):
+    #   s = (-(d x e2) + o2 - o1 cos α) / |sin α|,   t = (-(d x e1) + o2 cos α - o1) / |sin α|
+    # sigma / |sin α| = 1 / sin α, so the d-terms need no sigma at all.
+    inv = 1.0 / np.where(parallel, 1.0, sin_a)
+    a = (dy * ex2 - dx * ey2) * inv  # -(d x e2) / sin α
+    b = (dy * ex1 - dx * ey1) * inv  # -(d x e1) / sin α
+    csc = np.abs(inv)
+    cot = C * csc
+    s_w1c, s_w2s = hw1 * cot, hw2 * csc
+    t_w1s, t_w2c = hw1 * csc, hw2 * cot
+    s_LL, s_LR, s_RL, s_RR = a + s_w2s - s_w1c, a - s_w2s - s_w1c, a + s_w2s + s_w1c, a - s_w2s + s_w1c
+    t_LL, t_LR, t_RL, t_RR = b + t_w2c - t_w1s, b - t_w2c - t_w1s, b + t_w2c + t_w1s, b - t_w2c + t_w1s
+    # ---- the 16 signed distances D = (P - K) · e (time to intersection x speed, eqs. 3-4) ----
+    # front corners (A, B) sit at +hl along the direction, rear corners (C, D) at -hl
+    A1_LL, D1_LL = s_LL - hl1, s_LL + hl1
+    A1_LR, D1_LR = s_LR - hl1, s_LR + hl1
+    B1_RL, C1_RL = s_RL - hl1, s_RL + hl1
+    B1_RR, C1_RR = s_RR - hl1, s_RR + hl1
+    A2_LL, D2_LL = t_LL - hl2, t_LL + hl2
+    B2_LR, C2_LR = t_LR - hl2, t_LR + hl2
+    A2_RL, D2_RL = t_RL - hl2, t_RL + hl2
+    B2_RR, C2_RR = t_RR - hl2, t_RR + hl2
+
+    tol = 1e-12 * (1.0 + hl1 + hl2 + np.abs(a) + np.abs(b)) * (v1 + v2)  # px * px/s, for exact ties
+    use_i = general & (C >= -parallel_tol)  # Table I: α < 90° (both tables at α = 90°)
+    use_ii = general & (C <= parallel_tol)  # Table II: α > 90°
+
+    def masked(t, ok):  # t where ok and t >= 0 (clamped at 0), else _BIG; NaN-free
+        ok = ok & (t >= -1e-9)
+        return np.fmax(t, (~ok) * _BIG)
+
+    def side(DX, DY, DK, vK, vS, use):
+        # corner K (speed vK) meets the other's side XY (speed vS, X its front end) at the vertex:
+        # T_X <= T_K <= T_Y, both sides multiplied by vK * vS >= 0
+        ok = use & (vK > 0.0) & (vK * DX <= vS * DK + tol) & (vS * DK <= vK * DY + tol)
+        return masked(DK / vK, ok), None
+
+    def face(DK0, DK1, DF0, DF1, vK, vF, use):
+        # corner K runs from P0 to P1 on its line; the face crosses that line at P0 at T_F0, at P1 at T_F1
+        h0 = vF * DK0 - vK * DF0  # = vK vF (T_K(P0) - T_F0(P0))
+        h1 = vF * DK1 - vK * DF1
+        ok = use & (h0 * h1 <= 0.0) & (h0 != h1)
+        lam = h0 / (h0 - h1)
+        # the time at the root, where D_K = vK t and D_F = vF t: (D_K + D_F) / (vK + vF), defined when
+        # either moves (the paper's t* = T_K(P0) + λ (T_K(P1) - T_K(P0)) when K moves)
+        t = (DK0 + DF0 + lam * (DK1 - DK0 + DF1 - DF0)) / (vK + vF)
+        return masked(t, ok), lam
+
+    cands = (
+        side(B2_LR, C2_LR, A1_LR, v1, v2, use_i),            # 1  A1 -> right side of 2 at P_LR
+        side(A1_LR, D1_LR, B2_LR, v2, v1, use_i),            # 2  B2 -> left side of 1 at P_LR
+        face(C2_LR, C2_RR, A1_LR, B1_RR, v2, v1, use_i),     # 3  C2 -> front of 1, P_LR..P_RR
+        face(D1_LL, D1_LR, A2_LL, B2_LR, v1, v2, use_i),     # 4  D1 -> front of 2, P_LL..P_LR
+        face(A2_LL, A2_RL, D1_LL, C1_RL, v2, v1, use_i),     # 5  A2 -> rear of 1,  P_LL..P_RL
+        face(B1_RL, B1_RR, D2_RL, C2_RR, v1, v2, use_i),     # 6  B1 -> rear of 2,  P_RL..P_RR
+        face(A1_LL, A1_LR, A2_LL, B2_LR, v1, v2, use_ii),    # 7  A1 -> front of 2, P_LL..P_LR
+        face(B2_LR, B2_RR, A1_LR, B1_RR, v2, v1, use_ii),    # 8  B2 -> front of 1, P_LR..P_RR
+        side(A1_LL, D1_LL, A2_LL, v2, v1, use_ii),           # 9  A2 -> left side of 1 at P_LL
+        side(B2_RR, C2_RR, B1_RR, v1, v2, use_ii),           # 10 B1 -> right side of 2 at P_RR
+    )
+
+    # ---- parallel / anti-parallel headings: 1-D along the common direction (e2 = sign(cos α) e1) ----
+    closing_rate = v2 * np.where(C < 0.0, -1.0, 1.0) - v1  # d(d · e1)/dt
+    reach = hl1 + hl2
+    ahead, behind = de1 > reach, de1 < -reach
+    gap = np.where(ahead, de1 - reach, -reach - de1)
+    closing = np.where(ahead, -closing_rate, closing_rate)
+    ok_par = parallel & (np.abs(dn1) <= hw1 + hw2) & (ahead | behind) & (closing > 0.0)
+    t_par = masked(gap / closing, ok_par)
+
+    if details:
+        times = np.stack([c[0] for c in cands] + [t_par], axis=1)  # (M, 11)
+        k = np.argmin(times, axis=1)
+        best = times[np.arange(len(k)), k]
+    else:
+        best = t_par
+        for t, _ in cands:
+            best = np.minimum(best, t)
+    ttc = np.where(overlap, 0.0, np.where(best >= 0.5 * _BIG, np.inf, best))
+    if not details:
+        return ttc
+    event = np.where(np.isfinite(ttc), k + 1, EVENT_NONE)
+    event = np.where(overlap, EVENT_OVERLAP, event)
+    sigma = np.where(sin_a < 0.0, -1.0, 1.0)
+    point = _contact_points(event, cands, c1, c2, u1, u2, sigma, hl1, hw1, hl2, hw2, ttc,
+                            v1, v2, s_LL, s_LR, s_RL, s_RR, de1)
+    return ttc, event, point, sigma < 0
+
+
+def _contact_points(event, cands, c1, c2, e1, e2, sigma, hl1, hw1, hl2, hw2, ttc, v1, v2,
+                    s_LL, s_LR, s_RL, s_RR, de1):
+    """Contact point (M, 2) px of the event chosen per pair (NaN where none)."""
+    n1 = np.stack([-e1[:, 1], e1[:, 0]], axis=-1) * sigma[:, None]  # left normal in the mirrored frame
+
+    def P(o1, s):  # point on line of vessel 1 with offset o1 (along n1), distance s along e1
+        return c1 + o1[:, None] * n1 + s[:, None] * e1
+
+    P_LL, P_LR, P_RL, P_RR = P(hw1, s_LL), P(hw1, s_LR), P(-hw1, s_RL), P(-hw1, s_RR)
+    seg = {1: (P_LR, P_LR), 2: (P_LR, P_LR), 3: (P_LR, P_RR), 4: (P_LL, P_LR), 5: (P_LL, P_RL),
+           6: (P_RL, P_RR), 7: (P_LL, P_LR), 8: (P_LR, P_RR), 9: (P_LL, P_LL), 10: (P_RR, P_RR)}
+    out = np.full(c1.shape, np.nan)
+    for ev, (p0, p1) in seg.items():
+        m = event == ev
+        if not m.any():
+            continue
+        lam = cands[ev - 1][1]
+        lam = np.zeros(len(event)) if lam is None else lam
+        out[m] = p0[m] + lam[m, None] * (p1[m] - p0[m])
+    m = event == EVENT_OVERLAP
+    out[m] = 0.5 * (c1[m] + c2[m])
+    m = event == EVENT_PARALLEL
+    if m.any():  # the touching ends of the two boxes at the contact time, midway across the lateral overlap
+        p1 = c1[m] + (v1[m] * ttc[m])[:, None] * e1[m]
+        p2 = c2[m] + (v2[m] * ttc[m])[:, None] * e2[m]
+        ahead = de1[m] > 0
+        end = p1 + (np.where(ahead, hl1[m], -hl1[m]))[:, None] * e1[m]
+        n = np.stack([-e1[m, 1], e1[m, 0]], axis=-1)
+        off2 = np.sum((p2 - p1) * n, axis=1)
+        lo = np.maximum(-hw1[m], off2 - hw2[m])
+        hi = np.minimum(hw1[m], off2 + hw2[m])
+        out[m] = end + (0.5 * (lo + hi))[:, None] * n
+    return out
+
+
+@lru_cache(maxsize=16)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Upper-triangle index pairs (i < j) of an n x n matrix, cached (read-only)."""
+    i, j = np.triu_indices(n, 1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
+
+
+def ttc_matrix_corner(boxes, velocities, return_details: bool = False, *, min_speed: float = 1e-6,
+                      parallel_tol: float = 1e-7):
+    """Time to collision of every pair of vessels by the paper's corner method.
+
+    ``boxes`` (N, 5) ``(cx, cy, length, beam, angle)`` px / rad; ``velocities`` (N, 2) px/s.  Each vessel is
+    modelled as a ``length x beam`` rectangle aligned with its velocity (with its box angle when its speed is
+    <= ``min_speed`` px/s, which counts as at rest).  Returns an (N, N) symmetric array of seconds: 0 where
+    the two overlap or touch now, ``inf`` where they never meet (and on the diagonal), NaN in the rows and
+    columns of a vessel with a non-finite box or velocity.  With ``return_details`` returns
+    ``(ttc, CornerDetails)``.  Bad shapes raise ``ValueError``; N = 0 gives a (0, 0) array.
+
+    Example: ``ttc_matrix_corner([[0, 0, 40, 10, 0], [100, -100, 20, 6, -1.5708]], [[5, 0], [0, 5]])[0, 1]``
+    is 15.4 s (the tug's bow meets the big vessel's starboard side).
+    """
+    c, theta, speed, hl, hw, valid = _prepare(boxes, velocities, min_speed)
+    n = len(c)
+    ttc = np.full((n, n), np.inf)
+    i, j = _pairs(n)
+    u = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    with np.errstate(all="ignore"):  # masked-out lanes divide by 0; huge finite inputs may overflow
+        out = ttc_pairs_corner(c[i], u[i], speed[i], hl[i], hw[i], c[j], u[j], speed[j], hl[j], hw[j],
+                               parallel_tol=parallel_tol, details=return_details)
+    t = out[0] if return_details else out
+    ttc[i, j] = t
+    ttc[j, i] = t
+    bad = ~valid
+    ttc[bad, :] = np.nan
+    ttc[:, bad] = np.nan
+    if not return_details:
+        return ttc
+    _, event, point, mirrored = out
+    pair_ok = valid[i] & valid[j]
+    event = np.where(pair_ok, event, EVENT_NONE)
+    ev = np.full((n, n), EVENT_NONE, dtype=np.int64)
+    ev[i, j] = event
+    ev[j, i] = event
+    contact = np.full((n, n, 2), np.nan)
+    point = np.where(pair_ok[:, None], point, np.nan)
+    contact[i, j] = point
+    contact[j, i] = point
+    hitter = np.full((n, n), -1, dtype=np.int64)
+    corner = np.full((n, n), "", dtype=object)
+    side = np.full((n, n), "", dtype=object)
+    for p in np.flatnonzero((event >= 1) & (event <= 10)):
+        who, k_name, s_name, _ = EVENTS[event[p]]
+        if mirrored[p]:
+            k_name, s_name = _MIRROR_CORNER[k_name], _MIRROR_SIDE[s_name]
+        h = i[p] if who == 1 else j[p]
+        for (r, q) in ((i[p], j[p]), (j[p], i[p])):
+            hitter[r, q] = h
+            corner[r, q] = _CORNER_NAMES[k_name]
+            side[r, q] = s_name
+    return ttc, CornerDetails(ttc=ttc, contact=contact, event=ev, hitter=hitter, corner=corner, side=side)

@@ -1,0 +1,245 @@
+"""Constant-velocity Kalman filter for oriented boxes, vectorised over tracks.
+
+State (10,): ``[cx, cy, length, beam, angle, vcx, vcy, vlength, vbeam, vangle]`` in px, rad and px/s, rad/s.
+Measurement (5,): an oriented box ``(cx, cy, length, beam, angle)``.  Every function takes and returns arrays
+for N tracks at once: means ``(N, 10)``, covariances ``(N, 10, 10)``; the filter keeps no per-track state.
+
+Time is seconds: :func:`predict` takes the elapsed time ``dt`` (s) from the frame timestamps, never a frame
+count.
+
+Noise model (:class:`KalmanParams`), tied to the box size like Deep SORT's, but per second:
+
+* process noise is continuous white-noise acceleration: over ``dt`` a component with acceleration spectral
+  density ``q`` gets ``q * [[dt^3/3, dt^2/2], [dt^2/2, dt]]`` on its (value, rate) pair.  For the centre
+  ``sqrt(q) = accel_rel * length + accel_px`` px/s^2 (per sqrt(s)): a tug of 100 px turning at its usual rate
+  accelerates about 0.05 length/s^2 seen from above; a hovering drone's residual drift adds ``accel_px``.  Box
+  sizes change only with altitude: ``size_accel_rel * size``; the angle: ``angle_accel`` rad/s^2.
+* measurement noise: centre ``pos_rel * length + pos_px`` px, sizes ``size_rel * size + pos_px`` px, angle
+  ``angle_std`` rad, inflated for nearly square boxes (whose axis is ill defined) by ``aspect / (aspect - 1)``.
+
+The box angle is π-periodic: innovations are wrapped into ``[-π/2, π/2)``.  A measurement whose long side
+flipped against the track (``length`` and ``beam`` swapped with the angle off by π/2, as happens on nearly
+square boxes) is aligned to the track before use, and a state whose ``length`` drops below its ``beam`` is
+swapped back (``angle ± π/2``), so the state's long side stays ``length``.
+
+Example::
+
+    >>> import numpy as np
+    >>> p = KalmanParams()
+    >>> m, P = initiate(np.array([[100.0, 50.0, 80.0, 20.0, 0.1]]), p)
+    >>> m, P = predict(m, P, 1 / 30, p)
+    >>> m, P = update(m, P, np.array([[101.0, 50.0, 80.0, 20.0, 0.1]]), p)
+    >>> m.shape, P.shape
+    ((1, 10), (1, 10, 10))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import chi2
+
+NDIM = 5
+#: Squared-Mahalanobis gate: the chi-square 95 % bound for 5 degrees of freedom (about 11.07).
+CHI2_95_5 = float(chi2.ppf(0.95, NDIM))
+#: The same bound for 2 degrees of freedom (centre only, about 5.99).
+CHI2_95_2 = float(chi2.ppf(0.95, 2))
+
+_HALF_PI = np.pi / 2
+
+
+@dataclass(frozen=True)
+class KalmanParams:
+    """Noise of the filter; see the module docstring for the model.  Units: px, s, rad."""
+
+    accel_rel: float = 0.05      # centre acceleration std per px of length, 1/s^2 (per sqrt(s))
+    accel_px: float = 2.0        # centre acceleration floor, px/s^2
+    size_accel_rel: float = 0.02  # length/beam acceleration per px of size, 1/s^2
+    angle_accel: float = 0.05    # angular acceleration std, rad/s^2
+    pos_rel: float = 0.01        # measured centre std per px of length
+    pos_px: float = 0.5          # measured centre / size std floor, px
+    size_rel: float = 0.015      # measured length / beam std per px of size
+    angle_std: float = 0.012     # measured angle std, rad (0.7 deg)
+    init_vel_rel: float = 0.5    # initial centre-velocity std per px of length, 1/s
+    init_vel_px: float = 30.0    # initial centre-velocity std floor, px/s
+    init_size_vel_rel: float = 0.05  # initial size-rate std per px of size, 1/s
+    init_angle_vel: float = 0.1  # initial angular-rate std, rad/s
+    min_size: float = 2.0        # sizes used in noise terms are clipped below to this, px
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Wrap π-periodic angles (any shape) into ``[-π/2, π/2)``."""
+    return (np.asarray(a, dtype=np.float64) + _HALF_PI) % np.pi - _HALF_PI
+
+
+def _sizes(mean_or_box: np.ndarray, p: KalmanParams) -> tuple[np.ndarray, np.ndarray]:
+    length = np.maximum(np.abs(mean_or_box[..., 2]), p.min_size)
+    beam = np.maximum(np.abs(mean_or_box[..., 3]), p.min_size)
+    return length, beam
+
+
+def measurement_std(boxes: np.ndarray, p: KalmanParams) -> np.ndarray:
+    """Measurement std ``(N, 5)`` (px, px, px, px, rad) for boxes or state means ``(N, >=5)``."""
+    length, beam = _sizes(boxes, p)
+    aspect = length / np.maximum(beam, 1e-9)
+    pos = p.pos_rel * length + p.pos_px
+    ang = p.angle_std * np.minimum(aspect / np.maximum(aspect - 1.0, 1e-3), 20.0)
+    return np.stack([pos, pos, p.size_rel * length + p.pos_px, p.size_rel * beam + p.pos_px,
+                     np.minimum(ang, np.pi / 4)], axis=-1)
+
+
+def initiate(boxes: np.ndarray, p: KalmanParams = KalmanParams()) -> tuple[np.ndarray, np.ndarray]:
+    """New track states from boxes ``(N, 5)``: means ``(N, 10)`` (zero velocity), covariances ``(N, 10, 10)``."""
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, NDIM)
+    n = len(boxes)
+    mean = np.zeros((n, 2 * NDIM))
+    mean[:, :NDIM] = boxes
+    mean[:, 4] = wrap_angle(boxes[:, 4])
+    length, beam = _sizes(boxes, p)
+    std_vel = p.init_vel_rel * length + p.init_vel_px
+    std = np.concatenate([2.0 * measurement_std(boxes, p),
+                          np.stack([std_vel, std_vel, p.init_size_vel_rel * length + 1.0,
+                                    p.init_size_vel_rel * beam + 1.0,
+                                    np.full(n, p.init_angle_vel)], axis=-1)], axis=1)
+    cov = np.zeros((n, 2 * NDIM, 2 * NDIM))
+    idx = np.arange(2 * NDIM)
+    cov[:, idx, idx] = std ** 2
+    return mean, cov
+
+
+def process_noise(mean: np.ndarray, dt: np.ndarray, p: KalmanParams) -> np.ndarray:
+    """Process-noise covariance ``(N, 10, 10)`` over ``dt`` seconds (scalar or ``(N,)``) for means ``(N, 10)``."""
+    n = len(mean)
+    dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,))
+    length, beam = _sizes(mean, p)
+    acc_pos = p.accel_rel * length + p.accel_px
+    q = np.stack([acc_pos, acc_pos, p.size_accel_rel * length, p.size_accel_rel * beam,
+                  np.full(n, p.angle_accel)], axis=-1) ** 2  # (N, 5) spectral densities
+    Q = np.zeros((n, 2 * NDIM, 2 * NDIM))
+    i = np.arange(NDIM)
+    Q[:, i, i] = q * (dt ** 3 / 3.0)[:, None]
+    Q[:, i, i + NDIM] = q * (dt ** 2 / 2.0)[:, None]
+    Q[:, i + NDIM, i] = Q[:, i, i + NDIM]
+    Q[:, i + NDIM, i + NDIM] = q * dt[:, None]
+    return Q
+
+
+def transition(dt: np.ndarray, n: int) -> np.ndarray:
+    """Constant-velocity transition matrices ``(n, 10, 10)`` for ``dt`` seconds (scalar or ``(n,)``)."""
+    dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,))
+    F = np.broadcast_to(np.eye(2 * NDIM), (n, 2 * NDIM, 2 * NDIM)).copy()
+    i = np.arange(NDIM)
+    F[:, i, i + NDIM] = dt[:, None]
+    return F
+
+
+def predict(mean: np.ndarray, cov: np.ndarray, dt, p: KalmanParams = KalmanParams()
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Propagate states ``(N, 10)``, ``(N, 10, 10)`` by ``dt`` seconds (scalar or ``(N,)``, ``dt >= 0``).
+
+    ``dt <= 0`` rows are returned unchanged (a repeated timestamp is no motion).
+    """
+    n = len(mean)
+    if n == 0:
+        return mean.copy(), cov.copy()
+    dt = np.maximum(np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,)), 0.0)
+    new_mean = mean.copy()
+    new_mean[:, :NDIM] += dt[:, None] * mean[:, NDIM:]
+    new_mean[:, 4] = wrap_angle(new_mean[:, 4])
+    F = transition(dt, n)
+    new_cov = F @ cov @ F.transpose(0, 2, 1) + process_noise(mean, dt, p)
+    return _fix_long_side(new_mean, 0.5 * (new_cov + new_cov.transpose(0, 2, 1)))
+
+
+def project(mean: np.ndarray, cov: np.ndarray, p: KalmanParams = KalmanParams()
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted measurement ``(N, 5)`` and innovation covariance ``(N, 5, 5)`` (state + measurement noise)."""
+    r = measurement_std(mean, p) ** 2
+    S = cov[:, :NDIM, :NDIM].copy()
+    i = np.arange(NDIM)
+    S[:, i, i] += r
+    return mean[:, :NDIM].copy(), S
+
+
+def align(predicted: np.ndarray, boxes: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """Measurements re-expressed to match each prediction's long side.
+
+    ``predicted`` ``(..., 5)`` and ``boxes`` ``(..., 5)`` broadcast together; ``std`` ``(..., 5)`` scales the
+    comparison.  Where the box read with ``length``/``beam`` swapped and its angle turned by π/2 lies closer to
+    the prediction (in size and angle, normalised by ``std``), that reading is returned; angles are returned
+    unwrapped relative to the prediction (the angle innovation is already in ``[-π/2, π/2)``).
+    """
+    pred, z = np.broadcast_arrays(np.asarray(predicted, np.float64), np.asarray(boxes, np.float64))
+    std = np.broadcast_to(std, pred.shape)
+    d_ang = wrap_angle(z[..., 4] - pred[..., 4])
+    d_ang_f = wrap_angle(z[..., 4] + _HALF_PI - pred[..., 4])
+    cost = ((z[..., 2] - pred[..., 2]) / std[..., 2]) ** 2 + ((z[..., 3] - pred[..., 3]) / std[..., 3]) ** 2 \
+        + (d_ang / std[..., 4]) ** 2
+    cost_f = ((z[..., 3] - pred[..., 2]) / std[..., 2]) ** 2 + ((z[..., 2] - pred[..., 3]) / std[..., 3]) ** 2 \
+        + (d_ang_f / std[..., 4]) ** 2
+    flip = cost_f < cost
+    out = z.copy()
+    out[..., 2] = np.where(flip, z[..., 3], z[..., 2])
+    out[..., 3] = np.where(flip, z[..., 2], z[..., 3])
+    out[..., 4] = pred[..., 4] + np.where(flip, d_ang_f, d_ang)
+    return out
+
+
+def gating_distance(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams = KalmanParams(),
+                    only_position: bool = False) -> np.ndarray:
+    """Squared Mahalanobis distances ``(N, M)`` between N track states and M boxes ``(M, 5)``.
+
+    Compare with :data:`CHI2_95_5` (or :data:`CHI2_95_2` when ``only_position``).
+    """
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, NDIM)
+    n, m = len(mean), len(boxes)
+    if n == 0 or m == 0:
+        return np.zeros((n, m))
+    z_pred, S = project(mean, cov, p)
+    std = np.sqrt(np.diagonal(S, axis1=1, axis2=2))  # (N, 5)
+    z = align(z_pred[:, None, :], boxes[None, :, :], std[:, None, :])  # (N, M, 5)
+    y = z - z_pred[:, None, :]
+    if only_position:
+        y, S = y[..., :2], S[:, :2, :2]
+    S_inv = np.linalg.inv(S)
+    return np.einsum("nmi,nij,nmj->nm", y, S_inv, y)
+
+
+def update(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams = KalmanParams()
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Correct N states with their N matched boxes ``(N, 5)`` (row i with row i); returns new means, covs."""
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, NDIM)
+    if len(mean) == 0:
+        return mean.copy(), cov.copy()
+    z_pred, S = project(mean, cov, p)
+    std = np.sqrt(np.diagonal(S, axis1=1, axis2=2))
+    z = align(z_pred, boxes, std)
+    y = z - z_pred
+    PHt = cov[:, :, :NDIM]                                   # (N, 10, 5)
+    K = np.linalg.solve(S, PHt.transpose(0, 2, 1)).transpose(0, 2, 1)  # (N, 10, 5); S symmetric
+    new_mean = mean + np.einsum("nij,nj->ni", K, y)
+    new_cov = cov - K @ S @ K.transpose(0, 2, 1)
+    new_cov = 0.5 * (new_cov + new_cov.transpose(0, 2, 1))
+    new_mean[:, 4] = wrap_angle(new_mean[:, 4])
+    return _fix_long_side(new_mean, new_cov)
+
+
+_SWAP = np.arange(2 * NDIM)
+_SWAP[[2, 3, 7, 8]] = [3, 2, 8, 7]
+
+
+def _fix_long_side(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Swap ``length``/``beam`` (and their rates, and the covariance rows) where ``length < beam``."""
+    flip = mean[:, 2] < mean[:, 3]
+    if not flip.any():
+        return mean, cov
+    mean, cov = mean.copy(), cov.copy()
+    mean[flip] = mean[flip][:, _SWAP]
+    mean[flip, 4] = wrap_angle(mean[flip, 4] + _HALF_PI)
+    cov[flip] = cov[flip][:, _SWAP][:, :, _SWAP]
+    return mean, cov
+
+
+__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "wrap_angle", "measurement_std", "initiate",
+           "process_noise", "transition", "predict", "project", "align", "gating_distance", "update"]

@@ -1,0 +1,391 @@
+"""Deep SORT for oriented boxes: Kalman prediction, matching cascade, rotated-IoU matching, track life.
+
+One call per frame::
+
+    >>> import numpy as np, harborwatch as hw
+    >>> trk = Tracker(n_init=2)
+    >>> for k in range(3):
+    ...     det = hw.Detections(boxes=[[100.0 + 2 * k, 50.0, 80.0, 20.0, 0.0]], scores=[0.9], classes=[0])
+    ...     tracks = trk.update(det, time_s=k / 10)
+    >>> tracks.ids.tolist(), tracks.status.tolist()
+    ([1], ['confirmed'])
+
+Per frame (``update(detections, time_s, image_bgr=None)``):
+
+1. *Clock*: ``dt`` is the difference of timestamps in seconds.  A repeated timestamp (``dt == 0``) predicts
+   nothing; a timestamp earlier than the last is counted in ``warnings["time_backwards"]`` and treated like a
+   repeated one (no prediction), after which time runs on from the new clock (the jump is absorbed in an
+   offset, so track ages and velocities are unaffected).
+2. *Clean input*: rows with a non-finite box or a non-positive size are dropped (``warnings["bad_boxes"]``),
+   scores below ``min_score`` are dropped, boxes are normalised (``length >= beam``), and a detection that
+   overlaps a higher-scoring one with rotated IoU above ``dedup_iou`` is dropped as a duplicate.
+3. *Camera motion* (when ``image_bgr`` is given and ``camera_motion``): the frame-to-frame similarity from the
+   static scene (:mod:`.motion`) is chained into a stabilised reference frame (the first image's); track
+   states live there, so their velocities are relative to the water.
+4. *Predict* every track by ``dt``.
+5. *Associate*: confirmed tracks, in the cascade by the number of updates since they were last seen, with the
+   cost ``lambda_motion * d2 / gate + (1 - lambda_motion) * cosine`` gated by the squared Mahalanobis distance
+   ``d2 <= gate`` (chi-square 95 %, 5 dof) and the cosine distance ``<= max_cosine_distance``; without
+   embeddings the cost is ``d2 / gate``.  Then tentative tracks and tracks missed only once, against the
+   detections left, on ``1 - rotated IoU <= max_iou_distance``.
+6. *Life*: matched tracks are corrected; a tentative track is confirmed after ``n_init`` hits and deleted on
+   its first miss; a confirmed one is deleted ``max_age_s`` seconds after its last match; unmatched detections
+   start tentative tracks.
+
+Output (:class:`harborwatch.Tracks`): confirmed tracks matched now (status ``"confirmed"``), confirmed tracks
+coasting for at most ``report_lost_s`` seconds (``"lost"``), and tentative ones if ``report_tentative``;
+boxes in the current image's px; ``velocities`` (px/s) and their ``covariances`` (px^2/s^2) relative to the
+stabilised scene, expressed in the current image's axes; ``headings`` the direction of the velocity
+(``atan2(vy, vx)``, radians, image y down) or NaN while the speed is below ``heading_min_speed`` px/s or below
+``heading_sigmas`` standard deviations of its own uncertainty.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+from harborwatch.types import CLASSES, Detections, Tracks
+
+from . import kalman as kf
+from .assign import INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching
+from .motion import CameraMotion, CMCParams, as_3x3, linear_part, transform_boxes
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Settings of :class:`Tracker` (time in s, distances in px)."""
+
+    n_init: int = 3                    # hits to confirm a track
+    max_age_s: float = 3.0             # a confirmed track unseen this long is deleted, s
+    gate: float = kf.CHI2_95_5         # squared Mahalanobis gate (chi-square 95 %, 5 dof)
+    max_cosine_distance: float = 0.3   # appearance gate
+    lambda_motion: float = 0.0         # weight of the Mahalanobis term in the cascade cost (0: appearance only)
+    gallery_budget: int = 100          # descriptors kept per track
+    max_iou_distance: float = 0.7      # rotated-IoU stage gate (1 - IoU)
+    cascade_depth: int | None = None   # distinct miss levels matched in the cascade (None: all)
+    iou_max_misses: int = 1            # confirmed tracks missed at most this many updates join the IoU stage
+    min_score: float = 0.0             # detections below are ignored
+    dedup_iou: float = 0.8             # duplicate detections above this rotated IoU are dropped
+    report_lost_s: float = 1.0         # coasting confirmed tracks are reported this long, s
+    report_tentative: bool = False
+    camera_motion: bool = True         # compensate camera motion when an image is given
+    static_speed: float = 3.0          # px/s: tracks slower than this count as static scene for CMC
+    heading_min_speed: float = 2.0     # px/s
+    heading_sigmas: float = 3.0
+    offline: bool = False              # keep each track's history for the RTS smoother (offline.py)
+    kalman: kf.KalmanParams = field(default_factory=kf.KalmanParams)
+    cmc: CMCParams = field(default_factory=CMCParams)
+
+
+def _normalize(boxes: np.ndarray) -> np.ndarray:
+    """``length >= beam`` and angle in ``[-π/2, π/2)`` (the geometry module's convention)."""
+    try:
+        from harborwatch.geometry import normalize_boxes
+    except ImportError:  # pragma: no cover - geometry always ships with the package
+        normalize_boxes = None
+    if normalize_boxes is not None:
+        return np.asarray(normalize_boxes(boxes), dtype=np.float64).reshape(-1, 5)
+    out = boxes.copy()
+    swap = out[:, 2] < out[:, 3]
+    out[swap, 2], out[swap, 3] = boxes[swap, 3], boxes[swap, 2]
+    out[swap, 4] += np.pi / 2
+    out[:, 4] = kf.wrap_angle(out[:, 4])
+    return out
+
+
+class Tracker:
+    """Online multi-vessel tracker (see the module docstring).  ``Tracker(**params)`` or
+    ``Tracker(params=TrackerParams(...))``; keyword arguments override fields of ``params``."""
+
+    def __init__(self, params: TrackerParams | None = None, **overrides: Any) -> None:
+        params = params or TrackerParams()
+        names = {f.name for f in fields(TrackerParams)}
+        unknown = set(overrides) - names
+        if unknown:
+            raise TypeError(f"unknown tracker parameter(s): {', '.join(sorted(unknown))}")
+        self.params = replace(params, **overrides)
+        if self.params.n_init < 1 or self.params.max_age_s < 0:
+            raise ValueError("n_init must be >= 1 and max_age_s >= 0")
+        self.warnings: dict[str, int] = {"bad_boxes": 0, "time_backwards": 0, "repeated_time": 0,
+                                         "duplicates": 0, "camera_motion_failed": 0}
+        self._next_id = 1
+        self._clock: float | None = None   # internal, never decreasing
+        self._offset = 0.0                 # internal clock = time_s + offset
+        self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image
+        self._cmc = CameraMotion(self.params.cmc)
+        self._moving_prev = np.zeros((0, 5))  # boxes (previous image px) that move by themselves
+        self.frame_count = 0
+        self.history: dict[int, dict[str, list]] = {}
+        self._alloc(0)
+
+    # ---------------------------------------------------------------- state arrays (one row per track)
+    def _alloc(self, n: int) -> None:
+        self.means = np.zeros((n, 10))
+        self.covs = np.zeros((n, 10, 10))
+        self.ids = np.zeros(n, np.int64)
+        self.hits = np.zeros(n, np.int64)
+        self.misses = np.zeros(n, np.int64)
+        self.confirmed = np.zeros(n, bool)
+        self.last_seen = np.zeros(n)
+        self.born = np.zeros(n)
+        self.class_votes = np.zeros((n, len(CLASSES)))
+        self.last_score = np.full(n, np.nan)
+        self.galleries: list[deque] = []
+        self.hulls: list = []
+
+    def _keep(self, keep: np.ndarray) -> None:
+        idx = np.flatnonzero(keep)
+        for name in ("means", "covs", "ids", "hits", "misses", "confirmed", "last_seen", "born",
+                     "class_votes", "last_score"):
+            setattr(self, name, getattr(self, name)[idx])
+        self.galleries = [self.galleries[i] for i in idx]
+        self.hulls = [self.hulls[i] for i in idx]
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    # ---------------------------------------------------------------- input
+    def _clean(self, det: Detections) -> Detections:
+        p = self.params
+        if len(det) == 0:
+            return det
+        b = det.boxes
+        ok = np.all(np.isfinite(b), axis=1) & (b[:, 2] > 0) & (b[:, 3] > 0) & np.isfinite(det.scores)
+        self.warnings["bad_boxes"] += int((~ok).sum())
+        ok &= det.scores >= p.min_score
+        det = det.select(ok) if not ok.all() else det
+        if len(det) == 0:
+            return det
+        det = Detections(boxes=_normalize(det.boxes), scores=det.scores, classes=det.classes, masks=det.masks,
+                         mask_origins=det.mask_origins, hulls=det.hulls, embeddings=det.embeddings)
+        if len(det) > 1 and p.dedup_iou < 1.0:
+            det = self._dedup(det)
+        return det
+
+    def _dedup(self, det: Detections) -> Detections:
+        from harborwatch.geometry import rotated_nms
+
+        keep = np.sort(np.asarray(rotated_nms(det.boxes, det.scores, iou_threshold=self.params.dedup_iou),
+                                  dtype=np.int64))
+        self.warnings["duplicates"] += len(det) - len(keep)
+        return det if len(keep) == len(det) else det.select(keep)
+
+    def _advance_clock(self, time_s: float) -> float:
+        t = float(time_s)
+        if not np.isfinite(t):
+            raise ValueError(f"time_s must be finite, got {time_s!r}")
+        if self._clock is None:
+            self._clock = t + self._offset
+            return 0.0
+        now = t + self._offset
+        if now < self._clock:
+            self.warnings["time_backwards"] += 1
+            self._offset += self._clock - now
+            return 0.0
+        if now == self._clock:
+            self.warnings["repeated_time"] += 1
+            return 0.0
+        dt = now - self._clock
+        self._clock = now
+        return dt
+
+    # ---------------------------------------------------------------- camera motion
+    def _compensate(self, image_bgr: np.ndarray | None) -> None:
+        if image_bgr is None or not self.params.camera_motion:
+            return
+        A, ok = self._cmc.step(image_bgr, self._moving_prev)
+        if not ok and self.frame_count > 0:
+            self.warnings["camera_motion_failed"] += 1
+        # A: current <- previous.  ref <- current = (ref <- previous) @ (previous <- current)
+        self._ref_from_cur = self._ref_from_cur @ np.linalg.inv(A)
+
+    # ---------------------------------------------------------------- association
+    def _associate(self, det: Detections, boxes_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p = self.params
+        n_tracks, n_det = len(self), len(det)
+        if n_tracks == 0 or n_det == 0:
+            return np.zeros((0, 2), np.int64), np.arange(n_tracks), np.arange(n_det)
+        d2 = kf.gating_distance(self.means, self.covs, boxes_ref, p.kalman)  # (T, M)
+        emb = det.embeddings
+        if emb is not None:
+            emb = np.where(np.all(np.isfinite(emb), axis=1, keepdims=True), emb, 0.0).astype(np.float32)
+
+        def cascade_cost(ti: np.ndarray, di: np.ndarray) -> np.ndarray:
+            motion = d2[np.ix_(ti, di)] / p.gate
+            if emb is None:
+                return gate(motion, d2[np.ix_(ti, di)], p.gate)
+            app = cosine_distance([np.asarray(self.galleries[i]) if len(self.galleries[i]) else
+                                   np.zeros((0, emb.shape[1]), np.float32) for i in ti], emb[di])
+            cost = p.lambda_motion * motion + (1.0 - p.lambda_motion) * app
+            cost = gate(cost, d2[np.ix_(ti, di)], p.gate)
+            cost[app > p.max_cosine_distance] = INFTY_COST
+            return cost
+
+        confirmed = np.flatnonzero(self.confirmed)
+        max_cost = 1.0 if emb is None else max(p.max_cosine_distance, 1.0)
+        matches_a, unmatched_conf, remaining = matching_cascade(
+            cascade_cost, max_cost, self.misses[confirmed], confirmed, np.arange(n_det), p.cascade_depth)
+        # rotated-IoU stage: tentative tracks and confirmed ones seen in the last iou_max_misses + 1 updates
+        recent = self.misses[unmatched_conf] <= p.iou_max_misses
+        iou_tracks = np.concatenate([np.flatnonzero(~self.confirmed), unmatched_conf[recent]])
+        unmatched_conf = unmatched_conf[~recent]
+        matches_b = np.zeros((0, 2), np.int64)
+        if len(iou_tracks) and len(remaining):
+            cost = iou_cost(self.means[iou_tracks, :5], boxes_ref[remaining])
+            m, ut, ud = min_cost_matching(cost, p.max_iou_distance)
+            matches_b = np.stack([iou_tracks[m[:, 0]], remaining[m[:, 1]]], axis=1)
+            unmatched_conf = np.concatenate([unmatched_conf, iou_tracks[ut]])
+            remaining = remaining[ud]
+        else:
+            unmatched_conf = np.concatenate([unmatched_conf, iou_tracks])
+        matches = np.concatenate([matches_a, matches_b], axis=0)
+        unmatched_tracks = np.setdiff1d(np.arange(n_tracks), matches[:, 0])
+        return matches, unmatched_tracks, remaining
+
+    # ---------------------------------------------------------------- the frame
+    def update(self, detections: Detections | None, time_s: float, image_bgr: np.ndarray | None = None) -> Tracks:
+        """Advance to ``time_s`` (s), absorb ``detections`` (may be None or empty), return the tracks."""
+        p = self.params
+        det = self._clean(detections if detections is not None else Detections.empty())
+        dt = self._advance_clock(time_s)
+        self._compensate(image_bgr)
+        boxes_ref = transform_boxes(det.boxes, self._ref_from_cur) if len(det) else np.zeros((0, 5))
+
+        if len(self) and dt > 0:
+            self.means, self.covs = kf.predict(self.means, self.covs, dt, p.kalman)
+
+        matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref)
+        ti, di = matches[:, 0], matches[:, 1]
+        if len(ti):
+            self.means[ti], self.covs[ti] = kf.update(self.means[ti], self.covs[ti], boxes_ref[di], p.kalman)
+            self.hits[ti] += 1
+            self.misses[ti] = 0
+            self.last_seen[ti] = self._clock
+            self.class_votes[ti, np.clip(det.classes[di], 0, len(CLASSES) - 1)] += 1
+            self.last_score[ti] = det.scores[di]
+            self.confirmed[ti] |= self.hits[ti] >= p.n_init
+            for t, d in zip(ti, di):
+                self._add_appearance(t, det, d)
+        self.misses[unmatched_tracks] += 1
+        self.last_score[unmatched_tracks] = np.nan
+        dead = np.zeros(len(self), bool)
+        dead[unmatched_tracks] = ~self.confirmed[unmatched_tracks]
+        dead |= self.confirmed & (self._clock - self.last_seen > p.max_age_s)
+        if dead.any():
+            self._keep(~dead)
+        self._spawn(det, boxes_ref, unmatched_dets)
+        self.frame_count += 1
+        self._record_history()
+        out = self._output()
+        self._moving_prev = self._moving_boxes(det)
+        return out
+
+    def _add_appearance(self, t: int, det: Detections, d: int) -> None:
+        if det.embeddings is not None and np.all(np.isfinite(det.embeddings[d])):
+            self.galleries[t].append(np.asarray(det.embeddings[d], np.float32))
+        if det.hulls is not None:
+            self.hulls[t] = det.hulls[d]
+
+    def _spawn(self, det: Detections, boxes_ref: np.ndarray, rows: np.ndarray) -> None:
+        if len(rows) == 0:
+            return
+        p = self.params
+        n = len(rows)
+        mean, cov = kf.initiate(boxes_ref[rows], p.kalman)
+        votes = np.zeros((n, len(CLASSES)))
+        votes[np.arange(n), np.clip(det.classes[rows], 0, len(CLASSES) - 1)] = 1
+        new = {
+            "means": mean, "covs": cov, "ids": np.arange(self._next_id, self._next_id + n),
+            "hits": np.ones(n, np.int64), "misses": np.zeros(n, np.int64),
+            "confirmed": np.full(n, p.n_init <= 1), "last_seen": np.full(n, self._clock),
+            "born": np.full(n, self._clock), "class_votes": votes, "last_score": det.scores[rows].copy(),
+        }
+        self._next_id += n
+        for name, value in new.items():
+            setattr(self, name, np.concatenate([getattr(self, name), value], axis=0))
+        for d in rows:
+            self.galleries.append(deque(maxlen=max(p.gallery_budget, 1)))
+            self.hulls.append(None)
+            self._add_appearance(len(self.galleries) - 1, det, d)
+
+    def _moving_boxes(self, det: Detections) -> np.ndarray:
+        """Boxes in the current image that move by themselves: detections except those on static tracks."""
+        if len(det) == 0:
+            return np.zeros((0, 5))
+        if len(self) == 0:
+            return det.boxes
+        speed = np.hypot(self.means[:, 5], self.means[:, 6])
+        static = self.confirmed & (self.misses == 0) & (speed < self.params.static_speed)
+        if not static.any():
+            return det.boxes
+        static_boxes = transform_boxes(self.means[static, :5], np.linalg.inv(self._ref_from_cur))
+        on_static = (1.0 - iou_cost(det.boxes, static_boxes)).max(axis=1) > 0.5
+        return det.boxes[~on_static]
+
+    # ---------------------------------------------------------------- output
+    def _state_in_image(self, means: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Boxes (N, 5) in current image px, velocities (N, 2) px/s and their covariances (N, 2, 2)."""
+        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        L = linear_part(cur_from_ref)
+        boxes = transform_boxes(means[:, :5], cur_from_ref)
+        vel = means[:, 5:7] @ L.T
+        cv = L @ covs[:, 5:7, 5:7] @ L.T
+        return boxes, vel, cv
+
+    def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:
+        p = self.params
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = vel / np.where(speed > 0, speed, 1.0)[:, None]
+        sigma = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", u, cv, u), 0.0))
+        ok = (speed >= p.heading_min_speed) & (speed >= p.heading_sigmas * sigma)
+        return np.where(ok, np.arctan2(vel[:, 1], vel[:, 0]), np.nan)
+
+    def _output(self) -> Tracks:
+        p = self.params
+        coasting = self._clock - self.last_seen
+        show = self.confirmed & ((self.misses == 0) | (coasting <= p.report_lost_s))
+        if p.report_tentative:
+            show |= ~self.confirmed
+        idx = np.flatnonzero(show)
+        if len(idx) == 0:
+            return Tracks(ids=np.zeros(0, np.int64), boxes=np.zeros((0, 5)), velocities=np.zeros((0, 2)),
+                          covariances=np.zeros((0, 2, 2)), classes=np.zeros(0, np.int64),
+                          status=np.zeros(0, object), headings=np.zeros(0), scores=np.zeros(0), hulls=[])
+        boxes, vel, cv = self._state_in_image(self.means[idx], self.covs[idx])
+        status = np.where(~self.confirmed[idx], "tentative", np.where(self.misses[idx] == 0, "confirmed", "lost"))
+        return Tracks(ids=self.ids[idx].copy(), boxes=boxes, velocities=vel, covariances=cv,
+                      classes=self.class_votes[idx].argmax(axis=1), status=status.astype(object),
+                      headings=self._headings(vel, cv), scores=self.last_score[idx].copy(),
+                      hulls=[self.hulls[i] for i in idx])
+
+    def _record_history(self) -> None:
+        if not self.params.offline:
+            return
+        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        for i, tid in enumerate(self.ids.tolist()):
+            h = self.history.setdefault(tid, {"time": [], "mean": [], "cov": [], "matched": [],
+                                              "cur_from_ref": [], "confirmed": []})
+            h["time"].append(self._clock)
+            h["mean"].append(self.means[i].copy())
+            h["cov"].append(self.covs[i].copy())
+            h["matched"].append(bool(self.misses[i] == 0))
+            h["cur_from_ref"].append(cur_from_ref)
+            h["confirmed"].append(bool(self.confirmed[i]))
+
+    @property
+    def time(self) -> float | None:
+        """The last frame's time on the caller's clock (s), or None before the first update."""
+        return None if self._clock is None else self._clock - self._offset
+
+    @property
+    def ref_from_current(self) -> np.ndarray:
+        """3 x 3 similarity from the current image's px to the stabilised reference frame's."""
+        return self._ref_from_cur.copy()
+
+
+__all__ = ["Tracker", "TrackerParams"]

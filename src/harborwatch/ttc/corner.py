@@ -59,54 +59,36 @@ Example::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["CornerDetails", "EVENTS", "ttc_matrix_corner", "ttc_pairs_corner"]
+from harborwatch.geometry.boxes import box_corners
+from harborwatch.geometry.polygon import clip_convex, polygon_centroid
+from harborwatch.ttc.result import TTCResult
 
-#: The 10 feasible first contacts (reconstructed tables) as (hitting vessel, corner, other's side, kind), in
-#: the normalised frame (α in (0°, 180°)); index 0 is unused so that the numbers match the tables.
-EVENTS: tuple[tuple[int, str, str, str], ...] = (
-    (0, "", "", ""),
-    (1, "A", "right", "side"),  # 1  A1 hits right side of 2 at P_LR          (Table I)
-    (2, "B", "left", "side"),   # 2  B2 hits left side of 1 at P_LR           (Table I)
-    (2, "C", "front", "face"),  # 3  C2 hits front of 1                       (Table I)
-    (1, "D", "front", "face"),  # 4  D1 hits front of 2                       (Table I)
-    (2, "A", "rear", "face"),   # 5  A2 hits rear of 1                        (Table I)
-    (1, "B", "rear", "face"),   # 6  B1 hits rear of 2                        (Table I)
-    (1, "A", "front", "face"),  # 7  A1 hits front of 2                       (Table II)
-    (2, "B", "front", "face"),  # 8  B2 hits front of 1                       (Table II)
-    (2, "A", "left", "side"),   # 9  A2 hits left side of 1 at P_LL           (Table II)
-    (1, "B", "right", "side"),  # 10 B1 hits right side of 2 at P_RR          (Table II)
+__all__ = ["EVENTS", "ttc_matrix_corner", "ttc_pairs_corner"]
+
+#: The 10 feasible first contacts (reconstructed tables) as (hitting vessel 1 or 2, its corner 0-3 = A-D,
+#: the other's side 0-3 = front, right, rear, left, kind), in the normalised frame (α in (0°, 180°));
+#: index 0 is unused so that the numbers match the tables.
+EVENTS: tuple[tuple[int, int, int, str], ...] = (
+    (0, -1, -1, ""),
+    (1, 0, 1, "side"),  # 1  A1 hits right side of 2 at P_LR          (Table I)
+    (2, 1, 3, "side"),  # 2  B2 hits left side of 1 at P_LR           (Table I)
+    (2, 2, 0, "face"),  # 3  C2 hits front of 1                       (Table I)
+    (1, 3, 0, "face"),  # 4  D1 hits front of 2                       (Table I)
+    (2, 0, 2, "face"),  # 5  A2 hits rear of 1                        (Table I)
+    (1, 1, 2, "face"),  # 6  B1 hits rear of 2                        (Table I)
+    (1, 0, 0, "face"),  # 7  A1 hits front of 2                       (Table II)
+    (2, 1, 0, "face"),  # 8  B2 hits front of 1                       (Table II)
+    (2, 0, 3, "side"),  # 9  A2 hits left side of 1 at P_LL           (Table II)
+    (1, 1, 1, "side"),  # 10 B1 hits right side of 2 at P_RR          (Table II)
 )
-#: event code of the parallel-heading fallback, of "overlapping now", and of "no contact / invalid input"
+#: event codes besides 1-10: the parallel-heading fallback, overlapping now, no contact / invalid input
 EVENT_PARALLEL, EVENT_OVERLAP, EVENT_NONE = 11, 0, -1
-_TABLE_I = np.array([False, True, True, True, True, True, True, False, False, False, False])
-_CORNER_NAMES = {"A": "front-left", "B": "front-right", "C": "rear-right", "D": "rear-left"}
-_MIRROR_CORNER = {"A": "B", "B": "A", "C": "D", "D": "C"}
-_MIRROR_SIDE = {"left": "right", "right": "left", "front": "front", "rear": "rear"}
-
-
-@dataclass
-class CornerDetails:
-    """What ``ttc_matrix_corner(..., return_details=True)`` reports besides the times (all (N, N), symmetric).
-
-    ``ttc`` seconds (as returned); ``contact`` (N, N, 2) px, the predicted first contact point (NaN when
-    none; the midpoint of the centres when overlapping now); ``event`` int, 1-10 the table row that gave the
-    first contact, 11 the parallel fallback, 0 overlapping now, -1 none or invalid input; ``hitter`` the
-    index of the vessel whose corner makes the contact (-1 when not applicable); ``corner`` its corner
-    ("front-left", "front-right", "rear-right", "rear-left" or ""), ``side`` the other vessel's side
-    ("front", "right", "rear", "left" or ""), both in the vessel's own frame (left = +90° from its heading).
-    """
-
-    ttc: np.ndarray
-    contact: np.ndarray
-    event: np.ndarray
-    hitter: np.ndarray
-    corner: np.ndarray
-    side: np.ndarray
+_MIRROR_CORNER = np.array([1, 0, 3, 2])  # mirroring swaps A<->B, C<->D ...
+_MIRROR_SIDE = np.array([0, 3, 2, 1])  # ... and right<->left (corner k = A, B, C, D; side k = front, right, rear, left)
 
 
 def _prepare(boxes, velocities, min_speed: float):
@@ -246,17 +228,21 @@ def ttc_pairs_corner(c1, u1, speed1, hl1, hw1, c2, u2, speed2, hl2, hw2,
     event = np.where(np.isfinite(ttc), k + 1, EVENT_NONE)
     event = np.where(overlap, EVENT_OVERLAP, event)
     sigma = np.where(sin_a < 0.0, -1.0, 1.0)
-    point = _contact_points(event, cands, c1, c2, u1, u2, sigma, hl1, hw1, hl2, hw2, ttc,
+    point = _contact_points(event, [c[1] for c in cands], c1, c2, u1, u2, sigma, hl1, hw1, hl2, hw2, ttc,
                             v1, v2, s_LL, s_LR, s_RL, s_RR, de1)
     return ttc, event, point, sigma < 0
 
 
-def _contact_points(event, cands, c1, c2, e1, e2, sigma, hl1, hw1, hl2, hw2, ttc, v1, v2,
-                    s_LL, s_LR, s_RL, s_RR, de1):
-    """Contact point (M, 2) px of the event chosen per pair (NaN where none)."""
+def _contact_points(event, lams, c1, c2, e1, e2, sigma, hl1, hw1, hl2, hw2, ttc, v1, v2,
+                    s_LL, s_LR, s_RL, s_RR, de1) -> np.ndarray:
+    """First contact point (M, 2) px of the event chosen for each pair (NaN where none).
+
+    Side events touch at the vertex P_XY, face events at P0 + λ (P1 - P0), the parallel fallback midway
+    across the shared stretch of the two touching ends, an overlap at the centroid of the overlap now.
+    """
     n1 = np.stack([-e1[:, 1], e1[:, 0]], axis=-1) * sigma[:, None]  # left normal in the mirrored frame
 
-    def P(o1, s):  # point on line of vessel 1 with offset o1 (along n1), distance s along e1
+    def P(o1, s):  # point on a line of vessel 1: offset o1 along n1, distance s along e1
         return c1 + o1[:, None] * n1 + s[:, None] * e1
 
     P_LL, P_LR, P_RL, P_RR = P(hw1, s_LL), P(hw1, s_LR), P(-hw1, s_RL), P(-hw1, s_RR)
@@ -265,24 +251,27 @@ def _contact_points(event, cands, c1, c2, e1, e2, sigma, hl1, hw1, hl2, hw2, ttc
     out = np.full(c1.shape, np.nan)
     for ev, (p0, p1) in seg.items():
         m = event == ev
-        if not m.any():
-            continue
-        lam = cands[ev - 1][1]
-        lam = np.zeros(len(event)) if lam is None else lam
-        out[m] = p0[m] + lam[m, None] * (p1[m] - p0[m])
-    m = event == EVENT_OVERLAP
-    out[m] = 0.5 * (c1[m] + c2[m])
+        if m.any():
+            lam = np.zeros(int(m.sum())) if lams[ev - 1] is None else lams[ev - 1][m]
+            out[m] = p0[m] + lam[:, None] * (p1[m] - p0[m])
     m = event == EVENT_PARALLEL
-    if m.any():  # the touching ends of the two boxes at the contact time, midway across the lateral overlap
-        p1 = c1[m] + (v1[m] * ttc[m])[:, None] * e1[m]
+    if m.any():
+        p1 = c1[m] + (v1[m] * ttc[m])[:, None] * e1[m]  # centres at the contact time
         p2 = c2[m] + (v2[m] * ttc[m])[:, None] * e2[m]
-        ahead = de1[m] > 0
-        end = p1 + (np.where(ahead, hl1[m], -hl1[m]))[:, None] * e1[m]
         n = np.stack([-e1[m, 1], e1[m, 0]], axis=-1)
+        end = p1 + np.where(de1[m] > 0, hl1[m], -hl1[m])[:, None] * e1[m]
         off2 = np.sum((p2 - p1) * n, axis=1)
-        lo = np.maximum(-hw1[m], off2 - hw2[m])
-        hi = np.minimum(hw1[m], off2 + hw2[m])
+        lo, hi = np.maximum(-hw1[m], off2 - hw2[m]), np.minimum(hw1[m], off2 + hw2[m])
         out[m] = end + (0.5 * (lo + hi))[:, None] * n
+    m = event == EVENT_OVERLAP
+    if m.any():
+        def rect(c, e, hl, hw):
+            ang = np.arctan2(e[:, 1], e[:, 0])
+            return box_corners(np.column_stack([c - c1[m], 2 * hl, 2 * hw, ang]))  # near the origin
+
+        poly, cnt = clip_convex(rect(c1[m], e1[m], hl1[m], hw1[m]), rect(c2[m], e2[m], hl2[m], hw2[m]))
+        cen = polygon_centroid(poly) + c1[m]
+        out[m] = np.where((cnt > 0)[:, None], cen, 0.5 * (c1[m] + c2[m]))
     return out
 
 
@@ -300,14 +289,19 @@ def ttc_matrix_corner(boxes, velocities, return_details: bool = False, *, min_sp
     """Time to collision of every pair of vessels by the paper's corner method.
 
     ``boxes`` (N, 5) ``(cx, cy, length, beam, angle)`` px / rad; ``velocities`` (N, 2) px/s.  Each vessel is
-    modelled as a ``length x beam`` rectangle aligned with its velocity (with its box angle when its speed is
-    <= ``min_speed`` px/s, which counts as at rest).  Returns an (N, N) symmetric array of seconds: 0 where
-    the two overlap or touch now, ``inf`` where they never meet (and on the diagonal), NaN in the rows and
-    columns of a vessel with a non-finite box or velocity.  With ``return_details`` returns
-    ``(ttc, CornerDetails)``.  Bad shapes raise ``ValueError``; N = 0 gives a (0, 0) array.
+    modelled as a ``|length| x |beam|`` rectangle whose length runs along its velocity (along its box angle
+    when its speed is <= ``min_speed`` px/s, which counts as at rest).  Returns an (N, N) symmetric float64
+    array of seconds: 0 where the two overlap or touch now, ``inf`` where they never meet, on the diagonal,
+    and with any vessel whose box or velocity is not finite (the convention of
+    :mod:`harborwatch.ttc.result`).  With ``return_details`` returns a
+    :class:`~harborwatch.ttc.result.TTCResult` (``method="corner"``) whose ``ttc`` is that matrix, with the
+    contact point and which corner (A-D = 0-3) of which vessel meets which side (front, right, rear, left
+    = 0-3) of the other; end-to-end contacts of the parallel fallback have ``corner`` -1.
+    Bad shapes raise ``ValueError``; N = 0 gives a (0, 0) array.
 
-    Example: ``ttc_matrix_corner([[0, 0, 40, 10, 0], [100, -100, 20, 6, -1.5708]], [[5, 0], [0, 5]])[0, 1]``
-    is 15.4 s (the tug's bow meets the big vessel's starboard side).
+    >>> t = ttc_matrix_corner([[0, 0, 40, 10, 0], [100, -100, 20, 6, -np.pi / 2]], [[5, 0], [0, 5]])
+    >>> float(t[0, 1])
+    17.0
     """
     c, theta, speed, hl, hw, valid = _prepare(boxes, velocities, min_speed)
     n = len(c)
@@ -318,33 +312,41 @@ def ttc_matrix_corner(boxes, velocities, return_details: bool = False, *, min_sp
         out = ttc_pairs_corner(c[i], u[i], speed[i], hl[i], hw[i], c[j], u[j], speed[j], hl[j], hw[j],
                                parallel_tol=parallel_tol, details=return_details)
     t = out[0] if return_details else out
+    pair_ok = valid[i] & valid[j]
+    t = np.where(pair_ok, t, np.inf)
     ttc[i, j] = t
     ttc[j, i] = t
-    bad = ~valid
-    ttc[bad, :] = np.nan
-    ttc[:, bad] = np.nan
     if not return_details:
         return ttc
     _, event, point, mirrored = out
-    pair_ok = valid[i] & valid[j]
     event = np.where(pair_ok, event, EVENT_NONE)
-    ev = np.full((n, n), EVENT_NONE, dtype=np.int64)
-    ev[i, j] = event
-    ev[j, i] = event
-    contact = np.full((n, n, 2), np.nan)
-    point = np.where(pair_ok[:, None], point, np.nan)
-    contact[i, j] = point
-    contact[j, i] = point
-    hitter = np.full((n, n), -1, dtype=np.int64)
-    corner = np.full((n, n), "", dtype=object)
-    side = np.full((n, n), "", dtype=object)
-    for p in np.flatnonzero((event >= 1) & (event <= 10)):
-        who, k_name, s_name, _ = EVENTS[event[p]]
-        if mirrored[p]:
-            k_name, s_name = _MIRROR_CORNER[k_name], _MIRROR_SIDE[s_name]
-        h = i[p] if who == 1 else j[p]
-        for (r, q) in ((i[p], j[p]), (j[p], i[p])):
-            hitter[r, q] = h
-            corner[r, q] = _CORNER_NAMES[k_name]
-            side[r, q] = s_name
-    return ttc, CornerDetails(ttc=ttc, contact=contact, event=ev, hitter=hitter, corner=corner, side=side)
+    res = TTCResult.empty(n, method="corner")
+    res.ttc = ttc
+    point = np.where((event != EVENT_NONE)[:, None], point, np.nan)
+    res.contact[i, j] = point
+    res.contact[j, i] = point
+    hit = (event >= 1) & (event <= 10)
+    ev = np.where(hit, event, 0)
+    table = np.array(EVENTS[:11], dtype=object)
+    who = table[ev, 0].astype(np.int64)
+    k = table[ev, 1].astype(np.int64)
+    sd = table[ev, 2].astype(np.int64)
+    k = np.where(mirrored, _MIRROR_CORNER[k], k)
+    sd = np.where(mirrored, _MIRROR_SIDE[sd], sd)
+    corner_of = np.where(who == 1, i, j)
+    side_of = np.where(who == 1, j, i)
+    # parallel fallback: an end of the rear vessel meets an end of the one ahead; no single corner
+    par = event == EVENT_PARALLEL
+    ahead2 = np.sum((c[j] - c[i]) * u[i], axis=1) > 0  # vessel j ahead of i along i's direction
+    toward = np.sum(u[i] * u[j], axis=1) < 0  # j's front faces i
+    par_side_of = np.where(ahead2, j, i)
+    par_corner_of = np.where(ahead2, i, j)
+    par_side = np.where(toward, 0, 2)  # front when heading towards each other, else the leader's rear
+    corner_of = np.where(par, par_corner_of, np.where(hit, corner_of, -1))
+    side_of = np.where(par, par_side_of, np.where(hit, side_of, -1))
+    k = np.where(hit, k, -1)
+    sd = np.where(par, par_side, np.where(hit, sd, -1))
+    for arr, val in ((res.corner_of, corner_of), (res.corner, k), (res.side_of, side_of), (res.side, sd)):
+        arr[i, j] = val
+        arr[j, i] = val
+    return res

@@ -87,7 +87,8 @@ def box_axes(angle) -> tuple[np.ndarray, np.ndarray]:
     ([[1.0, 0.0]], [[-0.0, 1.0]])
     """
     a = np.asarray(angle, dtype=np.float64)
-    c, s = np.cos(a), np.sin(a)
+    with np.errstate(invalid="ignore"):
+        c, s = np.cos(a), np.sin(a)
     return np.stack([c, s], axis=-1), np.stack([-s, c], axis=-1)
 
 
@@ -106,11 +107,12 @@ def box_corners(boxes) -> np.ndarray:
     """
     single = np.ndim(boxes) == 1
     b = _as_boxes(boxes)
-    e, n = box_axes(b[:, 4])
-    he = (b[:, 2:3] / 2) * e
-    hn = (b[:, 3:4] / 2) * n
-    c = b[:, :2]
-    out = np.stack([c + he + hn, c + he - hn, c - he - hn, c - he + hn], axis=1)
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite rows give NaN/inf corners, silently
+        e, n = box_axes(b[:, 4])
+        he = (b[:, 2:3] / 2) * e
+        hn = (b[:, 3:4] / 2) * n
+        c = b[:, :2]
+        out = np.stack([c + he + hn, c + he - hn, c - he - hn, c - he + hn], axis=1)
     return out[0] if single else out
 
 

@@ -36,7 +36,7 @@ from harborwatch.geometry.polygon import clip_convex, pad_polygons, polygon_cent
 
 from .result import TTCResult
 
-__all__ = ["ttc_exact", "ttc_polygons", "candidate_pairs", "sat_boxes", "sat_polygons", "TOUCH_TOL_PX"]
+__all__ = ["ttc_exact", "ttc_pairs", "ttc_polygons", "candidate_pairs", "sat_boxes", "sat_polygons", "TOUCH_TOL_PX"]
 
 #: Gap (px) that still counts as touching.
 TOUCH_TOL_PX = 1e-9
@@ -169,6 +169,31 @@ def _first_contact(t_enter: np.ndarray, t_leave: np.ndarray, horizon_s: float) -
     with np.errstate(invalid="ignore"):
         hit = (t_enter <= t_leave) & (t_leave >= 0) & (t_enter <= horizon_s)
         return np.where(hit, np.maximum(t_enter, 0.0), np.inf)
+
+
+def ttc_pairs(boxes_a, boxes_b, velocities_a, velocities_b, horizon_s: float = np.inf,
+              touch_tol_px: float = TOUCH_TOL_PX) -> np.ndarray:
+    """Exact TTC (P,) seconds of box pairs given row by row (no pruning): (P, 5), (P, 5), (P, 2), (P, 2).
+
+    Same conventions as :func:`ttc_exact` (inf: no contact within the horizon or non-finite input; 0:
+    touching now).  Used for many independent pairs, e.g. velocity samples in :mod:`.uncertainty`.
+
+    >>> ttc_pairs([[0, 0, 10, 4, 0]], [[30, 0, 10, 4, 0]], [[5.0, 0]], [[-5.0, 0]]).round(6).tolist()
+    [2.0]
+    """
+    a = np.asarray(boxes_a, dtype=np.float64).reshape(-1, 5)
+    b = np.asarray(boxes_b, dtype=np.float64).reshape(-1, 5)
+    va = np.asarray(velocities_a, dtype=np.float64).reshape(-1, 2)
+    vb = np.asarray(velocities_b, dtype=np.float64).reshape(-1, 2)
+    if not (len(a) == len(b) == len(va) == len(vb)):
+        raise ValueError(f"ttc_pairs needs equal row counts, got {len(a)}, {len(b)}, {len(va)}, {len(vb)}")
+    if len(a) == 0:
+        return np.zeros(0)
+    t_enter, t_leave, _ = sat_boxes(a, b, va, vb, touch_tol_px)
+    with np.errstate(invalid="ignore"):
+        finite = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+        finite &= np.isfinite(va).all(axis=1) & np.isfinite(vb).all(axis=1)
+    return np.where(finite, _first_contact(t_enter, t_leave, horizon_s), np.inf)
 
 
 def ttc_exact(boxes, velocities, horizon_s: float = np.inf, return_details: bool = False,

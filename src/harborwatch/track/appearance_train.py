@@ -23,6 +23,7 @@ import json
 import sys
 import tempfile
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -322,8 +323,12 @@ def export_onnx(net, path: Path, sample: np.ndarray, meta: dict) -> float:
     if len(x) < 2:
         x = x.repeat(2, 1, 1, 1)
     tmp = path.with_suffix(".tmp.onnx")
-    torch.onnx.export(net, (x,), str(tmp), input_names=["crops"], output_names=["embeddings"],
-                      dynamic_axes={"crops": {0: "n"}, "embeddings": {0: "n"}}, opset_version=17, dynamo=False)
+    with warnings.catch_warnings():
+        # the TorchScript exporter (dynamo=False) is deprecated in torch 2.x but needs no onnxscript
+        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", FutureWarning)
+        torch.onnx.export(net, (x,), str(tmp), input_names=["crops"], output_names=["embeddings"],
+                          dynamic_axes={"crops": {0: "n"}, "embeddings": {0: "n"}}, opset_version=17, dynamo=False)
     model = onnx.load(str(tmp))
     for k, v in meta.items():
         model.metadata_props.add(key=str(k), value=str(v))
@@ -387,7 +392,11 @@ blocks (widths 16/32/64), fully connected layer to 128-D, batch norm, L2 normali
 
 
 def run(cfg: TrainConfig, command: str = "") -> dict:
-    """The whole job: data, training, held-out evaluation, export, check, card.  Returns the measured figures."""
+    """The whole job: data, training, held-out evaluation, export, check, card.
+
+    Returns the measured figures (``heldout``, ``train``, ``history``, ``onnx_max_abs_diff``, ``ms_20_crops``,
+    ``data_seconds``, ``config``) and the trained ``net`` and held-out ``test_set``.
+    """
     import torch
 
     torch.set_num_threads(max(1, cfg.threads))
@@ -412,7 +421,8 @@ def run(cfg: TrainConfig, command: str = "") -> dict:
         raise RuntimeError(f"ONNX Runtime output differs from torch by {max_diff:.2e} (> 1e-4)")
     ms20 = time_onnx(out, np.ascontiguousarray(np.resize(sample, (20, *sample.shape[1:]))), cfg.threads)
     result = {"heldout": heldout, "train": train_eval, "history": hist, "onnx_max_abs_diff": max_diff,
-              "ms_20_crops": ms20, "data_seconds": data_seconds, "config": asdict(cfg)}
+              "ms_20_crops": ms20, "data_seconds": data_seconds, "config": asdict(cfg), "net": net,
+              "test_set": test_set}
     if cfg.card:
         write_card(out.with_suffix(".md"), cfg, hist, heldout, train_eval, max_diff, ms20, data_seconds, command)
     return result

@@ -54,8 +54,7 @@ def exact_pairs(b1, v1, b2, v2):
 
 
 def corner_pairs(b1, v1, b2, v2):
-    """The public matrix function, pair by pair, in blocks of 100 far-apart pairs (no cross talk needed:
-    only the (2k, 2k+1) entries are read)."""
+    """The public matrix function on blocks of 100 pairs (200 vessels); only the (2k, 2k+1) entries are read."""
     out = np.empty(len(b1))
     for s in range(0, len(b1), 100):
         sl = slice(s, s + 100)
@@ -456,3 +455,23 @@ def test_kernel_events_codes():
     counts = np.bincount(ev[(ev >= 1) & (ev <= 10)], minlength=11)[1:]
     assert np.all(counts > 0), counts  # all 10 table rows occur as first contacts
     assert mir.any() and (~mir).any()
+
+
+def test_pruning_changes_nothing():
+    """The bounding-circle pre-test only skips pairs that can never touch."""
+    rng = np.random.default_rng(23)
+    n = 150
+    th = rng.uniform(-np.pi, np.pi, n)
+    boxes = np.column_stack([rng.uniform(0, 600, (n, 2)), rng.uniform(10, 60, n), rng.uniform(3, 10, n),
+                             wrap_box_angle(th)])
+    vel = np.where(rng.random(n) < 0.2, 0.0, rng.uniform(1, 6, n))[:, None] * np.column_stack([np.cos(th), np.sin(th)])
+    vel[3] = np.nan
+    a = ttc_matrix_corner(boxes, vel)
+    b = ttc_matrix_corner(boxes, vel, prune=False)
+    assert np.isfinite(a).sum() > 300
+    assert np.array_equal(a, b)
+    ra, rb = ttc_matrix_corner(boxes, vel, True), ttc_matrix_corner(boxes, vel, True, prune=False)
+    for f in ("corner_of", "corner", "side_of", "side"):
+        assert np.array_equal(getattr(ra, f), getattr(rb, f))
+    assert np.array_equal(np.isnan(ra.contact), np.isnan(rb.contact))
+    assert np.allclose(ra.contact, rb.contact, equal_nan=True)

@@ -65,6 +65,7 @@ import numpy as np
 
 from harborwatch.geometry.boxes import box_corners
 from harborwatch.geometry.polygon import clip_convex, polygon_centroid
+from harborwatch.ttc.exact import candidate_pairs
 from harborwatch.ttc.result import TTCResult
 
 __all__ = ["EVENTS", "ttc_matrix_corner", "ttc_pairs_corner"]
@@ -285,7 +286,7 @@ def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def ttc_matrix_corner(boxes, velocities, return_details: bool = False, *, min_speed: float = 1e-6,
-                      parallel_tol: float = 1e-7):
+                      parallel_tol: float = 1e-7, prune: bool = True):
     """Time to collision of every pair of vessels by the paper's corner method.
 
     ``boxes`` (N, 5) ``(cx, cy, length, beam, angle)`` px / rad; ``velocities`` (N, 2) px/s.  Each vessel is
@@ -297,7 +298,8 @@ def ttc_matrix_corner(boxes, velocities, return_details: bool = False, *, min_sp
     :class:`~harborwatch.ttc.result.TTCResult` (``method="corner"``) whose ``ttc`` is that matrix, with the
     contact point and which corner (A-D = 0-3) of which vessel meets which side (front, right, rear, left
     = 0-3) of the other; end-to-end contacts of the parallel fallback have ``corner`` -1.
-    Bad shapes raise ``ValueError``; N = 0 gives a (0, 0) array.
+    Bad shapes raise ``ValueError``; N = 0 gives a (0, 0) array.  ``prune`` first drops the pairs whose
+    bounding circles never touch (:func:`harborwatch.ttc.exact.candidate_pairs`; same answers, faster).
 
     >>> t = ttc_matrix_corner([[0, 0, 40, 10, 0], [100, -100, 20, 6, -np.pi / 2]], [[5, 0], [0, 5]])
     >>> float(t[0, 1])
@@ -306,8 +308,12 @@ def ttc_matrix_corner(boxes, velocities, return_details: bool = False, *, min_sp
     c, theta, speed, hl, hw, valid = _prepare(boxes, velocities, min_speed)
     n = len(c)
     ttc = np.full((n, n), np.inf)
-    i, j = _pairs(n)
     u = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    if prune:  # only pairs whose bounding circles can ever touch (exact pre-test, shared with ``exact``)
+        i, j = candidate_pairs(np.where(valid[:, None], c, np.nan), np.hypot(hl, hw), speed[:, None] * u,
+                               tol_px=1e-6)
+    else:
+        i, j = _pairs(n)
     with np.errstate(all="ignore"):  # masked-out lanes divide by 0; huge finite inputs may overflow
         out = ttc_pairs_corner(c[i], u[i], speed[i], hl[i], hw[i], c[j], u[j], speed[j], hl[j], hw[j],
                                parallel_tol=parallel_tol, details=return_details)

@@ -1,0 +1,159 @@
+"""Tracker: life cycle (confirm, coast, delete in seconds), id stability, appearance, output fields."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import harborwatch as hw
+from harborwatch.track import Tracker, TrackerParams
+
+_spec = importlib.util.spec_from_file_location("track_helpers", Path(__file__).with_name("helpers.py"))
+helpers = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(helpers)
+
+
+def det(boxes, emb=None, scores=None, classes=None):
+    boxes = np.asarray(boxes, float).reshape(-1, 5)
+    n = len(boxes)
+    return hw.Detections(boxes=boxes, scores=np.full(n, 0.9) if scores is None else scores,
+                         classes=np.zeros(n, int) if classes is None else classes, embeddings=emb)
+
+
+def test_hw_tracker_is_ours():
+    assert hw.Tracker is Tracker
+
+
+def test_confirmation_after_n_init_hits():
+    trk = Tracker(n_init=3)
+    out = [trk.update(det([[100 + k, 50, 80, 20, 0]]), k * 0.1) for k in range(4)]
+    assert [len(o) for o in out] == [0, 0, 1, 1]
+    assert out[2].status.tolist() == ["confirmed"] and out[2].ids.tolist() == [1]
+    tentative = Tracker(n_init=3, report_tentative=True).update(det([[0, 0, 10, 3, 0]]), 0.0)
+    assert tentative.status.tolist() == ["tentative"]
+
+
+def test_tentative_track_deleted_on_first_miss():
+    trk = Tracker(n_init=3)
+    trk.update(det([[100, 50, 80, 20, 0]]), 0.0)
+    trk.update(det([[101, 50, 80, 20, 0]]), 0.1)
+    trk.update(hw.Detections.empty(), 0.2)
+    assert len(trk) == 0
+    trk.update(det([[103, 50, 80, 20, 0]]), 0.3)
+    assert trk.ids.tolist() == [2]
+
+
+def test_coasting_and_deletion_after_max_age_seconds():
+    trk = Tracker(n_init=1, max_age_s=1.0, report_lost_s=0.5)
+    for k in range(10):
+        trk.update(det([[100 + 3 * k, 50, 80, 20, 0]]), k / 10)
+    # no detections for a while: reported as lost for 0.5 s, kept until 1.0 s, then deleted
+    o = trk.update(hw.Detections.empty(), 1.2)
+    assert o.status.tolist() == ["lost"] and o.scores[0] != o.scores[0]   # NaN score while coasting
+    assert o.boxes[0, 0] == pytest.approx(100 + 3 * 9 + 30 * 0.3, abs=1.0)  # predicted on at 30 px/s
+    assert len(trk.update(hw.Detections.empty(), 1.5)) == 0 and len(trk) == 1
+    trk.update(hw.Detections.empty(), 1.91)
+    assert len(trk) == 0
+
+
+def test_max_age_is_seconds_not_frames():
+    # at 100 fps, 50 missed frames are 0.5 s: under max_age_s = 1 the track must survive and come back
+    trk = Tracker(n_init=1, max_age_s=1.0)
+    t = 0.0
+    for k in range(20):
+        trk.update(det([[100 + 0.2 * k, 50, 80, 20, 0]]), t)
+        t += 0.01
+    for _ in range(50):
+        trk.update(hw.Detections.empty(), t)
+        t += 0.01
+    o = trk.update(det([[100 + 0.2 * 70, 50, 80, 20, 0]]), t)
+    assert o.ids.tolist() == [1] and o.status.tolist() == ["confirmed"]
+
+
+def test_ids_stable_on_noisy_cv_vessels():
+    truth = helpers.cv_truth(n=8, seconds=4.0, seed=2)
+    from harborwatch.track.noise import detections_from_truth
+
+    trk = Tracker()
+    per_truth: dict[int, set] = {}
+    for f, t, d in detections_from_truth(truth, seed=3):
+        o = trk.update(d, t)
+        g = truth[truth.frame == f]
+        for i, j in helpers.match_to_truth(o, g):
+            per_truth.setdefault(int(g["id"].iloc[j]), set()).add(int(o.ids[i]))
+    assert len(per_truth) == 8
+    assert all(len(v) == 1 for v in per_truth.values())       # no id switches
+    assert len(set().union(*per_truth.values())) == 8        # one id per vessel
+
+
+def test_crossing_vessels_keep_ids_through_a_gap():
+    # two vessels cross; both missing for 0.5 s around the crossing; motion alone keeps their ids
+    trk = Tracker(n_init=2, max_age_s=2.0)
+    ids_a, ids_b = set(), set()
+    for k in range(60):
+        t = k / 20
+        a = [200 + 40 * t, 300, 100, 25, 0.0]
+        b = [320, 180 + 40 * t, 100, 25, -np.pi / 2]
+        boxes = [] if 1.25 <= t <= 1.75 else [a, b]
+        o = trk.update(det(boxes), t)
+        if boxes and len(o) == 2:
+            for i in range(2):
+                (ids_a if abs(o.boxes[i, 4]) < 0.5 else ids_b).add(int(o.ids[i]))
+    assert len(ids_a) == 1 and len(ids_b) == 1 and ids_a != ids_b
+
+
+def test_appearance_decides_between_equal_motion_candidates():
+    # two new tracks (velocity still unknown, so both detections lie inside both gates after 0.5 s)
+    # come back with their places swapped: the embeddings bring each id back to its vessel, while
+    # motion alone keeps ids by position
+    rng = np.random.default_rng(0)
+    e = rng.normal(size=(2, 128)).astype(np.float32)
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    swapped = det([[140, 100, 60, 20, 0], [100, 100, 60, 20, 0]], emb=e[[0, 1]])
+    for emb, expect_swap in ((e, True), (None, False)):
+        trk = Tracker(n_init=1, max_age_s=5.0, lambda_motion=0.0)
+        o = trk.update(det([[100, 100, 60, 20, 0], [140, 100, 60, 20, 0]], emb=emb), 0.0)
+        first = dict(zip(o.boxes[:, 0].round().tolist(), o.ids.tolist()))
+        trk.update(hw.Detections.empty(), 0.25)
+        o = trk.update(swapped if emb is not None else det(swapped.boxes), 0.5)
+        now = dict(zip(np.round(swapped.boxes[:, 0]).tolist(), [None, None]))
+        for i in range(len(o)):
+            now[float(np.round(o.boxes[i, 0]))] = int(o.ids[i])
+        if expect_swap:
+            assert now[140.0] == first[100.0] and now[100.0] == first[140.0]
+        else:
+            assert now[140.0] == first[140.0] and now[100.0] == first[100.0]
+
+
+def test_works_without_embeddings_and_with_them():
+    rng = np.random.default_rng(1)
+    e = rng.normal(size=(1, 128)).astype(np.float32)
+    e /= np.linalg.norm(e)
+    for emb in (None, e):
+        trk = Tracker(n_init=2)
+        for k in range(5):
+            o = trk.update(det([[100 + k, 50, 80, 20, 0]], emb=emb), k * 0.1)
+        assert o.ids.tolist() == [1]
+
+
+def test_output_fields_shapes_units():
+    trk = Tracker(n_init=1)
+    for k in range(40):
+        o = trk.update(det([[100 + 1.5 * k, 50 - 0.5 * k, 80, 20, -0.3], [400, 400, 50, 10, 0.2]],
+                           classes=np.array([2, 3])), k / 15)
+    assert o.boxes.shape == (2, 5) and o.velocities.shape == (2, 2) and o.covariances.shape == (2, 2, 2)
+    moving = int(np.argmin(o.boxes[:, 0]))
+    assert o.velocities[moving] == pytest.approx([22.5, -7.5], abs=0.5)      # px/s from timestamps
+    assert o.headings[moving] == pytest.approx(np.arctan2(-7.5, 22.5), abs=0.02)
+    assert np.isnan(o.headings[1 - moving])                                 # stationary: unknown heading
+    assert o.classes.tolist() == [2, 3] or o.classes[moving] == 2
+    assert np.all(np.linalg.eigvalsh(o.covariances) > 0)
+    assert set(o.status) == {"confirmed"}
+
+
+def test_params_object_and_overrides():
+    trk = Tracker(TrackerParams(n_init=5), max_age_s=7.0)
+    assert trk.params.n_init == 5 and trk.params.max_age_s == 7.0
+    with pytest.raises(TypeError):
+        Tracker(no_such_param=1)

@@ -1,0 +1,190 @@
+"""Exact ground truth: per-frame oriented boxes, velocities, visibility, and pairwise time to first contact.
+
+* Box: the minimum-area rectangle (:func:`harborwatch.geometry.box_from_points`, float64 rotating calipers)
+  of the vessel's true hull outline projected through the camera, px, DESIGN.md convention.
+* Velocity: the time derivative of that box centre, px/s, by a central difference with ``dt = 1e-4 s``
+  (the box centre is a smooth function of time between changes of the calipers' edge).
+* Visibility: visible label pixels (``labels == id`` in the rendered frame) / pixels of the full projected
+  outline rasterised without clipping by the project's fill convention
+  (:func:`harborwatch.sim.render.labels.fill_label`).  Occluders and frame edges reduce it.
+* TTC (world, physical seconds, independent of the camera): for each pair, the first time within the
+  horizon at which the true hull outlines touch under their true future motion (turning and braking
+  included), found by conservative advancement on the exact polygon distance (shapely) bounded by the
+  largest relative point speed ``|v| + |w| r`` of each vessel; ``ttc_box`` the same for the two true
+  ``length x beam`` boxes.  Vessels pass through each other after contact, so only the first contact
+  counts.  Converged to a distance below ``1e-10`` m, i.e. to better than 1e-6 s for approach speeds above
+  1e-4 m/s.
+
+>>> from harborwatch.sim.world import Motion
+>>> sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+>>> round(first_contact(sq, Motion(0, 0, 0), sq, Motion(10, 0, np.pi, speed0=2.0), 0.0, 10.0), 9)
+4.0
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from .camera import Camera
+from .render.labels import fill_label
+from .world import Motion, VesselSpec, World, body_to_world
+
+__all__ = ["Contact", "first_contact", "pair_contacts", "ttc_table", "projected_boxes", "box_velocities",
+           "full_pixel_counts", "visible_boxes", "CONTACT_TOLERANCE_M", "VELOCITY_DT"]
+
+#: Polygon distance (m) below which two outlines count as touching.
+CONTACT_TOLERANCE_M = 1e-10
+#: Half step (s) of the central difference for box-centre velocities.
+VELOCITY_DT = 1e-4
+
+
+def _box_from_points(points: np.ndarray) -> np.ndarray:
+    from ..geometry import box_from_points
+
+    return box_from_points(points)[0]
+
+
+@dataclass(frozen=True)
+class Contact:
+    """First contact of the pair ``a < b`` (truth ids): ``t_hull`` s for the hull outlines, ``t_box`` s for
+    the true boxes (``inf`` where that one never touches within the horizon)."""
+
+    a: int
+    b: int
+    t_hull: float
+    t_box: float
+
+
+def _speed_bound(motion: Motion, outline: np.ndarray, t0: float, t1: float) -> float:
+    r = float(np.hypot(outline[:, 0], outline[:, 1]).max())
+    return motion.max_speed(t0, t1) + abs(motion.turn_rate) * r
+
+
+def first_contact(outline_a: np.ndarray, motion_a: Motion, outline_b: np.ndarray, motion_b: Motion,
+                  t0: float, t1: float, clearance: float = 0.0, max_iter: int = 200_000) -> float:
+    """First time in ``[t0, t1]`` (s) at which two moving convex outlines come within ``clearance`` m.
+
+    ``outline_*`` (K, 2) body-frame polygons (m), ``motion_*`` their :class:`Motion`.  Conservative
+    advancement: with ``d(t)`` the exact polygon distance and ``V`` a bound on how fast any point of one
+    can approach any point of the other, no contact happens before ``t + (d - clearance) / V``; iterate
+    until ``d - clearance < CONTACT_TOLERANCE_M``.  Returns ``inf`` if none within the interval, ``t0`` if
+    they already touch.
+    """
+    va = _speed_bound(motion_a, outline_a, t0, t1)
+    vb = _speed_bound(motion_b, outline_b, t0, t1)
+    vmax = va + vb
+
+    def dist(t: float) -> float:
+        pa = shapely.Polygon(body_to_world(outline_a, *motion_a.pose(t)))
+        pb = shapely.Polygon(body_to_world(outline_b, *motion_b.pose(t)))
+        return float(shapely.distance(pa, pb)) - clearance
+
+    t = float(t0)
+    for _ in range(max_iter):
+        d = dist(t)
+        if d < CONTACT_TOLERANCE_M:
+            return t
+        if vmax <= 0:
+            return math.inf
+        t += d / vmax
+        if t > t1:
+            return math.inf
+    raise RuntimeError(f"first_contact did not converge in {max_iter} steps (grazing contact near t={t:.6f} s)")
+
+
+def pair_contacts(vessels: list[VesselSpec], t0: float, t1: float) -> list[Contact]:
+    """Every pair (``a < b`` by id) whose boxes touch within ``[t0, t1]`` s, with hull and box contact times.
+
+    The box contains the hull, so the hull search starts at the box contact time.
+    """
+    vs = sorted(vessels, key=lambda v: v.id)
+    out = []
+    for i in range(len(vs)):
+        for j in range(i + 1, len(vs)):
+            a, b = vs[i], vs[j]
+            tb = first_contact(a.box_outline(), a.motion, b.box_outline(), b.motion, t0, t1)
+            if not math.isfinite(tb):
+                continue
+            th = first_contact(a.outline, a.motion, b.outline, b.motion, tb, t1)
+            out.append(Contact(int(a.id), int(b.id), th, tb))
+    return out
+
+
+def ttc_table(contacts: list[Contact], frame_times: np.ndarray) -> np.ndarray:
+    """Rows ``(frame, time, a, b, ttc, ttc_box)`` (M, 6) float64 for every pair and every frame before contact.
+
+    "Before contact" means ``time < t_hull`` (or ``< t_box`` when the hulls never touch); ``ttc`` is
+    ``t_hull - time`` (``inf`` if the hulls never touch), ``ttc_box`` is ``max(t_box - time, 0)``.
+    """
+    times = np.asarray(frame_times, dtype=np.float64)
+    rows = []
+    for k, time in enumerate(times):
+        for c in contacts:
+            end = c.t_hull if math.isfinite(c.t_hull) else c.t_box
+            if time < end:
+                rows.append((k, time, c.a, c.b, c.t_hull - time, max(c.t_box - time, 0.0)))
+    return np.array(rows, dtype=np.float64).reshape(-1, 6)
+
+
+def projected_outlines(world: World, camera: Camera, t: float) -> list[np.ndarray]:
+    """The N hull outlines at ``t`` projected to pixels, (K_i, 2) each."""
+    return [camera.project(h, t) for h in world.hulls(t)]
+
+
+def projected_boxes(world: World, camera: Camera, t: float) -> np.ndarray:
+    """(N, 5) min-area boxes (px) of the projected hull outlines at ``t`` s."""
+    if not world.vessels:
+        return np.zeros((0, 5))
+    return np.array([_box_from_points(p) for p in projected_outlines(world, camera, t)])
+
+
+def box_velocities(world: World, camera: Camera, t: float, dt: float = VELOCITY_DT) -> np.ndarray:
+    """(N, 2) px/s: central difference of the projected box centres over ``t +- dt``."""
+    if not world.vessels:
+        return np.zeros((0, 2))
+    plus = projected_boxes(world, camera, t + dt)[:, :2]
+    minus = projected_boxes(world, camera, t - dt)[:, :2]
+    return (plus - minus) / (2 * dt)
+
+
+def full_pixel_counts(outlines_px: list[np.ndarray]) -> np.ndarray:
+    """(N,) pixels of each projected outline rasterised WITHOUT clipping to the frame (fill convention)."""
+    out = np.zeros(len(outlines_px), dtype=np.int64)
+    for i, p in enumerate(outlines_px):
+        x0, y0 = np.floor(p.min(axis=0)).astype(np.int64) - 1
+        x1, y1 = np.ceil(p.max(axis=0)).astype(np.int64) + 2
+        canvas = np.zeros((int(y1 - y0), int(x1 - x0)), dtype=np.uint8)
+        fill_label(canvas, p, 1, offset=(int(x0), int(y0)))
+        out[i] = int(np.count_nonzero(canvas))
+    return out
+
+
+def visible_boxes(labels: np.ndarray, ids: np.ndarray, outlines_px: list[np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Visible pixel counts (N,) and axis-aligned boxes (N, 4) ``(x0, y0, w, h)`` (0-based pixel indices of
+    the top-left visible pixel, size in px; NaN where nothing is visible) of ``labels == id``.
+
+    ``outlines_px`` (the projected outlines) only bound the search window of each vessel.
+    """
+    h, w = labels.shape
+    counts = np.zeros(len(ids), dtype=np.int64)
+    boxes = np.full((len(ids), 4), np.nan)
+    for i, (vid, p) in enumerate(zip(ids, outlines_px)):
+        x0, y0 = np.floor(p.min(axis=0)).astype(np.int64) - 2
+        x1, y1 = np.ceil(p.max(axis=0)).astype(np.int64) + 3
+        x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        sub = labels[y0:y1, x0:x1] == vid
+        n = int(np.count_nonzero(sub))
+        if n == 0:
+            continue
+        counts[i] = n
+        cols = np.flatnonzero(sub.any(axis=0))
+        rows = np.flatnonzero(sub.any(axis=1))
+        boxes[i] = (x0 + cols[0], y0 + rows[0], cols[-1] - cols[0] + 1, rows[-1] - rows[0] + 1)
+    return counts, boxes

@@ -1,0 +1,114 @@
+"""Camera-motion compensation on synthetic textured frames (a drone drifting over a static harbor)."""
+
+import cv2
+import numpy as np
+import pytest
+
+import harborwatch as hw
+from harborwatch.track import Tracker
+from harborwatch.track.motion import CameraMotion, as_3x3, transform_boxes
+
+W, H = 640, 480
+
+
+def scene(seed=0, size=(900, 1200)):
+    """A static 'harbor' larger than the view: dark water noise, light quays with texture at the edges."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    img = np.full((h, w, 3), (40, 35, 20), np.uint8)
+    img = cv2.add(img, rng.integers(0, 6, (h, w, 3), dtype=np.uint8))   # mottled water: low texture
+    for y0 in (100, 610):   # two quays, in view above and below the basin
+        quay = rng.integers(120, 220, (150, w, 1), dtype=np.uint8).repeat(3, axis=2)
+        img[y0:y0 + 150] = cv2.GaussianBlur(quay, (3, 3), 0)
+    for _ in range(300):  # containers on the quays
+        x, y = int(rng.integers(0, w - 30)), int(rng.choice([rng.integers(100, 230), rng.integers(610, 740)]))
+        cv2.rectangle(img, (x, y), (x + int(rng.integers(8, 30)), y + int(rng.integers(6, 20))),
+                      tuple(int(c) for c in rng.integers(0, 255, 3)), -1)
+    return img
+
+
+def camera(t, jitter_rng=None):
+    """world(scene px) -> image px: slow drift, slow yaw, optional hover jitter."""
+    ang = 0.02 * t
+    tx, ty = -200 - 30 * t, -200 + 10 * t
+    if jitter_rng is not None:
+        tx, ty = tx + jitter_rng.normal(0, 3), ty + jitter_rng.normal(0, 3)
+    c, s = np.cos(ang), np.sin(ang)
+    return np.array([[c, -s, tx], [s, c, ty], [0, 0, 1.0]])
+
+
+def render(base, A, vessel_world=None):
+    img = cv2.warpAffine(base, A[:2], (W, H), flags=cv2.INTER_LINEAR)
+    if vessel_world is not None:
+        b = transform_boxes(vessel_world[None], A)[0]
+        pts = cv2.boxPoints(((b[0], b[1]), (b[2], b[3]), np.degrees(b[4])))
+        cv2.fillConvexPoly(img, np.round(pts).astype(np.int32), (230, 230, 240))
+    return img
+
+
+def test_estimates_known_similarity():
+    base = scene()
+    A0, A1 = camera(0.0), camera(0.5)
+    cm = CameraMotion()
+    cm.step(render(base, A0))
+    est, ok = cm.step(render(base, A1))
+    assert ok and cm.last_inliers >= 12
+    truth = A1 @ np.linalg.inv(A0)                 # previous image -> current image
+    pts = np.array([[50.0, 50.0], [600.0, 400.0], [320.0, 240.0]])
+    p_est = pts @ est[:2, :2].T + est[:2, 2]
+    p_true = pts @ truth[:2, :2].T + truth[:2, 2]
+    assert np.abs(p_est - p_true).max() < 0.5
+
+
+def test_featureless_water_gives_identity_not_garbage():
+    rng = np.random.default_rng(0)
+    water = np.full((H, W, 3), 30, np.uint8) + rng.integers(0, 3, (H, W, 3), dtype=np.uint8)
+    cm = CameraMotion()
+    cm.step(water)
+    A, ok = cm.step(np.roll(water, 5, axis=1))
+    assert not ok and np.allclose(A, np.eye(3))
+
+
+def test_moving_box_is_masked_out():
+    base = scene(1)
+    cm = CameraMotion()
+    A = camera(0.0)
+    vessel0 = np.array([600.0, 450.0, 220.0, 50.0, 0.3])
+    img0 = render(base, A, vessel0)
+    cm.step(img0)
+    img1 = render(base, A, vessel0 + [40.0, 0, 0, 0, 0])    # camera still; only the vessel moved
+    est, ok = cm.step(img1, exclude_boxes=transform_boxes(vessel0[None], A))
+    assert ok and np.abs(est - np.eye(3)).max() < 0.05 and np.abs(est[:2, 2]).max() < 0.3
+
+
+@pytest.mark.parametrize("with_image", [True, False])
+def test_tracker_velocity_is_relative_to_the_scene(with_image):
+    # a drifting, yawing, jittering drone; a moored vessel (v = 0) and one under way at 20 px/s (world)
+    base = scene(2)
+    rng = np.random.default_rng(3)
+    moored = np.array([500.0, 300.0, 160.0, 36.0, 0.1])
+    moving0 = np.array([450.0, 520.0, 200.0, 40.0, 0.0])
+    v_world = np.array([20.0, 0.0])
+    trk = Tracker(n_init=2)
+    fps = 10.0
+    for k in range(40):
+        t = k / fps
+        A = camera(t, rng)
+        moving = moving0 + [v_world[0] * t, v_world[1] * t, 0, 0, 0]
+        boxes = transform_boxes(np.stack([moored, moving]), A)
+        img = render(base, A, moving) if with_image else None
+        o = trk.update(hw.Detections(boxes=boxes, scores=[0.9, 0.9], classes=[1, 1]), t, img)
+    assert len(o) == 2
+    i_moored = int(np.argmin(np.abs(o.boxes[:, 0] - boxes[0, 0]) + np.abs(o.boxes[:, 1] - boxes[0, 1])))
+    v_moored, v_moving = o.velocities[i_moored], o.velocities[1 - i_moored]
+    # output boxes are in the current image
+    assert o.boxes[i_moored, :2] == pytest.approx(boxes[0, :2], abs=3.0)
+    # velocity in current image axes, relative to the water: rotate the world velocity by the yaw
+    L = camera(39 / fps)[:2, :2]
+    if with_image:
+        assert np.hypot(*v_moored) < 1.5
+        assert v_moving == pytest.approx(L @ v_world, abs=1.5)
+        assert np.isnan(o.headings[i_moored])
+    else:
+        # without compensation the drone's 30 px/s drift shows up as vessel motion
+        assert np.hypot(*v_moored) > 20

@@ -1,0 +1,66 @@
+"""Offline RTS smoothing: lower velocity error than the online filter, against truth."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import harborwatch as hw
+from harborwatch.track import Tracker
+from harborwatch.track import kalman as kf
+from harborwatch.track.noise import NoiseModel, detections_from_truth
+from harborwatch.track.offline import rts_smooth, smoothed_tracks
+
+_spec = importlib.util.spec_from_file_location("track_helpers", Path(__file__).with_name("helpers.py"))
+helpers = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(helpers)
+
+
+def test_rts_reduces_velocity_error_vs_truth():
+    truth = helpers.cv_truth(n=8, seconds=3.0, fps=30.0, seed=21)
+    trk = Tracker(offline=True)
+    online: dict[int, list] = {}
+    frames = detections_from_truth(truth, seed=2, model=NoiseModel(clutter_rate=0.0))
+    for f, t, d in frames:
+        o = trk.update(d, t)
+        for i in range(len(o)):
+            online.setdefault(int(o.ids[i]), []).append((t, o.boxes[i], o.velocities[i]))
+    smoothed = smoothed_tracks(trk)
+    assert set(online) <= set(smoothed)
+    err_on, err_off = [], []
+    for tid, rows in online.items():
+        s = smoothed[tid]
+        for t, box, v in rows:
+            g = truth[np.isclose(truth.time, t)]
+            j = np.argmin(np.hypot(g.cx - box[0], g.cy - box[1]))
+            gv = g[["vx", "vy"]].to_numpy(float)[j]
+            k = int(np.argmin(np.abs(s["time"] - t)))
+            err_on.append(np.hypot(*(v - gv)))
+            err_off.append(np.hypot(*(s["velocities"][k] - gv)))
+    err_on, err_off = np.array(err_on), np.array(err_off)
+    print(f"median velocity error online {np.median(err_on):.3f} px/s, smoothed {np.median(err_off):.3f} px/s")
+    assert np.median(err_off) < 0.6 * np.median(err_on), (np.median(err_off), np.median(err_on))
+    assert np.mean(err_off) < np.mean(err_on)
+
+
+def test_rts_on_a_single_state_and_shapes():
+    m, c = kf.initiate(np.array([[0.0, 0, 50, 10, 0]]))
+    sm, sc = rts_smooth(np.array([0.0]), m, c)
+    np.testing.assert_allclose(sm, m)
+    trk = Tracker(n_init=1)
+    with pytest.raises(ValueError, match="offline"):
+        smoothed_tracks(trk)
+
+
+def test_rts_handles_angle_wrap():
+    # a vessel whose axis sits at +-90 degrees: the smoothed angle must not average +89 and -89 to 0
+    trk = Tracker(offline=True, n_init=1)
+    rng = np.random.default_rng(0)
+    for k in range(30):
+        a = np.pi / 2 - 0.002 + rng.normal(0, 0.01)
+        box = [100.0, 100.0 + 2 * k, 80.0, 20.0, float(kf.wrap_angle(a))]
+        trk.update(hw.Detections(boxes=[box], scores=[0.9], classes=[0]), k / 10)
+    s = smoothed_tracks(trk)[1]
+    assert np.all(np.abs(np.abs(s["boxes"][:, 4]) - np.pi / 2) < 0.05)
+    assert s["velocities"][5:, 1] == pytest.approx(20.0, abs=1.0)

@@ -13,7 +13,9 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:motmetrics",
 
 from harborwatch.eval.mot import (  # noqa: E402
     HOTA_ALPHAS,
+    FrameMatch,
     filter_low_visibility,
+    hota_counts,
     mot_metrics,
     mot_metrics_dirs,
     pool,
@@ -236,3 +238,33 @@ def test_file_wrapper(tmp_path):
         mot_metrics_dirs(run, scen)
     with pytest.raises(FileNotFoundError, match="tracks file not found"):
         mot_metrics_dirs(tmp_path / "nope", scen)
+
+
+# TrackEval 1.3.0 (trackeval.metrics.HOTA().eval_sequence, means over alpha) on the random sequences of
+# _random_sequence(seed): HOTA, DetA, AssA, LocA.  Computed once outside this project's environment.
+TRACKEVAL_HOTA = {
+    0: (0.125689937138, 0.174823249142, 0.092772867185, 0.803358857683),
+    1: (0.160364780899, 0.199721321065, 0.131465591135, 0.808857334005),
+    2: (0.083978944830, 0.085685045337, 0.085594380222, 0.751440633363),
+    3: (0.091040882419, 0.097481326224, 0.085569665791, 0.725099642859),
+    4: (0.164498512730, 0.255804105762, 0.107407001155, 0.816650902571),
+    5: (0.085360125916, 0.068610488454, 0.106946933898, 0.789171108541),
+}
+
+
+def _random_sequence(seed: int):
+    rng = np.random.default_rng(seed)
+    n_frames, n_gt, n_hyp = rng.integers(5, 30), rng.integers(1, 6), rng.integers(1, 8)
+    out = []
+    for t in range(n_frames):
+        g = np.sort(rng.choice(n_gt, rng.integers(0, n_gt + 1), replace=False))
+        h = np.sort(rng.choice(n_hyp, rng.integers(0, n_hyp + 1), replace=False))
+        s = rng.uniform(0, 1, (len(g), len(h))) * (rng.uniform(size=(len(g), len(h))) < 0.5)
+        out.append(FrameMatch(t, g + 1, h + 1, s))
+    return out
+
+
+@pytest.mark.parametrize("seed", sorted(TRACKEVAL_HOTA))
+def test_hota_matches_trackeval_on_random_sequences(seed):
+    got = hota_counts(_random_sequence(seed)).scores()
+    np.testing.assert_allclose([got["hota"], got["deta"], got["assa"], got["loca"]], TRACKEVAL_HOTA[seed], atol=1e-9)

@@ -26,13 +26,11 @@ Definitions (one truth pair A < B, truth column ``ttc`` by default, ``ttc_box`` 
 * ``worst_mean_abs_error``: the largest ``mean_abs_error`` over the pairs (None when none has estimates);
   ``total_missed``, ``total_frames``, ``total_estimated``: sums over the pairs;
 * ``false_alarms``: estimates (frame and pair, after merging duplicates) for pairs of truth vessels that
-  never collide (by the chosen truth column),
-  listed per pair in ``false_alarm_pairs`` ``[{"truth_a", "truth_b", "frames"}]``;
+  never collide (by the chosen truth column), listed per pair in ``false_alarm_pairs`` ``[{"truth_a", "truth_b", "frames"}]``;
 * ``unmapped_estimates``: estimate rows where a track maps to no truth vessel in that frame (or both tracks
   to the same one) — a track on nothing; ``extra_estimates``: estimates for a colliding pair in a frame
   without a finite truth TTC (for example after contact), also per frame and pair; ``invalid_estimates``:
-  rows whose TTC is NaN,
-  inf or negative (they are not estimates; inf means "no contact").
+  rows whose TTC is NaN, inf or negative (they are not estimates; inf means "no contact").
 
 >>> import pandas as pd
 >>> truth = pd.DataFrame({"frame": [0, 1, 2], "time": [0.0, 0.1, 0.2], "a": 1, "b": 2,

@@ -53,8 +53,8 @@ Example::
     >>> boxes = np.array([[0.0, 0.0, 40.0, 10.0, 0.0], [100.0, -100.0, 20.0, 6.0, -np.pi / 2]])
     >>> vel = np.array([[5.0, 0.0], [0.0, 5.0]])
     >>> ttc = ttc_matrix_corner(boxes, vel)
-    >>> round(float(ttc[0, 1]), 6)
-    15.4
+    >>> round(float(ttc[0, 1]), 6)   # the tug's bow corner meets the big vessel's side at (97, -5)
+    17.0
 """
 
 from __future__ import annotations

@@ -31,6 +31,13 @@ def _write(tmp_path, n_frames=6):
     pd.DataFrame(truth, columns=cols + ["visibility"]).to_csv(scen / "truth" / "objects.csv", index=False)
     pd.DataFrame(tracks, columns=cols + ["score"]).to_csv(run / "tracks.csv", index=False)
     (scen / "scenario.json").write_text(json.dumps({"name": "t", "frames": n_frames, "fps": fps}))
+    # truth pair (1, 2) touches at t = 1 s; the run warns in frames 0-2 with tracks (12, 11), 0.1 s late
+    pd.DataFrame({"frame": range(n_frames), "time": np.arange(n_frames) / fps, "a": 1, "b": 2,
+                  "ttc": 1.0 - np.arange(n_frames) / fps, "ttc_box": 0.9 - np.arange(n_frames) / fps}
+                 ).to_csv(scen / "truth" / "ttc.csv", index=False)
+    pd.DataFrame({"frame": range(3), "time": np.arange(3) / fps, "a": 11, "b": 12,
+                  "ttc": 1.1 - np.arange(3) / fps, "ttc_low": np.nan, "ttc_high": np.nan, "tcpa": 1.0, "dcpa": 0.0,
+                  "method": "exact"}).to_csv(run / "collisions.csv", index=False)
     return run, scen
 
 
@@ -43,10 +50,21 @@ def test_evaluate_report_mot_section(tmp_path):
     assert (mot["gt"], mot["tp"], mot["fn"], mot["fp"], mot["idsw"]) == (10, 9, 1, 0, 0)
     assert mot["mota"] == pytest.approx(90.0)
     assert 80.0 < mot["motp"] < 100.0
-    assert "ttc" in report
+    pair = report["ttc"]["pairs"][0]
+    assert (pair["truth_a"], pair["truth_b"], pair["frames"], pair["estimated"], pair["missed"]) == (1, 2, 6, 3, 3)
+    assert pair["mean_abs_error"] == pytest.approx(0.1)
+    assert "warnings" not in report
     saved = json.loads((run / "report.json").read_text())
     assert saved["mot"] == pytest.approx(mot)
     assert hw.evaluate is evaluate
+
+
+def test_evaluate_without_collisions_file(tmp_path):
+    run, scen = _write(tmp_path)
+    (run / "collisions.csv").unlink()
+    report = evaluate(run, scen / "truth")
+    assert report["ttc"] is None and "collisions.csv" in report["warnings"][0]
+    assert report["mot"]["tp"] == 9
 
 
 def test_evaluate_bad_inputs(tmp_path):

@@ -3,7 +3,11 @@
 ``evaluate(run_dir, truth_dir)`` returns the ``report.json`` dict of DESIGN.md::
 
     {"mot": {"mota", "motp", "idf1", "hota", "tp", "fp", "fn", "idsw", "gt", ...},   # percentages, counts
-     "ttc": {"pairs": [...], "worst_mean_abs_error", "total_missed"} or null when unavailable}
+     "ttc": {"pairs": [...], "worst_mean_abs_error", "total_missed", ...} or null,  # harborwatch.eval.ttc
+     "warnings": [...]}                                   # only when something was not evaluated
+
+The TTC part maps each run track to its truth vessel frame by frame with the MOT matching
+(:attr:`MotResult.mapping`: IoU >= 0.5, also on vessels less than half visible).
 
 >>> import harborwatch as hw
 >>> report = hw.evaluate("runs/demo", "runs/demo/scenario")      # doctest: +SKIP
@@ -12,7 +16,6 @@
 
 from __future__ import annotations
 
-import inspect
 import json
 from pathlib import Path
 from typing import Union
@@ -27,23 +30,18 @@ def _truth_folder(truth_dir: Path) -> Path:
 
 
 def _ttc_section(run_dir: Path, truth_dir: Path, result: MotResult):
-    """The "ttc" part from :mod:`harborwatch.eval.ttc` with our per-frame track -> truth mapping.
+    """The "ttc" part (:func:`harborwatch.eval.ttc.evaluate_ttc`) with our per-frame track -> truth mapping.
 
-    Returns ``(section or None, warning or None)``.
+    Returns ``(section or None, warning or None)``: None with a warning when ``collisions.csv`` or
+    ``truth/ttc.csv`` does not exist; malformed files raise.
     """
-    try:
-        from . import ttc as ttc_eval
-    except ImportError as exc:
-        return None, f"TTC evaluation unavailable: {exc}"
-    fn = getattr(ttc_eval, "evaluate_ttc", None)
-    if fn is None:
-        return None, "TTC evaluation unavailable: harborwatch.eval.ttc has no evaluate_ttc"
-    tdir = _truth_folder(truth_dir)
-    params = inspect.signature(fn).parameters
-    kwargs = {}
-    if "mapping" in params:
-        kwargs["mapping"] = result.mapping
-    return fn(run_dir / "collisions.csv", tdir / "ttc.csv", **kwargs), None
+    from .ttc import evaluate_ttc
+
+    collisions, truth = run_dir / "collisions.csv", _truth_folder(truth_dir) / "ttc.csv"
+    for path in (collisions, truth):
+        if not path.is_file():
+            return None, f"no TTC evaluation: {path} not found"
+    return evaluate_ttc(collisions, truth, mapping=result.mapping), None
 
 
 def evaluate(run_dir: PathLike, truth_dir: PathLike, write: bool = False) -> dict:

@@ -328,12 +328,15 @@ _PUBLIC = ("mota", "motp", "idf1", "hota", "deta", "assa", "loca", "tp", "fp", "
 
 
 def public_summary(summary: dict) -> dict:
-    """The JSON-able part of a summary: metrics as float (percent), counts as int."""
+    """The JSON-able part of a summary: metrics as float (percent), counts as int; NaN (no truth) as None."""
     out = {}
     for k in _PUBLIC:
         if k in summary:
             v = summary[k]
-            out[k] = int(v) if isinstance(v, (int, np.integer)) else float(v)
+            if isinstance(v, (int, np.integer)):
+                out[k] = int(v)
+            else:
+                out[k] = float(v) if np.isfinite(v) else None
     return out
 
 

@@ -1,22 +1,24 @@
 """Oriented box and convex hull from an instance mask or a point set (rotating calipers).
 
-Pixel convention: pixel ``(row y, column x)`` of a mask is the unit square centred on ``(x, y)`` (OpenCV's:
-``cv2.fillPoly`` fills the pixels whose centres lie inside a polygon).  The hull of a mask is the convex
-hull of its pixel squares, so a one-pixel mask gives a 1 x 1 box and a box rendered with ``cv2.fillPoly``
-comes back with its centre and angle.
+Pixel convention: pixel ``(row y, column x)`` of a mask has its centre at ``(x, y)`` (OpenCV's:
+``cv2.fillPoly`` fills the pixels whose centres lie inside a polygon) and stands for one unit of area.  The
+hull of a mask is the convex hull of its pixel centres grown by half a pixel on every side (mitred), so a
+one-pixel mask gives a 1 x 1 box, an axis-aligned block of w x h pixels a w x h box, and a rotated
+rectangle rasterised by centre-inside comes back about its true size at any angle (the hull of the pixel
+squares would add up to 0.4 px per side at 45 degrees).
 """
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
+import shapely
 
 from .boxes import normalize_boxes
 from .polygon import polygon_signed_area
 
-__all__ = ["box_from_mask", "box_from_points", "convex_hull", "min_area_box"]
+__all__ = ["box_from_mask", "box_from_points", "convex_hull", "min_area_box", "box_at_angle"]
 
-_OFFSETS2 = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.int32)
 
 
 def convex_hull(points) -> np.ndarray:
@@ -85,6 +87,72 @@ def min_area_box(hull) -> np.ndarray:
     return normalize_boxes([centre[0], centre[1], wu[k], wv[k], angle])[0]
 
 
+def box_at_angle(hull, angle: float) -> np.ndarray:
+    """Smallest box (5,) at a fixed angle (rad) that encloses a polygon (K, 2): the hull's extents.
+
+    >>> box_at_angle(np.array([[0, 0], [4, 0], [4, 2], [0, 2]], float), 0.0).tolist()
+    [2.0, 1.0, 4.0, 2.0, 0.0]
+    """
+    h = np.asarray(hull, dtype=np.float64).reshape(-1, 2)
+    if len(h) == 0 or not np.isfinite(angle):
+        return np.full(5, np.nan)
+    ref = h.mean(axis=0)
+    q = h - ref
+    u = np.array([np.cos(angle), np.sin(angle)])
+    v = np.array([-u[1], u[0]])
+    pu, pv = q @ u, q @ v
+    centre = ref + 0.5 * (pu.max() + pu.min()) * u + 0.5 * (pv.max() + pv.min()) * v
+    return normalize_boxes([centre[0], centre[1], np.ptp(pu), np.ptp(pv), angle])[0]
+
+
+def _refine_angle(box: np.ndarray, boundary: np.ndarray) -> float:
+    """Long-side angle fitted to the boundary pixels along the two long sides of a calipers box.
+
+    On a pixel grid the minimum-area rectangle snaps to lattice directions of the staircase hull (errors
+    up to ~1.5 degrees for short, thin boxes near 45 degrees).  The boundary pixel centres within 1 px of
+    either long side, away from the ends, are fitted by least squares with one common slope and one
+    intercept per side.  Falls back on the calipers angle when there are too few such pixels.
+    """
+    a = box[4]
+    u = np.array([np.cos(a), np.sin(a)])
+    v = np.array([-u[1], u[0]])
+    q = boundary - box[:2]
+    pu, pv = q @ u, q @ v
+    half_l, half_w = box[2] / 2, box[3] / 2
+    mid = np.abs(pu) <= 0.8 * half_l
+    sides = [mid & (np.abs(pv - half_w) <= 2.0), mid & (np.abs(pv + half_w) <= 2.0)]
+    if box[2] < 1.5 * box[3] or sum(int(m.sum()) for m in sides) < 8:
+        return float(a)
+    x_parts, y_parts = [], []
+    for k, m in enumerate(sides):
+        if m.sum() < 2:
+            continue
+        cols = np.zeros((int(m.sum()), 3))
+        cols[:, 0] = pu[m]
+        cols[:, 1 + k] = 1.0
+        x_parts.append(cols)
+        y_parts.append(pv[m])
+    x = np.vstack(x_parts)
+    y = np.concatenate(y_parts)
+    keep = np.any(x[:, 1:] != 0, axis=0)
+    coef, *_ = np.linalg.lstsq(x[:, np.r_[True, keep]], y, rcond=None)
+    return float(a + np.arctan(coef[0]))
+
+
+def _offset_hull(hull: np.ndarray, d: float) -> np.ndarray:
+    """Convex polygon grown outward by ``d`` px with mitred corners (a point becomes a square, a segment a
+    rectangle), counter-clockwise, starting at its smallest-x vertex."""
+    if len(hull) == 1:
+        geom = shapely.buffer(shapely.points(hull[0]), d, cap_style="square")
+    elif len(hull) == 2:
+        geom = shapely.buffer(shapely.linestrings(hull), d, cap_style="square", join_style="mitre")
+    else:
+        geom = shapely.buffer(shapely.polygons(hull), d, join_style="mitre", mitre_limit=10.0)
+    out = np.asarray(geom.exterior.coords)[:-1]
+    out = convex_hull(out)  # drops collinear mitre points, fixes orientation and start
+    return out
+
+
 def box_from_points(points) -> tuple[np.ndarray, np.ndarray]:
     """Minimum-area oriented box (5,) and convex hull (K, 2) of a point set (M, 2) px.
 
@@ -101,12 +169,15 @@ def box_from_mask(mask, origin=(0, 0)) -> tuple[np.ndarray, np.ndarray]:
     """Oriented box (5,) and convex hull (K, 2) px of a boolean instance mask.
 
     ``mask`` (H, W) bool or 0/1 (a crop); ``origin`` ``(x0, y0)`` the image position of the crop's top-left
-    pixel.  The hull is that of the mask's pixel squares (module docstring), counter-clockwise in (x, y)
+    pixel.  The hull is that of the pixel centres grown by 0.5 px (module docstring), counter-clockwise in (x, y)
     numbers; the box is its minimum-area rectangle (rotating calipers), in image coordinates.  All
     connected components count.  An empty mask (or a 0-size array) gives ``(NaN box, (0, 2) hull)``.
+    When the box is elongated (length >= 1.5 beam), its angle is refined by a least-squares fit of the
+    boundary pixels along the two long sides (the pure minimum-area rectangle snaps to the pixel lattice,
+    up to ~1.5 degrees off for small boxes) and the box is then the hull's extent at that angle.
 
     >>> m = np.zeros((5, 9), bool); m[1:4, 2:8] = True
-    >>> box_from_mask(m)[0].tolist()
+    >>> box_from_mask(m)[0].round(9).tolist()
     [4.5, 2.0, 6.0, 3.0, 0.0]
     """
     m = np.asarray(mask)
@@ -115,17 +186,13 @@ def box_from_mask(mask, origin=(0, 0)) -> tuple[np.ndarray, np.ndarray]:
     if m.size == 0 or not m.any():
         return np.full(5, np.nan), np.zeros((0, 2))
     m8 = np.ascontiguousarray(m != 0, dtype=np.uint8)
-    contours, _ = cv2.findContours(m8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    centres = np.concatenate([c.reshape(-1, 2) for c in contours], axis=0).astype(np.int32)
-    # Pixel-square corners in doubled integer coordinates: 2 * (x +- 0.5) = 2x +- 1 (exact hull in int32).
-    corners2 = (2 * centres[:, None, :] + _OFFSETS2[None]).reshape(-1, 2)
-    idx = cv2.convexHull(corners2, returnPoints=False).reshape(-1)
-    hull = corners2[idx].astype(np.float64) / 2.0
-    if len(hull) >= 3 and polygon_signed_area(hull) < 0:
-        hull = hull[::-1]
-    start = np.lexsort((hull[:, 1], hull[:, 0]))[0]
-    hull = np.roll(hull, -start, axis=0)
+    contours, _ = cv2.findContours(m8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    centres = np.concatenate([c.reshape(-1, 2) for c in contours], axis=0).astype(np.float64)
+    hull = _offset_hull(convex_hull(centres), 0.5)
     box = min_area_box(hull)
+    angle = _refine_angle(box, centres.astype(np.float64))
+    if angle != box[4]:
+        box = box_at_angle(hull, angle)
     off = np.asarray(origin, dtype=np.float64).reshape(2)
     hull = hull + off
     box[:2] += off

@@ -33,7 +33,8 @@ import numpy as np
 
 from .appearance import CROP_MARGIN, CROP_SIZE, extract_crops
 
-PRESETS = ("random", "static-1", "static-2", "random")
+#: Presets cycled over the scenes (random traffic most often: varied harbors, cameras, weather).
+PRESETS = ("random", "static-1", "random", "static-2", "random", "moving-uav")
 
 
 # ------------------------------------------------------------------------------------------------ data
@@ -87,7 +88,8 @@ def _read_video(path: Path, wanted: set[int]) -> dict[int, np.ndarray]:
 
 
 def sim_scene_crops(preset: str, seed: int, group: int, label_offset: int, rng: np.random.Generator,
-                    frames: int = 120, every: int = 4, copies: int = 2, min_visibility: float = 0.7,
+                    frames: int = 30, every: int = 1, fps: float = 2.0, copies: int = 2,
+                    min_visibility: float = 0.7,
                     min_length: float = 8.0, size: tuple[int, int] = CROP_SIZE) -> CropSet:
     """Crops of every well-visible vessel of one simulated scene (labels ``label_offset + k``)."""
     import pandas as pd
@@ -95,7 +97,7 @@ def sim_scene_crops(preset: str, seed: int, group: int, label_offset: int, rng: 
     from harborwatch.sim import simulate
 
     with tempfile.TemporaryDirectory(prefix="hw-appearance-") as tmp:
-        scen = Path(simulate(preset, Path(tmp) / "scene", seed=seed, frames=frames))
+        scen = Path(simulate(preset, Path(tmp) / "scene", seed=seed, frames=frames, fps=fps))
         truth = pd.read_csv(scen / "truth" / "objects.csv")
         truth = truth[(truth["frame"] % every == 0) & (truth["visibility"] >= min_visibility)
                       & (truth["length"] >= min_length)]
@@ -168,8 +170,8 @@ def synthetic_crops(n_ids: int, per_id: int, rng: np.random.Generator, group: in
                    np.full(len(labels), group, np.int64), np.array(frames, np.int64))
 
 
-def build_data(source: str, scenes: int, seed: int, first_group: int = 0, frames: int = 120,
-               every: int = 4, progress: bool = True) -> CropSet:
+def build_data(source: str, scenes: int, seed: int, first_group: int = 0, frames: int = 30,
+               every: int = 1, fps: float = 2.0, progress: bool = True) -> CropSet:
     """Crops of ``scenes`` scenes (seeds ``seed * 1000 + group``) from the simulator or the synthetic hulls."""
     from tqdm import tqdm
 
@@ -177,7 +179,7 @@ def build_data(source: str, scenes: int, seed: int, first_group: int = 0, frames
     parts, offset = [], 0
     for g in tqdm(range(first_group, first_group + scenes), desc=f"scenes ({source})", disable=not progress):
         if source == "sim":
-            part = sim_scene_crops(PRESETS[g % len(PRESETS)], seed * 1000 + g, g, offset, rng, frames, every)
+            part = sim_scene_crops(PRESETS[g % len(PRESETS)], seed * 1000 + g, g, offset, rng, frames, every, fps)
         elif source == "synthetic":
             part = synthetic_crops(6, 12, rng, g, offset)
         else:
@@ -210,8 +212,9 @@ class TrainConfig:
     source: str = "sim"
     scenes: int = 24
     test_scenes: int = 6
-    frames: int = 120
-    every: int = 4
+    frames: int = 30
+    every: int = 1
+    fps: float = 2.0
     epochs: int = 12
     batch: int = 128
     lr: float = 2e-3
@@ -222,17 +225,19 @@ class TrainConfig:
     extra: dict = field(default_factory=dict)
 
 
-def retrieval_metrics(emb: np.ndarray, labels: np.ndarray, groups: np.ndarray, frames: np.ndarray) -> dict:
+def retrieval_metrics(emb: np.ndarray, labels: np.ndarray, groups: np.ndarray, frames: np.ndarray,
+                      min_frame_gap: int = 1) -> dict:
     """Rank-1, mAP and cosine-distance statistics of retrieval within each scene.
 
-    Every crop is a query against the other crops of its scene from other frames; a hit has the same label.
+    Every crop is a query against the crops of its scene at least ``min_frame_gap`` frames away; a hit has
+    the same label.  Queries without any same-label or any other-label candidate are skipped.
     """
     rank1, aps, same_d, diff_d = [], [], [], []
     for g in np.unique(groups):
         idx = np.flatnonzero(groups == g)
         e, lab, fr = emb[idx], labels[idx], frames[idx]
         d = 1.0 - e @ e.T
-        valid = fr[:, None] != fr[None, :]
+        valid = np.abs(fr[:, None] - fr[None, :]) >= max(1, min_frame_gap)
         same = (lab[:, None] == lab[None, :]) & valid
         diff = (lab[:, None] != lab[None, :]) & valid
         same_d.append(d[same])
@@ -254,6 +259,15 @@ def retrieval_metrics(emb: np.ndarray, labels: np.ndarray, groups: np.ndarray, f
         "same_distance": float(sd.mean()) if len(sd) else nan, "different_distance": float(dd.mean()) if len(dd) else nan,
         "gap": float(dd.mean() - sd.mean()) if len(sd) and len(dd) else nan,
     }
+
+
+def pixel_descriptor(crops: np.ndarray) -> np.ndarray:
+    """A baseline descriptor: the crop shrunk to 1/4 size, mean-removed, L2-normalised (N, h * w * 3 / 16)."""
+    n, h, w, _ = crops.shape
+    small = np.stack([cv2.resize(c, (max(1, w // 4), max(1, h // 4)), interpolation=cv2.INTER_AREA) for c in crops])
+    x = small.reshape(n, -1).astype(np.float32)
+    x -= x.mean(axis=1, keepdims=True)
+    return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-6)
 
 
 def embed(net, crops: np.ndarray, batch: int = 512) -> np.ndarray:
@@ -360,8 +374,17 @@ def time_onnx(path: Path, crops: np.ndarray, threads: int = 2, repeat: int = 30)
 
 
 def write_card(path: Path, cfg: TrainConfig, hist: dict, heldout: dict, train_eval: dict, max_diff: float,
-               ms20: float, data_seconds: float, command: str) -> None:
+               ms20: float, data_seconds: float, command: str, far: dict, baseline: dict) -> None:
     h, w = CROP_SIZE
+    if cfg.source == "sim":
+        data_text = (f"simulator (`harborwatch.simulate`), {cfg.scenes} training scenes and {cfg.test_scenes} "
+                     f"held-out scenes (other seeds: identities never seen in training), presets "
+                     f"{', '.join(PRESETS)} cycled, {cfg.frames} frames at {cfg.fps:g} fps each "
+                     f"({cfg.frames / cfg.fps:g} s), every {cfg.every}. frame; vessels >= 70 % visible and >= 8 px "
+                     f"long, cut from the rendered video.mp4 with detector-like box jitter, 2 crops per sighting")
+    else:
+        data_text = (f"synthetic drawn hulls (`--source synthetic`, not the simulator), {cfg.scenes} training groups "
+                     f"and {cfg.test_scenes} held-out groups of 6 identities x 12 views")
     text = f"""# appearance.onnx — vessel appearance descriptor for Deep SORT
 
 128-D L2-normalised descriptor of one oriented vessel box; cosine distance `1 - a.b` compares two.
@@ -371,9 +394,8 @@ blocks (widths 16/32/64), fully connected layer to 128-D, batch norm, L2 normali
 
 - **Command**: `{command}`
 - **Seed**: {cfg.seed}
-- **Data**: {cfg.source}: {cfg.scenes} training scenes, {cfg.test_scenes} held-out scenes (identities never seen
-  in training); {'presets ' + ', '.join(sorted(set(PRESETS))) + f', {cfg.frames} frames each, every {cfg.every}th frame, vessels >= 70 % visible' if cfg.source == 'sim' else 'synthetic drawn hulls'};
-  {hist['crops']} training crops of {hist['identities']} identities (boxes jittered like a detector's, 2 copies).
+- **Data**: {data_text};
+  {hist['crops']} training crops of {hist['identities']} identities.
   Data generation took {data_seconds:.0f} s.
 - **Training**: {hist['steps']} Adam steps (batch {cfg.batch}, one-cycle lr {cfg.lr}, {cfg.epochs} epochs),
   {hist['train_seconds']:.0f} s on this machine's CPU (2 threads, shared); final loss {hist['final_loss']:.3f}.
@@ -383,6 +405,10 @@ blocks (widths 16/32/64), fully connected layer to 128-D, batch norm, L2 normali
   {heldout['queries']} queries): rank-1 **{heldout['rank1']:.3f}**, mAP **{heldout['mAP']:.3f}**; mean cosine distance
   same vessel {heldout['same_distance']:.3f}, different vessels {heldout['different_distance']:.3f}
   (gap {heldout['gap']:.3f}).
+- Held-out, gallery only from frames >= 5 s away from the query{'' if cfg.source == 'sim' else ' (synthetic: any other view)'}
+  ({far['queries']} queries): rank-1 **{far['rank1']:.3f}**, mAP **{far['mAP']:.3f}**, same {far['same_distance']:.3f} /
+  different {far['different_distance']:.3f}.  Baseline without learning (shrunk raw pixels, same protocol):
+  rank-1 {baseline['rank1']:.3f}, mAP {baseline['mAP']:.3f}.
 - Training-set retrieval (for comparison): rank-1 {train_eval['rank1']:.3f}, mAP {train_eval['mAP']:.3f}.
 - **Export**: ONNX opset 17; ONNX Runtime vs torch max abs difference {max_diff:.2e} (checked < 1e-4).
 - **Speed**: {ms20:.2f} ms for 20 crops, ONNX Runtime, 2 threads (median, shared machine;
@@ -401,13 +427,19 @@ def run(cfg: TrainConfig, command: str = "") -> dict:
 
     torch.set_num_threads(max(1, cfg.threads))
     t0 = time.time()
-    train_set = build_data(cfg.source, cfg.scenes, cfg.seed, 0, cfg.frames, cfg.every, cfg.progress)
-    test_set = build_data(cfg.source, cfg.test_scenes, cfg.seed, 10_000, cfg.frames, cfg.every, cfg.progress)
+    train_set = build_data(cfg.source, cfg.scenes, cfg.seed, 0, cfg.frames, cfg.every, cfg.fps, cfg.progress)
+    test_set = build_data(cfg.source, cfg.test_scenes, cfg.seed, 10_000, cfg.frames, cfg.every, cfg.fps,
+                          cfg.progress)
     data_seconds = time.time() - t0
     if len(train_set) < 2 or len(np.unique(train_set.labels)) < 2:
         raise RuntimeError(f"too little training data: {len(train_set)} crops")
     net, hist = train(cfg, train_set)
-    heldout = retrieval_metrics(embed(net, test_set.crops), test_set.labels, test_set.groups, test_set.frames)
+    test_emb = embed(net, test_set.crops)
+    heldout = retrieval_metrics(test_emb, test_set.labels, test_set.groups, test_set.frames)
+    gap_frames = max(1, int(round(5.0 * cfg.fps))) if cfg.source == "sim" else 1
+    heldout_far = retrieval_metrics(test_emb, test_set.labels, test_set.groups, test_set.frames, gap_frames)
+    baseline_far = retrieval_metrics(pixel_descriptor(test_set.crops) if len(test_set) else test_emb,
+                                     test_set.labels, test_set.groups, test_set.frames, gap_frames)
     sub = np.random.default_rng(cfg.seed).permutation(len(train_set))[:3000]
     train_eval = retrieval_metrics(embed(net, train_set.crops[sub]), train_set.labels[sub], train_set.groups[sub],
                                    train_set.frames[sub])
@@ -420,11 +452,12 @@ def run(cfg: TrainConfig, command: str = "") -> dict:
     if not max_diff < 1e-4:
         raise RuntimeError(f"ONNX Runtime output differs from torch by {max_diff:.2e} (> 1e-4)")
     ms20 = time_onnx(out, np.ascontiguousarray(np.resize(sample, (20, *sample.shape[1:]))), cfg.threads)
-    result = {"heldout": heldout, "train": train_eval, "history": hist, "onnx_max_abs_diff": max_diff,
+    result = {"heldout": heldout, "heldout_5s": heldout_far, "pixel_baseline_5s": baseline_far, "train": train_eval, "history": hist, "onnx_max_abs_diff": max_diff,
               "ms_20_crops": ms20, "data_seconds": data_seconds, "config": asdict(cfg), "net": net,
               "test_set": test_set}
     if cfg.card:
-        write_card(out.with_suffix(".md"), cfg, hist, heldout, train_eval, max_diff, ms20, data_seconds, command)
+        write_card(out.with_suffix(".md"), cfg, hist, heldout, train_eval, max_diff, ms20, data_seconds, command,
+                   heldout_far, baseline_far)
     return result
 
 
@@ -438,6 +471,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--test-scenes", type=int, default=TrainConfig.test_scenes, help="held-out scenes")
     ap.add_argument("--frames", type=int, default=TrainConfig.frames, help="frames simulated per scene")
     ap.add_argument("--every", type=int, default=TrainConfig.every, help="use every k-th frame")
+    ap.add_argument("--fps", type=float, default=TrainConfig.fps, help="frame rate of the simulated scenes")
     ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
     ap.add_argument("--batch", type=int, default=TrainConfig.batch)
     ap.add_argument("--lr", type=float, default=TrainConfig.lr)
@@ -445,11 +479,13 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-card", action="store_true", help="do not write the model card")
     args = ap.parse_args(argv)
+    if not args.fps > 0:
+        ap.error("--fps must be positive")
     for name in ("scenes", "test_scenes", "frames", "every", "epochs", "batch", "threads"):
         if getattr(args, name) < (0 if name == "test_scenes" else 1):
             ap.error(f"--{name.replace('_', '-')} must be positive")
     cfg = TrainConfig(out=args.out, seed=args.seed, source=args.source, scenes=args.scenes,
-                      test_scenes=args.test_scenes, frames=args.frames, every=args.every, epochs=args.epochs,
+                      test_scenes=args.test_scenes, frames=args.frames, every=args.every, fps=args.fps, epochs=args.epochs,
                       batch=args.batch, lr=args.lr, max_steps=args.max_steps, threads=args.threads,
                       card=not args.no_card)
     command = "python -m harborwatch.track.appearance_train " + " ".join(sys.argv[1:] if argv is None else argv)
@@ -458,7 +494,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     except (RuntimeError, ValueError, ImportError, FileNotFoundError) as exc:
         print(f"appearance_train: {exc}", file=sys.stderr)
         return 1
-    print(json.dumps({k: res[k] for k in ("heldout", "train", "history", "onnx_max_abs_diff", "ms_20_crops")},
+    print(json.dumps({k: res[k] for k in ("heldout", "heldout_5s", "pixel_baseline_5s", "train", "history",
+                                          "onnx_max_abs_diff", "ms_20_crops")},
                      indent=1))
     return 0
 

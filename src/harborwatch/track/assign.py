@@ -45,9 +45,11 @@ def min_cost_matching(cost: np.ndarray, max_cost: float) -> tuple[np.ndarray, np
     rows, cols = linear_sum_assignment(c)
     ok = cost[rows, cols] <= max_cost
     matches = np.stack([rows[ok], cols[ok]], axis=1).astype(np.int64)
-    unmatched_rows = np.setdiff1d(np.arange(t), matches[:, 0])
-    unmatched_cols = np.setdiff1d(np.arange(m), matches[:, 1])
-    return matches, unmatched_rows, unmatched_cols
+    free_rows = np.ones(t, bool)
+    free_rows[matches[:, 0]] = False
+    free_cols = np.ones(m, bool)
+    free_cols[matches[:, 1]] = False
+    return matches, np.flatnonzero(free_rows), np.flatnonzero(free_cols)
 
 
 def gate(cost: np.ndarray, distance: np.ndarray, threshold: float) -> np.ndarray:
@@ -80,14 +82,35 @@ def cosine_distance(galleries: Sequence[np.ndarray], embeddings: np.ndarray) -> 
     return out
 
 
+def overlap_candidates(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``(N, M)`` bool: pairs of oriented boxes whose bounding circles overlap (IoU can only be > 0 there)."""
+    a = np.asarray(a, np.float64).reshape(-1, 5)
+    b = np.asarray(b, np.float64).reshape(-1, 5)
+    ra = 0.5 * np.hypot(a[:, 2], a[:, 3])
+    rb = 0.5 * np.hypot(b[:, 2], b[:, 3])
+    d2 = ((a[:, None, :2] - b[None, :, :2]) ** 2).sum(axis=2)
+    with np.errstate(invalid="ignore"):
+        return d2 < (ra[:, None] + rb[None, :]) ** 2
+
+
 def iou_cost(track_boxes: np.ndarray, det_boxes: np.ndarray) -> np.ndarray:
-    """``1 - rotated IoU`` ``(T, M)`` between oriented boxes ``(T, 5)`` and ``(M, 5)``."""
+    """``1 - rotated IoU`` ``(T, M)`` between oriented boxes ``(T, 5)`` and ``(M, 5)``.
+
+    Only rows and columns with a possible overlap go to the exact clipping
+    (:func:`harborwatch.geometry.rotated_iou`); the rest cost 1 without it.
+    """
     from harborwatch.geometry import rotated_iou
 
-    t, m = len(track_boxes), len(det_boxes)
-    if t == 0 or m == 0:
-        return np.ones((t, m))
-    return 1.0 - np.asarray(rotated_iou(np.asarray(track_boxes, np.float64), np.asarray(det_boxes, np.float64)))
+    a = np.asarray(track_boxes, np.float64).reshape(-1, 5)
+    b = np.asarray(det_boxes, np.float64).reshape(-1, 5)
+    out = np.ones((len(a), len(b)))
+    if len(a) == 0 or len(b) == 0:
+        return out
+    cand = overlap_candidates(a, b)
+    rows, cols = np.flatnonzero(cand.any(axis=1)), np.flatnonzero(cand.any(axis=0))
+    if len(rows):
+        out[np.ix_(rows, cols)] = 1.0 - np.asarray(rotated_iou(a[rows], b[cols]))
+    return out
 
 
 def matching_cascade(cost_fn: CostFn, max_cost: float, levels: np.ndarray, track_indices: np.ndarray,
@@ -119,8 +142,8 @@ def matching_cascade(cost_fn: CostFn, max_cost: float, levels: np.ndarray, track
         all_matches.append(np.stack([tracks[m[:, 0]], remaining[m[:, 1]]], axis=1))
         remaining = remaining[ud]
     matches = np.concatenate(all_matches, axis=0)
-    unmatched_tracks = np.setdiff1d(track_indices, matches[:, 0])
+    unmatched_tracks = np.sort(track_indices[~np.isin(track_indices, matches[:, 0])])
     return matches, unmatched_tracks, remaining
 
 
-__all__ = ["INFTY_COST", "min_cost_matching", "gate", "cosine_distance", "iou_cost", "matching_cascade"]
+__all__ = ["INFTY_COST", "min_cost_matching", "gate", "cosine_distance", "overlap_candidates", "iou_cost", "matching_cascade"]

@@ -51,7 +51,8 @@ import numpy as np
 from harborwatch.types import CLASSES, Detections, Tracks
 
 from . import kalman as kf
-from .assign import INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching
+from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching,
+                     overlap_candidates)
 from .motion import CameraMotion, CMCParams, as_3x3, linear_part, transform_boxes
 
 
@@ -169,10 +170,18 @@ class Tracker:
     def _dedup(self, det: Detections) -> Detections:
         from harborwatch.geometry import rotated_nms
 
-        keep = np.sort(np.asarray(rotated_nms(det.boxes, det.scores, iou_threshold=self.params.dedup_iou),
-                                  dtype=np.int64))
-        self.warnings["duplicates"] += len(det) - len(keep)
-        return det if len(keep) == len(det) else det.select(keep)
+        cand = overlap_candidates(det.boxes, det.boxes)
+        np.fill_diagonal(cand, False)
+        near = np.flatnonzero(cand.any(axis=1))      # only boxes with a neighbour can be duplicates
+        if len(near) == 0:
+            return det
+        kept = near[np.asarray(rotated_nms(det.boxes[near], det.scores[near], iou_threshold=self.params.dedup_iou),
+                               dtype=np.int64)]
+        keep = np.ones(len(det), bool)
+        keep[near] = False
+        keep[kept] = True
+        self.warnings["duplicates"] += int((~keep).sum())
+        return det if keep.all() else det.select(keep)
 
     def _advance_clock(self, time_s: float) -> float:
         t = float(time_s)
@@ -243,8 +252,9 @@ class Tracker:
         else:
             unmatched_conf = np.concatenate([unmatched_conf, iou_tracks])
         matches = np.concatenate([matches_a, matches_b], axis=0)
-        unmatched_tracks = np.setdiff1d(np.arange(n_tracks), matches[:, 0])
-        return matches, unmatched_tracks, remaining
+        free = np.ones(n_tracks, bool)
+        free[matches[:, 0]] = False
+        return matches, np.flatnonzero(free), remaining
 
     # ---------------------------------------------------------------- the frame
     def update(self, detections: Detections | None, time_s: float, image_bgr: np.ndarray | None = None) -> Tracks:

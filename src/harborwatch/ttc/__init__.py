@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .exact import TOUCH_TOL_PX, candidate_pairs, ttc_exact, ttc_polygons
+from .cpa import ENCOUNTERS, cpa_pairs, encounter_type, give_way, relative_bearing
+from .cpa import cpa  # the function shadows the submodule's name on purpose (DESIGN.md: hw.ttc.cpa(...))
+from .exact import TOUCH_TOL_PX, candidate_pairs, ttc_exact, ttc_pairs, ttc_polygons
 from .result import TTCResult
 
 METHODS: tuple[str, ...] = ("exact", "corner")
@@ -50,4 +52,5 @@ def ttc_matrix(boxes, velocities, method: str = "exact", return_details: bool = 
     raise ValueError(f"unknown TTC method {method!r}; expected one of {', '.join(METHODS)}")
 
 
-__all__ = ["METHODS", "TOUCH_TOL_PX", "TTCResult", "candidate_pairs", "ttc_exact", "ttc_matrix", "ttc_polygons"]
+__all__ = ["METHODS", "TOUCH_TOL_PX", "TTCResult", "candidate_pairs", "ttc_exact", "ttc_matrix", "ttc_pairs",
+           "ttc_polygons", "cpa", "cpa_pairs", "encounter_type", "give_way", "relative_bearing", "ENCOUNTERS"]

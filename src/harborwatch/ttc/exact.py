@@ -90,26 +90,39 @@ def candidate_pairs(centres, radii, velocities, horizon_s: float = np.inf,
     if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     with np.errstate(invalid="ignore", over="ignore"):
-        rx = c[None, :, 0] - c[:, None, 0]
-        ry = c[None, :, 1] - c[:, None, 1]
-        wx = v[None, :, 0] - v[:, None, 0]
-        wy = v[None, :, 1] - v[:, None, 1]
-        s = rad[None, :] + rad[:, None] + tol_px
-        s2 = s * s
+        # Stage 1, all pairs: the line of relative motion passes within S (|r x w| <= S |w|).  Every pair
+        # that overlaps now passes too (|r x w|^2 = |r|^2 |w|^2 - (r.w)^2 <= S^2 |w|^2), so this stage is a
+        # superset of the answer and needs only the cross product.
+        rx = np.subtract.outer(c[:, 0], c[:, 0])  # rx[i, j] = x_i - x_j: sign flips cancel in the tests
+        ry = np.subtract.outer(c[:, 1], c[:, 1])
+        wx = np.subtract.outer(v[:, 0], v[:, 0])
+        wy = np.subtract.outer(v[:, 1], v[:, 1])
+        s = np.add.outer(rad, rad)
+        s += tol_px
+        cr = rx * wy
+        cr -= ry * wx
+        cr *= cr
+        ww = wx * wx
+        ww += wy * wy
+        s *= s
+        ww *= s
+        keep = cr <= ww
+        keep &= _triu_mask(n)
+        flat = np.flatnonzero(keep)
+        # Stage 2, survivors only: overlapping now, or approaching (r.w < 0) and within the horizon.
+        rx, ry, wx, wy, s2 = (a.ravel()[flat] for a in (rx, ry, wx, wy, s))
         rr = rx * rx + ry * ry
         rw = rx * wx + ry * wy
-        ww = wx * wx + wy * wy
-        cr = rx * wy - ry * wx
         near_now = rr <= s2
-        closing = (rw < 0) & (cr * cr <= s2 * ww)
+        closing = rw < 0
         if np.isfinite(horizon_s):
             h = float(horizon_s)
-            within = -rw <= h * ww
+            within = -rw <= h * (wx * wx + wy * wy)
             ex, ey = rx + h * wx, ry + h * wy
             within |= ex * ex + ey * ey <= s2
             closing &= within
-        keep = (near_now | closing) & _triu_mask(n)
-    i, j = np.nonzero(keep)
+        flat = flat[near_now | closing]
+    i, j = np.divmod(flat, n)
     return i.astype(np.int64), j.astype(np.int64)
 
 

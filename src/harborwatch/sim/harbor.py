@@ -36,7 +36,8 @@ class Prop:
 
     ``(x, y)`` centre, ``angle`` (rad, from +x towards +y) of the ``length`` axis, ``width`` across it.
     Kinds: ``container_stack`` (a block of containers, ``length`` along the rows), ``crane`` (quay gantry crane;
-    ``angle`` points along the boom towards the water, ``length`` = boom, ``width`` = gantry span along the quay),
+    ``angle`` points along the boom towards the water, ``length`` = whole boom, of which the landward quarter
+    is over the quay, ``width`` = gantry span along the quay),
     ``warehouse``, ``tank`` (round, ``length`` = diameter), ``road``, ``rail``, ``bollard``, ``fender``, ``buoy``,
     ``pontoon``, ``finger`` (finger pontoon), ``breakwater_rock`` (texture only).  ``seed`` drives its look.
     """
@@ -155,6 +156,11 @@ class _Frame:
         return self.to_world(np.array([u0, u1, u1, u0]), np.array([v0, v0, v1, v1]))
 
 
+def _uni(rng, a: float, b: float) -> float:
+    """Uniform in [min(a, b), max(a, b)] (NumPy refuses reversed bounds)."""
+    return float(rng.uniform(min(a, b), max(a, b)))
+
+
 def _prop(fr: _Frame, rng, kind, u, v, along_u: bool, length, width) -> Prop:
     p = fr.to_world(u, v)
     ang = fr.angle(1.0, 0.0) if along_u else fr.angle(0.0, 1.0)
@@ -201,6 +207,18 @@ def _edge_details(fr_edges: np.ndarray, rng, props: list[Prop], every: float, fe
             props.append(Prop("fender", float(p[0]), float(p[1]), ang, 2.5, 0.8, int(rng.integers(1 << 31))))
 
 
+def _orient_edges(edges: list[np.ndarray], land: list[np.ndarray]) -> list[np.ndarray]:
+    """Flip each edge segment so that the water lies on its right-hand (+n) side (probe 3 m off its middle)."""
+    geom = shapely.union_all([shapely.Polygon(p) for p in land])
+    out = []
+    for seg in edges:
+        a, b = seg
+        e = (b - a) / max(float(np.hypot(*(b - a))), 1e-9)
+        probe = (a + b) / 2 + np.array([-e[1], e[0]]) * 3.0
+        out.append(seg if not geom.contains(shapely.Point(probe)) else seg[::-1].copy())
+    return out
+
+
 def _visible_u_range(fr: _Frame, extent, margin: float) -> tuple[float, float, float, float]:
     x0, y0, x1, y1 = extent
     corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float)
@@ -230,8 +248,8 @@ def _yard(fr: _Frame, rng, props: list[Prop], u0, u1, v_top, v_bottom) -> None:
 def _warehouses(fr: _Frame, rng, props: list[Prop], u0, u1, v_top, v_bottom, n: int) -> None:
     for _ in range(n):
         L, W = rng.uniform(40, 140), rng.uniform(20, 60)
-        u = rng.uniform(u0 + L / 2, max(u0 + L / 2 + 1, u1 - L / 2))
-        v = rng.uniform(v_bottom + W / 2, max(v_bottom + W / 2 + 1, v_top - W / 2))
+        u = _uni(rng, u0 + L / 2, u1 - L / 2)
+        v = _uni(rng, v_bottom + W / 2, v_top - W / 2)
         props.append(_prop(fr, rng, "warehouse", u, v, True, L, W))
 
 
@@ -246,7 +264,7 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
     n_piers = int(rng.integers(0, 3)) if span > 250 else 0
     piers = []
     if n_piers:
-        slots = np.sort(rng.uniform(umin + 0.15 * span, umax - 0.15 * span, n_piers))
+        slots = np.sort([_uni(rng, umin + 0.15 * span, umax - 0.15 * span) for _ in range(n_piers)])
         for uc in slots:
             pw = rng.uniform(35, 70)
             if piers and uc - pw / 2 < piers[-1][1] + 120:
@@ -263,16 +281,7 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
     for i in range(0, len(cuts), 2):
         if cuts[i + 1] - cuts[i] > 20:
             edges.append(_edge(fr, cuts[i + 1], 0.0, cuts[i], 0.0))
-    # the travel direction of each edge must have the water on its right (+n); fix by testing a point
-    fixed = []
-    land_geom = shapely.union_all([shapely.Polygon(p) for p in land])
-    for seg in edges:
-        a, b = seg
-        e = (b - a) / max(np.hypot(*(b - a)), 1e-9)
-        n = np.array([-e[1], e[0]])
-        probe = (a + b) / 2 + n * 3.0
-        fixed.append(seg if not land_geom.contains(shapely.Point(probe)) else seg[::-1].copy())
-    edges = fixed
+    edges = _orient_edges(edges, land)
     for seg in edges:
         berths += _berths_on_edge(seg, rng, 90.0, 320.0)
     # cranes along the main quay and pier sides (gantry on the apron, boom over the water)
@@ -286,7 +295,7 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
         s = rng.uniform(20, 60)
         while s < L - 20:
             boom = rng.uniform(45, 75)
-            back = rng.uniform(15, 25)
+            back = boom / 3.0  # the quay edge lies a quarter of the crane's length from its landward end
             c = a + e * s + n * (boom - back) / 2 - n * 0.0
             ang = float(np.arctan2(n[1], n[0]))
             props.append(Prop("crane", float(c[0]), float(c[1]), ang, boom + back, rng.uniform(18, 28),
@@ -306,15 +315,15 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
             else:
                 for _ in range(int(rng.integers(2, 8))):
                     d = rng.uniform(20, 45)
-                    props.append(_prop(fr, rng, "tank", rng.uniform(split + d, max(split + d + 1, umax - d)),
-                                       rng.uniform(v_land_end + d, -apron - 20 - d), True, d, d))
+                    props.append(_prop(fr, rng, "tank", _uni(rng, split + d, umax - d),
+                                       _uni(rng, v_land_end + d, -apron - 20 - d), True, d, d))
     for a, b, pl in piers:
         if rng.random() < 0.5:
             _warehouses(fr, rng, props, a + 8, b - 8, pl - 30, 10, 1)
     # breakwater offshore sometimes (a long thin stone strip: a classic ship look-alike)
     if rng.random() < 0.4:
         bl, bw = rng.uniform(0.4, 0.8) * span, rng.uniform(8, 18)
-        bu = rng.uniform(umin, umax - bl)
+        bu = _uni(rng, umin, umax - bl)
         bv = rng.uniform(0.55, 0.85) * vmax
         land.append(fr.rect(bu, bu + bl, bv, bv + bw))
         props.append(_prop(fr, rng, "breakwater_rock", bu + bl / 2, bv + bw / 2, True, bl, bw))
@@ -327,7 +336,7 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
 def _buoys(rng, fr, props, u0, u1, v0, v1, n) -> None:
     for _ in range(n):
         d = rng.uniform(1.5, 3.0)
-        props.append(_prop(fr, rng, "buoy", rng.uniform(u0, u1), rng.uniform(v0, v1), True, d, d))
+        props.append(_prop(fr, rng, "buoy", _uni(rng, u0, u1), _uni(rng, v0, v1), True, d, d))
 
 
 def _make_marina(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
@@ -340,13 +349,13 @@ def _make_marina(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
     gap = rng.uniform(28, 45)
     # pontoons along part of the shore only, leaving open water for the larger traffic
     width = rng.uniform(0.35, 0.7) * span
-    p0 = rng.uniform(umin, umax - width)
+    p0 = _uni(rng, umin, umax - width)
     u = p0 + rng.uniform(5, gap)
     reach = max(vmax, 40.0)
     while u < p0 + width:
         pl = rng.uniform(0.4, 0.8) * reach
         pw = rng.uniform(2.2, 3.5)
-        props.append(_prop(fr, rng, "pontoon", u, pl / 2, False, pl, pw))
+        props.append(_prop(fr, rng, "pontoon", u, pl / 2 - 1.0, False, pl + 2.0, pw))   # rooted on the shore
         fl = rng.uniform(7, 12)
         fw = rng.uniform(0.7, 1.1)
         pitch = rng.uniform(6.5, 9.0)  # two boats of ~3.2 m beam plus the finger
@@ -372,8 +381,7 @@ def _make_marina(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
                 v += pitch
         u += gap + pw
     edges.append(_edge(fr, umax + 50, 0.0, umin - 50, 0.0))
-    a, b = edges[0]
-    e = (b - a) / np.hypot(*(b - a))
+    edges = _orient_edges(edges, land)
     # quay wall berths for larger yachts / tour boats
     for bth in _berths_on_edge(edges[0], rng, 15.0, 40.0, spacing=3.0):
         if not any(abs(fr.to_local(np.array([bth.x, bth.y]))[0] - fr.to_local(np.array([p.x, p.y]))[0]) < 25

@@ -58,22 +58,22 @@ class Environment:
         return np.array([np.cos(self.sun_azimuth + np.pi), np.sin(self.sun_azimuth + np.pi)])
 
     def shadow_length(self, height: float) -> float:
-        """Length (m) of the shadow of something ``height`` metres tall on the water, capped at 8x height."""
-        return float(height / max(np.tan(self.sun_elevation), 0.125))
+        """Length (m) of the shadow of something ``height`` metres tall on the water, capped at 3x height."""
+        return float(height / max(np.tan(self.sun_elevation), 1.0 / 3.0))
 
 
 def sun_elevation_at(time_of_day: float, noon_elevation: float) -> float:
     """Sun elevation (rad) at ``time_of_day`` hours for a day of 06:00-18:00 peaking at ``noon_elevation``;
-    clamped to at least 4 degrees (we do not render night)."""
+    clamped to at least 12 degrees (we do not render dawn, dusk or night)."""
     s = np.sin(np.pi * (time_of_day - 6.0) / 12.0)
-    return float(max(np.deg2rad(4.0), noon_elevation * max(s, 0.0)))
+    return float(max(np.deg2rad(12.0), noon_elevation * max(s, 0.0)))
 
 
 def random_environment(rng: np.random.Generator) -> Environment:
-    """Random daylight conditions: time 06:30-18:30, any sun azimuth, water palette jittered, haze more likely
+    """Random daylight conditions: time 07:00-17:30, any sun azimuth, water palette jittered, haze more likely
     at low sun, warm light in the morning and evening.  Deterministic given ``rng``."""
-    tod = float(rng.uniform(6.5, 18.5))
-    noon = float(np.deg2rad(rng.uniform(30, 70)))
+    tod = float(rng.uniform(7.0, 17.5))
+    noon = float(np.deg2rad(rng.uniform(35, 75)))
     elev = sun_elevation_at(tod, noon)
     low = 1.0 - min(1.0, elev / np.deg2rad(35))           # 1 at the horizon, 0 when the sun is high
     name = str(rng.choice(list(WATER_PALETTES), p=[0.3, 0.25, 0.2, 0.15, 0.1]))
@@ -81,7 +81,7 @@ def random_environment(rng: np.random.Generator) -> Environment:
     tint = tuple(int(v) for v in np.clip(base, 6, 120))
     warm = 0.25 * low * rng.uniform(0.3, 1.0)
     light = (1.0 - warm * 0.8, 1.0 - warm * 0.2, 1.0 + warm * 0.3)
-    haze = float(np.clip(rng.beta(1.5, 6.0) + 0.25 * low * rng.random(), 0.0, 0.8))
+    haze = float(np.clip(0.25 * rng.beta(1.3, 6.0) + 0.12 * low * rng.random(), 0.0, 0.4))
     return Environment(
         sun_azimuth=float(rng.uniform(-np.pi, np.pi)), sun_elevation=elev, time_of_day=tod, haze=haze,
         water_tint=tint, water_variation=float(rng.uniform(0.2, 1.0)), wave_amplitude=float(rng.uniform(0.15, 1.0)),

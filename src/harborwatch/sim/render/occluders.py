@@ -114,3 +114,150 @@ def make_occluders(rng: np.random.Generator, duration_s: float, width: int, heig
         out.append(OccluderSpec(kind, float(x0), float(y0), float(x1), float(y1), t0, t0 + float(dur), float(size),
                                 ang, float(blur), float(strength), int(rng.integers(1 << 31))))
     return out
+
+
+# ------------------------------------------------------------------------------------------------- drawing
+
+class OccluderSprites:
+    """Pre-rendered sprites of one occluder: BGR image + alpha (uint8, blurred, opacity included).
+
+    ``frame(t)`` returns ``(image, alpha)`` for time ``t`` (birds flap through 8 pre-made wing phases).
+    A pixel is OCCLUDED (its label becomes 0) where ``alpha >= 128``, i.e. where the blurred occluder hides
+    at least half of what is behind it.
+    """
+
+    N_PHASES = 8
+
+    def __init__(self, spec: OccluderSpec):
+        import cv2  # noqa: F401  (kept local: the spec part of this module stays OpenCV-free)
+
+        self.spec = spec
+        r = np.random.default_rng(spec.seed)
+        self.flap_hz = float(r.uniform(2.5, 5.0)) if spec.kind == "bird" else 0.0
+        self.phase0 = float(r.uniform(0, 1))
+        if spec.kind == "bird":
+            gull = r.random() < 0.5
+            self.color = (215, 218, 222) if gull else tuple(float(v) for v in r.uniform(35, 70, 3))
+            self.tip = (40, 40, 45) if gull else self.color
+            self.frames = [self._bird(k / self.N_PHASES) for k in range(self.N_PHASES)]
+        elif spec.kind == "drone":
+            self.color = (225, 225, 225) if r.random() < 0.4 else (50, 50, 55)
+            self.frames = [self._drone(r)]
+        else:
+            self.frames = [self._cloud(r)]
+
+    def _canvas(self, extent: float):
+        s = int(np.ceil(extent + 4 * self.spec.blur + 4))
+        s += (s + 1) % 2
+        return s, np.zeros((s, s), np.uint8), np.zeros((s, s, 3), np.uint8)
+
+    def _blurred(self, alpha: np.ndarray) -> np.ndarray:
+        import cv2
+        b = self.spec.blur
+        if b >= 0.5:
+            alpha = cv2.GaussianBlur(alpha, (0, 0), b)
+        return (alpha.astype(np.float32) * float(np.clip(self.spec.strength, 0, 1))).astype(np.uint8)
+
+    def _rot(self, pts: np.ndarray, c: float) -> np.ndarray:
+        a = self.spec.angle
+        ca, sa = np.cos(a), np.sin(a)
+        return np.column_stack([c + pts[:, 0] * ca - pts[:, 1] * sa, c + pts[:, 0] * sa + pts[:, 1] * ca])
+
+    def _poly(self, img, pts, c, val) -> None:
+        import cv2
+        q = np.round(self._rot(np.asarray(pts, float), c) * 16).astype(np.int32).reshape(-1, 1, 2)
+        cv2.fillPoly(img, [q], val, cv2.LINE_AA, 4)
+
+    def _bird(self, phase: float):
+        S = self.spec.size
+        s, alpha, img = self._canvas(S)
+        c = (s - 1) / 2
+        span = S * (0.45 + 0.55 * abs(np.cos(np.pi * phase)))
+        sweep = S * 0.08 * np.sin(2 * np.pi * phase)
+        body = np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 20)) * S * 0.18,
+                                np.sin(np.linspace(0, 2 * np.pi, 20)) * S * 0.045])
+        wing = np.array([[S * 0.06, 0], [S * 0.0 - sweep, span / 2], [-S * 0.1 - sweep, span / 2 * 0.95],
+                         [-S * 0.06, 0]])
+        tail = np.array([[-S * 0.14, 0], [-S * 0.26, S * 0.05], [-S * 0.26, -S * 0.05]])
+        for part in (body, wing, wing * [1, -1], tail):
+            self._poly(alpha, part, c, 255)
+            self._poly(img, part, c, self.color)
+        for w in (wing, wing * [1, -1]):                                   # darker wing tips
+            tip = w.copy()
+            tip[[0, 3]] = w[[1, 2]] * 0.75 + w[[0, 3]] * 0.25
+            self._poly(img, tip, c, self.tip)
+        return img, self._blurred(alpha)
+
+    def _drone(self, r):
+        S = self.spec.size
+        s, alpha, img = self._canvas(S)
+        c = (s - 1) / 2
+        arm = S * 0.34
+        for k in range(4):
+            a = np.pi / 4 + k * np.pi / 2
+            d = np.array([np.cos(a), np.sin(a)])
+            nrm = np.array([-d[1], d[0]]) * S * 0.025
+            armp = np.array([nrm, d * arm + nrm, d * arm - nrm, -nrm])
+            self._poly(alpha, armp, c, 255)
+            self._poly(img, armp, c, self.color)
+            rot = d * arm + np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 24)),
+                                             np.sin(np.linspace(0, 2 * np.pi, 24))]) * S * 0.15
+            self._poly(alpha, rot, c, 80)                                  # spinning rotor: translucent
+            self._poly(img, rot, c, (90, 90, 95))
+            mot = d * arm + np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 12)),
+                                             np.sin(np.linspace(0, 2 * np.pi, 12))]) * S * 0.035
+            self._poly(alpha, mot, c, 255)
+            self._poly(img, mot, c, (30, 30, 30))
+        body = np.array([[-1, -0.6], [1, -0.6], [1.2, 0], [1, 0.6], [-1, 0.6]]) * S * 0.11
+        self._poly(alpha, body, c, 255)
+        self._poly(img, body, c, self.color)
+        return img, self._blurred(alpha)
+
+    def _cloud(self, r):
+        import cv2
+        S = self.spec.size
+        f = 4.0                                                          # drawn at 1/4 scale, upsampled
+        n = int(np.ceil(S / f)) + 2
+        small = np.zeros((n, n), np.float32)
+        yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
+        for _ in range(int(r.integers(4, 9))):
+            cx, cy = r.uniform(0.3, 0.7, 2) * n
+            rad = r.uniform(0.12, 0.25) * n
+            small += np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * rad * rad)).astype(np.float32)
+        small = np.clip(small / max(float(small.max()), 1e-6) * 1.6 - 0.3, 0, 1)
+        alpha = cv2.resize((small * 255).astype(np.uint8), (int(S), int(S)), interpolation=cv2.INTER_LINEAR)
+        return None, alpha
+
+    def frame(self, t: float):
+        """``(image or None, alpha)`` at time ``t``: None image for cloud shadows (they only darken)."""
+        if len(self.frames) == 1:
+            return self.frames[0]
+        k = int(((t * self.flap_hz + self.phase0) % 1.0) * self.N_PHASES) % self.N_PHASES
+        return self.frames[k]
+
+
+def paint_occluders(img: np.ndarray, labels: np.ndarray | None, sprites: list, t: float) -> None:
+    """Draw every active occluder at time ``t`` into ``img`` (H, W, 3) uint8 in place; zero ``labels``
+    (H, W) under birds and drones where their alpha >= 128.  Cloud shadows only darken, labels untouched."""
+    from .compose import blend_image, darken
+    hh, ww = img.shape[:2]
+    for sp in sprites:
+        o = sp.spec
+        if not o.active(t):
+            continue
+        image, alpha = sp.frame(t)
+        cx, cy = o.position(t)
+        sh, sw = alpha.shape
+        x0, y0 = int(round(cx - (sw - 1) / 2)), int(round(cy - (sh - 1) / 2))
+        fx0, fy0, fx1, fy1 = max(x0, 0), max(y0, 0), min(x0 + sw, ww), min(y0 + sh, hh)
+        if fx1 <= fx0 or fy1 <= fy0:
+            continue
+        sl = (slice(fy0 - y0, fy1 - y0), slice(fx0 - x0, fx1 - x0))
+        a = alpha[sl]
+        roi = img[fy0:fy1, fx0:fx1]
+        if image is None:
+            darken(roi, a, o.strength)
+            continue
+        blend_image(roi, a, image[sl])
+        if labels is not None and o.kind in OCCLUDING_KINDS:
+            labels[fy0:fy1, fx0:fx1][a >= 128] = 0

@@ -475,3 +475,75 @@ def test_pruning_changes_nothing():
         assert np.array_equal(getattr(ra, f), getattr(rb, f))
     assert np.array_equal(np.isnan(ra.contact), np.isnan(rb.contact))
     assert np.allclose(ra.contact, rb.contact, equal_nan=True)
+
+
+# ---------------------------------------------------------------- A1's scenario families and oracle
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from oracle import FAMILIES, N_PARAMS, case_batches, make_cases, oracle_boxes  # noqa: E402
+
+from harborwatch.ttc.exact import ttc_pairs  # noqa: E402
+
+
+def align_to_velocity(boxes, vel):
+    """The corner method's assumption: the long axis along the velocity (vessels at rest keep their box)."""
+    out = boxes.copy()
+    moving = np.hypot(vel[:, 0], vel[:, 1]) > 1e-6
+    out[moving, 4] = np.arctan2(vel[moving, 1], vel[moving, 0])
+    return out
+
+
+def test_equals_exact_on_a1_families_10000_cases():
+    """A1's seeded cases (random, head-on, overtaking, aimed, grazing, parallel, stationary, overlapping),
+    boxes turned along their velocity: corner = exact to 1e-6 s in every family."""
+    rng = np.random.default_rng(20221)
+    p = 10_000
+    fam = np.arange(p) % len(FAMILIES)
+    a, b, va, vb = make_cases(rng.random((p, N_PARAMS)), fam)
+    a, b = align_to_velocity(a, va), align_to_velocity(b, vb)
+    ex = ttc_pairs(a, b, va, vb)
+    got = corner_pairs(a, va, b, vb)
+    for k, name in enumerate(FAMILIES):
+        m = fam == k
+        bad = ~same(got[m], ex[m])
+        assert not bad.any(), (name, got[m][bad][:3], ex[m][bad][:3])
+    assert ((ex > 0) & np.isfinite(ex)).sum() > 2000
+    # the oracle (shapely, no separating axes) on a subset, as an independent check
+    sub = np.arange(0, p, 10)
+    ref, dmin = oracle_boxes(a[sub], b[sub], va[sub], vb[sub], 100.0)
+    g = np.where(got[sub] > 100.0, np.inf, got[sub])  # the oracle looks 100 s ahead
+    fr, fg = np.isfinite(ref), np.isfinite(g)
+    assert np.all(dmin[fr != fg] <= 1e-7)  # contact or not may differ only for grazes within 1e-7 px
+    assert (fr == fg).mean() > 0.99
+    both = fr & fg
+    assert both.sum() > 250 and np.abs(g[both] - ref[both]).max() <= 1e-6
+
+
+def test_differs_from_exact_on_a1_raw_cases():
+    """Without aligning (box angles arbitrary w.r.t. the velocity, i.e. drift of any size) the method is
+    wrong on most future contacts; vessels at rest and overlaps now are still right."""
+    rng = np.random.default_rng(20222)
+    p = 4000
+    fam = np.arange(p) % len(FAMILIES)
+    a, b, va, vb = make_cases(rng.random((p, N_PARAMS)), fam)
+    ex = ttc_pairs(a, b, va, vb)
+    got = corner_pairs(a, va, b, vb)
+    rand = (fam == FAMILIES.index("random")) & (ex > 0) & np.isfinite(ex)
+    assert (~same(got[rand], ex[rand], 1e-3)).mean() > 0.5
+    both_still = (np.hypot(*va.T) == 0) & (np.hypot(*vb.T) == 0)
+    assert same(got[both_still], ex[both_still]).all()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(case_batches(40))
+def test_equals_exact_hypothesis(batch):
+    u, fam, offset = batch
+    a, b, va, vb = make_cases(u, fam, offset)
+    a, b = align_to_velocity(a, va), align_to_velocity(b, vb)
+    ex = ttc_pairs(a, b, va, vb)
+    got = corner_pairs(a, va, b, vb)
+    # far from the origin (offset 1e5 px) both lose ~1e-11 px of position: allow the matching tolerance
+    tol = 1e-6 + 1e-12 * (offset + 1e3) / np.maximum(1e-3, np.hypot(*(vb - va).T))
+    both_inf = np.isinf(got) & np.isinf(ex)
+    diff = np.where(both_inf, 0.0, got) - np.where(both_inf, 0.0, ex)
+    ok = both_inf | (np.abs(diff) <= tol)
+    assert ok.all(), (got[~ok][:3], ex[~ok][:3])

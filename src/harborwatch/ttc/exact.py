@@ -135,34 +135,48 @@ def sat_boxes(bi: np.ndarray, bj: np.ndarray, vi: np.ndarray, vj: np.ndarray,
     -inf/inf: always); ``axis`` in 0..3 is the axis that entered last (``e_i, n_i, e_j, n_j``).  Non-finite
     rows give NaN times.  Times are in seconds from now and may be negative (contact in the past).
     """
-    ai, aj = bi[:, 4], bj[:, 4]
-    ci, si = np.cos(ai), np.sin(ai)
-    cj, sj = np.cos(aj), np.sin(aj)
-    hli, hwi = 0.5 * np.abs(bi[:, 2]), 0.5 * np.abs(bi[:, 3])
-    hlj, hwj = 0.5 * np.abs(bj[:, 2]), 0.5 * np.abs(bj[:, 3])
-    cd = np.abs(ci * cj + si * sj)  # |cos(aj - ai)|
-    sd = np.abs(ci * sj - si * cj)  # |sin(aj - ai)|
-    rx, ry = bj[:, 0] - bi[:, 0], bj[:, 1] - bi[:, 1]
-    wx, wy = vj[:, 0] - vi[:, 0], vj[:, 1] - vi[:, 1]
-    # axes (P, 4, 2): e_i, n_i, e_j, n_j
-    ax = np.stack([ci, -si, cj, -sj], axis=1)
-    ay = np.stack([si, ci, sj, cj], axis=1)
-    delta = ax * rx[:, None] + ay * ry[:, None]
-    s = ax * wx[:, None] + ay * wy[:, None]
-    radius = np.stack([
-        hli + hlj * cd + hwj * sd,
-        hwi + hlj * sd + hwj * cd,
-        hlj + hli * cd + hwi * sd,
-        hwj + hli * sd + hwi * cd,
-    ], axis=1) + tol_px
-    return _intervals(delta, s, radius, np.hypot(wx, wy))
+    axes, delta, radius = box_pair_axes(bi, bj, tol_px)
+    w = vj - vi
+    s = np.einsum("pad,pd->pa", axes, w)
+    return _intervals(delta, s, radius, np.hypot(w[:, 0], w[:, 1]))
+
+
+def box_pair_axes(bi: np.ndarray, bj: np.ndarray, tol_px: float = TOUCH_TOL_PX):
+    """The four separating axes of box pairs and the geometry on them, row by row.
+
+    ``bi``, ``bj`` (P, 5).  Returns ``axes (P, 4, 2)`` = ``e_i, n_i, e_j, n_j`` (unit), ``delta (P, 4)`` the
+    centre offset ``c_j - c_i`` on each axis (px) and ``radius (P, 4)`` the sum of the projected half-widths
+    plus ``tol_px``.  The pair overlaps at time t iff ``|delta + (axes . w) t| <= radius`` on all four.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        ai, aj = bi[:, 4], bj[:, 4]
+        ci, si = np.cos(ai), np.sin(ai)
+        cj, sj = np.cos(aj), np.sin(aj)
+        hli, hwi = 0.5 * np.abs(bi[:, 2]), 0.5 * np.abs(bi[:, 3])
+        hlj, hwj = 0.5 * np.abs(bj[:, 2]), 0.5 * np.abs(bj[:, 3])
+        cd = np.abs(ci * cj + si * sj)  # |cos(aj - ai)|
+        sd = np.abs(ci * sj - si * cj)  # |sin(aj - ai)|
+        rx, ry = bj[:, 0] - bi[:, 0], bj[:, 1] - bi[:, 1]
+        ax = np.stack([ci, -si, cj, -sj], axis=1)
+        ay = np.stack([si, ci, sj, cj], axis=1)
+        delta = ax * rx[:, None] + ay * ry[:, None]
+        radius = np.stack([
+            hli + hlj * cd + hwj * sd,
+            hwi + hlj * sd + hwj * cd,
+            hlj + hli * cd + hwi * sd,
+            hwj + hli * sd + hwi * cd,
+        ], axis=1) + tol_px
+    return np.stack([ax, ay], axis=-1), delta, radius
 
 
 def _intervals(delta: np.ndarray, s: np.ndarray, radius: np.ndarray, wnorm: np.ndarray,
                valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-axis overlap intervals of ``|delta + s t| <= radius`` combined over axes (last axis)."""
+    """Per-axis overlap intervals of ``|delta + s t| <= radius`` combined over axes (the last axis).
+
+    ``delta``, ``radius`` broadcast against ``s`` (..., A); ``wnorm`` (...,) the relative speed.
+    """
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        moving = np.abs(s) > _PARALLEL_REL * wnorm[:, None]
+        moving = np.abs(s) > _PARALLEL_REL * wnorm[..., None]
         inv = np.divide(1.0, s, out=np.zeros_like(s), where=moving)
         t1 = (-radius - delta) * inv
         t2 = (radius - delta) * inv
@@ -172,9 +186,9 @@ def _intervals(delta: np.ndarray, s: np.ndarray, radius: np.ndarray, wnorm: np.n
         if valid is not None:
             enter = np.where(valid, enter, -np.inf)
             leave = np.where(valid, leave, np.inf)
-        axis = np.argmax(np.where(np.isnan(enter), -np.inf, enter), axis=1)
-        t_enter = np.max(enter, axis=1)
-        t_leave = np.min(leave, axis=1)
+        axis = np.argmax(np.where(np.isnan(enter), -np.inf, enter), axis=-1)
+        t_enter = np.max(enter, axis=-1)
+        t_leave = np.min(leave, axis=-1)
     return t_enter, t_leave, axis
 
 

@@ -1,0 +1,127 @@
+"""TTC interval and probability of contact from the tracker's velocity covariances.
+
+Only the relative velocity ``w = v_j - v_i`` matters for the exact TTC of two translating boxes, and with
+independent track errors its covariance is ``C_i + C_j``.  Each pair is evaluated at the same fixed set of
+``n_samples`` standard-normal points (antithetic: z and -z, drawn once from ``seed``), mapped through the
+symmetric square root of the pair's covariance: ``w_s = w + sqrt(C) z_s``.  The exact TTC of every sample of
+every pair is one vectorised separating-axis call (``n_pairs x n_samples`` rows).  From the samples:
+
+* ``low``/``high``: the 5th and 95th percentiles (nearest rank, so ``inf`` samples are handled exactly:
+  ``high = inf`` when more than 5 % of the samples never touch within the horizon);
+* ``probability``: the fraction of samples with contact within ``horizon_s``.
+
+So a warning can say "9.4 s (8.8-10.1), p = 0.97".  Deterministic for a given seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .exact import TOUCH_TOL_PX, _first_contact, _intervals, box_pair_axes
+
+__all__ = ["ttc_interval", "sqrtm_psd", "standard_samples"]
+
+_SAMPLE_CACHE: dict[tuple[int, int], np.ndarray] = {}
+
+
+def standard_samples(n_samples: int, seed: int = 0) -> np.ndarray:
+    """Fixed antithetic standard-normal points (n_samples, 2) (n_samples rounded up to even).
+
+    >>> z = standard_samples(64); z.shape, bool(np.allclose(z.mean(axis=0), 0))
+    ((64, 2), True)
+    """
+    key = (int(n_samples), int(seed))
+    z = _SAMPLE_CACHE.get(key)
+    if z is None:
+        half = max(1, (int(n_samples) + 1) // 2)
+        g = np.random.default_rng(seed).standard_normal((half, 2))
+        z = np.concatenate([g, -g], axis=0)
+        _SAMPLE_CACHE[key] = z
+    return z
+
+
+def sqrtm_psd(cov: np.ndarray) -> np.ndarray:
+    """Symmetric square root of 2 x 2 covariances (..., 2, 2); negative eigenvalues clipped to 0, non-finite -> NaN.
+
+    >>> sqrtm_psd(np.diag([4.0, 9.0])).tolist()
+    [[2.0, 0.0], [0.0, 3.0]]
+    """
+    c = np.asarray(cov, dtype=np.float64)
+    ok = np.isfinite(c).all(axis=(-2, -1))
+    c = np.where(ok[..., None, None], c, 0.0)
+    c = 0.5 * (c + np.swapaxes(c, -1, -2))
+    w, v = np.linalg.eigh(c)
+    s = np.sqrt(np.clip(w, 0.0, None))
+    out = np.einsum("...ik,...k,...jk->...ij", v, s, v)
+    return np.where(ok[..., None, None], out, np.nan)
+
+
+def _nearest_rank(sorted_t: np.ndarray, q: float) -> np.ndarray:
+    s = sorted_t.shape[1]
+    k = int(np.clip(np.ceil(q * s) - 1, 0, s - 1))
+    return sorted_t[:, k]
+
+
+def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s: float = 60.0,
+                 n_samples: int = 64, seed: int = 0, quantiles: tuple[float, float] = (0.05, 0.95),
+                 touch_tol_px: float = TOUCH_TOL_PX):
+    """TTC percentiles and probability of contact within the horizon under velocity uncertainty.
+
+    ``boxes`` (N, 5) px/rad, ``velocities`` (N, 2) px/s, ``velocity_covariances`` (N, 2, 2) px²/s² (None:
+    all zero); ``pairs`` (M, 2) vessel indices, or None for all pairs; ``horizon_s`` s (> 0; contacts later
+    count as no contact); ``n_samples`` per pair (antithetic, fixed).  Returns ``(low, high, probability)``:
+    (M,) arrays for given pairs, (N, N) symmetric matrices otherwise (diagonal inf, inf, 0).  Pairs with a
+    non-finite box, velocity or covariance give ``(NaN, NaN, NaN)``.  A zero covariance gives the exact TTC
+    as both ends and probability 0 or 1.
+
+    >>> b = np.array([[0, 0, 10, 4, 0], [40, 0, 10, 4, 0]], float); v = np.array([[5.0, 0], [-5.0, 0]])
+    >>> lo, hi, p = ttc_interval(b, v, np.tile(0.25 * np.eye(2), (2, 1, 1)), pairs=[[0, 1]])
+    >>> bool(lo[0] < 3.0 < hi[0]), round(float(p[0]), 2)  # 2 % of samples drift 2 px sideways and miss
+    (True, 0.98)
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    v = np.asarray(velocities, dtype=np.float64).reshape(-1, 2)
+    n = len(b)
+    if len(v) != n:
+        raise ValueError(f"ttc_interval: {n} boxes but {len(v)} velocities")
+    cov = np.zeros((n, 2, 2)) if velocity_covariances is None else np.asarray(velocity_covariances, np.float64)
+    if cov.shape != (n, 2, 2):
+        raise ValueError(f"velocity_covariances must have shape ({n}, 2, 2), got {cov.shape}")
+    as_matrix = pairs is None
+    if as_matrix:
+        i, j = np.triu_indices(n, 1)
+    else:
+        pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        i, j = pr[:, 0], pr[:, 1]
+    m = len(i)
+    z = standard_samples(n_samples, seed)
+    s = len(z)
+    if m:
+        with np.errstate(invalid="ignore", over="ignore"):
+            root = sqrtm_psd(cov[i] + cov[j])  # (M, 2, 2)
+            w = v[j] - v[i]
+            ws = w[:, None, :] + np.einsum("mab,sb->msa", root, z)  # (M, S, 2)
+            # The pair's axes and geometry are shared by its samples; only the axis speeds differ.
+            axes, delta, radius = box_pair_axes(b[i], b[j], touch_tol_px)
+            speed = np.einsum("mad,msd->msa", axes, ws)  # (M, S, 4)
+            t_enter, t_leave, _ = _intervals(delta[:, None, :], speed, radius[:, None, :],
+                                             np.hypot(ws[..., 0], ws[..., 1]))
+            t = _first_contact(t_enter, t_leave, horizon_s)
+            t.sort(axis=1)
+            low = _nearest_rank(t, quantiles[0])
+            high = _nearest_rank(t, quantiles[1])
+            prob = np.mean(np.isfinite(t), axis=1)
+            bad = ~(np.isfinite(b[i]).all(axis=1) & np.isfinite(b[j]).all(axis=1) & np.isfinite(w).all(axis=1)
+                    & np.isfinite(root).all(axis=(1, 2)))
+        low[bad] = high[bad] = prob[bad] = np.nan
+    else:
+        low = high = prob = np.zeros(0)
+    if not as_matrix:
+        return low, high, prob
+    lo_m = np.full((n, n), np.inf)
+    hi_m = np.full((n, n), np.inf)
+    p_m = np.zeros((n, n))
+    for mat, val in ((lo_m, low), (hi_m, high), (p_m, prob)):
+        mat[i, j] = val
+        mat[j, i] = val
+    return lo_m, hi_m, p_m

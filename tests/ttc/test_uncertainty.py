@@ -1,0 +1,94 @@
+"""TTC interval and contact probability from velocity covariances."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from harborwatch.ttc import ttc_matrix, ttc_pairs
+from harborwatch.ttc.uncertainty import sqrtm_psd, standard_samples, ttc_interval
+
+
+def _scene():
+    boxes = np.array([[0, 0, 40, 10, 0], [200, 5, 30, 8, np.pi], [100, -150, 50, 12, np.pi / 2],
+                      [-300, 300, 20, 6, 0.3]], float)
+    vel = np.array([[5.0, 0], [-15.0, 0], [0, 10.0], [0.5, 0.2]])
+    return boxes, vel
+
+
+def test_zero_covariance_gives_exact_ttc():
+    boxes, vel = _scene()
+    lo, hi, p = ttc_interval(boxes, vel, np.zeros((4, 2, 2)), horizon_s=60)
+    t = ttc_matrix(boxes, vel, horizon_s=60)
+    np.testing.assert_array_equal(lo, t)
+    np.testing.assert_array_equal(hi, t)
+    np.testing.assert_array_equal(p, np.where(np.isfinite(t), 1.0, 0.0) * (1 - np.eye(4)))
+    for m in (lo, hi, p):
+        np.testing.assert_array_equal(m, m.T)
+
+
+def test_percentiles_match_independent_monte_carlo():
+    boxes, vel = _scene()
+    cov = np.array([np.diag([1.0, 0.5]), [[2.0, 0.7], [0.7, 1.0]], np.diag([0.3, 3.0]), np.eye(2)])
+    pairs = np.array([[0, 1], [0, 2], [1, 2]])
+    lo, hi, p = ttc_interval(boxes, vel, cov, pairs=pairs, horizon_s=60, n_samples=4000, seed=1)
+    rng = np.random.default_rng(99)
+    for k, (a, b) in enumerate(pairs):
+        m = 40000
+        va = vel[a] + rng.multivariate_normal(np.zeros(2), cov[a], m)
+        vb = vel[b] + rng.multivariate_normal(np.zeros(2), cov[b], m)
+        t = ttc_pairs(np.repeat(boxes[a:a + 1], m, 0), np.repeat(boxes[b:b + 1], m, 0), va, vb, 60.0)
+        assert p[k] == pytest.approx(np.isfinite(t).mean(), abs=0.03)
+        ts = np.sort(t)
+        ref_lo, ref_hi = ts[int(0.05 * m)], ts[int(0.95 * m)]
+        if np.isfinite(ref_lo):
+            assert lo[k] == pytest.approx(ref_lo, rel=0.03)
+        if np.isfinite(ref_hi):
+            assert hi[k] == pytest.approx(ref_hi, rel=0.03)
+        else:
+            assert np.isinf(hi[k])
+    assert 0 < p.min() and (lo[np.isfinite(lo)] < hi[np.isfinite(lo)]).all()
+
+
+def test_interval_widens_with_covariance_and_brackets_nominal():
+    boxes, vel = _scene()
+    t = ttc_matrix(boxes, vel)[0, 1]
+    widths = []
+    for s2 in (0.0005, 0.005, 0.02):
+        lo, hi, p = ttc_interval(boxes, vel, np.tile(s2 * np.eye(2), (4, 1, 1)), pairs=[[0, 1]])
+        assert lo[0] <= t <= hi[0]
+        widths.append(hi[0] - lo[0])
+    assert widths[0] < widths[1] < widths[2]
+
+
+def test_near_miss_has_intermediate_probability():
+    boxes = np.array([[0, 0, 40, 10, 0], [0, 100, 40, 10, 0]], float)
+    vel = np.array([[0.0, 0], [2.3, -5.0]])  # passes 1.4 px clear of the bow
+    assert np.isinf(ttc_matrix(boxes, vel)[0, 1])
+    lo, hi, p = ttc_interval(boxes, vel, np.tile(0.5 * np.eye(2), (2, 1, 1)), pairs=[[0, 1]])
+    assert 0.05 < p[0] < 0.95 and np.isinf(hi[0])
+
+
+def test_bad_input_and_shapes():
+    boxes, vel = _scene()
+    cov = np.tile(np.eye(2), (4, 1, 1))
+    cov[3] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lo, hi, p = ttc_interval(boxes, vel, cov, pairs=[[0, 3], [0, 1]])
+        assert np.isnan([lo[0], hi[0], p[0]]).all() and np.isfinite(lo[1])
+        e = ttc_interval(boxes, vel, cov, pairs=np.zeros((0, 2), int))
+        assert all(x.shape == (0,) for x in e)
+        m = ttc_interval(np.zeros((0, 5)), np.zeros((0, 2)), np.zeros((0, 2, 2)))
+        assert all(x.shape == (0, 0) for x in m)
+        lo, hi, p = ttc_interval(boxes, vel, None)
+        assert lo.shape == (4, 4)
+    with pytest.raises(ValueError):
+        ttc_interval(boxes, vel, np.zeros((3, 2, 2)))
+    # A non-PSD covariance (numerical noise) is clipped, not an error.
+    r = sqrtm_psd(np.array([[1.0, 0.0], [0.0, -1e-12]]))
+    assert np.isfinite(r).all() and r[1, 1] == 0
+    z = standard_samples(63, seed=3)
+    assert len(z) == 64 and np.allclose(z[:32], -z[32:])

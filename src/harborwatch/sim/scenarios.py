@@ -276,7 +276,7 @@ def _camera(kind: str, rng: np.random.Generator, width: int, height: int, centre
                            roll=float(roll), scale=1.5)
         speed = rng.uniform(2.0, 5.0) * gsd / 0.3
         direction = rng.uniform(0, 2 * np.pi)
-        rate = (speed * math.cos(direction), speed * math.sin(direction), float(rng.uniform(-0.06, 0.06) * alt / 10),
+        rate = (speed * math.cos(direction), speed * math.sin(direction), float(rng.uniform(0.02, 0.06) * rng.choice([-1, 1]) * alt / 10),
                 float(np.deg2rad(rng.uniform(1.0, 2.5)) * rng.choice([-1, 1])), 0.0, 0.0)
         path = CameraPath(base.pose0, rate, base.jitter, base.freq, base.phase)
     else:

@@ -3,7 +3,8 @@
 * Box: the minimum-area rectangle (:func:`harborwatch.geometry.box_from_points`, float64 rotating calipers)
   of the vessel's true hull outline projected through the camera, px, DESIGN.md convention.
 * Velocity: the time derivative of that box centre, px/s, by a central difference with ``dt = 1e-4 s``
-  (the box centre is a smooth function of time between changes of the calipers' edge).
+  on the calipers' branch chosen at t (the same outline edge), so a switch between two nearly equal
+  minimum-area candidates cannot produce a spurious jump.
 * Visibility: visible label pixels (``labels == id`` in the rendered frame) / pixels of the full projected
   outline rasterised without clipping by the project's fill convention
   (:func:`harborwatch.sim.render.labels.fill_label`).  Occluders and frame edges reduce it.
@@ -142,13 +143,41 @@ def projected_boxes(world: World, camera: Camera, t: float) -> np.ndarray:
     return np.array([_box_from_points(p) for p in projected_outlines(world, camera, t)])
 
 
+def _edge_of_box(points: np.ndarray, angle: float) -> int:
+    """Index k of the polygon edge (k -> k+1) whose direction is closest to ``angle`` modulo pi/2."""
+    d = np.roll(points, -1, axis=0) - points
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    diff = np.abs((ang - angle + np.pi / 4) % (np.pi / 2) - np.pi / 4)
+    diff[np.hypot(d[:, 0], d[:, 1]) < 1e-9] = np.inf
+    return int(np.argmin(diff))
+
+
+def _centre_along_edge(points: np.ndarray, k: int) -> np.ndarray:
+    """Centre (2,) of the rectangle enclosing ``points`` with a side parallel to edge ``k``."""
+    d = points[(k + 1) % len(points)] - points[k]
+    u = d / np.hypot(d[0], d[1])
+    v = np.array([-u[1], u[0]])
+    pu, pv = points @ u, points @ v
+    return u * (pu.max() + pu.min()) / 2 + v * (pv.max() + pv.min()) / 2
+
+
 def box_velocities(world: World, camera: Camera, t: float, dt: float = VELOCITY_DT) -> np.ndarray:
-    """(N, 2) px/s: central difference of the projected box centres over ``t +- dt``."""
+    """(N, 2) px/s: central difference over ``t +- dt`` of the projected box centres.
+
+    The rectangle is kept on the calipers' branch chosen at ``t`` (the same outline edge), so a switch of
+    the minimum-area edge between ``t - dt`` and ``t + dt`` (two nearly equal candidates, e.g. the two long
+    sides of a hull seen in perspective) does not show up as a spurious jump.
+    """
     if not world.vessels:
         return np.zeros((0, 2))
-    plus = projected_boxes(world, camera, t + dt)[:, :2]
-    minus = projected_boxes(world, camera, t - dt)[:, :2]
-    return (plus - minus) / (2 * dt)
+    now = projected_outlines(world, camera, t)
+    plus = projected_outlines(world, camera, t + dt)
+    minus = projected_outlines(world, camera, t - dt)
+    out = np.zeros((len(now), 2))
+    for i, p in enumerate(now):
+        k = _edge_of_box(p, float(_box_from_points(p)[4]))
+        out[i] = (_centre_along_edge(plus[i], k) - _centre_along_edge(minus[i], k)) / (2 * dt)
+    return out
 
 
 def full_pixel_counts(outlines_px: list[np.ndarray]) -> np.ndarray:

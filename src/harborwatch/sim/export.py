@@ -35,7 +35,8 @@ import numpy as np
 
 from ..types import CLASSES
 from .scenarios import Scenario, ScenarioError, build_scenario
-from .truth import (VELOCITY_DT, box_velocities, full_pixel_counts, projected_boxes, ttc_table, visible_boxes)
+from .truth import (VELOCITY_DT, box_velocities, full_pixel_counts, projected_outlines, ttc_table,
+                    visible_boxes)
 
 __all__ = ["simulate", "write_scenario", "FrameTruth", "frame_truth", "OBJECT_COLUMNS", "TTC_COLUMNS"]
 
@@ -64,11 +65,11 @@ def frame_truth(scenario: Scenario, t: float, labels: np.ndarray) -> FrameTruth:
     """Truth at time ``t`` s given the rendered frame's ``labels`` (H, W) (truth id per pixel, 0 = none)."""
     world, cam = scenario.world, scenario.camera
     ids = world.ids
-    outlines = [cam.project(h, t) for h in world.hulls(t)]
+    outlines = projected_outlines(world, cam, t)
     from ..geometry import box_from_points
 
     boxes = (np.array([box_from_points(p)[0] for p in outlines]) if outlines else np.zeros((0, 5)))
-    vel = box_velocities(world, cam, t, VELOCITY_DT)
+    vel = box_velocities(world, cam, t, VELOCITY_DT, boxes=boxes, outlines=outlines)
     full = full_pixel_counts(outlines)
     visible, aabb = visible_boxes(labels, ids, outlines)
     with np.errstate(divide="ignore", invalid="ignore"):

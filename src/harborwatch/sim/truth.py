@@ -34,8 +34,8 @@ from .camera import Camera
 from .render.labels import fill_label
 from .world import Motion, VesselSpec, World, body_to_world
 
-__all__ = ["Contact", "first_contact", "pair_contacts", "ttc_table", "projected_boxes", "box_velocities",
-           "full_pixel_counts", "visible_boxes", "CONTACT_TOLERANCE_M", "VELOCITY_DT"]
+__all__ = ["Contact", "first_contact", "pair_contacts", "ttc_table", "projected_outlines", "projected_boxes",
+           "box_velocities", "full_pixel_counts", "visible_boxes", "CONTACT_TOLERANCE_M", "VELOCITY_DT"]
 
 #: Polygon distance (m) below which two outlines count as touching.
 CONTACT_TOLERANCE_M = 1e-10
@@ -132,8 +132,13 @@ def ttc_table(contacts: list[Contact], frame_times: np.ndarray) -> np.ndarray:
 
 
 def projected_outlines(world: World, camera: Camera, t: float) -> list[np.ndarray]:
-    """The N hull outlines at ``t`` projected to pixels, (K_i, 2) each."""
-    return [camera.project(h, t) for h in world.hulls(t)]
+    """The N hull outlines at ``t`` projected to pixels, (K_i, 2) each (one homography for all)."""
+    h = camera.homography(t)
+    out = []
+    for p in world.hulls(t):
+        q = p @ h[:, :2].T + h[:, 2]
+        out.append(q[:, :2] / q[:, 2:3])
+    return out
 
 
 def projected_boxes(world: World, camera: Camera, t: float) -> np.ndarray:
@@ -161,21 +166,25 @@ def _centre_along_edge(points: np.ndarray, k: int) -> np.ndarray:
     return u * (pu.max() + pu.min()) / 2 + v * (pv.max() + pv.min()) / 2
 
 
-def box_velocities(world: World, camera: Camera, t: float, dt: float = VELOCITY_DT) -> np.ndarray:
+def box_velocities(world: World, camera: Camera, t: float, dt: float = VELOCITY_DT,
+                   boxes: np.ndarray | None = None, outlines: list[np.ndarray] | None = None) -> np.ndarray:
     """(N, 2) px/s: central difference over ``t +- dt`` of the projected box centres.
 
     The rectangle is kept on the calipers' branch chosen at ``t`` (the same outline edge), so a switch of
     the minimum-area edge between ``t - dt`` and ``t + dt`` (two nearly equal candidates, e.g. the two long
-    sides of a hull seen in perspective) does not show up as a spurious jump.
+    sides of a hull seen in perspective) does not show up as a spurious jump.  ``boxes`` (N, 5) and
+    ``outlines`` at ``t``, when already known, save recomputing them.
     """
     if not world.vessels:
         return np.zeros((0, 2))
-    now = projected_outlines(world, camera, t)
+    now = projected_outlines(world, camera, t) if outlines is None else outlines
+    if boxes is None:
+        boxes = np.array([_box_from_points(p) for p in now])
     plus = projected_outlines(world, camera, t + dt)
     minus = projected_outlines(world, camera, t - dt)
     out = np.zeros((len(now), 2))
     for i, p in enumerate(now):
-        k = _edge_of_box(p, float(_box_from_points(p)[4]))
+        k = _edge_of_box(p, float(boxes[i, 4]))
         out[i] = (_centre_along_edge(plus[i], k) - _centre_along_edge(minus[i], k)) / (2 * dt)
     return out
 

@@ -1,0 +1,108 @@
+"""The harborwatch command: listing, simulate/demo output, and one-line errors on bad input."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from harborwatch.cli import build_parser, main
+from harborwatch.sim import list_presets
+
+
+def _run(argv, capsys):
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def _no_scenario_left(folder):
+    if not folder.exists():
+        return True
+    hidden = [p for p in folder.iterdir() if p.name.startswith(".")]
+    return not hidden and not any(p.name == "scenario.json" for p in folder.rglob("scenario.json"))
+
+
+def test_scenarios_lists_every_preset_one_line_each(capsys):
+    rc, out, _ = _run(["scenarios"], capsys)
+    lines = out.strip().splitlines()
+    assert rc == 0 and len(lines) == len(list_presets())
+    assert [ln.split()[0] for ln in lines] == list(list_presets())
+    assert any("all-vs-all" in ln and "pass through" in ln for ln in lines)
+
+
+def test_every_command_has_help(capsys):
+    for cmd in ("demo", "simulate", "scenarios", "bench"):
+        rc, out, _ = _run([cmd, "--help"], capsys)
+        assert rc == 0 and "usage" in out.lower()
+    assert {"demo", "simulate", "scenarios", "bench"} <= set(build_parser()._subparsers._group_actions[0].choices)
+
+
+def test_simulate_writes_the_folder(tmp_path, capsys):
+    out = tmp_path / "s"
+    rc, text, _ = _run(["simulate", "angle-30", "--frames", "3", "--out", str(out), "--preview",
+                        "-o", "width=320", "-o", "height=180"], capsys)
+    assert rc == 0 and str(out) in text
+    for name in ("scenario.json", "video.mp4", "truth/objects.csv", "truth/ttc.csv", "truth/gt.txt", "preview.png"):
+        assert (out / name).is_file(), name
+    assert not (out / "truth/instances.json").exists()
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "no-such-preset"],
+    ["simulate", "angle-0"],
+    ["simulate", "angle-180"],
+    ["simulate", "all-vs-all", "--frames", "0"],
+    ["simulate", "all-vs-all", "--frames", "-3"],
+    ["simulate", "all-vs-all", "--seed", "x"],
+    ["simulate", "random", "-o", "speed=-2"],
+    ["simulate", "angle-40", "-o", "speed=-1"],
+    ["simulate", "random", "-o", "max_length=5000"],
+    ["simulate", "angle-40", "-o", "length=900"],
+    ["simulate", "random", "-o", "camera=spinning"],
+    ["simulate", "all-vs-all", "-o", "colour=blue"],
+    ["simulate", "all-vs-all", "-o", "width=nan"],
+])
+def test_bad_input_is_one_line_nonzero_and_writes_nothing(argv, tmp_path, capsys):
+    out = tmp_path / "out"
+    rc, _, err = _run([*argv, "--out", str(out)], capsys)
+    assert rc not in (0, None)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in err
+    assert not out.exists() and _no_scenario_left(tmp_path)
+
+
+def test_unwritable_output_is_one_line_error(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(blocker / "sub")], capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "cannot write" in err
+    if os.geteuid() != 0:  # root ignores permission bits
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        try:
+            rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(ro / "x")], capsys)
+            assert rc == 2 and len(err.strip().splitlines()) == 1
+            assert not (ro / "x").exists()
+        finally:
+            ro.chmod(0o700)
+
+
+def test_refuses_to_replace_a_foreign_folder(tmp_path, capsys):
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "keep.txt").write_text("precious")
+    rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(foreign)], capsys)
+    assert rc == 2 and "refusing" in err and (foreign / "keep.txt").read_text() == "precious"
+
+
+def test_console_script_exit_status(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "harborwatch.cli", "simulate", "nope", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "unknown scenario" in proc.stderr

@@ -101,13 +101,14 @@ class Harbor:
         if self._blocked is None:
             polys = [shapely.Polygon(np.asarray(p, float)) for p in self.land if len(p) >= 3]
             polys += [shapely.Polygon(p.corners()) for p in self.props if p.kind in ("pontoon", "finger")]
+            polys += [shapely.Point(p.x, p.y).buffer(p.length / 2, 8) for p in self.props if p.kind == "buoy"]
             polys = [p if p.is_valid else p.buffer(0) for p in polys]
             self._blocked = shapely.union_all(polys) if polys else shapely.Polygon()
             shapely.prepare(self._blocked)
         return self._blocked
 
     def water_mask_contains(self, pts) -> np.ndarray:
-        """(M,) bool: True where a world point (m) is open water: not on land and not on a pontoon.
+        """(M,) bool: True where a world point (m) is open water: not on land, a pontoon or a buoy.
 
         ``pts`` is (M, 2) or (2,); non-finite points are reported as not water (False).  Example:
         ``Harbor().water_mask_contains([[0, 0]])`` -> ``array([ True])`` (no land at all).

@@ -144,12 +144,19 @@ class OccluderSprites:
             self.color = (225, 225, 225) if r.random() < 0.4 else (50, 50, 55)
             self.frames = [self._drone(r)]
         else:
+            self.color = (0, 0, 0)
             self.frames = [self._cloud(r)]
 
     def _canvas(self, extent: float):
         s = int(np.ceil(extent + 4 * self.spec.blur + 4))
         s += (s + 1) % 2
-        return s, np.zeros((s, s), np.uint8), np.zeros((s, s, 3), np.uint8)
+        img = np.empty((s, s, 3), np.uint8)
+        img[:] = np.asarray(self.color, np.float64).astype(np.uint8)   # the blurred fringe takes the body colour
+        return s, np.zeros((s, s), np.uint8), img
+
+    def _blurred_image(self, img: np.ndarray) -> np.ndarray:
+        import cv2
+        return cv2.GaussianBlur(img, (0, 0), self.spec.blur) if self.spec.blur >= 0.5 else img
 
     def _blurred(self, alpha: np.ndarray) -> np.ndarray:
         import cv2
@@ -186,7 +193,7 @@ class OccluderSprites:
             tip = w.copy()
             tip[[0, 3]] = w[[1, 2]] * 0.75 + w[[0, 3]] * 0.25
             self._poly(img, tip, c, self.tip)
-        return img, self._blurred(alpha)
+        return self._blurred_image(img), self._blurred(alpha)
 
     def _drone(self, r):
         S = self.spec.size
@@ -211,7 +218,7 @@ class OccluderSprites:
         body = np.array([[-1, -0.6], [1, -0.6], [1.2, 0], [1, 0.6], [-1, 0.6]]) * S * 0.11
         self._poly(alpha, body, c, 255)
         self._poly(img, body, c, self.color)
-        return img, self._blurred(alpha)
+        return self._blurred_image(img), self._blurred(alpha)
 
     def _cloud(self, r):
         import cv2

@@ -153,57 +153,60 @@ def ttc_pairs_corner(c1, u1, speed1, hl1, hw1, c2, u2, speed2, hl2, hw2,
     b = (dy * ex1 - dx * ey1) * inv  # -(d x e1) / sin α
     csc = np.abs(inv)
     cot = C * csc
-    s_w1c, s_w2s = hw1 * cot, hw2 * csc
-    t_w1s, t_w2c = hw1 * csc, hw2 * cot
-    s_LL, s_LR, s_RL, s_RR = a + s_w2s - s_w1c, a - s_w2s - s_w1c, a + s_w2s + s_w1c, a - s_w2s + s_w1c
-    t_LL, t_LR, t_RL, t_RR = b + t_w2c - t_w1s, b - t_w2c - t_w1s, b + t_w2c + t_w1s, b - t_w2c + t_w1s
-    # ---- the 16 signed distances D = (P - K) · e (time to intersection x speed, eqs. 3-4) ----
-    # front corners (A, B) sit at +hl along the direction, rear corners (C, D) at -hl
-    A1_LL, D1_LL = s_LL - hl1, s_LL + hl1
-    A1_LR, D1_LR = s_LR - hl1, s_LR + hl1
-    B1_RL, C1_RL = s_RL - hl1, s_RL + hl1
-    B1_RR, C1_RR = s_RR - hl1, s_RR + hl1
-    A2_LL, D2_LL = t_LL - hl2, t_LL + hl2
-    B2_LR, C2_LR = t_LR - hl2, t_LR + hl2
-    A2_RL, D2_RL = t_RL - hl2, t_RL + hl2
-    B2_RR, C2_RR = t_RR - hl2, t_RR + hl2
+    s_L, s_R = a - hw1 * cot, a + hw1 * cot  # s on the left / right line of 1, before the o2 term
+    t_L, t_R = b + hw2 * cot, b - hw2 * cot  # t on the left / right line of 2, before the o1 term
+    s_w2, t_w1 = hw2 * csc, hw1 * csc
+    s_LL, s_LR, s_RL, s_RR = s_L + s_w2, s_L - s_w2, s_R + s_w2, s_R - s_w2
+    t_LL, t_LR, t_RL, t_RR = t_L - t_w1, t_R - t_w1, t_L + t_w1, t_R + t_w1
+    # ---- the 16 signed distances and times (eqs. 3-4) ----
+    # At P_XY the corners of 1 on line X are at D = s_XY - k1 and those of 2 on line Y at D = t_XY - k2,
+    # with k = +hl for the front corners (A, B) and -hl for the rear ones (C, D); T = D / v.  Every test of
+    # the tables compares a time of 1 with a time of 2 at one vertex; multiplied by v1 v2 >= 0:
+    #   v1 v2 (T_K^1(P) - T_J^2(P)) = v2 (s_P - k1) - v1 (t_P - k2) = X_P - v2 k1 + v1 k2,
+    #   X_P = v2 s_P - v1 t_P,
+    # so each table condition is X_P against a constant made of v2 hl1 and v1 hl2 (no division by a speed,
+    # which is what lets one vessel be at rest).
+    X_LL, X_LR, X_RL, X_RR = v2 * s_LL - v1 * t_LL, v2 * s_LR - v1 * t_LR, v2 * s_RL - v1 * t_RL, v2 * s_RR - v1 * t_RR
+    a1, a2 = v2 * hl1, v1 * hl2  # v2 k1 and v1 k2 of a front corner
+    Q, R = a1 + a2, a1 - a2
 
     tol = 1e-12 * (1.0 + hl1 + hl2 + np.abs(a) + np.abs(b)) * (v1 + v2)  # px * px/s, for exact ties
     use_i = general & (C >= -parallel_tol)  # Table I: α < 90° (both tables at α = 90°)
     use_ii = general & (C <= parallel_tol)  # Table II: α > 90°
+    inv_v1, inv_v2, inv_v12 = 1.0 / v1, 1.0 / v2, 1.0 / (v1 + v2)  # inf where at rest: those lanes drop out
 
     def masked(t, ok):  # t where ok and t >= 0 (clamped at 0), else _BIG; NaN-free
         ok = ok & (t >= -1e-9)
         return np.fmax(t, (~ok) * _BIG)
 
-    def side(DX, DY, DK, vK, vS, use):
-        # corner K (speed vK) meets the other's side XY (speed vS, X its front end) at the vertex:
-        # T_X <= T_K <= T_Y, both sides multiplied by vK * vS >= 0
-        ok = use & (vK > 0.0) & (vK * DX <= vS * DK + tol) & (vS * DK <= vK * DY + tol)
-        return masked(DK / vK, ok), None
+    def side(X, centre, half, D, inv_vK, use):
+        # corner K meets the other's side at the vertex P: T_front <= T_K <= T_rear, i.e. (times v1 v2)
+        # |X_P - centre| <= half; TTC = T_K = D_K / v_K (inf / NaN when K is at rest: dropped)
+        ok = use & (np.abs(X - centre) <= half + tol)
+        return masked(D * inv_vK, ok), None
 
-    def face(DK0, DK1, DF0, DF1, vK, vF, use):
-        # corner K runs from P0 to P1 on its line; the face crosses that line at P0 at T_F0, at P1 at T_F1
-        h0 = vF * DK0 - vK * DF0  # = vK vF (T_K(P0) - T_F0(P0))
-        h1 = vF * DK1 - vK * DF1
-        ok = use & (h0 * h1 <= 0.0) & (h0 != h1)
-        lam = h0 / (h0 - h1)
-        # the time at the root, where D_K = vK t and D_F = vF t: (D_K + D_F) / (vK + vF), defined when
-        # either moves (the paper's t* = T_K(P0) + λ (T_K(P1) - T_K(P0)) when K moves)
-        t = (DK0 + DF0 + lam * (DK1 - DK0 + DF1 - DF0)) / (vK + vF)
-        return masked(t, ok), lam
+    def face(X0, X1, c, S0, S1, k, use):
+        # corner K runs from P0 to P1 on its line, the face crosses that line at P0 (at T_F0) and P1 (T_F1):
+        # g = T_K - T_F, and v1 v2 g = +-(X - c) at P0 and P1; contact iff g0 g1 <= 0 and g0 != g1, at
+        # λ = g0 / (g0 - g1) in [0, 1]; there D_K = vK t and D_F = vF t, so t* = (D_K + D_F) / (v1 + v2)
+        # with D_K + D_F = s + t - k1 - k2 = S - k (the paper's t* = T_K(P0) + λ (T_K(P1) - T_K(P0)))
+        lam = (X0 - c) / (X0 - X1)
+        ok = use & (lam >= 0.0) & (lam <= 1.0)
+        return masked((S0 + lam * (S1 - S0) - k) * inv_v12, ok), lam
 
+    S_LL, S_LR, S_RL, S_RR = s_LL + t_LL, s_LR + t_LR, s_RL + t_RL, s_RR + t_RR
+    k_ff, k_fr = hl1 + hl2, hl1 - hl2  # k1 + k2: front with front, front of 1 with rear of 2
     cands = (
-        side(B2_LR, C2_LR, A1_LR, v1, v2, use_i),            # 1  A1 -> right side of 2 at P_LR
-        side(A1_LR, D1_LR, B2_LR, v2, v1, use_i),            # 2  B2 -> left side of 1 at P_LR
-        face(C2_LR, C2_RR, A1_LR, B1_RR, v2, v1, use_i),     # 3  C2 -> front of 1, P_LR..P_RR
-        face(D1_LL, D1_LR, A2_LL, B2_LR, v1, v2, use_i),     # 4  D1 -> front of 2, P_LL..P_LR
-        face(A2_LL, A2_RL, D1_LL, C1_RL, v2, v1, use_i),     # 5  A2 -> rear of 1,  P_LL..P_RL
-        face(B1_RL, B1_RR, D2_RL, C2_RR, v1, v2, use_i),     # 6  B1 -> rear of 2,  P_RL..P_RR
-        face(A1_LL, A1_LR, A2_LL, B2_LR, v1, v2, use_ii),    # 7  A1 -> front of 2, P_LL..P_LR
-        face(B2_LR, B2_RR, A1_LR, B1_RR, v2, v1, use_ii),    # 8  B2 -> front of 1, P_LR..P_RR
-        side(A1_LL, D1_LL, A2_LL, v2, v1, use_ii),           # 9  A2 -> left side of 1 at P_LL
-        side(B2_RR, C2_RR, B1_RR, v1, v2, use_ii),           # 10 B1 -> right side of 2 at P_RR
+        side(X_LR, a1, a2, s_LR - hl1, inv_v1, use_i),              # 1  A1 -> right side of 2 at P_LR
+        side(X_LR, -a2, a1, t_LR - hl2, inv_v2, use_i),             # 2  B2 -> left side of 1 at P_LR
+        face(X_LR, X_RR, Q, S_LR, S_RR, k_fr, use_i),               # 3  C2 -> front of 1, P_LR..P_RR
+        face(X_LL, X_LR, -Q, S_LL, S_LR, -k_fr, use_i),             # 4  D1 -> front of 2, P_LL..P_LR
+        face(X_LL, X_RL, -Q, S_LL, S_RL, -k_fr, use_i),             # 5  A2 -> rear of 1,  P_LL..P_RL
+        face(X_RL, X_RR, Q, S_RL, S_RR, k_fr, use_i),               # 6  B1 -> rear of 2,  P_RL..P_RR
+        face(X_LL, X_LR, R, S_LL, S_LR, k_ff, use_ii),              # 7  A1 -> front of 2, P_LL..P_LR
+        face(X_LR, X_RR, R, S_LR, S_RR, k_ff, use_ii),              # 8  B2 -> front of 1, P_LR..P_RR
+        side(X_LL, -a2, a1, t_LL - hl2, inv_v2, use_ii),            # 9  A2 -> left side of 1 at P_LL
+        side(X_RR, a1, a2, s_RR - hl1, inv_v1, use_ii),             # 10 B1 -> right side of 2 at P_RR
     )
 
     # ---- parallel / anti-parallel headings: 1-D along the common direction (e2 = sign(cos α) e1) ----
@@ -314,8 +317,10 @@ def ttc_matrix_corner(boxes, velocities, return_details: bool = False, *, min_sp
                                tol_px=1e-6)
     else:
         i, j = _pairs(n)
+    feat = np.stack([c[:, 0], c[:, 1], u[:, 0], u[:, 1], speed, hl, hw])  # (7, N): one gather per side
+    fi, fj = np.take(feat, i, axis=1), np.take(feat, j, axis=1)
     with np.errstate(all="ignore"):  # masked-out lanes divide by 0; huge finite inputs may overflow
-        out = ttc_pairs_corner(c[i], u[i], speed[i], hl[i], hw[i], c[j], u[j], speed[j], hl[j], hw[j],
+        out = ttc_pairs_corner(fi[0:2].T, fi[2:4].T, fi[4], fi[5], fi[6], fj[0:2].T, fj[2:4].T, fj[4], fj[5], fj[6],
                                parallel_tol=parallel_tol, details=return_details)
     t = out[0] if return_details else out
     pair_ok = valid[i] & valid[j]

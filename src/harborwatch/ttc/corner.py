@@ -27,14 +27,16 @@ Choices, documented:
 * **Mirror normalisation**: α is wrapped to (-180°, 180°]; a pair with α < 0 is mirrored (y -> -y), which
   turns α into -α and swaps A<->B, C<->D and left<->right.  It is done by flipping the sign of the cross
   products, not by copying coordinates; the reported corner and side names are mapped back.
-* **Stationary vessel** (speed <= ``min_speed``, default 1e-6 px/s, is treated as speed 0): its direction is
-  its box angle (bow or stern does not matter when it does not move).  Its times to intersection are ±inf,
-  so every comparison of the tables is multiplied through by the (non-negative) speeds:
-  ``T_X^j <= T_K^i``  becomes  ``v_i D_X^j <= v_j D_K^i``, and the face test uses
-  ``h = v_F D_K - v_K D_F`` (= v_K v_F g).  For two moving vessels this is the paper's test exactly; as a
-  speed goes to 0 it is its limit, which is the right geometry for a vessel at rest (a side spans a point
-  iff the point lies between its ends).  A side contact whose hitting corner is at rest needs the corner to
-  lie exactly on the other's line and is not counted.  Both at rest: inf unless overlapping now.
+* **Stationary vessel** (speed <= ``min_speed``, default 1e-6 px/s, is treated as speed 0 and its tiny
+  motion ignored): its direction is its box angle (bow or stern does not matter when it does not move).
+  Its times to intersection are ±inf, so every comparison of the tables is multiplied through by the
+  (non-negative) speeds: at vertex P, ``v1 v2 (T_K^1(P) - T_J^2(P)) = X_P - v2 k1 + v1 k2`` with
+  ``X_P = v2 s_P - v1 t_P`` (s, t the distances of P along the two lines, k = ±half length the corner's
+  offset), and the face test's ``g = T_K - T_F`` becomes ``v1 v2 g``.  For two moving vessels this is the
+  paper's test exactly; as a speed goes to 0 it is its limit, which is the right geometry for a vessel at
+  rest (a side spans a point iff the point lies between its ends).  A side contact whose hitting corner is
+  at rest needs the corner to lie exactly on the other's line and is not counted.  Both at rest: inf unless
+  overlapping now.
 * **Parallel / anti-parallel** headings (|sin α| <= ``parallel_tol``), where the side lines do not meet:
   a 1-D fallback along the common direction — the lateral offsets must overlap, then the longitudinal gap
   over the closing speed.  Exact for aligned boxes.

@@ -55,6 +55,12 @@ def test_retrieval_metrics_on_hand_made_embeddings():
     assert m["rank1"] == 1.0 and m["mAP"] == 1.0 and m["gap"] == pytest.approx(1.0)
     m = retrieval_metrics(e, np.array([0, 1, 0, 1, 0, 1]), np.zeros(6, int), fr)
     assert m["rank1"] < 1.0 and m["gap"] < 0.5
+    # only frames >= 2 apart: each vessel's frame 0 and frame 2 see each other, frame 1 has no candidate
+    m = retrieval_metrics(e, lab, np.zeros(6, int), fr, min_frame_gap=2)
+    assert m["queries"] == 4 and m["rank1"] == 1.0
+    # two scenes are never compared with each other
+    m = retrieval_metrics(e, lab, np.array([0, 0, 0, 1, 1, 1]), fr)
+    assert m["queries"] == 0 and np.isnan(m["rank1"])
 
 
 def test_synthetic_data_is_deterministic():

@@ -136,28 +136,64 @@ def filter_low_visibility(iou: np.ndarray, required: np.ndarray, threshold: floa
     return keep, rows[drop], cols[drop]
 
 
+def _pair_ious(a: np.ndarray, b: np.ndarray, iou_fn: Optional[IouFn]) -> np.ndarray:
+    """IoU of row-aligned box pairs a (P, 5), b (P, 5); 0 for invalid boxes and far-apart pairs."""
+    out = np.zeros(len(a))
+    ok = valid_boxes(a) & valid_boxes(b)
+    reach = 0.5 * (np.hypot(a[:, 2], a[:, 3]) + np.hypot(b[:, 2], b[:, 3]))
+    with np.errstate(invalid="ignore"):
+        ok &= np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]) <= reach * (1 + 1e-9)
+    idx = np.flatnonzero(ok)
+    if len(idx):
+        if iou_fn is None:
+            from harborwatch.geometry import rotated_iou_pairs
+
+            vals = rotated_iou_pairs(a[idx], b[idx])
+        else:
+            vals = np.array([iou_fn(a[i:i + 1], b[i:i + 1])[0, 0] for i in idx], dtype=float)
+        out[idx] = np.clip(np.nan_to_num(np.asarray(vals, dtype=float), nan=0.0), 0.0, 1.0)
+    return out
+
+
 def frame_matches(tracks: pd.DataFrame, truth: pd.DataFrame, *, threshold: float = 0.5,
                   min_visibility: float = 0.5, frames: Optional[Iterable[int]] = None,
                   iou_fn: Optional[IouFn] = None) -> list[FrameMatch]:
-    """Per-frame IoU matrices of one sequence after the low-visibility filter (inputs as in :func:`mot_metrics`)."""
-    tr = _clean(tracks, TRACK_COLUMNS, "tracks")
-    gt = _clean(truth, TRUTH_COLUMNS, "truth")
-    all_frames = set(tr["frame"].tolist()) | set(gt["frame"].tolist())
+    """Per-frame IoU matrices of one sequence after the low-visibility filter (inputs as in :func:`mot_metrics`).
+
+    The IoU of every same-frame (truth, track) pair of the whole sequence is computed in one vectorised call.
+    """
+    tr = _clean(tracks, TRACK_COLUMNS, "tracks").sort_values("frame", kind="stable")
+    gt = _clean(truth, TRUTH_COLUMNS, "truth").sort_values("frame", kind="stable")
+    tf, tid, tbox = tr["frame"].to_numpy(np.int64), tr["id"].to_numpy(np.int64), tr[list(BOX_COLUMNS)].to_numpy(float)
+    gf, gid, gbox = gt["frame"].to_numpy(np.int64), gt["id"].to_numpy(np.int64), gt[list(BOX_COLUMNS)].to_numpy(float)
+    vis = gt["visibility"].to_numpy(float)
+    with np.errstate(invalid="ignore"):
+        required_all = np.isfinite(vis) & (vis >= min_visibility) & valid_boxes(gbox)
+    all_frames = np.union1d(tf, gf)
     if frames is not None:
-        all_frames |= {int(f) for f in frames}
-    tr_by = {f: g for f, g in tr.groupby("frame", sort=True)}
-    gt_by = {f: g for f, g in gt.groupby("frame", sort=True)}
-    empty_t, empty_g = tr.iloc[:0], gt.iloc[:0]
-    out = []
-    for f in sorted(all_frames):
-        t, g = tr_by.get(f, empty_t), gt_by.get(f, empty_g)
-        iou = iou_matrix(g[list(BOX_COLUMNS)].to_numpy(float), t[list(BOX_COLUMNS)].to_numpy(float), iou_fn)
-        vis = g["visibility"].to_numpy(float)
-        required = np.isfinite(vis) & (vis >= min_visibility) & valid_boxes(g[list(BOX_COLUMNS)].to_numpy(float))
+        all_frames = np.union1d(all_frames, np.fromiter((int(f) for f in frames), np.int64))
+    g0, g1 = np.searchsorted(gf, all_frames, "left"), np.searchsorted(gf, all_frames, "right")
+    t0, t1 = np.searchsorted(tf, all_frames, "left"), np.searchsorted(tf, all_frames, "right")
+    pi, pj = [], []
+    for a0, a1, b0, b1 in zip(g0, g1, t0, t1):
+        if a1 > a0 and b1 > b0:
+            pi.append(np.repeat(np.arange(a0, a1), b1 - b0))
+            pj.append(np.tile(np.arange(b0, b1), a1 - a0))
+    pi_all = np.concatenate(pi) if pi else np.zeros(0, np.int64)
+    pj_all = np.concatenate(pj) if pj else np.zeros(0, np.int64)
+    vals = _pair_ious(gbox[pi_all], tbox[pj_all], iou_fn)
+    out, offset = [], 0
+    for f, a0, a1, b0, b1 in zip(all_frames, g0, g1, t0, t1):
+        n, m = a1 - a0, b1 - b0
+        iou = np.zeros((n, m))
+        if n and m:
+            iou = vals[offset:offset + n * m].reshape(n, m)
+            offset += n * m
+        required = required_all[a0:a1]
         keep, rows, cols = filter_low_visibility(iou, required, threshold)
-        tid, gid = t["id"].to_numpy(np.int64), g["id"].to_numpy(np.int64)
-        ignored = [(int(tid[c]), int(gid[r]), float(iou[r, c])) for r, c in zip(rows, cols)]
-        out.append(FrameMatch(int(f), gid[required], tid[keep], iou[np.ix_(required, keep)], ignored))
+        g_ids, t_ids = gid[a0:a1], tid[b0:b1]
+        ignored = [(int(t_ids[c]), int(g_ids[r]), float(iou[r, c])) for r, c in zip(rows, cols)]
+        out.append(FrameMatch(int(f), g_ids[required], t_ids[keep], iou[np.ix_(required, keep)], ignored))
     return out
 
 

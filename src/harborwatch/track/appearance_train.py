@@ -258,6 +258,8 @@ def retrieval_metrics(emb: np.ndarray, labels: np.ndarray, groups: np.ndarray, f
         "queries": len(aps), "rank1": float(np.mean(rank1)) if rank1 else nan, "mAP": float(np.mean(aps)) if aps else nan,
         "same_distance": float(sd.mean()) if len(sd) else nan, "different_distance": float(dd.mean()) if len(dd) else nan,
         "gap": float(dd.mean() - sd.mean()) if len(sd) and len(dd) else nan,
+        "same_p95": float(np.percentile(sd, 95)) if len(sd) else nan,
+        "different_p05": float(np.percentile(dd, 5)) if len(dd) else nan,
     }
 
 
@@ -404,7 +406,8 @@ blocks (widths 16/32/64), fully connected layer to 128-D, batch norm, L2 normali
 - **Held-out accuracy** (retrieval within each held-out scene, queries against other frames;
   {heldout['queries']} queries): rank-1 **{heldout['rank1']:.3f}**, mAP **{heldout['mAP']:.3f}**; mean cosine distance
   same vessel {heldout['same_distance']:.3f}, different vessels {heldout['different_distance']:.3f}
-  (gap {heldout['gap']:.3f}).
+  (gap {heldout['gap']:.3f}); 95th percentile of same-vessel distances {heldout['same_p95']:.3f}, 5th percentile of
+  different-vessel distances {heldout['different_p05']:.3f} (a tracker's cosine gate belongs between them).
 - Held-out, gallery only from frames >= 5 s away from the query{'' if cfg.source == 'sim' else ' (synthetic: any other view)'}
   ({far['queries']} queries): rank-1 **{far['rank1']:.3f}**, mAP **{far['mAP']:.3f}**, same {far['same_distance']:.3f} /
   different {far['different_distance']:.3f}.  Baseline without learning (shrunk raw pixels, same protocol):

@@ -229,7 +229,8 @@ class Renderer:
         label pixels in the ROI at ``(x0, y0)``) is set.  Long diagonal hulls are done in horizontal strips,
         each warped only over its own masked columns; near-affine warps use ``warpAffine``."""
         h, w = mask.shape
-        n = 1 if h < 48 else int(min(12, h // 24))
+        dense = cv2.countNonZero(mask) > 0.45 * h * w
+        n = 1 if (h < 48 or dense) else int(min(10, h // 32))
         bounds = np.linspace(0, h, n + 1).astype(int)
         for ys, ye in zip(bounds[:-1], bounds[1:]):
             sub = mask[ys:ye]

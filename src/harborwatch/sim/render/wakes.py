@@ -12,8 +12,8 @@ Example::
     >>> import types
     >>> from harborwatch.sim.world import Motion
     >>> v = types.SimpleNamespace(kind="tug", length=30.0, beam=9.0, moored=False, motion=Motion(0, 0, 0, 4.0))
-    >>> len(wake_geometry(v, 10.0)[0]) > 0
-    True
+    >>> wake_geometry(v, 10.0)["wash"].shape
+    (13, 2)
 """
 
 from __future__ import annotations
@@ -33,61 +33,50 @@ def _speed(motion, t: np.ndarray) -> np.ndarray:
     return np.hypot(vx, vy)
 
 
-def wake_geometry(v, t: float, k: int = 16):
-    """World-space wake primitives of vessel ``v`` at time ``t`` (s).
+def wake_geometry(v, t: float, k: int = 12):
+    """World-space wake polylines of vessel ``v`` at time ``t`` (s), or None (moored / not moving recently).
 
-    Returns ``(segments, strength)``: ``segments`` a list of ``(p0 (2,), p1 (2,), width_m, intensity 0..1)``
-    world line segments, empty when the vessel is moored or has not moved recently; ``strength`` overall 0..1.
+    Returns a dict of arrays: ``wash`` (k+1, 2) the stern's past track with ``wash_w`` (k,) widths m and
+    ``wash_i`` (k,) intensities 0..1 per segment; ``arms`` (2, k+1, 2) the Kelvin arms with ``arm_w`` m and
+    ``arm_i`` (k,); ``bow`` (2, 6, 2) the bow waves with intensity ``bow_i`` and width ``bow_w`` m.
     """
     if getattr(v, "moored", False):
-        return [], 0.0
+        return None
     m = v.motion
     L, B = float(v.length), float(v.beam)
     kind = getattr(v, "kind", "small")
-    sp_now = float(_speed(m, np.array([t]))[0])
     tug = kind == "tug"
     length_mult = 1.6 if tug else (4.0 if kind in ("small", "yacht") else 2.6)
     span = float(np.clip(length_mult * L, 25.0, 900.0))
-    sp_ref = max(sp_now, float(_speed(m, np.array([t - 5.0]))[0]), 0.5)
-    tw = span / sp_ref
+    sp3 = _speed(m, np.array([t, t - 5.0, t - span / 0.5]))
+    if sp3.max() < 0.25:
+        return None
+    tw = span / max(float(sp3[:2].max()), 0.5)
     ages = np.linspace(0.0, tw, k + 1)
     ts = t - ages
     sp = _speed(m, ts)
     if sp.max() < 0.25:
-        return [], 0.0
-    x, y, h = m.pose(ts)
-    x, y, h = np.asarray(x, float), np.asarray(y, float), np.asarray(h, float)
+        return None
+    x, y, h = (np.asarray(a, float) for a in m.pose(ts))
     e = np.stack([np.cos(h), np.sin(h)], axis=1)
     n = np.stack([-np.sin(h), np.cos(h)], axis=1)
     c = np.stack([x, y], axis=1)
     stern = c - e * (L / 2)
-    bow = c + e * (L / 2)
+    bow = c[0] + e[0] * (L / 2)
     step = np.r_[0.0, np.hypot(*np.diff(stern, axis=0).T)]
     dist = np.cumsum(step)
-    fade = np.exp(-3.5 * ages / tw)
+    f = ages / tw
     energy = np.clip(sp / (2.5 if L < 40 else 5.0), 0.0, 1.0) ** 0.7
-    inten = fade * energy
-    segs = []
+    inten = (np.exp(-3.5 * f) * energy)[:-1] * (step[1:] > 1e-6)
     w0, w1 = (1.0 * B, 2.2 * B) if tug else (0.5 * B, 1.2 * B)
-    wash_i = 0.95 if tug else 0.6
-    for i in range(k):
-        if step[i + 1] <= 1e-6:
-            continue
-        f = ages[i] / tw
-        segs.append((stern[i], stern[i + 1], w0 + (w1 - w0) * f, wash_i * inten[i]))
-    arm_w = max(0.25, 0.06 * B)
-    for sgn in (-1.0, 1.0):
-        arm = stern + n * sgn * (dist[:, None] * KELVIN + B / 2)
-        for i in range(k):
-            if step[i + 1] > 1e-6:
-                segs.append((arm[i], arm[i + 1], arm_w * (1 + 2 * ages[i] / tw), 0.5 * inten[i]))
-        # bow wave: from the stem along the hull side, diverging
-        s = np.linspace(0.0, 0.45 * L, 6)
-        pts = bow[0] - e[0] * s[:, None] + n[0] * sgn * (np.minimum(1.0, s / (0.25 * L))[:, None] * B / 2
-                                                       + s[:, None] * 0.25)
-        for i in range(5):
-            segs.append((pts[i], pts[i + 1], max(0.3, 0.08 * B), 0.9 * energy[0]))
-    return segs, float(energy[0])
+    arm_off = dist[:, None] * KELVIN + B / 2
+    arms = np.stack([stern - n * arm_off, stern + n * arm_off])
+    sb = np.linspace(0.0, 0.45 * L, 6)[:, None]
+    side = np.minimum(1.0, sb / (0.25 * L)) * B / 2 + sb * 0.25
+    bows = np.stack([bow - e[0] * sb - n[0] * side, bow - e[0] * sb + n[0] * side])
+    return {"wash": stern, "wash_w": w0 + (w1 - w0) * f[:-1], "wash_i": (0.95 if tug else 0.6) * inten,
+            "arms": arms, "arm_w": max(0.25, 0.06 * B) * (1 + 2 * f[:-1]), "arm_i": 0.5 * inten,
+            "bow": bows, "bow_i": 0.9 * float(energy[0]), "bow_w": max(0.3, 0.08 * B)}
 
 
 class WakePainter:
@@ -111,30 +100,42 @@ class WakePainter:
         layer = self.small
         layer[:] = 0
         drawn = False
-        one, f = 16, float(self.f)
+        f = float(self.f)
+        lh, lw = layer.shape
         for v in vessels:
-            segs, _ = wake_geometry(v, t)
-            if not segs:
+            g = wake_geometry(v, t)
+            if g is None:
                 continue
-            pts = np.array([p for s in segs for p in (s[0], s[1])])
+            k = len(g["wash"])
+            pts = np.vstack([g["wash"], g["arms"].reshape(-1, 2), g["bow"].reshape(-1, 2)])
             q = pts @ H[:2, :2].T + H[:2, 2]
             wq = pts @ H[2, :2] + H[2, 2]
             if (wq <= 1e-9).any():
                 continue
             q = q / wq[:, None] / f
             lo, hi = q.min(axis=0), q.max(axis=0)
-            if hi[0] < -50 or hi[1] < -50 or lo[0] > layer.shape[1] + 50 or lo[1] > layer.shape[0] + 50:
+            if hi[0] < -20 or hi[1] < -20 or lo[0] > lw + 20 or lo[1] > lh + 20:
                 continue
-            q = np.clip(q, -1e4, 1e4)
             gsd = 1.0 / max(np.sqrt(abs(np.linalg.det(H[:2, :2] / wq.mean()))), 1e-9)
-            for i, (_, _, width, inten) in enumerate(segs):
-                val = int(np.clip(255 * inten, 0, 255))
+            fx = np.round(np.clip(q, -1e4, 1e4) * 16).astype(np.int32)
+            wash, arms, bows = fx[:k], fx[k: 3 * k].reshape(2, k, 2), fx[3 * k:].reshape(2, -1, 2)
+            wv = np.clip(g["wash_i"] * 255, 0, 255).astype(int)
+            wt = np.maximum(1, np.round(g["wash_w"] / gsd / f)).astype(int)
+            for i in np.flatnonzero(wv >= 4):
+                cv2.line(layer, tuple(wash[i]), tuple(wash[i + 1]), int(wv[i]), int(wt[i]), cv2.LINE_8, 4)
+                drawn = True
+            # Kelvin arms: polylines in 3 chunks of constant intensity/width (cheap, fading with age)
+            ai, aw = g["arm_i"], g["arm_w"]
+            for lo_i, hi_i in ((0, k // 3), (k // 3, 2 * k // 3), (2 * k // 3, k - 1)):
+                val = int(np.clip(255 * ai[lo_i: hi_i + 1].mean(), 0, 255)) if hi_i > lo_i else 0
                 if val < 4:
                     continue
-                a, b = q[2 * i], q[2 * i + 1]
-                th = int(max(1, round(width / gsd / f)))
-                cv2.line(layer, (int(a[0] * one), int(a[1] * one)), (int(b[0] * one), int(b[1] * one)), val, th,
-                         cv2.LINE_8, 4)
+                th = int(max(1, round(float(aw[lo_i: hi_i + 1].mean()) / gsd / f)))
+                cv2.polylines(layer, list(arms[:, lo_i: hi_i + 1]), False, val, th, cv2.LINE_8, 4)
+                drawn = True
+            bv = int(np.clip(255 * g["bow_i"], 0, 255))
+            if bv >= 4:
+                cv2.polylines(layer, list(bows), False, bv, int(max(1, round(g["bow_w"] / gsd / f))), cv2.LINE_8, 4)
                 drawn = True
         if not drawn:
             return

@@ -547,3 +547,19 @@ def test_equals_exact_hypothesis(batch):
     diff = np.where(both_inf, 0.0, got) - np.where(both_inf, 0.0, ex)
     ok = both_inf | (np.abs(diff) <= tol)
     assert ok.all(), (got[~ok][:3], ex[~ok][:3])
+
+
+def test_negative_sizes_and_huge_values():
+    boxes = np.array([[0, 0, 10, 4, 0.5], [30, 0, 10, 4, 0.0]], float)
+    vel = np.array([[2.0, 0], [-1.0, 0]])
+    neg = boxes * [1, 1, -1, -1, 1]
+    assert np.array_equal(ttc_matrix_corner(neg, vel), ttc_matrix_corner(boxes, vel))  # sizes by |value|
+    huge = np.array([[1e300, 0, 10, 4, 0], [0, 1e300, 1e300, 4, 0], [0, 0, 10, 4, 0.5],
+                     [5e307, 5e307, 1e307, 1e307, 0]], float)
+    hv = np.array([[1e300, 0], [0, -1e300], [1, 0], [1e-300, 0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        t = ttc_matrix_corner(huge, hv)
+        r = ttc_matrix_corner(huge, hv, return_details=True)
+    assert np.array_equal(t, t.T) and not np.isnan(t).any() and np.array_equal(r.ttc, t)
+    assert t[1, 2] == pytest.approx(0.5)  # a 1e300-long vessel at 1e300 px/s still gives a sane time

@@ -127,6 +127,13 @@ def ttc_pairs_corner(c1, u1, speed1, hl1, hw1, c2, u2, speed2, hl2, hw2,
     ``speed`` (M,) px/s >= 0; ``hl``/``hw`` (M,) half length / half beam px.  Returns ``ttc`` (M,) seconds
     (0 overlapping now, inf none) and, with ``details``, ``(ttc, event (M,), point (M, 2), mirrored (M,))``.
     Expects finite input; call it under ``np.errstate(all="ignore")`` (masked-out lanes may divide by 0).
+
+    >>> one = lambda *v: np.array([v], dtype=float)
+    >>> with np.errstate(all="ignore"):
+    ...     t = ttc_pairs_corner(one(0, 0), one(1, 0), one(5)[0], one(20)[0], one(5)[0],
+    ...                          one(100, -100), one(0, 1), one(5)[0], one(10)[0], one(3)[0])
+    >>> t.tolist()
+    [17.0]
     """
     ex1, ey1, ex2, ey2 = u1[:, 0], u1[:, 1], u2[:, 0], u2[:, 1]
     dx, dy = c2[:, 0] - c1[:, 0], c2[:, 1] - c1[:, 1]

@@ -296,9 +296,27 @@ def _footprint_extent(camera: Camera, duration: float, grow: float = 0.35) -> tu
 _SPEEDS = {"large": (1.0, 4.0), "ferry": (3.0, 7.0), "tug": (2.0, 5.0), "small": (3.0, 8.0)}  # m/s
 
 
+def _densify(outline: np.ndarray, step: float) -> np.ndarray:
+    """The polygon's boundary sampled every ``step`` metres or closer (vertices included)."""
+    nxt = np.roll(outline, -1, axis=0)
+    seg = np.hypot(*(nxt - outline).T)
+    pts = [outline[i] + (nxt[i] - outline[i]) * f
+           for i in range(len(outline)) for f in np.arange(0.0, 1.0, step / max(seg[i], 1e-9))]
+    return np.array(pts)
+
+
 def _on_water(harbor: Harbor, v: VesselSpec, times: np.ndarray) -> bool:
-    hull = v.hull(times).reshape(-1, 2)
-    return bool(harbor.water_mask_contains(hull).all())
+    """Whether the hull stays on open water at all ``times``: its boundary is sampled every 0.4 m, so a
+    pontoon finger (>= 1 m wide) or a quay corner cutting into the hull is caught."""
+    times = np.asarray(times, dtype=np.float64)
+    coarse = times[:: max(1, len(times) // 8)]
+    x, y, h = v.motion.pose(coarse)                        # cheap rejection first: vertices, few times
+    if not harbor.water_mask_contains(body_to_world(v.outline, x, y, h).reshape(-1, 2)).all():
+        return False
+    edge = _densify(v.outline, 0.4)
+    x, y, h = v.motion.pose(times)
+    pts = body_to_world(edge, x, y, h).reshape(-1, 2)
+    return bool(harbor.water_mask_contains(pts).all())
 
 
 def _clear_of(v: VesselSpec, others: list[VesselSpec], t1: float, clearance: float) -> bool:
@@ -320,7 +338,7 @@ def _traffic(rng: np.random.Generator, camera: Camera, harbor: Harbor, duration:
     p /= p.sum()
     view_max = _view_size_m(camera) * 0.8
     cap = min(view_max, max_length) if max_length else view_max
-    times = np.linspace(0.0, duration, 41)
+    times = np.linspace(0.0, duration, 81)
     placed: list[VesselSpec] = []
 
     def draw_kind(max_len: float) -> str | None:

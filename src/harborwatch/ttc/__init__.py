@@ -19,6 +19,8 @@ from .cpa import ENCOUNTERS, cpa_pairs, encounter_type, give_way, relative_beari
 from .cpa import cpa  # the function shadows the submodule's name on purpose (DESIGN.md: hw.ttc.cpa(...))
 from .exact import TOUCH_TOL_PX, candidate_pairs, ttc_exact, ttc_pairs, ttc_polygons
 from .result import TTCResult
+from .turning import ttc_turning, turning_pose
+from .uncertainty import ttc_interval
 
 METHODS: tuple[str, ...] = ("exact", "corner")
 
@@ -53,4 +55,5 @@ def ttc_matrix(boxes, velocities, method: str = "exact", return_details: bool = 
 
 
 __all__ = ["METHODS", "TOUCH_TOL_PX", "TTCResult", "candidate_pairs", "ttc_exact", "ttc_matrix", "ttc_pairs",
-           "ttc_polygons", "cpa", "cpa_pairs", "encounter_type", "give_way", "relative_bearing", "ENCOUNTERS"]
+           "ttc_polygons", "cpa", "cpa_pairs", "encounter_type", "give_way", "relative_bearing", "ENCOUNTERS",
+           "ttc_interval", "ttc_turning", "turning_pose"]

@@ -273,3 +273,20 @@ def test_candidate_pairs_is_conservative():
     assert meets.sum() > 50
     assert keep[iu[meets], ju[meets]].all()
     assert keep.sum() < 3 * meets.sum() + 10  # and it prunes
+
+
+def test_polygon_details_match_box_details():
+    rng = np.random.default_rng(21)
+    n = 60
+    boxes = np.column_stack([rng.uniform(0, 400, (n, 2)), rng.uniform(5, 40, n), rng.uniform(2, 10, n),
+                             rng.uniform(-3, 3, n)])
+    vel = rng.normal(0, 5, (n, 2))
+    rb = ttc_matrix(boxes, vel, return_details=True)
+    rp = ttc_polygons(list(box_corners(boxes)), vel, return_details=True)
+    later = np.isfinite(rb.ttc) & (rb.ttc > 0)
+    assert later.sum() > 20
+    for name in ("corner_of", "corner", "side_of", "side"):
+        np.testing.assert_array_equal(getattr(rb, name)[later], getattr(rp, name)[later])
+    fin = np.isfinite(rb.ttc)
+    np.testing.assert_allclose(rb.contact[fin], rp.contact[fin], atol=1e-6)
+    assert np.isnan(rp.contact[~fin]).all()

@@ -49,7 +49,12 @@ def ttc_matrix(boxes, velocities, method: str = "exact", return_details: bool = 
         if np.isfinite(horizon_s):
             mat = got.ttc if return_details else got
             with np.errstate(invalid="ignore"):
-                mat[mat > horizon_s] = np.inf
+                late = mat > horizon_s
+            mat[late] = np.inf
+            if return_details:
+                got.contact[late] = np.nan
+                for name in ("corner_of", "corner", "side_of", "side"):
+                    getattr(got, name)[late] = -1
         return got
     raise ValueError(f"unknown TTC method {method!r}; expected one of {', '.join(METHODS)}")
 

@@ -134,6 +134,11 @@ def sat_boxes(bi: np.ndarray, bj: np.ndarray, vi: np.ndarray, vj: np.ndarray,
     axis (P,))``: the shapes overlap exactly for t in ``[t_enter, t_leave]`` (t_enter > t_leave: never;
     -inf/inf: always); ``axis`` in 0..3 is the axis that entered last (``e_i, n_i, e_j, n_j``).  Non-finite
     rows give NaN times.  Times are in seconds from now and may be negative (contact in the past).
+
+    >>> te, tl, ax = sat_boxes(np.array([[0, 0, 10, 4, 0.0]]), np.array([[30, 0, 10, 4, 0.0]]),
+    ...                        np.zeros((1, 2)), np.array([[-10.0, 0]]))
+    >>> te.round(6).tolist(), tl.round(6).tolist(), ax.tolist()
+    ([2.0], [4.0], [0])
     """
     axes, delta, radius = box_pair_axes(bi, bj, tol_px)
     w = vj - vi
@@ -147,6 +152,10 @@ def box_pair_axes(bi: np.ndarray, bj: np.ndarray, tol_px: float = TOUCH_TOL_PX):
     ``bi``, ``bj`` (P, 5).  Returns ``axes (P, 4, 2)`` = ``e_i, n_i, e_j, n_j`` (unit), ``delta (P, 4)`` the
     centre offset ``c_j - c_i`` on each axis (px) and ``radius (P, 4)`` the sum of the projected half-widths
     plus ``tol_px``.  The pair overlaps at time t iff ``|delta + (axes . w) t| <= radius`` on all four.
+
+    >>> axes, delta, radius = box_pair_axes(np.array([[0, 0, 10, 4, 0.0]]), np.array([[30, 0, 10, 4, 0.0]]), 0.0)
+    >>> delta.round(6).tolist(), radius.round(6).tolist()
+    ([[30.0, 0.0, 30.0, 0.0]], [[10.0, 4.0, 10.0, 4.0]])
     """
     with np.errstate(invalid="ignore", over="ignore"):
         ai, aj = bi[:, 4], bj[:, 4]
@@ -375,6 +384,11 @@ def sat_polygons(pi: np.ndarray, ki: np.ndarray, pj: np.ndarray, kj: np.ndarray,
     velocity of j relative to i, px/s.  Axes: every edge normal of both polygons plus the x and y axes
     (which complete the set for points and segments).  Returns ``(t_enter, t_leave, axis, axis_vectors)``;
     ``axis`` < K means an edge normal of polygon i, ``axis_vectors`` (P, 2) the unit axis that entered last.
+
+    >>> sq = np.array([[[0, 0], [2, 0], [2, 2], [0, 2]]], float)
+    >>> te, tl, ax, vec = sat_polygons(sq, np.array([4]), sq + [10, 0], np.array([4]), np.array([[-2.0, 0]]))
+    >>> float(te[0].round(6)), float(tl[0].round(6))
+    (4.0, 6.0)
     """
     p_count, k, m = pi.shape[0], pi.shape[1], pj.shape[1]
     ref = pi[:, :1, :]

@@ -66,7 +66,7 @@ class RenderOptions:
     wakes: bool = True
     shadows: bool = True
     occluders: bool = True
-    max_canvas_px: int = 12_000_000
+    max_canvas_px: int = 8_000_000
     texture_max_px: int = 2400
 
     @classmethod
@@ -151,17 +151,30 @@ class Renderer:
         # BGRA: the alpha channel carries the water mask, so one warp moves both (and 4 channels warp faster)
         self.canvas = cv2.merge([*cv2.split(canvas), water])
         self.canvas_to_world = np.linalg.inv(self.geom.world_to_canvas)
+        # mip levels for frames seen from higher up: a warp that minifies reads scattered memory and aliases
+        self.levels = [(self.canvas, self.canvas_to_world, float(res))]
+        gsd_max = max(float(self.camera.gsd(float(t))) for t in times)
+        while self.levels[-1][2] * 2.0 <= gsd_max * 1.05 and min(self.levels[-1][0].shape[:2]) > 64:
+            img = cv2.pyrDown(self.levels[-1][0])
+            r2 = self.levels[-1][2] * 2.0
+            c2w = np.array([[r2, 0, x0], [0, r2, y0], [0, 0, 1.0]])
+            self.levels.append((img, c2w, r2))
 
     # -- per frame ---------------------------------------------------------------------------------
-    def _warp_static(self, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(image (H, W, 3) uint8, water (H, W) uint8 soft mask) of the static world through ``H``."""
-        M = H @ self.canvas_to_world
+    def _warp_static(self, H: np.ndarray, gsd: float) -> tuple[np.ndarray, np.ndarray]:
+        """(image (H, W, 3) uint8, water (H, W) uint8 soft mask) of the static world through ``H``, from the
+        coarsest canvas level that is still at least as fine as the frame's ``gsd``."""
+        canvas, c2w, _ = self.levels[0]
+        for lv in self.levels[1:]:
+            if lv[2] <= gsd * 1.05:
+                canvas, c2w, _ = lv
+        M = H @ c2w
         size = (self.w, self.h)
         if abs(M[2, 0]) < 1e-12 and abs(M[2, 1]) < 1e-12:
-            img4 = cv2.warpAffine(self.canvas, M[:2] / M[2, 2], size, flags=cv2.INTER_LINEAR,
+            img4 = cv2.warpAffine(canvas, M[:2] / M[2, 2], size, flags=cv2.INTER_LINEAR,
                                   borderMode=cv2.BORDER_REPLICATE)
         else:
-            img4 = cv2.warpPerspective(self.canvas, M, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            img4 = cv2.warpPerspective(canvas, M, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return cv2.cvtColor(img4, cv2.COLOR_BGRA2BGR), cv2.extractChannel(img4, 3)
 
     @staticmethod
@@ -253,7 +266,7 @@ class Renderer:
         if not np.isfinite(t):
             raise ValueError(f"render time must be finite, got {t}")
         H = self.camera.homography(t)
-        img, water = self._warp_static(H)
+        img, water = self._warp_static(H, self.camera.gsd(t))
         labels = np.zeros((self.h, self.w), np.uint16)
         c = self.camera.project(np.array([[0.0, 0.0]]), t)[0]       # the world origin in the image
         if self.opt.glint:

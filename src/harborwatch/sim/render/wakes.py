@@ -33,12 +33,21 @@ def _speed(motion, t: np.ndarray) -> np.ndarray:
     return np.hypot(vx, vy)
 
 
-def wake_geometry(v, t: float, k: int = 12):
+def _sample(m, ts: np.ndarray):
+    x, y, h = (np.asarray(a, float) for a in m.pose(ts))
+    return np.stack([x, y, h, _speed(m, ts)], axis=1)
+
+
+def wake_geometry(v, t: float, k: int = 12, cache: dict | None = None):
     """World-space wake polylines of vessel ``v`` at time ``t`` (s), or None (moored / not moving recently).
 
-    Returns a dict of arrays: ``wash`` (k+1, 2) the stern's past track with ``wash_w`` (k,) widths m and
-    ``wash_i`` (k,) intensities 0..1 per segment; ``arms`` (2, k+1, 2) the Kelvin arms with ``arm_w`` m and
-    ``arm_i`` (k,); ``bow`` (2, 6, 2) the bow waves with intensity ``bow_i`` and width ``bow_w`` m.
+    The past poses are sampled at ``t`` and at k fixed grid times ``j * dt`` before it (``dt`` a power of two
+    of seconds chosen from the speed), so the wake stays put on the water between frames and, with a
+    ``cache`` dict (grid time -> pose), each frame only evaluates the closed-form pose at ``t`` and at the
+    grid times that are new.  Returns a dict of arrays: ``wash`` (k+1, 2) the stern's past track with
+    ``wash_w`` (k,) widths m and ``wash_i`` (k,) intensities 0..1 per segment; ``arms`` (2, k+1, 2) the Kelvin
+    arms with ``arm_w`` m and ``arm_i`` (k,); ``bow`` (2, 6, 2) the bow waves (intensity ``bow_i``, width
+    ``bow_w`` m).
     """
     if getattr(v, "moored", False):
         return None
@@ -52,12 +61,26 @@ def wake_geometry(v, t: float, k: int = 12):
     if sp3.max() < 0.25:
         return None
     tw = span / max(float(sp3[:2].max()), 0.5)
-    ages = np.linspace(0.0, tw, k + 1)
-    ts = t - ages
-    sp = _speed(m, ts)
+    dt = float(2.0 ** np.round(np.log2(tw / k)))
+    j0 = int(np.floor(t / dt))
+    js = j0 - np.arange(k)
+    if cache is None:
+        grid = _sample(m, js * dt)
+    else:
+        missing = [j for j in js if (dt, int(j)) not in cache]
+        if missing:
+            got = _sample(m, np.array(missing, float) * dt)
+            for j, row in zip(missing, got):
+                cache[(dt, int(j))] = row
+            if len(cache) > 8 * k:                                   # forget what has left the wake
+                for key in [q for q in cache if q[0] != dt or q[1] < js[-1]]:
+                    del cache[key]
+        grid = np.array([cache[(dt, int(j))] for j in js])
+    st = np.vstack([_sample(m, np.array([t])), grid])
+    x, y, h, sp = st.T
+    ages = t - np.r_[t, js * dt]
     if sp.max() < 0.25:
         return None
-    x, y, h = (np.asarray(a, float) for a in m.pose(ts))
     e = np.stack([np.cos(h), np.sin(h)], axis=1)
     n = np.stack([-np.sin(h), np.cos(h)], axis=1)
     c = np.stack([x, y], axis=1)
@@ -65,7 +88,7 @@ def wake_geometry(v, t: float, k: int = 12):
     bow = c[0] + e[0] * (L / 2)
     step = np.r_[0.0, np.hypot(*np.diff(stern, axis=0).T)]
     dist = np.cumsum(step)
-    f = ages / tw
+    f = np.clip(ages / tw, 0.0, 1.0)
     energy = np.clip(sp / (2.5 if L < 40 else 5.0), 0.0, 1.0) ** 0.7
     inten = (np.exp(-3.5 * f) * energy)[:-1] * (step[1:] > 1e-6)
     w0, w1 = (1.0 * B, 2.2 * B) if tug else (0.5 * B, 1.2 * B)
@@ -89,10 +112,11 @@ class WakePainter:
         g = cv2.resize(rng.random((s // 8, s // 8)).astype(np.float32), (s, s), interpolation=cv2.INTER_CUBIC)
         fine = cv2.GaussianBlur(rng.random((s, s)).astype(np.float32), (0, 0), 1.2)
         foam = np.clip(0.5 + 0.6 * (g - 0.5) + 1.8 * (fine - 0.5), 0.08, 1.0)
-        reps = (self.h + s) // s + 1, (self.w + s) // s + 1
+        reps = (self.h + 2 * s) // s + 1, (self.w + 2 * s) // s + 1
         self.foam = np.tile((foam * 255).astype(np.uint8), reps)
         self.period = s
         self.small = np.zeros(((self.h + self.f - 1) // self.f, (self.w + self.f - 1) // self.f), np.uint8)
+        self.caches: dict[int, dict] = {}
 
     def paint(self, img: np.ndarray, water: np.ndarray, vessels, t: float, H: np.ndarray,
               shift_px=(0.0, 0.0)) -> None:
@@ -100,10 +124,11 @@ class WakePainter:
         layer = self.small
         layer[:] = 0
         drawn = False
+        box = [np.inf, np.inf, -np.inf, -np.inf]
         f = float(self.f)
         lh, lw = layer.shape
         for v in vessels:
-            g = wake_geometry(v, t)
+            g = wake_geometry(v, t, cache=self.caches.setdefault(int(v.id), {}))
             if g is None:
                 continue
             k = len(g["wash"])
@@ -116,7 +141,10 @@ class WakePainter:
             lo, hi = q.min(axis=0), q.max(axis=0)
             if hi[0] < -20 or hi[1] < -20 or lo[0] > lw + 20 or lo[1] > lh + 20:
                 continue
-            gsd = 1.0 / max(np.sqrt(abs(np.linalg.det(H[:2, :2] / wq.mean()))), 1e-9)
+            gsd = gsd_of(H, wq)
+            pad = float(max(g["wash_w"].max(), 1.0) / gsd / f) + 4
+            box = [min(box[0], lo[0] - pad), min(box[1], lo[1] - pad), max(box[2], hi[0] + pad),
+                   max(box[3], hi[1] + pad)]
             fx = np.round(np.clip(q, -1e4, 1e4) * 16).astype(np.int32)
             wash, arms, bows = fx[:k], fx[k: 3 * k].reshape(2, k, 2), fx[3 * k:].reshape(2, -1, 2)
             wv = np.clip(g["wash_i"] * 255, 0, 255).astype(int)
@@ -125,13 +153,16 @@ class WakePainter:
                 cv2.line(layer, tuple(wash[i]), tuple(wash[i + 1]), int(wv[i]), int(wt[i]), cv2.LINE_8, 4)
                 drawn = True
             # Kelvin arms: polylines in 3 chunks of constant intensity/width (cheap, fading with age)
-            ai, aw = g["arm_i"], g["arm_w"]
+            ai, aw = g["arm_i"].tolist(), g["arm_w"].tolist()
             for lo_i, hi_i in ((0, k // 3), (k // 3, 2 * k // 3), (2 * k // 3, k - 1)):
-                val = int(np.clip(255 * ai[lo_i: hi_i + 1].mean(), 0, 255)) if hi_i > lo_i else 0
+                if hi_i <= lo_i:
+                    continue
+                cnt = hi_i + 1 - lo_i
+                val = int(min(255.0, 255.0 * sum(ai[lo_i: hi_i + 1]) / cnt))
                 if val < 4:
                     continue
-                th = int(max(1, round(float(aw[lo_i: hi_i + 1].mean()) / gsd / f)))
-                cv2.polylines(layer, list(arms[:, lo_i: hi_i + 1]), False, val, th, cv2.LINE_8, 4)
+                th = int(max(1, round(sum(aw[lo_i: hi_i + 1]) / cnt / gsd / f)))
+                cv2.polylines(layer, [arms[0, lo_i: hi_i + 1], arms[1, lo_i: hi_i + 1]], False, val, th, cv2.LINE_8, 4)
                 drawn = True
             bv = int(np.clip(255 * g["bow_i"], 0, 255))
             if bv >= 4:
@@ -139,10 +170,24 @@ class WakePainter:
                 drawn = True
         if not drawn:
             return
-        layer = cv2.GaussianBlur(layer, (0, 0), 1.0)
-        alpha = cv2.resize(layer, (self.w, self.h), interpolation=cv2.INTER_LINEAR)
-        ox = int(np.floor(-shift_px[0] % self.period))
-        oy = int(np.floor(-shift_px[1] % self.period))
-        cv2.multiply(alpha, self.foam[oy: oy + self.h, ox: ox + self.w], dst=alpha, scale=1.0 / 255.0)
-        cv2.multiply(alpha, water, dst=alpha, scale=1.0 / 255.0)
-        add_gray(img, alpha)
+        # composite only over the layer's drawn box (blur margin included), mapped to full resolution
+        lx0, ly0 = int(max(0, np.floor(box[0]))), int(max(0, np.floor(box[1])))
+        lx1, ly1 = int(min(lw, np.ceil(box[2]))), int(min(lh, np.ceil(box[3])))
+        if lx1 <= lx0 or ly1 <= ly0:
+            return
+        sub = cv2.GaussianBlur(layer[ly0:ly1, lx0:lx1], (0, 0), 1.0)
+        fi = self.f
+        big = cv2.resize(sub, ((lx1 - lx0) * fi, (ly1 - ly0) * fi), interpolation=cv2.INTER_LINEAR)
+        X0, Y0 = lx0 * fi, ly0 * fi
+        X1, Y1 = min(self.w, lx1 * fi), min(self.h, ly1 * fi)
+        alpha = np.ascontiguousarray(big[: Y1 - Y0, : X1 - X0])
+        ox = int(np.floor(-shift_px[0] % self.period)) + X0
+        oy = int(np.floor(-shift_px[1] % self.period)) + Y0
+        cv2.multiply(alpha, self.foam[oy: oy + (Y1 - Y0), ox: ox + (X1 - X0)], dst=alpha, scale=1.0 / 255.0)
+        cv2.multiply(alpha, water[Y0:Y1, X0:X1], dst=alpha, scale=1.0 / 255.0)
+        add_gray(img[Y0:Y1, X0:X1], alpha)
+
+
+def gsd_of(H: np.ndarray, wq: np.ndarray) -> float:
+    """Approximate m/px of the homography ``H`` near points whose projective weights are ``wq``."""
+    return 1.0 / max(float(np.sqrt(abs(np.linalg.det(H[:2, :2] / wq.mean())))), 1e-9)

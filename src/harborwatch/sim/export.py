@@ -249,7 +249,7 @@ def simulate(preset: str, out_dir, seed: int = 0, frames: int | None = None, *, 
     fps)``); ``options`` go to the preset.  Returns the scenario directory.  Raises :class:`ScenarioError`
     (a ``ValueError``) on bad input, ``OSError`` when the output cannot be written.
 
-    >>> # simulate("all-vs-all", "runs/ava", seed=0, frames=30)   # doctest: +SKIP
+    Example: ``simulate("all-vs-all", "runs/ava", seed=0, frames=30)`` -> ``Path("runs/ava")``.
     """
     if frames is not None:
         if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames <= 0:

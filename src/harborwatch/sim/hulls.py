@@ -81,7 +81,7 @@ def random_dimensions(kind: str, rng: np.random.Generator) -> tuple[float, float
 def hull_outline(kind: str, length: float, beam: float, n: int = 14) -> np.ndarray:
     """Convex top-view outline (K, 2) of a ``kind`` hull, body frame, metres, CCW in (x, y) numbers.
 
-    ``n`` points per bow/stern quarter; ``K = 4 n + 2`` or fewer.  Raises ``ValueError`` for an unknown
+    ``n`` segments per bow and per stern quarter, so ``K <= 4 n + 4`` vertices.  Raises ``ValueError`` for an unknown
     kind or non-positive / non-finite dimensions or ``beam > length``.
     """
     s = _shape(kind)

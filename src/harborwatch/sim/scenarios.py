@@ -23,7 +23,6 @@ from typing import Any, Callable
 import numpy as np
 import shapely
 
-from ..types import CLASSES
 from .camera import Camera, CameraPath
 from .hulls import KIND_CLASS, SHAPES, hull_outline, random_dimensions
 from .truth import Contact, first_contact, pair_contacts

@@ -166,6 +166,22 @@ def test_water_is_dark_and_land_is_light():
     lum = f.image[grid[:, 1], grid[:, 0]].astype(float).mean(axis=1)
     assert wet.any() and (~wet).any()
     assert np.median(lum[wet]) < 90 < np.median(lum[~wet])
+    assert f.labels.max() == 0                    # quays, cranes, stacks, roofs, buoys: never vessels
+
+
+def test_camera_effects_change_pixels_not_labels():
+    """JPEG compression and gust blur are applied to the image only; the labels stay exact."""
+    world, cam = _world(_crowd()), _tilted_camera()
+    clean = Renderer(world, cam, seed=6, options=RenderOptions.clean()).render(1.0, 2)
+    opts = RenderOptions(jpeg_quality=40, motion_blur=40.0, noise=0.03)
+    r = Renderer(world, cam, seed=6, options=opts)
+    gusty = [t for t in np.linspace(0, 10, 101) if r.sensor.gust(t)[0] >= 1.5]
+    assert gusty, "a strong gust setting must blur some frames"
+    t = float(gusty[0])
+    a, b = r.render(t, 2), Renderer(world, cam, seed=6, options=RenderOptions.clean()).render(t, 2)
+    assert (a.labels == b.labels).all() and a.image.shape == b.image.shape
+    assert np.abs(a.image.astype(int) - b.image.astype(int)).mean() > 1.0
+    assert clean.image.dtype == np.uint8
 
 
 @pytest.mark.parametrize("gsd", [0.05, 1.0])

@@ -58,8 +58,8 @@ class Environment:
         return np.array([np.cos(self.sun_azimuth + np.pi), np.sin(self.sun_azimuth + np.pi)])
 
     def shadow_length(self, height: float) -> float:
-        """Length (m) of the shadow of something ``height`` metres tall on the water, capped at 3x height."""
-        return float(height / max(np.tan(self.sun_elevation), 1.0 / 3.0))
+        """Length (m) of the shadow of something ``height`` metres tall on the water, capped at 2.2x height."""
+        return float(height / max(np.tan(self.sun_elevation), 1.0 / 2.2))
 
 
 def sun_elevation_at(time_of_day: float, noon_elevation: float) -> float:

@@ -215,7 +215,7 @@ class Renderer:
                 box = [min(box[0], roi[0]), min(box[1], roi[1]), max(box[2], roi[2]), max(box[3], roi[3])]
         if mask is not None:
             x0, y0, x1, y1 = box
-            darken(img[y0:y1, x0:x1], mask[y0:y1, x0:x1], 0.32)
+            darken(img[y0:y1, x0:x1], mask[y0:y1, x0:x1], 0.24)
 
     @staticmethod
     def _affine_if_flat(M: np.ndarray, tex_shape, w: int, h: int) -> np.ndarray | None:

@@ -135,7 +135,7 @@ class VesselTexture:
             fc = np.array(r.choice([(30, 30, 30), (40, 40, 170), (160, 100, 30), (200, 200, 200), (30, 150, 220)]))
             self.raise_(_rect(xa + 0.05 * (xb - xa), xa + 0.05 * (xb - xa) + fw * 1.3, -fw / 2, fw / 2),
                         height + 6, fc)
-        self.casters.append((blk, height))
+        self.casters.append((blk, height * 0.7))
 
     def _paint_container(self, L, B, hull, r) -> None:
         deck = np.array(r.choice([(60, 60, 62), (40, 40, 100), (50, 80, 50), (90, 90, 88)]), np.float32)
@@ -180,7 +180,7 @@ class VesselTexture:
                 self.raise_(_rect(x + 0.15, x + 6.0, y + 0.12, y + 2.32), 2.6 * tiers[j] + 1.0, c)
             x += 6.1 + (0.9 if bay % 2 == 1 else 0.15)                # lashing bridge every 40 ft
             bay += 1
-        self.casters.append((self.outline, r.uniform(10, 16)))
+        self.casters.append((self.outline, r.uniform(6, 11)))
 
     def _paint_tanker(self, L, B, hull, r) -> None:
         deck = np.array(r.choice([(40, 50, 120), (60, 100, 60), (90, 95, 95), (50, 60, 140)]), np.float32)
@@ -204,7 +204,7 @@ class VesselTexture:
         for xx in np.linspace(xb + 8, fore - 8, int(r.integers(5, 10))):   # tank hatches
             for yy in (-0.3 * B, 0.3 * B):
                 self.raise_(_disc(xx, yy, 1.2), 1.0, (80, 80, 80))
-        self.casters.append((self.outline, r.uniform(6, 14)))
+        self.casters.append((self.outline, r.uniform(4, 9)))
 
     def _paint_bulk(self, L, B, hull, r) -> None:
         deck = np.array(r.choice([(50, 55, 120), (80, 85, 85), (60, 100, 60)]), np.float32)
@@ -227,7 +227,7 @@ class VesselTexture:
             if cranes and k % 2 == 0 and k + 1 < n:
                 self.raise_(_disc(xs[k + 1], 0.0, 3.0), 18.0, (40, 150, 210))
                 self.raise_(_rect(xs[k + 1], xs[k + 1] + 0.25 * L / n * 2, -0.6, 0.6), 17.0, (40, 150, 210))
-        self.casters.append((self.outline, r.uniform(6, 14)))
+        self.casters.append((self.outline, r.uniform(4, 9)))
 
     def _paint_ferry(self, L, B, hull, r) -> None:
         self._deck(max(0.3, 0.04 * B), (200, 200, 198))

@@ -98,7 +98,7 @@ def wake_geometry(v, t: float, k: int = 12, cache: dict | None = None):
     side = np.minimum(1.0, sb / (0.25 * L)) * B / 2 + sb * 0.25
     bows = np.stack([bow - e[0] * sb - n[0] * side, bow - e[0] * sb + n[0] * side])
     return {"wash": stern, "wash_w": w0 + (w1 - w0) * f[:-1], "wash_i": (0.95 if tug else 0.6) * inten,
-            "arms": arms, "arm_w": max(0.25, 0.06 * B) * (1 + 2 * f[:-1]), "arm_i": 0.5 * inten,
+            "arms": arms, "arm_w": max(0.25, 0.06 * B) * (1 + 2 * f[:-1]), "arm_i": 0.38 * inten,
             "bow": bows, "bow_i": 0.9 * float(energy[0]), "bow_w": max(0.3, 0.08 * B)}
 
 

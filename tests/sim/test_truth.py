@@ -129,3 +129,25 @@ def test_contacts_respect_turning_world():
                        VesselSpec(2, "tug", "tug", 25.0, 8.0, o, (0, 0, 0), 0, mb)], duration=40.0)
     (c,) = pair_contacts(w.vessels, 0.0, 40.0)
     assert abs(c.t_hull - exact) < 1e-9 and c.t_box <= c.t_hull
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_random_scene_contacts_agree_with_brute_force(seed):
+    sc = build_scenario("random", seed=seed, collisions=2, vessels=2, moored=0, duration=12)
+    vs = {v.id: v for v in sc.world.vessels}
+    contacts = {(c.a, c.b): c for c in sc.contacts}
+    assert sum(math.isfinite(c.t_hull) for c in contacts.values()) >= 2
+    ids = sorted(vs)
+    for i, a in enumerate(ids):
+        for b in ids[i + 1:]:
+            va, vb = vs[a], vs[b]
+            c = contacts.get((a, b))
+            if c is not None and math.isfinite(c.t_hull):
+                brute = _brute_first_contact(va.outline, va.motion, vb.outline, vb.motion, c.t_hull + 0.01)
+                assert 0 <= brute - c.t_hull <= 1e-3 + 1e-9
+                brute_box = _brute_first_contact(va.box_outline(), va.motion, vb.box_outline(), vb.motion,
+                                                 c.t_box + 0.01)
+                assert 0 <= brute_box - c.t_box <= 1e-3 + 1e-9
+            else:  # never touching: no 5 ms step overlaps either
+                assert math.isinf(_brute_first_contact(va.outline, va.motion, vb.outline, vb.motion,
+                                                       sc.horizon, dt=5e-3))

@@ -327,11 +327,13 @@ def _clear_of(v: VesselSpec, others: list[VesselSpec], t1: float, clearance: flo
 
 def _traffic(rng: np.random.Generator, camera: Camera, harbor: Harbor, duration: float, n_moving: int,
              n_moored: int, kind_weights: dict[str, float], speed_scale: float = 1.0,
-             max_length: float | None = None, turning: float = 0.3, clearance: float = 4.0) -> list[VesselSpec]:
-    """Harbor traffic: ``n_moored`` vessels at the harbor's berths (zero speed), ``n_moving`` under way on
-    water (some turning or braking), all fully in view at t = 0, on water all along, and no two closer than
-    ``clearance`` m during ``duration`` s.  Placement by rejection sampling; fewer vessels if a dense scene
-    leaves no room."""
+             max_length: float | None = None, turning: float = 0.3, clearance: float = 4.0,
+             n_collisions: int = 0) -> list[VesselSpec]:
+    """Harbor traffic: ``n_moored`` vessels at the harbor's berths (zero speed), ``n_collisions`` designed
+    colliding pairs (constant velocity, first contact between 25 % and 80 % of ``duration``), ``n_moving``
+    more under way (some turning or braking), all fully in view at t = 0, on water all along, and no two
+    closer than ``clearance`` m during ``duration`` s except the designed pairs.  Placement by rejection
+    sampling; fewer vessels if a dense scene leaves no room (fewer collisions raise ``ScenarioError``)."""
     kinds = list(kind_weights)
     p = np.array([kind_weights[k] for k in kinds], float)
     p /= p.sum()
@@ -381,6 +383,21 @@ def _traffic(rng: np.random.Generator, camera: Camera, harbor: Harbor, duration:
             placed.append(v)
     foot = camera.footprint(0.0, margin_px=20)
     lo, hi = foot.min(axis=0), foot.max(axis=0)
+    for _pair in range(n_collisions):
+        for _attempt in range(300):
+            pair = _collision_pair(rng, len(placed) + 1, camera, lo, hi, duration, cap, draw_kind, dims,
+                                   speed_scale)
+            if pair is None:
+                continue
+            if not all(_in_view(camera, v.hull(0.0), 0.0) and _on_water(harbor, v, times) for v in pair):
+                continue
+            if not all(_clear_of(v, placed, duration, clearance) for v in pair):
+                continue
+            placed.extend(pair)
+            break
+        else:
+            raise ScenarioError(f"could not fit {n_collisions} colliding pairs into this scene; ask for fewer "
+                                "collisions or vessels, or a larger gsd")
     # Traffic runs mostly along the quays (the harbor's main direction), some of it across.
     edges = getattr(harbor, "quay_edges", np.zeros((0, 2, 2)))
     axis = None
@@ -417,6 +434,35 @@ def _traffic(rng: np.random.Generator, camera: Camera, harbor: Harbor, duration:
     return placed
 
 
+def _collision_pair(rng, first_id: int, camera: Camera, lo, hi, duration: float, cap: float, draw_kind, dims,
+                    speed_scale: float) -> list[VesselSpec] | None:
+    """Two vessels designed to first touch at a random time: ``b`` (bow first) meets ``a``'s side."""
+    ka, kb = draw_kind(cap), draw_kind(cap)
+    if ka is None or kb is None:
+        return None
+    (la, ba), (lb, bb) = dims(ka, cap), dims(kb, cap)
+    a = _make_vessel(first_id, ka, rng, Motion(0.0, 0.0, 0.0), la, ba)
+    b = _make_vessel(first_id + 1, kb, rng, Motion(0.0, 0.0, 0.0), lb, bb)
+    tc = float(rng.uniform(0.25, 0.8)) * duration
+    ha = float(rng.uniform(-math.pi, math.pi))
+    hb = ha + float(rng.choice([-1, 1])) * math.radians(float(rng.uniform(25, 155)))
+    va = 0.0 if rng.random() < 0.3 else float(rng.uniform(*_SPEEDS[a.cls])) * speed_scale
+    vb = float(rng.uniform(*_SPEEDS[b.cls])) * max(speed_scale, 1e-3)
+    w = vb * np.array([math.cos(hb), math.sin(hb)]) - va * np.array([math.cos(ha), math.sin(ha)])
+    na = np.array([-math.sin(ha), math.cos(ha)])
+    closing = float(w @ na)
+    if abs(closing) < 0.5:
+        return None
+    side = 1 if closing < 0 else -1          # b comes from the side it is moving away from
+    x, y = rng.uniform(lo, hi)
+    aim = float(rng.uniform(-0.3, 0.3)) * la
+    motions = _design_collisions({1: a, 2: b}, {1: (float(x), float(y), tc)}, {1: ha, 2: hb}, {1: va, 2: vb},
+                                 [_Collision(1, 2, tc, aim, side)])
+    a, b = _with_motion(a, motions[1]), _with_motion(b, motions[2])
+    t = first_contact(a.outline, a.motion, b.outline, b.motion, 0.0, duration)
+    return [a, b] if abs(t - tc) < 1e-6 else None
+
+
 def _renumber(vessels: list[VesselSpec]) -> list[VesselSpec]:
     """Ids 1..N in order of first appearance."""
     return [VesselSpec(i + 1, v.cls, v.kind, v.length, v.beam, v.outline, v.hull_color, v.seed, v.motion,
@@ -432,7 +478,7 @@ _TRAFFIC_WEIGHTS = {"container": 1.0, "tanker": 0.6, "bulk": 0.4, "ferry": 1.0, 
 def _traffic_scenario(name: str, seed: int, opts: dict, *, gsd: float, style: str, camera_kind: str,
                       n_moving: int, n_moored: int, weights: dict, occluders: bool, description: str,
                       default_duration: float, weather: str | None = None, speed_scale: float = 1.0,
-                      max_length: float | None = None) -> Scenario:
+                      max_length: float | None = None, n_collisions: int = 0) -> Scenario:
     rng = np.random.default_rng([seed, _stable_hash(name)])
     duration = opts["duration"] or default_duration
     w, h, fps = opts["width"], opts["height"], opts["fps"]
@@ -442,7 +488,7 @@ def _traffic_scenario(name: str, seed: int, opts: dict, *, gsd: float, style: st
     harbor = make_harbor(rng, _footprint_extent(camera, duration), style)
     env = _environment(rng, weather)
     vessels = _traffic(rng, camera, harbor, duration, n_moving, n_moored, weights, speed_scale=speed_scale,
-                       max_length=max_length)
+                       max_length=max_length, n_collisions=n_collisions)
     if not vessels:
         raise ScenarioError(f"{name}: no vessel fits in this scene (seed {seed}); try another seed or options")
     occ = make_occluders(rng, duration, w, h, rate_per_s=0.3, kinds=("bird", "drone")) if occluders else []
@@ -506,14 +552,15 @@ def _moving_uav(seed: int, **options) -> Scenario:
 
 
 _RANDOM_DEFAULTS = {"vessels": None, "density": None, "moored": None, "gsd": None, "camera": "hover",
-                    "weather": "random", "harbor": None, "speed": 1.0, "max_length": None, "occluders": False}
+                    "weather": "random", "harbor": None, "speed": 1.0, "max_length": None, "occluders": False,
+                    "collisions": 0}
 
 
 def _random(seed: int, **options) -> Scenario:
     """Random harbor traffic. Options: ``vessels`` (moving count) or ``density`` (moving vessels per km² of
     view), ``moored`` count, ``gsd`` m/px, ``camera`` still|hover|flying, ``weather``
     random|clear|haze|fog|dusk, ``harbor`` port|marina|open, ``speed`` (speed scale >= 0), ``max_length`` m,
-    ``occluders`` (bool)."""
+    ``occluders`` (bool), ``collisions`` (number of designed colliding pairs, in addition to the vessels)."""
     opts = _options("random", options, _RANDOM_DEFAULTS)
     rng = np.random.default_rng([seed, 7])
     gsd = _number("gsd", opts["gsd"], 0, 20, strict_lo=True) if opts["gsd"] is not None else float(rng.uniform(0.2, 0.5))
@@ -532,15 +579,17 @@ def _random(seed: int, **options) -> Scenario:
         n_moving = int(rng.integers(3, 9))
     n_moored = (int(_number("moored", opts["moored"], 0, 60, integer=True)) if opts["moored"] is not None
                 else int(rng.integers(0, 4)) if style != "open" else 0)
-    if n_moving + n_moored == 0:
+    n_collisions = int(_number("collisions", opts["collisions"], 0, 10, integer=True))
+    if n_moving + n_moored + n_collisions == 0:
         raise ScenarioError("random: zero vessels requested")
     max_length = _number("max_length", opts["max_length"], 0, strict_lo=True) if opts["max_length"] else None
     occluders = str(opts["occluders"]).lower() in ("1", "true", "yes", "on")
     return _traffic_scenario("random", seed, opts, gsd=gsd, style=style, camera_kind=str(opts["camera"]),
                              n_moving=n_moving, n_moored=n_moored, weights=_TRAFFIC_WEIGHTS,
                              occluders=occluders, default_duration=15.0, weather=str(opts["weather"]),
-                             speed_scale=speed, max_length=max_length,
-                             description=f"random {style} traffic ({n_moving} under way, {n_moored} moored), "
+                             speed_scale=speed, max_length=max_length, n_collisions=n_collisions,
+                             description=f"random {style} traffic ({n_moving} under way, {n_moored} moored, "
+                                         f"{n_collisions} colliding pairs), "
                                          f"{opts['camera']} camera, {opts['weather']} weather")
 
 
@@ -690,7 +739,7 @@ PRESETS: dict[str, tuple[Callable[..., Scenario], str]] = {
                                 "at 2.9-8.4 s; still nadir camera; vessels pass through after contact"),
     "angle-DEG": (_angle, "a stationary large vessel and a tug approaching at collision angle DEG (1..179), "
                           "contact at ~7 s; still nadir camera; options speed, length"),
-    "random": (_random, "random harbor traffic; options vessels|density, moored, gsd, camera "
+    "random": (_random, "random harbor traffic; options vessels|density, moored, collisions, gsd, camera "
                         "(still|hover|flying), weather, harbor (port|marina|open), speed, max_length, occluders"),
 }
 

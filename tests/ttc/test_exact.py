@@ -63,7 +63,9 @@ def test_matrix_equals_pairs_with_pruning():
     boxes = np.column_stack([rng.uniform(0, 800, (n, 2)), rng.uniform(5, 60, n), rng.uniform(2, 15, n),
                              rng.uniform(-np.pi, np.pi, n)])
     vel = rng.normal(0, 8, (n, 2))
-    for horizon in (np.inf, 20.0):
+    for horizon, offset in ((np.inf, 0.0), (20.0, 0.0), (np.inf, 1e5), (20.0, -3e6), (np.inf, 2e9)):
+        boxes = boxes.copy()
+        boxes[:, :2] += offset
         mat = ttc_matrix(boxes, vel, horizon_s=horizon)
         i, j = np.triu_indices(n, 1)
         pairs = ttc_pairs(boxes[i], boxes[j], vel[i], vel[j], horizon)

@@ -77,53 +77,71 @@ def candidate_pairs(centres, radii, velocities, horizon_s: float = np.inf,
     relative velocity w and S the sum of the radii (+ tol): the pair survives when ``|r| <= S`` now, or it is
     approaching (``r.w < 0``) with a closest approach ``|r x w| <= S |w|`` that either comes within the
     horizon (``-r.w <= horizon |w|^2``) or is already inside the circle at the horizon.  Division-free;
-    non-finite rows never survive.  Returns two int64 arrays.
+    non-finite rows never survive.  Returns two int64 arrays, sorted by i then j.
+
+    Stage 1 tests ``|r x w| <= S |w|`` on all N x N pairs in float32 (about the centroid, in place; every
+    pair that overlaps now passes it too), with S inflated by ``4e-6 x`` the extent of the scene + 1e-6 px,
+    which covers float32 rounding, so the stage never drops a pair the float64 test keeps (scenes with
+    coordinates, speeds or radii beyond 1e9 run this stage in float64).  Stage 2 applies
+    the full test in float64 to the survivors only.
 
     >>> i, j = candidate_pairs(np.array([[0, 0], [10, 0], [0, 50]]), np.ones(3), np.array([[1, 0], [0, 0], [0, 0]]))
     >>> list(zip(i.tolist(), j.tolist()))
     [(0, 1)]
     """
-    c = np.asarray(centres, dtype=np.float64)
-    rad = np.asarray(radii, dtype=np.float64)
-    v = np.asarray(velocities, dtype=np.float64)
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    rad = np.asarray(radii, dtype=np.float64).reshape(-1)
+    v = np.asarray(velocities, dtype=np.float64).reshape(-1, 2)
     n = len(c)
     if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     with np.errstate(invalid="ignore", over="ignore"):
-        # Stage 1, all pairs: the line of relative motion passes within S (|r x w| <= S |w|).  Every pair
-        # that overlaps now passes too (|r x w|^2 = |r|^2 |w|^2 - (r.w)^2 <= S^2 |w|^2), so this stage is a
-        # superset of the answer and needs only the cross product.
-        rx = np.subtract.outer(c[:, 0], c[:, 0])  # rx[i, j] = x_i - x_j: sign flips cancel in the tests
-        ry = np.subtract.outer(c[:, 1], c[:, 1])
-        wx = np.subtract.outer(v[:, 0], v[:, 0])
-        wy = np.subtract.outer(v[:, 1], v[:, 1])
-        s = np.add.outer(rad, rad)
-        s += tol_px
-        cr = rx * wy
-        cr -= ry * wx
+        ok = np.isfinite(c).all(axis=1) & np.isfinite(v).all(axis=1) & np.isfinite(rad)
+        if not ok.any():
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        ref = c[ok].mean(axis=0)
+        local = c - ref
+        slack = 4e-6 * float(np.abs(local[ok]).max()) + 1e-6
+        # float32 is safe while every product stays far below its range; otherwise stay in float64.
+        big = max(float(np.abs(local[ok]).max()), float(np.abs(v[ok]).max()), float(rad[ok].max()))
+        dt = np.float32 if big < 1e9 else np.float64
+        cc = local.astype(dt)
+        vv = v.astype(dt)
+        s = (rad * (1.0 + 1e-6) + (tol_px + slack)).astype(dt)
+        # cross(r, w) for all pairs; rx[i, j] = x_i - x_j (the sign flips of r and w cancel).
+        rx = np.subtract.outer(cc[:, 0], cc[:, 0])
+        ry = np.subtract.outer(cc[:, 1], cc[:, 1])
+        wx = np.subtract.outer(vv[:, 0], vv[:, 0])
+        wy = np.subtract.outer(vv[:, 1], vv[:, 1])
+        cr = np.multiply(rx, wy, out=rx)
+        ry *= wx
+        cr -= ry
         cr *= cr
-        ww = wx * wx
-        ww += wy * wy
-        s *= s
-        ww *= s
-        keep = cr <= ww
+        wx *= wx
+        wy *= wy
+        wx += wy  # |w|^2
+        ss = np.add.outer(s, s, out=ry)
+        ss *= ss
+        wx *= ss  # S^2 |w|^2
+        keep = np.less_equal(cr, wx)
         keep &= _triu_mask(n)
         flat = np.flatnonzero(keep)
-        # Stage 2, survivors only: overlapping now, or approaching (r.w < 0) and within the horizon.
-        rx, ry, wx, wy, s2 = (a.ravel()[flat] for a in (rx, ry, wx, wy, s))
-        rr = rx * rx + ry * ry
-        rw = rx * wx + ry * wy
-        near_now = rr <= s2
-        closing = rw < 0
+        i, j = np.divmod(flat, n)
+        # Stage 2, float64, survivors only: overlapping now, or approaching and within the horizon.
+        r = c[j] - c[i]
+        w = v[j] - v[i]
+        s2 = (rad[i] + rad[j] + tol_px) ** 2
+        rr = np.einsum("pk,pk->p", r, r)
+        rw = np.einsum("pk,pk->p", r, w)
+        ww = np.einsum("pk,pk->p", w, w)
+        cr2 = (r[:, 0] * w[:, 1] - r[:, 1] * w[:, 0]) ** 2
+        closing = (rw < 0) & (cr2 <= s2 * ww)
         if np.isfinite(horizon_s):
             h = float(horizon_s)
-            within = -rw <= h * (wx * wx + wy * wy)
-            ex, ey = rx + h * wx, ry + h * wy
-            within |= ex * ex + ey * ey <= s2
-            closing &= within
-        flat = flat[near_now | closing]
-    i, j = np.divmod(flat, n)
-    return i.astype(np.int64), j.astype(np.int64)
+            e = r + h * w
+            closing &= (-rw <= h * ww) | (np.einsum("pk,pk->p", e, e) <= s2)
+        sel = (rr <= s2) | closing
+    return i[sel].astype(np.int64), j[sel].astype(np.int64)
 
 
 def sat_boxes(bi: np.ndarray, bj: np.ndarray, vi: np.ndarray, vj: np.ndarray,

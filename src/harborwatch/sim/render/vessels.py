@@ -82,6 +82,7 @@ class VesselTexture:
         self.casters: list[tuple[np.ndarray, float]] = []        # water-shadow casters (body polygon, height m)
         self._cache: dict[int, np.ndarray] = {}
         self._paint()
+        self.grain = self._grain(h, w)
 
     # -- drawing helpers (body metres) --------------------------------------------------------------
     def px(self, pts) -> np.ndarray:
@@ -115,6 +116,16 @@ class VesselTexture:
         painter(L, B, hull, r)
         self.raised.sort(key=lambda q: q[1])
 
+    def _grain(self, h: int, w: int) -> np.ndarray:
+        """(h, w, 3) float32 multiplier: weathering patches (metres scale) and fine paint grain."""
+        r = self.rng
+        cells = max(2, int(max(h, w) * self.res / 6.0))              # patches of ~6 m
+        gh, gw = max(2, int(cells * h / max(h, w)) + 2), max(2, int(cells * w / max(h, w)) + 2)
+        low = cv2.resize(r.uniform(-1, 1, (gh, gw)).astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
+        fine = r.normal(0, 1, (h, w)).astype(np.float32)
+        g = 1.0 + 0.06 * low + 0.025 * fine
+        return np.repeat(g[..., None], 3, axis=2)
+
     def _deck(self, bulwark: float, bgr) -> np.ndarray:
         d = _inset(self.outline, bulwark)
         self.draw(d, bgr)
@@ -130,6 +141,10 @@ class VesselTexture:
         if windows:
             self.raise_(_rect(xb - 0.05 * (xb - xa) - 0.3, xb, -width * 0.4, width * 0.4), height + 0.01,
                         (70, 60, 50))
+        for side in (-1.0, 1.0):                                          # lifeboats / rescue boat
+            yb = side * min(B * 0.47, width / 2 + 1.6)
+            xl = xa + 0.15 * (xb - xa)
+            self.raise_(_rect(xl, xl + min(8.0, 0.5 * (xb - xa)), yb - 1.3, yb + 1.3), height * 0.55, (30, 110, 235))
         if funnel:
             fw = width * r.uniform(0.25, 0.4)
             fc = np.array(r.choice([(30, 30, 30), (40, 40, 170), (160, 100, 30), (200, 200, 200), (30, 150, 220)]))
@@ -201,6 +216,13 @@ class VesselTexture:
         for k in range(4):
             xx = xm - 3 + 2 * k
             self.raise_(_rect(xx - 0.35, xx + 0.35, -0.42 * B, 0.42 * B), 1.8, pipe)
+        for side in (-1.0, 1.0):                                        # hose-handling cranes at the manifold
+            self.raise_(_disc(xm + 6, side * 0.3 * B, 1.8), 12.0, (40, 160, 220))
+            self.raise_(_rect(xm + 6, xm + 6 + 0.3 * B, side * 0.3 * B - 0.3, side * 0.3 * B + 0.3), 11.5,
+                        (40, 160, 220))
+        for xx in (xb + 3, fore - 4):                                   # mooring winches
+            for side in (-1.0, 1.0):
+                self.raise_(_rect(xx - 1.5, xx + 1.5, side * 0.35 * B - 1, side * 0.35 * B + 1), 1.5, (70, 70, 70))
         for xx in np.linspace(xb + 8, fore - 8, int(r.integers(5, 10))):   # tank hatches
             for yy in (-0.3 * B, 0.3 * B):
                 self.raise_(_disc(xx, yy, 1.2), 1.0, (80, 80, 80))
@@ -346,7 +368,7 @@ class VesselTexture:
             sh = cv2.convexHull(np.vstack([poly, poly + off]).astype(np.float32)).reshape(-1, 2)
             darken_poly(img, self.px(sh), 0.62, blur_px=0.0)
             fill(img, self.px(poly), self.col(bgr))
-        return img
+        return np.clip(img * self.grain, 0, 255).astype(np.uint8)
 
     def water_shadows(self) -> list[tuple[np.ndarray, float]]:
         """Body-frame polygons and their heights (m) that cast shadows on the water."""

@@ -127,7 +127,7 @@ class GlintLayer:
         self.pad = pad
         # broad patch: gaussian of ~0.45 frame widths on a canvas twice the frame, cropped per frame
         yy, xx = np.mgrid[0: 2 * self.h, 0: 2 * self.w].astype(np.float32)
-        s = 0.45 * max(self.w, self.h)
+        s = 0.3 * max(self.w, self.h)
         g = np.exp(-(((xx - self.w) ** 2 + (yy - self.h) ** 2) / (2 * s * s)))
         elev = float(env.sun_elevation)
         self.strength = float(env.glint) * float(np.clip((elev - 0.15) / 0.9, 0.05, 1.0))

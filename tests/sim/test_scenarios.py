@@ -97,3 +97,18 @@ def test_bad_options_raise_one_line_scenario_errors(preset, opts):
 def test_negative_seed_rejected():
     with pytest.raises(ScenarioError):
         build_scenario("static-1", seed=-1)
+
+
+@pytest.mark.parametrize("preset", ["all-vs-all", "angle-20", "angle-160"])
+def test_open_water_presets_keep_buoys_off_the_vessel_paths(preset):
+    sc = build_scenario(preset, seed=5)
+    times = np.linspace(0.0, sc.world.duration, 101)
+    import shapely
+
+    buoys = [p for p in sc.world.harbor.props if p.kind == "buoy"]
+    for v in sc.world.vessels:
+        pts = body_to_world(v.outline, *v.motion.pose(times)).reshape(-1, 2)
+        assert sc.world.harbor.water_mask_contains(pts).all()
+        hulls = shapely.polygons(body_to_world(v.outline, *v.motion.pose(times)))
+        for b in buoys:  # no buoy inside or under a hull at any time
+            assert (shapely.distance(hulls, shapely.Point(b.x, b.y)) > b.length / 2).all()

@@ -306,7 +306,8 @@ def _densify(outline: np.ndarray, step: float) -> np.ndarray:
 
 def _on_water(harbor: Harbor, v: VesselSpec, times: np.ndarray) -> bool:
     """Whether the hull stays on open water at all ``times``: its boundary is sampled every 0.4 m, so a
-    pontoon finger (>= 1 m wide) or a quay corner cutting into the hull is caught."""
+    pontoon finger (>= 1 m wide) or a quay corner cutting into the hull is caught, and it keeps 0.5 m off
+    every buoy."""
     times = np.asarray(times, dtype=np.float64)
     coarse = times[:: max(1, len(times) // 8)]
     x, y, h = v.motion.pose(coarse)                        # cheap rejection first: vertices, few times
@@ -315,7 +316,16 @@ def _on_water(harbor: Harbor, v: VesselSpec, times: np.ndarray) -> bool:
     edge = _densify(v.outline, 0.4)
     x, y, h = v.motion.pose(times)
     pts = body_to_world(edge, x, y, h).reshape(-1, 2)
-    return bool(harbor.water_mask_contains(pts).all())
+    if not harbor.water_mask_contains(pts).all():
+        return False
+    # buoys (discs of 1.5-3 m) could sit wholly inside a hull, between boundary samples
+    buoys = [p for p in getattr(harbor, "props", []) if p.kind == "buoy"]
+    if not buoys:
+        return True
+    hulls = shapely.polygons(body_to_world(v.outline, x, y, h))
+    centres = shapely.points(np.array([[b.x, b.y] for b in buoys]))
+    radii = np.array([b.length / 2 for b in buoys])
+    return bool((shapely.distance(hulls[:, None], centres[None, :]) > radii[None, :] + 0.5).all())
 
 
 def _clear_of(v: VesselSpec, others: list[VesselSpec], t1: float, clearance: float) -> bool:
@@ -612,7 +622,7 @@ def _all_vs_all(seed: int, **options) -> Scenario:
             last_error = str(exc)
             continue
         world.environment = random_environment(rng)
-        world.harbor = make_harbor(rng, _footprint_extent(camera, duration, 0.2), "open")
+        world.harbor = _open_water(rng, camera, world, duration)
         frames = int(round(duration * fps))
         return Scenario("all-vs-all", "all-vs-all", seed, fps, w, h, frames, world, camera,
                         "seven vessels (one stationary), exactly four collisions 1-3, 2-7, 4-7, 5-6", opts)
@@ -621,6 +631,16 @@ def _all_vs_all(seed: int, **options) -> Scenario:
 
 class _Reject(Exception):
     pass
+
+
+def _open_water(rng: np.random.Generator, camera: Camera, world: World, duration: float) -> Harbor:
+    """An ``open`` harbor (a few buoys) whose buoys no vessel's path crosses (else no buoys at all)."""
+    times = np.linspace(0.0, duration, 81)
+    for _ in range(10):
+        harbor = make_harbor(rng, _footprint_extent(camera, duration, 0.2), "open")
+        if all(_on_water(harbor, v, times) for v in world.vessels):
+            return harbor
+    return Harbor(style="open", extent=_footprint_extent(camera, duration, 0.2))
 
 
 def _all_vs_all_world(rng: np.random.Generator, duration: float) -> World:
@@ -720,7 +740,7 @@ def _angle(seed: int, deg: int, **options) -> Scenario:
     except _Reject as exc:
         raise ScenarioError(f"angle-{deg}: {exc} (try a lower speed or a smaller length)") from None
     world.environment = random_environment(rng)
-    world.harbor = make_harbor(rng, _footprint_extent(camera, duration, 0.2), "open")
+    world.harbor = _open_water(rng, camera, world, duration)
     frames = int(round(duration * fps))
     return Scenario(f"angle-{deg}", f"angle-{deg}", seed, fps, w, h, frames, world, camera,
                     f"stationary large vessel, tug approaching at a collision angle of {deg} deg", opts)

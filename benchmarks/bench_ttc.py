@@ -45,6 +45,14 @@ def run(quick: bool = False) -> list[dict]:
     rows.append(row("exact 200 vessels + details",
                     median_ms(lambda: ttc_matrix(boxes, vel, return_details=True), repeat=repeat), None, 200,
                     "contact point, corner and side"))
+    from harborwatch.ttc import ttc_polygons
+
+    ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    unit = np.column_stack([np.cos(ang), np.sin(ang)])
+    hulls = [box[:2] + (unit * [box[2] / 2, box[3] / 2]) @ np.array(
+        [[np.cos(box[4]), np.sin(box[4])], [-np.sin(box[4]), np.cos(box[4])]]) for box in boxes]
+    rows.append(row("exact 200 hulls of 16 vertices", median_ms(lambda: ttc_polygons(hulls, vel), repeat=repeat),
+                    None, 200, "ttc_polygons (elliptical hulls)"))
     try:
         from harborwatch.ttc.corner import ttc_matrix_corner  # noqa: F401
 

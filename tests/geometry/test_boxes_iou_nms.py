@@ -191,3 +191,25 @@ def test_nms_against_bruteforce_greedy():
             kept.append(k)
     assert keep.tolist() == kept
     assert np.all(np.diff(scores[keep]) <= 0)
+
+
+def test_clip_random_convex_hulls_against_shapely():
+    rng = np.random.default_rng(13)
+    from harborwatch.geometry import pad_polygons
+
+    polys_a, polys_b = [], []
+    for _ in range(300):
+        for out in (polys_a, polys_b):
+            pts = rng.normal(0, rng.uniform(2, 10), (rng.integers(1, 15), 2)) + rng.uniform(-5, 5, 2)
+            hull = shapely.convex_hull(shapely.multipoints(pts))
+            coords = np.asarray(hull.exterior.coords)[:-1] if hull.geom_type == "Polygon" else np.asarray(
+                shapely.get_coordinates(hull))
+            out.append(coords)
+    pa, _ = pad_polygons(polys_a, 16)
+    pb, _ = pad_polygons(polys_b, 16)
+    got = convex_intersection_area(pa + 1e5, pb + 1e5)
+    ga = [shapely.polygons(p) if len(p) >= 3 else shapely.Polygon() for p in polys_a]
+    gb = [shapely.polygons(p) if len(p) >= 3 else shapely.Polygon() for p in polys_b]
+    ref = shapely.area(shapely.intersection(np.array(ga), np.array(gb)))
+    np.testing.assert_allclose(got, ref, atol=1e-7)
+    assert (ref > 0).sum() > 100

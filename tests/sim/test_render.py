@@ -226,3 +226,13 @@ def test_moored_vessel_at_berth_renders_without_wake():
     b2 = Renderer(_world([v], harbor=harbor), cam, seed=1, options=opts2).render(1.0, 0)
     assert (a.image == b2.image).all()            # a moored vessel has no wake
     assert (a.labels == 1).sum() > 100
+
+
+def test_frame_does_not_depend_on_render_order():
+    """Wake caches must not make a frame depend on which frames were rendered before it."""
+    world, cam = _world(_crowd()), _tilted_camera()
+    seq = Renderer(world, cam, seed=8)
+    for k, t in enumerate(np.arange(0.0, 3.0, 0.25)):
+        last = seq.render(float(t), k)
+    fresh = Renderer(world, cam, seed=8).render(float(t), k)
+    assert last.image.tobytes() == fresh.image.tobytes()

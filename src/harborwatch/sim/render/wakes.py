@@ -64,14 +64,15 @@ def wake_geometry(v, t: float, k: int = 12, cache: dict | None = None):
     dt = float(2.0 ** np.round(np.log2(tw / k)))
     j0 = int(np.floor(t / dt))
     js = j0 - np.arange(k)
+    # every grid pose is evaluated on its own (a length-1 array), so cached and fresh values are bit-identical
+    # whatever order frames are rendered in (vectorised transcendental ufuncs may differ in the last ulp)
     if cache is None:
-        grid = _sample(m, js * dt)
+        grid = np.vstack([_sample(m, np.array([j * dt])) for j in js])
     else:
-        missing = [j for j in js if (dt, int(j)) not in cache]
+        missing = [int(j) for j in js if (dt, int(j)) not in cache]
         if missing:
-            got = _sample(m, np.array(missing, float) * dt)
-            for j, row in zip(missing, got):
-                cache[(dt, int(j))] = row
+            for j in missing:
+                cache[(dt, j)] = _sample(m, np.array([j * dt]))[0]
             if len(cache) > 8 * k:                                   # forget what has left the wake
                 for key in [q for q in cache if q[0] != dt or q[1] < js[-1]]:
                     del cache[key]

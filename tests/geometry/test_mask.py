@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import shapely
 
-from harborwatch.geometry import box_corners, box_from_mask, box_from_points, convex_hull, min_area_box, polygon_signed_area
+from harborwatch.geometry import (box_corners, box_from_mask, box_from_points, convex_hull, min_area_box,
+                                  polygon_signed_area)
 
 
 def _render(box, shape=(600, 700)):

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 
 from harborwatch.geometry import box_corners
 from harborwatch.ttc import ttc_matrix, ttc_polygons
-from harborwatch.ttc.exact import candidate_pairs, ttc_exact, ttc_pairs
+from harborwatch.ttc.exact import candidate_pairs, ttc_pairs
 from oracle import FAMILIES, N_PARAMS, case_batches, make_cases, oracle_boxes, oracle_ttc
 
 HORIZON = 100.0

@@ -19,7 +19,6 @@ Pairs are pruned first: over the horizon each shape stays within ``rho_k + |v_k|
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from harborwatch.geometry.polygon import pad_polygons

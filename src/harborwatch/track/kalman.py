@@ -110,14 +110,20 @@ def initiate(boxes: np.ndarray, p: KalmanParams = KalmanParams()) -> tuple[np.nd
     return mean, cov
 
 
-def process_noise(mean: np.ndarray, dt: np.ndarray, p: KalmanParams) -> np.ndarray:
-    """Process-noise covariance ``(N, 10, 10)`` over ``dt`` seconds (scalar or ``(N,)``) for means ``(N, 10)``."""
+def process_noise(mean: np.ndarray, dt: np.ndarray, p: KalmanParams, q_scale=None) -> np.ndarray:
+    """Process-noise covariance ``(N, 10, 10)`` over ``dt`` seconds (scalar or ``(N,)``) for means ``(N, 10)``.
+
+    ``q_scale`` (scalar or ``(N,)``, default 1) multiplies the centre's spectral density (see
+    :func:`adapt_noise_scale`).
+    """
     n = len(mean)
     dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,))
     length, beam = _sizes(mean, p)
     acc_pos = p.accel_rel * length + p.accel_px
     q = np.stack([acc_pos, acc_pos, p.size_accel_rel * length, p.size_accel_rel * beam,
                   np.full(n, p.angle_accel)], axis=-1) ** 2  # (N, 5) spectral densities
+    if q_scale is not None:
+        q[:, :2] *= np.broadcast_to(np.asarray(q_scale, dtype=np.float64), (n,))[:, None]
     Q = np.zeros((n, 2 * NDIM, 2 * NDIM))
     i = np.arange(NDIM)
     Q[:, i, i] = q * (dt ** 3 / 3.0)[:, None]
@@ -136,11 +142,12 @@ def transition(dt: np.ndarray, n: int) -> np.ndarray:
     return F
 
 
-def predict(mean: np.ndarray, cov: np.ndarray, dt, p: KalmanParams = KalmanParams()
+def predict(mean: np.ndarray, cov: np.ndarray, dt, p: KalmanParams = KalmanParams(), q_scale=None
             ) -> tuple[np.ndarray, np.ndarray]:
     """Propagate states ``(N, 10)``, ``(N, 10, 10)`` by ``dt`` seconds (scalar or ``(N,)``, ``dt >= 0``).
 
-    ``dt <= 0`` rows are returned unchanged (a repeated timestamp is no motion).
+    ``dt <= 0`` rows are returned unchanged (a repeated timestamp is no motion).  ``q_scale`` see
+    :func:`process_noise`.
     """
     n = len(mean)
     if n == 0:
@@ -150,7 +157,7 @@ def predict(mean: np.ndarray, cov: np.ndarray, dt, p: KalmanParams = KalmanParam
     new_mean[:, :NDIM] += dt[:, None] * mean[:, NDIM:]
     new_mean[:, 4] = wrap_angle(new_mean[:, 4])
     F = transition(dt, n)
-    new_cov = F @ cov @ F.transpose(0, 2, 1) + process_noise(mean, dt, p)
+    new_cov = F @ cov @ F.transpose(0, 2, 1) + process_noise(mean, dt, p, q_scale)
     return _fix_long_side(new_mean, 0.5 * (new_cov + new_cov.transpose(0, 2, 1)))
 
 
@@ -227,6 +234,26 @@ def update(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams
     return _fix_long_side(new_mean, new_cov)
 
 
+def position_nis(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams = KalmanParams()
+                 ) -> np.ndarray:
+    """Normalised innovation squared of the centre ``(N,)`` for N states and their N matched boxes (2 dof,
+    mean 2 when the filter's noise model is right)."""
+    z_pred, S = project(mean, cov, p)
+    y = np.asarray(boxes, np.float64).reshape(-1, NDIM)[:, :2] - z_pred[:, :2]
+    return np.einsum("ni,nij,nj->n", y, np.linalg.inv(S[:, :2, :2]), y)
+
+
+def adapt_noise_scale(scale: np.ndarray, nis: np.ndarray, rate: float = 0.1, max_scale: float = 100.0
+                      ) -> np.ndarray:
+    """Covariance matching: grow a track's process-noise scale while its centre innovations are larger than
+    the filter expects (NIS above 2, e.g. a jittering drone seen through imperfect motion compensation) and
+    shrink it back towards 1 when they are not.  ``scale`` ``(N,)`` >= 1, ``nis`` ``(N,)`` from
+    :func:`position_nis`; multiplicative step ``(nis / 2) ** rate``, each step clipped to [0.5, 2].
+    """
+    step = np.clip(np.maximum(np.asarray(nis, np.float64), 1e-6) / 2.0, 0.5 ** (1 / rate), 2.0 ** (1 / rate))
+    return np.clip(np.asarray(scale, np.float64) * step ** rate, 1.0, max_scale)
+
+
 _SWAP = np.arange(2 * NDIM)
 _SWAP[[2, 3, 7, 8]] = [3, 2, 8, 7]
 
@@ -244,4 +271,5 @@ def _fix_long_side(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 __all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "wrap_angle", "measurement_std", "initiate",
-           "process_noise", "transition", "predict", "project", "align", "gating_distance", "update"]
+           "process_noise", "transition", "predict", "project", "align", "gating_distance", "update",
+           "position_nis", "adapt_noise_scale"]

@@ -1,21 +1,30 @@
-"""Camera-motion compensation: image motion between frames from the static scene.
+"""Camera-motion compensation: image motion from the static scene, against a keyframe.
 
 A hovering or flying drone moves the whole image; a vessel's velocity must be measured against the water,
 not the image.  :class:`CameraMotion` estimates, for each new frame, the similarity transform (rotation,
-uniform scale, translation; 2 x 3 matrix) that maps the previous image onto the current one, from corners of
-the static scene (quays, moored vessels, land):
+uniform scale, translation; or, with ``model="homography"``, a full homography) that maps the first image
+onto the current one, from corners of the static
+scene (quays, moored vessels, land, textured water):
 
-1. corners (``cv2.goodFeaturesToTrack``) in the previous frame, on textured pixels only (local grey-level
-   std above ``min_texture``, which leaves out flat and mottled dark water) and outside the masked boxes (the
-   moving vessels, dilated to cover their wakes);
-2. pyramidal Lucas-Kanade flow to the current frame (``cv2.calcOpticalFlowPyrLK``), kept where the backward
-   flow returns within ``max_fb_error`` px;
-3. RANSAC similarity fit (``cv2.estimateAffinePartial2D``); identity with ``ok=False`` when fewer than
-   ``min_inliers`` corners agree (featureless water, a blank or changed frame).
+1. corners (``cv2.goodFeaturesToTrack``) in a keyframe, on textured pixels only (local grey-level std above
+   ``min_texture``, which leaves out flat dark water) and outside the moving vessels' boxes (dilated);
+2. pyramidal Lucas-Kanade flow from the keyframe to the current frame (``cv2.calcOpticalFlowPyrLK``, the last
+   estimate as initial flow), kept where the backward flow returns within ``max_fb_error`` px and the point
+   does not land in a moving vessel's box now;
+3. RANSAC fit (``cv2.findHomography``, or ``cv2.estimateAffinePartial2D`` for ``model='similarity'``).  Registering against a keyframe instead of
+   chaining frame-to-frame motions keeps the error of each frame (~0.2-0.4 px on the simulator's renders)
+   from accumulating as a random walk into a drift; a new keyframe is taken when too few corners still agree.
+   ``ok=False`` (and the last good transform) when fewer than ``min_inliers`` agree (featureless water, a
+   blank or changed frame).
+
+The default is the similarity: on the simulator's renders the static corners (quays, moored vessels) are
+few and clustered, and a homography fitted to them extrapolates badly over the open water (tracking was
+clearly worse with it); the residual (~0.5-1 px over the frame from tilt jitter) is absorbed by the
+tracker's adaptive process noise (:func:`harborwatch.track.kalman.adapt_noise_scale`).
 
 Work is done on a grey image scaled to at most ``max_side`` px; the transform is returned in full-image px.
-:func:`transform_boxes` moves oriented boxes through such a transform and :func:`linear_part` gives the
-rotation-and-scale used on velocities.
+:func:`transform_boxes` moves oriented boxes through such a transform and :func:`jacobian` gives its local
+linear map, used on velocities and their covariances.
 
 Example::
 
@@ -47,8 +56,10 @@ class CMCParams:
     texture_window: int = 9      # px of the work image
     box_dilate: float = 1.4      # masked boxes grow by this factor (wakes, blur)
     max_fb_error: float = 1.0    # forward-backward flow consistency, px of the work image
-    ransac_px: float = 1.5       # RANSAC reprojection threshold, px of the full image
+    ransac_px: float = 1.0       # RANSAC reprojection threshold, px of the full image
     min_inliers: int = 12
+    rekey_fraction: float = 0.5  # take a new keyframe when fewer of its corners agree
+    model: str = "similarity"    # "similarity" (rotation, scale, shift) or "homography" (8 dof)
 
 
 def as_3x3(A: np.ndarray) -> np.ndarray:
@@ -61,24 +72,55 @@ def as_3x3(A: np.ndarray) -> np.ndarray:
     return out
 
 
-def linear_part(A: np.ndarray) -> np.ndarray:
-    """The 2 x 2 rotation-and-scale part of an affine transform (2 x 3 or 3 x 3)."""
-    return np.asarray(A, dtype=np.float64)[:2, :2].copy()
+def apply(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Points ``(N, 2)`` through the homography (or affine) ``H`` (3 x 3 or 2 x 3)."""
+    H = as_3x3(H)
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+    q = pts @ H[:2, :2].T + H[:2, 2]
+    w = pts @ H[2, :2] + H[2, 2]
+    return q / w[:, None]
 
 
-def transform_boxes(boxes: np.ndarray, A: np.ndarray) -> np.ndarray:
-    """Oriented boxes ``(N, 5)`` mapped through the similarity ``A`` (2 x 3 or 3 x 3); returns ``(N, 5)``.
+def jacobian(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Local linear maps ``(N, 2, 2)`` of the homography ``H`` at points ``(N, 2)`` (d out / d in)."""
+    H = as_3x3(H)
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+    w = pts @ H[2, :2] + H[2, 2]                                  # (N,)
+    q = apply(H, pts)                                             # (N, 2)
+    return (H[None, :2, :2] - q[:, :, None] * H[None, 2:3, :2]) / w[:, None, None]
 
-    Centres go through ``A``; sizes scale by ``sqrt(|det|)`` of its linear part; angles turn by its rotation
-    and are wrapped into ``[-π/2, π/2)``.
+
+def linear_part(A: np.ndarray, at: np.ndarray | None = None) -> np.ndarray:
+    """The 2 x 2 linear part of an affine transform, or of a homography's Jacobian at the point ``at``."""
+    A = as_3x3(A)
+    if at is None:
+        return A[:2, :2].copy()
+    return jacobian(A, np.asarray(at, np.float64).reshape(1, 2))[0]
+
+
+def transform_boxes(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """Oriented boxes ``(N, 5)`` mapped through a similarity, affine or homography ``H``; returns ``(N, 5)``.
+
+    Centres go through ``H``; the long axis ``length * (cos a, sin a)`` and the short one through the local
+    Jacobian of ``H`` at the centre (exact for a similarity: sizes scale, angles turn), angles wrapped into
+    ``[-π/2, π/2)``, and the result re-normalised so ``length >= beam``.
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-    A = as_3x3(A)
-    out = boxes.copy()
-    out[:, :2] = boxes[:, :2] @ A[:2, :2].T + A[:2, 2]
-    s = np.sqrt(abs(np.linalg.det(A[:2, :2])))
-    out[:, 2:4] = boxes[:, 2:4] * s
-    out[:, 4] = wrap_angle(boxes[:, 4] + np.arctan2(A[1, 0], A[0, 0]))
+    if len(boxes) == 0:
+        return boxes.copy()
+    J = jacobian(H, boxes[:, :2])
+    c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
+    e = np.einsum("nij,nj->ni", J, np.stack([c, s], axis=1))     # image of the unit long axis
+    n = np.einsum("nij,nj->ni", J, np.stack([-s, c], axis=1))
+    out = np.empty_like(boxes)
+    out[:, :2] = apply(H, boxes[:, :2])
+    length = boxes[:, 2] * np.hypot(e[:, 0], e[:, 1])
+    beam = boxes[:, 3] * np.abs(e[:, 0] * n[:, 1] - e[:, 1] * n[:, 0]) / np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-12)
+    angle = np.arctan2(e[:, 1], e[:, 0])
+    swap = beam > length
+    out[:, 2] = np.where(swap, beam, length)
+    out[:, 3] = np.where(swap, length, beam)
+    out[:, 4] = wrap_angle(np.where(swap, angle + np.pi / 2, angle))
     return out
 
 
@@ -94,22 +136,46 @@ def _box_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, dilate: f
     return mask
 
 
-class CameraMotion:
-    """Frame-to-frame camera motion from the static scene (see the module docstring).
+def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float) -> np.ndarray:
+    """(P,) bool: points (P, 2) inside any of the oriented boxes (K, 5) grown by ``dilate``."""
+    inside = np.zeros(len(pts), bool)
+    for cx, cy, length, beam, angle in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
+        if not np.all(np.isfinite([cx, cy, length, beam, angle])):
+            continue
+        d = pts - (cx, cy)
+        c, s = np.cos(angle), np.sin(angle)
+        u, v = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
+        inside |= (np.abs(u) <= 0.5 * length * dilate) & (np.abs(v) <= 0.5 * beam * dilate)
+    return inside
 
-    ``cm.step(image_bgr, exclude_boxes)`` returns ``(A, ok)``: the 3 x 3 similarity taking the *previous*
-    frame's px to this frame's (identity on the first frame or when ``ok`` is False); ``exclude_boxes``
-    ``(K, 5)`` are boxes *in the previous frame* whose content moves by itself (moving vessels).
+
+class CameraMotion:
+    """Camera motion from the static scene, registered against a keyframe (see the module docstring).
+
+    ``cm.step(image_bgr, exclude_boxes)`` returns ``(A, ok)``: the 3 x 3 similarity taking the FIRST frame's
+    px to this frame's (identity on the first frame).  ``exclude_boxes`` ``(K, 5)`` are boxes in *this* frame
+    whose content moves by itself (moving vessels); corners are neither taken nor used inside them.
+
+    Each frame is registered directly against a keyframe (corners found once, tracked with LK from the
+    keyframe, the last estimate as the initial guess), so per-frame errors do not accumulate as they do when
+    frame-to-frame motions are chained.  A new keyframe is taken, chained through a frame-to-frame estimate,
+    when fewer than ``rekey_fraction`` of the keyframe's corners still agree.  When registration fails
+    (``ok`` False) the last good transform is returned.
     """
 
     def __init__(self, params: CMCParams = CMCParams()) -> None:
         self.params = params
-        self._prev: np.ndarray | None = None
-        self._scale = 1.0
-        self.last_inliers = 0
+        self.reset()
 
     def reset(self) -> None:
-        self._prev = None
+        self._prev: np.ndarray | None = None
+        self._key: np.ndarray | None = None
+        self._key_pts: np.ndarray | None = None   # (P, 1, 2) float32, work-image px of the keyframe
+        self._cur_from_key = np.eye(3)            # full-image px
+        self._key_from_first = np.eye(3)
+        self._scale = 1.0
+        self.last_inliers = 0
+        self.keyframes = 0
 
     def _work_image(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         img = np.asarray(image_bgr)
@@ -129,33 +195,87 @@ class CameraMotion:
         mask = np.where(var > p.min_texture ** 2, 255, 0).astype(np.uint8)
         return cv2.bitwise_and(mask, _box_mask(gray.shape, exclude_boxes, scale, p.box_dilate))
 
-    def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+    def _corners(self, gray: np.ndarray, boxes: np.ndarray) -> np.ndarray | None:
         p = self.params
+        pts = cv2.goodFeaturesToTrack(gray, p.max_corners, p.quality, p.min_distance,
+                                      mask=self._feature_mask(gray, boxes, self._scale))
+        return None if pts is None or len(pts) < p.min_inliers else pts.astype(np.float32)
+
+    def _register(self, src_img: np.ndarray, src_pts: np.ndarray, dst_img: np.ndarray, guess: np.ndarray,
+                  boxes: np.ndarray) -> tuple[np.ndarray | None, int]:
+        """Similarity (full px) src -> dst from corners of src, LK-tracked from the guess; and its inliers."""
+        p = self.params
+        sc = self._scale
+        S = np.diag([sc, sc, 1.0])
+        g = S @ guess @ np.linalg.inv(S)                 # work-image version of the guess
+        init = apply(g, src_pts.reshape(-1, 2)).astype(np.float32).reshape(-1, 1, 2)
+        flags = cv2.OPTFLOW_USE_INITIAL_FLOW
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(src_img, dst_img, src_pts, init.copy(), winSize=(21, 21), maxLevel=3,
+                                              flags=flags)
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(dst_img, src_img, nxt, src_pts.copy(), winSize=(21, 21),
+                                                maxLevel=3, flags=flags)
+        src = src_pts.reshape(-1, 2) / sc
+        dst = nxt.reshape(-1, 2) / sc
+        good = (st.ravel() == 1) & (st2.ravel() == 1) & \
+            (np.linalg.norm((back - src_pts).reshape(-1, 2), axis=1) < p.max_fb_error)
+        if len(boxes):
+            good &= ~_in_boxes(dst, boxes, p.box_dilate)
+        if good.sum() < p.min_inliers:
+            return None, 0
+        if p.model == "homography":
+            A, inliers = cv2.findHomography(src[good], dst[good], cv2.RANSAC, p.ransac_px, maxIters=2000,
+                                            confidence=0.995)
+        else:
+            A, inliers = cv2.estimateAffinePartial2D(src[good], dst[good], method=cv2.RANSAC,
+                                                     ransacReprojThreshold=p.ransac_px, maxIters=2000,
+                                                     confidence=0.995)
+        if A is None or inliers is None or int(inliers.sum()) < p.min_inliers or not np.all(np.isfinite(A)):
+            return None, 0
+        A = as_3x3(A)
+        A = A / A[2, 2] if abs(A[2, 2]) > 1e-12 else A
+        det = float(np.linalg.det(A[:2, :2]))
+        if not 0.25 < det < 4.0 or np.abs(A[2, :2]).max() > 1e-2:    # not a drone's frame-to-frame motion
+            return None, 0
+        return A, int(inliers.sum())
+
+    def _new_key(self, gray: np.ndarray, boxes: np.ndarray, cur_from_first: np.ndarray) -> None:
+        self._key = gray
+        self._key_pts = self._corners(gray, boxes)
+        self._key_from_first = cur_from_first
+        self._cur_from_key = np.eye(3)
+        self.keyframes += 1
+
+    def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         gray, scale = self._work_image(image_bgr)
-        prev, prev_scale = self._prev, self._scale
-        self._prev, self._scale = gray, scale
+        boxes = np.zeros((0, 5)) if exclude_boxes is None else np.asarray(exclude_boxes, np.float64).reshape(-1, 5)
+        prev = self._prev
+        self._prev = gray
         self.last_inliers = 0
         if prev is None or prev.shape != gray.shape:
-            return np.eye(3), False
-        boxes = np.zeros((0, 5)) if exclude_boxes is None else np.asarray(exclude_boxes, np.float64)
-        mask = self._feature_mask(prev, boxes, prev_scale)
-        pts = cv2.goodFeaturesToTrack(prev, p.max_corners, p.quality, p.min_distance, mask=mask)
-        if pts is None or len(pts) < p.min_inliers:
-            return np.eye(3), False
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(prev, gray, pts, None, winSize=(21, 21), maxLevel=3)
-        back, st2, _ = cv2.calcOpticalFlowPyrLK(gray, prev, nxt, None, winSize=(21, 21), maxLevel=3)
-        good = (st.ravel() == 1) & (st2.ravel() == 1) & \
-            (np.linalg.norm((back - pts).reshape(-1, 2), axis=1) < p.max_fb_error)
-        if good.sum() < p.min_inliers:
-            return np.eye(3), False
-        src = pts.reshape(-1, 2)[good] / scale
-        dst = nxt.reshape(-1, 2)[good] / scale
-        A, inliers = cv2.estimateAffinePartial2D(src, dst, method=cv2.RANSAC, ransacReprojThreshold=p.ransac_px,
-                                                 maxIters=2000, confidence=0.995)
-        if A is None or inliers is None or int(inliers.sum()) < p.min_inliers or not np.all(np.isfinite(A)):
-            return np.eye(3), False
-        self.last_inliers = int(inliers.sum())
-        return as_3x3(A), True
+            self._scale = scale
+            first = np.eye(3) if prev is None else self._cur_from_key @ self._key_from_first
+            self._new_key(gray, boxes, first)
+            return first, prev is None
+        cur_from_first_prev = self._cur_from_key @ self._key_from_first
+        A, n = (None, 0)
+        if self._key_pts is not None:
+            A, n = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
+        if A is not None and n >= max(self.params.min_inliers, self.params.rekey_fraction * len(self._key_pts)):
+            self._cur_from_key = A
+            self.last_inliers = n
+            return A @ self._key_from_first, True
+        # the keyframe is worn out (or failed): chain one frame-to-frame step, then start a new keyframe here
+        prev_pts = self._corners(prev, np.zeros((0, 5)))
+        step = None
+        if prev_pts is not None:
+            step, n = self._register(prev, prev_pts, gray, np.eye(3), boxes)
+        if step is None and A is not None:
+            step, n = A @ np.linalg.inv(self._cur_from_key), n   # a weak keyframe fit beats nothing
+        ok = step is not None
+        cur_from_first = (step if ok else np.eye(3)) @ cur_from_first_prev
+        self.last_inliers = n if ok else 0
+        self._new_key(gray, boxes, cur_from_first)
+        return cur_from_first, ok
 
 
-__all__ = ["CMCParams", "CameraMotion", "as_3x3", "linear_part", "transform_boxes"]
+__all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "jacobian", "linear_part", "transform_boxes"]

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from . import kalman as kf
-from .motion import linear_part, transform_boxes
+from .motion import jacobian, transform_boxes
 
 _SWAP = np.arange(10)
 _SWAP[[2, 3, 7, 8]] = [3, 2, 8, 7]
@@ -86,7 +86,7 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
     vcov = np.empty((len(t), 2, 2))
     for i in range(len(t)):
         A = np.eye(3) if cur_from_ref is None else np.asarray(cur_from_ref[i])
-        L = linear_part(A)
+        L = jacobian(A, m[i, :2])[0]
         boxes[i] = transform_boxes(m[i, :5], A)[0]
         vel[i] = L @ m[i, 5:7]
         vcov[i] = L @ c[i, 5:7, 5:7] @ L.T

@@ -53,7 +53,7 @@ from harborwatch.types import CLASSES, Detections, Tracks
 from . import kalman as kf
 from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching,
                      overlap_candidates)
-from .motion import CameraMotion, CMCParams, as_3x3, linear_part, transform_boxes
+from .motion import CameraMotion, CMCParams, jacobian, transform_boxes
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,9 @@ class TrackerParams:
     heading_min_speed: float = 2.0     # px/s
     heading_sigmas: float = 3.0
     offline: bool = False              # keep each track's history for the RTS smoother (offline.py)
+    adaptive_noise: bool = True        # per-track process-noise scale by covariance matching (kalman.py)
+    adaptive_rate: float = 0.1
+    adaptive_max: float = 100.0
     kalman: kf.KalmanParams = field(default_factory=kf.KalmanParams)
     cmc: CMCParams = field(default_factory=CMCParams)
 
@@ -118,7 +121,6 @@ class Tracker:
         self._offset = 0.0                 # internal clock = time_s + offset
         self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image
         self._cmc = CameraMotion(self.params.cmc)
-        self._moving_prev = np.zeros((0, 5))  # boxes (previous image px) that move by themselves
         self.frame_count = 0
         self.history: dict[int, dict[str, list]] = {}
         self._alloc(0)
@@ -135,13 +137,14 @@ class Tracker:
         self.born = np.zeros(n)
         self.class_votes = np.zeros((n, len(CLASSES)))
         self.last_score = np.full(n, np.nan)
+        self.q_scale = np.ones(n)
         self.galleries: list[deque] = []
         self.hulls: list = []
 
     def _keep(self, keep: np.ndarray) -> None:
         idx = np.flatnonzero(keep)
         for name in ("means", "covs", "ids", "hits", "misses", "confirmed", "last_seen", "born",
-                     "class_votes", "last_score"):
+                     "class_votes", "last_score", "q_scale"):
             setattr(self, name, getattr(self, name)[idx])
         self.galleries = [self.galleries[i] for i in idx]
         self.hulls = [self.hulls[i] for i in idx]
@@ -203,14 +206,13 @@ class Tracker:
         return dt
 
     # ---------------------------------------------------------------- camera motion
-    def _compensate(self, image_bgr: np.ndarray | None) -> None:
+    def _compensate(self, image_bgr: np.ndarray | None, det: Detections) -> None:
         if image_bgr is None or not self.params.camera_motion:
             return
-        A, ok = self._cmc.step(image_bgr, self._moving_prev)
+        A, ok = self._cmc.step(image_bgr, self._moving_boxes(det))   # A: current <- first image
         if not ok and self.frame_count > 0:
             self.warnings["camera_motion_failed"] += 1
-        # A: current <- previous.  ref <- current = (ref <- previous) @ (previous <- current)
-        self._ref_from_cur = self._ref_from_cur @ np.linalg.inv(A)
+        self._ref_from_cur = np.linalg.inv(A)
 
     # ---------------------------------------------------------------- association
     def _associate(self, det: Detections, boxes_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -262,15 +264,19 @@ class Tracker:
         p = self.params
         det = self._clean(detections if detections is not None else Detections.empty())
         dt = self._advance_clock(time_s)
-        self._compensate(image_bgr)
+        self._compensate(image_bgr, det)
         boxes_ref = transform_boxes(det.boxes, self._ref_from_cur) if len(det) else np.zeros((0, 5))
 
         if len(self) and dt > 0:
-            self.means, self.covs = kf.predict(self.means, self.covs, dt, p.kalman)
+            self.means, self.covs = kf.predict(self.means, self.covs, dt, p.kalman,
+                                               self.q_scale if p.adaptive_noise else None)
 
         matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref)
         ti, di = matches[:, 0], matches[:, 1]
         if len(ti):
+            if p.adaptive_noise:
+                nis = kf.position_nis(self.means[ti], self.covs[ti], boxes_ref[di], p.kalman)
+                self.q_scale[ti] = kf.adapt_noise_scale(self.q_scale[ti], nis, p.adaptive_rate, p.adaptive_max)
             self.means[ti], self.covs[ti] = kf.update(self.means[ti], self.covs[ti], boxes_ref[di], p.kalman)
             self.hits[ti] += 1
             self.misses[ti] = 0
@@ -290,9 +296,7 @@ class Tracker:
         self._spawn(det, boxes_ref, unmatched_dets)
         self.frame_count += 1
         self._record_history()
-        out = self._output()
-        self._moving_prev = self._moving_boxes(det)
-        return out
+        return self._output()
 
     def _add_appearance(self, t: int, det: Detections, d: int) -> None:
         if det.embeddings is not None and np.all(np.isfinite(det.embeddings[d])):
@@ -313,6 +317,7 @@ class Tracker:
             "hits": np.ones(n, np.int64), "misses": np.zeros(n, np.int64),
             "confirmed": np.full(n, p.n_init <= 1), "last_seen": np.full(n, self._clock),
             "born": np.full(n, self._clock), "class_votes": votes, "last_score": det.scores[rows].copy(),
+            "q_scale": np.ones(n),
         }
         self._next_id += n
         for name, value in new.items():
@@ -323,7 +328,8 @@ class Tracker:
             self._add_appearance(len(self.galleries) - 1, det, d)
 
     def _moving_boxes(self, det: Detections) -> np.ndarray:
-        """Boxes in the current image that move by themselves: detections except those on static tracks."""
+        """Boxes in the current image that move by themselves: detections except those on static tracks
+        (confirmed, seen last frame, slower than ``static_speed``; placed with the last camera transform)."""
         if len(det) == 0:
             return np.zeros((0, 5))
         if len(self) == 0:
@@ -340,10 +346,10 @@ class Tracker:
     def _state_in_image(self, means: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Boxes (N, 5) in current image px, velocities (N, 2) px/s and their covariances (N, 2, 2)."""
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
-        L = linear_part(cur_from_ref)
+        J = jacobian(cur_from_ref, means[:, :2])                 # (N, 2, 2) local map ref -> image
         boxes = transform_boxes(means[:, :5], cur_from_ref)
-        vel = means[:, 5:7] @ L.T
-        cv = L @ covs[:, 5:7, 5:7] @ L.T
+        vel = np.einsum("nij,nj->ni", J, means[:, 5:7])
+        cv = J @ covs[:, 5:7, 5:7] @ J.transpose(0, 2, 1)
         return boxes, vel, cv
 
     def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:

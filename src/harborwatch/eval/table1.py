@@ -1,0 +1,177 @@
+"""The paper's Table 1, reproduced: MOT accuracy of our tracker on the four tracking scenarios.
+
+    python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S] [--no-cmc] [--min-score P]
+
+For each preset (static-1, static-2, occlusion, moving-uav) the simulator renders the scene
+(:func:`harborwatch.simulate`), the detector simulator (:mod:`harborwatch.track.noise`: per-class jitter,
+5 % misses, clutter, and false positives on the birds/drones of the occlusion preset, like the paper's detector
+that took the flying occluder for class 1) turns its truth into detections, the tracker
+(:class:`harborwatch.track.Tracker`, no appearance descriptor, camera-motion compensation on the rendered
+frames) follows them, and :func:`harborwatch.eval.mot.mot_metrics` scores the tracks against the truth
+(rotated IoU >= 0.5; vessels less than half visible neither required nor penalised).  Detections under
+``--min-score`` (0.5 by default) are dropped first, as the paper filters low-confidence detections.
+
+Writes ``DIR/table1.json`` and ``DIR/table1.md`` and, per preset, ``DIR/<preset>/scenario/`` (the simulated
+scenario) and ``DIR/<preset>/tracks.csv``; prints the table beside the paper's numbers.  This is a
+tracker-only figure (truth plus noise, not the real detector); the paper's includes its detector's errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import numpy as np
+import pandas as pd
+
+PRESETS: tuple[str, ...] = ("static-1", "static-2", "occlusion", "moving-uav")
+
+#: Tøttrup et al. 2022, Table 1 (MOTA, MOTP, TP, FN, FP, IDSW).
+PAPER: dict[str, dict[str, float]] = {
+    "static-1": {"mota": 98.55, "motp": 93.82, "tp": 5515, "fn": 55, "fp": 22, "idsw": 4},
+    "static-2": {"mota": 97.52, "motp": 90.29, "tp": 6058, "fn": 69, "fp": 62, "idsw": 21},
+    "occlusion": {"mota": 74.65, "motp": 88.22, "tp": 4388, "fn": 302, "fp": 536, "idsw": 351},
+    "moving-uav": {"mota": 89.00, "motp": 86.59, "tp": 3141, "fn": 199, "fp": 111, "idsw": 65},
+    "combined": {"mota": 90.89, "motp": 87.98, "tp": 19102, "fn": 625, "fp": 497, "idsw": 441},
+}
+
+COLUMNS = ("mota", "motp", "idf1", "hota", "tp", "fn", "fp", "idsw")
+TRACK_CSV_COLUMNS = ("frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx", "vy", "score")
+
+
+def _video_frames(path: Path) -> Iterator[np.ndarray | None]:
+    """BGR frames of a video, then None forever (a short or unreadable video only disables compensation)."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    try:
+        while cap.isOpened():
+            ok, img = cap.read()
+            if not ok:
+                break
+            yield img
+    finally:
+        cap.release()
+    while True:
+        yield None
+
+
+def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = True, min_score: float = 0.5,
+                   tracker_params: dict | None = None, noise_seed: int | None = None
+                   ) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
+    """Noisy detections of one simulated scenario through the tracker.
+
+    Returns ``(tracks, truth, info)``: tracks with :data:`TRACK_CSV_COLUMNS`, the truth table, and run info
+    (frames, seconds, tracker warnings).
+    """
+    from harborwatch.sim import build_scenario
+    from harborwatch.track import Tracker
+    from harborwatch.track.noise import NoiseModel, detections_from_truth
+    from harborwatch.types import CLASSES
+
+    meta = json.loads((scenario_dir / "scenario.json").read_text())
+    truth = pd.read_csv(scenario_dir / "truth" / "objects.csv")
+    fps, n_frames = float(meta["fps"]), int(meta["frames"])
+    occluders = build_scenario(preset, seed=seed).world.occluders
+    frames = [(k, k / fps) for k in range(n_frames)]
+    if noise_seed is None:
+        noise_seed = seed * 1000 + (PRESETS.index(preset) if preset in PRESETS else 99)
+    dets = detections_from_truth(truth, seed=noise_seed, model=NoiseModel(), occluders=occluders,
+                                 image_size=(int(meta["width"]), int(meta["height"])), frames=frames)
+    params = {"min_score": min_score, "camera_motion": cmc, **(tracker_params or {})}
+    trk = Tracker(**params)
+    images = _video_frames(scenario_dir / "video.mp4") if cmc else iter(lambda: None, 0)
+    rows: list[tuple] = []
+    t0 = time.perf_counter()
+    for (k, t, d), img in zip(dets, images):
+        o = trk.update(d, t, img)
+        for i in range(len(o)):
+            rows.append((k, t, int(o.ids[i]), CLASSES[int(o.classes[i])], *o.boxes[i], *o.velocities[i],
+                         float(o.scores[i])))
+    seconds = time.perf_counter() - t0
+    tracks = pd.DataFrame(rows, columns=list(TRACK_CSV_COLUMNS))
+    info = {"frames": n_frames, "fps": fps, "tracker_seconds": seconds, "warnings": dict(trk.warnings),
+            "detections": int(sum(len(d) for _, _, d in dets))}
+    return tracks, truth, info
+
+
+def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = True, min_score: float = 0.5,
+               presets: Sequence[str] = PRESETS, progress: bool = True) -> dict[str, Any]:
+    """Simulate, track and score every preset; writes ``table1.json`` / ``table1.md`` into ``out``."""
+    import harborwatch as hw
+    from harborwatch.eval.mot import mot_metrics, pool, public_summary
+
+    out.mkdir(parents=True, exist_ok=True)
+    results, per = [], {}
+    for preset in presets:
+        sdir = hw.simulate(preset, out / preset / "scenario", seed=seed, frames=frames, progress=progress)
+        tracks, truth, info = track_scenario(Path(sdir), preset, seed, cmc=cmc, min_score=min_score)
+        tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
+        res = mot_metrics(tracks, truth, name=preset, frames=range(info["frames"]))
+        results.append(res)
+        per[preset] = {**public_summary(res.summary), "run": info}
+        if progress:
+            s = per[preset]
+            print(f"{preset}: MOTA {s['mota']:.2f} MOTP {s['motp']:.2f} IDSW {s['idsw']}", file=sys.stderr)
+    combined = public_summary(pool(results))
+    report = {"presets": per, "combined": combined, "paper": PAPER,
+              "settings": {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
+                           "detections": "truth + harborwatch.track.noise.NoiseModel() (defaults)",
+                           "tracker": "harborwatch.track.Tracker defaults, no appearance descriptor"}}
+    (out / "table1.json").write_text(json.dumps(report, indent=1) + "\n")
+    (out / "table1.md").write_text(markdown(report) + "\n")
+    return report
+
+
+def _fmt(v, col: str) -> str:
+    if v is None:
+        return "n/a"
+    return f"{v:.2f}" if col in ("mota", "motp", "idf1", "hota") else str(int(v))
+
+
+def markdown(report: dict) -> str:
+    """The table, ours beside the paper's, as GitHub markdown."""
+    head = "| scenario | " + " | ".join(c.upper() for c in COLUMNS) + " | paper MOTA | paper MOTP |"
+    lines = [head, "|" + "---|" * (len(COLUMNS) + 3)]
+    rows = list(report["presets"].items()) + [("combined", report["combined"])]
+    for name, s in rows:
+        p = report["paper"].get(name, {})
+        lines.append(f"| {name} | " + " | ".join(_fmt(s.get(c), c) for c in COLUMNS)
+                     + f" | {p.get('mota', 'n/a')} | {p.get('motp', 'n/a')} |")
+    st = report["settings"]
+    lines.append("")
+    lines.append(f"seed {st['seed']}, frames {st['frames'] or 'preset default'}, camera-motion compensation "
+                 f"{'on' if st['camera_motion'] else 'off'}, min score {st['min_score']}; detections: "
+                 f"{st['detections']}.")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m harborwatch.eval.table1", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=None, help="frames per scenario (default: the preset's)")
+    ap.add_argument("--out", type=Path, default=Path("runs/table1"), help="output folder (default runs/table1)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-cmc", action="store_true", help="no camera-motion compensation")
+    ap.add_argument("--min-score", type=float, default=0.5, help="detection score threshold (default 0.5)")
+    ap.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS))
+    args = ap.parse_args(argv)
+    if args.frames is not None and args.frames <= 0:
+        print("table1: --frames must be a positive number", file=sys.stderr)
+        return 2
+    try:
+        report = run_table1(args.out, frames=args.frames, seed=args.seed, cmc=not args.no_cmc,
+                            min_score=args.min_score, presets=args.presets)
+    except (OSError, ValueError) as exc:
+        print(f"table1: {exc}", file=sys.stderr)
+        return 1
+    print(markdown(report))
+    print(f"\nwritten: {args.out / 'table1.json'}, {args.out / 'table1.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

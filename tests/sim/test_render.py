@@ -143,16 +143,16 @@ def test_deterministic_bytes_and_seed_variety():
 def test_seeds_give_varied_scenes():
     """Different environments and harbors (as scenarios draw them per seed) give clearly different images."""
     cam = _tilted_camera(gsd=0.6)
-    means = []
+    imgs = []
     for s in range(4):
         rng = np.random.default_rng(100 + s)
         harbor = make_harbor(rng, (-130, -80, 130, 80), ["port", "marina", "port", "open"][s])
         world = _world(_crowd(), harbor=harbor, env=random_environment(rng))
-        img = Renderer(world, cam, seed=s).render(1.0, 0).image
-        means.append(img.reshape(-1, 3).mean(axis=0))
-    means = np.array(means)
-    d = np.abs(means[:, None] - means[None]).sum(axis=2)
-    assert d[np.triu_indices(4, 1)].min() > 3.0
+        imgs.append(Renderer(world, cam, seed=s).render(1.0, 0).image.astype(np.int16))
+    pair_diff = [np.abs(imgs[i] - imgs[j]).mean() for i in range(4) for j in range(i + 1, 4)]
+    assert min(pair_diff) > 5.0                  # every pair differs clearly, pixel by pixel
+    means = np.array([im.reshape(-1, 3).mean(axis=0) for im in imgs])
+    assert np.abs(means[:, None] - means[None]).sum(axis=2).max() > 10.0   # and the palettes vary
 
 
 def test_water_is_dark_and_land_is_light():

@@ -27,7 +27,7 @@ import shapely
 STYLES = ("port", "marina", "open")
 
 #: Prop kinds that float on the water (a hull cannot occupy them; they are not land).
-FLOATING_KINDS = ("pontoon", "finger", "buoy")
+FLOATING_KINDS = ("pontoon", "finger", "buoy", "boom")
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,8 @@ class Prop:
     ``angle`` points along the boom towards the water, ``length`` = whole boom, of which the landward quarter
     is over the quay, ``width`` = gantry span along the quay),
     ``warehouse``, ``tank`` (round, ``length`` = diameter), ``road``, ``rail``, ``bollard``, ``fender``, ``buoy``,
-    ``pontoon``, ``finger`` (finger pontoon), ``breakwater_rock`` (texture only).  ``seed`` drives its look.
+    ``pontoon``, ``finger`` (finger pontoon), ``boom`` (a floating oil boom: a chain of floats, ``length`` long),
+    ``breakwater_rock`` (texture only).  ``seed`` drives its look.
     """
 
     kind: str
@@ -100,7 +101,7 @@ class Harbor:
     def _blocked_geom(self):
         if self._blocked is None:
             polys = [shapely.Polygon(np.asarray(p, float)) for p in self.land if len(p) >= 3]
-            polys += [shapely.Polygon(p.corners()) for p in self.props if p.kind in ("pontoon", "finger")]
+            polys += [shapely.Polygon(p.corners()) for p in self.props if p.kind in ("pontoon", "finger", "boom")]
             polys += [shapely.Point(p.x, p.y).buffer(p.length / 2, 8) for p in self.props if p.kind == "buoy"]
             polys = [p if p.is_valid else p.buffer(0) for p in polys]
             self._blocked = shapely.union_all(polys) if polys else shapely.Polygon()
@@ -330,6 +331,10 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
         props.append(_prop(fr, rng, "breakwater_rock", bu + bl / 2, bv + bw / 2, True, bl, bw))
     _edge_details(np.array(edges), rng, props, every=rng.uniform(18, 30), fender_every=rng.uniform(12, 25))
     _buoys(rng, fr, props, umin, umax, 0.2 * vmax, vmax, int(rng.integers(0, 5)))
+    if rng.random() < 0.3 and vmax > 120:   # a floating oil boom parallel to the quay: a ship look-alike
+        bl = rng.uniform(60, 200)
+        props.append(_prop(fr, rng, "boom", _uni(rng, umin + bl / 2, umax - bl / 2), rng.uniform(70, 0.8 * vmax),
+                           True, bl, 0.8))
     return Harbor(land=land, props=props, quay_edges=np.array(edges).reshape(-1, 2, 2), berth_list=berths,
                   style="port", extent=tuple(map(float, extent)))
 

@@ -119,12 +119,13 @@ class HarborPainter:
     def col(self, bgr) -> tuple:
         return tuple(float(v) for v in np.clip(np.asarray(bgr, np.float32) * self.light, 0, 255))
 
-    def shadow(self, img, poly_w: np.ndarray, height: float, factor: float = 0.55) -> None:
-        """Shadow of a ``height`` m prism with footprint ``poly_w`` (world, convex) on what lies below."""
+    def shadow(self, img, poly_w: np.ndarray, height: float, factor: float = 0.55, elevated: bool = False) -> None:
+        """Shadow of a ``height`` m prism with footprint ``poly_w`` (world, convex) on what lies below; an
+        ``elevated`` part (a crane boom, a portal beam) casts only its own outline, displaced."""
         if height <= 0:
             return
         off = self.shadow_dir * self.env.shadow_length(height)
-        sh = _hull(np.vstack([poly_w, poly_w + off]))
+        sh = poly_w + off if elevated else _hull(np.vstack([poly_w, poly_w + off]))
         darken_poly(img, self.px(sh), factor, blur_px=max(0.5, 0.15 * height / self.g.res * 0.1))
 
     # -- land ---------------------------------------------------------------------------------------
@@ -136,10 +137,10 @@ class HarborPainter:
         return m
 
     def floating_mask(self) -> np.ndarray:
-        """(H, W) uint8: 255 under pontoons, fingers and buoys."""
+        """(H, W) uint8: 255 under pontoons, fingers, booms and buoys."""
         m = np.zeros(self.g.shape, np.uint8)
         for p in self.h.props:
-            if p.kind in ("pontoon", "finger"):
+            if p.kind in ("pontoon", "finger", "boom"):
                 fill(m, self.px(p.corners()), 255, aa=False)
             elif p.kind == "buoy":
                 fill(m, self.px(_circle(p.x, p.y, p.length, 12)), 255, aa=False)
@@ -191,7 +192,7 @@ class HarborPainter:
     # -- props --------------------------------------------------------------------------------------
     def draw_props(self, img: np.ndarray) -> None:
         order = {"road": 0, "rail": 1, "breakwater_rock": 2, "pontoon": 3, "finger": 3, "fender": 4,
-                 "bollard": 5, "buoy": 5, "container_stack": 6, "warehouse": 7, "tank": 8, "crane": 9}
+                 "bollard": 5, "buoy": 5, "boom": 5, "container_stack": 6, "warehouse": 7, "tank": 8, "crane": 9}
         for p in sorted(self.h.props, key=lambda q: order.get(q.kind, 5)):
             getattr(self, "_draw_" + p.kind, self._draw_generic)(img, p)
 
@@ -239,6 +240,14 @@ class HarborPainter:
         fill(img, self.px(p.corners()), self.col(base))
 
     _draw_finger = _draw_pontoon
+
+    def _draw_boom(self, img, p: Prop) -> None:
+        e = np.array([np.cos(p.angle), np.sin(p.angle)])
+        c = [(30, 170, 230), (30, 110, 230)][p.seed % 2]
+        self.shadow(img, p.corners(), 0.4, 0.6)
+        for s_ in np.arange(-p.length / 2, p.length / 2 - 2.0, 3.0):
+            m = np.array([p.x, p.y]) + e * (s_ + 1.2)
+            fill(img, self.px(_rect(*m, p.angle, 2.6, p.width)), self.col(c))
 
     def _draw_fender(self, img, p: Prop) -> None:
         fill(img, self.px(p.corners()), self.col((25, 25, 28)))
@@ -314,12 +323,18 @@ class HarborPainter:
         portal = [_rect(*((legs[0] + legs[2]) / 2), p.angle, gauge, 1.4),
                   _rect(*((legs[1] + legs[3]) / 2), p.angle, gauge, 1.4)]
         h_boom = r.uniform(40, 55)
-        # long thin shadows on water and quay: boom, portal frame, legs
-        self.shadow(img, boom, h_boom, 0.5)
-        for q in portal + sill:
-            self.shadow(img, q, h_boom * 0.8, 0.6)
+        # long thin shadows on water and quay: the boom and portal beams (elevated), the legs (swept)
+        self.shadow(img, boom, h_boom, 0.5, elevated=True)
+        for q in portal:
+            self.shadow(img, q, h_boom * 0.8, 0.55, elevated=True)
+        for leg in legs:
+            self.shadow(img, _rect(*leg, p.angle, 1.6, 1.6), h_boom * 0.8, 0.55)
+        for q in sill:
+            self.shadow(img, q, 2.0, 0.6)
         for q in sill + portal:
             fill(img, self.px(q), self.col(color * 0.85))
+        for leg in legs:
+            fill(img, self.px(_rect(*leg, p.angle, 1.8, 1.8)), self.col(color * 0.7))
         fill(img, self.px(boom), self.col(color))
         # trolley rails on the boom and the machinery house at its landward end
         for off in (-boom_w / 3, boom_w / 3):

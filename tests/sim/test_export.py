@@ -186,3 +186,25 @@ def test_failure_midway_leaves_no_scenario_folder(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         simulate("all-vs-all", tmp_path / "x", frames=6, progress=False, width=320, height=180)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_vessels_off_frame_or_beyond_the_horizon_have_defined_truth():
+    from harborwatch.sim.camera import Camera, CameraPath
+    from harborwatch.sim.hulls import hull_outline
+    from harborwatch.sim.scenarios import Scenario
+    from harborwatch.sim.world import Motion, VesselSpec, World
+
+    # camera 100 m up, tilted 30 deg so that it looks towards -y: water far out at +y lies behind the
+    # camera (homogeneous w < 0) and must give a NaN box, not garbage
+    cam = Camera(320, 180, 70.0, CameraPath((0.0, 0.0, 100.0, 0.0, math.radians(30), 0.0)))
+    o = hull_outline("tug", 25.0, 8.0)
+    near = VesselSpec(1, "tug", "tug", 25.0, 8.0, o, (0, 0, 200), 1, Motion(*cam.unproject([[160, 90]], 0.0)[0], 0.0))
+    aside = VesselSpec(2, "tug", "tug", 25.0, 8.0, o, (0, 0, 200), 2, Motion(400.0, 0.0, 0.0, speed0=2.0))
+    behind = VesselSpec(3, "tug", "tug", 25.0, 8.0, o, (0, 0, 200), 3, Motion(0.0, 5000.0, 0.0, speed0=2.0))
+    world = World(vessels=[near, aside, behind], duration=2.0)
+    sc = Scenario("t", "t", 0, 30.0, 320, 180, 3, world, cam, "test")
+    labels = np.zeros((180, 320), np.uint16)
+    ft = frame_truth(sc, 0.0, labels)
+    assert np.isfinite(ft.boxes[:2]).all() and np.isnan(ft.boxes[2]).all() and np.isnan(ft.velocities[2]).all()
+    assert ft.full_px[0] > 0 and ft.full_px[1] > 0 and ft.full_px[2] == 0
+    assert np.all(ft.visibility == 0.0) and np.isnan(ft.aabb).all()

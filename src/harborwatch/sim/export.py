@@ -70,7 +70,7 @@ def frame_truth(scenario: Scenario, t: float, labels: np.ndarray) -> FrameTruth:
 
     boxes = (np.array([box_from_points(p)[0] for p in outlines]) if outlines else np.zeros((0, 5)))
     vel = box_velocities(world, cam, t, VELOCITY_DT, boxes=boxes, outlines=outlines)
-    full = full_pixel_counts(outlines)
+    full = full_pixel_counts(outlines, (cam.width, cam.height))
     visible, aabb = visible_boxes(labels, ids, outlines)
     with np.errstate(divide="ignore", invalid="ignore"):
         vis = np.where(full > 0, visible / np.maximum(full, 1), 0.0)

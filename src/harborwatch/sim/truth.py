@@ -132,12 +132,18 @@ def ttc_table(contacts: list[Contact], frame_times: np.ndarray) -> np.ndarray:
 
 
 def projected_outlines(world: World, camera: Camera, t: float) -> list[np.ndarray]:
-    """The N hull outlines at ``t`` projected to pixels, (K_i, 2) each (one homography for all)."""
+    """The N hull outlines at ``t`` projected to pixels, (K_i, 2) each (one homography for all).
+
+    A vessel with any outline point at or behind the camera's horizon (homogeneous w <= 0) gets an all-NaN
+    outline: it is neither drawn nor labelled by the renderer, and its truth box is NaN."""
     h = camera.homography(t)
     out = []
     for p in world.hulls(t):
         q = p @ h[:, :2].T + h[:, 2]
-        out.append(q[:, :2] / q[:, 2:3])
+        if (q[:, 2] <= 1e-9).any():
+            out.append(np.full((len(p), 2), np.nan))
+        else:
+            out.append(q[:, :2] / q[:, 2:3])
     return out
 
 
@@ -184,17 +190,35 @@ def box_velocities(world: World, camera: Camera, t: float, dt: float = VELOCITY_
     minus = projected_outlines(world, camera, t - dt)
     out = np.zeros((len(now), 2))
     for i, p in enumerate(now):
+        if not (np.isfinite(p).all() and np.isfinite(plus[i]).all() and np.isfinite(minus[i]).all()):
+            out[i] = np.nan
+            continue
         k = _edge_of_box(p, float(boxes[i, 4]))
         out[i] = (_centre_along_edge(plus[i], k) - _centre_along_edge(minus[i], k)) / (2 * dt)
     return out
 
 
-def full_pixel_counts(outlines_px: list[np.ndarray]) -> np.ndarray:
-    """(N,) pixels of each projected outline rasterised WITHOUT clipping to the frame (fill convention)."""
+#: Largest canvas (px) rasterised for a full-outline pixel count; beyond it the polygon area is used.
+_MAX_CANVAS_PX = 6_000_000
+
+
+def full_pixel_counts(outlines_px: list[np.ndarray], frame_size: tuple[int, int] | None = None) -> np.ndarray:
+    """(N,) pixels of each projected outline rasterised WITHOUT clipping to the frame (fill convention).
+
+    Non-finite outlines count 0.  An outline lying wholly outside the frame ``(width, height)`` (when
+    given), or one whose bounding box exceeds 6 Mpx, counts its polygon area rounded (its visibility is 0
+    or tiny anyway), so a far-away vessel never allocates a huge canvas."""
     out = np.zeros(len(outlines_px), dtype=np.int64)
     for i, p in enumerate(outlines_px):
+        if not np.isfinite(p).all():
+            continue
         x0, y0 = np.floor(p.min(axis=0)).astype(np.int64) - 1
         x1, y1 = np.ceil(p.max(axis=0)).astype(np.int64) + 2
+        outside = frame_size is not None and (x1 < 0 or y1 < 0 or x0 >= frame_size[0] or y0 >= frame_size[1])
+        if outside or (x1 - x0) * (y1 - y0) > _MAX_CANVAS_PX:
+            d = np.roll(p, -1, axis=0)
+            out[i] = int(round(abs(float(np.sum(p[:, 0] * d[:, 1] - d[:, 0] * p[:, 1]))) / 2))
+            continue
         canvas = np.zeros((int(y1 - y0), int(x1 - x0)), dtype=np.uint8)
         fill_label(canvas, p, 1, offset=(int(x0), int(y0)))
         out[i] = int(np.count_nonzero(canvas))
@@ -212,6 +236,8 @@ def visible_boxes(labels: np.ndarray, ids: np.ndarray, outlines_px: list[np.ndar
     counts = np.zeros(len(ids), dtype=np.int64)
     boxes = np.full((len(ids), 4), np.nan)
     for i, (vid, p) in enumerate(zip(ids, outlines_px)):
+        if not np.isfinite(p).all():
+            continue
         x0, y0 = np.floor(p.min(axis=0)).astype(np.int64) - 2
         x1, y1 = np.ceil(p.max(axis=0)).astype(np.int64) + 3
         x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)

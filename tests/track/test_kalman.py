@@ -131,3 +131,30 @@ def test_empty_inputs():
     assert m.shape == (0, 10) and c.shape == (0, 10, 10)
     assert kf.predict(m, c, 0.1, P)[0].shape == (0, 10)
     assert kf.gating_distance(m, c, np.zeros((3, 5)), P).shape == (0, 3)
+
+
+def test_process_noise_scale_multiplies_centre_only():
+    m, _ = kf.initiate(np.array([[0, 0, 50.0, 10.0, 0.0]]), P)
+    q1 = kf.process_noise(m, 0.1, P)
+    q4 = kf.process_noise(m, 0.1, P, q_scale=np.array([4.0]))
+    assert q4[0, 0, 0] == pytest.approx(4 * q1[0, 0, 0]) and q4[0, 5, 5] == pytest.approx(4 * q1[0, 5, 5])
+    assert q4[0, 2, 2] == pytest.approx(q1[0, 2, 2]) and q4[0, 4, 4] == pytest.approx(q1[0, 4, 4])
+
+
+def test_adaptive_scale_grows_on_large_innovations_and_relaxes():
+    s = np.ones(2)
+    for _ in range(30):
+        s = kf.adapt_noise_scale(s, np.array([20.0, 1.0]))
+    assert s[0] > 5.0 and s[1] == 1.0
+    for _ in range(200):
+        s = kf.adapt_noise_scale(s, np.array([1.0, 1.0]))
+    assert s[0] < 1.5
+    assert np.all(kf.adapt_noise_scale(np.ones(1), np.array([1e9]), max_scale=3.0) <= 3.0)
+
+
+def test_position_nis_mean_is_two_when_model_is_right():
+    rng = np.random.default_rng(1)
+    m, c = kf.initiate(np.tile([[100.0, 100.0, 120.0, 30.0, 0.4]], (3000, 1)), P)
+    zp, S = kf.project(m, c, P)
+    z = zp + np.stack([rng.multivariate_normal(np.zeros(5), S[0]) for _ in range(3000)])
+    assert np.mean(kf.position_nis(m, c, z, P)) == pytest.approx(2.0, rel=0.1)

@@ -112,3 +112,46 @@ def test_tracker_velocity_is_relative_to_the_scene(with_image):
     else:
         # without compensation the drone's 30 px/s drift shows up as vessel motion
         assert np.hypot(*v_moored) > 20
+
+
+def test_transform_boxes_homography_matches_similarity_and_jacobian():
+    from harborwatch.track.motion import apply, jacobian
+
+    boxes = np.array([[100.0, 50.0, 80.0, 20.0, 0.3], [300.0, 200.0, 40.0, 30.0, -1.2]])
+    S = camera(1.3)
+    a = transform_boxes(boxes, S)
+    c, s = np.cos(0.026), np.sin(0.026)
+    assert a[:, 2:4] == pytest.approx(boxes[:, 2:4])          # rotation + shift keeps sizes
+    assert a[:, 4] == pytest.approx(((boxes[:, 4] + 0.026 + np.pi / 2) % np.pi) - np.pi / 2)
+    # a mild projective map: the Jacobian agrees with finite differences, boxes follow their centres
+    H = np.array([[1.01, 0.02, 5.0], [-0.01, 0.99, -3.0], [2e-5, -1e-5, 1.0]])
+    J = jacobian(H, boxes[:, :2])
+    eps = 1e-4
+    for k in range(2):
+        d = np.zeros(2)
+        d[k] = eps
+        num = (apply(H, boxes[:, :2] + d) - apply(H, boxes[:, :2] - d)) / (2 * eps)
+        assert J[:, :, k] == pytest.approx(num, rel=1e-6, abs=1e-9)
+    b = transform_boxes(boxes, H)
+    assert b[:, :2] == pytest.approx(apply(H, boxes[:, :2]))
+    assert np.all(b[:, 2] >= b[:, 3])
+    back = transform_boxes(b, np.linalg.inv(H))
+    assert back[:, :4] == pytest.approx(boxes[:, :4], rel=2e-3)
+
+
+def test_keyframe_registration_does_not_drift():
+    # 40 frames of a slowly drifting drone: the error against the truth stays sub-pixel (no random walk)
+    from harborwatch.track.motion import apply
+
+    base = scene(4)
+    rng = np.random.default_rng(5)
+    cm = CameraMotion()
+    A0 = camera(0.0)
+    grid = np.array([[50.0, 50.0], [600.0, 400.0], [320.0, 240.0]])
+    errs = []
+    for k in range(40):
+        A = camera(k / 10, rng) if k else A0
+        est, ok = cm.step(render(base, A))
+        assert ok
+        errs.append(np.abs(apply(est, grid) - apply(A @ np.linalg.inv(A0), grid)).max())
+    assert max(errs) < 0.5 and cm.keyframes <= 3

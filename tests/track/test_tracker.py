@@ -157,3 +157,18 @@ def test_params_object_and_overrides():
     assert trk.params.n_init == 5 and trk.params.max_age_s == 7.0
     with pytest.raises(TypeError):
         Tracker(no_such_param=1)
+
+
+def test_adaptive_noise_follows_a_jittering_view_and_stays_low_on_a_steady_one():
+    rng = np.random.default_rng(4)
+    scales = {}
+    for jitter in (0.0, 6.0):
+        trk = Tracker(n_init=1)
+        offset = np.zeros(2)
+        for k in range(90):
+            offset += rng.normal(0, jitter, 2) if jitter else 0.0     # random-walk camera shake, px
+            box = [200 + 1.0 * k + offset[0], 100 + offset[1], 80, 20, 0.0]
+            o = trk.update(det([box]), k / 30)
+        assert o.ids.tolist() == [1]                                   # followed throughout
+        scales[jitter] = float(trk.q_scale[0])
+    assert scales[0.0] < 1.5 and scales[6.0] > 5.0

@@ -245,8 +245,9 @@ def simulate(preset: str, out_dir, seed: int = 0, frames: int | None = None, *, 
              coco: bool = False, progress: bool = True, render_options=None, **options) -> Path:
     """Build ``preset`` (see :func:`harborwatch.sim.list_presets`) and write its directory to ``out_dir``.
 
-    ``frames`` overrides how many frames are rendered (the truth horizon becomes ``max(duration, frames /
-    fps)``); ``options`` go to the preset.  Returns the scenario directory.  Raises :class:`ScenarioError`
+    ``frames`` overrides how many frames are rendered: fewer cut the video short (truth still covers the
+    preset's duration, e.g. a contact after the last frame), more rebuild the scene with ``duration = frames
+    / fps``; ``options`` go to the preset.  Returns the scenario directory.  Raises :class:`ScenarioError`
     (a ``ValueError``) on bad input, ``OSError`` when the output cannot be written.
 
     Example: ``simulate("all-vs-all", "runs/ava", seed=0, frames=30)`` -> ``Path("runs/ava")``.
@@ -255,6 +256,10 @@ def simulate(preset: str, out_dir, seed: int = 0, frames: int | None = None, *, 
         if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames <= 0:
             raise ScenarioError(f"frames must be a positive whole number, got {frames!r}")
     sc = build_scenario(preset, seed=seed, **options)
+    if frames is not None and frames > sc.frames and options.get("duration") is None:
+        # more frames than the preset's duration: build the scene for the longer duration, so that its
+        # guarantees (in view, on water, which pairs collide) hold over every rendered frame
+        sc = build_scenario(preset, seed=seed, **{**options, "duration": frames / sc.fps})
     if frames is not None:
         sc.frames = int(frames)
         sc._contacts = None

@@ -162,7 +162,7 @@ def test_params_object_and_overrides():
 def test_adaptive_noise_follows_a_jittering_view_and_stays_low_on_a_steady_one():
     rng = np.random.default_rng(4)
     scales = {}
-    for jitter in (0.0, 6.0):
+    for jitter in (0.0, 1.5):
         trk = Tracker(n_init=1)
         offset = np.zeros(2)
         for k in range(90):
@@ -171,4 +171,4 @@ def test_adaptive_noise_follows_a_jittering_view_and_stays_low_on_a_steady_one()
             o = trk.update(det([box]), k / 30)
         assert o.ids.tolist() == [1]                                   # followed throughout
         scales[jitter] = float(trk.q_scale[0])
-    assert scales[0.0] < 1.5 and scales[6.0] > 5.0
+    assert scales[0.0] < 1.5 and scales[1.5] > 5.0

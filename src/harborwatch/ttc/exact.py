@@ -431,14 +431,15 @@ def sat_polygons(pi: np.ndarray, ki: np.ndarray, pj: np.ndarray, kj: np.ndarray,
         xy = np.broadcast_to(np.array([[1.0, 0.0], [0.0, 1.0]]), (p_count, 2, 2))
         axes = np.concatenate([na, nb, xy], axis=1)  # (P, K+M+2, 2)
         ok = np.concatenate([oka, okb, np.ones((p_count, 2), bool)], axis=1)
-        va = (np.arange(k)[None, :] < ki[:, None])
-        vb = (np.arange(m)[None, :] < kj[:, None])
-        pa = np.einsum("pad,pkd->pak", axes, a)
-        pb = np.einsum("pad,pkd->pak", axes, b)
-        amin = np.min(np.where(va[:, None, :], pa, np.inf), axis=2)
-        amax = np.max(np.where(va[:, None, :], pa, -np.inf), axis=2)
-        bmin = np.min(np.where(vb[:, None, :], pb, np.inf), axis=2)
-        bmax = np.max(np.where(vb[:, None, :], pb, -np.inf), axis=2)
+        # Repeat each polygon's last vertex over its padding, so plain min/max ignore the padding.
+        ia = np.minimum(np.arange(k)[None, :], np.maximum(ki - 1, 0)[:, None])
+        ib = np.minimum(np.arange(m)[None, :], np.maximum(kj - 1, 0)[:, None])
+        a = np.take_along_axis(a, ia[..., None], axis=1)
+        b = np.take_along_axis(b, ib[..., None], axis=1)
+        pa = axes @ np.swapaxes(a, 1, 2)
+        pb = axes @ np.swapaxes(b, 1, 2)
+        amin, amax = pa.min(axis=2), pa.max(axis=2)
+        bmin, bmax = pb.min(axis=2), pb.max(axis=2)
         centre_a, half_a = 0.5 * (amin + amax), 0.5 * (amax - amin)
         centre_b, half_b = 0.5 * (bmin + bmax), 0.5 * (bmax - bmin)
         delta = centre_b - centre_a
@@ -480,6 +481,13 @@ def ttc_polygons(hulls: Sequence[np.ndarray], velocities, horizon_s: float = np.
         radius = np.sqrt(np.max(np.sum((safe - centre[:, None, :]) ** 2, axis=2), axis=1))
     centre = np.where(finite[:, None], centre, np.nan)
     i, j = candidate_pairs(centre, radius, v, horizon_s, touch_tol_px)
+    if len(i):
+        # Each hull lies in its axis-aligned bounding box, so hulls can only touch where those boxes do
+        # (and not earlier): a cheap exact box test drops most of the remaining pairs.
+        aabb = np.column_stack([centre, hi - lo, np.zeros(n)])
+        te, tl, _ = sat_boxes(aabb[i], aabb[j], v[i], v[j], touch_tol_px)
+        may = np.isfinite(_first_contact(te, tl, horizon_s))
+        i, j = i[may], j[may]
     if len(i):
         t_enter, t_leave, axis, vec = sat_polygons(polys[i], counts[i], polys[j], counts[j], v[j] - v[i],
                                                    touch_tol_px)

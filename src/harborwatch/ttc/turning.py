@@ -75,14 +75,13 @@ def _polygon_separation(pa: np.ndarray, ka: np.ndarray, pb: np.ndarray, kb: np.n
     nb, okb = normals(b, kb)
     axes = np.concatenate([na, nb, np.broadcast_to(np.eye(2), (p, 2, 2))], axis=1)
     ok = np.concatenate([oka, okb, np.ones((p, 2), bool)], axis=1)
-    va = np.arange(a.shape[1])[None, :] < ka[:, None]
-    vb = np.arange(b.shape[1])[None, :] < kb[:, None]
-    pa_ = np.einsum("pad,pkd->pak", axes, a)
-    pb_ = np.einsum("pad,pkd->pak", axes, b)
-    amin = np.min(np.where(va[:, None], pa_, np.inf), axis=2)
-    amax = np.max(np.where(va[:, None], pa_, -np.inf), axis=2)
-    bmin = np.min(np.where(vb[:, None], pb_, np.inf), axis=2)
-    bmax = np.max(np.where(vb[:, None], pb_, -np.inf), axis=2)
+    # Repeat each polygon's last vertex over its padding, so plain min/max ignore the padding.
+    ia = np.minimum(np.arange(a.shape[1])[None, :], np.maximum(ka - 1, 0)[:, None])
+    ib = np.minimum(np.arange(b.shape[1])[None, :], np.maximum(kb - 1, 0)[:, None])
+    pa_ = axes @ np.swapaxes(np.take_along_axis(a, ia[..., None], axis=1), 1, 2)
+    pb_ = axes @ np.swapaxes(np.take_along_axis(b, ib[..., None], axis=1), 1, 2)
+    amin, amax = pa_.min(axis=2), pa_.max(axis=2)
+    bmin, bmax = pb_.min(axis=2), pb_.max(axis=2)
     gap = np.maximum(bmin - amax, amin - bmax)
     return np.max(np.where(ok, gap, -np.inf), axis=1) - tol
 

@@ -4,7 +4,7 @@ For a vessel moving at time ``t`` the wake is sampled at K past times: the turbu
 (a band along the stern's past track, widening and fading with age over a few ship lengths), the two thin
 bright Kelvin arms (half-angle 19.5 degrees) and short bow waves.  Tugs leave a short, wide, very white wash;
 moored or stopped vessels none (intensity scales with the speed the vessel had at each past time).  Drawing
-happens for all vessels at once in a third-resolution layer that is blurred, upsampled, textured with a pre-made
+happens for all vessels at once in a half-resolution layer that is blurred, upsampled, textured with a pre-made
 foam tile (fixed to the world) and added only onto water pixels, so the water's colour tints the foam.
 
 Example::
@@ -104,10 +104,10 @@ def wake_geometry(v, t: float, k: int = 12, cache: dict | None = None):
 
 
 class WakePainter:
-    """Draws all wakes of a frame into one third-resolution layer, then adds it (textured with a pre-made foam
+    """Draws all wakes of a frame into one half-resolution layer, then adds it (textured with a pre-made foam
     tile, only on water) to the frame: one blend per frame whatever the number of vessels."""
 
-    def __init__(self, rng: np.random.Generator, width: int, height: int, scale: int = 3):
+    def __init__(self, rng: np.random.Generator, width: int, height: int, scale: int = 2):
         self.w, self.h, self.f = int(width), int(height), int(scale)
         s = 256
         g = cv2.resize(rng.random((s // 8, s // 8)).astype(np.float32), (s, s), interpolation=cv2.INTER_CUBIC)
@@ -176,7 +176,7 @@ class WakePainter:
         lx1, ly1 = int(min(lw, np.ceil(box[2]))), int(min(lh, np.ceil(box[3])))
         if lx1 <= lx0 or ly1 <= ly0:
             return
-        sub = cv2.GaussianBlur(layer[ly0:ly1, lx0:lx1], (0, 0), 1.0)
+        sub = cv2.GaussianBlur(layer[ly0:ly1, lx0:lx1], (0, 0), 0.9)
         fi = self.f
         big = cv2.resize(sub, ((lx1 - lx0) * fi, (ly1 - ly0) * fi), interpolation=cv2.INTER_LINEAR)
         X0, Y0 = lx0 * fi, ly0 * fi

@@ -119,7 +119,8 @@ class GlintLayer:
         lam = float(np.clip(2.0 / max(gsd, 1e-3), 2.5, 7.0))        # glints are small facets at any scale
         tile = wave_tile(rng, 256, lam, env.wind_direction)
         sp = _tiled(tile, (th, tw))
-        speck = np.clip(sp - 1.9, 0, None) ** 1.5                  # only the sharpest crests glint
+        thr = 1.9 if lam >= 4.0 else 2.3                           # pixel-sized glints: sparser
+        speck = np.clip(sp - thr, 0, None) ** 1.5                  # only the sharpest crests glint
         self.speckle = np.clip(speck / max(float(speck.max()), 1e-6) * 255 * 1.6, 0, 255).astype(np.uint8)
         shim = _tiled(wave_tile(rng, 256, max(2.5, 3.0 / max(gsd, 1e-3)), env.wind_direction + 0.5), (th, tw))
         self.shimmer_pos = np.clip(shim * 3.0 * env.wave_amplitude, 0, 255).astype(np.uint8)

@@ -22,7 +22,12 @@ Conventions (also those of :mod:`harborwatch.ttc.result`):
   no numpy warning is emitted.
 
 Pairs that cannot meet within the horizon are pruned first by their bounding circles (a closed-form,
-division-free test over all N x N pairs); the exact test runs only on the survivors.
+division-free test over all N x N pairs); the exact test runs only on the survivors (hulls also pass an
+exact test of their axis-aligned bounding boxes first).
+
+The functions are stateless.  Hysteresis against flicker of the "overlapping now" state (a pair that
+touches in one frame and is 0.1 px apart in the next) belongs to the caller, which knows the previous
+frame: e.g. recompute the pairs that touched last frame with a larger ``touch_tol_px`` (a release margin).
 """
 
 from __future__ import annotations

@@ -8,12 +8,14 @@
 Each subcommand is one ``add_<name>(subparsers)`` function that registers its parser and sets
 ``func=<handler>``; a handler takes the parsed ``argparse.Namespace`` and returns an exit code.  Adding a
 command (``run``, ``eval``, ``train``) means adding one such function and listing it in :data:`COMMANDS`.
-Bad input exits with status 2 and a one-line ``harborwatch: error: ...`` message, never a traceback.
+Bad input exits with status 2 and a one-line ``harborwatch: error: ...`` message, never a traceback; an
+unexpected failure exits 1 with a one-line ``internal error`` (``HARBORWATCH_DEBUG=1`` re-raises it).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -191,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 ok, 2 bad input or failure, 130 interrupted)."""
+    """Entry point; returns the exit status (0 ok, 2 bad input, 1 internal error, 130 interrupted)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -206,6 +208,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:
         print(f"harborwatch: error: a required module is missing ({exc})", file=sys.stderr)
         return 2
+    except Exception as exc:  # a bug, not bad input: still one line unless asked for the traceback
+        if os.environ.get("HARBORWATCH_DEBUG"):
+            raise
+        msg = " ".join(str(exc).split())
+        print(f"harborwatch: internal error: {type(exc).__name__}: {msg} (set HARBORWATCH_DEBUG=1 for the "
+              "traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

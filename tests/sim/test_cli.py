@@ -106,3 +106,17 @@ def test_console_script_exit_status(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "harborwatch.cli", "simulate", "nope", "--out", str(tmp_path / "o")],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "unknown scenario" in proc.stderr
+
+
+def test_internal_failure_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
+    from harborwatch.sim.render import Renderer
+
+    def broken(self, t, index=0):
+        raise RuntimeError("renderer exploded")
+
+    monkeypatch.setattr(Renderer, "render", broken)
+    monkeypatch.delenv("HARBORWATCH_DEBUG", raising=False)
+    out = tmp_path / "o"
+    rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(out)], capsys)
+    assert rc == 1 and len(err.strip().splitlines()) == 1 and "renderer exploded" in err
+    assert not out.exists() and _no_scenario_left(tmp_path)

@@ -118,5 +118,6 @@ def test_internal_failure_is_one_line_and_leaves_nothing(tmp_path, capsys, monke
     monkeypatch.delenv("HARBORWATCH_DEBUG", raising=False)
     out = tmp_path / "o"
     rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(out)], capsys)
-    assert rc == 1 and len(err.strip().splitlines()) == 1 and "renderer exploded" in err
+    # the cleared progress bar leaves only carriage returns before the message: one terminal line
+    assert rc == 1 and len(err.strip().split("\n")) == 1 and "renderer exploded" in err.split("\r")[-1]
     assert not out.exists() and _no_scenario_left(tmp_path)

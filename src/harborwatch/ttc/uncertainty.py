@@ -100,10 +100,10 @@ def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s:
         with np.errstate(invalid="ignore", over="ignore"):
             root = sqrtm_psd(cov[i] + cov[j])  # (M, 2, 2)
             w = v[j] - v[i]
-            ws = w[:, None, :] + np.einsum("mab,sb->msa", root, z)  # (M, S, 2)
+            ws = w[:, None, :] + z[None] @ np.swapaxes(root, 1, 2)  # (M, S, 2)
             # The pair's axes and geometry are shared by its samples; only the axis speeds differ.
             axes, delta, radius = box_pair_axes(b[i], b[j], touch_tol_px)
-            speed = np.einsum("mad,msd->msa", axes, ws)  # (M, S, 4)
+            speed = ws @ np.swapaxes(axes, 1, 2)  # (M, S, 4)
             t_enter, t_leave, _ = _intervals(delta[:, None, :], speed, radius[:, None, :],
                                              np.hypot(ws[..., 0], ws[..., 1]))
             t = _first_contact(t_enter, t_leave, horizon_s)

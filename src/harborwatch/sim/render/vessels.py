@@ -115,6 +115,18 @@ class VesselTexture:
         painter = getattr(self, "_paint_" + kind, self._paint_small)
         painter(L, B, hull, r)
         self.raised.sort(key=lambda q: q[1])
+        self._base = self._support_heights()
+
+    def _support_heights(self) -> list[float]:
+        """Height (m) of the surface each raised part stands on: the tallest lower part under its centre."""
+        base = []
+        for i, (poly, h, _) in enumerate(self.raised):
+            c = poly.mean(axis=0).astype(np.float32)
+            below = [hj for pj, hj, _ in self.raised[:i]
+                     if hj < h and cv2.pointPolygonTest(pj.astype(np.float32).reshape(-1, 1, 2),
+                                                        (float(c[0]), float(c[1])), False) >= 0]
+            base.append(max(below, default=0.0))
+        return base
 
     def _grain(self, h: int, w: int) -> np.ndarray:
         """(h, w, 3) float32 multiplier: weathering patches (metres scale) and fine paint grain."""
@@ -264,6 +276,11 @@ class VesselTexture:
             for side in (-1, 1):
                 self.raise_(_rect(xx, xx + 0.08 * L, side * 0.42 * B - 0.7, side * 0.42 * B + 0.7), 12.5,
                             (30, 120, 230))
+        ua, ub = xa + r.uniform(0.15, 0.3) * (xb - xa), xb - r.uniform(0.15, 0.25) * (xb - xa)
+        self.raise_(_rect(ua, ub, -0.3 * B, 0.3 * B), 14.5, roof * r.uniform(0.85, 0.95))    # upper deck
+        for xx in np.arange(ua + 2.0, ub - 2.0, 2.5):                                    # benches / vents
+            if r.random() < 0.5:
+                self.raise_(_rect(xx, xx + 0.8, -0.2 * B, 0.2 * B), 15.0, (120, 130, 140))
         fw = 0.15 * B
         self.raise_(_rect(xa + 0.2 * (xb - xa), xa + 0.2 * (xb - xa) + 2 * fw, -fw, fw), 18.0,
                     r.choice([(40, 40, 170), (150, 90, 30), (40, 40, 40)]))
@@ -319,7 +336,13 @@ class VesselTexture:
         x0, x1 = self.x0, self.x1
         sail = r.random() < 0.45
         self.raise_(_rect(x0 + 0.15 * L, x0 + 0.6 * L, -0.33 * B, 0.33 * B), 1.2, white)     # cabin top
-        self.raise_(_rect(x0 + 0.45 * L, x0 + 0.58 * L, -0.25 * B, 0.25 * B), 1.25, (60, 55, 50))  # windscreen
+        self.raise_(_rect(x0 + 0.55 * L, x0 + 0.6 * L, -0.3 * B, 0.3 * B), 1.25, (60, 55, 50))     # windscreen
+        for side in (-1.0, 1.0):                                                              # side windows
+            self.raise_(_rect(x0 + 0.25 * L, x0 + 0.52 * L, side * 0.3 * B - 0.04 * B, side * 0.3 * B + 0.04 * B),
+                        1.22, (70, 62, 55))
+        for k in range(int(r.integers(1, 3))):                                                # foredeck hatches
+            xh = x0 + (0.66 + 0.1 * k) * L
+            self.raise_(_rect(xh, xh + 0.05 * L, -0.07 * B, 0.07 * B), 0.1, (150, 150, 150))
         self.draw(_rect(x0 + 0.03 * L, x0 + 0.17 * L, -0.33 * B, 0.33 * B), (45, 40, 38))   # dark cockpit
         if sail:
             m = x0 + 0.55 * L
@@ -330,10 +353,15 @@ class VesselTexture:
         self.casters.append((_rect(x0 + 0.15 * L, x0 + 0.6 * L, -0.33 * B, 0.33 * B), 2.5))
 
     def _paint_small(self, L, B, hull, r) -> None:
-        inner = np.array(r.choice([(230, 230, 228), (200, 200, 200), (150, 160, 170)]), np.float32)
+        inner = np.array(r.choice([(232, 232, 230), (205, 205, 205), (150, 160, 170), (120, 120, 118)]), np.float32)
         self._deck(max(0.1, 0.08 * B), inner)
         x0 = self.x0
-        self.raise_(_rect(x0 + 0.45 * L, x0 + 0.6 * L, -0.25 * B, 0.25 * B), 1.0, (60, 60, 60))    # console
+        xc = x0 + r.uniform(0.42, 0.55) * L
+        self.raise_(_rect(xc, xc + 0.13 * L, -0.22 * B, 0.22 * B), 1.0, (215, 215, 212))        # console
+        self.raise_(_rect(xc + 0.1 * L, xc + 0.13 * L, -0.22 * B, 0.22 * B), 1.05, (55, 50, 45))  # windscreen
+        self.raise_(_rect(x0 + 0.1 * L, x0 + 0.2 * L, -0.38 * B, 0.38 * B), 0.5, inner * 0.8)     # stern bench
+        if r.random() < 0.5:                                                              # bow cushions
+            self.raise_(_rect(x0 + 0.68 * L, x0 + 0.8 * L, -0.25 * B, 0.25 * B), 0.4, (70, 90, 120))
         self.raise_(_rect(x0 - 0.0, x0 + 0.06 * L, -0.12 * B, 0.12 * B), 0.8, (30, 30, 30))       # outboard
         self.casters.append((self.outline, 0.8))
 
@@ -363,10 +391,13 @@ class VesselTexture:
         side = ((xx - c[0]) * d[0] * 0.15 + (yy - c[1]) * d[1]) > 0
         a = (flank > 0) & side
         img[a] = (img[a].astype(np.float32) * 0.6).astype(np.uint8)
-        for poly, height, bgr in self.raised:
-            off = d * height * cot * 0.55      # deck shadows: parts stand on the deck, shorter than on water
-            sh = cv2.convexHull(np.vstack([poly, poly + off]).astype(np.float32)).reshape(-1, 2)
-            darken_poly(img, self.px(sh), 0.62, blur_px=0.0)
+        for i, (poly, height, bgr) in enumerate(self.raised):
+            # the shadow falls from the part's top onto what it stands on: a vent on a roof casts a short one
+            rise = height - self._base[i]
+            if rise > 0.05:
+                off = d * rise * cot
+                sh = cv2.convexHull(np.vstack([poly, poly + off]).astype(np.float32)).reshape(-1, 2)
+                darken_poly(img, self.px(sh), 0.68, blur_px=0.0)
             fill(img, self.px(poly), self.col(bgr))
         return np.clip(img * self.grain, 0, 255).astype(np.uint8)
 

@@ -165,7 +165,7 @@ def sat_boxes(bi: np.ndarray, bj: np.ndarray, vi: np.ndarray, vj: np.ndarray,
     """
     axes, delta, radius = box_pair_axes(bi, bj, tol_px)
     w = vj - vi
-    s = np.einsum("pad,pd->pa", axes, w)
+    s = axes[..., 0] * w[:, 0:1] + axes[..., 1] * w[:, 1:2]
     return _intervals(delta, s, radius, np.hypot(w[:, 0], w[:, 1]))
 
 

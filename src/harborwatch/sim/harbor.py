@@ -354,10 +354,10 @@ def _make_marina(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
     span = umax - umin
     gap = rng.uniform(28, 45)
     # pontoons along part of the shore only, leaving open water for the larger traffic
-    width = rng.uniform(0.35, 0.7) * span
+    width = min(rng.uniform(0.35, 0.7) * span, 700.0)          # real marinas: a few hundred metres of shore
     p0 = _uni(rng, umin, umax - width)
     u = p0 + rng.uniform(5, gap)
-    reach = max(vmax, 40.0)
+    reach = float(np.clip(vmax, 40.0, 260.0))
     while u < p0 + width:
         pl = rng.uniform(0.4, 0.8) * reach
         pw = rng.uniform(2.2, 3.5)

@@ -295,7 +295,7 @@ class Renderer:
                 continue
             tex = self.textures[v.id]
             body = np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
-            M = H @ body @ np.linalg.inv(tex.body_to_tex)          # texture px -> frame px
+            M = H @ body @ tex.tex_to_body                           # texture px -> frame px
             self._paste(img, tex.image(shadow_ang - hd), M, mask, x0, y0)
         if self.sprites:
             paint_occluders(img, labels, self.sprites, t)

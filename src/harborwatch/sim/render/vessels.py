@@ -76,6 +76,7 @@ class VesselTexture:
         self.shape = (h, w)
         r = 1.0 / self.res
         self.body_to_tex = np.array([[r, 0, -lo[0] * r + self.pad], [0, r, -lo[1] * r + self.pad], [0, 0, 1.0]])
+        self.tex_to_body = np.linalg.inv(self.body_to_tex)
         self.rng = np.random.default_rng(int(spec.seed) & 0xFFFFFFFF)
         self.base = np.zeros((h, w, 3), np.uint8)
         self.raised: list[tuple[np.ndarray, float, tuple]] = []   # (body polygon, height m, BGR)

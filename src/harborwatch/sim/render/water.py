@@ -123,8 +123,8 @@ class GlintLayer:
         speck = np.clip(sp - thr, 0, None) ** 1.5                  # only the sharpest crests glint
         self.speckle = np.clip(speck / max(float(speck.max()), 1e-6) * 255 * 1.6, 0, 255).astype(np.uint8)
         shim = _tiled(wave_tile(rng, 256, max(2.5, 3.0 / max(gsd, 1e-3)), env.wind_direction + 0.5), (th, tw))
+        # only the crests brighten (one masked add per frame); the mean lift is under one grey level
         self.shimmer_pos = np.clip(shim * 3.0 * env.wave_amplitude, 0, 255).astype(np.uint8)
-        self.shimmer_neg = np.clip(-shim * 3.0 * env.wave_amplitude, 0, 255).astype(np.uint8)
         self.pad = pad
         # broad patch: gaussian of ~0.45 frame widths on a canvas twice the frame, cropped per frame
         yy, xx = np.mgrid[0: 2 * self.h, 0: 2 * self.w].astype(np.float32)
@@ -160,4 +160,3 @@ class GlintLayer:
             cv2.add(pos, cv2.multiply(spk, self.patch[psl], scale=self.strength / 255.0), dst=pos)
             cv2.add(pos, self.sheen[psl], dst=pos)
         cv2.add(img, cv2.cvtColor(pos, cv2.COLOR_GRAY2BGR), dst=img, mask=water)
-        cv2.subtract(img, cv2.cvtColor(self.shimmer_neg[sl], cv2.COLOR_GRAY2BGR), dst=img, mask=water)

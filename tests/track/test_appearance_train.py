@@ -12,6 +12,7 @@ from harborwatch.track.appearance import AppearanceEncoder  # noqa: E402
 from harborwatch.track.appearance_train import (  # noqa: E402
     TrainConfig,
     embed,
+    evaluate_model,
     main,
     retrieval_metrics,
     run,
@@ -33,6 +34,11 @@ def test_tiny_training_run_exports_matching_onnx(tmp_path):
     np.testing.assert_allclose(got, ref, atol=1e-4)
     np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-5)
     assert not (tmp_path / "tiny.md").exists()
+    # evaluating the exported file through ONNX Runtime rebuilds the same held-out set and gives the same figures
+    ev = evaluate_model(out, TrainConfig(source="synthetic", test_scenes=1, progress=False))
+    assert ev["crops"] == len(crops)
+    for key in ("rank1", "mAP", "gap"):
+        assert ev["heldout"][key] == pytest.approx(res["heldout"][key], abs=1e-4)
 
 
 def test_cli_writes_model_card(tmp_path):

@@ -26,7 +26,7 @@ import time
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Union
 
 import cv2
 import numpy as np
@@ -464,6 +464,26 @@ def run(cfg: TrainConfig, command: str = "") -> dict:
     return result
 
 
+def evaluate_model(model: Union[str, Path], cfg: TrainConfig) -> dict:
+    """Held-out retrieval of an exported ONNX model through ONNX Runtime (the run-time path).
+
+    Rebuilds the held-out scenes of ``cfg`` (same seeds as training's held-out set) and returns
+    ``heldout``, ``heldout_5s`` and ``pixel_baseline_5s`` as in :func:`run`.
+    """
+    from .appearance import AppearanceEncoder
+
+    enc = AppearanceEncoder(model, threads=cfg.threads)
+    test_set = build_data(cfg.source, cfg.test_scenes, cfg.seed, 10_000, cfg.frames, cfg.every, cfg.fps,
+                          cfg.progress)
+    emb = enc.embed_crops(test_set.crops)
+    gap_frames = max(1, int(round(5.0 * cfg.fps))) if cfg.source == "sim" else 1
+    args = (test_set.labels, test_set.groups, test_set.frames)
+    return {"model": str(model), "crops": len(test_set),
+            "heldout": retrieval_metrics(emb, *args),
+            "heldout_5s": retrieval_metrics(emb, *args, min_frame_gap=gap_frames),
+            "pixel_baseline_5s": retrieval_metrics(pixel_descriptor(test_set.crops), *args, min_frame_gap=gap_frames)}
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m harborwatch.track.appearance_train", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -481,6 +501,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--max-steps", type=int, default=None, help="stop after this many steps (smoke runs)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-card", action="store_true", help="do not write the model card")
+    ap.add_argument("--evaluate", metavar="MODEL", default=None,
+                    help="only evaluate this ONNX model on the held-out scenes (no training)")
     args = ap.parse_args(argv)
     if not args.fps > 0:
         ap.error("--fps must be positive")
@@ -492,6 +514,13 @@ def main(argv: Optional[list[str]] = None) -> int:
                       batch=args.batch, lr=args.lr, max_steps=args.max_steps, threads=args.threads,
                       card=not args.no_card)
     command = "python -m harborwatch.track.appearance_train " + " ".join(sys.argv[1:] if argv is None else argv)
+    if args.evaluate is not None:
+        try:
+            print(json.dumps(evaluate_model(args.evaluate, cfg), indent=1))
+        except (RuntimeError, ValueError, ImportError, FileNotFoundError) as exc:
+            print(f"appearance_train: {exc}", file=sys.stderr)
+            return 1
+        return 0
     try:
         res = run(cfg, command)
     except (RuntimeError, ValueError, ImportError, FileNotFoundError) as exc:

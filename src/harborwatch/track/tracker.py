@@ -26,11 +26,16 @@ Per frame (``update(detections, time_s, image_bgr=None)``):
 5. *Associate*: confirmed tracks, in the cascade by the number of updates since they were last seen, with the
    cost ``lambda_motion * d2 / gate + (1 - lambda_motion) * cosine`` gated by the squared Mahalanobis distance
    ``d2 <= gate`` (chi-square 95 %, 5 dof) and the cosine distance ``<= max_cosine_distance``; without
-   embeddings the cost is ``d2 / gate``.  Then tentative tracks and tracks missed only once, against the
-   detections left, on ``1 - rotated IoU <= max_iou_distance``.
-6. *Life*: matched tracks are corrected; a tentative track is confirmed after ``n_init`` hits and deleted on
-   its first miss; a confirmed one is deleted ``max_age_s`` seconds after its last match; unmatched detections
-   start tentative tracks.
+   embeddings the cost is ``d2 / gate``.  Then tentative tracks and the confirmed tracks left (Deep SORT: only
+   those missed once; here ``iou_max_misses``, all by default: vessels seen from above never overlap, so a
+   coasting track's box overlapping a detection is strong evidence), against the detections left, on
+   ``1 - rotated IoU <= max_iou_distance``.
+6. *Life*: matched tracks are corrected (their process noise adapts to their innovations, see
+   :func:`.kalman.adapt_noise_scale`); a tentative track is confirmed after ``n_init`` hits and deleted on
+   its first miss, and is not confirmed while it moves faster than ``max_speed_lengths`` of its own lengths per
+   second (no vessel does; a bird or drone crossing close to the lens does); a confirmed one is deleted ``max_age_s`` seconds after its last match, or at once when it
+   coasts on top of a matched track (rotated IoU above ``merge_iou``: the same vessel followed twice);
+   unmatched detections start tentative tracks.
 
 Output (:class:`harborwatch.Tracks`): confirmed tracks matched now (status ``"confirmed"``), confirmed tracks
 coasting for at most ``report_lost_s`` seconds (``"lost"``), and tentative ones if ``report_tentative``;
@@ -68,7 +73,10 @@ class TrackerParams:
     gallery_budget: int = 100          # descriptors kept per track
     max_iou_distance: float = 0.7      # rotated-IoU stage gate (1 - IoU)
     cascade_depth: int | None = None   # distinct miss levels matched in the cascade (None: all)
-    iou_max_misses: int = 1            # confirmed tracks missed at most this many updates join the IoU stage
+    iou_max_misses: int | None = None  # confirmed tracks missed at most this many updates join the IoU stage
+                                       # (None: all; Deep SORT uses 1)
+    merge_iou: float = 0.5             # a coasting track overlapping a matched one this much is a duplicate
+    max_speed_lengths: float = 5.0     # a track faster than this many of its lengths per second is no vessel
     min_score: float = 0.0             # detections below are ignored
     dedup_iou: float = 0.8             # duplicate detections above this rotated IoU are dropped
     report_lost_s: float = 1.0         # coasting confirmed tracks are reported this long, s
@@ -115,7 +123,8 @@ class Tracker:
         if self.params.n_init < 1 or self.params.max_age_s < 0:
             raise ValueError("n_init must be >= 1 and max_age_s >= 0")
         self.warnings: dict[str, int] = {"bad_boxes": 0, "time_backwards": 0, "repeated_time": 0,
-                                         "duplicates": 0, "camera_motion_failed": 0}
+                                         "duplicates": 0, "camera_motion_failed": 0, "merged": 0,
+                                         "implausible_speed": 0}
         self._next_id = 1
         self._clock: float | None = None   # internal, never decreasing
         self._offset = 0.0                 # internal clock = time_s + offset
@@ -241,7 +250,8 @@ class Tracker:
         matches_a, unmatched_conf, remaining = matching_cascade(
             cascade_cost, max_cost, self.misses[confirmed], confirmed, np.arange(n_det), p.cascade_depth)
         # rotated-IoU stage: tentative tracks and confirmed ones seen in the last iou_max_misses + 1 updates
-        recent = self.misses[unmatched_conf] <= p.iou_max_misses
+        recent = (self.misses[unmatched_conf] <= p.iou_max_misses if p.iou_max_misses is not None
+                  else np.ones(len(unmatched_conf), bool))
         iou_tracks = np.concatenate([np.flatnonzero(~self.confirmed), unmatched_conf[recent]])
         unmatched_conf = unmatched_conf[~recent]
         matches_b = np.zeros((0, 2), np.int64)
@@ -283,7 +293,13 @@ class Tracker:
             self.last_seen[ti] = self._clock
             self.class_votes[ti, np.clip(det.classes[di], 0, len(CLASSES) - 1)] += 1
             self.last_score[ti] = det.scores[di]
-            self.confirmed[ti] |= self.hits[ti] >= p.n_init
+            ripe = (self.hits[ti] >= p.n_init) & ~self.confirmed[ti]
+            if ripe.any():   # confirmation: only at a speed a vessel can have (not a bird crossing the lens)
+                r = ti[ripe]
+                fast = np.hypot(self.means[r, 5], self.means[r, 6]) > p.max_speed_lengths * self.means[r, 2]
+                self.confirmed[r[~fast]] = True
+                self.hits[r[fast]] = 0          # stays tentative, deleted at its next miss
+                self.warnings["implausible_speed"] += int(fast.sum())
             for t, d in zip(ti, di):
                 self._add_appearance(t, det, d)
         self.misses[unmatched_tracks] += 1
@@ -291,12 +307,26 @@ class Tracker:
         dead = np.zeros(len(self), bool)
         dead[unmatched_tracks] = ~self.confirmed[unmatched_tracks]
         dead |= self.confirmed & (self._clock - self.last_seen > p.max_age_s)
+        dead |= self._duplicates(~dead)
         if dead.any():
             self._keep(~dead)
         self._spawn(det, boxes_ref, unmatched_dets)
         self.frame_count += 1
         self._record_history()
         return self._output()
+
+    def _duplicates(self, alive: np.ndarray) -> np.ndarray:
+        """(T,) bool: coasting tracks whose box overlaps a track matched this frame by more than ``merge_iou``
+        (one vessel followed twice, e.g. after a re-acquisition by a fresh track); the matched one stays."""
+        out = np.zeros(len(self), bool)
+        matched = np.flatnonzero(alive & (self.misses == 0) & self.confirmed)
+        coasting = np.flatnonzero(alive & (self.misses > 0))
+        if len(matched) == 0 or len(coasting) == 0 or self.params.merge_iou >= 1.0:
+            return out
+        iou = 1.0 - iou_cost(self.means[coasting, :5], self.means[matched, :5])
+        out[coasting[iou.max(axis=1) > self.params.merge_iou]] = True
+        self.warnings["merged"] += int(out.sum())
+        return out
 
     def _add_appearance(self, t: int, det: Detections, d: int) -> None:
         if det.embeddings is not None and np.all(np.isfinite(det.embeddings[d])):

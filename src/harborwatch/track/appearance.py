@@ -95,12 +95,13 @@ class AppearanceEncoder:
     ``model_path``: an ONNX file taking ``crops`` (N, H, W, 3) uint8 BGR and giving ``embeddings`` (N, 128);
     default the shipped ``harborwatch/models/appearance.onnx``.  The crop size is read from the model's
     metadata (``crop_height``, ``crop_width``), else from its input shape.  ``threads``: ONNX Runtime intra-op
-    threads.  A missing or damaged file raises :class:`ModelError` with a one-line reason.
+    threads; ``spin``: let idle ONNX Runtime threads busy-wait (faster on an idle machine, much slower when the
+    cores are shared: 20 crops took 12.5 ms spinning vs 8.6 ms not, on 2 busy cores).  A missing or damaged file raises :class:`ModelError` with a one-line reason.
 
     ``encoder(image_bgr, boxes (N, 5)) -> (N, 128) float32``, rows of unit length; ``(0, 128)`` for no boxes.
     """
 
-    def __init__(self, model_path: Optional[Union[str, Path]] = None, threads: int = 2) -> None:
+    def __init__(self, model_path: Optional[Union[str, Path]] = None, threads: int = 2, spin: bool = False) -> None:
         import onnxruntime as ort
 
         path = Path(model_path) if model_path is not None else DEFAULT_MODEL
@@ -111,6 +112,8 @@ class AppearanceEncoder:
         opts.intra_op_num_threads = max(1, int(threads))
         opts.inter_op_num_threads = 1
         opts.log_severity_level = 3
+        if not spin:  # idle worker threads sleep instead of spinning: they share the cores with the other stages
+            opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types for damaged files

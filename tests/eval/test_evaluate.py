@@ -74,3 +74,42 @@ def test_evaluate_bad_inputs(tmp_path):
     (run / "tracks.csv").write_text("frame,id\n0,1\n")
     with pytest.raises(ValueError, match="lacks column"):
         evaluate(run, scen)
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    return hw.simulate("all-vs-all", tmp_path_factory.mktemp("ava") / "scene", seed=0, frames=50, fps=5.0)
+
+
+def test_evaluate_a_perfect_run_on_simulator_files(simulated, tmp_path):
+    """A run that reports the truth itself (ids renamed) scores 100 everywhere and 0 s TTC error."""
+    truth = pd.read_csv(simulated / "truth" / "objects.csv")
+    ttc = pd.read_csv(simulated / "truth" / "ttc.csv")
+    run = tmp_path / "run"
+    run.mkdir()
+    tracks = truth.drop(columns="visibility").assign(id=truth["id"] + 100, score=1.0)
+    tracks = tracks[truth["visibility"] > 0.05]          # a tracker would not see a vessel 5 % visible
+    tracks.to_csv(run / "tracks.csv", index=False)
+    coll = ttc[np.isfinite(ttc["ttc"])].assign(a=lambda d: d["a"] + 100, b=lambda d: d["b"] + 100)
+    coll = coll.drop(columns="ttc_box").assign(ttc_low=np.nan, ttc_high=np.nan, tcpa=np.nan, dcpa=np.nan,
+                                               method="truth")
+    coll.to_csv(run / "collisions.csv", index=False)
+    report = evaluate(run, simulated)
+    mot = report["mot"]
+    required = int((truth["visibility"] >= 0.5).sum())
+    assert (mot["gt"], mot["tp"], mot["fp"], mot["fn"], mot["idsw"]) == (required, required, 0, 0, 0)
+    for key in ("mota", "motp", "idf1", "hota"):
+        assert mot[key] == pytest.approx(100.0)
+    pairs = {(p["truth_a"], p["truth_b"]): p for p in report["ttc"]["pairs"]}
+    assert set(pairs) == {(1, 3), (2, 7), (4, 7), (5, 6)}        # the preset's designed collisions
+    for p in pairs.values():
+        assert p["missed"] == 0 and p["estimated"] == p["frames"] > 0
+        assert p["mean_abs_error"] == pytest.approx(0.0, abs=1e-9)
+    # a late track: vessel 3's track appears from frame 5 only -> 5 misses of vessel 3 (if visible), TTC missed
+    late = tracks[(tracks["id"] != 103) | (tracks["frame"] >= 5)]
+    late.to_csv(run / "tracks.csv", index=False)
+    rep2 = evaluate(run, simulated)
+    n_missing = int(((truth["id"] == 3) & (truth["frame"] < 5) & (truth["visibility"] >= 0.5)).sum())
+    assert rep2["mot"]["fn"] == n_missing > 0
+    p13 = next(p for p in rep2["ttc"]["pairs"] if (p["truth_a"], p["truth_b"]) == (1, 3))
+    assert p13["missed"] == min(5, p13["frames"])

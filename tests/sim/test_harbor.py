@@ -95,3 +95,22 @@ def test_prop_corners():
     c = p.corners()
     assert np.allclose(c.mean(axis=0), [10.0, 5.0])
     assert np.allclose(np.ptp(c, axis=0), [2.0, 4.0])
+
+
+def test_polygon_on_water_catches_hulls_across_piers():
+    pier = np.array([[-1.0, -50.0], [1.0, -50.0], [1.0, 50.0], [-1.0, 50.0]])
+    h = Harbor(land=[pier])
+    hull = np.array([[-20.0, -3.0], [20.0, -3.0], [20.0, 3.0], [-20.0, 3.0]])
+    assert h.water_mask_contains(hull).all()          # every vertex is in the water...
+    assert not h.polygon_on_water(hull)               # ...but the hull lies across the pier
+    assert h.polygon_on_water(hull + [30.0, 0.0])
+    assert not h.polygon_on_water(np.array([[0.0, 0.0], [1.0, 1.0]]))
+    assert not h.polygon_on_water(np.full((4, 2), np.nan))
+    assert Harbor().polygon_on_water(hull)
+    real = make_harbor(np.random.default_rng(1), EXT, "port")
+    b = real.berths()[0]
+    x, y, hd = berth_centre(b, 10.0)
+    e, n = np.array([np.cos(hd), np.sin(hd)]), np.array([-np.sin(hd), np.cos(hd)])
+    c, L = np.array([x, y]), min(b.max_length, 60.0)
+    moored = np.array([c - e * L / 2 - n * 5, c + e * L / 2 - n * 5, c + e * L / 2 + n * 5, c - e * L / 2 + n * 5])
+    assert real.polygon_on_water(moored)               # a vessel at a berth fits, clear of the quay

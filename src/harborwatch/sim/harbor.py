@@ -126,6 +126,21 @@ class Harbor:
         out[ok] = ~shapely.contains_xy(geom, p[ok, 0], p[ok, 1])
         return out
 
+    def polygon_on_water(self, poly) -> bool:
+        """True if the whole polygon (K, 2) world m (e.g. a hull outline) lies on open water: it overlaps no
+        land, pontoon, boom or buoy.  Unlike testing its vertices with :meth:`water_mask_contains`, this also
+        catches a long hull crossing a narrow pier.  Degenerate or non-finite polygons give False."""
+        p = np.asarray(poly, dtype=float).reshape(-1, 2)
+        if len(p) < 3 or not np.isfinite(p).all():
+            return False
+        geom = self._blocked_geom()
+        if geom.is_empty:
+            return True
+        shape = shapely.Polygon(p)
+        if not shape.is_valid:
+            shape = shape.buffer(0)
+        return not geom.intersects(shape)
+
     def berths(self) -> list[Berth]:
         """Places along quays and pontoons to moor vessels (see the module docstring for the convention)."""
         return list(self.berth_list)

@@ -16,6 +16,7 @@ from harborwatch.eval.mot import (  # noqa: E402
     FrameMatch,
     filter_low_visibility,
     hota_counts,
+    iou_matrix,
     mot_metrics,
     mot_metrics_dirs,
     pool,
@@ -268,3 +269,13 @@ def _random_sequence(seed: int):
 def test_hota_matches_trackeval_on_random_sequences(seed):
     got = hota_counts(_random_sequence(seed)).scores()
     np.testing.assert_allclose([got["hota"], got["deta"], got["assa"], got["loca"]], TRACKEVAL_HOTA[seed], atol=1e-9)
+
+
+def test_iou_matrix_invalid_boxes_never_match():
+    a = np.array([[0, 0, 4, 2, 0.0], [np.nan, 0, 4, 2, 0], [0, 0, 0, 0, 0]])
+    b = np.array([[0, 0, 4, 2, np.pi / 2 - 1e-12], [0, 0, 4, 2, 0], [1e6, 0, 4, 2, 0]])
+    m = iou_matrix(a, b)
+    assert m.shape == (3, 3)
+    np.testing.assert_allclose(m[0], [2 * 2 / (8 + 8 - 4), 1.0, 0.0], atol=1e-9)
+    assert not m[1:].any()
+    assert iou_matrix(np.zeros((0, 5)), b).shape == (0, 3)

@@ -17,10 +17,11 @@ the required truth boxes, ``fp``, ``fn``, ``idsw`` as usual.  A metric whose den
 
 Example::
 
-    >>> res = mot_metrics(tracks_df, truth_df, name="static-1")
-    >>> res.summary["mota"], res.summary["idsw"]
+    >>> res = mot_metrics(tracks_df, truth_df, name="static-1")          # doctest: +SKIP
+    >>> res.table_row()["mota"], res.table_row()["idsw"]               # doctest: +SKIP
     (97.3, 2)
-    >>> pool([res_a, res_b])["mota"]          # counts added over sequences, like the paper's "Combined"
+    >>> public_summary(pool([res_a, res_b]))["mota"]   # counts added, like the paper's "Combined"  # doctest: +SKIP
+    >>> res.mapping.head(1)          # frame, track_id, truth_id, iou, required  (for the TTC evaluation)  # doctest: +SKIP
 """
 
 from __future__ import annotations

@@ -172,3 +172,28 @@ def test_adaptive_noise_follows_a_jittering_view_and_stays_low_on_a_steady_one()
         assert o.ids.tolist() == [1]                                   # followed throughout
         scales[jitter] = float(trk.q_scale[0])
     assert scales[0.0] < 1.5 and scales[1.5] > 5.0
+
+
+def test_duplicate_track_is_merged_into_the_older_identity():
+    # a vessel's track drifts off while a fresh track takes its detections: the original id survives
+    trk = Tracker(n_init=2, max_age_s=5.0)
+    for k in range(10):
+        trk.update(det([[100 + 2 * k, 50, 80, 20, 0.0]]), k / 10)
+    trk.means[0, 1] += 12.0          # the state drifts across the beam: IoU with the detections falls
+    trk.means[0, 6] = 0.0
+    for k in range(10, 16):
+        o = trk.update(det([[100 + 2 * k, 50, 80, 20, 0.0]]), k / 10)
+    assert o.ids.tolist() == [1] and len(trk) == 1
+    assert o.boxes[0, 1] == pytest.approx(50.0, abs=1.0)
+
+
+def test_implausibly_fast_object_is_never_confirmed():
+    # a bird crossing close to the lens: 90 px long, 900 px/s = 10 lengths/s; a vessel beside it is fine
+    trk = Tracker(n_init=3)
+    seen = set()
+    for k in range(12):
+        t = k / 30
+        o = trk.update(det([[100 + 900 * t, 300, 90, 45, 0.0], [500, 100 + 30 * t, 90, 20, 1.5]]), t)
+        seen |= set(o.ids.tolist())
+    assert seen == {2}
+    assert trk.warnings["implausible_speed"] >= 1

@@ -75,7 +75,7 @@ class TrackerParams:
     cascade_depth: int | None = None   # distinct miss levels matched in the cascade (None: all)
     iou_max_misses: int | None = None  # confirmed tracks missed at most this many updates join the IoU stage
                                        # (None: all; Deep SORT uses 1)
-    merge_iou: float = 0.5             # a coasting track overlapping a matched one this much is a duplicate
+    merge_iou: float = 0.1             # a coasting track overlapping a matched one this much is a duplicate
     max_speed_lengths: float = 5.0     # a track faster than this many of its lengths per second is no vessel
     min_score: float = 0.0             # detections below are ignored
     dedup_iou: float = 0.8             # duplicate detections above this rotated IoU are dropped
@@ -316,15 +316,30 @@ class Tracker:
         return self._output()
 
     def _duplicates(self, alive: np.ndarray) -> np.ndarray:
-        """(T,) bool: coasting tracks whose box overlaps a track matched this frame by more than ``merge_iou``
-        (one vessel followed twice, e.g. after a re-acquisition by a fresh track); the matched one stays."""
+        """(T,) bool: tracks to delete as duplicates.  A coasting track whose box overlaps a track matched this
+        frame by more than ``merge_iou`` follows the same vessel (a fresh track took over after a missed
+        association).  The older identity survives: if the coasting track is the older one it takes over the
+        matched track's state and the younger is deleted; otherwise the coasting one is deleted."""
         out = np.zeros(len(self), bool)
         matched = np.flatnonzero(alive & (self.misses == 0) & self.confirmed)
-        coasting = np.flatnonzero(alive & (self.misses > 0))
+        coasting = np.flatnonzero(alive & (self.misses > 0) & self.confirmed)
         if len(matched) == 0 or len(coasting) == 0 or self.params.merge_iou >= 1.0:
             return out
         iou = 1.0 - iou_cost(self.means[coasting, :5], self.means[matched, :5])
-        out[coasting[iou.max(axis=1) > self.params.merge_iou]] = True
+        for a, row in zip(coasting, iou):
+            b = matched[int(np.argmax(row))]
+            if row.max() <= self.params.merge_iou or out[b] or out[a]:
+                continue
+            if self.born[a] < self.born[b]:       # the coasting track is the original: it inherits the state
+                for name in ("means", "covs", "misses", "last_seen", "last_score", "q_scale"):
+                    getattr(self, name)[a] = getattr(self, name)[b]
+                self.hits[a] += self.hits[b]
+                self.class_votes[a] += self.class_votes[b]
+                self.galleries[a].extend(self.galleries[b])
+                self.hulls[a] = self.hulls[b]
+                out[b] = True
+            else:
+                out[a] = True
         self.warnings["merged"] += int(out.sum())
         return out
 

@@ -236,3 +236,33 @@ def test_frame_does_not_depend_on_render_order():
         last = seq.render(float(t), k)
     fresh = Renderer(world, cam, seed=8).render(float(t), k)
     assert last.image.tobytes() == fresh.image.tobytes()
+
+
+def test_cast_shadow_covers_the_union_of_casters():
+    """A vessel's shadow on the water darkens the whole union of its casters' swept outlines (no holes where
+    the hull's and the superstructure's shadows overlap) and nothing beyond it."""
+    env = Environment(sun_azimuth=0.5, sun_elevation=0.6)
+    v = [_vessel(1, "ferry", 60.0, 12.0, 0.0, 0.0, 0.3)]
+    cam = Camera.nadir(W, H, (0.0, 0.0), 0.4)
+    on = RenderOptions.clean()
+    on.glint = on.wakes = False
+    off = RenderOptions.clean()
+    off.glint = off.wakes = off.shadows = False
+    r = Renderer(_world(v, env=env), cam, seed=3, options=on)
+    a = r.render(0.0, 0)
+    b = Renderer(_world(v, env=env), cam, seed=3, options=off).render(0.0, 0)
+    dark = (a.image.astype(int) < b.image.astype(int)).any(axis=2)
+    expected = np.zeros((H, W), np.uint8)
+    x, y, hd = (float(q) for q in v[0].motion.pose(0.0))
+    rot = np.array([[np.cos(hd), -np.sin(hd)], [np.sin(hd), np.cos(hd)]])
+    for poly, height in r.textures[1].water_shadows():
+        wp = poly @ rot.T + [x, y]
+        sh = cv2.convexHull(np.vstack([wp, wp + env.shadow_direction * env.shadow_length(height)])
+                            .astype(np.float32)).reshape(-1, 2)
+        px = cam.project(sh.astype(float), 0.0)
+        cv2.fillPoly(expected, [np.round(px * 16).astype(np.int32).reshape(-1, 1, 2)], 1, cv2.LINE_8, 4)
+    inside = (expected > 0) & (a.labels == 0)
+    ring = cv2.dilate(expected, np.ones((5, 5), np.uint8)) > 0
+    assert inside.sum() > 100
+    assert dark[inside].mean() > 0.97               # no holes
+    assert not dark[~ring & (a.labels == 0)].any()  # nothing darkened far from the shadow

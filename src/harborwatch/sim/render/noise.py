@@ -1,6 +1,7 @@
 """The drone camera's imperfections, per frame, from pre-generated tiles (no fresh full-frame random numbers).
 
-Sensor noise (a Gaussian tile cropped at a random offset each frame), auto-exposure drift (slow sines),
+Sensor noise (a Gaussian tile cropped at a random offset each frame), auto-exposure (slow drift plus a gentle
+response to the scene's brightness),
 vignetting, atmospheric haze rising at low sun, motion blur in gusts (a smooth pseudo-random gust signal
 over time; a line kernel along the gust direction), and optional JPEG compression (blocks in flat dark
 water).  Everything is deterministic given the seed and the frame index.
@@ -61,6 +62,15 @@ class SensorModel:
         return self.exposure * (1.0 + self.drift * (0.045 * np.sin(2 * np.pi * t / 13.0 + p[0])
                                                     + 0.025 * np.sin(2 * np.pi * t / 4.3 + p[1])))
 
+    def metering(self, img: np.ndarray) -> float:
+        """Auto-exposure response to the scene: a gain in [0.82, 1.2] pulling the mean level (sampled on an
+        8 px grid) towards 70, gently (power 0.2): dark open water is lifted, bright quays pull it down.
+        1.0 when ``exposure_drift`` is 0."""
+        if self.drift <= 0:
+            return 1.0
+        m = float(img[::8, ::8].mean())
+        return float(np.clip((70.0 / max(m, 1.0)) ** 0.2, 0.82, 1.2))
+
     def gust(self, t: float) -> tuple[float, float]:
         """``(blur length px, direction rad)`` of motion blur at ``t`` s; length 0 outside gusts."""
         p = self.phase
@@ -84,7 +94,7 @@ class SensorModel:
                      1.0, 1, cv2.LINE_AA)
             ker /= max(float(ker.sum()), 1e-6)
             img = cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REPLICATE)
-        g = self.gain(t) * (1.0 - self.haze)
+        g = self.gain(t) * (1.0 - self.haze) * self.metering(img)
         cv2.multiply(img, self.vig, dst=img, scale=g / 255.0)
         if self.haze > 0 and not self.noise_on:
             cv2.add(img, self.haze_color, dst=img)

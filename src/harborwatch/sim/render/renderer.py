@@ -193,9 +193,9 @@ class Renderer:
         return (x0, y0, x1, y1) if (x1 > x0 and y1 > y0) else None
 
     def _water_shadows(self, img: np.ndarray, H: np.ndarray, poses) -> None:
-        """Darken the water (and whatever lies there) under every vessel's cast shadows, in one pass."""
-        mask = None
-        box = [self.w, self.h, 0, 0]
+        """Darken the water (and whatever lies there) under every vessel's cast shadows, in one pass: all
+        shadow polygons (each caster swept along the sun offset) are filled into one mask, darkened once."""
+        polys = []
         for v, (x, y, hd) in zip(self.vessels, poses):
             c, s = np.cos(hd), np.sin(hd)
             rot = np.array([[c, -s], [s, c]])
@@ -204,18 +204,21 @@ class Renderer:
                 off = self.shadow_dir * self.env.shadow_length(height)
                 sh = cv2.convexHull(np.vstack([wp, wp + off]).astype(np.float32)).reshape(-1, 2).astype(float)
                 px = self._project(H, sh)
-                if px is None:
-                    continue
-                roi = self._roi(px, 2)
-                if roi is None:
-                    continue
-                if mask is None:
-                    mask = np.zeros((self.h, self.w), np.uint8)
-                fill(mask, px, 255)
-                box = [min(box[0], roi[0]), min(box[1], roi[1]), max(box[2], roi[2]), max(box[3], roi[3])]
-        if mask is not None:
-            x0, y0, x1, y1 = box
-            darken(img[y0:y1, x0:x1], mask[y0:y1, x0:x1], 0.24)
+                if px is not None:
+                    polys.append(px)
+        if not polys:
+            return
+        allp = np.vstack(polys)
+        roi = self._roi(allp, 2)
+        if roi is None:
+            return
+        x0, y0, x1, y1 = roi
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        off = np.array([x0, y0], float)
+        pts = [np.round(np.clip(p - off, -1e5, 1e5) * 16).astype(np.int32).reshape(-1, 1, 2) for p in polys]
+        for q in pts:     # one call per polygon: a multi-polygon fillPoly is even-odd (overlaps would punch holes)
+            cv2.fillPoly(mask, [q], 255, lineType=cv2.LINE_AA, shift=4)
+        darken(img[y0:y1, x0:x1], mask, 0.24)
 
     @staticmethod
     def _affine_if_flat(M: np.ndarray, tex_shape, w: int, h: int) -> np.ndarray | None:

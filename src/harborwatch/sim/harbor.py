@@ -39,6 +39,7 @@ class Prop:
     ``angle`` points along the boom towards the water, ``length`` = whole boom, of which the landward quarter
     is over the quay, ``width`` = gantry span along the quay),
     ``warehouse``, ``tank`` (round, ``length`` = diameter), ``road``, ``rail``, ``bollard``, ``fender``, ``buoy``,
+    ``parking`` (a car park: asphalt, stall lines and rows of parked cars),
     ``pontoon``, ``finger`` (finger pontoon), ``boom`` (a floating oil boom: a chain of floats, ``length`` long),
     ``breakwater_rock`` (texture only).  ``seed`` drives its look.
     """
@@ -337,6 +338,10 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
     for a, b, pl in piers:
         if rng.random() < 0.5:
             _warehouses(fr, rng, props, a + 8, b - 8, pl - 30, 10, 1)
+    for _ in range(int(rng.integers(0, 3))):                       # car parks beyond the road
+        L, W = rng.uniform(40, 110), rng.uniform(24, 36)
+        props.append(_prop(fr, rng, "parking", _uni(rng, umin + L / 2, umax - L / 2),
+                           _uni(rng, v_land_end + W / 2, -apron - 30 - W / 2), True, L, W))
     # breakwater offshore sometimes (a long thin stone strip: a classic ship look-alike)
     if rng.random() < 0.4:
         bl, bw = rng.uniform(0.4, 0.8) * span, rng.uniform(8, 18)
@@ -408,8 +413,13 @@ def _make_marina(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
         if not any(abs(fr.to_local(np.array([bth.x, bth.y]))[0] - fr.to_local(np.array([p.x, p.y]))[0]) < 25
                    for p in props if p.kind == "pontoon"):
             berths.append(bth)
-    props.append(_prop(fr, rng, "road", (umin + umax) / 2, -rng.uniform(15, 30), True, R, 9.0))
+    road_v = -rng.uniform(15, 30)
+    props.append(_prop(fr, rng, "road", (umin + umax) / 2, road_v, True, R, 9.0))
     _warehouses(fr, rng, props, umin, umax, -45, vmin, int(rng.integers(1, 5)))
+    for _ in range(int(rng.integers(1, 4))):                       # marina car parks along the road
+        L, W = rng.uniform(40, 120), rng.uniform(24, 34)
+        props.append(_prop(fr, rng, "parking", _uni(rng, umin + L / 2, umax - L / 2), road_v - 5.5 - W / 2,
+                           True, L, W))
     if rng.random() < 0.7:  # a breakwater closing the marina
         bw = rng.uniform(10, 20)
         bv = reach * rng.uniform(0.85, 1.0) + 10

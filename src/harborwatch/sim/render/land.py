@@ -168,8 +168,10 @@ class HarborPainter:
         far = cv2.distanceTransform((alpha > 0).astype(np.uint8), cv2.DIST_L2, 3) * res
         gfield = smooth_field(rng, (H, W), cells * 2)
         green = ((gfield > 0.45) & (far > 90)).astype(np.float32)
-        green = cv2.GaussianBlur(green, (0, 0), max(0.8, 3.0 / res))[..., None]
-        land = land * (1 - 0.8 * green) + np.array([48, 88, 62], np.float32) * 0.8 * green
+        green = cv2.GaussianBlur(green, (0, 0), max(0.7, 0.8 / res))[..., None]
+        canopy = 0.75 + 0.5 * (smooth_field(rng, (H, W), int(np.clip(max(H, W) * res / 5.0, 2, 600))) + 1) / 2
+        veg = np.array([48, 88, 62], np.float32) * canopy[..., None]             # tree crowns, ~5 m
+        land = land * (1 - 0.85 * green) + veg * 0.85 * green
         land *= self.light
         a = alpha.astype(np.float32)[..., None] / 255.0
         img[:] = np.clip(img * (1 - a) + land * a, 0, 255).astype(np.uint8)
@@ -192,7 +194,7 @@ class HarborPainter:
     # -- props --------------------------------------------------------------------------------------
     def draw_props(self, img: np.ndarray) -> None:
         order = {"road": 0, "rail": 1, "breakwater_rock": 2, "pontoon": 3, "finger": 3, "fender": 4,
-                 "bollard": 5, "buoy": 5, "boom": 5, "container_stack": 6, "warehouse": 7, "tank": 8, "crane": 9}
+                 "bollard": 5, "buoy": 5, "boom": 5, "parking": 2, "container_stack": 6, "warehouse": 7, "tank": 8, "crane": 9}
         for p in sorted(self.h.props, key=lambda q: order.get(q.kind, 5)):
             getattr(self, "_draw_" + p.kind, self._draw_generic)(img, p)
 
@@ -208,6 +210,32 @@ class HarborPainter:
             for s in np.arange(-p.length / 2, p.length / 2, 9.0):
                 a = np.array([p.x, p.y]) + e * s
                 fill(img, self.px(_rect(*(a + e * 1.5), p.angle, 3.0, 0.15)), self.col((210, 210, 210)))
+
+    def _draw_parking(self, img, p: Prop) -> None:
+        r = np.random.default_rng(p.seed)
+        fill(img, self.px(p.corners()), self.col((r.uniform(62, 82),) * 3))
+        e = np.array([np.cos(p.angle), np.sin(p.angle)])
+        n = np.array([-e[1], e[0]])
+        c0 = np.array([p.x, p.y])
+        occupancy = r.uniform(0.35, 0.95)
+        cars = np.array([(235, 235, 235), (30, 30, 32), (175, 175, 178), (110, 110, 115), (40, 40, 170),
+                         (140, 80, 30), (60, 60, 60), (200, 200, 205)], np.float32)
+        depth = 5.0
+        for row_v in np.arange(-p.width / 2 + depth / 2 + 0.5, p.width / 2 - depth / 2, depth + 0.1):
+            if abs(row_v) < 3.0:      # the driving aisle
+                continue
+            for s_ in np.arange(-p.length / 2 + 1.5, p.length / 2 - 1.5, 2.6):
+                c = c0 + e * s_ + n * row_v
+                if self.g.res < 0.5:
+                    fill(img, self.px(_rect(*(c - e * 1.3), p.angle + np.pi / 2, depth, 0.12)),
+                         self.col((200, 200, 200)))
+                if r.random() < occupancy:
+                    body = cars[r.integers(len(cars))] * r.uniform(0.9, 1.05)
+                    car = _rect(*c, p.angle + np.pi / 2, 4.4, 1.8)
+                    self.shadow(img, car, 1.4, 0.6)
+                    fill(img, self.px(car), self.col(body))
+                    fill(img, self.px(_rect(*(c + n * np.sign(row_v) * 0.2), p.angle + np.pi / 2, 1.6, 1.5)),
+                         self.col(body * 0.55))                      # windscreen and roof read darker
 
     def _draw_rail(self, img, p: Prop) -> None:
         fill(img, self.px(p.corners()), self.col((95, 105, 112)))

@@ -60,7 +60,7 @@ def test_props_on_land_or_afloat(harbor):
     centres = np.array([[p.x, p.y] for p in harbor.props])
     wet = harbor.water_mask_contains(centres)
     for p, w in zip(harbor.props, wet):
-        if p.kind in ("container_stack", "warehouse", "tank", "road", "rail", "bollard"):
+        if p.kind in ("container_stack", "warehouse", "tank", "road", "rail", "bollard", "parking"):
             assert not w, p
         if p.kind == "buoy":
             assert not w          # a buoy blocks its own footprint

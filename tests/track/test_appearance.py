@@ -92,5 +92,9 @@ def test_shipped_model_loads_and_embeds():
     assert emb.shape == (2, 128) and emb.dtype == np.float32
     np.testing.assert_allclose(np.linalg.norm(emb, axis=1), 1.0, atol=1e-5)
     assert enc(img, np.zeros((0, 5))).shape == (0, 128)
+    part = enc(img, np.concatenate([box, [[np.nan, 1, 2, 3, 0]], [[5, 5, 0, 0, 0]]]))
+    np.testing.assert_allclose(part[0], emb[0], atol=1e-6)       # batching does not change a descriptor
+    assert np.isnan(part[1]).all()                              # no box, no descriptor
+    assert np.linalg.norm(part[2]) == pytest.approx(1.0, abs=1e-5)  # a zero-size box still gets one
     d = cosine_distance(emb, emb)
     assert d.shape == (2, 2) and d[0, 0] < 1e-5

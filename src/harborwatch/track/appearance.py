@@ -98,7 +98,8 @@ class AppearanceEncoder:
     threads; ``spin``: let idle ONNX Runtime threads busy-wait (faster on an idle machine, much slower when the
     cores are shared: 20 crops took 12.5 ms spinning vs 8.6 ms not, on 2 busy cores).  A missing or damaged file raises :class:`ModelError` with a one-line reason.
 
-    ``encoder(image_bgr, boxes (N, 5)) -> (N, 128) float32``, rows of unit length; ``(0, 128)`` for no boxes.
+    ``encoder(image_bgr, boxes (N, 5)) -> (N, 128) float32``, rows of unit length; ``(0, 128)`` for no boxes;
+    NaN rows for boxes with a non-finite value.
     """
 
     def __init__(self, model_path: Optional[Union[str, Path]] = None, threads: int = 2, spin: bool = False) -> None:
@@ -148,11 +149,18 @@ class AppearanceEncoder:
         return np.divide(emb, norm, out=np.zeros_like(emb), where=norm > 0)
 
     def __call__(self, image_bgr: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-        """Descriptors (N, 128) float32, unit rows, of the oriented boxes (N, 5) in one BGR frame."""
+        """Descriptors (N, 128) float32, unit rows, of the oriented boxes (N, 5) in one BGR frame.
+
+        A box with a non-finite value has no descriptor: its row is NaN (the tracker skips such rows).
+        """
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
         if len(b) == 0:
             return np.zeros((0, self.dim), np.float32)
-        return self.embed_crops(extract_crops(image_bgr, b, self.crop_size, self.margin))
+        ok = np.isfinite(b).all(axis=1)
+        out = np.full((len(b), self.dim), np.nan, np.float32)
+        if ok.any():
+            out[ok] = self.embed_crops(extract_crops(image_bgr, b[ok], self.crop_size, self.margin))
+        return out
 
 
 def cosine_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:

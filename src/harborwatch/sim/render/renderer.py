@@ -49,8 +49,9 @@ from .water import GlintLayer, water_base
 class RenderOptions:
     """Switches and strengths of the rendering effects.
 
-    ``noise``: sensor noise std (fraction of 255); ``motion_blur``: gust blur scale (0 off); ``jpeg_quality``:
-    None (off) or 1..100; ``vignette`` 0..1; ``exposure_drift`` scale (0 off); ``haze``/``glint``/``wakes``/
+    ``noise``: sensor noise std (fraction of 255, scaled per seed by 0.6-1.6); ``motion_blur``: gust blur
+    scale (0 off); ``jpeg_quality``: None (off) or 1..100; ``vignette`` 0..1 (scaled per seed by 0.6-1.4);
+    ``exposure_drift``: scale of the auto-exposure wander and metering (0 off); ``haze``/``glint``/``wakes``/
     ``shadows``/``occluders``: on/off; ``max_canvas_px``: cap on the static canvas size (the canvas gets
     coarser beyond it); ``texture_max_px``: longest side of a vessel texture.  ``RenderOptions.clean()``
     turns every camera imperfection off (for tests and label checks).
@@ -113,7 +114,10 @@ class Renderer:
         self.glint = GlintLayer(rngs[2], self.env, self.w, self.h, self.gsd_min)
         self.wakes = WakePainter(rngs[3], self.w, self.h)
         haze_col = np.array([210, 200, 190], np.float32) * np.asarray(self.env.light_color, np.float32)
-        self.sensor = SensorModel(rngs[4], self.w, self.h, noise=self.opt.noise, vignette=self.opt.vignette,
+        # the camera differs per seed too: noise level and lens fall-off vary around the options' values
+        noise_scale, vig_scale = (float(v) for v in rngs[5].uniform([0.6, 0.6], [1.6, 1.4]))
+        self.sensor = SensorModel(rngs[4], self.w, self.h, noise=self.opt.noise * noise_scale,
+                                  vignette=min(1.0, self.opt.vignette * vig_scale),
                                   haze=self.env.haze if self.opt.haze else 0.0, haze_color=tuple(haze_col),
                                   exposure=self.env.exposure if self.opt.exposure_drift > 0 else 1.0,
                                   exposure_drift=self.opt.exposure_drift, motion_blur=self.opt.motion_blur,

@@ -41,6 +41,16 @@ def test_tiny_training_run_exports_matching_onnx(tmp_path):
         assert ev["heldout"][key] == pytest.approx(res["heldout"][key], abs=1e-4)
 
 
+def test_training_is_deterministic_given_the_seed(tmp_path):
+    cfg = dict(source="synthetic", scenes=1, test_scenes=1, max_steps=2, batch=16, card=False, progress=False)
+    a = run(TrainConfig(out=str(tmp_path / "a.onnx"), seed=4, **cfg))
+    b = run(TrainConfig(out=str(tmp_path / "b.onnx"), seed=4, **cfg))
+    crops = a["test_set"].crops
+    np.testing.assert_array_equal(crops, b["test_set"].crops)
+    np.testing.assert_allclose(AppearanceEncoder(tmp_path / "a.onnx").embed_crops(crops),
+                               AppearanceEncoder(tmp_path / "b.onnx").embed_crops(crops), atol=1e-6)
+
+
 def test_cli_writes_model_card(tmp_path):
     out = tmp_path / "m.onnx"
     rc = main(["--out", str(out), "--source", "synthetic", "--scenes", "1", "--test-scenes", "1", "--max-steps",

@@ -6,6 +6,8 @@ Example::
     >>> roi = np.zeros((2, 2, 3), np.uint8); a = np.full((2, 2), 255, np.uint8)
     >>> blend_image(roi, a, np.full((2, 2, 3), 7, np.uint8)); roi[0, 0].tolist()
     [7, 7, 7]
+    >>> roi[:] = 200; darken(roi, np.full((2, 2), 255, np.uint8), 0.25); roi[0, 0].tolist()
+    [150, 150, 150]
 """
 
 from __future__ import annotations
@@ -33,5 +35,7 @@ def blend_image(roi: np.ndarray, alpha: np.ndarray, src: np.ndarray) -> None:
 
 
 def darken(roi: np.ndarray, alpha: np.ndarray, strength: float) -> None:
-    """``roi *= 1 - strength * alpha/255`` in place (``alpha`` (h, w) uint8, ``strength`` 0..1)."""
-    cv2.subtract(roi, cv2.multiply(roi, gray3(alpha), scale=float(strength) / 255.0), dst=roi)
+    """``roi *= 1 - strength * alpha/255`` in place (``alpha`` (h, w) uint8, ``strength`` 0..1): one
+    single-channel gain map, one 3-channel multiply."""
+    gain = cv2.convertScaleAbs(alpha, alpha=-float(strength), beta=255.0)    # 255 * (1 - strength * a/255)
+    cv2.multiply(roi, gray3(gain), dst=roi, scale=1.0 / 255.0)

@@ -11,7 +11,8 @@ frames) follows them, and :func:`harborwatch.eval.mot.mot_metrics` scores the tr
 (rotated IoU >= 0.5; vessels less than half visible neither required nor penalised).  Detections under
 ``--min-score`` (0.5 by default) are dropped first, as the paper filters low-confidence detections.
 
-Writes ``DIR/table1.json`` and ``DIR/table1.md`` and, per preset, ``DIR/<preset>/scenario/`` (the simulated
+Also: speed and heading errors of the tracks against the truth's water-relative velocities
+(:func:`velocity_errors`, tracks at least 1 s old).  Writes ``DIR/table1.json`` and ``DIR/table1.md`` and, per preset, ``DIR/<preset>/scenario/`` (the simulated
 scenario) and ``DIR/<preset>/tracks.csv``; prints the table beside the paper's numbers.  This is a
 tracker-only figure (truth plus noise, not the real detector); the paper's includes its detector's errors.
 """
@@ -99,6 +100,50 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     return tracks, truth, info
 
 
+def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataFrame, preset: str, seed: int,
+                    min_age_s: float = 1.0, min_speed: float = 5.0) -> dict[str, Any]:
+    """Speed and heading errors of matched tracks against the truth, relative to the water.
+
+    The truth's ``vx, vy`` is the image velocity of the box centre, the drone's motion included; the tracker
+    reports velocities relative to the (stabilised) scene.  So the camera-induced image velocity at each
+    truth centre, from the scenario's camera (``project(unproject(c, t), t +- 5 ms)``), is taken off the
+    truth first.  Pairs from the MOT mapping (required truth, IoU >= 0.5), tracks at least ``min_age_s`` old,
+    truth at least ``min_speed`` px/s relative to the water.  Returns medians (percent, degrees) and counts.
+    """
+    from harborwatch.sim import build_scenario
+
+    cam = build_scenario(preset, seed=seed).camera
+    m = mapping[mapping["required"].to_numpy(bool)]
+    born = tracks.groupby("id")["time"].min()
+    tr = tracks.set_index(["frame", "id"])
+    gt = truth.set_index(["frame", "id"])
+    keys_t = list(zip(m["frame"], m["track_id"]))
+    keys_g = list(zip(m["frame"], m["truth_id"]))
+    if not keys_t:
+        return {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None}
+    tv = tr.loc[keys_t, ["time", "vx", "vy"]].to_numpy(float)
+    g = gt.loc[keys_g, ["time", "cx", "cy", "vx", "vy"]].to_numpy(float)
+    dt = 0.005
+    v_cam = np.empty((len(g), 2))
+    for i, (t, cx, cy) in enumerate(g[:, :3]):
+        w = cam.unproject(np.array([[cx, cy]]), t)
+        v_cam[i] = (cam.project(w, t + dt)[0] - cam.project(w, t - dt)[0]) / (2 * dt)
+    v_true = g[:, 3:5] - v_cam
+    age = tv[:, 0] - born.loc[m["track_id"].to_numpy()].to_numpy(float)
+    sp_true = np.hypot(v_true[:, 0], v_true[:, 1])
+    ok = (age >= min_age_s) & (sp_true >= min_speed) & np.isfinite(tv[:, 1:]).all(axis=1)
+    if not ok.any():
+        return {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None}
+    v_est, v_true = tv[ok, 1:3], v_true[ok]
+    speed_err = np.abs(np.hypot(v_est[:, 0], v_est[:, 1]) / np.hypot(v_true[:, 0], v_true[:, 1]) - 1.0)
+    dh = np.arctan2(v_est[:, 1], v_est[:, 0]) - np.arctan2(v_true[:, 1], v_true[:, 0])
+    head_err = np.degrees(np.abs((dh + np.pi) % (2 * np.pi) - np.pi))
+    return {"n": int(ok.sum()), "median_speed_error_pct": float(100 * np.median(speed_err)),
+            "median_heading_error_deg": float(np.median(head_err)),
+            "p90_speed_error_pct": float(100 * np.percentile(speed_err, 90)),
+            "p90_heading_error_deg": float(np.percentile(head_err, 90))}
+
+
 def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = True, min_score: float = 0.5,
                presets: Sequence[str] = PRESETS, progress: bool = True) -> dict[str, Any]:
     """Simulate, track and score every preset; writes ``table1.json`` / ``table1.md`` into ``out``."""
@@ -113,7 +158,8 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
         res = mot_metrics(tracks, truth, name=preset, frames=range(info["frames"]))
         results.append(res)
-        per[preset] = {**public_summary(res.summary), "run": info}
+        per[preset] = {**public_summary(res.summary), "run": info,
+                       "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed)}
         if progress:
             s = per[preset]
             print(f"{preset}: MOTA {s['mota']:.2f} MOTP {s['motp']:.2f} IDSW {s['idsw']}", file=sys.stderr)
@@ -142,6 +188,16 @@ def markdown(report: dict) -> str:
         p = report["paper"].get(name, {})
         lines.append(f"| {name} | " + " | ".join(_fmt(s.get(c), c) for c in COLUMNS)
                      + f" | {p.get('mota', 'n/a')} | {p.get('motp', 'n/a')} |")
+    lines.append("")
+    lines.append("| scenario | velocity pairs | median speed error % | median heading error deg | p90 speed % | "
+                 "p90 heading deg |")
+    lines.append("|---|---|---|---|---|---|")
+    for name, s in report["presets"].items():
+        v = s.get("velocity", {})
+        f = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
+        lines.append(f"| {name} | {v.get('n', 0)} | {f(v.get('median_speed_error_pct'))} | "
+                     f"{f(v.get('median_heading_error_deg'))} | {f(v.get('p90_speed_error_pct'))} | "
+                     f"{f(v.get('p90_heading_error_deg'))} |")
     st = report["settings"]
     lines.append("")
     lines.append(f"seed {st['seed']}, frames {st['frames'] or 'preset default'}, camera-motion compensation "

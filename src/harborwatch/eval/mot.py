@@ -273,7 +273,7 @@ def hota_counts(matches: Sequence[FrameMatch]) -> HotaCounts:
         g_count[gi] += 1
         h_count[hi] += 1
     alignment = potential / (g_count[:, None] + h_count[None, :] - potential)
-    pair_matches = np.zeros((A, G, H))
+    trip_a, trip_g, trip_h = [], [], []     # (alpha, truth, hypothesis) of every TP, kept sparse
     for m, (gi, hi) in zip(matches, idx):
         if len(gi) == 0 or len(hi) == 0:
             counts.fn += len(gi)
@@ -289,12 +289,18 @@ def hota_counts(matches: Sequence[FrameMatch]) -> HotaCounts:
         counts.fp += len(hi) - n_ok
         counts.loc += (ok * sim[None, :]).sum(axis=1)
         a_idx, k_idx = np.nonzero(ok)
-        np.add.at(pair_matches, (a_idx, gi[rows[k_idx]], hi[cols[k_idx]]), 1.0)
-    union = g_count[None, :, None] + h_count[None, None, :] - pair_matches
-    ass = pair_matches / np.maximum(1.0, union)
-    counts.ass = (pair_matches * ass).sum(axis=(1, 2))
-    counts.ass_re = (pair_matches * pair_matches / np.maximum(1.0, g_count[None, :, None])).sum(axis=(1, 2))
-    counts.ass_pr = (pair_matches * pair_matches / np.maximum(1.0, h_count[None, None, :])).sum(axis=(1, 2))
+        trip_a.append(a_idx)
+        trip_g.append(gi[rows[k_idx]])
+        trip_h.append(hi[cols[k_idx]])
+    if trip_a:
+        key = (np.concatenate(trip_a) * G + np.concatenate(trip_g)) * H + np.concatenate(trip_h)
+        uniq, tpa = np.unique(key, return_counts=True)       # TPA of each (alpha, g, h) that ever matched
+        a_u, rest = np.divmod(uniq, G * H)
+        g_u, h_u = np.divmod(rest, H)
+        tpa = tpa.astype(float)
+        counts.ass = np.bincount(a_u, tpa * tpa / (g_count[g_u] + h_count[h_u] - tpa), minlength=A)
+        counts.ass_re = np.bincount(a_u, tpa * tpa / g_count[g_u], minlength=A)
+        counts.ass_pr = np.bincount(a_u, tpa * tpa / h_count[h_u], minlength=A)
     return counts
 
 

@@ -74,7 +74,7 @@ def make_occluders(rng: np.random.Generator, duration_s: float, width: int, heig
 
     The number is Poisson with mean ``rate_per_s * duration_s``; ``kinds`` restricts the kinds drawn (birds
     most often, then cloud shadows, then drones).  Birds cross in 0.6-2.5 s at 40-220 px span; drones in
-    1.5-5 s at 160-520 px, heavily blurred; cloud shadows drift slowly (4-20 px/s), 500-1800 px across, and
+    1.5-5 s at 160-520 px, blurred by 2-7 % of their size; cloud shadows drift slowly (4-20 px/s), 500-1800 px across, and
     darken by 12-35 %.  Returns [] for a non-positive duration or rate.  Deterministic given ``rng``.
     """
     kinds = tuple(kinds)
@@ -99,7 +99,7 @@ def make_occluders(rng: np.random.Generator, duration_s: float, width: int, heig
         elif kind == "drone":
             size = rng.uniform(160, 520) * scale
             dur = rng.uniform(1.5, 5.0)
-            blur = rng.uniform(0.05, 0.2) * size
+            blur = rng.uniform(0.02, 0.07) * size
             strength = rng.uniform(0.8, 1.0)
         else:
             size = rng.uniform(500, 1800) * scale
@@ -141,7 +141,7 @@ class OccluderSprites:
             self.tip = (40, 40, 45) if gull else self.color
             self.frames = [self._bird(k / self.N_PHASES) for k in range(self.N_PHASES)]
         elif spec.kind == "drone":
-            self.color = (225, 225, 225) if r.random() < 0.4 else (50, 50, 55)
+            self.color = [(228, 228, 226), (52, 52, 56), (40, 60, 190)][int(r.choice(3, p=[0.5, 0.35, 0.15]))]
             self.frames = [self._drone(r)]
         else:
             self.color = (0, 0, 0)
@@ -203,7 +203,7 @@ class OccluderSprites:
         for k in range(4):
             a = np.pi / 4 + k * np.pi / 2
             d = np.array([np.cos(a), np.sin(a)])
-            nrm = np.array([-d[1], d[0]]) * S * 0.025
+            nrm = np.array([-d[1], d[0]]) * S * 0.04
             armp = np.array([nrm, d * arm + nrm, d * arm - nrm, -nrm])
             self._poly(alpha, armp, c, 255)
             self._poly(img, armp, c, self.color)
@@ -215,7 +215,7 @@ class OccluderSprites:
                                              np.sin(np.linspace(0, 2 * np.pi, 12))]) * S * 0.035
             self._poly(alpha, mot, c, 255)
             self._poly(img, mot, c, (30, 30, 30))
-        body = np.array([[-1, -0.6], [1, -0.6], [1.2, 0], [1, 0.6], [-1, 0.6]]) * S * 0.11
+        body = np.array([[-1, -0.6], [1, -0.6], [1.2, 0], [1, 0.6], [-1, 0.6]]) * S * 0.15
         self._poly(alpha, body, c, 255)
         self._poly(img, body, c, self.color)
         return self._blurred_image(img), self._blurred(alpha)

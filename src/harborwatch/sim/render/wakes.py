@@ -23,9 +23,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .compose import add_gray
+from .compose import gray3
 
 KELVIN = np.tan(np.deg2rad(19.47))
+_FOAM_TINT = (0.86, 1.0, 0.82, 0.0)    # BGR gains of the added foam
 
 
 def _speed(motion, t: np.ndarray) -> np.ndarray:
@@ -225,7 +226,10 @@ class WakePainter:
         oy = int(np.floor(-shift_px[1] % self.period)) + Y0
         cv2.multiply(alpha, self.foam[oy: oy + (Y1 - Y0), ox: ox + (X1 - X0)], dst=alpha, scale=1.0 / 255.0)
         cv2.multiply(alpha, water[Y0:Y1, X0:X1], dst=alpha, scale=1.0 / 255.0)
-        add_gray(img[Y0:Y1, X0:X1], alpha)
+        a3 = gray3(alpha)
+        cv2.multiply(a3, _FOAM_TINT, dst=a3)                    # white-green: a little less blue and red
+        roi = img[Y0:Y1, X0:X1]
+        cv2.add(roi, a3, dst=roi)
 
 
 def gsd_of(H: np.ndarray, wq: np.ndarray) -> float:

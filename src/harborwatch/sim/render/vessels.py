@@ -164,6 +164,13 @@ class VesselTexture:
             self.raise_(_rect(xa + 0.05 * (xb - xa), xa + 0.05 * (xb - xa) + fw * 1.3, -fw / 2, fw / 2),
                         height + 6, fc)
         self.casters.append((blk, height * 0.7))
+        # radar mast on the bridge and a foremast: long thin shadows on the water
+        mx = xa + 0.6 * (xb - xa)
+        self.raise_(_disc(mx, 0.0, 1.2, 10), height + 10.0, (200, 200, 200))
+        self.casters.append((_disc(mx, 0.0, 0.8, 8), height * 0.7 + 10.0))
+        fm = self.x1 - 0.06 * self.L
+        self.raise_(_disc(fm, 0.0, 1.0, 10), 14.0, (60, 160, 220))
+        self.casters.append((_disc(fm, 0.0, 0.7, 8), 14.0))
 
     def _paint_container(self, L, B, hull, r) -> None:
         deck = np.array(r.choice([(60, 60, 62), (40, 40, 100), (50, 80, 50), (90, 90, 88)]), np.float32)

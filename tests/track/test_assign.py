@@ -84,3 +84,18 @@ def test_cascade_depth_limits_levels():
     m, ut, ud = matching_cascade(fn, 0.5, levels=np.array([5, 7]), track_indices=np.array([1, 0]),
                                  detection_indices=np.array([0]), depth=1)
     assert m.tolist() == [[1, 0]]
+
+
+def test_iou_cost_small_and_vectorised_paths_agree():
+    from harborwatch.geometry import rotated_iou
+    from harborwatch.track import assign
+
+    rng = np.random.default_rng(2)
+    a = np.column_stack([rng.uniform(0, 60, 12), rng.uniform(0, 60, 12), rng.uniform(10, 40, 12),
+                         rng.uniform(3, 9, 12), rng.uniform(-1.5, 1.5, 12)])
+    b = a + rng.normal(0, [2, 2, 1, 0.5, 0.1], a.shape)
+    full = 1.0 - rotated_iou(a, b)
+    np.testing.assert_allclose(iou_cost(a, b), full, atol=1e-6)            # many pairs: vectorised
+    for k in range(12):
+        np.testing.assert_allclose(iou_cost(a[k:k + 1], b[k:k + 1]), full[k:k + 1, k:k + 1], atol=1e-6)  # few
+    assert assign.SMALL_IOU_PAIRS < 12 * 12

@@ -93,11 +93,33 @@ def overlap_candidates(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return d2 < (ra[:, None] + rb[None, :]) ** 2
 
 
+#: Up to this many candidate pairs, IoU is computed pair by pair with OpenCV (no vectorisation overhead).
+SMALL_IOU_PAIRS = 16
+
+
+def _iou_few(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotated IoU of box pairs row by row (P, 5), (P, 5) -> (P,), by ``cv2.rotatedRectangleIntersection``."""
+    import cv2
+
+    out = np.zeros(len(a))
+    for k, (p, q) in enumerate(zip(a, b)):
+        ra = ((p[0], p[1]), (p[2], p[3]), float(np.degrees(p[4])))
+        rb = ((q[0], q[1]), (q[2], q[3]), float(np.degrees(q[4])))
+        kind, pts = cv2.rotatedRectangleIntersection(ra, rb)
+        if kind == cv2.INTERSECT_NONE or pts is None or len(pts) < 3:
+            continue
+        inter = float(cv2.contourArea(cv2.convexHull(pts)))
+        union = p[2] * p[3] + q[2] * q[3] - inter
+        out[k] = inter / union if union > 0 else 0.0
+    return np.clip(out, 0.0, 1.0)
+
+
 def iou_cost(track_boxes: np.ndarray, det_boxes: np.ndarray) -> np.ndarray:
     """``1 - rotated IoU`` ``(T, M)`` between oriented boxes ``(T, 5)`` and ``(M, 5)``.
 
-    Only rows and columns with a possible overlap go to the exact clipping
-    (:func:`harborwatch.geometry.rotated_iou`); the rest cost 1 without it.
+    Only pairs whose bounding circles overlap are computed; the rest cost 1.  Many pairs go to the vectorised
+    exact clipping (:func:`harborwatch.geometry.rotated_iou`), a handful (``SMALL_IOU_PAIRS``) to OpenCV's
+    rotated-rectangle intersection one by one, which is faster for so few.  Non-finite boxes cost 1.
     """
     from harborwatch.geometry import rotated_iou
 
@@ -107,9 +129,15 @@ def iou_cost(track_boxes: np.ndarray, det_boxes: np.ndarray) -> np.ndarray:
     if len(a) == 0 or len(b) == 0:
         return out
     cand = overlap_candidates(a, b)
+    cand &= np.isfinite(a).all(axis=1)[:, None] & np.isfinite(b).all(axis=1)[None, :]
+    i, j = np.nonzero(cand)
+    if len(i) == 0:
+        return out
+    if len(i) <= SMALL_IOU_PAIRS:
+        out[i, j] = 1.0 - _iou_few(a[i], b[j])
+        return out
     rows, cols = np.flatnonzero(cand.any(axis=1)), np.flatnonzero(cand.any(axis=0))
-    if len(rows):
-        out[np.ix_(rows, cols)] = 1.0 - np.asarray(rotated_iou(a[rows], b[cols]))
+    out[np.ix_(rows, cols)] = 1.0 - np.asarray(rotated_iou(a[rows], b[cols]))
     return out
 
 

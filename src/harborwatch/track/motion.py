@@ -62,6 +62,9 @@ class CMCParams:
     model: str = "similarity"    # "similarity" (rotation, scale, shift) or "homography" (8 dof)
 
 
+_EYE = np.eye(3)
+
+
 def as_3x3(A: np.ndarray) -> np.ndarray:
     """A 2 x 3 affine matrix as a 3 x 3 homogeneous one (3 x 3 returned as a float copy)."""
     A = np.asarray(A, dtype=np.float64)
@@ -106,7 +109,8 @@ def transform_boxes(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     ``[-π/2, π/2)``, and the result re-normalised so ``length >= beam``.
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-    if len(boxes) == 0:
+    H = as_3x3(H)
+    if len(boxes) == 0 or np.array_equal(H, _EYE):
         return boxes.copy()
     J = jacobian(H, boxes[:, :2])
     c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])

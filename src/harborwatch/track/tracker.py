@@ -390,6 +390,8 @@ class Tracker:
     # ---------------------------------------------------------------- output
     def _state_in_image(self, means: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Boxes (N, 5) in current image px, velocities (N, 2) px/s and their covariances (N, 2, 2)."""
+        if np.array_equal(self._ref_from_cur, np.eye(3)):      # no camera motion known: ref = image
+            return means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy()
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
         J = jacobian(cur_from_ref, means[:, :2])                 # (N, 2, 2) local map ref -> image
         boxes = transform_boxes(means[:, :5], cur_from_ref)

@@ -47,7 +47,8 @@ class SensorModel:
         vig = np.clip(1.0 - float(vignette) * r2 / 2.0, 0.0, 1.0)
         self.vig = cv2.merge([(vig * 255).astype(np.uint8)] * 3)
         self.haze = float(np.clip(haze, 0, 0.95))
-        self.haze_color = tuple(float(c) * self.haze for c in haze_color) + (0.0,)
+        # integer Scalars: cv2.add with a float Scalar is some 50x slower than with an integer one
+        self.haze_color = tuple(int(round(float(c) * self.haze)) for c in haze_color) + (0,)
         if self.noise_on and self.haze > 0:        # fold the constant haze into the positive noise tile
             self.npos = cv2.add(self.npos, self.haze_color)
         self.exposure = float(exposure)

@@ -23,7 +23,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .compose import gray3
 
 KELVIN = np.tan(np.deg2rad(19.47))
 _FOAM_TINT = (0.86, 1.0, 0.82, 0.0)    # BGR gains of the added foam
@@ -226,8 +225,10 @@ class WakePainter:
         oy = int(np.floor(-shift_px[1] % self.period)) + Y0
         cv2.multiply(alpha, self.foam[oy: oy + (Y1 - Y0), ox: ox + (X1 - X0)], dst=alpha, scale=1.0 / 255.0)
         cv2.multiply(alpha, water[Y0:Y1, X0:X1], dst=alpha, scale=1.0 / 255.0)
-        a3 = gray3(alpha)
-        cv2.multiply(a3, _FOAM_TINT, dst=a3)                    # white-green: a little less blue and red
+        # white-green foam: a little less blue and red (per-channel scales of the single-channel alpha; an
+        # array-times-float-Scalar cv2.multiply would be ten times slower)
+        a3 = cv2.merge([cv2.convertScaleAbs(alpha, alpha=_FOAM_TINT[0]), alpha,
+                        cv2.convertScaleAbs(alpha, alpha=_FOAM_TINT[2])])
         roi = img[Y0:Y1, X0:X1]
         cv2.add(roi, a3, dst=roi)
 

@@ -58,7 +58,7 @@ class CMCParams:
     max_fb_error: float = 1.0    # forward-backward flow consistency, px of the work image
     ransac_px: float = 1.0       # RANSAC reprojection threshold, px of the full image
     min_inliers: int = 12
-    rekey_fraction: float = 0.5  # take a new keyframe when fewer of its corners agree
+    rekey_fraction: float = 0.5  # new keyframe when fewer corners agree than this part of its first fit's
     model: str = "similarity"    # "similarity" (rotation, scale, shift) or "homography" (8 dof)
 
 
@@ -247,6 +247,7 @@ class CameraMotion:
         self._key_pts = self._corners(gray, boxes)
         self._key_from_first = cur_from_first
         self._cur_from_key = np.eye(3)
+        self._key_good: int | None = None
         self.keyframes += 1
 
     def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
@@ -264,7 +265,9 @@ class CameraMotion:
         A, n = (None, 0)
         if self._key_pts is not None:
             A, n = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
-        if A is not None and n >= max(self.params.min_inliers, self.params.rekey_fraction * len(self._key_pts)):
+        if A is not None and self._key_good is None:
+            self._key_good = n          # corners that agree on the keyframe's first registration
+        if A is not None and n >= max(self.params.min_inliers, self.params.rekey_fraction * self._key_good):
             self._cur_from_key = A
             self.last_inliers = n
             return A @ self._key_from_first, True

@@ -197,3 +197,13 @@ def test_implausibly_fast_object_is_never_confirmed():
         seen |= set(o.ids.tolist())
     assert seen == {2}
     assert trk.warnings["implausible_speed"] >= 1
+
+
+def test_import_track_does_not_load_onnxruntime():
+    import subprocess
+    import sys
+
+    code = ("import sys, harborwatch.track as t; t.Tracker(); "
+            "assert 'onnxruntime' not in sys.modules, 'loaded'; "
+            "assert callable(t.smooth) and callable(t.noisy_detections)")
+    subprocess.run([sys.executable, "-c", code], check=True)

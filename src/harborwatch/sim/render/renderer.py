@@ -45,6 +45,9 @@ from .wakes import WakePainter
 from .water import GlintLayer, water_base
 
 
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
 @dataclass
 class RenderOptions:
     """Switches and strengths of the rendering effects.
@@ -52,7 +55,8 @@ class RenderOptions:
     ``noise``: sensor noise std (fraction of 255, scaled per seed by 0.6-1.6); ``motion_blur``: gust blur
     scale (0 off); ``jpeg_quality``: None (off) or 1..100; ``vignette`` 0..1 (scaled per seed by 0.6-1.4);
     ``exposure_drift``: scale of the auto-exposure wander and metering (0 off); ``haze``/``glint``/``wakes``/
-    ``shadows``/``occluders``: on/off; ``max_canvas_px``: cap on the static canvas size (the canvas gets
+    ``shadows``/``occluders``: on/off; ``soft_edges``: hull boundary pixels (inside the label) mixed half with the
+    background; ``max_canvas_px``: cap on the static canvas size (the canvas gets
     coarser beyond it); ``texture_max_px``: longest side of a vessel texture.  ``RenderOptions.clean()``
     turns every camera imperfection off (for tests and label checks).
     """
@@ -67,6 +71,7 @@ class RenderOptions:
     wakes: bool = True
     shadows: bool = True
     occluders: bool = True
+    soft_edges: bool = True
     max_canvas_px: int = 8_000_000
     texture_max_px: int = 2400
 
@@ -303,7 +308,14 @@ class Renderer:
             tex = self.textures[v.id]
             body = np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
             M = H @ body @ tex.tex_to_body                           # texture px -> frame px
+            roi = img[y0:y1, x0:x1]
+            behind = roi.copy() if self.opt.soft_edges else None
             self._paste(img, tex.image(shadow_ang - hd), M, mask, x0, y0)
+            if behind is not None:
+                # the hull's outermost label pixels mix half with what lies behind (optics never give a
+                # stair-stepped edge); the mix stays inside the label region, so labels and pixels still agree
+                edge = cv2.subtract(mask, cv2.erode(mask, _CROSS))
+                cv2.copyTo(cv2.addWeighted(roi, 0.5, behind, 0.5, 0.0), edge, dst=roi)
         if self.sprites:
             paint_occluders(img, labels, self.sprites, t)
         img = self.sensor.apply(img, t, index)

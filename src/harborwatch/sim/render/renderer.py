@@ -6,14 +6,16 @@ Strategy (fast on one core):
    see (capped in size): water base texture, land, quays, props and their shadows.  It also pre-renders each
    vessel's body-frame texture, the glint/shimmer/noise tiles and the occluder sprites.
 2. ``render(t, index)``: one ``cv2.warpPerspective`` of the canvas with ``camera.homography(t)`` (handles the
-   drifting, tilted, yawing drone), glint and shimmer from scrolled tiles on water pixels, wakes in their own
-   ROIs, vessel shadows on the water, each vessel's texture warped only into its bounding ROI and pasted
-   through its label mask, occluders, then the sensor model (blur, exposure, vignette, haze, noise, JPEG).
+   drifting, tilted, yawing drone; the canvas has mip levels for higher altitudes), glint and shimmer from
+   scrolled tiles on water pixels, all wakes in one half-resolution layer, vessel shadows on the water in one
+   mask, each vessel's texture warped only into its ROI (in strips for diagonal hulls) and pasted through
+   its label mask, occluders, then the sensor model (blur, exposure, vignette, haze, noise, JPEG).
 
 Labels (the contract): a vessel's label region is :func:`~harborwatch.sim.render.labels.fill_label` of its
 outline ``VesselSpec.hull(t)`` projected through ``camera.homography(t)``, written in increasing id order (a
 higher id covers a lower one), then zeroed under birds/drones (``alpha >= 128``), clipped to the frame.  The
-vessel's image pixels are exactly its label pixels (before blur/noise), so a detector learns exact masks.
+vessel's image pixels are exactly its label pixels (before blur/noise; with ``soft_edges`` its outermost
+label pixels are a 50 % mix with the background, still inside the label), so a detector learns exact masks.
 Vessels any of whose outline points project behind the camera are not drawn and not labelled.
 
 Example::

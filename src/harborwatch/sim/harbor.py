@@ -436,8 +436,10 @@ def _make_marina(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
 def make_harbor(rng: np.random.Generator, extent, style: str = "port") -> Harbor:
     """A random harbor covering ``extent = (x0, y0, x1, y1)`` world metres.
 
-    ``style``: ``"port"`` (straight quays, piers, cranes, container yard, warehouses or tanks, maybe a
-    breakwater), ``"marina"`` (shore, pontoons with fingers, small berths) or ``"open"`` (no land, a few buoys).
+    ``style``: ``"port"`` (straight quays with bollards and fenders, piers, gantry cranes, road and rail, a
+    container yard, warehouses or tanks, car parks, maybe a breakwater or a floating oil boom), ``"marina"``
+    (shore, road, car parks, buildings, pontoons with finger berths, maybe a breakwater) or ``"open"`` (no
+    land, a few buoys).
     The land occupies one side of the extent (15-35 % of it) at a random orientation, and extends well past the
     extent so a moving camera never sees its end.  Deterministic given ``rng``.  Raises ``ValueError`` on an
     unknown style or an empty/non-finite extent.

@@ -114,3 +114,13 @@ def test_polygon_on_water_catches_hulls_across_piers():
     c, L = np.array([x, y]), min(b.max_length, 60.0)
     moored = np.array([c - e * L / 2 - n * 5, c + e * L / 2 - n * 5, c + e * L / 2 + n * 5, c - e * L / 2 + n * 5])
     assert real.polygon_on_water(moored)               # a vessel at a berth fits, clear of the quay
+
+
+@pytest.mark.parametrize("style", ["port", "marina"])
+def test_land_props_never_reach_over_the_water(style):
+    """Warehouses, tanks, stacks, car parks lie wholly on land (all four corners), whatever the layout."""
+    for seed in range(12):
+        h = make_harbor(np.random.default_rng(seed), EXT, style)
+        for p in h.props:
+            if p.kind in ("warehouse", "container_stack", "parking", "tank"):
+                assert not h.water_mask_contains(p.corners()).any(), (seed, p)

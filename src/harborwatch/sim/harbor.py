@@ -264,11 +264,24 @@ def _yard(fr: _Frame, rng, props: list[Prop], u0, u1, v_top, v_bottom) -> None:
 
 
 def _warehouses(fr: _Frame, rng, props: list[Prop], u0, u1, v_top, v_bottom, n: int) -> None:
+    """``n`` warehouses on the shore land between ``v_top`` (nearest the water, < 0) and ``v_bottom``; where
+    that band is too shallow they go further inland (the shore polygon extends far beyond the view)."""
     for _ in range(n):
         L, W = rng.uniform(40, 140), rng.uniform(20, 60)
         u = _uni(rng, u0 + L / 2, u1 - L / 2)
-        v = _uni(rng, v_bottom + W / 2, v_top - W / 2)
+        v = _uni(rng, min(v_bottom, v_top - W) + W / 2, v_top - W / 2)
         props.append(_prop(fr, rng, "warehouse", u, v, True, L, W))
+
+
+def _pier_shed(fr: _Frame, rng, props: list[Prop], a: float, b: float, pl: float) -> None:
+    """A transit shed on the pier from u = a to b reaching pl into the water: long axis along the pier, clear
+    of its edges by 6-10 m on each side (cranes and berths run along them)."""
+    width = (b - a) - 2 * rng.uniform(6, 10)
+    length = rng.uniform(0.4, 0.8) * (pl - 20)
+    if width < 12 or length < 20:
+        return
+    v = _uni(rng, 10 + length / 2, pl - 10 - length / 2)
+    props.append(_prop(fr, rng, "warehouse", (a + b) / 2, v, False, length, width))
 
 
 def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
@@ -337,7 +350,7 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
                                        _uni(rng, v_land_end + d, -apron - 20 - d), True, d, d))
     for a, b, pl in piers:
         if rng.random() < 0.5:
-            _warehouses(fr, rng, props, a + 8, b - 8, pl - 30, 10, 1)
+            _pier_shed(fr, rng, props, a, b, pl)
     for _ in range(int(rng.integers(0, 3))):                       # car parks beyond the road
         L, W = rng.uniform(40, 110), rng.uniform(24, 36)
         props.append(_prop(fr, rng, "parking", _uni(rng, umin + L / 2, umax - L / 2),

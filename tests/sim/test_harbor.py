@@ -119,8 +119,9 @@ def test_polygon_on_water_catches_hulls_across_piers():
 @pytest.mark.parametrize("style", ["port", "marina"])
 def test_land_props_never_reach_over_the_water(style):
     """Warehouses, tanks, stacks, car parks lie wholly on land (all four corners), whatever the layout."""
-    for seed in range(12):
-        h = make_harbor(np.random.default_rng(seed), EXT, style)
+    for seed in range(16):
+        ext = EXT if seed % 2 else (0.0, 0.0, 300.0, 200.0)      # small extents: shallow land strips
+        h = make_harbor(np.random.default_rng(seed), ext, style)
         for p in h.props:
             if p.kind in ("warehouse", "container_stack", "parking", "tank"):
                 assert not h.water_mask_contains(p.corners()).any(), (seed, p)

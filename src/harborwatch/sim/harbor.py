@@ -347,7 +347,8 @@ def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
                 for _ in range(int(rng.integers(2, 8))):
                     d = rng.uniform(20, 45)
                     props.append(_prop(fr, rng, "tank", _uni(rng, split + d, umax - d),
-                                       _uni(rng, v_land_end + d, -apron - 20 - d), True, d, d))
+                                       _uni(rng, min(v_land_end, -apron - 20 - 2 * d) + d, -apron - 20 - d),
+                                       True, d, d))
     for a, b, pl in piers:
         if rng.random() < 0.5:
             _pier_shed(fr, rng, props, a, b, pl)

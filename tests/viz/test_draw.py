@@ -268,9 +268,9 @@ def sim_frame(t: float = 4.0, seed: int = 0):
 
 
 def test_simulator_frame_png(tmp_path):
-    image, tracks, coll, gsd = sim_frame(4.0)
+    image, tracks, coll, gsd = sim_frame(2.0)
     assert len(coll) >= 3
-    out = draw_frame(image, tracks=tracks, collisions=coll, time_s=4.0, gsd=gsd,
+    out = draw_frame(image, tracks=tracks, collisions=coll, time_s=2.0, gsd=gsd,
                      info={"method": coll.method, "fps": 30.0})
     assert cv2.imwrite("/tmp/harborwatch_draw_all_vs_all.png", out)
     # every drawn pair has its colour at its contact point region and the vessels are tinted

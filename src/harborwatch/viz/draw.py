@@ -88,7 +88,7 @@ class DrawStyle:
     font_scale: float = 0.5
     velocity_lookahead_s: float = 5.0
     box_thickness: int = 2
-    arrow_thickness: tuple[int, int] = (2, 7)
+    arrow_thickness: tuple[int, int] = (2, 6)
     hud_pairs: int = 6
     show_hud: bool = True
     show_legend: bool = True
@@ -443,6 +443,19 @@ def _collision_pairs(tracks: Tracks, centres_ok: np.ndarray, collisions: Collisi
     return out
 
 
+def _label_anchor(box_a: np.ndarray, box_b: np.ndarray, contact: np.ndarray, scale: float) -> np.ndarray:
+    """Centre of a pair's TTC label: beside the contact point, off the line joining the two vessels (on its
+    upper side), far enough not to sit on the smaller vessel's hull."""
+    d = box_b[:2] - box_a[:2]
+    n = np.array([d[1], -d[0]])
+    norm = float(np.hypot(*n))
+    n = n / norm if norm > 1e-9 else np.array([0.0, -1.0])
+    if n[1] > 0:
+        n = -n
+    off = 14.0 + 24.0 * scale + 0.5 * float(min(box_a[3], box_b[3]))
+    return np.asarray(contact, float) + n * off
+
+
 def _pair_dcpa(tracks: Tracks, p: _Pair) -> float:
     from ..ttc.cpa import cpa_pairs
 
@@ -460,42 +473,61 @@ def _colour_bar(style: DrawStyle, width: int, height: int) -> np.ndarray:
     return bar
 
 
-def _draw_hud(img, lines: list[tuple[str, tuple]], style: DrawStyle, legend: bool) -> None:
-    """Translucent dark panel at the top left with text lines (text, colour) and the TTC colour bar."""
-    h, w = img.shape[:2]
+def _hud_layout(lines: list[tuple[str, tuple]], style: DrawStyle, legend: bool) -> dict:
     scale = style.font_scale
     thick = max(1, int(round(scale * 2)))
     pad = max(4, int(10 * scale))
-    line_h = _text_size("Ag", scale, thick)[1] + _text_size("Ag", scale, thick)[2] + pad // 2 + 2
+    tw_h = _text_size("Ag", scale, thick)
+    line_h = tw_h[1] + tw_h[2] + pad // 2 + 2
     widths = [_text_size(_ascii(t), scale, thick)[0] for t, _ in lines]
     bar_w, bar_h = max(int(260 * scale / 0.5), 60), max(int(12 * scale / 0.5), 6)
     panel_w = max([bar_w + 2 * pad] + [tw + 2 * pad for tw in widths])
     panel_h = pad + line_h * len(lines) + (2 * line_h + bar_h if legend else 0) + pad // 2
-    x1, y1 = min(w, panel_w), min(h, panel_h)
-    if x1 <= 0 or y1 <= 0:
+    return dict(scale=scale, thick=thick, pad=pad, line_h=line_h, bar_w=bar_w, bar_h=bar_h, w=panel_w, h=panel_h)
+
+
+def _hud_origin(img_w: int, img_h: int, pw: int, ph: int, points: np.ndarray) -> tuple[int, int]:
+    """Top-left unless the panel would hide vessels or contact points (``points`` (K, 2) px): then the
+    corner (top-right, bottom-left, bottom-right) that hides the fewest."""
+    cands = [(0, 0), (max(img_w - pw, 0), 0), (0, max(img_h - ph, 0)), (max(img_w - pw, 0), max(img_h - ph, 0))]
+    if len(points) == 0:
+        return cands[0]
+    hidden = [int(((points[:, 0] >= x) & (points[:, 0] < x + pw) & (points[:, 1] >= y)
+                   & (points[:, 1] < y + ph)).sum()) for x, y in cands]
+    return cands[int(np.argmin(hidden))]
+
+
+def _draw_hud(img, lines: list[tuple[str, tuple]], style: DrawStyle, legend: bool, points: np.ndarray) -> None:
+    """Translucent dark panel with text lines (text, colour) and the TTC colour bar, top-left unless that
+    hides ``points`` (vessel corners and contact points)."""
+    h, w = img.shape[:2]
+    L = _hud_layout(lines, style, legend)
+    scale, thick, pad, line_h, bar_w, bar_h = (L[k] for k in ("scale", "thick", "pad", "line_h", "bar_w", "bar_h"))
+    ox, oy = _hud_origin(w, h, L["w"], L["h"], points)
+    x1, y1 = min(w, ox + L["w"]), min(h, oy + L["h"])
+    if x1 <= ox or y1 <= oy:
         return
-    sub = img[0:y1, 0:x1]
+    sub = img[oy:y1, ox:x1]
     cv2.addWeighted(sub, 0.35, np.zeros_like(sub), 0.65, 0.0, dst=sub)
-    y = pad
+    y = oy + pad
+    light = (235, 235, 235)
     for text, colour in lines:
         y += line_h
-        cv2.putText(img, _ascii(text), (pad, y - pad // 2 - 2), _FONT, scale, colour, thick, cv2.LINE_AA)
+        cv2.putText(img, _ascii(text), (ox + pad, y - pad // 2 - 2), _FONT, scale, colour, thick, cv2.LINE_AA)
     if not legend:
         return
     y += line_h
-    cv2.putText(img, "TTC colour (s)", (pad, y - pad // 2 - 2), _FONT, scale, (235, 235, 235), thick, cv2.LINE_AA)
-    by0 = y + 2
-    bx1, by1 = min(pad + bar_w, w), min(by0 + bar_h, h)
-    if bx1 > pad and by1 > by0:
-        img[by0:by1, pad:bx1] = _colour_bar(style, bar_w, bar_h)[: by1 - by0, : bx1 - pad]
+    cv2.putText(img, "TTC colour (s)", (ox + pad, y - pad // 2 - 2), _FONT, scale, light, thick, cv2.LINE_AA)
+    by0, bx0 = y + 2, ox + pad
+    bx1, by1 = min(bx0 + bar_w, w), min(by0 + bar_h, h)
+    if bx1 > bx0 and by1 > by0:
+        img[by0:by1, bx0:bx1] = _colour_bar(style, bar_w, bar_h)[: by1 - by0, : bx1 - bx0]
     ty = by0 + bar_h + line_h - pad // 2 - 2
-    left, right = f"<={style.red_at_s:g}", f">={style.green_at_s:g}"
+    s2 = scale * 0.9
     mid = f"{0.5 * (style.red_at_s + style.green_at_s):g}"
-    cv2.putText(img, left, (pad, ty), _FONT, scale * 0.9, (235, 235, 235), thick, cv2.LINE_AA)
-    mw = _text_size(mid, scale * 0.9, thick)[0]
-    cv2.putText(img, mid, (pad + bar_w // 2 - mw // 2, ty), _FONT, scale * 0.9, (235, 235, 235), thick, cv2.LINE_AA)
-    rw = _text_size(right, scale * 0.9, thick)[0]
-    cv2.putText(img, right, (pad + bar_w - rw, ty), _FONT, scale * 0.9, (235, 235, 235), thick, cv2.LINE_AA)
+    for text, x in ((f"<={style.red_at_s:g}", bx0), (mid, bx0 + bar_w // 2 - _text_size(mid, s2, thick)[0] // 2),
+                    (f">={style.green_at_s:g}", bx0 + bar_w - _text_size(f">={style.green_at_s:g}", s2, thick)[0])):
+        cv2.putText(img, text, (x, ty), _FONT, s2, light, thick, cv2.LINE_AA)
 
 
 # ------------------------------------------------------------------------------------------- the frame
@@ -607,6 +639,13 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
             for i in np.flatnonzero(v_ok):
                 _arrow(out, trk.boxes[i, :2], ends[i], (255, 255, 255), 1, 8.0)
 
+    # --- keep labels off small vessels (a label would hide them entirely)
+    if trk is not None and style.show_labels and t_ok.any():
+        lo_xy, hi_xy = t_corners[t_ok].min(axis=1), t_corners[t_ok].max(axis=1)
+        small = (hi_xy - lo_xy).max(axis=1) < 80
+        for (ax0, ay0), (ax1, ay1) in zip(lo_xy[small], hi_xy[small]):
+            placed.append((int(max(ax0, -1)), int(max(ay0, -1)), int(min(ax1, w + 1)) + 1, int(min(ay1, h + 1)) + 1))
+
     # --- collision arrows and labels
     pairs = _collision_pairs(trk, c_ok, collisions, style) if (trk is not None and collisions is not None) else []
     if pairs:
@@ -615,16 +654,22 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
         thin, thick_max = style.arrow_thickness
         for p, col, u in zip(reversed(pairs), cols[::-1], urg[::-1]):     # most urgent drawn last (on top)
             colour = tuple(int(c) for c in col)
-            th = int(round(thin + (thick_max - thin) * float(u)))
+            th0 = thin + (thick_max - thin) * float(u)
             for k in (p.i, p.j):
-                _arrow(out, trk.boxes[k, :2], p.contact, colour, th, 10.0 + 2.0 * th)
+                length = float(np.hypot(*(p.contact - trk.boxes[k, :2])))
+                th = int(round(max(min(th0, length / 10.0), min(thin, th0))))     # short arrows stay slim
+                _arrow(out, trk.boxes[k, :2], p.contact, colour, max(th, 1), 10.0 + 2.0 * th)
+            th = int(round(th0))
             cv2.circle(out, _ipt(p.contact), th + 2, (0, 0, 0), -1, cv2.LINE_AA)
             cv2.circle(out, _ipt(p.contact), th + 1, colour, -1, cv2.LINE_AA)
+        for p in pairs:                     # contact points stay visible
+            cx, cy = _ipt(p.contact)
+            placed.append((cx - 7, cy - 7, cx + 8, cy + 8))
         for p, col in zip(pairs, cols):
             colour = tuple(int(c) for c in col)
             text = format_ttc_label(p.ttc, p.low, p.high)
-            _label(out, text, np.asarray(p.contact) + (0, -12), scale * 1.1, _ink_for(colour), colour, placed,
-                   centre=True)
+            at = _label_anchor(trk.boxes[p.i], trk.boxes[p.j], p.contact, scale)
+            _label(out, text, at, scale * 1.1, _ink_for(colour), colour, placed, centre=True)
 
     # --- per-vessel labels (after collision labels so those keep their place)
     if trk is not None and style.show_labels:
@@ -663,5 +708,7 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
         elif trk is not None:
             lines.append(("no collision course", (0, 255, 0)))
         if lines:
-            _draw_hud(out, lines, style, style.show_legend and trk is not None)
+            pts = [t_corners[t_ok].reshape(-1, 2)] if trk is not None else [np.zeros((0, 2))]
+            pts += [np.array([p.contact for p in pairs]).reshape(-1, 2)]
+            _draw_hud(out, lines, style, style.show_legend and trk is not None, np.vstack(pts))
     return out

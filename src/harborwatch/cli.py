@@ -2,7 +2,10 @@
 
     harborwatch scenarios                                   list the simulator presets
     harborwatch simulate SCENARIO [--seed N] [--frames N] [--out DIR] [--preview] [--coco] [--option K=V ...]
-    harborwatch demo [--out DIR]                            simulate the default scenario (all-vs-all)
+    harborwatch demo [--out DIR]                            simulate all-vs-all, run, evaluate, print tables
+    harborwatch run SOURCE [--out DIR] [--gsd M] [--fps F] [--detector truth-noise|none] [--method exact|corner]
+                    [--no-video] [--appearance]             tracks and TTC warnings into a run folder
+    harborwatch eval RUN_DIR TRUTH_DIR                      report.json, ttc_vs_truth.png, paper-style tables
     harborwatch bench [NAME ...] [--quick]                  run benchmarks/run.py from the repo checkout
 
 Each subcommand is one ``add_<name>(subparsers)`` function that registers its parser and sets
@@ -121,24 +124,264 @@ def add_simulate(sub) -> None:
     p.set_defaults(func=_cmd_simulate)
 
 
+# ------------------------------------------------------------------------------------------- run
+
+#: Paper (Tøttrup et al. 2022) figures shown next to ours: Table 3 missed estimations / frames per pair,
+#: and the worst mean absolute TTC error of Table 2.
+PAPER_TABLE3: dict[tuple[int, int], tuple[int, int]] = {(1, 3): (3, 81), (2, 7): (2, 254), (4, 7): (0, 185),
+                                                        (5, 6): (9, 177)}
+PAPER_WORST_TTC = "0.358 s ± 0.114 s"
+DETECTORS = ("truth-noise", "none")
+_RUN_FILES = ("tracks.csv", "tracks_mot.txt", "collisions.csv", "summary.json", "annotated.mp4", "report.json",
+              "ttc_vs_truth.png")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
+
+
+def _check_run_out(out: Path) -> None:
+    """Refuse to write into an existing folder that is neither empty nor an earlier run's."""
+    if out.exists() and not out.is_dir():
+        raise CliError(f"cannot write run folder {out}: it is a file")
+    if out.is_dir():
+        foreign = [p.name for p in out.iterdir() if p.name not in _RUN_FILES and not p.name.startswith(".")]
+        if foreign and not (out / "summary.json").is_file():
+            raise CliError(f"refusing to write into {out}: it holds other files ({', '.join(sorted(foreign)[:3])})")
+
+
+def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps: float | None,
+                  detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0) -> tuple[Path, dict]:
+    """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
+    from .io.sources import open_source
+    from .pipeline import NO_DETECTOR_MESSAGE, TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
+    from .track import Tracker
+
+    source = open_source(int(source_spec) if source_spec.strip().isdigit() else source_spec, fps=fps)
+    try:
+        scenario = source.kind == "scenario"
+        name = detector or ("truth-noise" if scenario else "none")
+        if name == "none":
+            raise CliError(NO_DETECTOR_MESSAGE)
+        if not scenario:
+            raise CliError(f"--detector truth-noise needs a simulated scenario folder (scenario.json, video.mp4, "
+                           f"truth/objects.csv), not {source.kind} {source.name}; {NO_DETECTOR_MESSAGE}")
+        meta = getattr(source, "scenario", {})
+        if gsd is None and isinstance(meta.get("gsd"), (int, float)) and meta["gsd"] > 0:
+            gsd = float(meta["gsd"])
+        out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"
+        _check_run_out(out)
+        det = TruthNoiseDetector(source.name, seed=seed)
+        enc = None
+        if appearance:
+            from .track.appearance import AppearanceEncoder
+
+            enc = AppearanceEncoder()
+        # min_score 0.5: the tracker evaluation's setting (eval.table1); drops most clutter false positives
+        pipe = Pipeline(detector=det, tracker=Tracker(min_score=0.5), gsd=gsd, ttc_method=method, appearance=enc)
+        print(f"detector: {TRUTH_NOISE_LABEL}")
+        hud = {"detector": "truth-noise (simulated from ground truth, not a learned detector)",
+               "TTC method": method}
+        info = {"detector": TRUTH_NOISE_LABEL, "detector_seed": seed, "appearance": bool(appearance),
+                "tracker_min_score": 0.5}
+        summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True)
+    finally:
+        source.close()
+    return out, summary
+
+
+def _print_run(out: Path, summary: dict) -> None:
+    st = summary.get("stage_ms_median", {})
+    stages = ", ".join(f"{k} {v:.2f}" for k, v in st.items() if v is not None)
+    print(f"run written to {out}: {summary['frames']} frames in {summary.get('seconds', 0):.2f} s "
+          f"({summary.get('fps') or 0:.1f} frames/s end to end), {summary.get('collision_rows', 0)} collision rows")
+    print(f"  stage medians (ms/frame): {stages}")
+    for w in summary.get("warnings", []):
+        print(f"  warning: {w}")
+    for name in ("tracks.csv", "tracks_mot.txt", "collisions.csv", "annotated.mp4", "summary.json"):
+        if (out / name).is_file():
+            print(f"  {out / name}")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    out, summary = _run_pipeline(args.source, Path(args.out) if args.out else None, gsd=args.gsd, fps=args.fps,
+                                 detector=args.detector, method=args.method, video=not args.no_video,
+                                 appearance=args.appearance, seed=args.seed)
+    _print_run(out, summary)
+    return 0
+
+
+def add_run(sub) -> None:
+    p = sub.add_parser("run", help="video -> tracks and time-to-collision warnings in a run folder",
+                       description="Detect, track and compute time to collision frame by frame; write tracks.csv, "
+                                   "tracks_mot.txt, collisions.csv, annotated.mp4 and summary.json. No learned "
+                                   "vessel detector ships yet: on a simulated scenario folder the default detector "
+                                   "is truth-noise (detections simulated from the folder's ground truth with "
+                                   "realistic noise); on other sources the command stops with that reason.")
+    p.add_argument("source", help="scenario folder, video file, folder of images, camera index or stream URL")
+    p.add_argument("--out", default=None, help="run folder (default runs/run-NAME)")
+    p.add_argument("--gsd", type=_positive_float, default=None, metavar="M_PER_PX",
+                   help="ground sample distance: DCPA in m and speeds in m/s and knots (default: the scenario's)")
+    p.add_argument("--fps", type=_positive_float, default=None, help="frame rate: frame k at k/F s (overrides "
+                   "the source's clock; needed for a folder of images)")
+    p.add_argument("--detector", choices=DETECTORS, default=None,
+                   help="truth-noise (default on scenario folders: simulated from ground truth, not a learned "
+                        "detector) or none")
+    p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
+    p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
+    p.add_argument("--appearance", action="store_true",
+                   help="appearance descriptors (models/appearance.onnx) on the real frames for the tracker")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the truth-noise detector (default 0)")
+    p.set_defaults(func=_cmd_run)
+
+
+# ------------------------------------------------------------------------------------------- eval
+
+def _f(v, spec: str = ".3f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def mot_table(mot: dict) -> str:
+    """The MOT metrics as a two-line text table."""
+    cols = [("MOTA", "mota", ".2f"), ("MOTP", "motp", ".2f"), ("IDF1", "idf1", ".2f"), ("HOTA", "hota", ".2f"),
+            ("TP", "tp", "d"), ("FP", "fp", "d"), ("FN", "fn", "d"), ("IDSW", "idsw", "d"), ("GT", "gt", "d")]
+    cells = [(h, _f(mot.get(k), s)) for h, k, s in cols]
+    w = [max(len(h), len(c)) for h, c in cells]
+    return "\n".join(["  ".join(h.rjust(n) for (h, _), n in zip(cells, w)),
+                      "  ".join(c.rjust(n) for (_, c), n in zip(cells, w))])
+
+
+def ttc_error_grid(ttc: dict) -> str:
+    """Paper Table 2 style: mean ± std TTC error (s) per colliding truth pair in an ids x ids grid."""
+    pairs = ttc.get("pairs") or []
+    if not pairs:
+        return "(no colliding pairs in the truth)"
+    ids = sorted({p["truth_a"] for p in pairs} | {p["truth_b"] for p in pairs})
+    cell = {(p["truth_a"], p["truth_b"]): ("n/a" if p["mean_abs_error"] is None else
+                                           f"{p['mean_abs_error']:.3f} ± {p['std_error']:.3f}") for p in pairs}
+    w = max([len(c) for c in cell.values()] + [5])
+    lines = ["ID".ljust(4) + "".join(str(b).rjust(w + 2) for b in ids[1:])]
+    for a in ids[:-1]:
+        row = str(a).ljust(4)
+        for b in ids[1:]:
+            row += (cell.get((a, b), "·" if b > a else "")).rjust(w + 2)
+        lines.append(row)
+    return "\n".join(lines)
+
+
+def missed_table(ttc: dict, paper: dict = PAPER_TABLE3) -> str:
+    """Paper Table 3 style: missed estimations / frames before contact per colliding pair, paper alongside."""
+    lines = [f"{'pair':<8}{'missed/frames':>14}{'mean |err| s':>14}{'bias s':>9}{'paper':>9}"]
+    for p in ttc.get("pairs") or []:
+        key = (p["truth_a"], p["truth_b"])
+        ref = paper.get(key)
+        lines.append(f"{p['truth_a']}\u2194{p['truth_b']:<6}{p['missed']:>7}/{p['frames']:<6}"
+                     f"{_f(p['mean_abs_error']):>14}{_f(p.get('mean_error')):>9}"
+                     f"{(f'{ref[0]}/{ref[1]}' if ref else '-'):>9}")
+    lines.append(f"total missed {ttc.get('total_missed')} of {ttc.get('total_frames')} frames; worst mean |error| "
+                 f"{_f(ttc.get('worst_mean_abs_error'))} s (paper: {PAPER_WORST_TTC}); false alarms "
+                 f"{ttc.get('false_alarms', 0)} (frame x pair)")
+    return "\n".join(lines)
+
+
+def _evaluate(run_dir: Path, truth_dir: Path) -> dict:
+    """report.json and ttc_vs_truth.png in run_dir; prints the tables; returns the report."""
+    import pandas as pd
+
+    from .eval import evaluate, mot_metrics_dirs
+    from .eval.ttc import match_estimates
+    from .viz.plots import plot_ttc_vs_truth
+
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"run folder not found: {run_dir}")
+    if not truth_dir.is_dir():
+        raise FileNotFoundError(f"truth folder not found: {truth_dir}")
+    report = evaluate(run_dir, truth_dir, write=True)
+    summary = {}
+    if (run_dir / "summary.json").is_file():
+        import json
+
+        try:
+            summary = json.loads((run_dir / "summary.json").read_text())
+        except ValueError:
+            summary = {}
+    if summary.get("detector"):
+        print(f"detector: {summary['detector']}")
+    if summary and not summary.get("completed", True):
+        print(f"warning: the run did not complete ({summary.get('error', 'unknown error')}); evaluated what it wrote")
+    print("MOT (rotated IoU >= 0.5; MOTP = mean IoU x 100)")
+    print(mot_table(report["mot"]))
+    plot = run_dir / "ttc_vs_truth.png"
+    if report.get("ttc") is not None:
+        tdir = truth_dir / "truth" if (truth_dir / "truth").is_dir() else truth_dir
+        mapping = mot_metrics_dirs(run_dir, truth_dir).mapping
+        table = match_estimates(pd.read_csv(run_dir / "collisions.csv"), pd.read_csv(tdir / "ttc.csv"), mapping)
+        plot_ttc_vs_truth(table, plot, title=f"TTC vs truth: {run_dir.name}")
+        print("\nTTC error per colliding pair, mean |error| ± std (s)  [paper Table 2 style]")
+        print(ttc_error_grid(report["ttc"]))
+        print("\nMissed estimations per colliding pair  [paper Table 3 style; paper figures for reference]")
+        print(missed_table(report["ttc"]))
+    for w in report.get("warnings", []):
+        print(f"warning: {w}")
+    print(f"\nreport: {run_dir / 'report.json'}")
+    if plot.is_file():
+        print(f"plot:   {plot}")
+    return report
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    _evaluate(Path(args.run_dir), Path(args.truth_dir))
+    return 0
+
+
+def add_eval(sub) -> None:
+    p = sub.add_parser("eval", help="score a run folder against a simulated scenario's truth",
+                       description="MOT metrics (MOTA, MOTP, IDF1, HOTA) and TTC errors per colliding pair of a "
+                                   "run folder against a scenario folder (or its truth/); writes report.json and "
+                                   "ttc_vs_truth.png into the run folder and prints the paper-style tables.")
+    p.add_argument("run_dir", help="run folder (harborwatch run --out)")
+    p.add_argument("truth_dir", help="scenario folder or its truth/ folder")
+    p.set_defaults(func=_cmd_eval)
+
+
 # ------------------------------------------------------------------------------------------- demo
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    path = _simulate(DEFAULT_SCENARIO, out, 0, args.frames, True, False, {})
+    scen_dir, run_dir = out / "scenario", out / "run"
+    _check_run_out(run_dir)
+    path = _simulate(DEFAULT_SCENARIO, scen_dir, 0, args.frames, True, False, {})
     print(f"demo scenario ({DEFAULT_SCENARIO}, seed 0) written to {path}")
-    print(f"  video:   {path / 'video.mp4'}")
-    print(f"  truth:   {path / 'truth'} (objects.csv, ttc.csv, gt.txt)")
-    print(f"  preview: {path / 'preview.png'}")
+    run_out, summary = _run_pipeline(str(path), run_dir, gsd=None, fps=None, detector="truth-noise",
+                                     method=args.method, video=not args.no_video, appearance=False)
+    _print_run(run_out, summary)
+    print()
+    _evaluate(run_out, path)
+    print("\nwhere to look:")
+    if (run_out / "annotated.mp4").is_file():
+        print(f"  annotated video: {run_out / 'annotated.mp4'}")
+    print(f"  TTC plot:        {run_out / 'ttc_vs_truth.png'}")
+    print(f"  report:          {run_out / 'report.json'}")
+    print(f"  scenario:        {path} (video.mp4, truth/, preview.png)")
+    print("  (detections simulated from ground truth with noise: no learned detector yet)")
     return 0
 
 
 def add_demo(sub) -> None:
-    p = sub.add_parser("demo", help=f"simulate the default scenario ({DEFAULT_SCENARIO}) with a preview",
-                       description=f"Simulate the default scenario ({DEFAULT_SCENARIO}, seed 0): video, truth "
-                                   "and a preview PNG in --out.")
+    p = sub.add_parser("demo", help=f"simulate {DEFAULT_SCENARIO}, run the pipeline, evaluate, report",
+                       description=f"Simulate the default scenario ({DEFAULT_SCENARIO}, seed 0) into OUT/scenario, "
+                                   "run the pipeline on it with the truth-noise detector (simulated from ground "
+                                   "truth; no learned detector yet) into OUT/run, evaluate, and print the tables.")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--frames", type=_positive_int, default=None, help="frames to render (default: all)")
+    p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
+    p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.set_defaults(func=_cmd_demo)
 
 
@@ -172,7 +415,7 @@ def add_bench(sub) -> None:
 # ------------------------------------------------------------------------------------------- main
 
 #: Subcommand registrars, in the order shown by --help.
-COMMANDS: list[Callable] = [add_demo, add_simulate, add_scenarios, add_bench]
+COMMANDS: list[Callable] = [add_demo, add_run, add_eval, add_simulate, add_scenarios, add_bench]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -295,7 +295,7 @@ class Pipeline:
 
 # ---------------------------------------------------------------------------------------------- run folder
 
-def _draw(image: np.ndarray, res: FrameResult, gsd: Optional[float], hud: list[str]) -> np.ndarray:
+def _draw(image: np.ndarray, res: FrameResult, gsd: Optional[float], hud: dict) -> np.ndarray:
     """The annotated frame: :func:`harborwatch.viz.draw.draw_frame` when available, else the HUD text only."""
     try:
         from harborwatch.viz.draw import draw_frame
@@ -307,7 +307,8 @@ def _draw(image: np.ndarray, res: FrameResult, gsd: Optional[float], hud: list[s
     import cv2
 
     out = image.copy()
-    lines = [f"t = {res.frame.time:.2f} s   tracks {len(res.tracks)}   warnings {len(res.collisions)}", *hud]
+    lines = [f"t = {res.frame.time:.2f} s   tracks {len(res.tracks)}   warnings {len(res.collisions)}",
+             *(f"{k}: {v}" for k, v in hud.items())]
     scale = max(0.35, out.shape[0] / 1400)
     for k, text in enumerate(lines):
         y = int((k + 1) * 24 * scale / 0.5)
@@ -317,11 +318,11 @@ def _draw(image: np.ndarray, res: FrameResult, gsd: Optional[float], hud: list[s
 
 
 def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, video: bool = True,
-               info: Optional[dict] = None, hud: Optional[list[str]] = None, progress: bool = True) -> dict:
+               info: Optional[dict] = None, hud: Optional[dict] = None, progress: bool = True) -> dict:
     """Run ``pipeline`` on ``source`` into the run folder ``out_dir`` (:class:`harborwatch.io.RunWriter`);
     returns the final summary dict.  On any failure the rows written so far stay, ``summary.json`` says
-    ``"completed": false`` with the error, and the exception propagates.  ``hud`` lines are drawn on every
-    frame of ``annotated.mp4`` (e.g. the detector's label); ``info`` goes into ``summary.json``."""
+    ``"completed": false`` with the error, and the exception propagates.  ``hud`` key/values are drawn on
+    every frame of ``annotated.mp4`` (e.g. the detector's label); ``info`` goes into ``summary.json``."""
     from harborwatch.io.sinks import RunWriter
     from harborwatch.io.sources import FrameListSource, open_source
 
@@ -349,7 +350,7 @@ def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, vi
         for res in results:
             if video:
                 t0 = time.perf_counter()
-                img = _draw(res.frame.image, res, pipeline.gsd, hud or [])
+                img = _draw(res.frame.image, res, pipeline.gsd, hud or {})
                 t1 = time.perf_counter()
                 writer.write_image(img)
                 res.timings["draw"] = 1e3 * (t1 - t0)

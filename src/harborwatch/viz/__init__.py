@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import importlib
 
-_LAZY = {"plot_ttc_vs_truth": "harborwatch.viz.plots", "ttc_series": "harborwatch.viz.plots"}
+_LAZY = {"plot_ttc_vs_truth": "harborwatch.viz.plots", "ttc_series": "harborwatch.viz.plots",
+         "draw_frame": "harborwatch.viz.draw", "DrawStyle": "harborwatch.viz.draw",
+         "ttc_colour": "harborwatch.viz.draw", "track_colour": "harborwatch.viz.draw",
+         "format_ttc_label": "harborwatch.viz.draw"}
 
 
 def __getattr__(name: str):

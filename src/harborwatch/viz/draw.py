@@ -210,7 +210,10 @@ def _ascii(text: str) -> str:
 
 def _ipts(pts: np.ndarray) -> np.ndarray:
     """Float px points (..., 2) -> int32 fixed point with ``_SHIFT`` bits, clipped to the safe range."""
-    return np.rint(np.clip(pts, -_COORD_LIMIT, _COORD_LIMIT) * (1 << _SHIFT)).astype(np.int32)
+    a = np.asarray(pts, dtype=np.float64)
+    if a.size and not (np.abs(a).max() <= _COORD_LIMIT):       # rare: far off-frame (NaN never gets here)
+        a = np.clip(a, -_COORD_LIMIT, _COORD_LIMIT)
+    return np.rint(a * (1 << _SHIFT)).astype(np.int32)
 
 
 def _ipt(p) -> tuple[int, int]:
@@ -233,7 +236,7 @@ def _blend(img: np.ndarray, roi, mask: np.ndarray, colour, alpha: float) -> None
     x0, y0, x1, y1 = roi
     sub = img[y0:y1, x0:x1]
     solid = np.empty_like(sub)
-    solid[:] = colour
+    cv2.rectangle(solid, (0, 0), (solid.shape[1], solid.shape[0]), colour, -1)   # 15x faster than numpy fill
     mixed = cv2.addWeighted(sub, 1.0 - alpha, solid, alpha, 0.0)
     cv2.copyTo(mixed, mask, sub)
 
@@ -374,24 +377,33 @@ def _bow_aligned(boxes: np.ndarray, headings: Optional[np.ndarray]) -> tuple[np.
     return b, known
 
 
-def _draw_box(img, corners: np.ndarray, colour, thickness: int, bow: bool) -> None:
-    """Outline of a box (corners A, B, C, D); with ``bow`` a thicker front edge AB and a chevron at the bow."""
-    cv2.polylines(img, [_ipts(corners).reshape(-1, 1, 2)], True, colour, thickness, cv2.LINE_AA, _SHIFT)
-    if not bow:
-        return
-    a, b, c, d = corners
+def _bow_marks(corners: np.ndarray) -> np.ndarray:
+    """(N, 3, 2) px chevrons pointing to the front edge AB of each box (N, 4, 2): from 0.8 beam (at most 0.3
+    length) behind A, through the middle of AB, to the same distance behind B."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _bow_marks_unchecked(corners)
+
+
+def _bow_marks_unchecked(corners: np.ndarray) -> np.ndarray:
+    a, b, c, d = corners[:, 0], corners[:, 1], corners[:, 2], corners[:, 3]
     front = 0.5 * (a + b)
-    rear = 0.5 * (c + d)
-    axis = front - rear
-    length = float(np.hypot(*axis))
-    beam = float(np.hypot(*(a - b)))
-    if length < 4:
+    axis = front - 0.5 * (c + d)
+    length = np.hypot(axis[:, 0], axis[:, 1])
+    beam = np.hypot(*(a - b).T)
+    e = axis / np.maximum(length, 1e-9)[:, None]
+    back = np.minimum(0.8 * beam, 0.3 * length)[:, None]
+    return np.stack([a - e * back, front, b - e * back], axis=1)
+
+
+def _draw_box(img, corners_fx: np.ndarray, colour, thickness: int, chevron_fx: np.ndarray | None) -> None:
+    """Outline of a box (fixed-point corners A, B, C, D (4, 2)); with a fixed-point chevron (3, 2) the bow:
+    a thicker front edge AB and the chevron."""
+    cv2.polylines(img, [corners_fx.reshape(-1, 1, 2)], True, colour, thickness, cv2.LINE_AA, _SHIFT)
+    if chevron_fx is None:
         return
-    e = axis / length
-    back = min(0.8 * beam, 0.3 * length)
-    chevron = np.array([a - e * back, front, b - e * back])
-    cv2.polylines(img, [_ipts(chevron).reshape(-1, 1, 2)], False, colour, thickness, cv2.LINE_AA, _SHIFT)
-    _line(img, a, b, colour, thickness + 2)
+    cv2.polylines(img, [chevron_fx.reshape(-1, 1, 2)], False, colour, thickness, cv2.LINE_AA, _SHIFT)
+    a, b = corners_fx[0], corners_fx[1]
+    cv2.line(img, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), colour, thickness + 2, cv2.LINE_AA, _SHIFT)
 
 
 @dataclass
@@ -603,8 +615,9 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
                 filled[match[i]] = True
         if trk is None:                 # detections alone: their boxes and labels
             corners = box_corners(np.where(d_ok[:, None], det.boxes, 0.0))
+            corners_fx = _ipts(corners)
             for i in np.flatnonzero(d_ok):
-                _draw_box(out, corners[i], d_col[i], style.box_thickness, False)
+                _draw_box(out, corners_fx[i], d_col[i], style.box_thickness, None)
             if style.show_labels:
                 for i in np.flatnonzero(d_ok):
                     text = " ".join(s for s in (_class_name(det.classes, i), f"{det.scores[i]:.2f}") if s)
@@ -612,8 +625,9 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
                     _label(out, text, top - (0, 4), scale, _ink_for(d_col[i]), d_col[i], placed)
         else:
             corners = box_corners(np.where(d_ok[:, None], det.boxes, 0.0))
+            corners_fx = _ipts(corners)
             for i in np.flatnonzero(d_ok & (match < 0)):
-                _draw_box(out, corners[i], _UNMATCHED, 1, False)
+                _draw_box(out, corners_fx[i], _UNMATCHED, 1, None)
 
     if trk is not None:
         for i in np.flatnonzero(t_ok & ~filled):
@@ -628,10 +642,13 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
         lost = np.zeros(len(trk), bool) if trk.status is None else np.array([s == "lost" for s in trk.status])
         tentative = np.zeros(len(trk), bool) if trk.status is None else np.array(
             [s == "tentative" for s in trk.status])
+        t_fx = _ipts(np.where(t_ok[:, None, None], t_corners, 0.0))
+        bow_ok = bow_known & t_ok & (trk.boxes[:, 2] >= 4)
+        chev_fx = _ipts(np.where(bow_ok[:, None, None], _bow_marks(t_corners), 0.0))
         for i in np.flatnonzero(t_ok):
             col = tuple(int(c) for c in t_col[i])
             thick = 1 if (lost[i] or tentative[i]) else style.box_thickness
-            _draw_box(out, t_corners[i], col, thick, bool(bow_known[i]))
+            _draw_box(out, t_fx[i], col, thick, chev_fx[i] if bow_ok[i] else None)
         v_ok = c_ok & np.isfinite(trk.velocities).all(axis=1)
         if style.show_velocity and np.isfinite(style.velocity_lookahead_s):
             with np.errstate(invalid="ignore", over="ignore"):

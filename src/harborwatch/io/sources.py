@@ -127,6 +127,19 @@ class FrameListSource(FrameSource):
             yield f
 
 
+def _quiet_opencv() -> None:
+    """OpenCV's own log lines (``[ WARN:0@...] can't open camera``) would break our one-line errors."""
+    import os
+
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's "[tcp @ ...]" lines (read at each open)
+    import cv2
+
+    try:
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    except AttributeError:  # pragma: no cover - older builds
+        pass
+
+
 class VideoSource(FrameSource):
     """A video file, camera or stream through ``cv2.VideoCapture`` (see the module docstring)."""
 
@@ -137,6 +150,7 @@ class VideoSource(FrameSource):
         import cv2
 
         self.kind = kind
+        _quiet_opencv()
         self._cap = cv2.VideoCapture(target)
         if not self._cap.isOpened():
             self._cap.release()

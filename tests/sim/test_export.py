@@ -21,18 +21,24 @@ def _angle_diff(a, b):
     return abs(d)
 
 
-def _near_minimal_boxes(points, rel=2e-4):
+def _near_minimal_boxes(points, rel=None):
     """Every edge-aligned enclosing rectangle (centre, angle) whose area is within ``rel`` of the minimum.
 
     A hull seen in perspective has two long sides that are not parallel; their rectangles can differ in
-    area by 0.01 % and a rasterised mask may pick either (their centres can be ~1 px apart on a 500 px
-    ship).  The truth is the exact minimum; a mask box must match one of these near-ties."""
+    area by 0.01-0.1 % and a rasterised mask may pick either (their centres can be ~2 px apart on a 570 px
+    ship).  The truth is the exact minimum; a mask box must match one of these near-ties.  What counts as a
+    tie is tied to the rasterisation: by default a tenth of the relative area that one pixel of mask
+    growth adds to the box, 0.1 * (1/length + 1/beam), so thin or small boxes admit wider ties."""
     q = points - points.mean(axis=0)
     e = np.roll(q, -1, axis=0) - q
     u = e / np.hypot(e[:, 0], e[:, 1])[:, None]
     v = np.column_stack([-u[:, 1], u[:, 0]])
     pu, pv = q @ u.T, q @ v.T
     area = (pu.max(0) - pu.min(0)) * (pv.max(0) - pv.min(0))
+    if rel is None:
+        k0 = int(np.argmin(area))
+        sides = sorted([pu[:, k0].max() - pu[:, k0].min(), pv[:, k0].max() - pv[:, k0].min()])
+        rel = 0.1 * (1.0 / max(sides[1], 1.0) + 1.0 / max(sides[0], 1.0))
     out = []
     for k in np.flatnonzero(area <= area.min() * (1 + rel)):
         c = points.mean(axis=0) + u[k] * (pu[:, k].max() + pu[:, k].min()) / 2 + v[k] * (pv[:, k].max() + pv[:, k].min()) / 2

@@ -36,6 +36,7 @@ or wholly outside the frame is clipped; no input gives a plain copy.  No numpy w
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Optional, Sequence
@@ -217,8 +218,17 @@ def _ipts(pts: np.ndarray) -> np.ndarray:
 
 
 def _ipt(p) -> tuple[int, int]:
-    q = np.clip(np.asarray(p, dtype=np.float64), -_COORD_LIMIT, _COORD_LIMIT)
-    return int(round(q[0])), int(round(q[1]))
+    """A finite point (2,) px -> integer pixel, clipped to the safe range."""
+    x = min(max(float(p[0]), -_COORD_LIMIT), _COORD_LIMIT)
+    y = min(max(float(p[1]), -_COORD_LIMIT), _COORD_LIMIT)
+    return int(round(x)), int(round(y))
+
+
+def _fx(x: float, y: float) -> tuple[int, int]:
+    """A finite point px -> fixed point with ``_SHIFT`` bits, clipped to the safe range."""
+    k = float(1 << _SHIFT)
+    return (int(round(min(max(x, -_COORD_LIMIT), _COORD_LIMIT) * k)),
+            int(round(min(max(y, -_COORD_LIMIT), _COORD_LIMIT) * k)))
 
 
 def _roi_of(pts: np.ndarray, w: int, h: int, pad: int = 2):
@@ -279,13 +289,12 @@ def _line(img, p, q, colour, thickness: int) -> None:
 
 def _arrow(img, p, q, colour, thickness: int, head_px: float, outline: bool = True) -> None:
     """An arrow p -> q with a head of about ``head_px`` px, on a dark outline for contrast."""
-    p, q = np.asarray(p, float), np.asarray(q, float)
-    length = float(np.hypot(*(q - p)))
-    if not np.isfinite(length) or length < 1.0:
+    px, py, qx, qy = float(p[0]), float(p[1]), float(q[0]), float(q[1])
+    length = math.hypot(qx - px, qy - py)
+    if not math.isfinite(length) or length < 1.0:
         return
     tip = min(0.5, head_px / length)
-    a, b = _ipts(p), _ipts(q)
-    pa, pb = (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
+    pa, pb = _fx(px, py), _fx(qx, qy)
     if outline:
         cv2.arrowedLine(img, pa, pb, (0, 0, 0), thickness + 2, cv2.LINE_AA, _SHIFT, tip)
     cv2.arrowedLine(img, pa, pb, colour, thickness, cv2.LINE_AA, _SHIFT, tip)
@@ -520,7 +529,7 @@ def _draw_hud(img, lines: list[tuple[str, tuple]], style: DrawStyle, legend: boo
     if x1 <= ox or y1 <= oy:
         return
     sub = img[oy:y1, ox:x1]
-    cv2.addWeighted(sub, 0.35, np.zeros_like(sub), 0.65, 0.0, dst=sub)
+    cv2.convertScaleAbs(sub, dst=sub, alpha=0.35)             # darken in place: 35 % of the scene shows
     y = oy + pad
     light = (235, 235, 235)
     for text, colour in lines:
@@ -654,7 +663,7 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
             with np.errstate(invalid="ignore", over="ignore"):
                 ends = trk.boxes[:, :2] + trk.velocities * style.velocity_lookahead_s
             for i in np.flatnonzero(v_ok):
-                _arrow(out, trk.boxes[i, :2], ends[i], (255, 255, 255), 1, 8.0)
+                _arrow(out, trk.boxes[i, :2], ends[i], (255, 255, 255), 1, 8.0, outline=False)
 
     # --- keep labels off small vessels (a label would hide them entirely)
     if trk is not None and style.show_labels and t_ok.any():

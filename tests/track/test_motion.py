@@ -155,3 +155,34 @@ def test_keyframe_registration_does_not_drift():
         assert ok
         errs.append(np.abs(apply(est, grid) - apply(A @ np.linalg.inv(A0), grid)).max())
     assert max(errs) < 0.5 and cm.keyframes <= 3
+
+
+def test_on_rendered_moving_uav_frames(tmp_path):
+    """The simulator's flying drone: compensation removes a good part of the image motion of the water plane.
+
+    Known limit (measured): on these renders most corners lie on animated water (shimmer, wakes) whose image
+    motion is not the camera's, so only about a third to a half of the camera motion is removed here; the
+    tracker's adaptive process noise absorbs the rest (moving-uav MOTA, eval.table1).
+    """
+    import pandas as pd
+
+    from harborwatch.eval.table1 import _video_frames
+    from harborwatch.sim import build_scenario
+    from harborwatch.track.motion import apply
+
+    d = hw.simulate("moving-uav", tmp_path / "mu", seed=0, frames=30, progress=False)
+    cam = build_scenario("moving-uav", seed=0).camera
+    truth = pd.read_csv(d / "truth" / "objects.csv")
+    pts = np.array([[640.0, 360.0], [320.0, 180.0], [960.0, 540.0]])
+    w0 = cam.unproject(pts, 0.0)
+    cm = CameraMotion()
+    for k, img in enumerate(_video_frames(d / "video.mp4")):
+        if img is None:
+            break
+        A, ok = cm.step(img, truth[truth.frame == k][["cx", "cy", "length", "beam", "angle"]].to_numpy())
+        assert ok
+    true = cam.project(w0, k / 30.0)
+    err_cmc = np.linalg.norm(apply(A, pts) - true, axis=1).mean()
+    err_none = np.linalg.norm(pts - true, axis=1).mean()
+    assert err_none > 10.0                      # the drone really moved the image
+    assert err_cmc < 0.85 * err_none

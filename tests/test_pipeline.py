@@ -1,0 +1,152 @@
+"""The pipeline on synthetic scenes with known answers: TTC from real timestamps, intervals, CPA, units,
+the corner method's speed floor, bad detections, no detector, and a run that fails midway."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import harborwatch as hw
+from harborwatch.pipeline import (NO_DETECTOR_MESSAGE, NoDetectorError, Pipeline, run_folder, stationary_mask)
+from harborwatch.track import Tracker
+from harborwatch.ttc import ttc_matrix
+
+W, H = 480, 300
+
+
+def _head_on(t):
+    """Two 40 x 10 vessels on one line closing at 40 px/s: fronts meet at x = 250 when t = 6.5 s."""
+    return np.array([[100.0 + 20.0 * t, 150.0, 40.0, 10.0, 0.0], [400.0 - 20.0 * t, 150.0, 40.0, 10.0, 0.0]])
+
+
+class BoxDetector:
+    """Exact boxes of a scene function of time (a perfect detector), optional jitter."""
+
+    def __init__(self, scene, jitter=0.0, seed=0):
+        self.scene, self.jitter, self.rng = scene, jitter, np.random.default_rng(seed)
+
+    def __call__(self, image, frame):
+        b = self.scene(frame.time).copy()
+        b[:, :2] += self.rng.normal(0, self.jitter, (len(b), 2)) if self.jitter else 0.0
+        return hw.Detections(boxes=b, scores=np.full(len(b), 0.95), classes=np.full(len(b), 2))
+
+
+def _frames(times):
+    img = np.zeros((H, W, 3), np.uint8)
+    return [hw.Frame(index=k, time=t, image=img) for k, t in enumerate(times)]
+
+
+def _irregular_times():
+    # 2 s at 20 fps, then 3 s at 5 fps: a frame counter with one nominal rate would get speeds wrong by 2x
+    return np.concatenate([np.arange(0, 2.0, 0.05), 2.0 + np.arange(0, 3.0, 0.2)])
+
+
+def test_ttc_uses_real_timestamps_on_irregular_frames():
+    times = _irregular_times()
+    pipe = Pipeline(detector=BoxDetector(_head_on), tracker=Tracker(camera_motion=False))
+    results = list(pipe.run(_frames(times)))
+    assert [r.frame.time for r in results] == pytest.approx(times.tolist())
+    late = [r for r in results if r.frame.time >= 1.0]
+    assert all(len(r.collisions) == 1 for r in late)
+    for r in late:
+        c = r.collisions
+        assert c.pairs.tolist() == [[1, 2]] and c.method == "exact"
+        assert c.ttc[0] == pytest.approx(6.5 - r.frame.time, abs=0.05)
+        assert c.ttc_low[0] <= c.ttc[0] + 1e-9 <= c.ttc_high[0] + 2e-9 and 0.0 <= c.probability[0] <= 1.0
+        assert c.contact[0] == pytest.approx([250.0, 150.0], abs=1.0)
+        assert c.tcpa[0] == pytest.approx((300.0 - 40.0 * r.frame.time) / 40.0, abs=0.05)
+    speeds = np.hypot(*results[-1].tracks.velocities.T)
+    assert speeds == pytest.approx([20.0, 20.0], abs=0.2)
+    assert set(results[-1].timings) >= {"detect", "track", "ttc"}
+
+
+def test_gsd_gives_dcpa_in_metres_and_horizon_cuts():
+    def offset(t):  # a near miss: centres pass 30 px apart, boxes (beam 10) never touch
+        b = _head_on(t)
+        b[1, 1] += 30.0
+        return b
+
+    frames = _frames(np.arange(0, 2.0, 0.1))
+    none = list(Pipeline(detector=BoxDetector(offset), tracker=Tracker(camera_motion=False)).run(frames))
+    assert all(len(r.collisions) == 0 for r in none)
+    tight = Pipeline(detector=BoxDetector(_head_on), tracker=Tracker(camera_motion=False), horizon_s=3.0, gsd=0.25)
+    res = list(tight.run(frames))
+    assert all(len(r.collisions) == 0 for r in res if r.frame.time < 3.4)  # TTC 6.5 - t > 3 s: not reported
+    pipe = Pipeline(detector=BoxDetector(_head_on), tracker=Tracker(camera_motion=False), gsd=0.25)
+    last = list(pipe.run(frames))[-1].collisions
+    px = Pipeline(detector=BoxDetector(_head_on), tracker=Tracker(camera_motion=False))
+    last_px = list(px.run(frames))[-1].collisions
+    assert last.dcpa[0] == pytest.approx(0.25 * last_px.dcpa[0]) and last.ttc[0] == pytest.approx(last_px.ttc[0])
+
+
+def test_corner_speed_floor_keeps_a_stationary_box_still():
+    boxes = np.array([[100.0, 100.0, 60.0, 12.0, 0.0], [220.0, 104.0, 80.0, 16.0, 0.35]])
+    vel = np.array([[15.0, 0.0], [0.25, -0.3]])  # vessel 2 is moored: its 0.4 px/s is noise
+    cov = np.stack([0.01 * np.eye(2), 0.04 * np.eye(2)])
+    tracks = hw.Tracks(ids=[4, 9], boxes=boxes, velocities=vel, covariances=cov, status=["confirmed"] * 2)
+    assert stationary_mask(vel, cov).tolist() == [False, True]
+    got = Pipeline(detector=None, ttc_method="corner").collisions(tracks)
+    want = ttc_matrix(boxes, np.array([[15.0, 0.0], [0.0, 0.0]]), method="corner")[0, 1]
+    assert got.method == "corner" and got.ttc[0] == pytest.approx(want, abs=1e-9)
+    raw = ttc_matrix(boxes, vel, method="corner")[0, 1]
+    assert abs(raw - want) > 0.05  # without the floor, the noise turns the moored box and moves the answer
+    floorless = Pipeline(detector=None, ttc_method="corner", stationary_speed_px_s=0.0, stationary_sigmas=0.0)
+    assert floorless.collisions(tracks).ttc[0] == pytest.approx(raw, abs=1e-9)
+
+
+def test_collisions_skip_tentative_and_non_finite_tracks():
+    boxes = np.array([_head_on(0)[0], _head_on(0)[1], [250.0, 150.0, 30.0, 8.0, 0.0]])
+    vel = np.array([[20.0, 0.0], [-20.0, 0.0], [np.nan, 0.0]])
+    pipe = Pipeline(detector=None)
+    t = hw.Tracks(ids=[1, 2, 3], boxes=boxes, velocities=vel, status=["confirmed", "tentative", "confirmed"])
+    assert len(pipe.collisions(t)) == 0
+    t = hw.Tracks(ids=[7, 2, 3], boxes=boxes, velocities=vel, status=["confirmed", "lost", "confirmed"])
+    c = pipe.collisions(t)
+    assert c.pairs.tolist() == [[2, 7]] and np.isnan(c.ttc_low).sum() == 0  # no covariance: exact ends
+    assert len(Pipeline(detector=None, ttc_on_coasting=False).collisions(t)) == 0
+
+
+def test_no_detector_is_a_clear_error():
+    with pytest.raises(NoDetectorError) as info:
+        Pipeline().run(_frames([0.0]))
+    assert str(info.value) == NO_DETECTOR_MESSAGE and "truth-noise" in NO_DETECTOR_MESSAGE
+    bad = Pipeline(detector=lambda img, f: "boxes")
+    with pytest.raises(TypeError, match="Detections"):
+        list(bad.run(_frames([0.0])))
+    with pytest.raises(ValueError, match="TTC method"):
+        Pipeline(ttc_method="psychic")
+    with pytest.raises(ValueError, match="gsd"):
+        Pipeline(gsd=float("nan"))
+
+
+def test_nan_detections_everywhere_are_dropped_and_counted(tmp_path):
+    def nan_detector(image, frame):
+        return hw.Detections(boxes=np.full((3, 5), np.nan), scores=np.full(3, np.nan), classes=np.zeros(3))
+
+    pipe = Pipeline(detector=nan_detector, tracker=Tracker(camera_motion=False))
+    summary = run_folder(pipe, _frames(np.arange(0, 1.0, 0.1)), tmp_path / "run", video=False, progress=False)
+    assert summary["completed"] and summary["frames"] == 10
+    assert any("bad boxes" in w for w in summary["warnings"])
+    assert len(pd.read_csv(tmp_path / "run" / "tracks.csv")) == 0
+
+
+def test_a_run_failing_midway_keeps_its_rows_and_says_so(tmp_path):
+    def source():
+        for f in _frames(np.arange(0, 3.0, 0.1)):
+            if f.index == 10:
+                raise RuntimeError("camera unplugged")
+            yield f
+
+    pipe = Pipeline(detector=BoxDetector(_head_on), tracker=Tracker(camera_motion=False))
+    with pytest.raises(RuntimeError, match="unplugged"):
+        run_folder(pipe, source(), tmp_path / "run", video=True, progress=False)
+    out = tmp_path / "run"
+    tracks = pd.read_csv(out / "tracks.csv")
+    assert tracks["frame"].max() == 9 and set(tracks["id"]) == {1, 2}
+    assert len(pd.read_csv(out / "collisions.csv")) > 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["completed"] is False and s["frames"] == 10 and "camera unplugged" in s["error"]
+    assert (out / "annotated.mp4").stat().st_size > 0

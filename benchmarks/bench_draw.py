@@ -1,8 +1,10 @@
 """Frame-overlay benchmark: draw_frame on a 1280x720 frame with 20 tracks (with hulls and headings), 20
-detections with cropped masks, and 10 collision pairs; and the same with box fills only.
+detections with cropped masks, and 10 collision pairs; the same with box fills only; and a rendered
+all-vs-all simulator frame with truth-based tracks and exact-TTC collisions.
 
     python benchmarks/run.py draw [--quick]
-    python benchmarks/bench_draw.py --png /tmp/bench_draw.png     # also writes the benchmark scene
+    python benchmarks/bench_draw.py --png /tmp/bench_draw.png              # also writes the random scene
+    python benchmarks/bench_draw.py --sim /tmp/sim.png [--t 2.0] [--seed 0]   # a simulator frame, annotated
 """
 
 from __future__ import annotations
@@ -52,6 +54,41 @@ def scene(n: int = 20, pairs: int = 10, seed: int = 0, w: int = 1280, h: int = 7
     return image, det, trk, col
 
 
+def sim_scene(t: float = 2.0, seed: int = 0, preset: str = "all-vs-all", horizon_s: float = 60.0):
+    """(image, tracks, collisions, gsd) of a rendered simulator frame at ``t`` s: tracks are the truth boxes,
+    velocities (px/s), classes, headings and hulls; collisions the exact TTC of those boxes with a
+    5-95 % interval from a 0.3 px²/s² velocity covariance, contact points, and DCPA in metres."""
+    from harborwatch.sim import build_scenario
+    from harborwatch.sim.hulls import KIND_CLASS
+    from harborwatch.sim.render import Renderer
+    from harborwatch.sim.truth import box_velocities, projected_boxes, projected_outlines
+    from harborwatch.ttc import cpa, ttc_interval, ttc_matrix
+
+    sc = build_scenario(preset, seed=seed)
+    image = Renderer(sc.world, sc.camera, seed=seed).render(t, int(round(t * sc.fps))).image
+    outlines = projected_outlines(sc.world, sc.camera, t)
+    boxes = projected_boxes(sc.world, sc.camera, t)
+    vel = box_velocities(sc.world, sc.camera, t, boxes=boxes, outlines=outlines)
+    ids = np.array([v.id for v in sc.world.vessels])
+    classes = np.array([hw.CLASSES.index(KIND_CLASS[v.kind]) for v in sc.world.vessels])
+    with np.errstate(invalid="ignore"):
+        moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.5
+    headings = np.where(moving, np.arctan2(vel[:, 1], vel[:, 0]), np.nan)
+    hulls = [cv2.convexHull(o.astype(np.float32)).reshape(-1, 2).astype(float) if np.isfinite(o).all()
+             else None for o in outlines]
+    tracks = hw.Tracks(ids=ids, boxes=boxes, velocities=vel, classes=classes, headings=headings, hulls=hulls,
+                       status=["confirmed"] * len(ids))
+    res = ttc_matrix(boxes, vel, return_details=True, horizon_s=horizon_s)
+    i, j = np.nonzero(np.triu(np.isfinite(res.ttc), 1))
+    gsd = float(sc.camera.gsd(t))
+    cov = np.tile(np.eye(2) * 0.3, (len(ids), 1, 1))
+    low, high, prob = ttc_interval(boxes, vel, cov, pairs=np.column_stack([i, j]), horizon_s=horizon_s)
+    _, dcpa = cpa(boxes[:, :2], vel)
+    coll = hw.Collisions(pairs=np.column_stack([ids[i], ids[j]]), ttc=res.ttc[i, j], ttc_low=low, ttc_high=high,
+                         dcpa=dcpa[i, j] * gsd, contact=res.contact[i, j], probability=prob)
+    return image, tracks, coll, gsd
+
+
 def run(quick: bool = False) -> list[dict]:
     repeat = 5 if quick else 15
     image, det, trk, col = scene()
@@ -65,12 +102,30 @@ def run(quick: bool = False) -> list[dict]:
         row("draw 1280x720, 20 tracks (box fills), 10 pairs",
             median_ms(lambda: draw_frame(image, tracks=no_mask, collisions=col, time_s=1.0, info=info),
                       repeat=repeat), 5.0, 20, "no masks or hulls"),
+    ]
+    simg, strk, scol, gsd = sim_scene(2.0)
+    rows += [
+        row("draw all-vs-all sim frame (truth tracks)",
+            median_ms(lambda: draw_frame(simg, tracks=strk, collisions=scol, time_s=2.0, gsd=gsd, info=info),
+                      repeat=repeat), 5.0, len(strk), f"{len(scol)} pairs, hull fills"),
         row("copy of the frame alone", median_ms(lambda: image.copy(), repeat=repeat), None, 1, "lower bound"),
     ]
     return rows
 
 
+def _arg(name: str, default):
+    return type(default)(sys.argv[sys.argv.index(name) + 1]) if name in sys.argv else default
+
+
 if __name__ == "__main__":
+    if "--sim" in sys.argv:
+        t_s = _arg("--t", 2.0)
+        simg, strk, scol, gsd = sim_scene(t_s, seed=_arg("--seed", 0))
+        out = draw_frame(simg, tracks=strk, collisions=scol, time_s=t_s, gsd=gsd,
+                         info={"method": scol.method, "source": "all-vs-all truth"})
+        cv2.imwrite(_arg("--sim", "/tmp/harborwatch_sim.png"), out)
+        print("wrote", _arg("--sim", ""))
+        sys.exit(0)
     if "--png" in sys.argv:
         image, det, trk, col = scene()
         out = draw_frame(image, detections=det, tracks=trk, collisions=col, time_s=1.0, gsd=0.2)

@@ -236,39 +236,22 @@ def test_hud_lists_pairs_and_gsd_changes_labels():
 
 # ------------------------------------------------------------------------------------------ simulator frame
 
-def sim_frame(t: float = 4.0, seed: int = 0):
-    """A rendered all-vs-all frame at ``t`` s with truth-based tracks and the exact-TTC collisions."""
-    from harborwatch.sim import build_scenario
-    from harborwatch.sim.hulls import KIND_CLASS
-    from harborwatch.sim.render import Renderer
-    from harborwatch.sim.truth import box_velocities, projected_boxes, projected_outlines
-    from harborwatch.ttc import cpa, ttc_interval, ttc_matrix
+def _bench_draw():
+    """benchmarks/bench_draw.py (its ``sim_scene`` builds the simulator frame with truth-based tracks)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
 
-    sc = build_scenario("all-vs-all", seed=seed)
-    image = Renderer(sc.world, sc.camera, seed=seed).render(t, int(round(t * sc.fps))).image
-    outlines = projected_outlines(sc.world, sc.camera, t)
-    boxes = projected_boxes(sc.world, sc.camera, t)
-    vel = box_velocities(sc.world, sc.camera, t, boxes=boxes, outlines=outlines)
-    ids = np.array([v.id for v in sc.world.vessels])
-    classes = np.array([hw.CLASSES.index(KIND_CLASS[v.kind]) for v in sc.world.vessels])
-    speed = np.hypot(vel[:, 0], vel[:, 1])
-    headings = np.where(speed > 0.5, np.arctan2(vel[:, 1], vel[:, 0]), np.nan)
-    hulls = [cv2.convexHull(o.astype(np.float32)).reshape(-1, 2).astype(float) for o in outlines]
-    tracks = hw.Tracks(ids=ids, boxes=boxes, velocities=vel, classes=classes, headings=headings, hulls=hulls,
-                       status=["confirmed"] * len(ids))
-    res = ttc_matrix(boxes, vel, return_details=True, horizon_s=60.0)
-    i, j = np.nonzero(np.triu(np.isfinite(res.ttc), 1))
-    gsd = float(sc.camera.gsd(t))
-    cov = np.tile(np.eye(2) * 0.3, (len(ids), 1, 1))
-    low, high, prob = ttc_interval(boxes, vel, cov, pairs=np.column_stack([i, j]), horizon_s=60.0)
-    _, dcpa = cpa(boxes[:, :2], vel)
-    coll = hw.Collisions(pairs=np.column_stack([ids[i], ids[j]]), ttc=res.ttc[i, j], ttc_low=low, ttc_high=high,
-                         dcpa=dcpa[i, j] * gsd, contact=res.contact[i, j], probability=prob)
-    return image, tracks, coll, gsd
+    here = Path(__file__).resolve().parents[2] / "benchmarks"
+    sys.path.insert(0, str(here))
+    spec = importlib.util.spec_from_file_location("bench_draw", here / "bench_draw.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_simulator_frame_png(tmp_path):
-    image, tracks, coll, gsd = sim_frame(2.0)
+    image, tracks, coll, gsd = _bench_draw().sim_scene(2.0)
     assert len(coll) >= 3
     out = draw_frame(image, tracks=tracks, collisions=coll, time_s=2.0, gsd=gsd,
                      info={"method": coll.method, "fps": 30.0})
@@ -281,3 +264,63 @@ def test_simulator_frame_png(tmp_path):
         assert (np.abs(patch - colour).sum(axis=2) <= 40).any(), (a, b)
     changed = np.abs(out.astype(int) - image).sum(axis=2) > 0
     assert changed.mean() < 0.5                        # overlays, not a repaint
+
+
+# ------------------------------------------------------------------------------------------ more behaviour
+
+def test_bow_marked_at_the_heading_end():
+    st = DrawStyle(show_hud=False, show_labels=False, show_velocity=False, mask_alpha=0.0)
+    box = [[160, 120, 120, 30, 0.0]]
+
+    def ink(heading):
+        tr = hw.Tracks(ids=[1], boxes=box, velocities=[[0, 0]], headings=[heading])
+        out = draw_frame(_blank(0), tracks=tr, style=st)
+        drawn = out.any(axis=2)
+        return drawn[:, 100:160].sum(), drawn[:, 160:221].sum()      # rear/left half, front/right half
+
+    left_e, right_e = ink(0.0)          # bow towards +x (right)
+    left_w, right_w = ink(np.pi)        # bow towards -x (left)
+    assert right_e > left_e * 1.2 and left_w > right_w * 1.2
+    left_n, right_n = ink(np.nan)       # unknown heading: a plain symmetric box
+    assert abs(left_n - right_n) <= 0.05 * left_n
+
+
+def test_hud_moves_off_vessels_in_its_corner():
+    tr = hw.Tracks(ids=[1, 2], boxes=[[60, 40, 80, 20, 0.0], [120, 60, 60, 20, 0.3]], velocities=[[1, 0], [0, 1]])
+    out = draw_frame(_blank(), tracks=tr, time_s=1.0, style=DrawStyle(show_labels=False, mask_alpha=0.0))
+    dark = (out.astype(int).sum(axis=2) < 60)          # the panel darkens the 40-grey background
+    assert dark[:, W // 2:].sum() > dark[:, :W // 2].sum() or dark[H // 2:].sum() > dark[:H // 2].sum()
+    free = hw.Tracks(ids=[1], boxes=[[260, 200, 40, 10, 0.0]], velocities=[[1, 0]])
+    out = draw_frame(_blank(), tracks=free, time_s=1.0, style=DrawStyle(show_labels=False))
+    assert (out[5, 5].astype(int) < 40).all()           # free top-left corner: the HUD stays there
+
+
+def test_detections_alone_boxes_and_labels():
+    det = hw.Detections(boxes=[[100, 100, 60, 20, 0.2], [220, 160, 40, 12, -0.4]], scores=[0.91, 0.55],
+                        classes=[0, 3])
+    out = draw_frame(_blank(0), detections=det, style=DrawStyle(mask_alpha=0.0))
+    for k, (x, y) in enumerate([(100, 100), (220, 160)]):
+        near = out[y - 40:y + 20, x - 40:x + 40].reshape(-1, 3)
+        assert (near == PALETTE[k]).all(axis=1).any()
+
+
+def test_lost_and_tentative_tracks_drawn_thinner():
+    box = [[160, 120, 120, 30, 0.4]]
+    st = DrawStyle(show_hud=False, show_labels=False, show_velocity=False, mask_alpha=0.0)
+    ink = {}
+    for status in ("confirmed", "lost", "tentative"):
+        tr = hw.Tracks(ids=[1], boxes=box, velocities=[[0, 0]], status=[status])
+        ink[status] = int(draw_frame(_blank(0), tracks=tr, style=st).any(axis=2).sum())
+    assert ink["lost"] < 0.8 * ink["confirmed"] and ink["tentative"] < 0.8 * ink["confirmed"]
+
+
+def test_velocity_arrow_reaches_position_in_lookahead():
+    tr = hw.Tracks(ids=[1], boxes=[[60, 120, 20, 8, 0.0]], velocities=[[30.0, 0.0]])   # 150 px in 5 s
+    st = DrawStyle(show_hud=False, show_labels=False, mask_alpha=0.0)
+    out = draw_frame(_blank(0), tracks=tr, style=st)
+    white = (out.astype(int).min(axis=2) > 200)
+    cols = np.flatnonzero(white.any(axis=0))
+    assert 205 <= cols.max() <= 212 and white[:, 150].any()
+    off = draw_frame(_blank(0), tracks=tr, style=DrawStyle(show_hud=False, show_labels=False, mask_alpha=0.0,
+                                                              show_velocity=False))
+    assert not (off.astype(int).min(axis=2) > 200).any()

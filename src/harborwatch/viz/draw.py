@@ -681,11 +681,15 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
         for p, col, u in zip(reversed(pairs), cols[::-1], urg[::-1]):     # most urgent drawn last (on top)
             colour = tuple(int(c) for c in col)
             th0 = thin + (thick_max - thin) * float(u)
+            r = int(round(th0)) + 2                                             # contact marker radius
             for k in (p.i, p.j):
-                length = float(np.hypot(*(p.contact - trk.boxes[k, :2])))
+                d = p.contact - trk.boxes[k, :2]
+                length = float(np.hypot(d[0], d[1]))
                 th = int(round(max(min(th0, length / 10.0), min(thin, th0))))     # short arrows stay slim
-                _arrow(out, trk.boxes[k, :2], p.contact, colour, max(th, 1), 10.0 + 2.0 * th)
-            th = int(round(th0))
+                if length > r + 2:                       # the head stops at the marker's rim, pointing at it
+                    end = p.contact - d * ((r + 1) / length)
+                    _arrow(out, trk.boxes[k, :2], end, colour, max(th, 1), 10.0 + 2.0 * th)
+            th = r - 2
             cv2.circle(out, _ipt(p.contact), th + 2, (0, 0, 0), -1, cv2.LINE_AA)
             cv2.circle(out, _ipt(p.contact), th + 1, colour, -1, cv2.LINE_AA)
         for p in pairs:                     # contact points stay visible

@@ -275,19 +275,66 @@ def ttc_error_grid(ttc: dict) -> str:
     return "\n".join(lines)
 
 
-def missed_table(ttc: dict, paper: dict = PAPER_TABLE3) -> str:
-    """Paper Table 3 style: missed estimations / frames before contact per colliding pair, paper alongside."""
-    lines = [f"{'pair':<8}{'missed/frames':>14}{'mean |err| s':>14}{'bias s':>9}{'paper':>9}"]
+def missed_table(ttc: dict, paper: dict = PAPER_TABLE3, box: dict | None = None) -> str:
+    """Paper Table 3 style: missed estimations / frames before contact per colliding pair, paper alongside;
+    with ``box`` (the section against true oriented boxes) its mean |error| as a last column."""
+    boxed = {(p["truth_a"], p["truth_b"]): p for p in (box or {}).get("pairs") or []}
+    lines = [f"{'pair':<8}{'missed/frames':>14}{'mean |err| s':>14}{'bias s':>9}{'paper':>9}"
+             + (f"{'vs true boxes':>15}" if box else "")]
     for p in ttc.get("pairs") or []:
         key = (p["truth_a"], p["truth_b"])
         ref = paper.get(key)
         lines.append(f"{p['truth_a']}\u2194{p['truth_b']:<6}{p['missed']:>7}/{p['frames']:<6}"
                      f"{_f(p['mean_abs_error']):>14}{_f(p.get('mean_error')):>9}"
-                     f"{(f'{ref[0]}/{ref[1]}' if ref else '-'):>9}")
+                     f"{(f'{ref[0]}/{ref[1]}' if ref else '-'):>9}"
+                     + (f"{_f((boxed.get(key) or {}).get('mean_abs_error')):>15}" if box else ""))
     lines.append(f"total missed {ttc.get('total_missed')} of {ttc.get('total_frames')} frames; worst mean |error| "
-                 f"{_f(ttc.get('worst_mean_abs_error'))} s (paper: {PAPER_WORST_TTC}); false alarms "
-                 f"{ttc.get('false_alarms', 0)} (frame x pair)")
+                 f"{_f(ttc.get('worst_mean_abs_error'))} s (paper: {PAPER_WORST_TTC})")
+    after = ttc.get("alarms_after_truth_end")
+    lines.append(f"false alarms {ttc.get('false_alarms', 0)} (frame x pair)"
+                 + ("" if after is None else f", {after} of them predict a contact after the truth ends "
+                    "(unverifiable: the vessels keep moving)"))
     return "\n".join(lines)
+
+
+def _truth_end(truth_dir: Path, tdir: Path) -> float | None:
+    """The last time (s) the truth covers: the scenario's frames / fps, else the last truth row's time."""
+    import json
+
+    import pandas as pd
+
+    for scen in (truth_dir / "scenario.json", tdir.parent / "scenario.json"):
+        try:
+            meta = json.loads(scen.read_text())
+            return float(meta["frames"]) / float(meta["fps"])
+        except (OSError, ValueError, KeyError, TypeError, ZeroDivisionError):
+            continue
+    try:
+        return float(pd.read_csv(tdir / "objects.csv", usecols=["time"])["time"].max())
+    except (OSError, ValueError):
+        return None
+
+
+def _alarms_after_truth_end(collisions, mapping, ttc: dict, end_s: float | None) -> int:
+    """Of the false alarms (estimates for truth pairs that never collide in the truth), how many predict a
+    contact after the truth ends (``time + ttc > end_s``): predictions the truth cannot confirm or refute
+    (vessels keep moving after the scenario's last frame).  Counted per frame and truth pair."""
+    import numpy as np
+
+    if end_s is None or not len(collisions) or mapping is None or not len(mapping):
+        return 0
+    lut = {(int(f), int(t)): int(g) for f, t, g in zip(mapping["frame"], mapping["track_id"], mapping["truth_id"])}
+    colliding = {(p["truth_a"], p["truth_b"]) for p in ttc.get("pairs") or []}
+    seen = set()
+    for f, t, a, b, x in zip(collisions["frame"], collisions["time"], collisions["a"], collisions["b"],
+                             collisions["ttc"]):
+        ga, gb = lut.get((int(f), int(a))), lut.get((int(f), int(b)))
+        if ga is None or gb is None or ga == gb or not np.isfinite(x):
+            continue
+        key = (int(f), min(ga, gb), max(ga, gb))
+        if key[1:] not in colliding and float(t) + float(x) > end_s:
+            seen.add(key)
+    return len(seen)
 
 
 def _evaluate(run_dir: Path, truth_dir: Path) -> dict:
@@ -295,14 +342,14 @@ def _evaluate(run_dir: Path, truth_dir: Path) -> dict:
     import pandas as pd
 
     from .eval import evaluate, mot_metrics_dirs
-    from .eval.ttc import match_estimates
+    from .eval.ttc import evaluate_ttc, match_estimates
     from .viz.plots import plot_ttc_vs_truth
 
     if not run_dir.is_dir():
         raise FileNotFoundError(f"run folder not found: {run_dir}")
     if not truth_dir.is_dir():
         raise FileNotFoundError(f"truth folder not found: {truth_dir}")
-    report = evaluate(run_dir, truth_dir, write=True)
+    report = evaluate(run_dir, truth_dir, write=False)
     summary = {}
     if (run_dir / "summary.json").is_file():
         import json
@@ -323,12 +370,20 @@ def _evaluate(run_dir: Path, truth_dir: Path) -> dict:
         mapping = mot_metrics_dirs(run_dir, truth_dir).mapping
         table = match_estimates(pd.read_csv(run_dir / "collisions.csv"), pd.read_csv(tdir / "ttc.csv"), mapping)
         plot_ttc_vs_truth(table, plot, title=f"TTC vs truth: {run_dir.name}")
-        print("\nTTC error per colliding pair, mean |error| ± std (s)  [paper Table 2 style]")
+        report["ttc"]["alarms_after_truth_end"] = _alarms_after_truth_end(
+            pd.read_csv(run_dir / "collisions.csv"), mapping, report["ttc"], _truth_end(truth_dir, tdir))
+        # the same errors against the true oriented boxes: what a box-based TTC can reach at best
+        report["ttc_box"] = evaluate_ttc(run_dir / "collisions.csv", tdir / "ttc.csv", mapping=mapping,
+                                         truth_column="ttc_box")
+        print("\nTTC error per colliding pair: mean |error| ± std of the error (s), truth = hull outlines  [paper Table 2 style]")
         print(ttc_error_grid(report["ttc"]))
         print("\nMissed estimations per colliding pair  [paper Table 3 style; paper figures for reference]")
-        print(missed_table(report["ttc"]))
+        print(missed_table(report["ttc"], box=report.get("ttc_box")))
     for w in report.get("warnings", []):
         print(f"warning: {w}")
+    import json
+
+    (run_dir / "report.json").write_text(json.dumps(report, indent=1, default=float))
     print(f"\nreport: {run_dir / 'report.json'}")
     if plot.is_file():
         print(f"plot:   {plot}")

@@ -78,7 +78,8 @@ class DrawStyle:
     seconds; ``font_scale`` Hershey font scale of labels; ``box_thickness`` px of box outlines;
     ``arrow_thickness`` (thin, thick) px of collision arrows at ``green_at_s`` and ``red_at_s``;
     ``hud_pairs`` how many urgent pairs the HUD lists; ``show_hud`` / ``show_legend`` / ``show_labels``
-    switch the HUD panel, the TTC colour bar and the per-vessel labels.
+    switch the HUD panel, the TTC colour bar and the per-vessel labels; ``scale_with_frame`` grows the text
+    on frames taller than 720 rows in proportion (``font_scale`` is for 720 rows).
     """
 
     mask_alpha: float = 0.35
@@ -94,6 +95,7 @@ class DrawStyle:
     show_hud: bool = True
     show_legend: bool = True
     show_labels: bool = True
+    scale_with_frame: bool = True
 
 
 _DEFAULT = DrawStyle()
@@ -494,8 +496,13 @@ def _colour_bar(style: DrawStyle, width: int, height: int) -> np.ndarray:
     return bar
 
 
-def _hud_layout(lines: list[tuple[str, tuple]], style: DrawStyle, legend: bool) -> dict:
-    scale = style.font_scale
+def _font_scale(style: DrawStyle, height: int) -> float:
+    """``style.font_scale`` for a 720-row frame, grown in proportion on taller frames (1080p: x1.5)."""
+    return float(style.font_scale) * (max(1.0, height / 720.0) if style.scale_with_frame else 1.0)
+
+
+def _hud_layout(lines: list[tuple[str, tuple]], style: DrawStyle, legend: bool, height: int) -> dict:
+    scale = _font_scale(style, height)
     thick = max(1, int(round(scale * 2)))
     pad = max(4, int(10 * scale))
     tw_h = _text_size("Ag", scale, thick)
@@ -522,7 +529,7 @@ def _draw_hud(img, lines: list[tuple[str, tuple]], style: DrawStyle, legend: boo
     """Translucent dark panel with text lines (text, colour) and the TTC colour bar, top-left unless that
     hides ``points`` (vessel corners and contact points)."""
     h, w = img.shape[:2]
-    L = _hud_layout(lines, style, legend)
+    L = _hud_layout(lines, style, legend, h)
     scale, thick, pad, line_h, bar_w, bar_h = (L[k] for k in ("scale", "thick", "pad", "line_h", "bar_w", "bar_h"))
     ox, oy = _hud_origin(w, h, L["w"], L["h"], points)
     x1, y1 = min(w, ox + L["w"]), min(h, oy + L["h"])
@@ -538,7 +545,7 @@ def _draw_hud(img, lines: list[tuple[str, tuple]], style: DrawStyle, legend: boo
     if not legend:
         return
     y += line_h
-    cv2.putText(img, "TTC colour (s)", (ox + pad, y - pad // 2 - 2), _FONT, scale, light, thick, cv2.LINE_AA)
+    cv2.putText(img, "arrow to contact: TTC (s)", (ox + pad, y - pad // 2 - 2), _FONT, scale, light, thick, cv2.LINE_AA)
     by0, bx0 = y + 2, ox + pad
     bx1, by1 = min(bx0 + bar_w, w), min(by0 + bar_h, h)
     if bx1 > bx0 and by1 > by0:
@@ -575,14 +582,16 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
     in ``style.velocity_lookahead_s`` s; collision arrows from both vessels' centres to the predicted contact
     point (``collisions.contact``, else the centres' midpoint) coloured by :func:`ttc_colour` and thicker as
     TTC shrinks, for pairs with TTC <= ``style.horizon_s``, labelled at the contact point
-    (:func:`format_ttc_label`); id/class/speed labels; the HUD (``time_s`` s, ``info`` key/values, the most
-    urgent pairs by TTC) with the TTC colour bar.  ``gsd`` (m/px): speeds in knots and DCPA in metres.
+    (:func:`format_ttc_label`, beside the point); id/class/speed labels (kept off small vessels, contact
+    points and each other); the HUD (``time_s`` s, ``info`` key/values, the most urgent pairs by TTC with
+    DCPA and probability) with the TTC colour bar, top-left unless that corner hides vessels or contact
+    points (then the corner hiding the fewest).  ``gsd`` (m/px): speeds in knots and DCPA in metres.
     Raises ``ValueError`` (one line) only for an image that is not uint8 H x W x 3.
     """
     out = _as_bgr(image_bgr)
     h, w = out.shape[:2]
     alpha = float(np.clip(style.mask_alpha, 0.0, 1.0))
-    scale = float(style.font_scale)
+    scale = _font_scale(style, h)
     placed: list = []                  # label boxes already drawn (no overlaps)
 
     det = detections if detections is not None and len(detections) else None
@@ -737,6 +746,8 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
                 lines.append((f"... {len(pairs) - style.hud_pairs} more", (200, 200, 200)))
         elif trk is not None:
             lines.append(("no collision course", (0, 255, 0)))
+        if trk is not None and style.show_legend and style.show_velocity and v_ok.any():
+            lines.append((f"white arrow: position in {style.velocity_lookahead_s:g} s", (200, 200, 200)))
         if lines:
             pts = [t_corners[t_ok].reshape(-1, 2)] if trk is not None else [np.zeros((0, 2))]
             pts += [np.array([p.contact for p in pairs]).reshape(-1, 2)]

@@ -1,0 +1,156 @@
+"""`harborwatch run / eval / demo` end to end on a short simulated all-vs-all scenario, and bad input.
+
+Scenario for the end-to-end tests: all-vs-all, seed 0, 150 frames at 15 fps (the whole 10 s, so all four
+designed collisions happen) rendered at 640 x 360 (0.4 m/px) to keep the test fast.  Bounds were measured on
+this scenario with truth-noise detector seeds 0-3 (see the report of engineer P1):
+
+* MOTA 90.2-91.6 -> assert > 85;
+* TTC mean |error| against the true oriented boxes (``ttc_box``, what a box-based TTC can reach) on frames
+  from t >= 1 s (tracks confirmed after 3 frames, Kalman velocity settled): per pair 0.06-0.57 s -> assert
+  < 0.7 s per pair, pooled over the pairs 0.25-0.33 s -> assert < 0.45 s;  against the hull outlines (the
+  paper's truth) per pair up to 0.89 s (box corners reach before a pointed bow) -> assert < 1.0 s;
+* missed estimations from t >= 1 s: 0-6 of 29-111 frames per pair -> assert <= 10 %;
+* false alarms whose predicted contact lies inside the scenario (before 10 s): 0-1 frames -> assert <= 3.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from harborwatch.cli import main
+from harborwatch.eval import mot_metrics_dirs
+from harborwatch.eval.ttc import match_estimates
+from harborwatch.io.sinks import COLLISION_COLUMNS, TRACK_COLUMNS
+from harborwatch.pipeline import NO_DETECTOR_MESSAGE, TRUTH_NOISE_LABEL
+from harborwatch.sim import simulate
+
+COLLIDING = {(1, 3), (2, 7), (4, 7), (5, 6)}
+
+
+def _cli(argv, capsys):
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory):
+    out = tmp_path_factory.mktemp("p1") / "scenario"
+    return simulate("all-vs-all", out, seed=0, frames=150, fps=15, width=640, height=360, progress=False)
+
+
+@pytest.fixture(scope="module")
+def run_dir(scenario, tmp_path_factory):
+    out = tmp_path_factory.mktemp("p1run") / "run"
+    rc = main(["run", str(scenario), "--out", str(out)])
+    assert rc == 0
+    return out
+
+
+def test_run_writes_every_file_with_its_columns(run_dir, scenario):
+    for name in ("tracks.csv", "tracks_mot.txt", "collisions.csv", "annotated.mp4", "summary.json"):
+        assert (run_dir / name).is_file() and (run_dir / name).stat().st_size > 0, name
+    tracks = pd.read_csv(run_dir / "tracks.csv")
+    assert list(tracks.columns[:12]) == list(TRACK_COLUMNS)
+    assert {"vx_mps", "speed_mps", "speed_kn"} <= set(tracks.columns)  # the scenario's gsd is known
+    col = pd.read_csv(run_dir / "collisions.csv")
+    assert list(col.columns[:10]) == list(COLLISION_COLUMNS) and (col["a"] < col["b"]).all()
+    assert (col["method"] == "exact").all() and (col["ttc"] <= 60.0).all() and (col["ttc"] >= 0).all()
+    mot = np.loadtxt(run_dir / "tracks_mot.txt", delimiter=",", ndmin=2)
+    assert mot.shape[1] == 10 and mot[:, 0].min() >= 1 and len(mot) == len(tracks)
+    s = json.loads((run_dir / "summary.json").read_text())
+    meta = json.loads((scenario / "scenario.json").read_text())
+    assert s["completed"] and s["frames"] == 150 and s["detector"] == TRUTH_NOISE_LABEL
+    assert s["gsd"] == pytest.approx(meta["gsd"]) and s["units"]["dcpa"] == "m" and s["method"] == "exact"
+    assert set(s["stage_ms_median"]) >= {"detect", "track", "ttc", "draw", "write"} and s["fps"] > 0
+    times = tracks.groupby("frame")["time"].first()
+    np.testing.assert_allclose(times.to_numpy(), times.index.to_numpy() / 15.0, atol=1e-9)
+
+
+def test_ttc_and_mot_against_truth(run_dir, scenario, capsys):
+    rc, out, _ = _cli(["eval", str(run_dir), str(scenario)], capsys)
+    assert rc == 0 and "MOTA" in out and "paper" in out and "3/81" in out
+    report = json.loads((run_dir / "report.json").read_text())
+    assert report["mot"]["mota"] > 85.0
+    assert {(p["truth_a"], p["truth_b"]) for p in report["ttc"]["pairs"]} == COLLIDING
+    assert (run_dir / "ttc_vs_truth.png").stat().st_size > 10_000
+
+    mapping = mot_metrics_dirs(run_dir, scenario).mapping
+    col = pd.read_csv(run_dir / "collisions.csv")
+    truth = pd.read_csv(scenario / "truth" / "ttc.csv")
+    pooled = []
+    for column, per_pair_bound in (("ttc_box", 0.7), ("ttc", 1.0)):
+        table = match_estimates(col, truth, mapping, truth_column=column)
+        late = table[table["time"] >= 1.0]
+        assert {(a, b) for a, b in zip(late["truth_a"], late["truth_b"])} == COLLIDING
+        for (a, b), g in late.groupby(["truth_a", "truth_b"]):
+            err = (g["est_ttc"] - g["truth_ttc"]).dropna().abs()
+            assert g["est_ttc"].isna().sum() <= 0.1 * len(g), (a, b)
+            assert err.mean() < per_pair_bound, (column, a, b, err.mean())
+            if column == "ttc_box":
+                pooled.append(err.to_numpy())
+    assert np.concatenate(pooled).mean() < 0.45
+
+    # no warnings for pairs that never collide, where the truth can tell (contact predicted before 10 s)
+    lut = {(f, t): g for f, t, g in zip(mapping["frame"], mapping["track_id"], mapping["truth_id"])}
+    wrong = 0
+    for f, t, a, b, x in col[["frame", "time", "a", "b", "ttc"]].itertuples(index=False):
+        ga, gb = lut.get((f, a)), lut.get((f, b))
+        if ga is not None and gb is not None and ga != gb and (min(ga, gb), max(ga, gb)) not in COLLIDING:
+            wrong += t + x <= 10.0
+    assert wrong <= 3
+
+
+def test_run_refuses_sources_without_a_detector(scenario, tmp_path, capsys):
+    rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--out", str(tmp_path / "r")], capsys)
+    assert rc == 2 and err.strip() == f"harborwatch: error: {NO_DETECTOR_MESSAGE}"
+    rc, _, err = _cli(["run", str(scenario), "--detector", "none", "--out", str(tmp_path / "r2")], capsys)
+    assert rc == 2 and NO_DETECTOR_MESSAGE in err and len(err.strip().splitlines()) == 1
+    rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--detector", "truth-noise"], capsys)
+    assert rc == 2 and "scenario folder" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists() and not (tmp_path / "r2").exists()
+
+
+def _bad_inputs(tmp_path):
+    empty = tmp_path / "empty.mp4"
+    empty.write_bytes(b"")
+    junk = tmp_path / "junk.mp4"
+    junk.write_bytes(np.random.default_rng(1).bytes(10_000))
+    noimg = tmp_path / "noimg"
+    noimg.mkdir()
+    return [(tmp_path / "missing.mp4", "no such file"), (empty, "empty"), (junk, "video"), (noimg, "no images")]
+
+
+def test_bad_input_is_one_line_nonzero(tmp_path, capsys):
+    for path, words in _bad_inputs(tmp_path):
+        rc, _, err = _cli(["run", str(path), "--fps", "10", "--out", str(tmp_path / "out")], capsys)
+        assert rc == 2 and words in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    for argv in (["run", "x", "--gsd", "nan"], ["run", "x", "--fps", "0"], ["run", "x", "--method", "magic"]):
+        rc, _, err = _cli(argv, capsys)
+        assert rc == 2 and len(err.strip().splitlines()) == 1
+    rc, _, err = _cli(["eval", str(tmp_path / "nope"), str(tmp_path)], capsys)
+    assert rc == 2 and "not found" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_run_refuses_a_foreign_folder(scenario, tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    rc, _, err = _cli(["run", str(scenario), "--out", str(mine), "--no-video"], capsys)
+    assert rc == 2 and "refusing" in err and (mine / "thesis.tex").read_text() == "precious"
+
+
+def test_every_command_has_help(capsys):
+    for cmd in ("run", "eval", "demo"):
+        rc, out, _ = _cli([cmd, "--help"], capsys)
+        assert rc == 0 and "usage" in out.lower()
+    rc, out, _ = _cli(["run", "--help"], capsys)
+    assert "truth-noise" in out and "--appearance" in out and "--gsd" in out

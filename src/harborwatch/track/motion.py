@@ -14,6 +14,8 @@ scene (quays, moored vessels, land, textured water):
 3. RANSAC fit (``cv2.findHomography``, or ``cv2.estimateAffinePartial2D`` for ``model='similarity'``).  Registering against a keyframe instead of
    chaining frame-to-frame motions keeps the error of each frame (~0.2-0.4 px on the simulator's renders)
    from accumulating as a random walk into a drift; a new keyframe is taken when too few corners still agree.
+   Long keyframe baselines with a tight RANSAC threshold also separate the static scene (corners that stay
+   consistent with each other) from animated water and wakes (whose corners drift apart over frames).
    ``ok=False`` (and the last good transform) when fewer than ``min_inliers`` agree (featureless water, a
    blank or changed frame).
 
@@ -56,9 +58,9 @@ class CMCParams:
     texture_window: int = 9      # px of the work image
     box_dilate: float = 1.4      # masked boxes grow by this factor (wakes, blur)
     max_fb_error: float = 1.0    # forward-backward flow consistency, px of the work image
-    ransac_px: float = 1.0       # RANSAC reprojection threshold, px of the full image
+    ransac_px: float = 0.5       # RANSAC reprojection threshold, px of the full image
     min_inliers: int = 12
-    rekey_fraction: float = 0.5  # new keyframe when fewer corners agree than this part of its first fit's
+    rekey_fraction: float = 0.2  # new keyframe when fewer corners agree than this part of its first fit's
     model: str = "similarity"    # "similarity" (rotation, scale, shift) or "homography" (8 dof)
 
 

@@ -154,3 +154,32 @@ def test_every_command_has_help(capsys):
         assert rc == 0 and "usage" in out.lower()
     rc, out, _ = _cli(["run", "--help"], capsys)
     assert "truth-noise" in out and "--appearance" in out and "--gsd" in out
+
+
+def test_corner_method_with_appearance(scenario, tmp_path, capsys):
+    out = tmp_path / "corner"
+    rc, text, _ = _cli(["run", str(scenario), "--out", str(out), "--method", "corner", "--appearance", "--no-video"],
+                       capsys)
+    assert rc == 0 and "truth-noise" in text and not (out / "annotated.mp4").exists()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["method"] == "corner" and s["appearance"] is True
+    col = pd.read_csv(out / "collisions.csv")
+    assert (col["method"] == "corner").all()
+    rc, _, _ = _cli(["eval", str(out), str(scenario)], capsys)
+    report = json.loads((out / "report.json").read_text())
+    assert rc == 0 and report["mot"]["mota"] > 85.0
+    # measured on this scenario: worst mean |error| against the true boxes 0.58 s
+    assert {(p["truth_a"], p["truth_b"]) for p in report["ttc_box"]["pairs"] if p["estimated"]} == COLLIDING
+    assert report["ttc_box"]["worst_mean_abs_error"] < 0.8
+
+
+def test_demo_simulates_runs_and_evaluates(tmp_path, capsys):
+    out = tmp_path / "demo"
+    rc, text, _ = _cli(["demo", "--out", str(out), "--frames", "24"], capsys)
+    assert rc == 0
+    for name in ("scenario/video.mp4", "scenario/truth/ttc.csv", "run/tracks.csv", "run/collisions.csv",
+                 "run/annotated.mp4", "run/report.json", "run/ttc_vs_truth.png", "run/summary.json"):
+        assert (out / name).is_file(), name
+    assert str(out / "run" / "annotated.mp4") in text and str(out / "run" / "ttc_vs_truth.png") in text
+    assert "MOTA" in text and "no learned detector" in text
+    assert json.loads((out / "run" / "summary.json").read_text())["frames"] == 24

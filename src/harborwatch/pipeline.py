@@ -24,7 +24,8 @@ eigenvalue of its velocity covariance, px/s -- is treated as stationary: velocit
 box's own axis.  ``exact`` does not need this (it is independent of direction); it uses the velocities as
 they are.
 
-``timings`` per frame, ms: ``detect`` (appearance included), ``track``, ``ttc``; :func:`run_folder` adds
+``timings`` per frame, ms: ``read`` (decoding the frame from the source), ``detect`` (appearance included),
+``track``, ``ttc``; :func:`run_folder` adds
 ``draw`` and ``write``.  Without a detector, :meth:`Pipeline.run` raises :class:`NoDetectorError`: no learned
 vessel detector ships yet; on simulated scenario folders :class:`TruthNoiseDetector` stands in for one.
 
@@ -235,9 +236,18 @@ class Pipeline:
         return self._run(source)
 
     def _run(self, source) -> Iterator[FrameResult]:
+        frames = iter(source)
         try:
-            for frame in source:
-                yield self.step(frame)
+            while True:
+                t0 = time.perf_counter()
+                try:
+                    frame = next(frames)
+                except StopIteration:
+                    return
+                read_ms = 1e3 * (time.perf_counter() - t0)
+                res = self.step(frame)
+                res.timings = {"read": read_ms, **res.timings}
+                yield res
         finally:
             source.close()
 

@@ -324,3 +324,24 @@ def test_velocity_arrow_reaches_position_in_lookahead():
     off = draw_frame(_blank(0), tracks=tr, style=DrawStyle(show_hud=False, show_labels=False, mask_alpha=0.0,
                                                               show_velocity=False))
     assert not (off.astype(int).min(axis=2) > 200).any()
+
+
+def test_stale_hull_of_coasting_track_not_filled():
+    st = DrawStyle(show_hud=False, show_labels=False, show_velocity=False, mask_alpha=1.0, box_thickness=1)
+    stale = np.array([[20, 20], [60, 20], [60, 40], [20, 40]], float)        # far from the predicted box
+    here = np.array([[140, 110], [180, 110], [180, 130], [140, 130]], float)
+    for hull, filled_at, empty_at in ((stale, (160, 120), (40, 30)), (here, (160, 120), (40, 30))):
+        tr = hw.Tracks(ids=[4], boxes=[[160, 120, 40, 20, 0.0]], velocities=[[0, 0]], hulls=[hull])
+        out = draw_frame(_blank(0), tracks=tr, style=st)
+        assert out[filled_at[1], filled_at[0]].tolist() == PALETTE[4].tolist()
+        assert not out[empty_at[1], empty_at[0]].any()
+
+
+def test_matched_detection_without_mask_uses_track_hull():
+    st = DrawStyle(show_hud=False, show_labels=False, show_velocity=False, mask_alpha=1.0, box_thickness=1)
+    hull = np.array([[130, 120], [160, 105], [190, 120], [160, 135]], float)   # a diamond inside the box
+    det = hw.Detections(boxes=[[160, 120, 60, 30, 0.0]], scores=[0.9], classes=[1])
+    tr = hw.Tracks(ids=[6], boxes=[[160, 120, 60, 30, 0.0]], velocities=[[0, 0]], hulls=[hull])
+    out = draw_frame(_blank(0), detections=det, tracks=tr, style=st)
+    assert out[120, 160].tolist() == PALETTE[6].tolist()
+    assert not out[108, 135].any()                      # a box corner region outside the diamond stays dark

@@ -368,6 +368,19 @@ def _match_detections(det_boxes: np.ndarray, trk_boxes: np.ndarray) -> np.ndarra
     return out
 
 
+def _hull_fits(hull, box: np.ndarray) -> bool:
+    """Whether a track's hull (K, 2) px (that of its last matched mask) is usable at the box (5,): finite, at
+    least 3 vertices, and its vertex mean within a quarter length of the box centre (a coasting track's hull
+    stays behind at the last match)."""
+    if hull is None:
+        return False
+    q = np.asarray(hull, dtype=np.float64).reshape(-1, 2)
+    if len(q) < 3 or not np.isfinite(q).all():
+        return False
+    m = q.mean(axis=0)
+    return float(np.hypot(m[0] - box[0], m[1] - box[1])) <= 0.25 * max(float(box[2]), 2.0)
+
+
 def _class_name(classes: Optional[np.ndarray], i: int) -> str:
     if classes is None:
         return ""
@@ -626,9 +639,8 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
             elif det.hulls is not None and det.hulls[i] is not None:
                 _fill_polygon(out, det.hulls[i], d_col[i], alpha)
                 done = True
-            elif d_ok[i]:
+            elif d_ok[i] and match[i] < 0:      # a matched one is filled by its track (hull or box) below
                 _fill_polygon(out, box_corners(det.boxes[i]), d_col[i], alpha)
-                done = True
             if done and match[i] >= 0:
                 filled[match[i]] = True
         if trk is None:                 # detections alone: their boxes and labels
@@ -651,10 +663,7 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
         for i in np.flatnonzero(t_ok & ~filled):
             col = tuple(int(c) for c in t_col[i])
             hull = trk.hulls[i] if trk.hulls is not None else None
-            if hull is not None and len(hull) >= 3 and np.isfinite(np.asarray(hull, float)).all():
-                _fill_polygon(out, hull, col, alpha)
-            else:
-                _fill_polygon(out, t_corners[i], col, alpha)
+            _fill_polygon(out, hull if _hull_fits(hull, trk.boxes[i]) else t_corners[i], col, alpha)
 
         # --- boxes and velocity arrows
         lost = np.zeros(len(trk), bool) if trk.status is None else np.array([s == "lost" for s in trk.status])

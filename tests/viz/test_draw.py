@@ -250,7 +250,7 @@ def _bench_draw():
     return mod
 
 
-def test_simulator_frame_png(tmp_path):
+def test_simulator_frame_png():
     image, tracks, coll, gsd = _bench_draw().sim_scene(2.0)
     assert len(coll) >= 3
     out = draw_frame(image, tracks=tracks, collisions=coll, time_s=2.0, gsd=gsd,
@@ -345,3 +345,19 @@ def test_matched_detection_without_mask_uses_track_hull():
     out = draw_frame(_blank(0), detections=det, tracks=tr, style=st)
     assert out[120, 160].tolist() == PALETTE[6].tolist()
     assert not out[108, 135].any()                      # a box corner region outside the diamond stays dark
+
+
+def test_labels_of_neighbours_do_not_overlap():
+    from harborwatch.viz.draw import _label
+
+    img = _blank(0)
+    placed: list = []
+    for _ in range(3):                                  # three labels asked for the same spot
+        _label(img, "#12 ferry 9.9 kn", (100, 100), 0.5, (0, 0, 0), (255, 255, 255), placed)
+    assert len(placed) == 3
+    for k in range(3):
+        for m in range(k + 1, 3):
+            a, b = placed[k], placed[m]
+            assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3])
+    x0, y0, x1, y1 = placed[0]
+    assert (img[y0:y1, x0:x1] == 255).any() and (img[y0:y1, x0:x1] == 0).any()   # box and text

@@ -183,3 +183,22 @@ def test_demo_simulates_runs_and_evaluates(tmp_path, capsys):
     assert str(out / "run" / "annotated.mp4") in text and str(out / "run" / "ttc_vs_truth.png") in text
     assert "MOTA" in text and "no learned detector" in text
     assert json.loads((out / "run" / "summary.json").read_text())["frames"] == 24
+
+
+def test_damaged_scenario_video_is_a_counted_warning(scenario, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "damaged"
+    shutil.copytree(scenario, copy)
+    video = copy / "video.mp4"
+    data = bytearray(video.read_bytes())
+    mid = len(data) // 2
+    data[mid: mid + 20_000] = np.random.default_rng(3).bytes(20_000)
+    video.write_bytes(bytes(data))
+    out = tmp_path / "run"
+    rc, text, _ = _cli(["run", str(copy), "--out", str(out), "--no-video"], capsys)
+    s = json.loads((out / "summary.json").read_text())
+    assert rc == 0 and s["completed"] and 0 < s["frames"] < 150
+    assert any("unreadable" in w for w in s["warnings"]) and "warning: " in text
+    frames = pd.read_csv(out / "tracks.csv")["frame"]
+    assert frames.max() == 149  # frames after the damage keep their index (and the truth's clock)

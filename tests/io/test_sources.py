@@ -146,3 +146,22 @@ def test_truncated_video_keeps_the_frames_before_the_damage(tmp_path):
     frames = list(src)
     assert 0 < len(frames) <= 30
     assert all(np.isfinite(f.time) for f in frames)
+
+
+def test_damaged_frames_mid_video_are_counted_and_skipped(tmp_path):
+    rng = np.random.default_rng(0)
+    path = tmp_path / "v.mp4"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (64, 48))
+    for _ in range(30):
+        w.write(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    w.release()
+    data = bytearray(path.read_bytes())
+    mid = len(data) // 2
+    data[mid: mid + 3000] = rng.bytes(3000)  # a burst of damage inside the frame data
+    path.write_bytes(bytes(data))
+    src = open_source(path)
+    frames = list(src)
+    assert 0 < src.warnings["unreadable_frames"] < 30 and len(frames) + src.warnings["unreadable_frames"] == 30
+    idx = [f.index for f in frames]
+    assert idx == sorted(set(idx)) and idx[-1] == 29  # the frames after the damage keep their positions
+    np.testing.assert_allclose([f.time for f in frames], np.array(idx) / 10.0, atol=1e-6)

@@ -202,3 +202,24 @@ def test_damaged_scenario_video_is_a_counted_warning(scenario, tmp_path, capsys)
     assert any("unreadable" in w for w in s["warnings"]) and "warning: " in text
     frames = pd.read_csv(out / "tracks.csv")["frame"]
     assert frames.max() == 149  # frames after the damage keep their index (and the truth's clock)
+
+
+def test_nan_truth_everywhere_runs_to_a_defined_empty_result(scenario, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "nan"
+    shutil.copytree(scenario, copy)
+    truth = pd.read_csv(copy / "truth" / "objects.csv")
+    for c in ("cx", "cy", "length", "beam", "angle", "vx", "vy", "visibility"):
+        truth[c] = np.nan
+    truth.to_csv(copy / "truth" / "objects.csv", index=False)
+    out = tmp_path / "run"
+    rc, _, err = _cli(["run", str(copy), "--out", str(out), "--no-video"], capsys)
+    assert rc == 0 and "Traceback" not in err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["completed"] and s["frames"] == 150
+    assert len(pd.read_csv(out / "collisions.csv")) == 0
+    rc, text, err = _cli(["eval", str(out), str(copy)], capsys)
+    report = json.loads((out / "report.json").read_text())
+    assert rc == 0 and report["ttc"]["total_missed"] == report["ttc"]["total_frames"] > 0  # every one missed
+    assert report["ttc"]["worst_mean_abs_error"] is None and "Traceback" not in err

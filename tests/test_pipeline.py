@@ -150,3 +150,38 @@ def test_a_run_failing_midway_keeps_its_rows_and_says_so(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["completed"] is False and s["frames"] == 10 and "camera unplugged" in s["error"]
     assert (out / "annotated.mp4").stat().st_size > 0
+
+
+def _bow_hull(box):
+    """A pointed-bow outline inside an oriented box (the bow at +length/2)."""
+    cx, cy, length, beam, a = box
+    local = np.array([[0.5, 0.0], [0.2, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.2, -0.5]]) * [length, beam]
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    return local @ rot.T + [cx, cy]
+
+
+def test_exact_ttc_uses_mask_hulls_when_the_detector_gives_them():
+    def scene(t):  # head-on on parallel lines 8 px apart: the box corners overlap laterally, the bows do not
+        b = _head_on(t)
+        b[1, 1] += 8.0
+        return b  # box angles 0 for both; vessel 2's bow (pointing -x) is in its hull only
+
+    class HullDetector(BoxDetector):
+        def __call__(self, image, frame):
+            d = super().__call__(image, frame)
+            b = d.boxes.copy()
+            hulls = [_bow_hull(b[0]), _bow_hull(np.r_[b[1, :4], np.pi])]
+            return hw.Detections(boxes=d.boxes, scores=d.scores, classes=d.classes, hulls=hulls)
+
+    frames = _frames(np.arange(0, 2.0, 0.1))
+    with_hulls = list(Pipeline(detector=HullDetector(scene), tracker=Tracker(camera_motion=False)).run(frames))
+    boxes_only = list(Pipeline(detector=HullDetector(scene), tracker=Tracker(camera_motion=False),
+                               use_hulls=False).run(frames))
+    t_last = frames[-1].time
+    b = scene(t_last)
+    truth_hull = hw.ttc.ttc_polygons([_bow_hull(b[0]), _bow_hull(np.r_[b[1, :4], np.pi])],
+                                     np.array([[20.0, 0.0], [-20.0, 0.0]]))[0, 1]
+    truth_box = ttc_matrix(b, np.array([[20.0, 0.0], [-20.0, 0.0]]))[0, 1]
+    assert truth_hull > truth_box + 0.1, (truth_hull, truth_box)  # the shapes matter here
+    assert with_hulls[-1].collisions.ttc[0] == pytest.approx(truth_hull, abs=0.05)
+    assert boxes_only[-1].collisions.ttc[0] == pytest.approx(truth_box, abs=0.05)

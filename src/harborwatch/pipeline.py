@@ -13,9 +13,15 @@ timings)``.  Per frame:
    Kalman prediction for at most the tracker's ``report_lost_s``, unless ``ttc_on_coasting=False``), all
    pairs at once: :func:`harborwatch.ttc.ttc_matrix` (``return_details=True``: first contact point),
    :func:`harborwatch.ttc.ttc_interval` (5th-95th percentile TTC and probability of contact from the
-   velocity covariances; it is the exact method under sampling, whichever ``ttc_method``), and
+   velocity covariances; it is the exact method on the boxes under sampling, whichever ``ttc_method``), and
    :func:`harborwatch.ttc.cpa` (TCPA s, DCPA px, or m with ``gsd``); pairs with ``ttc <= horizon_s`` are
    reported, ``a < b`` track ids.
+
+**Hulls.**  With ``ttc_method="exact"`` and detections that carry mask hulls (``Detections.hulls``, kept by the
+tracker as ``Tracks.hulls``), the TTC and contact point are those of the hulls
+(:func:`harborwatch.ttc.ttc_polygons`; each hull moved to the track's current box centre; tracks without a hull
+use their box); a box reaches another box before the pointed bow inside it does.  The truth-noise detector
+gives boxes only.
 
 **Stationary vessels and the corner method.**  ``corner`` takes a vessel's direction from its velocity, so a
 moored vessel's noisy near-zero velocity would turn its box at random.  For ``corner`` a track whose speed is
@@ -165,13 +171,14 @@ class Pipeline:
     ``harborwatch.Tracker()``); ``gsd`` m/px or None; ``ttc_method`` ``"exact"`` or ``"corner"``;
     ``horizon_s`` s, the longest TTC reported; ``appearance`` encoder ``(image, boxes) -> (N, D)`` or None;
     ``interval_samples`` velocity samples per pair for ``ttc_low/high``; ``stationary_speed_px_s`` and
-    ``stationary_sigmas`` the speed floor of the corner method; ``ttc_on_coasting`` include coasting tracks.
+    ``stationary_sigmas`` the speed floor of the corner method; ``ttc_on_coasting`` include coasting tracks;
+    ``use_hulls`` exact TTC on the tracks' mask hulls when the detector gives them.
     """
 
     def __init__(self, detector: Optional[Detector] = None, tracker: Any = None, gsd: Optional[float] = None,
                  ttc_method: str = "exact", horizon_s: float = 60.0, appearance: Any = None, *,
                  interval_samples: int = 64, stationary_speed_px_s: float = 0.5, stationary_sigmas: float = 2.0,
-                 ttc_on_coasting: bool = True) -> None:
+                 ttc_on_coasting: bool = True, use_hulls: bool = True) -> None:
         from harborwatch.ttc import METHODS
 
         if ttc_method not in METHODS:
@@ -194,6 +201,7 @@ class Pipeline:
         self.stationary_speed_px_s = float(stationary_speed_px_s)
         self.stationary_sigmas = float(stationary_sigmas)
         self.ttc_on_coasting = bool(ttc_on_coasting)
+        self.use_hulls = bool(use_hulls)
         self.bad_detections = 0
 
     # ------------------------------------------------------------------ per frame
@@ -265,6 +273,29 @@ class Pipeline:
             ok &= np.isin(status, allowed)
         return np.flatnonzero(ok)
 
+    @staticmethod
+    def _hull_shapes(tracks: Tracks, idx: np.ndarray) -> Optional[list]:
+        """Outlines for the exact TTC: each track's last mask hull moved to its current box centre (the hull's
+        own minimum-area box centre onto the track's), its box polygon where it has no usable hull; None when
+        no track has a hull (then the boxes are used directly)."""
+        if tracks.hulls is None:
+            return None
+        from harborwatch.geometry import box_corners, min_area_box
+
+        corners = box_corners(tracks.boxes[idx]).reshape(-1, 4, 2)
+        shapes, any_hull = [], False
+        for k, i in enumerate(idx):
+            hull = tracks.hulls[i]
+            h = None if hull is None else np.asarray(hull, np.float64).reshape(-1, 2)
+            if h is not None and len(h) >= 3 and np.isfinite(h).all():
+                ref = min_area_box(h)
+                if np.isfinite(ref).all() and ref[3] > 0:
+                    shapes.append(h + (tracks.boxes[i, :2] - ref[:2]))
+                    any_hull = True
+                    continue
+            shapes.append(corners[k])
+        return shapes if any_hull else None
+
     def collisions(self, tracks: Tracks) -> Collisions:
         """The pairs of ``tracks`` on a collision course within ``horizon_s`` (module docstring)."""
         from harborwatch.ttc import cpa, ttc_interval, ttc_matrix
@@ -281,7 +312,13 @@ class Pipeline:
         if self.ttc_method == "corner":
             still = stationary_mask(vel, cov, self.stationary_speed_px_s, self.stationary_sigmas)
             vel_ttc = np.where(still[:, None], 0.0, vel)
-        res = ttc_matrix(boxes, vel_ttc, method=self.ttc_method, return_details=True, horizon_s=self.horizon_s)
+        shapes = self._hull_shapes(tracks, idx) if self.ttc_method == "exact" and self.use_hulls else None
+        if shapes is not None:
+            from harborwatch.ttc import ttc_polygons
+
+            res = ttc_polygons(shapes, vel_ttc, horizon_s=self.horizon_s, return_details=True)
+        else:
+            res = ttc_matrix(boxes, vel_ttc, method=self.ttc_method, return_details=True, horizon_s=self.horizon_s)
         ii, jj = np.triu_indices(len(idx), 1)
         t = res.ttc[ii, jj]
         hit = np.isfinite(t) & (t >= 0) & (t <= self.horizon_s)

@@ -11,8 +11,11 @@
   contact point in px;
 * ``annotated.mp4`` (optional) the frames as drawn by the caller;
 * ``summary.json`` written when the writer opens (``"completed": false``) and again on :meth:`RunWriter.close`
-  with the figures (frames, seconds, fps, stage timings' medians in ms, warnings, detector, method, gsd,
-  units) and ``completed`` true or false (with ``error``).
+  with ``completed`` true or false (with ``error``) and the figures: ``frames`` processed, ``seconds`` wall
+  time of the run and ``fps`` = frames / seconds (end-to-end throughput), ``video_seconds`` the span of the
+  frame timestamps, ``source_fps`` the input's nominal rate, ``stage_ms_median`` the median ms per frame of
+  each stage (read, detect, track, ttc, draw, write, total), ``warnings`` (lines), ``detector``, ``method``,
+  ``gsd`` (m/px or null) and ``units`` of the columns.
 
 Floats: times and TTCs with 9 decimals (1e-9 s), positions and sizes 6 decimals (1e-6 px), angles 9; ``inf``
 and ``nan`` spelt so (pandas reads both).  Example::

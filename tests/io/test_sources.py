@@ -165,3 +165,15 @@ def test_damaged_frames_mid_video_are_counted_and_skipped(tmp_path):
     idx = [f.index for f in frames]
     assert idx == sorted(set(idx)) and idx[-1] == 29  # the frames after the damage keep their positions
     np.testing.assert_allclose([f.time for f in frames], np.array(idx) / 10.0, atol=1e-6)
+
+
+def test_insane_container_timestamps_fall_back_to_index_over_fps(tmp_path):
+    path = _write_video(tmp_path / "v.mp4", n=8, fps=10.0)
+    src = open_source(path)
+    # frame 0's stamp (0 ms) was read on opening; frames 1-7 get: ok, backwards, NaN, negative, repeat of the
+    # fallback clock, backwards again, ok
+    clock = iter([100.0, 50.0, float("nan"), -5.0, 400.0, 400.0, 700.0])
+    src._container_ms = lambda: next(clock)
+    times = [f.time for f in src]
+    np.testing.assert_allclose(times, np.arange(8) / 10.0, atol=1e-9)
+    assert src.warnings["bad_timestamps"] == 5

@@ -4,13 +4,16 @@ Scenario for the end-to-end tests: all-vs-all, seed 0, 150 frames at 15 fps (the
 designed collisions happen) rendered at 640 x 360 (0.4 m/px) to keep the test fast.  Bounds were measured on
 this scenario with truth-noise detector seeds 0-3 (see the report of engineer P1):
 
-* MOTA 90.2-91.6 -> assert > 85;
+* MOTA 89.6-91.6 -> assert > 85;
 * TTC mean |error| against the true oriented boxes (``ttc_box``, what a box-based TTC can reach) on frames
-  from t >= 1 s (tracks confirmed after 3 frames, Kalman velocity settled): per pair 0.06-0.57 s -> assert
-  < 0.7 s per pair, pooled over the pairs 0.25-0.33 s -> assert < 0.45 s;  against the hull outlines (the
-  paper's truth) per pair up to 0.89 s (box corners reach before a pointed bow) -> assert < 1.0 s;
+  from t >= 1 s (tracks confirmed after 3 frames, Kalman velocity settled): per pair 0.06-0.63 s -> assert
+  < 0.8 s per pair, pooled over the pairs 0.25-0.37 s -> assert < 0.45 s; the error grows with the TTC
+  (velocity error x distance), so also the median relative error |e| / TTC (truth TTC > 0.5 s) 10.7-11.2 %
+  -> assert < 15 %;  against the hull outlines (the paper's truth) per pair up to 0.91 s (box corners reach
+  before a pointed bow) -> assert < 1.1 s;
 * missed estimations from t >= 1 s: 0-6 of 29-111 frames per pair -> assert <= 10 %;
 * false alarms whose predicted contact lies inside the scenario (before 10 s): 0-1 frames -> assert <= 3.
+Measured again after the tracker's camera-motion change of 06:29 UTC (the ranges include both).
 """
 
 from __future__ import annotations
@@ -85,8 +88,8 @@ def test_ttc_and_mot_against_truth(run_dir, scenario, capsys):
     mapping = mot_metrics_dirs(run_dir, scenario).mapping
     col = pd.read_csv(run_dir / "collisions.csv")
     truth = pd.read_csv(scenario / "truth" / "ttc.csv")
-    pooled = []
-    for column, per_pair_bound in (("ttc_box", 0.7), ("ttc", 1.0)):
+    pooled, relative = [], []
+    for column, per_pair_bound in (("ttc_box", 0.8), ("ttc", 1.1)):
         table = match_estimates(col, truth, mapping, truth_column=column)
         late = table[table["time"] >= 1.0]
         assert {(a, b) for a, b in zip(late["truth_a"], late["truth_b"])} == COLLIDING
@@ -96,7 +99,10 @@ def test_ttc_and_mot_against_truth(run_dir, scenario, capsys):
             assert err.mean() < per_pair_bound, (column, a, b, err.mean())
             if column == "ttc_box":
                 pooled.append(err.to_numpy())
+                sure = g[g["truth_ttc"] > 0.5].dropna(subset=["est_ttc"])
+                relative.append(((sure["est_ttc"] - sure["truth_ttc"]).abs() / sure["truth_ttc"]).to_numpy())
     assert np.concatenate(pooled).mean() < 0.45
+    assert np.median(np.concatenate(relative)) < 0.15
 
     # no warnings for pairs that never collide, where the truth can tell (contact predicted before 10 s)
     lut = {(f, t): g for f, t, g in zip(mapping["frame"], mapping["track_id"], mapping["truth_id"])}

@@ -34,6 +34,8 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
+from ..io.tables import read_csv_checked, require_columns
+
 BOX_COLUMNS: tuple[str, ...] = ("cx", "cy", "length", "beam", "angle")
 TRACK_COLUMNS: tuple[str, ...] = ("frame", "id", *BOX_COLUMNS)
 TRUTH_COLUMNS: tuple[str, ...] = ("frame", "id", *BOX_COLUMNS, "visibility")
@@ -45,15 +47,9 @@ IouFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 # ----------------------------------------------------------------------------------------------- inputs
-def _require_columns(df: pd.DataFrame, columns: Sequence[str], what: str) -> None:
-    missing = [c for c in columns if c not in df.columns]
-    if missing:
-        raise ValueError(f"{what} lacks column(s) {', '.join(missing)}; has {', '.join(map(str, df.columns))}")
-
-
 def _clean(df: pd.DataFrame, columns: Sequence[str], what: str) -> pd.DataFrame:
     """Copy of ``df`` with integer ``frame``/``id`` and float box columns; rows without frame/id dropped."""
-    _require_columns(df, columns, what)
+    require_columns(df, columns, what)
     out = df.loc[:, list(columns)].copy()
     for c in columns:
         out[c] = pd.to_numeric(out[c], errors="coerce")
@@ -460,21 +456,6 @@ def pool(results: Sequence[Union[MotResult, dict]]) -> dict:
 
 
 # ----------------------------------------------------------------------------------------------- files
-def read_csv_checked(path: Union[str, Path], columns: Sequence[str], what: str) -> pd.DataFrame:
-    """Read a CSV file and check its columns; one-line ``ValueError``/``FileNotFoundError`` on bad input."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{what} file not found: {path}")
-    try:
-        df = pd.read_csv(path)
-    except pd.errors.EmptyDataError:
-        df = pd.DataFrame(columns=list(columns))
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{what} file {path} is not a readable CSV: {str(exc).splitlines()[0]}") from None
-    _require_columns(df, columns, f"{what} file {path}")
-    return df
-
-
 def mot_metrics_dirs(run_dir: Union[str, Path], truth_dir: Union[str, Path], **kwargs) -> MotResult:
     """:func:`mot_metrics` of ``run_dir/tracks.csv`` against ``truth_dir/[truth/]objects.csv``.
 

@@ -49,6 +49,8 @@ from typing import Mapping, Optional, Union
 import numpy as np
 import pandas as pd
 
+from ..io.tables import read_csv_checked, require_columns
+
 __all__ = ["TRUTH_COLUMNS", "COLLISION_COLUMNS", "mapping_frame", "match_estimates", "ttc_errors", "evaluate_ttc"]
 
 #: Columns required of ``truth/ttc.csv`` and of a run's ``collisions.csv`` (DESIGN.md).
@@ -58,12 +60,6 @@ COLLISION_COLUMNS: tuple[str, ...] = ("frame", "time", "a", "b", "ttc", "ttc_low
 _NEEDED_COLLISION = ("frame", "a", "b", "ttc")  # what the evaluation reads
 
 MappingLike = Union[pd.DataFrame, Mapping, None]
-
-
-def _require(df: pd.DataFrame, columns, what: str) -> None:
-    missing = [c for c in columns if c not in df.columns]
-    if missing:
-        raise ValueError(f"{what} lacks column(s) {', '.join(missing)}")
 
 
 def _ints(series: pd.Series) -> np.ndarray:
@@ -83,7 +79,7 @@ def mapping_frame(mapping: MappingLike) -> Optional[pd.DataFrame]:
     if mapping is None:
         return None
     if isinstance(mapping, pd.DataFrame):
-        _require(mapping, ("frame", "track_id", "truth_id"), "mapping")
+        require_columns(mapping, ("frame", "track_id", "truth_id"), "mapping")
         df = pd.DataFrame({k: _ints(mapping[k]) for k in ("frame", "track_id", "truth_id")})
     else:
         items = list(dict(mapping).items())
@@ -99,7 +95,7 @@ def mapping_frame(mapping: MappingLike) -> Optional[pd.DataFrame]:
 def _truth_pairs(truth: pd.DataFrame, column: str) -> pd.DataFrame:
     """Truth rows as ``frame, time, truth_a, truth_b, truth_ttc`` (a < b), finite TTC >= 0 only; also the set
     of pairs that collide."""
-    _require(truth, ("frame", "time", "a", "b", column), "truth")
+    require_columns(truth, ("frame", "time", "a", "b", column), "truth")
     a, b = _ints(truth["a"]), _ints(truth["b"])
     df = pd.DataFrame({"frame": _ints(truth["frame"]), "time": _floats(truth["time"]),
                        "truth_a": np.minimum(a, b), "truth_b": np.maximum(a, b),
@@ -115,7 +111,7 @@ def _truth_pairs(truth: pd.DataFrame, column: str) -> pd.DataFrame:
 def _estimates(collisions: pd.DataFrame, mapping: Optional[pd.DataFrame]) -> tuple[pd.DataFrame, dict]:
     """Collision rows mapped to truth ids: ``frame, truth_a, truth_b, est_ttc`` (smallest per key), and the
     counts of unmapped and invalid rows."""
-    _require(collisions, _NEEDED_COLLISION, "collisions")
+    require_columns(collisions, _NEEDED_COLLISION, "collisions")
     frame, ta, tb = _ints(collisions["frame"]), _ints(collisions["a"]), _ints(collisions["b"])
     ttc = _floats(collisions["ttc"])
     with np.errstate(invalid="ignore"):
@@ -202,23 +198,6 @@ def ttc_errors(collisions: pd.DataFrame, truth: pd.DataFrame, mapping: MappingLi
     }
 
 
-def _read(path: Union[str, Path], columns, what: str) -> pd.DataFrame:
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{what} file not found: {path}")
-    try:
-        df = pd.read_csv(path)
-    except pd.errors.EmptyDataError:
-        df = pd.DataFrame(columns=list(columns))
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{what} file {path} is not a readable CSV: {str(exc).splitlines()[0]}") from None
-    try:
-        _require(df, columns, f"{what} file {path}")
-    except ValueError as exc:
-        raise ValueError(str(exc)) from None
-    return df
-
-
 def evaluate_ttc(collisions_csv: Union[str, Path], truth_csv: Union[str, Path], mapping: MappingLike = None,
                  truth_column: str = "ttc") -> dict:
     """:func:`ttc_errors` of a run's ``collisions.csv`` against ``truth/ttc.csv`` (paths).
@@ -226,6 +205,6 @@ def evaluate_ttc(collisions_csv: Union[str, Path], truth_csv: Union[str, Path], 
     Missing files raise ``FileNotFoundError``, unreadable ones or missing columns a one-line ``ValueError``;
     an empty file (header only or nothing) is an empty table.
     """
-    collisions = _read(collisions_csv, _NEEDED_COLLISION, "collisions")
-    truth = _read(truth_csv, ("frame", "time", "a", "b", truth_column), "truth TTC")
+    collisions = read_csv_checked(collisions_csv, _NEEDED_COLLISION, "collisions")
+    truth = read_csv_checked(truth_csv, ("frame", "time", "a", "b", truth_column), "truth TTC")
     return ttc_errors(collisions, truth, mapping, truth_column)

@@ -67,7 +67,7 @@ import numpy as np
 
 from harborwatch.geometry.boxes import box_corners
 from harborwatch.geometry.polygon import clip_convex, polygon_centroid
-from harborwatch.ttc.exact import candidate_pairs
+from harborwatch.ttc.exact import candidate_pairs, check_inputs
 from harborwatch.ttc.result import TTCResult
 
 __all__ = ["EVENTS", "ttc_matrix_corner", "ttc_pairs_corner"]
@@ -96,16 +96,7 @@ _MIRROR_SIDE = np.array([0, 3, 2, 1])  # ... and right<->left (corner k = A, B, 
 
 def _prepare(boxes, velocities, min_speed: float):
     """Per-vessel model: centre (N, 2), direction θ (N,), speed (N,), half length/beam (N,), valid (N,)."""
-    b = np.asarray(boxes, dtype=np.float64)
-    v = np.asarray(velocities, dtype=np.float64)
-    if b.size == 0:
-        b = b.reshape(0, 5)
-    if v.size == 0:
-        v = v.reshape(0, 2)
-    if b.ndim != 2 or b.shape[1] != 5:
-        raise ValueError(f"boxes must have shape (N, 5), got {b.shape}")
-    if v.ndim != 2 or v.shape[1] != 2 or len(v) != len(b):
-        raise ValueError(f"velocities must have shape ({len(b)}, 2), got {v.shape}")
+    b, v = check_inputs(boxes, velocities)
     valid = np.isfinite(b).all(axis=1) & np.isfinite(v).all(axis=1)
     b = np.where(valid[:, None], b, 0.0)
     v = np.where(valid[:, None], v, 0.0)

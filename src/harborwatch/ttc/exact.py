@@ -60,7 +60,9 @@ def _triu_mask(n: int) -> np.ndarray:
     return m
 
 
-def _as_inputs(boxes, velocities) -> tuple[np.ndarray, np.ndarray]:
+def check_inputs(boxes, velocities) -> tuple[np.ndarray, np.ndarray]:
+    """``boxes`` as float (N, 5) and ``velocities`` as float (N, 2); empty inputs reshaped; one-line
+    ``ValueError`` for any other shape.  Shared by every TTC method."""
     b = np.asarray(boxes, dtype=np.float64)
     v = np.asarray(velocities, dtype=np.float64)
     if b.size == 0:
@@ -268,7 +270,7 @@ def ttc_exact(boxes, velocities, horizon_s: float = np.inf, return_details: bool
     >>> ttc_exact(b, np.array([[5.0, 0], [-5.0, 0]])).round(6).tolist()
     [[inf, 2.0], [2.0, inf]]
     """
-    b, v = _as_inputs(boxes, velocities)
+    b, v = check_inputs(boxes, velocities)
     n = len(b)
     out = np.full((n, n), np.inf)
     with np.errstate(invalid="ignore", over="ignore"):

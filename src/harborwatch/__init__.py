@@ -7,8 +7,7 @@ Stages are imported lazily so that ``import harborwatch`` stays light.
 
 from __future__ import annotations
 
-import importlib
-
+from ._lazy import lazy_getattr
 from .types import CLASSES, TRACK_STATUS, Collisions, Detections, Frame, Tracks, class_index
 
 __version__ = "0.1.0"
@@ -23,19 +22,11 @@ _LAZY = {
     "track": ("harborwatch.track", None),
     "eval": ("harborwatch.eval", None),
     "evaluate": ("harborwatch.eval", "evaluate"),
-    "Detector": ("harborwatch.detect", "Detector"),
     "Pipeline": ("harborwatch.pipeline", "Pipeline"),
 }
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        module_name, attr = _LAZY[name]
-        module = importlib.import_module(module_name)
-        value = module if attr is None else getattr(module, attr)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'harborwatch' has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 
 def __dir__():

@@ -17,22 +17,19 @@ True
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
+
+from .._lazy import lazy_getattr
 
 __all__ = ["simulate", "build_scenario", "list_presets", "Scenario", "ScenarioError", "World", "VesselSpec",
            "Motion", "Camera", "CameraPath"]
 
-_LAZY = {"Scenario": "scenarios", "ScenarioError": "scenarios", "World": "world", "VesselSpec": "world",
-         "Motion": "world", "Camera": "camera", "CameraPath": "camera"}
+_LAZY = {"Scenario": (".scenarios", "Scenario"), "ScenarioError": (".scenarios", "ScenarioError"),
+         "World": (".world", "World"), "VesselSpec": (".world", "VesselSpec"), "Motion": (".world", "Motion"),
+         "Camera": (".camera", "Camera"), "CameraPath": (".camera", "CameraPath")}
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 
 def build_scenario(preset: str, seed: int = 0, **options):

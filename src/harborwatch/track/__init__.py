@@ -9,8 +9,7 @@ Hungarian), :mod:`.motion` (camera-motion compensation), :mod:`.offline` (RTS sm
 
 from __future__ import annotations
 
-import importlib
-
+from .._lazy import lazy_getattr
 from .kalman import CHI2_95_5, KalmanParams
 from .motion import CameraMotion, CMCParams, transform_boxes
 from .tracker import Tracker, TrackerParams
@@ -28,15 +27,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        module_name, attr = _LAZY[name]
-        module = importlib.import_module(module_name)
-        value = module if attr is None else getattr(module, attr)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'harborwatch.track' has no attribute {name!r}")
-
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 __all__ = ["Tracker", "TrackerParams", "KalmanParams", "CHI2_95_5", "CameraMotion", "CMCParams",
            "transform_boxes", *_LAZY]

@@ -5,18 +5,13 @@ Nothing heavy is imported here; matplotlib loads only when a plot is made (with 
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_getattr
+_LAZY = {name: (f".{module}", name) for name, module in {
+    "plot_ttc_vs_truth": "plots", "ttc_series": "plots",
+    "draw_frame": "draw", "DrawStyle": "draw", "ttc_colour": "draw", "track_colour": "draw",
+    "format_ttc_label": "draw"}.items()}
 
-_LAZY = {"plot_ttc_vs_truth": "harborwatch.viz.plots", "ttc_series": "harborwatch.viz.plots",
-         "draw_frame": "harborwatch.viz.draw", "DrawStyle": "harborwatch.viz.draw",
-         "ttc_colour": "harborwatch.viz.draw", "track_colour": "harborwatch.viz.draw",
-         "format_ttc_label": "harborwatch.viz.draw"}
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'harborwatch.viz' has no attribute {name!r}")
-
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 __all__ = list(_LAZY)

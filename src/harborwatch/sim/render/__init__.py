@@ -12,24 +12,17 @@ The renderer module (OpenCV-heavy) is imported lazily on first use of its names.
 
 from __future__ import annotations
 
-import importlib
-
+from ..._lazy import lazy_getattr
 from .environment import WATER_PALETTES, Environment, random_environment
 from .occluders import OCCLUDER_KINDS, OCCLUDING_KINDS, OccluderSpec, make_occluders
 
-_LAZY = {
+_LAZY = {name: (f".{module}", name) for name, module in {
     "Renderer": "renderer", "RenderedFrame": "renderer", "RenderOptions": "renderer",
     "label_polygon": "labels", "fill_label": "labels", "LABEL_SHIFT": "labels",
-}
+}.items()}
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 __all__ = ["Environment", "random_environment", "WATER_PALETTES", "OccluderSpec", "make_occluders",
            "OCCLUDER_KINDS", "OCCLUDING_KINDS", *_LAZY]

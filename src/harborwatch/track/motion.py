@@ -52,9 +52,10 @@ class CMCParams:
 
     max_side: int = 640          # work image's longest side, px
     max_corners: int = 400
-    quality: float = 0.01        # goodFeaturesToTrack quality level
+    quality: float = 0.001       # goodFeaturesToTrack quality level
     min_distance: float = 8.0    # between corners, px of the work image
-    min_texture: float = 4.0     # local grey std (0-255) a corner's neighbourhood needs
+    min_texture: float = 0.3     # local grey std a corner's neighbourhood needs, grey levels (0-255) before the
+                                 # band-pass's gain
     texture_window: int = 9      # px of the work image
     box_dilate: float = 1.4      # masked boxes grow by this factor (wakes, blur)
     max_fb_error: float = 1.0    # forward-backward flow consistency, px of the work image
@@ -62,6 +63,14 @@ class CMCParams:
     min_inliers: int = 12
     rekey_fraction: float = 0.2  # new keyframe when fewer corners agree than this part of its first fit's
     model: str = "similarity"    # "similarity" (rotation, scale, shift) or "homography" (8 dof)
+    despeckle: int = 3           # grey opening kernel, px of the work image (0: off): removes glint speckle
+    clip_bright: float = 255.0   # grey levels above are clipped
+    band: tuple = (2.0, 16.0, 20.0)  # (sigma_fine, sigma_coarse px of the work image, gain): difference of
+                                     # Gaussians; () off
+    bright_mask: float = 8.0     # no corners within bright_dilate px of pixels this much above the median grey
+                                 # (foam, wakes, glint patches; 0 off)
+    bright_dilate: int = 15      # px of the work image
+    lk_window: int = 21          # Lucas-Kanade window, px of the work image
 
 
 _EYE = np.eye(3)
@@ -191,6 +200,25 @@ class CameraMotion:
         if scale < 1.0:
             gray = cv2.resize(gray, (max(int(round(w * scale)), 1), max(int(round(h * scale)), 1)),
                               interpolation=cv2.INTER_AREA)
+        p = self.params
+        self._bright = None
+        if p.bright_mask > 0:
+            b = (gray > np.median(gray) + p.bright_mask).astype(np.uint8)
+            # thin bright structure only (foam trails, wake arms, glint): wide bright areas (quays, land,
+            # moored hulls) survive an opening with a bright_dilate-wide disc and are kept
+            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (p.bright_dilate, p.bright_dilate))
+            b = cv2.subtract(b, cv2.morphologyEx(b, cv2.MORPH_OPEN, k))
+            self._bright = cv2.dilate(b, np.ones((p.bright_dilate, p.bright_dilate), np.uint8))
+        if p.clip_bright < 255:
+            gray = np.minimum(gray, np.uint8(p.clip_bright))
+        if p.despeckle > 1:
+            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (p.despeckle, p.despeckle))
+            gray = cv2.morphologyEx(gray, cv2.MORPH_OPEN, k)
+        if p.band:
+            s1, s2, gain = p.band
+            g = gray.astype(np.float32)
+            d = cv2.GaussianBlur(g, (0, 0), s1) - cv2.GaussianBlur(g, (0, 0), s2)
+            gray = np.clip(d * gain + 128.0, 0, 255).astype(np.uint8)
         return gray, scale
 
     def _feature_mask(self, gray: np.ndarray, exclude_boxes: np.ndarray, scale: float) -> np.ndarray:
@@ -198,7 +226,10 @@ class CameraMotion:
         g = gray.astype(np.float32)
         k = (p.texture_window, p.texture_window)
         var = cv2.blur(g * g, k) - cv2.blur(g, k) ** 2
-        mask = np.where(var > p.min_texture ** 2, 255, 0).astype(np.uint8)
+        thr = p.min_texture * (p.band[2] if p.band else 1.0)      # in grey levels of the unfiltered image
+        mask = np.where(var > thr ** 2, 255, 0).astype(np.uint8)
+        if getattr(self, "_bright", None) is not None and self._bright.shape == mask.shape:
+            mask[self._bright > 0] = 0
         return cv2.bitwise_and(mask, _box_mask(gray.shape, exclude_boxes, scale, p.box_dilate))
 
     def _corners(self, gray: np.ndarray, boxes: np.ndarray) -> np.ndarray | None:
@@ -216,9 +247,9 @@ class CameraMotion:
         g = S @ guess @ np.linalg.inv(S)                 # work-image version of the guess
         init = apply(g, src_pts.reshape(-1, 2)).astype(np.float32).reshape(-1, 1, 2)
         flags = cv2.OPTFLOW_USE_INITIAL_FLOW
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(src_img, dst_img, src_pts, init.copy(), winSize=(21, 21), maxLevel=3,
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(src_img, dst_img, src_pts, init.copy(), winSize=(p.lk_window, p.lk_window), maxLevel=3,
                                               flags=flags)
-        back, st2, _ = cv2.calcOpticalFlowPyrLK(dst_img, src_img, nxt, src_pts.copy(), winSize=(21, 21),
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(dst_img, src_img, nxt, src_pts.copy(), winSize=(p.lk_window, p.lk_window),
                                                 maxLevel=3, flags=flags)
         src = src_pts.reshape(-1, 2) / sc
         dst = nxt.reshape(-1, 2) / sc

@@ -1,0 +1,68 @@
+"""Camera-motion compensation against the simulator's exact water-plane homography.
+
+The true map of the water plane from the first image to the frame at ``t`` is
+``H(t) @ inv(H(0))`` (``scenario.camera.homography``: world m -> px).  Frames are rendered directly
+(``Renderer.render``), one second (31 frames at 30 fps) per scenario, moving vessels' boxes masked.
+
+Bounds, from measurements on these renders (seed 0, 1280 x 720; mean over a 9 x 6 grid of image points):
+* moving-uav (flying, yawing, tilted drone; the image moves ~20 px in this second): worst frame 3.3 px
+  with the pre-filtered similarity fit (before it: 8-20 px, the estimate followed the scrolling glint and
+  shimmer); bound 4.5 px, and at most a quarter of the uncompensated error at t = 1 s.
+* static-1 (hovering jitter): worst frame 0.57 px (before: 1.3 px); bound 1.0 px.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+from harborwatch.sim import build_scenario
+from harborwatch.sim.render import Renderer
+from harborwatch.track.motion import CameraMotion, apply
+
+
+def _moving_boxes(sc, t: float) -> np.ndarray:
+    """Oriented boxes (K, 5) in image px of the vessels that move at ``t``."""
+    out = []
+    for v in sc.world.vessels:
+        x, y, hd = v.motion.pose(t)
+        x1, y1, _ = v.motion.pose(t + 0.1)
+        if np.hypot(x1 - x, y1 - y) < 0.005:
+            continue
+        c, s = np.cos(hd), np.sin(hd)
+        px = sc.camera.project(v.outline @ np.array([[c, -s], [s, c]]).T + [x, y], t)
+        (cx, cy), (w, h), a = cv2.minAreaRect(px.astype(np.float32))
+        if w < h:
+            w, h, a = h, w, a + 90.0
+        out.append([cx, cy, w, h, np.deg2rad(a)])
+    return np.array(out, float).reshape(-1, 5)
+
+
+def _errors(preset: str, frames: int = 31) -> tuple[np.ndarray, float]:
+    """Per-frame mean reprojection error (px) of the estimate, and the uncompensated error at the end."""
+    sc = build_scenario(preset, seed=0)
+    r = Renderer(sc.world, sc.camera, seed=0)
+    cm = CameraMotion()
+    gx, gy = np.meshgrid(np.linspace(0, sc.width - 1, 9), np.linspace(0, sc.height - 1, 6))
+    grid = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    H0inv = np.linalg.inv(sc.camera.homography(0.0))
+    errs = []
+    for k in range(frames):
+        t = k / sc.fps
+        A, ok = cm.step(r.render(t, k).image, _moving_boxes(sc, t))
+        assert ok
+        true = apply(sc.camera.homography(t) @ H0inv, grid)
+        errs.append(float(np.linalg.norm(apply(A, grid) - true, axis=1).mean()))
+    return np.array(errs), float(np.linalg.norm(true - grid, axis=1).mean())
+
+
+def test_moving_uav_follows_the_water_plane():
+    errs, none = _errors("moving-uav")
+    assert none > 10.0                          # the drone really moved the image
+    assert errs.max() < 4.5
+    assert errs[-1] < 0.25 * none
+
+
+@pytest.mark.parametrize("preset", ["static-1"])
+def test_hovering_jitter_is_sub_pixel(preset):
+    errs, _ = _errors(preset)
+    assert errs.max() < 1.0

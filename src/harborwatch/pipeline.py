@@ -108,11 +108,21 @@ class TruthNoiseDetector:
 
     ``scenario_dir`` a folder written by ``harborwatch simulate``; ``seed`` of the noise; ``model`` a
     :class:`harborwatch.track.noise.NoiseModel` (its defaults otherwise).
+
+    ``hulls=True`` (default): like a mask detector, each vessel detection also carries its instance hull --
+    the exact projected hull outline of the vessel at the frame time, jittered with its box's own noise
+    (so box and hull agree), convex.  The outlines come from the world rebuilt from ``scenario.json``
+    (``build_scenario(preset, seed, **options)``, deterministic); an outline is used only where its
+    minimum-area box matches the truth row (centre within ``0.5 px + 1 %`` of the length), others get no
+    hull (counted in ``hull_mismatches``).  When the world cannot be rebuilt (an older or edited
+    ``scenario.json``) the detector falls back to boxes only and says so in :attr:`warnings`.  The boxes are
+    identical with ``hulls=False`` (the old, boxes-only behaviour): the hulls use no random draws.
+    :attr:`has_hulls` says which one it is.
     """
 
     label = TRUTH_NOISE_LABEL
 
-    def __init__(self, scenario_dir: Union[str, Path], seed: int = 0, model: Any = None) -> None:
+    def __init__(self, scenario_dir: Union[str, Path], seed: int = 0, model: Any = None, hulls: bool = False) -> None:
         import pandas as pd
 
         from harborwatch.io.sources import read_scenario_meta
@@ -136,26 +146,76 @@ class TruthNoiseDetector:
         except (KeyError, TypeError, ValueError):
             raise ValueError(f"{folder / 'scenario.json'} lacks a valid fps and frames") from None
         self.warnings: list[str] = []
-        occluders = self._occluders(meta)
+        self.hull_mismatches = 0
+        scenario = self._rebuild(meta, hulls or bool(meta.get("occluders")))
+        occluders = self._occluders(meta, scenario)
+        outlines = None
+        if hulls and scenario is not None:
+            outlines = self._outline_source(scenario)
+        elif hulls:
+            self.warnings.append("truth-noise detector: boxes only, no hulls (the world could not be rebuilt "
+                                 "from scenario.json)")
         size = (int(meta.get("width", 0)), int(meta.get("height", 0))) if meta.get("width") else None
         frames = [(k, k / fps) for k in range(n)]
         made = detections_from_truth(truth, seed=seed, model=model or NoiseModel(), occluders=occluders,
-                                     image_size=size, frames=frames)
+                                     image_size=size, frames=frames, outlines=outlines)
         self._by_frame = {k: d for k, _, d in made}
         self.seed = seed
+        self.has_hulls = outlines is not None
+        if self.hull_mismatches:
+            self.warnings.append(f"truth-noise detector: {self.hull_mismatches} truth rows without a hull (the "
+                                 "rebuilt outline does not match the truth box)")
 
-    def _occluders(self, meta: dict) -> list:
-        """The scenario's occluders (birds, drones: false positives), rebuilt from its preset and options."""
-        if not meta.get("occluders"):
-            return []
+    def _rebuild(self, meta: dict, wanted: bool) -> Any:
+        """The scenario rebuilt from its preset, seed and options (None, with a counted reason, if it fails)."""
+        if not wanted:
+            return None
         try:
             from harborwatch.sim import build_scenario
 
             opts = {k: v for k, v in (meta.get("options") or {}).items() if v is not None}
-            return list(build_scenario(meta["preset"], seed=int(meta["seed"]), **opts).world.occluders)
-        except Exception as exc:  # an older or edited scenario.json: clutter only, and say so
-            self.warnings.append(f"truth-noise detector: occluder false positives off ({type(exc).__name__})")
+            return build_scenario(meta["preset"], seed=int(meta["seed"]), **opts)
+        except Exception as exc:  # an older or edited scenario.json: no occluders and no hulls, and say so
+            self.rebuild_error = f"{type(exc).__name__}: {' '.join(str(exc).split())[:120]}"
+            return None
+
+    def _occluders(self, meta: dict, scenario: Any) -> list:
+        """The scenario's occluders (birds, drones: false positives), from the rebuilt scenario."""
+        if not meta.get("occluders"):
             return []
+        if scenario is None:
+            self.warnings.append("truth-noise detector: occluder false positives off "
+                                 f"({getattr(self, 'rebuild_error', 'no scenario')})")
+            return []
+        return list(scenario.world.occluders)
+
+    def _outline_source(self, scenario: Any) -> Callable:
+        """``outlines(frame, time_s, rows)``: each truth row's projected hull outline (px) at ``time_s``, None
+        where the vessel is unknown or its outline's box does not match the row's box (counted)."""
+        from harborwatch.geometry import min_area_box
+        from harborwatch.sim.truth import projected_outlines
+
+        world, camera = scenario.world, scenario.camera
+        index = {int(v.id): k for k, v in enumerate(world.vessels)}
+
+        def outlines(frame: int, time_s: float, rows: Any) -> list:
+            if not len(rows):
+                return []
+            px = projected_outlines(world, camera, float(rows["time"].iloc[0]))
+            out = []
+            for vid, cx, cy, length in rows[["id", "cx", "cy", "length"]].to_numpy(np.float64):
+                k = index.get(int(vid)) if np.isfinite(vid) else None
+                p = None if k is None else px[k]
+                ok = p is not None and np.isfinite(p).all() and len(p) >= 3
+                if ok:
+                    box = min_area_box(p)
+                    ok = bool(np.hypot(box[0] - cx, box[1] - cy) <= 0.5 + 0.01 * abs(length))
+                if not ok and np.isfinite([cx, cy, length]).all():
+                    self.hull_mismatches += 1
+                out.append(p if ok else None)
+            return out
+
+        return outlines
 
     def __call__(self, image_bgr: np.ndarray, frame: Frame) -> Detections:
         d = self._by_frame.get(int(frame.index))
@@ -171,13 +231,15 @@ class Pipeline:
     ``horizon_s`` s, the longest TTC reported; ``appearance`` encoder ``(image, boxes) -> (N, D)`` or None;
     ``interval_samples`` velocity samples per pair for ``ttc_low/high``; ``stationary_speed_px_s`` and
     ``stationary_sigmas`` the speed floor of the corner method; ``ttc_on_coasting`` include coasting tracks;
-    ``use_hulls`` exact TTC on the tracks' mask hulls when the detector gives them.
+    ``use_hulls`` exact TTC on the tracks' mask hulls when the detector gives them; ``min_track_age_s`` and
+    ``max_interval_ratio`` the young-track rule (module docstring).
     """
 
     def __init__(self, detector: Optional[Detector] = None, tracker: Any = None, gsd: Optional[float] = None,
                  ttc_method: str = "exact", horizon_s: float = 60.0, appearance: Any = None, *,
                  interval_samples: int = 64, stationary_speed_px_s: float = 0.5, stationary_sigmas: float = 2.0,
-                 ttc_on_coasting: bool = True, use_hulls: bool = True) -> None:
+                 ttc_on_coasting: bool = True, use_hulls: bool = True, min_track_age_s: float = 0.5,
+                 max_interval_ratio: Optional[float] = None) -> None:
         from harborwatch.ttc import METHODS
 
         if ttc_method not in METHODS:
@@ -201,6 +263,14 @@ class Pipeline:
         self.stationary_sigmas = float(stationary_sigmas)
         self.ttc_on_coasting = bool(ttc_on_coasting)
         self.use_hulls = bool(use_hulls)
+        if not (math.isfinite(float(min_track_age_s)) and float(min_track_age_s) >= 0):
+            raise ValueError(f"min_track_age_s must be a finite number >= 0, got {min_track_age_s!r}")
+        if max_interval_ratio is not None and not (float(max_interval_ratio) > 0):
+            raise ValueError(f"max_interval_ratio must be > 0 or None, got {max_interval_ratio!r}")
+        self.min_track_age_s = float(min_track_age_s)
+        self.max_interval_ratio = None if max_interval_ratio is None else float(max_interval_ratio)
+        self.first_seen: dict[int, float] = {}
+        self.young_suppressed = 0
         self.bad_detections = 0
 
     # ------------------------------------------------------------------ per frame
@@ -223,7 +293,7 @@ class Pipeline:
         t1 = time.perf_counter()
         tracks = self.tracker.update(det, frame.time, frame.image)
         t2 = time.perf_counter()
-        col = self.collisions(tracks)
+        col = self.collisions(tracks, frame.time)
         t3 = time.perf_counter()
         timings = {"detect": 1e3 * (t1 - t0), "track": 1e3 * (t2 - t1), "ttc": 1e3 * (t3 - t2)}
         return FrameResult(frame=frame, detections=det, tracks=tracks, collisions=col, timings=timings)
@@ -240,6 +310,7 @@ class Pipeline:
         elif not hasattr(source, "warnings"):
             source = FrameListSource(source)
         self.source = source
+        self.first_seen = {}
         return self._run(source)
 
     def _run(self, source) -> Iterator[FrameResult]:
@@ -274,12 +345,15 @@ class Pipeline:
 
     @staticmethod
     def _hull_shapes(tracks: Tracks, idx: np.ndarray) -> Optional[list]:
-        """Outlines for the exact TTC: each track's last mask hull moved to its current box centre (the hull's
-        own minimum-area box centre onto the track's), its box polygon where it has no usable hull; None when
-        no track has a hull (then the boxes are used directly)."""
+        """Outlines for the exact TTC: each track's last mask hull laid onto its current box
+        (:func:`harborwatch.track.noise.move_outline` from the hull's own minimum-area box: translation to the
+        box centre, rotation by the turn of the box angle since the mask, the smallest one modulo pi so the
+        mask's bow stays the bow, and stretch to the track's smoothed length and beam, at most 2x), its box
+        polygon where it has no usable hull; None when no track has a hull (then the boxes are used)."""
         if tracks.hulls is None:
             return None
         from harborwatch.geometry import box_corners, min_area_box
+        from harborwatch.track.noise import move_outline
 
         corners = box_corners(tracks.boxes[idx]).reshape(-1, 4, 2)
         shapes, any_hull = [], False
@@ -289,17 +363,30 @@ class Pipeline:
             if h is not None and len(h) >= 3 and np.isfinite(h).all():
                 ref = min_area_box(h)
                 if np.isfinite(ref).all() and ref[3] > 0:
-                    shapes.append(h + (tracks.boxes[i, :2] - ref[:2]))
+                    shapes.append(move_outline(h, ref, tracks.boxes[i], max_scale=2.0))
                     any_hull = True
                     continue
             shapes.append(corners[k])
         return shapes if any_hull else None
 
-    def collisions(self, tracks: Tracks) -> Collisions:
-        """The pairs of ``tracks`` on a collision course within ``horizon_s`` (module docstring)."""
+    def track_ages(self, tracks: Tracks, time_s: float) -> np.ndarray:
+        """(N,) s since each track id was first given to the TTC stage (first seen in :meth:`collisions` with
+        a time), recording the new ids at ``time_s``; a clock going back gives age 0, never negative."""
+        ages = np.zeros(len(tracks))
+        for k, tid in enumerate(tracks.ids.tolist()):
+            t0 = self.first_seen.setdefault(int(tid), float(time_s))
+            ages[k] = max(float(time_s) - t0, 0.0)
+        return ages
+
+    def collisions(self, tracks: Tracks, time_s: Optional[float] = None) -> Collisions:
+        """The pairs of ``tracks`` on a collision course within ``horizon_s`` (module docstring); ``time_s``
+        the frame's time (s), needed by the young-track rule's ``min_track_age_s`` (without it, no age rule)."""
         from harborwatch.ttc import cpa, ttc_interval, ttc_matrix
 
         idx = self.ttc_candidates(tracks)
+        ages = None
+        if time_s is not None and math.isfinite(float(time_s)):
+            ages = self.track_ages(tracks, float(time_s))
         if len(idx) < 2:
             return Collisions.empty(self.ttc_method)
         boxes = tracks.boxes[idx]
@@ -321,12 +408,26 @@ class Pipeline:
         ii, jj = np.triu_indices(len(idx), 1)
         t = res.ttc[ii, jj]
         hit = np.isfinite(t) & (t >= 0) & (t <= self.horizon_s)
+        if ages is not None and self.min_track_age_s > 0:
+            old = ages[idx] >= self.min_track_age_s
+            young = hit & ~(old[ii] & old[jj])
+            self.young_suppressed += int(young.sum())
+            hit &= ~young
         ii, jj, t = ii[hit], jj[hit], t[hit]
         if not len(t):
             return Collisions.empty(self.ttc_method)
         pairs_local = np.stack([ii, jj], axis=1)
         low, high, prob = ttc_interval(boxes, vel_ttc, cov, pairs=pairs_local, horizon_s=self.horizon_s,
                                        n_samples=self.interval_samples)
+        if self.max_interval_ratio is not None:
+            # a NaN interval is unknown (kept); an unbounded one (high = inf: contact below 95 %) is too wide
+            with np.errstate(invalid="ignore"):
+                wide = np.isfinite(low) & (~np.isfinite(high) | (high - low > self.max_interval_ratio * t))
+            self.young_suppressed += int(wide.sum())
+            keep = ~wide
+            ii, jj, t, low, high, prob = ii[keep], jj[keep], t[keep], low[keep], high[keep], prob[keep]
+            if not len(t):
+                return Collisions.empty(self.ttc_method)
         tcpa, dcpa = cpa(boxes[:, :2], vel_ttc)
         d = dcpa[ii, jj] * (self.gsd if self.gsd is not None else 1.0)
         ids = tracks.ids[idx]

@@ -18,6 +18,13 @@ detector that took the flying occluder for class 1), a detection on each active 
 ``occluder_rate`` per frame, its box the occluder's footprint with large jitter.  False-positive scores are
 drawn from ``Uniform(*fp_score)``.
 
+**Hulls** (what a mask detector gives besides the box): with ``hulls`` (the exact projected hull outline of
+each truth row, px), each detected vessel also gets an instance hull: its true outline moved by the SAME
+jitter as its box (:func:`move_outline` from the true box onto the noisy one: shift, rotation, and scale
+along the box axes), so box and hull agree (the noisy box is the hull's enclosing box at the box's angle),
+then its convex hull (:func:`harborwatch.geometry.convex_hull`).  False positives get no hull (``None``).  The
+random draws are those of the boxes-only model, so the boxes are identical with and without hulls.
+
 Deterministic given the seed.  Example::
 
     >>> import pandas as pd
@@ -32,7 +39,7 @@ Deterministic given the seed.  Example::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -97,14 +104,74 @@ def _normalise(boxes: np.ndarray) -> np.ndarray:
     return np.asarray(normalize_boxes(boxes), dtype=np.float64).reshape(-1, 5)
 
 
+def move_outline(points: np.ndarray, src_box: np.ndarray, dst_box: np.ndarray, scale: bool = True,
+                 max_scale: float = np.inf, square_ratio: float = 0.8) -> np.ndarray:
+    """An outline (K, 2) px that sits in ``src_box`` (5,) moved into ``dst_box`` (5,): translated from the
+    one centre to the other, rotated by the smallest turn that lays the source box's length axis on the
+    destination's, modulo pi (a box does not tell its bow from its stern: the outline keeps its own bow
+    where it was instead of flipping it), or modulo pi/2 when the source box is nearly square (beam /
+    length above ``square_ratio``: its length and beam may swap labels from one frame to the next), and,
+    with ``scale``, stretched along the source axes so that its extents follow the destination's length and
+    beam (ratios clipped to ``[1 / max_scale, max_scale]``; a zero source size is not stretched).  Non-finite
+    boxes or no points return the points unchanged.
+
+    >>> tri = np.array([[0.0, -1.0], [4.0, 0.0], [0.0, 1.0]])          # bow at +x, in box (2, 0, 4, 2, 0)
+    >>> move_outline(tri, np.array([2.0, 0, 4, 2, 0]), np.array([10.0, 10, 8, 2, 0.1])).round(3).tolist()
+    [[6.12, 8.606], [13.98, 10.399], [5.92, 10.596]]
+    >>> move_outline(tri, np.array([2.0, 0, 4, 2, 0]), np.array([10.0, 10, 8, 2, 0.1 - np.pi])).round(3).tolist()
+    [[6.12, 8.606], [13.98, 10.399], [5.92, 10.596]]
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    src = np.asarray(src_box, dtype=np.float64).reshape(5)
+    dst = np.asarray(dst_box, dtype=np.float64).reshape(5)
+    if not (np.isfinite(src).all() and np.isfinite(dst).all()) or len(p) == 0:
+        return p.copy()
+    turn = dst[4] - src[4]
+    square = src[2] > 0 and src[3] / src[2] > square_ratio
+    period = np.pi / 2 if square else np.pi
+    rot = (turn + period / 2) % period - period / 2                # smallest turn modulo the period
+    swapped = square and int(np.rint((turn - rot) / (np.pi / 2))) % 2 == 1  # source length along dst beam
+    c, s = np.cos(src[4]), np.sin(src[4])
+    q = p - src[:2]
+    along, across = q @ np.array([c, s]), q @ np.array([-s, c])
+    k_along = k_across = 1.0
+    if scale:
+        d_len, d_beam = (dst[3], dst[2]) if swapped else (dst[2], dst[3])
+        lim = max(float(max_scale), 1.0)
+        k_along = float(np.clip(d_len / src[2], 1 / lim, lim)) if src[2] > 0 else 1.0
+        k_across = float(np.clip(d_beam / src[3], 1 / lim, lim)) if src[3] > 0 else 1.0
+    a = src[4] + rot
+    u, v = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+    return dst[:2] + (k_along * along)[:, None] * u + (k_across * across)[:, None] * v
+
+
+def _jittered_hulls(hulls: Sequence[Any], boxes: np.ndarray, noisy: np.ndarray) -> list:
+    """Each outline (K, 2) or None moved from its true box (N, 5) onto its noisy box (N, 5), convex hull."""
+    from harborwatch.geometry import convex_hull
+
+    out = []
+    for h, b, nb in zip(hulls, boxes, noisy):
+        pts = None if h is None else np.asarray(h, dtype=np.float64).reshape(-1, 2)
+        if pts is None or len(pts) < 3 or not np.isfinite(pts).all():
+            out.append(None)
+            continue
+        hull = convex_hull(move_outline(pts, b, nb))
+        out.append(hull if len(hull) >= 3 else None)
+    return out
+
+
 def noisy_detections(truth: pd.DataFrame, rng: np.random.Generator, model: NoiseModel = NoiseModel(),
                      occluders: Iterable[Any] = (), time_s: float | None = None,
-                     image_size: tuple[int, int] | None = None) -> Detections:
+                     image_size: tuple[int, int] | None = None,
+                     hulls: Sequence[Any] | None = None) -> Detections:
     """Detections for ONE frame's truth rows (columns of ``truth/objects.csv``).
 
     ``occluders``: objects with ``kind``, ``size``, ``angle``, ``active(t)``, ``position(t)`` (the simulator's
     ``OccluderSpec``); ``time_s`` is needed for them.  ``image_size`` ``(width, height)`` bounds clutter (else
-    the truth's extent).  Returns Detections with boxes (N, 5), scores, classes and no embeddings.
+    the truth's extent).  ``hulls``: None (boxes only), or one true projected outline (K_i, 2) px per truth
+    row, in the rows' order (None for a row without one).  Returns Detections with boxes (N, 5), scores,
+    classes, no embeddings, and with ``hulls`` given N hulls (None for false positives and rows without an
+    outline).
     """
     n = len(truth)
     boxes = truth[["cx", "cy", "length", "beam", "angle"]].to_numpy(np.float64).reshape(-1, 5)
@@ -122,7 +189,14 @@ def noisy_detections(truth: pd.DataFrame, rng: np.random.Generator, model: Noise
     confuse = rng.random(n) < model.class_confusion
     cls = np.where(confuse, rng.integers(0, len(CLASSES), n), cls)
     keep = (u < p_det) & np.isfinite(boxes).all(axis=1)
+    if hulls is not None and len(hulls) != n:
+        raise ValueError(f"noisy_detections: {len(hulls)} hulls for {n} truth rows")
     out_boxes = [boxes[keep] + noise[keep]]
+    out_hulls: list = []
+    if hulls is not None:
+        noisy = out_boxes[0].copy()
+        noisy[:, 2:4] = np.maximum(np.abs(noisy[:, 2:4]), 0.5)
+        out_hulls = _jittered_hulls([hulls[i] for i in np.flatnonzero(keep)], boxes[keep], noisy)
     out_scores = [scores[keep]]
     out_cls = [cls[keep]]
 
@@ -162,19 +236,26 @@ def noisy_detections(truth: pd.DataFrame, rng: np.random.Generator, model: Noise
 
     all_boxes = np.concatenate(out_boxes, axis=0)
     all_boxes[:, 2:4] = np.maximum(np.abs(all_boxes[:, 2:4]), 0.5)  # jitter never makes a size <= 0
+    if hulls is not None:
+        out_hulls += [None] * (len(all_boxes) - len(out_hulls))      # false positives: no mask hull
     return Detections(boxes=_normalise(all_boxes) if len(all_boxes) else np.zeros((0, 5)),
                       scores=np.clip(np.concatenate(out_scores), 0.0, 1.0),
-                      classes=np.concatenate(out_cls).astype(np.int64))
+                      classes=np.concatenate(out_cls).astype(np.int64),
+                      hulls=out_hulls if hulls is not None else None)
 
 
 def detections_from_truth(truth: pd.DataFrame, seed: int = 0, model: NoiseModel = NoiseModel(),
                           occluders: Iterable[Any] = (), image_size: tuple[int, int] | None = None,
-                          frames: Sequence[tuple[int, float]] | None = None
+                          frames: Sequence[tuple[int, float]] | None = None,
+                          outlines: Callable[[int, float, pd.DataFrame], Sequence[Any] | None] | None = None
                           ) -> list[tuple[int, float, Detections]]:
     """Noisy detections for every frame of a truth table: a list of ``(frame, time_s, Detections)``.
 
     ``frames``: ``(frame, time_s)`` pairs to produce (so frames where no vessel is in view still appear,
-    with only false positives); default every frame present in ``truth``, with its time.
+    with only false positives); default every frame present in ``truth``, with its time.  ``outlines``:
+    None (boxes only) or ``outlines(frame, time_s, rows)`` -> the true projected outline (K, 2) px of each of
+    that frame's truth ``rows`` (None entries allowed), which the detections' hulls are made from
+    (:func:`noisy_detections`); the boxes are the same either way.
     """
     rng = np.random.default_rng(seed)
     occluders = list(occluders)
@@ -182,8 +263,15 @@ def detections_from_truth(truth: pd.DataFrame, seed: int = 0, model: NoiseModel 
     if frames is None:
         frames = [(int(f), float(t)) for f, t in truth.groupby("frame")["time"].first().items()]
     empty = truth.iloc[0:0]
-    return [(int(f), float(t), noisy_detections(groups.get(int(f), empty), rng, model, occluders, float(t),
-                                                image_size)) for f, t in frames]
+    out = []
+    for f, t in frames:
+        rows = groups.get(int(f), empty)
+        hulls = None if outlines is None else outlines(int(f), float(t), rows)
+        if hulls is None and outlines is not None:
+            hulls = [None] * len(rows)
+        out.append((int(f), float(t), noisy_detections(rows, rng, model, occluders, float(t), image_size,
+                                                       hulls=hulls)))
+    return out
 
 
-__all__ = ["ClassNoise", "CLASS_NOISE", "NoiseModel", "noisy_detections", "detections_from_truth"]
+__all__ = ["ClassNoise", "CLASS_NOISE", "NoiseModel", "move_outline", "noisy_detections", "detections_from_truth"]

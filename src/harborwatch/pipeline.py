@@ -19,9 +19,19 @@ timings)``.  Per frame:
 
 **Hulls.**  With ``ttc_method="exact"`` and detections that carry mask hulls (``Detections.hulls``, kept by the
 tracker as ``Tracks.hulls``), the TTC and contact point are those of the hulls
-(:func:`harborwatch.ttc.ttc_polygons`; each hull moved to the track's current box centre; tracks without a hull
-use their box); a box reaches another box before the pointed bow inside it does.  The truth-noise detector
-gives boxes only.
+(:func:`harborwatch.ttc.ttc_polygons`, with the same velocities as the boxes; tracks without a hull use their
+box); a box reaches another box before the pointed bow inside it does.  Each hull, that of the track's last
+matched mask, is laid onto the track's CURRENT pose (:func:`harborwatch.track.noise.move_outline` from the
+hull's minimum-area box onto the track's box: translation, the turn of the box angle since the mask -- the
+smallest one modulo pi, so the mask's bow stays the bow; a box cannot tell bow from stern -- and a stretch to
+the track's smoothed length and beam).  ``ttc_low``/``ttc_high``/``probability`` stay those of the boxes
+under velocity sampling.  :class:`TruthNoiseDetector` gives hulls with ``hulls=True`` (boxes only by default).
+
+**Young tracks.**  A track's first moments after confirmation have a velocity estimated from a few frames,
+whose TTC spikes.  A pair is not reported while either track was first given to the TTC stage less than
+``min_track_age_s`` (default 0.5 s) ago (age from the frame timestamps; ``0`` turns the rule off); optionally
+(``max_interval_ratio``, default off) also while its 5-95 % TTC interval is wider than ``max_interval_ratio``
+times the TTC (or unbounded).  :attr:`Pipeline.young_suppressed` counts the pair-frames held back.
 
 **Stationary vessels and the corner method.**  ``corner`` takes a vessel's direction from its velocity, so a
 moored vessel's noisy near-zero velocity would turn its box at random.  For ``corner`` a track whose speed is
@@ -109,14 +119,14 @@ class TruthNoiseDetector:
     ``scenario_dir`` a folder written by ``harborwatch simulate``; ``seed`` of the noise; ``model`` a
     :class:`harborwatch.track.noise.NoiseModel` (its defaults otherwise).
 
-    ``hulls=True`` (default): like a mask detector, each vessel detection also carries its instance hull --
+    ``hulls=True`` (off by default: boxes only, the old behaviour): like a mask detector, each vessel detection also carries its instance hull --
     the exact projected hull outline of the vessel at the frame time, jittered with its box's own noise
     (so box and hull agree), convex.  The outlines come from the world rebuilt from ``scenario.json``
     (``build_scenario(preset, seed, **options)``, deterministic); an outline is used only where its
     minimum-area box matches the truth row (centre within ``0.5 px + 1 %`` of the length), others get no
     hull (counted in ``hull_mismatches``).  When the world cannot be rebuilt (an older or edited
     ``scenario.json``) the detector falls back to boxes only and says so in :attr:`warnings`.  The boxes are
-    identical with ``hulls=False`` (the old, boxes-only behaviour): the hulls use no random draws.
+    identical with ``hulls=False``: the hulls use no random draws.
     :attr:`has_hulls` says which one it is.
     """
 

@@ -1,0 +1,198 @@
+"""Training and evaluation samples for the vessel segmenter, rendered by the project's simulator.
+
+A *scene* is ``(preset, seed, options)``; from each, a few frames at spread-out times are rendered at
+1280 x 720 and brought to the model scale (:data:`MODEL_W` x :data:`MODEL_H` letterbox, i.e. halved).  Per
+pixel of the model-scale label map (truth vessel ids, occluded parts unlabelled):
+
+* ``sem``: 0 background, 1 vessel interior, 2 vessel boundary — a foreground pixel whose 3 x 3 neighbourhood
+  holds another label (water or *another vessel*), so touching vessels (moored side by side, colliding) are
+  split by a boundary band and their interiors stay separate connected components;
+* ``cls``: the vessel's class index into :data:`harborwatch.CLASSES` on foreground, 255 (ignored) elsewhere.
+
+Scenes are drawn deterministically from a seed (:func:`scene_list`): mostly ``random`` traffic with varied
+ground sample distance, harbor style, weather, camera motion, moored count and occluders, plus the paper's
+presets.  Training and held-out scenes use disjoint seed ranges (:data:`HELDOUT_SEED0`).
+
+>>> s = scene_list(3, seed=0); len(s), s[0][0] in PRESET_WEIGHTS
+(3, True)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Optional
+
+import cv2
+import numpy as np
+
+from ..types import CLASSES
+
+#: Model input size (width, height): a 1280 x 720 frame is halved to 640 x 360 and padded below to 384.
+MODEL_W, MODEL_H = 640, 384
+#: Scene seeds at or above this are never used for training (held-out evaluation).
+HELDOUT_SEED0 = 100_000
+#: Preset -> probability of drawing it.
+PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion": 0.05, "moving-uav": 0.05,
+                  "all-vs-all": 0.04, "angle": 0.04}
+
+__all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "Samples", "scene_list", "render_samples", "targets_from_labels",
+           "letterbox", "PRESET_WEIGHTS"]
+
+
+@dataclass
+class Samples:
+    """Model-scale training arrays: ``images`` (N, h, w, 3) uint8 BGR, ``sem`` (N, h, w) uint8 in {0, 1, 2},
+    ``cls`` (N, h, w) uint8 class index or 255; ``frames`` a list of (preset, seed, options, t) per sample."""
+
+    images: np.ndarray
+    sem: np.ndarray
+    cls: np.ndarray
+    frames: list
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+
+def scene_list(n: int, seed: int = 0, heldout: bool = False) -> list[tuple[str, int, dict]]:
+    """``n`` scenes ``(preset, scene_seed, options)`` drawn deterministically from ``seed``.
+
+    Scene seeds are ``seed * 10007 + k`` (training) or ``HELDOUT_SEED0 + seed * 10007 + k`` (held out)."""
+    rng = np.random.default_rng([seed, 4242, int(heldout)])
+    names = list(PRESET_WEIGHTS)
+    p = np.array([PRESET_WEIGHTS[k] for k in names])
+    out = []
+    base = (HELDOUT_SEED0 if heldout else 0) + seed * 10007
+    for k in range(n):
+        preset = str(rng.choice(names, p=p / p.sum()))
+        opts: dict = {}
+        if preset == "random":
+            harbor = str(rng.choice(["port", "marina", "open"], p=[0.4, 0.4, 0.2]))
+            opts = {"harbor": harbor, "gsd": float(np.round(rng.uniform(0.15, 0.5), 3)),
+                    "weather": str(rng.choice(["clear", "haze", "fog", "dusk", "random"])),
+                    "camera": str(rng.choice(["still", "hover", "flying"], p=[0.3, 0.5, 0.2])),
+                    "vessels": int(rng.integers(1, 12)),
+                    "occluders": bool(rng.random() < 0.3), "collisions": int(rng.integers(0, 3))}
+            if harbor != "open":
+                opts["moored"] = int(rng.integers(0, 10 if harbor == "marina" else 5))
+        elif preset == "angle":
+            preset = f"angle-{int(rng.integers(10, 171))}"
+        out.append((preset, base + k, opts))
+    return out
+
+
+def letterbox(image: np.ndarray, width: int = MODEL_W, height: int = MODEL_H,
+              interpolation: int = cv2.INTER_AREA) -> tuple[np.ndarray, float]:
+    """Resize ``image`` (H, W[, C]) to fit ``width`` x ``height`` keeping its aspect, pad below/right with 0.
+
+    Returns ``(padded, scale)`` with model px = image px * scale (pixel centres: ``(x + 0.5) * scale - 0.5``).
+    """
+    h, w = image.shape[:2]
+    scale = min(width / w, height / h)
+    nw, nh = max(1, min(width, int(round(w * scale)))), max(1, min(height, int(round(h * scale))))
+    small = cv2.resize(image, (nw, nh), interpolation=interpolation)
+    out = np.zeros((height, width) + image.shape[2:], dtype=image.dtype)
+    out[:nh, :nw] = small
+    return out, scale
+
+
+def targets_from_labels(labels: np.ndarray, classes_by_id: dict[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """``sem`` (h, w) uint8 and ``cls`` (h, w) uint8 from a label map (h, w) of vessel ids (0 = none).
+
+    >>> lab = np.zeros((5, 8), np.uint16); lab[1:4, 1:4] = 1; lab[1:4, 4:7] = 2
+    >>> sem, cls = targets_from_labels(lab, {1: 0, 2: 3}); sem[2].tolist()
+    [0, 2, 1, 2, 2, 1, 2, 0]
+    """
+    lab = np.ascontiguousarray(labels, dtype=np.uint16)
+    k = np.ones((3, 3), np.uint8)
+    hi = cv2.dilate(lab, k, borderType=cv2.BORDER_REPLICATE)
+    lo = cv2.erode(lab, k, borderType=cv2.BORDER_REPLICATE)
+    fg = lab > 0
+    sem = np.where(fg, np.where(hi != lo, 2, 1), 0).astype(np.uint8)
+    lut = np.full(int(lab.max()) + 1, 255, np.uint8)
+    for vid, c in classes_by_id.items():
+        if 0 < vid < len(lut):
+            lut[vid] = c
+    cls = lut[lab]
+    return sem, cls
+
+
+def _render_scene(preset: str, seed: int, opts: dict, n_frames: int, rng: np.random.Generator):
+    from ..sim import build_scenario
+    from ..sim.render import Renderer
+
+    sc = build_scenario(preset, seed=seed, **opts)
+    r = Renderer(sc.world, sc.camera, seed=seed)
+    classes = {int(v.id): CLASSES.index(v.cls) for v in sc.world.vessels}
+    dur = float(sc.horizon)
+    times = np.sort(rng.uniform(0.0, max(dur - 1.0 / sc.fps, 0.0), n_frames))
+    for t in times:
+        idx = int(round(t * sc.fps))
+        f = r.render(idx / sc.fps, idx)
+        yield sc, classes, idx / sc.fps, f
+
+
+def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: int = 3, seed: int = 0,
+                   progress: bool = True, full: bool = False) -> Samples | list:
+    """Render every scene's frames; model-scale :class:`Samples`, or (``full=True``) a list of full-resolution
+    ``(image, labels, classes_by_id, (preset, seed, options, t))`` for evaluation."""
+    from tqdm import tqdm
+
+    scenes = list(scenes)
+    rng = np.random.default_rng([seed, 99])
+    images, sems, clss, frames, full_out = [], [], [], [], []
+    for preset, s, opts in tqdm(scenes, desc="render scenes", disable=not progress, leave=False):
+        for sc, classes, t, f in _render_scene(preset, s, opts, frames_per_scene, rng):
+            meta = (preset, s, opts, t)
+            if full:
+                full_out.append((f.image, f.labels, classes, meta))
+                continue
+            img, _ = letterbox(f.image)
+            lab, _ = letterbox(f.labels, interpolation=cv2.INTER_NEAREST)
+            sem, cls = targets_from_labels(lab, classes)
+            images.append(img), sems.append(sem), clss.append(cls), frames.append(meta)
+    if full:
+        return full_out
+    return Samples(np.stack(images), np.stack(sems), np.stack(clss), frames)
+
+
+def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
+                 p_vessel: float = 0.8, augment: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` square crops ``size`` px (``(n, size, size, 3)`` uint8, ``(n, size, size)`` sem, cls), each centred
+    near a random vessel pixel with probability ``p_vessel``; with ``augment``: flips, 90 degree turns,
+    brightness/contrast, blur and noise."""
+    N, H, W = samples.sem.shape
+    size = min(size, H, W)
+    imgs = np.empty((n, size, size, 3), np.uint8)
+    sems = np.empty((n, size, size), np.uint8)
+    clss = np.empty((n, size, size), np.uint8)
+    for j in range(n):
+        i = int(rng.integers(N))
+        fg = None
+        if rng.random() < p_vessel:
+            ys, xs = np.nonzero(samples.sem[i])
+            if len(ys):
+                q = int(rng.integers(len(ys)))
+                fg = (ys[q], xs[q])
+        if fg is None:
+            y0, x0 = int(rng.integers(H - size + 1)), int(rng.integers(W - size + 1))
+        else:
+            y0 = int(np.clip(fg[0] - rng.integers(size // 8, size - size // 8), 0, H - size))
+            x0 = int(np.clip(fg[1] - rng.integers(size // 8, size - size // 8), 0, W - size))
+        im = samples.images[i, y0:y0 + size, x0:x0 + size]
+        se = samples.sem[i, y0:y0 + size, x0:x0 + size]
+        cl = samples.cls[i, y0:y0 + size, x0:x0 + size]
+        if augment:
+            k = int(rng.integers(4))
+            im, se, cl = (np.rot90(a, k) for a in (im, se, cl))
+            if rng.random() < 0.5:
+                im, se, cl = im[:, ::-1], se[:, ::-1], cl[:, ::-1]
+            im = im.astype(np.float32)
+            im = (im - 128.0) * rng.uniform(0.75, 1.3) + 128.0 + rng.uniform(-30, 30)
+            im *= rng.uniform(0.9, 1.1, size=3).astype(np.float32)  # colour cast
+            if rng.random() < 0.25:
+                im = cv2.GaussianBlur(im, (0, 0), float(rng.uniform(0.5, 1.3)))
+            if rng.random() < 0.3:
+                im += rng.normal(0.0, rng.uniform(2, 8), im.shape).astype(np.float32)
+            im = np.clip(im, 0, 255).astype(np.uint8)
+        imgs[j], sems[j], clss[j] = im, se, cl
+    return imgs, sems, clss

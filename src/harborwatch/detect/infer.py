@@ -1,0 +1,204 @@
+"""Vessel detector at run time: ONNX Runtime segmentation -> instances -> oriented boxes (no torch).
+
+    >>> from harborwatch.detect import Detector
+    >>> det = Detector()                                    # the shipped model, 2 threads
+    >>> import numpy as np
+    >>> len(det(np.zeros((720, 1280, 3), np.uint8)))        # a black frame holds no vessel
+    0
+
+Steps per frame (H x W x 3 uint8 BGR, any size):
+
+1. letterbox into the model's 640 x 384 input (:func:`harborwatch.detect.data.letterbox`);
+2. the network gives per pixel P(background), P(interior), P(boundary) and 4 class probabilities;
+3. :func:`extract_instances`: interiors (argmax) split into 4-connected components are the seeds; every
+   foreground pixel (P(interior) + P(boundary) > 0.5) joins the nearest seed of its own foreground
+   component, so touching vessels separated by a predicted boundary band stay apart; a foreground
+   component without a seed is one instance;
+4. masks at full resolution: the foreground probability upsampled bilinearly, each pixel given the label of
+   the nearest model-scale instance (so edges are not blocky);
+5. per instance: score = mean foreground probability, class = the largest summed class probability,
+   box + hull by rotating calipers (:func:`harborwatch.geometry.box_from_mask`); instances below
+   ``min_area`` px are dropped; rotated NMS at ``nms_iou`` (0.1, the paper's) and ``score_threshold``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Optional, Union
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from ..geometry import box_from_mask, rotated_nms
+from ..types import Detections
+
+#: The shipped model.
+DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.onnx"
+
+__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL"]
+
+
+class ModelError(RuntimeError):
+    """The detector's model file is missing, unreadable or not a vessel-segmentation model."""
+
+
+def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Instance label maps from semantic probabilities ``probs`` (3, h, w): background, interior, boundary.
+
+    Returns ``(labels, nearest)``, both (h, w) int32: ``labels`` the instance id (1..K) of each foreground
+    pixel (0 elsewhere); ``nearest`` the id of the nearest foreground pixel's instance for every pixel (0 when
+    there is no instance), used to give full-resolution pixels a label.  Seeds are the 4-connected
+    components of the interior (argmax) with at least ``min_seed_px`` pixels; each foreground pixel takes the
+    nearest seed within its own 8-connected foreground component; a component without a seed is one instance.
+
+    >>> p = np.zeros((3, 5, 9)); p[0] = 1
+    >>> p[:, 1:4, 1:8] = np.array([0, 0, 1.0])[:, None, None]     # one blob, boundary everywhere ...
+    >>> p[:, 2, 2:4] = np.array([0, 1.0, 0])[:, None]; p[:, 2, 5:7] = np.array([0, 1.0, 0])[:, None]
+    >>> labels, _ = extract_instances(p); labels[2].tolist()     # ... two interiors -> two instances
+    [0, 1, 1, 1, 1, 2, 2, 2, 0]
+    """
+    p = np.asarray(probs, dtype=np.float32)
+    if p.ndim != 3 or p.shape[0] != 3:
+        raise ValueError(f"probs must have shape (3, h, w), got {p.shape}")
+    p = np.nan_to_num(p, nan=0.0)
+    h, w = p.shape[1:]
+    fg = (p[1] + p[2]) > fg_threshold
+    if not fg.any():
+        z = np.zeros((h, w), np.int32)
+        return z, z.copy()
+    seeds = fg & (p[1] >= p[0]) & (p[1] >= p[2])
+    n_seed, seed_lab = cv2.connectedComponents(seeds.astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    if n_seed > 1:
+        counts = np.bincount(seed_lab.ravel(), minlength=n_seed)
+        small = counts < min_seed_px
+        small[0] = False
+        if small.any():
+            seed_lab[small[seed_lab]] = 0
+    n_comp, comp = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    # foreground components without any seed become one seed each (ids after the interior seeds)
+    seeded = np.zeros(n_comp, bool)
+    seeded[np.unique(comp[seed_lab > 0])] = True
+    seeded[0] = True
+    orphan = ~seeded[comp]
+    if orphan.any():
+        seed_lab[orphan] = comp[orphan] + n_seed
+    if not (seed_lab > 0).any():
+        z = np.zeros((h, w), np.int32)
+        return z, z.copy()
+    # nearest seed of every pixel; a foreground pixel keeps it only within its own foreground component
+    _, (iy, ix) = ndimage.distance_transform_edt(seed_lab == 0, return_indices=True)
+    near = seed_lab[iy, ix]
+    labels = np.where(fg & (comp[iy, ix] == comp), near, 0)
+    # renumber 1..K
+    ids = np.unique(labels)
+    ids = ids[ids > 0]
+    lut = np.zeros(int(max(seed_lab.max(), labels.max())) + 1, np.int32)
+    lut[ids] = np.arange(1, len(ids) + 1, dtype=np.int32)
+    labels = lut[labels]
+    if len(ids) == 0:
+        return labels, np.zeros_like(labels)
+    _, (jy, jx) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+    return labels, labels[jy, jx]
+
+
+def _check_image(image) -> np.ndarray:
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        raise ValueError(f"detector: image must be H x W x 3 uint8 (BGR), got {img.shape} {img.dtype}")
+    return img
+
+
+class Detector:
+    """Learned vessel detector (instance segmentation -> rotated boxes), ONNX Runtime on the CPU.
+
+    ``model``: path of an ONNX file (default: the shipped ``models/detector.onnx``); ``threads``: ONNX
+    Runtime intra-op threads; ``score_threshold``: minimum instance score (mean foreground probability);
+    ``nms_iou``: rotated NMS IoU threshold; ``min_area``: minimum instance mask area in image px.
+    ``detector(image_bgr, frame=None)`` -> :class:`harborwatch.Detections` with masks (cropped, with
+    ``mask_origins``) and convex hulls; ``embeddings`` None.  Raises :class:`ModelError` for a missing or
+    damaged model file and ``ValueError`` for an image that is not H x W x 3 uint8.
+    """
+
+    def __init__(self, model: Union[str, os.PathLike, None] = None, threads: int = 2,
+                 score_threshold: float = 0.5, nms_iou: float = 0.1, min_area: int = 12) -> None:
+        path = Path(model) if model is not None else DEFAULT_MODEL
+        if not path.is_file():
+            raise ModelError(f"detector model not found: {path}")
+        try:
+            import onnxruntime as ort
+
+            opts = ort.SessionOptions()
+            opts.intra_op_num_threads = int(threads)
+            opts.inter_op_num_threads = 1
+            opts.log_severity_level = 3
+            self.session = ort.InferenceSession(path.read_bytes(), opts, providers=["CPUExecutionProvider"])
+        except Exception as e:  # onnxruntime raises several types for damaged files
+            raise ModelError(f"detector model {path} could not be loaded: {str(e).splitlines()[0][:200]}") from None
+        inp = self.session.get_inputs()
+        out = self.session.get_outputs()
+        shape = inp[0].shape if len(inp) == 1 else None
+        if (shape is None or len(shape) != 4 or shape[3] != 3 or not isinstance(shape[1], int)
+                or not isinstance(shape[2], int) or len(out) != 1):
+            raise ModelError(f"detector model {path} is not a vessel segmenter (expected one (1, H, W, 3) uint8 "
+                             f"input and one (1, 7, H, W) output)")
+        self.path = path
+        self.input_name = inp[0].name
+        self.height, self.width = int(shape[1]), int(shape[2])
+        self.score_threshold = float(score_threshold)
+        self.nms_iou = float(nms_iou)
+        self.min_area = int(min_area)
+
+    def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
+        """(7, h, w) float32 model-scale probabilities of the image's letterboxed region, and the scale
+        (model px per image px)."""
+        from .data import letterbox
+
+        img = _check_image(image_bgr)
+        box, scale = letterbox(img, self.width, self.height)
+        out = self.session.run(None, {self.input_name: box[None]})[0][0]
+        h, w = img.shape[:2]
+        nh = max(1, min(self.height, int(round(h * scale))))
+        nw = max(1, min(self.width, int(round(w * scale))))
+        return np.ascontiguousarray(out[:, :nh, :nw]), scale
+
+    def __call__(self, image_bgr: np.ndarray, frame=None) -> Detections:
+        img = _check_image(image_bgr)
+        if img.size == 0 or int(img.max()) == int(img.min()):
+            return Detections.empty()      # a uniform (e.g. black) frame shows nothing
+        probs, _ = self.probabilities(img)
+        labels, nearest = extract_instances(probs[:3])
+        n = int(labels.max())
+        if n == 0:
+            return Detections.empty()
+        H, W = img.shape[:2]
+        fg_small = probs[1] + probs[2]
+        fg_full = cv2.resize(fg_small, (W, H), interpolation=cv2.INTER_LINEAR) > 0.5
+        near_full = cv2.resize(nearest, (W, H), interpolation=cv2.INTER_NEAREST)
+        near_ok = cv2.dilate((labels > 0).astype(np.uint8), np.ones((3, 3), np.uint8))
+        near_ok = cv2.resize(near_ok, (W, H), interpolation=cv2.INTER_NEAREST) > 0
+        full = np.where(fg_full & near_ok, near_full, 0).astype(np.int32)
+        flat = labels.ravel()
+        counts = np.bincount(flat, minlength=n + 1)
+        score = np.bincount(flat, weights=fg_small.ravel(), minlength=n + 1) / np.maximum(counts, 1)
+        cls_sum = np.stack([np.bincount(flat, weights=probs[3 + c].ravel(), minlength=n + 1) for c in range(4)], 1)
+        boxes, scores, classes, masks, origins, hulls = [], [], [], [], [], []
+        for k, sl in enumerate(ndimage.find_objects(full), start=1):
+            if sl is None:
+                continue
+            m = full[sl] == k
+            if int(m.sum()) < self.min_area:
+                continue
+            origin = (sl[1].start, sl[0].start)
+            box, hull = box_from_mask(m, origin)
+            if not np.isfinite(box).all() or box[3] <= 0:
+                continue
+            boxes.append(box), scores.append(float(np.clip(score[k], 0.0, 1.0)))
+            classes.append(int(np.argmax(cls_sum[k]))), masks.append(m), origins.append(origin), hulls.append(hull)
+        if not boxes:
+            return Detections.empty()
+        det = Detections(boxes=np.array(boxes), scores=np.array(scores), classes=np.array(classes), masks=masks,
+                         mask_origins=np.array(origins, np.int64), hulls=hulls)
+        keep = rotated_nms(det.boxes, det.scores, self.nms_iou, self.score_threshold)
+        return det.select(keep)

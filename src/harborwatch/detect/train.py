@@ -1,0 +1,347 @@
+"""Train, evaluate and export the vessel segmenter (torch; training only).
+
+    python -m harborwatch.detect.train --out src/harborwatch/models/detector.onnx --seed 0 \
+        [--scenes N] [--frames-per-scene K] [--steps S] [--batch B] [--crop PX] [--heldout-scenes M]
+
+1. Data (:mod:`harborwatch.detect.data`): ``--scenes`` simulated scenes (mostly ``random`` traffic with varied
+   gsd, harbor, weather, camera, moored vessels, occluders and designed collisions, plus the paper's
+   presets), ``--frames-per-scene`` frames each, halved to model scale, with per-pixel targets background /
+   interior / boundary and the vessel class.
+2. Training: ``--steps`` Adam steps (one-cycle learning rate) on random ``--crop`` px square crops (mostly
+   centred on vessels; flips, 90 degree turns, brightness/contrast, colour cast, blur, noise); loss = class-
+   weighted cross entropy of the 3 semantic channels + 0.5 x cross entropy of the vessel class on vessel
+   pixels.  ``--max-minutes`` stops the optimisation early (recorded in the card) on a slow machine.
+3. Export to ONNX (opset 17): input ``image`` (1, 384, 640, 3) uint8 BGR, output ``probs`` (1, 7, 384, 640)
+   (softmax of both heads); ONNX Runtime is checked against torch (max abs difference).
+4. Held-out evaluation (scene seeds never trained on) of the exported model through the run-time
+   :class:`harborwatch.detect.Detector` on full 1280 x 720 frames (:func:`evaluate_detector`).
+5. Model card (``.md`` beside the model): command, seed, data, training time, accuracy, speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from ..types import CLASSES
+
+__all__ = ["TrainConfig", "train", "export_onnx", "evaluate_detector", "main"]
+
+#: Loss weights of background / interior / boundary (the boundary band is rare and decides the split).
+SEM_WEIGHTS = (1.0, 2.0, 5.0)
+#: Truth instances with fewer visible pixels (full resolution) are neither required nor penalised.
+MIN_TRUTH_PX = 40
+
+
+@dataclass
+class TrainConfig:
+    out: str = "src/harborwatch/models/detector.onnx"
+    seed: int = 0
+    scenes: int = 150
+    frames_per_scene: int = 3
+    heldout_scenes: int = 16
+    heldout_frames: int = 2
+    steps: int = 420
+    batch: int = 8
+    crop: int = 256
+    lr: float = 4e-3
+    max_minutes: float = 15.0
+    threads: int = 2
+    card: bool = True
+
+
+# ------------------------------------------------------------------------------------------------ training
+def train(cfg: TrainConfig, samples, progress: bool = True):
+    """Train a :class:`~harborwatch.detect.model.VesselNet` on ``samples``; returns ``(net, info dict)``."""
+    import torch
+    import torch.nn.functional as F
+    from tqdm import tqdm
+
+    from .data import random_crops
+    from .model import VesselNet, normalise
+
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    rng = np.random.default_rng([cfg.seed, 1234])
+    net = VesselNet()
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=1e-5)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(cfg.steps, 1), pct_start=0.15)
+    w = torch.tensor(SEM_WEIGHTS, dtype=torch.float32)
+    net.train()
+    t0 = time.time()
+    losses, steps_done = [], 0
+    bar = tqdm(range(cfg.steps), desc="train", disable=not progress)
+    for step in bar:
+        imgs, sem, cls = random_crops(samples, cfg.batch, cfg.crop, rng)
+        x = normalise(torch.from_numpy(imgs))
+        out = net(x)
+        sem_t = torch.from_numpy(sem.astype(np.int64))
+        cls_t = torch.from_numpy(cls.astype(np.int64))
+        cls_t[cls_t == 255] = -100
+        loss = F.cross_entropy(out[:, :3], sem_t, weight=w)
+        if (cls_t >= 0).any():
+            loss = loss + 0.5 * F.cross_entropy(out[:, 3:], cls_t, ignore_index=-100)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        losses.append(float(loss))
+        steps_done = step + 1
+        bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
+        if time.time() - t0 > cfg.max_minutes * 60:
+            break
+    net.eval()
+    return net, {"steps": steps_done, "train_seconds": round(time.time() - t0, 1),
+                 "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None}
+
+
+def export_onnx(net, path: Path, sample_image: np.ndarray) -> float:
+    """Export ``net`` wrapped by :class:`~harborwatch.detect.model.ExportWrapper` to ``path`` (opset 17);
+    returns the max abs difference between ONNX Runtime and torch on ``sample_image`` (384, 640, 3) uint8."""
+    import onnx
+    import onnxruntime as ort
+    import torch
+
+    from .data import MODEL_H, MODEL_W
+    from .model import ExportWrapper
+
+    wrapper = ExportWrapper(net).eval()
+    x = torch.from_numpy(np.ascontiguousarray(sample_image[None]))
+    assert x.shape == (1, MODEL_H, MODEL_W, 3)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.onnx")
+    with warnings.catch_warnings():
+        # the TorchScript exporter (dynamo=False) is deprecated in torch 2.x but needs no onnxscript
+        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", FutureWarning)
+        warnings.simplefilter("ignore", UserWarning)
+        torch.onnx.export(wrapper, (x,), str(tmp), input_names=["image"], output_names=["probs"],
+                          opset_version=17, dynamo=False)
+    model = onnx.load(str(tmp))
+    model.metadata_props.add(key="harborwatch", value="vessel segmenter: probs = softmax(bg, interior, boundary) "
+                                                       "+ softmax(" + ", ".join(CLASSES) + ")")
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+    tmp.unlink(missing_ok=True)
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got = sess.run(None, {"image": x.numpy()})[0]
+    with torch.no_grad():
+        ref = wrapper(x).numpy()
+    return float(np.abs(got - ref).max())
+
+
+# ---------------------------------------------------------------------------------------------- evaluation
+def _truth_instances(labels: np.ndarray, classes_by_id: dict) -> list[tuple[int, int, np.ndarray, np.ndarray, bool]]:
+    """(id, class, box, mask (full frame bool), required) of every vessel visible in a label map."""
+    from scipy import ndimage
+
+    from ..geometry import box_from_mask
+
+    out = []
+    for vid, sl in enumerate(ndimage.find_objects(labels.astype(np.int64)), start=1):
+        if sl is None or vid not in classes_by_id:
+            continue
+        m = labels[sl] == vid
+        box, _ = box_from_mask(m, (sl[1].start, sl[0].start))
+        out.append((vid, classes_by_id[vid], box, (sl, m), int(m.sum()) >= MIN_TRUTH_PX))
+    return out
+
+
+def _mask_iou(det_mask, det_origin, truth_slm) -> float:
+    sl, tm = truth_slm
+    x0, y0 = int(det_origin[0]), int(det_origin[1])
+    dh, dw = det_mask.shape
+    X0, Y0 = min(x0, sl[1].start), min(y0, sl[0].start)
+    X1, Y1 = max(x0 + dw, sl[1].stop), max(y0 + dh, sl[0].stop)
+    a = np.zeros((Y1 - Y0, X1 - X0), bool)
+    b = np.zeros_like(a)
+    a[y0 - Y0:y0 - Y0 + dh, x0 - X0:x0 - X0 + dw] = det_mask
+    b[sl[0].start - Y0:sl[0].stop - Y0, sl[1].start - X0:sl[1].stop - X0] = tm
+    return float((a & b).sum() / max((a | b).sum(), 1))
+
+
+def evaluate_detector(detector, frames: list, iou_threshold: float = 0.5, progress: bool = True) -> dict:
+    """Instance accuracy of ``detector`` on full-resolution ``frames`` ``(image, labels, classes_by_id, meta)``.
+
+    Truth = each visible vessel's label mask and its rotated box; truths under :data:`MIN_TRUTH_PX` visible
+    px are not required, and a detection overlapping mostly such a truth (or matching it) is not a false
+    positive.  Detections and truths are matched one-to-one (Hungarian on rotated-box IoU, pairs with IoU >=
+    ``iou_threshold``).  Returns precision, recall, F1, mean mask IoU, box centre error px, angle error deg
+    (elongated truths, modulo 180), class accuracy of matches, per-class recall and the median detector ms.
+    """
+    from scipy.optimize import linear_sum_assignment
+    from tqdm import tqdm
+
+    from ..geometry import rotated_iou
+
+    tp = fp = fn = 0
+    mask_ious, centre_err, angle_err, cls_ok, ms = [], [], [], [], []
+    per_cls = {c: [0, 0] for c in CLASSES}       # matched, required
+    for image, labels, classes_by_id, _ in tqdm(frames, desc="evaluate", disable=not progress, leave=False):
+        t0 = time.perf_counter()
+        det = detector(image)
+        ms.append((time.perf_counter() - t0) * 1e3)
+        truths = _truth_instances(labels, classes_by_id)
+        req = [t for t in truths if t[4]]
+        ign = [t for t in truths if not t[4]]
+        for t in req:
+            per_cls[CLASSES[t[1]]][1] += 1
+        matched_det = np.zeros(len(det), bool)
+        if len(det) and req:
+            iou = rotated_iou(det.boxes, np.array([t[2] for t in req]))
+            r, c = linear_sum_assignment(-iou)
+            for i, j in zip(r, c):
+                if iou[i, j] < iou_threshold:
+                    continue
+                matched_det[i] = True
+                t = req[j]
+                tp += 1
+                per_cls[CLASSES[t[1]]][0] += 1
+                mask_ious.append(_mask_iou(det.masks[i], det.mask_origins[i], t[3]))
+                centre_err.append(float(np.hypot(*(det.boxes[i, :2] - t[2][:2]))))
+                if t[2][2] >= 1.5 * t[2][3]:
+                    d = (det.boxes[i, 4] - t[2][4] + np.pi / 2) % np.pi - np.pi / 2
+                    angle_err.append(abs(float(np.degrees(d))))
+                cls_ok.append(int(det.classes[i]) == t[1])
+        fn += len(req) - int(matched_det.sum())
+        for i in np.flatnonzero(~matched_det):
+            # a detection on a vessel too small to be required is not counted against the detector
+            x0, y0 = det.mask_origins[i]
+            m = det.masks[i]
+            lab = labels[y0:y0 + m.shape[0], x0:x0 + m.shape[1]][m]
+            ign_ids = {t[0] for t in ign}
+            if ign_ids and np.isin(lab, list(ign_ids)).mean() > 0.5:
+                continue
+            fp += 1
+    prec = tp / max(tp + fp, 1)
+    rec = tp / max(tp + fn, 1)
+    f = lambda v: round(float(np.mean(v)), 4) if len(v) else None  # noqa: E731
+    return {"frames": len(frames), "truths": tp + fn, "tp": tp, "fp": fp, "fn": fn,
+            "precision": round(prec, 4), "recall": round(rec, 4),
+            "f1": round(2 * prec * rec / max(prec + rec, 1e-12), 4),
+            "mask_iou": f(mask_ious), "centre_error_px": f(centre_err), "angle_error_deg": f(angle_err),
+            "class_accuracy": f(cls_ok),
+            "recall_per_class": {k: (round(v[0] / v[1], 4) if v[1] else None) for k, v in per_cls.items()},
+            "truths_per_class": {k: v[1] for k, v in per_cls.items()},
+            "median_ms": round(float(np.median(ms)), 1) if ms else None}
+
+
+# ------------------------------------------------------------------------------------------------ the card
+def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
+    card = path.with_suffix(".md")
+    ev = info["heldout"]
+    lines = [
+        "# detector.onnx — vessel instance segmentation (top view)", "",
+        "Fast-SCNN-like network (`harborwatch.detect.model.VesselNet`, plain torch) predicting per pixel "
+        "background / vessel interior / vessel boundary and the vessel class (" + ", ".join(CLASSES) + "). "
+        "Instances: interior components grown over the foreground (`harborwatch.detect.infer.extract_instances`), "
+        "boxes by rotating calipers, rotated NMS at IoU 0.1.", "",
+        "- input `image` (1, 384, 640, 3) uint8 BGR (a frame letterboxed: 1280 x 720 is halved and padded); "
+        "output `probs` (1, 7, 384, 640): softmax(bg, interior, boundary), softmax(classes)",
+        f"- size {path.stat().st_size / 1e6:.2f} MB, {info['parameters']} parameters, opset 17; "
+        f"ONNX Runtime vs torch max abs difference {info['ort_max_abs_diff']:.2e}", "",
+        "## Training", "",
+        f"- command: `{command}`",
+        f"- seed {cfg.seed}; data: {info['train_frames']} frames from {cfg.scenes} simulated scenes "
+        f"(`harborwatch.detect.data.scene_list`, seeds < {info['heldout_seed0']}: mostly `random` traffic with "
+        "varied gsd 0.15-0.5 m/px, port/marina/open harbors, clear/haze/fog/dusk weather, still/hover/flying "
+        "cameras, moored vessels, occluders, designed collisions; plus static-1, static-2, occlusion, moving-uav, "
+        "all-vs-all, angle-DEG)",
+        f"- {info['steps']} Adam steps, batch {cfg.batch}, {cfg.crop} px crops, one-cycle lr {cfg.lr}; "
+        f"data {info['data_seconds']:.0f} s + training {info['train_seconds']:.0f} s on {cfg.threads} CPU threads "
+        f"(total {info['total_seconds'] / 60:.1f} min); final loss {info['final_loss']}", "",
+        "## Held-out accuracy", "",
+        f"{ev['frames']} full 1280 x 720 frames from {cfg.heldout_scenes} scenes with seeds >= "
+        f"{info['heldout_seed0']} (never trained on), run through `harborwatch.detect.Detector` (ONNX Runtime, "
+        f"2 threads). Instances matched one-to-one at rotated-box IoU >= 0.5; vessels with < {MIN_TRUTH_PX} visible "
+        "px not required.", "",
+        "| metric | value |", "|---|---|",
+    ]
+    for k in ("truths", "tp", "fp", "fn", "precision", "recall", "f1", "mask_iou", "centre_error_px",
+              "angle_error_deg", "class_accuracy"):
+        lines.append(f"| {k} | {ev[k]} |")
+    lines += ["", "Recall per class (required truths): " + ", ".join(
+        f"{k} {v} (n={ev['truths_per_class'][k]})" for k, v in ev["recall_per_class"].items()), "",
+        "## Speed", "",
+        f"Median {ev['median_ms']} ms per 1280 x 720 frame (network + instances + boxes, 2 threads) measured during "
+        "the evaluation on a shared 2-core machine; `python benchmarks/run.py detect` measures it alone.", "",
+        "## Limits", "",
+        "Trained on the project's simulator only; never seen real footage. Vessels only a few px wide at the "
+        "model scale (small craft at gsd > 0.4 m/px) are found less reliably, touching vessels whose boundary "
+        "band is not predicted merge into one instance.", ""]
+    card.write_text("\n".join(lines))
+    (path.with_suffix(".json")).unlink(missing_ok=True)
+    return card
+
+
+# ------------------------------------------------------------------------------------------------ main
+def run(cfg: TrainConfig, command: str, progress: bool = True) -> dict:
+    from .data import HELDOUT_SEED0, render_samples, scene_list
+    from .infer import Detector
+
+    t0 = time.time()
+    samples = render_samples(scene_list(cfg.scenes, cfg.seed), cfg.frames_per_scene, seed=cfg.seed,
+                             progress=progress)
+    t_data = time.time() - t0
+    net, info = train(cfg, samples, progress=progress)
+    out = Path(cfg.out)
+    info["ort_max_abs_diff"] = export_onnx(net, out, samples.images[0])
+    info["parameters"] = int(sum(p.numel() for p in net.parameters()))
+    held = render_samples(scene_list(cfg.heldout_scenes, cfg.seed, heldout=True), cfg.heldout_frames,
+                          seed=cfg.seed + 1, progress=progress, full=True)
+    info["heldout"] = evaluate_detector(Detector(out, threads=cfg.threads), held, progress=progress)
+    info.update(train_frames=len(samples), data_seconds=round(t_data, 1), heldout_seed0=HELDOUT_SEED0,
+                total_seconds=round(time.time() - t0, 1), command=command, config=asdict(cfg))
+    if cfg.card:
+        write_card(out, cfg, command, info)
+    return info
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    d = TrainConfig()
+    ap = argparse.ArgumentParser(prog="python -m harborwatch.detect.train", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default=d.out, help="ONNX file to write (the model card goes beside it, .md)")
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--scenes", type=int, default=d.scenes, help="training scenes")
+    ap.add_argument("--frames-per-scene", type=int, default=d.frames_per_scene)
+    ap.add_argument("--heldout-scenes", type=int, default=d.heldout_scenes)
+    ap.add_argument("--heldout-frames", type=int, default=d.heldout_frames, help="frames per held-out scene")
+    ap.add_argument("--steps", type=int, default=d.steps)
+    ap.add_argument("--batch", type=int, default=d.batch)
+    ap.add_argument("--crop", type=int, default=d.crop, help="square training crop, px at model scale")
+    ap.add_argument("--lr", type=float, default=d.lr)
+    ap.add_argument("--max-minutes", type=float, default=d.max_minutes, help="stop optimising after this long")
+    ap.add_argument("--threads", type=int, default=d.threads)
+    ap.add_argument("--no-card", action="store_true", help="do not write the model card")
+    args = ap.parse_args(argv)
+    for name in ("scenes", "frames_per_scene", "heldout_scenes", "heldout_frames", "steps", "batch", "threads"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be at least 1")
+    if args.seed < 0:
+        ap.error("--seed must be >= 0")
+    if not 32 <= args.crop <= 384 or args.crop % 32:
+        ap.error("--crop must be a multiple of 32 in [32, 384]")
+    if not (args.lr > 0 and args.max_minutes > 0):
+        ap.error("--lr and --max-minutes must be positive")
+    cfg = TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
+                      heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
+                      batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
+                      threads=args.threads, card=not args.no_card)
+    command = "python -m harborwatch.detect.train " + " ".join(sys.argv[1:] if argv is None else argv)
+    info = run(cfg, command)
+    print(json.dumps({k: info[k] for k in ("steps", "train_seconds", "total_seconds", "ort_max_abs_diff", "heldout")},
+                     indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -185,3 +185,68 @@ def test_exact_ttc_uses_mask_hulls_when_the_detector_gives_them():
     assert truth_hull > truth_box + 0.1, (truth_hull, truth_box)  # the shapes matter here
     assert with_hulls[-1].collisions.ttc[0] == pytest.approx(truth_hull, abs=0.05)
     assert boxes_only[-1].collisions.ttc[0] == pytest.approx(truth_box, abs=0.05)
+
+
+# ------------------------------------------------------------------------------------------- young tracks
+
+def _first_warning_time(results):
+    return next(r.frame.time for r in results if len(r.collisions))
+
+
+def test_young_tracks_wait_min_track_age_s_from_their_timestamps():
+    times = _irregular_times()                                   # 20 fps, then 5 fps: age is seconds, not frames
+    runs = {}
+    for age in (0.0, 0.5, 2.5):
+        pipe = Pipeline(detector=BoxDetector(_head_on), tracker=Tracker(camera_motion=False), min_track_age_s=age)
+        runs[age] = (pipe, list(pipe.run(_frames(times))))
+    first_seen = next(r.frame.time for r in runs[0.0][1] if len(r.tracks))     # confirmation (n_init = 3)
+    assert first_seen == pytest.approx(0.10)
+    assert _first_warning_time(runs[0.0][1]) == pytest.approx(first_seen)
+    assert runs[0.0][0].young_suppressed == 0
+    assert _first_warning_time(runs[0.5][1]) == pytest.approx(first_seen + 0.5)
+    assert runs[0.5][0].young_suppressed == 10                   # 0.10 ... 0.55 s at 20 fps
+    assert _first_warning_time(runs[2.5][1]) == pytest.approx(2.6)   # 5 fps after 2 s: first frame past 2.6 s
+    for a, b in zip(runs[0.0][1], runs[0.5][1]):                 # afterwards the very same warnings
+        if b.frame.time >= first_seen + 0.5:
+            np.testing.assert_allclose(a.collisions.ttc, b.collisions.ttc)
+    # a second run (a fresh tracker) starts its ages afresh
+    pipe = runs[0.5][0]
+    pipe.tracker = Tracker(camera_motion=False)
+    again = list(pipe.run(_frames(times)))
+    assert _first_warning_time(again) == pytest.approx(first_seen + 0.5)
+
+
+def test_collisions_without_a_time_skip_the_age_rule():
+    tracks = hw.Tracks(ids=[1, 2], boxes=_head_on(0.0), velocities=np.array([[20.0, 0.0], [-20.0, 0.0]]),
+                       status=np.array(["confirmed", "confirmed"], object))
+    pipe = Pipeline(detector=BoxDetector(_head_on), min_track_age_s=0.5)
+    assert len(pipe.collisions(tracks)) == 1                     # no clock: nothing to age
+    assert len(pipe.collisions(tracks, 3.0)) == 0                # first seen now: too young
+    assert len(pipe.collisions(tracks, 3.49)) == 0 and len(pipe.collisions(tracks, 3.5)) == 1
+    np.testing.assert_allclose(pipe.track_ages(tracks, 4.0), [1.0, 1.0])
+    np.testing.assert_allclose(pipe.track_ages(tracks, 1.0), [0.0, 0.0])   # clock went back: age 0
+
+
+def test_max_interval_ratio_drops_uncertain_warnings():
+    times = np.arange(0, 3.0, 0.05)
+    kw = dict(tracker=Tracker(camera_motion=False), min_track_age_s=0.0)
+    loose = list(Pipeline(detector=BoxDetector(_head_on, jitter=1.5, seed=3), **kw).run(_frames(times)))
+    pipe = Pipeline(detector=BoxDetector(_head_on, jitter=1.5, seed=3), tracker=Tracker(camera_motion=False),
+                    min_track_age_s=0.0, max_interval_ratio=0.5)
+    strict = list(pipe.run(_frames(times)))
+    wide = sum(int(np.sum(~(r.collisions.ttc_high - r.collisions.ttc_low <= 0.5 * r.collisions.ttc)))
+               for r in loose if len(r.collisions))
+    assert wide > 0 and pipe.young_suppressed == wide
+    for r in strict:
+        c = r.collisions
+        if not len(c):
+            continue
+        assert np.all(c.ttc_high - c.ttc_low <= 0.5 * c.ttc + 1e-12)
+    assert sum(len(r.collisions) for r in strict) == sum(len(r.collisions) for r in loose) - wide
+
+
+@pytest.mark.parametrize("kw", [dict(min_track_age_s=-1.0), dict(min_track_age_s=float("nan")),
+                                dict(max_interval_ratio=0.0), dict(max_interval_ratio=-2.0)])
+def test_young_track_settings_are_checked(kw):
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        Pipeline(detector=BoxDetector(_head_on), **kw)

@@ -28,7 +28,8 @@ from harborwatch.cli import main
 from harborwatch.eval import mot_metrics_dirs
 from harborwatch.eval.ttc import match_estimates
 from harborwatch.io.sinks import COLLISION_COLUMNS, TRACK_COLUMNS
-from harborwatch.pipeline import NO_DETECTOR_MESSAGE, TRUTH_NOISE_LABEL
+from harborwatch.cli import NONE_MESSAGE
+from harborwatch.pipeline import TRUTH_NOISE_LABEL
 from harborwatch.sim import simulate
 
 COLLIDING = {(1, 3), (2, 7), (4, 7), (5, 6)}
@@ -115,10 +116,12 @@ def test_ttc_and_mot_against_truth(run_dir, scenario, capsys):
 
 
 def test_run_refuses_sources_without_a_detector(scenario, tmp_path, capsys):
-    rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--out", str(tmp_path / "r")], capsys)
-    assert rc == 2 and err.strip() == f"harborwatch: error: {NO_DETECTOR_MESSAGE}"
+    # a plain video now defaults to the shipped learned detector (tests/detect runs it); "none" is refused
+    rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--detector", "none", "--out", str(tmp_path / "r")],
+                      capsys)
+    assert rc == 2 and err.strip() == f"harborwatch: error: {NONE_MESSAGE}"
     rc, _, err = _cli(["run", str(scenario), "--detector", "none", "--out", str(tmp_path / "r2")], capsys)
-    assert rc == 2 and NO_DETECTOR_MESSAGE in err and len(err.strip().splitlines()) == 1
+    assert rc == 2 and NONE_MESSAGE in err and len(err.strip().splitlines()) == 1
     rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--detector", "truth-noise"], capsys)
     assert rc == 2 and "scenario folder" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists() and not (tmp_path / "r2").exists()

@@ -3,10 +3,11 @@
     harborwatch scenarios                                   list the simulator presets
     harborwatch simulate SCENARIO [--seed N] [--frames N] [--out DIR] [--preview] [--coco] [--option K=V ...]
     harborwatch demo [--out DIR]                            simulate all-vs-all, run, evaluate, print tables
-    harborwatch run SOURCE [--out DIR] [--gsd M] [--fps F] [--detector truth-noise|none] [--method exact|corner]
+    harborwatch run SOURCE [--out DIR] [--gsd M] [--fps F] [--detector model|truth-noise|none] [--method exact|corner]
                     [--no-video] [--appearance]             tracks and TTC warnings into a run folder
     harborwatch eval RUN_DIR TRUTH_DIR                      report.json, ttc_vs_truth.png, paper-style tables
     harborwatch bench [NAME ...] [--quick]                  run benchmarks/run.py from the repo checkout
+    harborwatch train [--out MODEL] [--seed N] ...          train + evaluate + export the vessel detector
 
 Each subcommand is one ``add_<name>(subparsers)`` function that registers its parser and sets
 ``func=<handler>``; a handler takes the parsed ``argparse.Namespace`` and returns an exit code.  Adding a
@@ -131,7 +132,11 @@ def add_simulate(sub) -> None:
 PAPER_TABLE3: dict[tuple[int, int], tuple[int, int]] = {(1, 3): (3, 81), (2, 7): (2, 254), (4, 7): (0, 185),
                                                         (5, 6): (9, 177)}
 PAPER_WORST_TTC = "0.358 s ± 0.114 s"
-DETECTORS = ("truth-noise", "none")
+DETECTORS = ("model", "truth-noise", "none")
+#: How the learned detector is labelled in summary.json and the CLI.
+MODEL_LABEL = "model (learned vessel segmenter, models/detector.onnx; see detector.md)"
+NONE_MESSAGE = ("--detector none: no detector chosen; use --detector model (the shipped learned model) or, on a "
+                "simulated scenario folder, truth-noise")
 _RUN_FILES = ("tracks.csv", "tracks_mot.txt", "collisions.csv", "summary.json", "annotated.mp4", "report.json",
               "ttc_vs_truth.png")
 
@@ -160,24 +165,34 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                   detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0) -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
     from .io.sources import open_source
-    from .pipeline import NO_DETECTOR_MESSAGE, TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
+    from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
     from .track import Tracker
 
     source = open_source(int(source_spec) if source_spec.strip().isdigit() else source_spec, fps=fps)
     try:
         scenario = source.kind == "scenario"
-        name = detector or ("truth-noise" if scenario else "none")
+        name = detector or ("truth-noise" if scenario else "model")
         if name == "none":
-            raise CliError(NO_DETECTOR_MESSAGE)
-        if not scenario:
+            raise CliError(NONE_MESSAGE)
+        if name == "truth-noise" and not scenario:
             raise CliError(f"--detector truth-noise needs a simulated scenario folder (scenario.json, video.mp4, "
-                           f"truth/objects.csv), not {source.kind} {source.name}; {NO_DETECTOR_MESSAGE}")
+                           f"truth/objects.csv), not {source.kind} {source.name}; use --detector model")
         meta = getattr(source, "scenario", {})
         if gsd is None and isinstance(meta.get("gsd"), (int, float)) and meta["gsd"] > 0:
             gsd = float(meta["gsd"])
+        if name == "model":
+            from .detect import Detector, ModelError
+
+            try:
+                det = Detector()
+            except ModelError as e:
+                raise CliError(str(e)) from None
+            label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
+        else:
+            det = TruthNoiseDetector(source.name, seed=seed)
+            label, hud_label = TRUTH_NOISE_LABEL, "truth-noise (simulated from ground truth, not a learned detector)"
         out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"
         _check_run_out(out)
-        det = TruthNoiseDetector(source.name, seed=seed)
         enc = None
         if appearance:
             from .track.appearance import AppearanceEncoder
@@ -185,11 +200,11 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             enc = AppearanceEncoder()
         # min_score 0.5: the tracker evaluation's setting (eval.table1); drops most clutter false positives
         pipe = Pipeline(detector=det, tracker=Tracker(min_score=0.5), gsd=gsd, ttc_method=method, appearance=enc)
-        print(f"detector: {TRUTH_NOISE_LABEL}")
-        hud = {"detector": "truth-noise (simulated from ground truth, not a learned detector)",
-               "TTC method": method}
-        info = {"detector": TRUTH_NOISE_LABEL, "detector_seed": seed, "appearance": bool(appearance),
-                "tracker_min_score": 0.5}
+        print(f"detector: {label}")
+        hud = {"detector": hud_label, "TTC method": method}
+        info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": 0.5}
+        if name == "truth-noise":
+            info["detector_seed"] = seed
         summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True)
     finally:
         source.close()
@@ -220,10 +235,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def add_run(sub) -> None:
     p = sub.add_parser("run", help="video -> tracks and time-to-collision warnings in a run folder",
                        description="Detect, track and compute time to collision frame by frame; write tracks.csv, "
-                                   "tracks_mot.txt, collisions.csv, annotated.mp4 and summary.json. No learned "
-                                   "vessel detector ships yet: on a simulated scenario folder the default detector "
-                                   "is truth-noise (detections simulated from the folder's ground truth with "
-                                   "realistic noise); on other sources the command stops with that reason.")
+                                   "tracks_mot.txt, collisions.csv, annotated.mp4 and summary.json. The detector "
+                                   "is the shipped learned model (models/detector.onnx: instance segmentation -> "
+                                   "rotated boxes) on videos, image folders, cameras and streams; on a simulated "
+                                   "scenario folder the default is truth-noise (detections simulated from the "
+                                   "folder's ground truth with realistic noise), --detector model runs the "
+                                   "learned one there too.")
     p.add_argument("source", help="scenario folder, video file, folder of images, camera index or stream URL")
     p.add_argument("--out", default=None, help="run folder (default runs/run-NAME)")
     p.add_argument("--gsd", type=_positive_float, default=None, metavar="M_PER_PX",
@@ -231,8 +248,8 @@ def add_run(sub) -> None:
     p.add_argument("--fps", type=_positive_float, default=None, help="frame rate: frame k at k/F s (overrides "
                    "the source's clock; needed for a folder of images)")
     p.add_argument("--detector", choices=DETECTORS, default=None,
-                   help="truth-noise (default on scenario folders: simulated from ground truth, not a learned "
-                        "detector) or none")
+                   help="model (the shipped learned detector; default except on scenario folders), truth-noise "
+                        "(default on scenario folders: simulated from ground truth, not a learned detector) or none")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",
@@ -467,10 +484,42 @@ def add_bench(sub) -> None:
     p.set_defaults(func=_cmd_bench)
 
 
+# ------------------------------------------------------------------------------------------- train
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from .detect.train import config_from_args, run
+
+    try:
+        cfg = config_from_args(args)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    try:
+        import torch  # noqa: F401  (training only)
+    except ImportError as e:
+        raise CliError(f"training needs torch (pip install torch): {e}") from None
+    info = run(cfg, "harborwatch train " + " ".join(sys.argv[2:]))
+    ev = info["heldout"]
+    print(f"model written to {cfg.out} ({info['steps']} steps, {info['total_seconds'] / 60:.1f} min); held out: "
+          f"precision {ev['precision']}, recall {ev['recall']}, F1 {ev['f1']}, mask IoU {ev['mask_iou']}, "
+          f"{ev['median_ms']} ms/frame")
+    return 0
+
+
+def add_train(sub) -> None:
+    from .detect.train import add_arguments
+
+    p = sub.add_parser("train", help="train the vessel detector on the simulator and export it to ONNX",
+                       description="Train the learned vessel detector (same as python -m harborwatch.detect.train): "
+                                   "simulated data, training, held-out evaluation, ONNX export (ONNX Runtime "
+                                   "checked against torch) and the model card beside the model. Needs torch.")
+    add_arguments(p)
+    p.set_defaults(func=_cmd_train)
+
+
 # ------------------------------------------------------------------------------------------- main
 
 #: Subcommand registrars, in the order shown by --help.
-COMMANDS: list[Callable] = [add_demo, add_run, add_eval, add_simulate, add_scenarios, add_bench]
+COMMANDS: list[Callable] = [add_demo, add_run, add_eval, add_simulate, add_scenarios, add_bench, add_train]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -123,8 +123,8 @@ class VesselNet(nn.Module):
 def normalise(images_bhwc_uint8: torch.Tensor) -> torch.Tensor:
     """(B, H, W, 3) uint8 BGR -> (B, 3, H, W) float32, (x - MEAN) / STD."""
     x = images_bhwc_uint8.permute(0, 3, 1, 2).float()
-    mean = torch.tensor(MEAN, dtype=torch.float32).view(1, 3, 1, 1)
-    std = torch.tensor(STD, dtype=torch.float32).view(1, 3, 1, 1)
+    mean = torch.as_tensor(MEAN, dtype=torch.float32).view(1, 3, 1, 1)
+    std = torch.as_tensor(STD, dtype=torch.float32).view(1, 3, 1, 1)
     return (x - mean) / std
 
 
@@ -134,9 +134,12 @@ class ExportWrapper(nn.Module):
     def __init__(self, net: VesselNet) -> None:
         super().__init__()
         self.net = net
+        self.register_buffer("mean", torch.as_tensor(MEAN, dtype=torch.float32).view(1, 3, 1, 1))
+        self.register_buffer("std", torch.as_tensor(STD, dtype=torch.float32).view(1, 3, 1, 1))
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
-        out = self.net(normalise(image))
+        x = (image.permute(0, 3, 1, 2).float() - self.mean) / self.std
+        out = self.net(x)
         sem = torch.softmax(out[:, : len(SEM_CHANNELS)], dim=1)
         cls = torch.softmax(out[:, len(SEM_CHANNELS):], dim=1)
         return torch.cat([sem, cls], dim=1)

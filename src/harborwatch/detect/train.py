@@ -93,7 +93,7 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
         loss.backward()
         opt.step()
         sched.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
         steps_done = step + 1
         bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
         if time.time() - t0 > cfg.max_minutes * 60:
@@ -305,39 +305,52 @@ def run(cfg: TrainConfig, command: str, progress: bool = True) -> dict:
     return info
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The training options (shared by this script and ``harborwatch train``)."""
     d = TrainConfig()
-    ap = argparse.ArgumentParser(prog="python -m harborwatch.detect.train", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default=d.out, help="ONNX file to write (the model card goes beside it, .md)")
-    ap.add_argument("--seed", type=int, default=d.seed)
-    ap.add_argument("--scenes", type=int, default=d.scenes, help="training scenes")
+    ap.add_argument("--out", default=d.out, help=f"ONNX file to write; the model card goes beside it (default {d.out})")
+    ap.add_argument("--seed", type=int, default=d.seed, help="seed of data, initialisation and crops (default 0)")
+    ap.add_argument("--scenes", type=int, default=d.scenes, help=f"training scenes (default {d.scenes})")
     ap.add_argument("--frames-per-scene", type=int, default=d.frames_per_scene)
     ap.add_argument("--heldout-scenes", type=int, default=d.heldout_scenes)
     ap.add_argument("--heldout-frames", type=int, default=d.heldout_frames, help="frames per held-out scene")
-    ap.add_argument("--steps", type=int, default=d.steps)
+    ap.add_argument("--steps", type=int, default=d.steps, help=f"optimiser steps (default {d.steps})")
     ap.add_argument("--batch", type=int, default=d.batch)
     ap.add_argument("--crop", type=int, default=d.crop, help="square training crop, px at model scale")
     ap.add_argument("--lr", type=float, default=d.lr)
     ap.add_argument("--max-minutes", type=float, default=d.max_minutes, help="stop optimising after this long")
     ap.add_argument("--threads", type=int, default=d.threads)
     ap.add_argument("--no-card", action="store_true", help="do not write the model card")
-    args = ap.parse_args(argv)
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """Validated :class:`TrainConfig`; raises ``ValueError`` with a one-line reason."""
     for name in ("scenes", "frames_per_scene", "heldout_scenes", "heldout_frames", "steps", "batch", "threads"):
         if getattr(args, name) < 1:
-            ap.error(f"--{name.replace('_', '-')} must be at least 1")
+            raise ValueError(f"--{name.replace('_', '-')} must be at least 1")
     if args.seed < 0:
-        ap.error("--seed must be >= 0")
+        raise ValueError("--seed must be >= 0")
     if not 32 <= args.crop <= 384 or args.crop % 32:
-        ap.error("--crop must be a multiple of 32 in [32, 384]")
+        raise ValueError("--crop must be a multiple of 32 in [32, 384]")
     if not (args.lr > 0 and args.max_minutes > 0):
-        ap.error("--lr and --max-minutes must be positive")
-    cfg = TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
-                      heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
-                      batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
-                      threads=args.threads, card=not args.no_card)
-    command = "python -m harborwatch.detect.train " + " ".join(sys.argv[1:] if argv is None else argv)
-    info = run(cfg, command)
+        raise ValueError("--lr and --max-minutes must be positive")
+    return TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
+                       heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
+                       batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
+                       threads=args.threads, card=not args.no_card)
+
+
+def main(argv: Optional[list[str]] = None, prog: str = "python -m harborwatch.detect.train") -> int:
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(ap)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = ap.parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+    except ValueError as e:
+        ap.error(str(e))
+    info = run(cfg, f"{prog} " + " ".join(argv))
     print(json.dumps({k: info[k] for k in ("steps", "train_seconds", "total_seconds", "ort_max_abs_diff", "heldout")},
                      indent=1))
     return 0

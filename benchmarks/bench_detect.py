@@ -1,0 +1,38 @@
+"""Learned vessel detector speed per 1280 x 720 frame (ONNX Runtime, 2 threads).
+
+Rows: the network alone (letterbox + ONNX Runtime), instance extraction on its output, and the whole
+``Detector`` call (network + instances + full-resolution masks + boxes + NMS) on a simulated harbor frame.
+Target: real time at 30 fps would be 33 ms per frame for the whole pipeline; the detector's share ~ 20 ms.
+"""
+
+from __future__ import annotations
+
+from harness import median_ms, row
+
+from harborwatch.detect import Detector, extract_instances
+
+
+def _frame():
+    from harborwatch.sim import build_scenario
+    from harborwatch.sim.render import Renderer
+
+    sc = build_scenario("random", seed=123_456, harbor="marina", vessels=6, moored=6)
+    return Renderer(sc.world, sc.camera, seed=123_456).render(2.0, 60).image
+
+
+def run(quick: bool) -> list[dict]:
+    repeat = 5 if quick else 15
+    img = _frame()
+    det = Detector(threads=2)
+    n = len(det(img))
+    probs, _ = det.probabilities(img)
+    rows = [row("network 640x384, 2 threads", median_ms(lambda: det.probabilities(img), repeat=repeat, number=1),
+                n=1, note="letterbox + ONNX Runtime"),
+            row("instance extraction", median_ms(lambda: extract_instances(probs[:3]), repeat=repeat, number=1),
+                note="components + nearest-seed growth, model scale"),
+            row("Detector, 1280x720 frame", median_ms(lambda: det(img), repeat=repeat, number=1), target=20.0, n=n,
+                note=f"{n} vessels found; network + instances + masks + boxes + NMS")]
+    if not quick:
+        det1 = Detector(threads=1)
+        rows.append(row("Detector, 1 thread", median_ms(lambda: det1(img), repeat=repeat, number=1), n=n))
+    return rows

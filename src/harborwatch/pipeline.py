@@ -41,9 +41,9 @@ box's own axis.  ``exact`` does not need this (it is independent of direction); 
 they are.
 
 ``timings`` per frame, ms: ``read`` (decoding the frame from the source), ``detect`` (appearance included),
-``track``, ``ttc``; :func:`run_folder` adds
-``draw`` and ``write``.  Without a detector, :meth:`Pipeline.run` raises :class:`NoDetectorError`: no learned
-vessel detector ships yet; on simulated scenario folders :class:`TruthNoiseDetector` stands in for one.
+``track``, ``ttc``; :func:`run_folder` adds ``draw`` and ``write`` (the rows, and the annotated frame's
+encoding when writing the video).  Without a detector, :meth:`Pipeline.run` raises
+:class:`NoDetectorError`: no learned vessel detector ships yet; on simulated scenario folders :class:`TruthNoiseDetector` stands in for one.
 
 >>> import harborwatch as hw                                                       # doctest: +SKIP
 >>> det = TruthNoiseDetector("runs/demo/scenario")                                 # doctest: +SKIP
@@ -505,17 +505,15 @@ def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, vi
     completed, error = False, None
     try:
         for res in results:
+            t2 = time.perf_counter()
             if video:
-                t0 = time.perf_counter()
                 img = _draw(res.frame.image, res, pipeline.gsd, hud or {})
                 t1 = time.perf_counter()
+                res.timings["draw"] = 1e3 * (t1 - t2)
                 writer.write_image(img)
-                res.timings["draw"] = 1e3 * (t1 - t0)
-                t2 = time.perf_counter()
-            else:
-                t2 = time.perf_counter()
+                t2 = t1
             writer.write(res.frame.index, res.frame.time, res.tracks, res.collisions, None)
-            res.timings["write"] = 1e3 * (time.perf_counter() - t2)
+            res.timings["write"] = 1e3 * (time.perf_counter() - t2)   # video frame encoding included
             for k, v in res.timings.items():
                 writer.add_timing(k, v)
             writer.add_timing("total", sum(res.timings.values()))

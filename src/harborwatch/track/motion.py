@@ -64,12 +64,16 @@ class CMCParams:
     rekey_fraction: float = 0.2  # new keyframe when fewer corners agree than this part of its first fit's
     model: str = "similarity"    # "similarity" (rotation, scale, shift) or "homography" (8 dof)
     despeckle: int = 3           # grey opening kernel, px of the work image (0: off): removes glint speckle
-    clip_bright: float = 255.0   # grey levels above are clipped
     band: tuple = (2.0, 16.0, 20.0)  # (sigma_fine, sigma_coarse px of the work image, gain): difference of
                                      # Gaussians; () off
+    min_homography_inliers: int = 40   # "similarity+h": inliers needed to refine the similarity to a homography
+    max_h_departure: float = 20.0      # px: a refined homography further than this from the similarity is refused
+    max_jump_px: float = 60.0    # an estimate further than this from the constant-motion prediction at the
+                                 # frame's corners is refused (the prediction is returned, ok False)
     bright_mask: float = 8.0     # no corners within bright_dilate px of pixels this much above the median grey
                                  # (foam, wakes, glint patches; 0 off)
     bright_dilate: int = 15      # px of the work image
+    bright_wide: int = 15        # bright areas wider than this (px of the work image) are static scene, kept
     lk_window: int = 21          # Lucas-Kanade window, px of the work image
 
 
@@ -164,6 +168,44 @@ def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float) -> np.ndarray:
     return inside
 
 
+def prefilter(gray: np.ndarray, despeckle: int, band: tuple) -> np.ndarray:
+    """The uint8 image corners are found and tracked on: ``gray`` (H, W) uint8 with small bright specks
+    removed (grey opening, ``despeckle`` px disc; sun glint) and band-passed (``band`` = (sigma_fine,
+    sigma_coarse px, gain): difference of Gaussians times gain around 128).  The fine blur suppresses the
+    short animated water (shimmer, foam grain) that scrolls in image space; the coarse one the image-fixed
+    shading (vignette, glint patch, exposure gradients); swell, wakes' outlines and the static scene remain.
+
+    >>> f = prefilter(np.full((40, 40), 50, np.uint8), 3, (2.0, 16.0, 20.0))   # flat: no structure left
+    >>> f.dtype, int(f.max()) - int(f.min()) <= 1
+    (dtype('uint8'), True)
+    """
+    if despeckle > 1:
+        gray = cv2.morphologyEx(gray, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE,
+                                                                                (despeckle, despeckle)))
+    if not band:
+        return gray
+    s1, s2, gain = band
+    g = gray.astype(np.float32)
+    d = cv2.GaussianBlur(g, (0, 0), s1) - cv2.GaussianBlur(g, (0, 0), s2)
+    return np.clip(d * gain + 128.0, 0, 255).astype(np.uint8)
+
+
+def thin_bright_mask(gray: np.ndarray, above: float, wide: int, dilate: int) -> np.ndarray:
+    """uint8 (H, W), 1 near thin bright structure of ``gray`` (H, W) uint8: pixels more than ``above`` grey
+    levels over the median that do not survive an opening with a ``wide`` px disc (foam trails, Kelvin
+    arms, glint: they move on their own), grown by ``dilate`` px.  Wide bright areas (quays, land, moored
+    hulls) are static scene and stay unmasked.
+
+    >>> g = np.full((60, 60), 30, np.uint8); g[:, 10:13] = 90; g[30:, 30:] = 200
+    >>> m = thin_bright_mask(g, 8.0, 15, 5); int(m[5, 11]), int(m[50, 50])
+    (1, 0)
+    """
+    b = (gray > np.median(gray) + above).astype(np.uint8)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (wide, wide))
+    b = cv2.subtract(b, cv2.morphologyEx(b, cv2.MORPH_OPEN, k))
+    return cv2.dilate(b, np.ones((dilate, dilate), np.uint8))
+
+
 class CameraMotion:
     """Camera motion from the static scene, registered against a keyframe (see the module docstring).
 
@@ -189,37 +231,26 @@ class CameraMotion:
         self._cur_from_key = np.eye(3)            # full-image px
         self._key_from_first = np.eye(3)
         self._scale = 1.0
+        self._last_step = np.eye(3)               # last frame-to-frame motion (current <- previous)
+        self._shape_full = (0, 0)
+        self._steady = 0                          # consecutive good estimates (the prediction needs two)
         self.last_inliers = 0
         self.keyframes = 0
+        self.rejected = 0                         # estimates refused as implausible jumps
 
     def _work_image(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         img = np.asarray(image_bgr)
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img.astype(np.uint8)
         h, w = gray.shape
+        self._shape_full = (h, w)
         scale = min(1.0, self.params.max_side / max(h, w))
         if scale < 1.0:
             gray = cv2.resize(gray, (max(int(round(w * scale)), 1), max(int(round(h * scale)), 1)),
                               interpolation=cv2.INTER_AREA)
         p = self.params
-        self._bright = None
-        if p.bright_mask > 0:
-            b = (gray > np.median(gray) + p.bright_mask).astype(np.uint8)
-            # thin bright structure only (foam trails, wake arms, glint): wide bright areas (quays, land,
-            # moored hulls) survive an opening with a bright_dilate-wide disc and are kept
-            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (p.bright_dilate, p.bright_dilate))
-            b = cv2.subtract(b, cv2.morphologyEx(b, cv2.MORPH_OPEN, k))
-            self._bright = cv2.dilate(b, np.ones((p.bright_dilate, p.bright_dilate), np.uint8))
-        if p.clip_bright < 255:
-            gray = np.minimum(gray, np.uint8(p.clip_bright))
-        if p.despeckle > 1:
-            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (p.despeckle, p.despeckle))
-            gray = cv2.morphologyEx(gray, cv2.MORPH_OPEN, k)
-        if p.band:
-            s1, s2, gain = p.band
-            g = gray.astype(np.float32)
-            d = cv2.GaussianBlur(g, (0, 0), s1) - cv2.GaussianBlur(g, (0, 0), s2)
-            gray = np.clip(d * gain + 128.0, 0, 255).astype(np.uint8)
-        return gray, scale
+        self._bright = thin_bright_mask(gray, p.bright_mask, p.bright_wide, p.bright_dilate) \
+            if p.bright_mask > 0 else None
+        return prefilter(gray, p.despeckle, p.band), scale
 
     def _feature_mask(self, gray: np.ndarray, exclude_boxes: np.ndarray, scale: float) -> np.ndarray:
         p = self.params
@@ -269,11 +300,26 @@ class CameraMotion:
         if A is None or inliers is None or int(inliers.sum()) < p.min_inliers or not np.all(np.isfinite(A)):
             return None, 0
         A = as_3x3(A)
+        if p.model == "similarity+h" and int(inliers.sum()) >= p.min_homography_inliers:
+            A = self._refine_homography(A, src[good][inliers.ravel() > 0], dst[good][inliers.ravel() > 0])
         A = A / A[2, 2] if abs(A[2, 2]) > 1e-12 else A
         det = float(np.linalg.det(A[:2, :2]))
         if not 0.25 < det < 4.0 or np.abs(A[2, :2]).max() > 1e-2:    # not a drone's frame-to-frame motion
             return None, 0
         return A, int(inliers.sum())
+
+    def _refine_homography(self, S: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """A least-squares homography on the similarity's RANSAC inliers (``(P, 2)`` full px), kept when it
+        stays within ``max_h_departure`` px of the similarity over the image (else the similarity)."""
+        Hm, _ = cv2.findHomography(src, dst, 0)
+        if Hm is None or not np.all(np.isfinite(Hm)) or abs(Hm[2, 2]) < 1e-12:
+            return S
+        Hm = Hm / Hm[2, 2]
+        h, w = self._shape_full
+        corners = np.array([[0.0, 0.0], [w - 1, 0.0], [0.0, h - 1], [w - 1, h - 1]])
+        if np.abs(apply(Hm, corners) - apply(S, corners)).max() > self.params.max_h_departure:
+            return S
+        return Hm
 
     def _new_key(self, gray: np.ndarray, boxes: np.ndarray, cur_from_first: np.ndarray) -> None:
         self._key = gray
@@ -284,6 +330,7 @@ class CameraMotion:
         self.keyframes += 1
 
     def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """``(current_from_first 3 x 3, ok)`` for the next frame ``image_bgr`` (H, W, 3) uint8 (or grey)."""
         gray, scale = self._work_image(image_bgr)
         boxes = np.zeros((0, 5)) if exclude_boxes is None else np.asarray(exclude_boxes, np.float64).reshape(-1, 5)
         prev = self._prev
@@ -292,9 +339,39 @@ class CameraMotion:
         if prev is None or prev.shape != gray.shape:
             self._scale = scale
             first = np.eye(3) if prev is None else self._cur_from_key @ self._key_from_first
+            self._last_step = np.eye(3)
+            self._steady = 0
             self._new_key(gray, boxes, first)
             return first, prev is None
-        cur_from_first_prev = self._cur_from_key @ self._key_from_first
+        before = self._cur_from_key @ self._key_from_first
+        pred = self._last_step @ before                   # constant frame-to-frame motion
+        keys = self.keyframes
+        est, ok = self._estimate(gray, boxes, prev, before)
+        if ok and self._steady >= 2 and self._departure(est, pred) > self.params.max_jump_px:
+            ok = False                                    # implausible jump: keep the prediction
+            self.rejected += 1
+        self._steady = self._steady + 1 if ok else 0
+        if not ok:
+            est = pred
+            self.last_inliers = 0
+            if self.keyframes != keys:                    # a keyframe was just taken at this frame
+                self._key_from_first = pred
+            else:
+                self._cur_from_key = pred @ np.linalg.inv(self._key_from_first)
+        else:
+            self._last_step = est @ np.linalg.inv(before)
+        return est, ok
+
+    def _departure(self, A: np.ndarray, B: np.ndarray) -> float:
+        """Largest distance (full px) between the images of the frame's corners under ``A`` and ``B``."""
+        h, w = self._shape_full
+        c = np.array([[0.0, 0.0], [w - 1, 0.0], [0.0, h - 1], [w - 1, h - 1]])
+        d = apply(A, c) - apply(B, c)
+        return float(np.max(np.hypot(d[:, 0], d[:, 1]))) if np.all(np.isfinite(d)) else np.inf
+
+    def _estimate(self, gray: np.ndarray, boxes: np.ndarray, prev: np.ndarray, before: np.ndarray
+                  ) -> tuple[np.ndarray, bool]:
+        """Register ``gray`` against the keyframe (rekeying when worn out); ``(current_from_first, ok)``."""
         A, n = (None, 0)
         if self._key_pts is not None:
             A, n = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
@@ -308,11 +385,11 @@ class CameraMotion:
         prev_pts = self._corners(prev, np.zeros((0, 5)))
         step = None
         if prev_pts is not None:
-            step, n = self._register(prev, prev_pts, gray, np.eye(3), boxes)
+            step, n = self._register(prev, prev_pts, gray, self._last_step, boxes)
         if step is None and A is not None:
             step, n = A @ np.linalg.inv(self._cur_from_key), n   # a weak keyframe fit beats nothing
         ok = step is not None
-        cur_from_first = (step if ok else np.eye(3)) @ cur_from_first_prev
+        cur_from_first = (step if ok else self._last_step) @ before
         self.last_inliers = n if ok else 0
         self._new_key(gray, boxes, cur_from_first)
         return cur_from_first, ok

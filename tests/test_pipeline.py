@@ -245,8 +245,36 @@ def test_max_interval_ratio_drops_uncertain_warnings():
     assert sum(len(r.collisions) for r in strict) == sum(len(r.collisions) for r in loose) - wide
 
 
+def _beamy_head_on(t):
+    """Two 60 x 40 boxes closing at 40 px/s (wide: lateral velocity noise rarely makes them miss)."""
+    return np.array([[100.0 + 20.0 * t, 150.0, 60.0, 40.0, 0.0], [400.0 - 20.0 * t, 150.0, 60.0, 40.0, 0.0]])
+
+
+def test_young_interval_ratio_lets_confident_young_pairs_through():
+    times = np.arange(0, 3.0, 0.05)
+    det = lambda: BoxDetector(_beamy_head_on, jitter=1.5, seed=3)  # noqa: E731
+    # every pair stays young (10 s); those whose interval is within 0.15 x TTC are reported all the same:
+    # the same warnings as the interval rule alone on every track
+    young = Pipeline(detector=det(), tracker=Tracker(camera_motion=False), min_track_age_s=10.0,
+                     young_interval_ratio=0.15)
+    ref = Pipeline(detector=det(), tracker=Tracker(camera_motion=False), min_track_age_s=0.0,
+                   max_interval_ratio=0.15)
+    a, b = list(young.run(_frames(times))), list(ref.run(_frames(times)))
+    assert sum(len(r.collisions) for r in a) > 0 and young.young_suppressed == ref.young_suppressed > 0
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.collisions.ttc, y.collisions.ttc)
+    # past the age, the interval no longer matters
+    older = Pipeline(detector=det(), tracker=Tracker(camera_motion=False), min_track_age_s=0.5,
+                     young_interval_ratio=1e-9)
+    plain = Pipeline(detector=det(), tracker=Tracker(camera_motion=False), min_track_age_s=0.5)
+    for x, y in zip(older.run(_frames(times)), plain.run(_frames(times))):
+        np.testing.assert_array_equal(x.collisions.ttc, y.collisions.ttc)
+    assert older.young_suppressed == plain.young_suppressed > 0
+
+
 @pytest.mark.parametrize("kw", [dict(min_track_age_s=-1.0), dict(min_track_age_s=float("nan")),
-                                dict(max_interval_ratio=0.0), dict(max_interval_ratio=-2.0)])
+                                dict(max_interval_ratio=0.0), dict(max_interval_ratio=-2.0),
+                                dict(young_interval_ratio=0.0)])
 def test_young_track_settings_are_checked(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         Pipeline(detector=BoxDetector(_head_on), **kw)

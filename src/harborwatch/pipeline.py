@@ -29,9 +29,11 @@ under velocity sampling.  :class:`TruthNoiseDetector` gives hulls with ``hulls=T
 
 **Young tracks.**  A track's first moments after confirmation have a velocity estimated from a few frames,
 whose TTC spikes.  A pair is not reported while either track was first given to the TTC stage less than
-``min_track_age_s`` (default 0.5 s) ago (age from the frame timestamps; ``0`` turns the rule off); optionally
-(``max_interval_ratio``, default off) also while its 5-95 % TTC interval is wider than ``max_interval_ratio``
-times the TTC (or unbounded).  :attr:`Pipeline.young_suppressed` counts the pair-frames held back.
+``min_track_age_s`` (default 0.5 s) ago (age from the frame timestamps, per run; ``0`` turns the rule off),
+unless (``young_interval_ratio``, default off) its 5-95 % TTC interval (:func:`harborwatch.ttc.ttc_interval`)
+is at most that many times the TTC; optionally (``max_interval_ratio``, default off) any pair, young or not,
+whose interval is wider than ``max_interval_ratio`` times the TTC (or unbounded: contact below 95 %) is held
+back too.  :attr:`Pipeline.young_suppressed` counts the pair-frames held back.
 
 **Stationary vessels and the corner method.**  ``corner`` takes a vessel's direction from its velocity, so a
 moored vessel's noisy near-zero velocity would turn its box at random.  For ``corner`` a track whose speed is
@@ -242,14 +244,14 @@ class Pipeline:
     ``interval_samples`` velocity samples per pair for ``ttc_low/high``; ``stationary_speed_px_s`` and
     ``stationary_sigmas`` the speed floor of the corner method; ``ttc_on_coasting`` include coasting tracks;
     ``use_hulls`` exact TTC on the tracks' mask hulls when the detector gives them; ``min_track_age_s`` and
-    ``max_interval_ratio`` the young-track rule (module docstring).
+    ``max_interval_ratio``, ``young_interval_ratio`` the young-track rule (module docstring).
     """
 
     def __init__(self, detector: Optional[Detector] = None, tracker: Any = None, gsd: Optional[float] = None,
                  ttc_method: str = "exact", horizon_s: float = 60.0, appearance: Any = None, *,
                  interval_samples: int = 64, stationary_speed_px_s: float = 0.5, stationary_sigmas: float = 2.0,
                  ttc_on_coasting: bool = True, use_hulls: bool = True, min_track_age_s: float = 0.5,
-                 max_interval_ratio: Optional[float] = None) -> None:
+                 max_interval_ratio: Optional[float] = None, young_interval_ratio: Optional[float] = None) -> None:
         from harborwatch.ttc import METHODS
 
         if ttc_method not in METHODS:
@@ -275,8 +277,10 @@ class Pipeline:
         self.use_hulls = bool(use_hulls)
         if not (math.isfinite(float(min_track_age_s)) and float(min_track_age_s) >= 0):
             raise ValueError(f"min_track_age_s must be a finite number >= 0, got {min_track_age_s!r}")
-        if max_interval_ratio is not None and not (float(max_interval_ratio) > 0):
-            raise ValueError(f"max_interval_ratio must be > 0 or None, got {max_interval_ratio!r}")
+        for name, r in (("max_interval_ratio", max_interval_ratio), ("young_interval_ratio", young_interval_ratio)):
+            if r is not None and not (float(r) > 0):
+                raise ValueError(f"{name} must be > 0 or None, got {r!r}")
+        self.young_interval_ratio = None if young_interval_ratio is None else float(young_interval_ratio)
         self.min_track_age_s = float(min_track_age_s)
         self.max_interval_ratio = None if max_interval_ratio is None else float(max_interval_ratio)
         self.first_seen: dict[int, float] = {}
@@ -379,6 +383,15 @@ class Pipeline:
             shapes.append(corners[k])
         return shapes if any_hull else None
 
+    @staticmethod
+    def _narrow(t: np.ndarray, low: np.ndarray, high: np.ndarray, ratio: Optional[float]) -> np.ndarray:
+        """(M,) bool: the 5-95 % interval is at most ``ratio`` times the TTC; a NaN interval (unknown) counts
+        as narrow, an unbounded one (high = inf: contact below 95 %) as wide; ``ratio`` None: none is."""
+        if ratio is None:
+            return np.zeros(len(t), bool)
+        with np.errstate(invalid="ignore"):
+            return ~np.isfinite(low) | (np.isfinite(high) & (high - low <= ratio * t))
+
     def track_ages(self, tracks: Tracks, time_s: float) -> np.ndarray:
         """(N,) s since each track id was first given to the TTC stage (first seen in :meth:`collisions` with
         a time), recording the new ids at ``time_s``; a clock going back gives age 0, never negative."""
@@ -418,23 +431,25 @@ class Pipeline:
         ii, jj = np.triu_indices(len(idx), 1)
         t = res.ttc[ii, jj]
         hit = np.isfinite(t) & (t >= 0) & (t <= self.horizon_s)
+        young = np.zeros(len(ii), bool)
         if ages is not None and self.min_track_age_s > 0:
             old = ages[idx] >= self.min_track_age_s
-            young = hit & ~(old[ii] & old[jj])
-            self.young_suppressed += int(young.sum())
+            young = ~(old[ii] & old[jj])
+        if self.young_interval_ratio is None and self.max_interval_ratio is None:
+            self.young_suppressed += int((hit & young).sum())    # the interval is not needed to decide
             hit &= ~young
-        ii, jj, t = ii[hit], jj[hit], t[hit]
+        ii, jj, t, young = ii[hit], jj[hit], t[hit], young[hit]
         if not len(t):
             return Collisions.empty(self.ttc_method)
         pairs_local = np.stack([ii, jj], axis=1)
         low, high, prob = ttc_interval(boxes, vel_ttc, cov, pairs=pairs_local, horizon_s=self.horizon_s,
                                        n_samples=self.interval_samples)
-        if self.max_interval_ratio is not None:
-            # a NaN interval is unknown (kept); an unbounded one (high = inf: contact below 95 %) is too wide
-            with np.errstate(invalid="ignore"):
-                wide = np.isfinite(low) & (~np.isfinite(high) | (high - low > self.max_interval_ratio * t))
-            self.young_suppressed += int(wide.sum())
-            keep = ~wide
+        if self.young_interval_ratio is not None or self.max_interval_ratio is not None:
+            drop = young & ~self._narrow(t, low, high, self.young_interval_ratio)
+            if self.max_interval_ratio is not None:
+                drop |= ~self._narrow(t, low, high, self.max_interval_ratio)
+            self.young_suppressed += int(drop.sum())
+            keep = ~drop
             ii, jj, t, low, high, prob = ii[keep], jj[keep], t[keep], low[keep], high[keep], prob[keep]
             if not len(t):
                 return Collisions.empty(self.ttc_method)

@@ -161,3 +161,27 @@ def test_hulls_bring_the_exact_ttc_to_the_true_hull_contact(scenario, tmp_path):
     worst_hull = max(e for e, _ in res[True].values())
     assert worst_hull < 0.7 and worst_box - worst_hull > 0.2, (res[False], res[True])
     assert res[True][(4, 7)][0] < res[False][(4, 7)][0] - 0.2        # the pointed-bow pair most of all
+
+
+def test_hull_ttc_lies_inside_its_interval():
+    # the interval comes from velocity samples of the boxes; with hulls it is moved by the hull-box difference
+    b = np.array([[100.0, 150.0, 40.0, 10.0, 0.0], [200.0, 150.0, 40.0, 10.0, 0.0]])
+    cov = np.tile(0.5 * np.eye(2), (2, 1, 1))
+    hulls = [_bow(b[0]), _bow(np.r_[b[1, :4], np.pi])]
+    tracks = hw.Tracks(ids=[1, 2], boxes=b, velocities=np.array([[10.0, 0.0], [-10.0, 0.0]]), covariances=cov,
+                       status=np.array(["confirmed", "confirmed"], object), hulls=hulls)
+    with_h = Pipeline(detector=lambda *a: None, min_track_age_s=0.0).collisions(tracks)
+    boxes = Pipeline(detector=lambda *a: None, min_track_age_s=0.0, use_hulls=False).collisions(tracks)
+    assert boxes.ttc[0] == pytest.approx(3.0) and with_h.ttc[0] == pytest.approx(3.0)   # bows: 150 px apart
+    assert with_h.ttc_low[0] <= with_h.ttc[0] <= with_h.ttc_high[0]
+    # on lines 8 px apart the box corners meet before the pointed bows do (which pass each other's shoulder)
+    b2 = b.copy()
+    b2[1, 1] += 8.0
+    tracks = hw.Tracks(ids=[1, 2], boxes=b2, velocities=tracks.velocities, covariances=0.02 * cov,
+                       status=tracks.status,
+                       hulls=[_bow(b2[0]), _bow(np.r_[b2[1, :4], np.pi])])
+    c = Pipeline(detector=lambda *a: None, min_track_age_s=0.0).collisions(tracks)
+    boxes = Pipeline(detector=lambda *a: None, min_track_age_s=0.0, use_hulls=False).collisions(tracks)
+    assert c.ttc[0] > boxes.ttc[0] + 0.3 and c.ttc[0] > boxes.ttc_high[0]   # outside the boxes' own interval
+    assert c.ttc_low[0] <= c.ttc[0] <= c.ttc_high[0]
+    assert c.ttc_high[0] - c.ttc_low[0] == pytest.approx(boxes.ttc_high[0] - boxes.ttc_low[0])

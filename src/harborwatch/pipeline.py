@@ -25,7 +25,8 @@ matched mask, is laid onto the track's CURRENT pose (:func:`harborwatch.track.no
 hull's minimum-area box onto the track's box: translation, the turn of the box angle since the mask -- the
 smallest one modulo pi, so the mask's bow stays the bow; a box cannot tell bow from stern -- and a stretch to
 the track's smoothed length and beam).  ``ttc_low``/``ttc_high``/``probability`` stay those of the boxes
-under velocity sampling.  :class:`TruthNoiseDetector` gives hulls with ``hulls=True`` (boxes only by default).
+under velocity sampling, moved later by the hulls' TTC minus the boxes' (at the mean velocities), so the
+interval holds the hull TTC.  :class:`TruthNoiseDetector` gives hulls with ``hulls=True`` (boxes only by default).
 
 **Young tracks.**  A track's first moments after confirmation have a velocity estimated from a few frames,
 whose TTC spikes.  A pair is not reported while either track was first given to the TTC stage less than
@@ -422,10 +423,12 @@ class Pipeline:
             still = stationary_mask(vel, cov, self.stationary_speed_px_s, self.stationary_sigmas)
             vel_ttc = np.where(still[:, None], 0.0, vel)
         shapes = self._hull_shapes(tracks, idx) if self.ttc_method == "exact" and self.use_hulls else None
+        box_ttc = None
         if shapes is not None:
             from harborwatch.ttc import ttc_polygons
 
             res = ttc_polygons(shapes, vel_ttc, horizon_s=self.horizon_s, return_details=True)
+            box_ttc = ttc_matrix(boxes, vel_ttc, method="exact", horizon_s=self.horizon_s)
         else:
             res = ttc_matrix(boxes, vel_ttc, method=self.ttc_method, return_details=True, horizon_s=self.horizon_s)
         ii, jj = np.triu_indices(len(idx), 1)
@@ -444,6 +447,10 @@ class Pipeline:
         pairs_local = np.stack([ii, jj], axis=1)
         low, high, prob = ttc_interval(boxes, vel_ttc, cov, pairs=pairs_local, horizon_s=self.horizon_s,
                                        n_samples=self.interval_samples)
+        if box_ttc is not None:  # the boxes' interval moved by the hulls' lag behind the boxes at the mean velocity
+            lag = t - box_ttc[ii, jj]
+            lag = np.where(np.isfinite(lag) & (lag > 0), lag, 0.0)
+            low, high = low + lag, high + lag
         if self.young_interval_ratio is not None or self.max_interval_ratio is not None:
             drop = young & ~self._narrow(t, low, high, self.young_interval_ratio)
             if self.max_interval_ratio is not None:

@@ -158,11 +158,11 @@ def test_keyframe_registration_does_not_drift():
 
 
 def test_on_rendered_moving_uav_frames(tmp_path):
-    """The simulator's flying drone: compensation removes a good part of the image motion of the water plane.
+    """The simulator's flying drone, through the encoded video: compensation removes most of the image
+    motion of the water plane.
 
-    Known limit (measured): on these renders most corners lie on animated water (shimmer, wakes) whose image
-    motion is not the camera's, so only about a third to a half of the camera motion is removed here; the
-    tracker's adaptive process noise absorbs the rest (moving-uav MOTA, eval.table1).
+    Measured: 2.7 px left of 19.5 px after 1 s (before the pre-filter against the scrolling glint/shimmer
+    and foam, C1's version removed only a third to a half); bound: under 0.3 of the uncompensated error.
     """
     import pandas as pd
 
@@ -185,4 +185,32 @@ def test_on_rendered_moving_uav_frames(tmp_path):
     err_cmc = np.linalg.norm(apply(A, pts) - true, axis=1).mean()
     err_none = np.linalg.norm(pts - true, axis=1).mean()
     assert err_none > 10.0                      # the drone really moved the image
-    assert err_cmc < 0.85 * err_none
+    assert err_cmc < 0.3 * err_none
+
+
+def test_prefilter_and_thin_bright_mask():
+    from harborwatch.track.motion import CMCParams, prefilter, thin_bright_mask
+
+    rng = np.random.default_rng(1)
+    g = np.full((120, 160), 40, np.uint8)
+    speck = rng.integers(0, 120 * 160, 300)
+    g.flat[speck] = 250                                   # one-pixel glints
+    f = prefilter(g, 3, (2.0, 16.0, 20.0))
+    assert int(f.max()) - int(f.min()) <= 1               # glints gone, flat water stays flat
+    g2 = np.full((120, 160), 40, np.uint8)
+    g2[:, 20:24] = 90                                     # a foam trail
+    g2[60:, 80:] = 200                                    # a quay
+    m = thin_bright_mask(g2, 8.0, 15, 5)
+    assert m[10, 21] == 1 and m[100, 140] == 0
+    with pytest.raises(ValueError):
+        CMCParams(model="affine")
+
+
+def test_failed_frame_returns_the_constant_motion_prediction():
+    base = scene()
+    cm = CameraMotion()
+    steps = [cm.step(render(base, camera(k / 10)))[0] for k in range(4)]
+    A, ok = cm.step(np.full((H, W, 3), 30, np.uint8))     # a blank frame: no corners
+    assert not ok
+    step = steps[-1] @ np.linalg.inv(steps[-2])
+    assert np.allclose(A, step @ steps[-1], atol=1e-6)

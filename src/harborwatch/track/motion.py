@@ -2,27 +2,33 @@
 
 A hovering or flying drone moves the whole image; a vessel's velocity must be measured against the water,
 not the image.  :class:`CameraMotion` estimates, for each new frame, the similarity transform (rotation,
-uniform scale, translation; or, with ``model="homography"``, a full homography) that maps the first image
-onto the current one, from corners of the static
-scene (quays, moored vessels, land, textured water):
+uniform scale, translation; or, with ``model="homography"``, a full homography; ``"similarity+h"``: a
+homography refit on the similarity's inliers) that maps the first image onto the current one, from the
+static scene (quays, moored vessels, land, the water's swell):
 
+0. a pre-filter (:func:`prefilter`): a grey opening removes small bright specks (sun glint), a band-pass
+   (difference of Gaussians, 2 and 16 px of the work image, gain 20) removes the short animated water
+   (shimmer, foam grain) and the image-fixed shading (vignette, glint patch); thin bright structure (foam
+   trails, Kelvin arms: :func:`thin_bright_mask`) is masked, wide bright areas (quays, hulls) are kept.
+   On the simulator's flying-drone renders the glint speckle and shimmer scroll in image space
+   (``sim/render/water.py``: 6 and 11 px/s relative to the water) and RANSAC locked onto them without it;
 1. corners (``cv2.goodFeaturesToTrack``) in a keyframe, on textured pixels only (local grey-level std above
-   ``min_texture``, which leaves out flat dark water) and outside the moving vessels' boxes (dilated);
+   ``min_texture``) and outside the moving vessels' boxes (dilated);
 2. pyramidal Lucas-Kanade flow from the keyframe to the current frame (``cv2.calcOpticalFlowPyrLK``, the last
    estimate as initial flow), kept where the backward flow returns within ``max_fb_error`` px and the point
    does not land in a moving vessel's box now;
-3. RANSAC fit (``cv2.findHomography``, or ``cv2.estimateAffinePartial2D`` for ``model='similarity'``).  Registering against a keyframe instead of
-   chaining frame-to-frame motions keeps the error of each frame (~0.2-0.4 px on the simulator's renders)
-   from accumulating as a random walk into a drift; a new keyframe is taken when too few corners still agree.
-   Long keyframe baselines with a tight RANSAC threshold also separate the static scene (corners that stay
-   consistent with each other) from animated water and wakes (whose corners drift apart over frames).
-   ``ok=False`` (and the last good transform) when fewer than ``min_inliers`` agree (featureless water, a
-   blank or changed frame).
+3. RANSAC fit (``cv2.estimateAffinePartial2D``, or ``cv2.findHomography``).  Registering against a keyframe
+   instead of chaining frame-to-frame motions keeps the error of each frame from accumulating as a random
+   walk; a new keyframe is taken when too few corners still agree;
+4. a sanity check: once two estimates in a row succeeded, one whose frame corners land more than
+   ``max_jump_px`` from the constant-motion prediction is refused (``rejected`` counts them).  A refused or
+   failed frame (fewer than ``min_inliers`` agree: featureless water, a blank or changed frame) returns the
+   constant-motion prediction with ``ok=False``.
 
-The default is the similarity: on the simulator's renders the static corners (quays, moored vessels) are
-few and clustered, and a homography fitted to them extrapolates badly over the open water (tracking was
-clearly worse with it); the residual (~0.5-1 px over the frame from tilt jitter) is absorbed by the
-tracker's adaptive process noise (:func:`harborwatch.track.kalman.adapt_noise_scale`).
+The default is the similarity: on the simulator's renders a free homography fitted to the faint water
+texture extrapolates badly (measured: 6-11 px against 2.2 px over 2 s of moving-uav), although the true map
+of a tilted camera's water plane is a homography (the best similarity is 0.9 px off after 1 s, 2.2 px after
+2 s of moving-uav).  Measured against the exact water-plane homography (``tests/track/test_motion_sim.py``).
 
 Work is done on a grey image scaled to at most ``max_side`` px; the transform is returned in full-image px.
 :func:`transform_boxes` moves oriented boxes through such a transform and :func:`jacobian` gives its local
@@ -62,7 +68,7 @@ class CMCParams:
     ransac_px: float = 0.5       # RANSAC reprojection threshold, px of the full image
     min_inliers: int = 12
     rekey_fraction: float = 0.2  # new keyframe when fewer corners agree than this part of its first fit's
-    model: str = "similarity"    # "similarity" (rotation, scale, shift) or "homography" (8 dof)
+    model: str = "similarity"    # "similarity" (rotation, scale, shift), "homography" (8 dof) or "similarity+h"
     despeckle: int = 3           # grey opening kernel, px of the work image (0: off): removes glint speckle
     band: tuple = (2.0, 16.0, 20.0)  # (sigma_fine, sigma_coarse px of the work image, gain): difference of
                                      # Gaussians; () off
@@ -75,6 +81,12 @@ class CMCParams:
     bright_dilate: int = 15      # px of the work image
     bright_wide: int = 15        # bright areas wider than this (px of the work image) are static scene, kept
     lk_window: int = 21          # Lucas-Kanade window, px of the work image
+
+    def __post_init__(self) -> None:
+        if self.model not in ("similarity", "homography", "similarity+h"):
+            raise ValueError(f"CMC model must be similarity, homography or similarity+h, got {self.model!r}")
+        if self.band and (len(self.band) != 3 or not 0 < self.band[0] < self.band[1] or self.band[2] <= 0):
+            raise ValueError(f"CMC band must be () or (sigma_fine < sigma_coarse, gain > 0), got {self.band!r}")
 
 
 _EYE = np.eye(3)
@@ -395,4 +407,5 @@ class CameraMotion:
         return cur_from_first, ok
 
 
-__all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "jacobian", "linear_part", "transform_boxes"]
+__all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "jacobian", "linear_part", "prefilter", "thin_bright_mask",
+           "transform_boxes"]

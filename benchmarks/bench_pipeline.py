@@ -52,8 +52,84 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
+
+
+# ----------------------------------------------------------------------------------- TTC accuracy table
+# Not a timing: ``python benchmarks/bench_pipeline.py --ttc-table [--seeds 0,1,2,3,4]`` simulates all-vs-all
+# at each seed (1280 x 720, 30 fps, 300 frames), runs the pipeline (truth-noise detector seed 0, tracker
+# min_score 0.5 as the CLI, no video) in several configurations, and prints per colliding pair the mean
+# |error| (mean over seeds, +- the within-run std of the error averaged over seeds) and missed/total frames,
+# against the true hull contact (``ttc``) and the true box contact (``ttc_box``).
+
+TABLE_CONFIGS = {
+    "exact, boxes, no age rule": dict(method="exact", hulls=False, min_track_age_s=0.0),
+    "exact, boxes, age 0.5 s": dict(method="exact", hulls=False, min_track_age_s=0.5),
+    "exact, hulls, no age rule": dict(method="exact", hulls=True, min_track_age_s=0.0),
+    "exact, hulls, age 0.5 s": dict(method="exact", hulls=True, min_track_age_s=0.5),
+    "corner, no age rule": dict(method="corner", hulls=False, min_track_age_s=0.0),
+    "corner, age 0.5 s": dict(method="corner", hulls=False, min_track_age_s=0.5),
+}
+
+
+def ttc_table(seeds=(0, 1, 2, 3, 4), configs=None) -> dict:
+    """{config: {column: {pair: (mean_abs, mean_std, missed, frames)}}} over ``seeds`` (see above)."""
+    import numpy as np
+
+    from harborwatch.eval import mot_metrics_dirs
+    from harborwatch.eval.ttc import evaluate_ttc
+
+    configs = configs or TABLE_CONFIGS
+    acc: dict = {}
+    with tempfile.TemporaryDirectory(prefix="ttc_table_") as tmp:
+        for seed in seeds:
+            scenario = simulate("all-vs-all", Path(tmp) / f"sc{seed}", seed=seed, progress=False)
+            for name, cfg in configs.items():
+                out = Path(tmp) / f"run{seed}_{len(acc.get(name, {}))}_{abs(hash(name))}"
+                pipe = Pipeline(detector=TruthNoiseDetector(scenario, seed=0, hulls=cfg["hulls"]),
+                                tracker=Tracker(min_score=0.5), ttc_method=cfg["method"],
+                                min_track_age_s=cfg["min_track_age_s"])
+                run_folder(pipe, scenario, out, video=False, progress=False)
+                mapping = mot_metrics_dirs(out, scenario).mapping
+                for column in ("ttc", "ttc_box"):
+                    rep = evaluate_ttc(out / "collisions.csv", scenario / "truth" / "ttc.csv", mapping=mapping,
+                                       truth_column=column)
+                    for p in rep["pairs"]:
+                        key = f"{p['truth_a']}-{p['truth_b']}"
+                        acc.setdefault(name, {}).setdefault(column, {}).setdefault(key, []).append(
+                            (p["mean_abs_error"], p["std_error"], p["missed"], p["frames"]))
+    table: dict = {}
+    for name, cols in acc.items():
+        for column, pairs in cols.items():
+            for key, rows in pairs.items():
+                m = [r[0] for r in rows if r[0] is not None]
+                s = [r[1] for r in rows if r[1] is not None]
+                table.setdefault(name, {}).setdefault(column, {})[key] = (
+                    float(np.mean(m)) if m else None, float(np.mean(s)) if s else None,
+                    int(sum(r[2] for r in rows)), int(sum(r[3] for r in rows)))
+    return table
+
+
+def _print_table(table: dict) -> None:
+    for column in ("ttc", "ttc_box"):
+        pairs = sorted({k for cols in table.values() for k in cols.get(column, {})})
+        print(f"\nvs {column}: mean |error| +- std of the error (s), missed/total")
+        print(f"{'configuration':<28}" + "".join(f"{p:>26}" for p in pairs))
+        for name, cols in table.items():
+            cells = []
+            for p in pairs:
+                m, s, missed, n = cols[column][p]
+                cells.append(f"{m:.3f} +- {s:.3f} {missed:>4}/{n:<5}" if m is not None else f"- {missed}/{n}")
+            print(f"{name:<28}" + "".join(f"{c:>26}" for c in cells))
+
+
 if __name__ == "__main__":
     import sys
 
-    for r in run("--quick" in sys.argv):
-        print(f"{r['name']:<45} {r['median_ms']:9.3f} ms  {r['note']}")
+    if "--ttc-table" in sys.argv:
+        seeds = (0, 1, 2, 3, 4)
+        if "--seeds" in sys.argv:
+            seeds = tuple(int(x) for x in sys.argv[sys.argv.index("--seeds") + 1].split(","))
+        _print_table(ttc_table(seeds))
+    else:
+        for r in run("--quick" in sys.argv):
+            print(f"{r['name']:<45} {r['median_ms']:9.3f} ms  {r['note']}")

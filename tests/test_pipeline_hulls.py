@@ -12,6 +12,7 @@ missed frames (t >= 1 s) 0-4.5 % per pair with either -> assert <= 10 %.
 
 from __future__ import annotations
 
+import itertools
 import json
 import shutil
 
@@ -185,3 +186,13 @@ def test_hull_ttc_lies_inside_its_interval():
     assert c.ttc[0] > boxes.ttc[0] + 0.3 and c.ttc[0] > boxes.ttc_high[0]   # outside the boxes' own interval
     assert c.ttc_low[0] <= c.ttc[0] <= c.ttc_high[0]
     assert c.ttc_high[0] - c.ttc_low[0] == pytest.approx(boxes.ttc_high[0] - boxes.ttc_low[0])
+
+
+def test_run_folder_summary_says_hulls_and_young_pairs(scenario, tmp_path):
+    pipe = Pipeline(detector=TruthNoiseDetector(scenario, seed=0, hulls=True), tracker=Tracker(min_score=0.5))
+    src = hw.io.open_source(scenario)
+    frames = list(itertools.islice(src, 30))
+    src.close()
+    s = run_folder(pipe, frames, tmp_path / "run", video=False, progress=False)
+    assert s["detector_hulls"] is True and s["min_track_age_s"] == 0.5
+    assert s["young_pairs_held_back"] == pipe.young_suppressed > 0     # every track is young at the start

@@ -501,7 +501,9 @@ def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, vi
     """Run ``pipeline`` on ``source`` into the run folder ``out_dir`` (:class:`harborwatch.io.RunWriter`);
     returns the final summary dict.  On any failure the rows written so far stay, ``summary.json`` says
     ``"completed": false`` with the error, and the exception propagates.  ``hud`` key/values are drawn on
-    every frame of ``annotated.mp4`` (e.g. the detector's label); ``info`` goes into ``summary.json``."""
+    every frame of ``annotated.mp4`` (e.g. the detector's label); ``info`` goes into ``summary.json``, with
+    ``min_track_age_s``, ``detector_hulls`` (whether the detector gave hulls) and ``young_pairs_held_back``
+    (pair-frames the young-track rule did not report)."""
     from harborwatch.io.sinks import RunWriter
     from harborwatch.io.sources import FrameListSource, open_source
 
@@ -516,6 +518,8 @@ def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, vi
     info.setdefault("source", getattr(source, "name", None))
     info.setdefault("source_kind", getattr(source, "kind", None))
     info.setdefault("source_fps", getattr(source, "fps", None))
+    info.setdefault("min_track_age_s", getattr(pipeline, "min_track_age_s", None))
+    info.setdefault("detector_hulls", bool(getattr(pipeline.detector, "has_hulls", False)))
     writer = RunWriter(out_dir, gsd=pipeline.gsd, info=info,
                        video_fps=(getattr(source, "fps", None) or 30.0) if video else None)
     bar = None
@@ -550,6 +554,7 @@ def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, vi
             bar.close()
         wall = time.perf_counter() - t_start
         writer.info["wall_seconds"] = wall
+        writer.info["young_pairs_held_back"] = int(getattr(pipeline, "young_suppressed", 0))
         writer.warnings = _warnings(source, pipeline)
         summary = writer.close(completed, error)
     return summary

@@ -34,7 +34,11 @@ whose TTC spikes.  A pair is not reported while either track was first given to 
 unless (``young_interval_ratio``, default off) its 5-95 % TTC interval (:func:`harborwatch.ttc.ttc_interval`)
 is at most that many times the TTC; optionally (``max_interval_ratio``, default off) any pair, young or not,
 whose interval is wider than ``max_interval_ratio`` times the TTC (or unbounded: contact below 95 %) is held
-back too.  :attr:`Pipeline.young_suppressed` counts the pair-frames held back.
+back too.  :attr:`Pipeline.young_suppressed` counts the pair-frames held back.  Measured on all-vs-all seeds
+0-4 (exact, truth-noise hulls; ``python benchmarks/bench_pipeline.py --ttc-table``): the worst pair's mean
+|error| against the true hull contact 0.50 s without the rule, 0.35 s with 0.5 s, for 14-15 more missed
+frames per pair (each track's first half second; 385 instead of 152 of 3449 frames); ``young_interval_ratio=1``
+gives back 42 of them at the same worst error.
 
 **Stationary vessels and the corner method.**  ``corner`` takes a vessel's direction from its velocity, so a
 moored vessel's noisy near-zero velocity would turn its box at random.  For ``corner`` a track whose speed is

@@ -66,3 +66,19 @@ def test_moving_uav_follows_the_water_plane():
 def test_hovering_jitter_is_sub_pixel(preset):
     errs, _ = _errors(preset)
     assert errs.max() < 1.0
+
+
+def test_table1_cmc_scores_a_known_drift():
+    from harborwatch.eval.table1 import cmc_drift, cmc_grid, cmc_summary
+
+    grid = cmc_grid(1280, 720)
+    fps = 30.0
+    drifts = []
+    for k in range(61):                       # the estimate lags the truth by 2 px/s along x
+        true = np.array([[1.0, 0.0, 10.0 * k / fps], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+        est = np.array([[1.0, 0.0, 8.0 * k / fps], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+        drifts.append(cmc_drift(np.linalg.inv(est), true, grid))
+    s = cmc_summary(np.stack(drifts), fps)
+    assert s["median_velocity_px_s"] == pytest.approx(2.0)
+    assert s["max_px"] == pytest.approx(4.0)
+    assert cmc_summary(np.zeros((5, len(grid), 2)), fps)["median_px"] == 0.0

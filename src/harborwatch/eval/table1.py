@@ -12,7 +12,9 @@ frames) follows them, and :func:`harborwatch.eval.mot.mot_metrics` scores the tr
 ``--min-score`` (0.5 by default) are dropped first, as the paper filters low-confidence detections.
 
 Also: speed and heading errors of the tracks against the truth's water-relative velocities
-(:func:`velocity_errors`, tracks at least 1 s old).  Writes ``DIR/table1.json`` and ``DIR/table1.md`` and, per preset, ``DIR/<preset>/scenario/`` (the simulated
+(:func:`velocity_errors`, tracks at least 1 s old), and the camera-motion compensation against the
+scenario's exact water-plane homography (:func:`cmc_summary`: how far the tracker's stabilised frame moves
+the water, px, and the fake water velocity that implies, px/s; ``run.cmc`` in the JSON).  Writes ``DIR/table1.json`` and ``DIR/table1.md`` and, per preset, ``DIR/<preset>/scenario/`` (the simulated
 scenario) and ``DIR/<preset>/tracks.csv``; prints the table beside the paper's numbers.  This is a
 tracker-only figure (truth plus noise, not the real detector); the paper's includes its detector's errors.
 """
@@ -77,7 +79,8 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     meta = json.loads((scenario_dir / "scenario.json").read_text())
     truth = pd.read_csv(scenario_dir / "truth" / "objects.csv")
     fps, n_frames = float(meta["fps"]), int(meta["frames"])
-    occluders = build_scenario(preset, seed=seed).world.occluders
+    scenario = build_scenario(preset, seed=seed)
+    occluders = scenario.world.occluders
     frames = [(k, k / fps) for k in range(n_frames)]
     if noise_seed is None:
         noise_seed = seed * 1000 + (PRESETS.index(preset) if preset in PRESETS else 99)
@@ -87,9 +90,14 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     trk = Tracker(**params)
     images = _video_frames(scenario_dir / "video.mp4") if cmc else iter(lambda: None, 0)
     rows: list[tuple] = []
+    grid = cmc_grid(int(meta["width"]), int(meta["height"]))
+    first_inv = np.linalg.inv(scenario.camera.homography(0.0))
+    cmc_err: list[np.ndarray] = []          # per frame: (G, 2) reference px of the grid's water points
     t0 = time.perf_counter()
     for (k, t, d), img in zip(dets, images):
         o = trk.update(d, t, img)
+        if cmc:
+            cmc_err.append(cmc_drift(trk.ref_from_current, scenario.camera.homography(t) @ first_inv, grid))
         for i in range(len(o)):
             rows.append((k, t, int(o.ids[i]), CLASSES[int(o.classes[i])], *o.boxes[i], *o.velocities[i],
                          float(o.scores[i])))
@@ -97,7 +105,37 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     tracks = pd.DataFrame(rows, columns=list(TRACK_CSV_COLUMNS))
     info = {"frames": n_frames, "fps": fps, "tracker_seconds": seconds, "warnings": dict(trk.warnings),
             "detections": int(sum(len(d) for _, _, d in dets))}
+    if cmc_err:
+        info["cmc"] = cmc_summary(np.stack(cmc_err), fps)
     return tracks, truth, info
+
+
+def cmc_grid(width: int, height: int) -> np.ndarray:
+    """(54, 2) image px: a 9 x 6 grid over the frame where camera-motion compensation is scored."""
+    gx, gy = np.meshgrid(np.linspace(0, width - 1, 9), np.linspace(0, height - 1, 6))
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
+def cmc_drift(ref_from_current: np.ndarray, current_from_first_true: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """(G, 2) px: where the tracker's stabilised frame puts the water points seen at ``grid`` (first image px)
+    now, minus ``grid`` (zero for a perfect compensation); the truth is the water-plane homography."""
+    from harborwatch.track.motion import apply
+
+    return apply(ref_from_current, apply(current_from_first_true, grid)) - grid
+
+
+def cmc_summary(drift: np.ndarray, fps: float) -> dict[str, float]:
+    """Camera-motion compensation against the truth from per-frame drifts ``(F, G, 2)`` px: median / p90 /
+    max over frames of the grid's mean drift (px), and the median / p90 of the fake water velocity it
+    implies over 1 s windows (px/s)."""
+    mean = np.linalg.norm(drift, axis=2).mean(axis=1)
+    k = max(int(round(fps)), 1)
+    out = {"median_px": float(np.median(mean)), "p90_px": float(np.percentile(mean, 90)),
+           "max_px": float(mean.max())}
+    if len(drift) > k:
+        v = np.linalg.norm(drift[k:] - drift[:-k], axis=2).mean(axis=1) * fps / k
+        out.update(median_velocity_px_s=float(np.median(v)), p90_velocity_px_s=float(np.percentile(v, 90)))
+    return out
 
 
 def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataFrame, preset: str, seed: int,
@@ -198,6 +236,15 @@ def markdown(report: dict) -> str:
         lines.append(f"| {name} | {v.get('n', 0)} | {f(v.get('median_speed_error_pct'))} | "
                      f"{f(v.get('median_heading_error_deg'))} | {f(v.get('p90_speed_error_pct'))} | "
                      f"{f(v.get('p90_heading_error_deg'))} |")
+    cmc_rows = [(name, s["run"]["cmc"]) for name, s in report["presets"].items() if s.get("run", {}).get("cmc")]
+    if cmc_rows:
+        lines.append("")
+        lines.append("| scenario | CMC error median px | p90 px | max px | fake water velocity median px/s | p90 px/s |")
+        lines.append("|---|---|---|---|---|---|")
+        for name, c in cmc_rows:
+            g = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
+            lines.append(f"| {name} | {g(c.get('median_px'))} | {g(c.get('p90_px'))} | {g(c.get('max_px'))} | "
+                         f"{g(c.get('median_velocity_px_s'))} | {g(c.get('p90_velocity_px_s'))} |")
     st = report["settings"]
     lines.append("")
     lines.append(f"seed {st['seed']}, frames {st['frames'] or 'preset default'}, camera-motion compensation "

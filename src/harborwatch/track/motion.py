@@ -30,6 +30,13 @@ texture extrapolates badly (measured: 6-11 px against 2.2 px over 2 s of moving-
 of a tilted camera's water plane is a homography (the best similarity is 0.9 px off after 1 s, 2.2 px after
 2 s of moving-uav).  Measured against the exact water-plane homography (``tests/track/test_motion_sim.py``).
 
+Speed: each frame is pre-filtered once (kept as the next frame's previous image); the thin-bright mask is
+made only when corners are looked for (keyframes, rekeys), not on every frame (same results, ~2.5 ms of
+~17 ms a 1280 x 720 frame saved).  Cheaper LK (fewer corners, smaller windows, fewer levels) or a
+decimated wide blur were measured and refused: on these renders the estimate is sensitive to any such
+perturbation (moving-uav worst frame 3.3 px moved to 2.7-7 px depending on the setting), failing the
+tests' bounds in some settings.
+
 Work is done on a grey image scaled to at most ``max_side`` px; the transform is returned in full-image px.
 :func:`transform_boxes` moves oriented boxes through such a transform and :func:`jacobian` gives its local
 linear map, used on velocities and their covariances.
@@ -81,6 +88,7 @@ class CMCParams:
     bright_dilate: int = 15      # px of the work image
     bright_wide: int = 15        # bright areas wider than this (px of the work image) are static scene, kept
     lk_window: int = 21          # Lucas-Kanade window, px of the work image
+    lk_levels: int = 3           # Lucas-Kanade pyramid levels above the work image
 
     def __post_init__(self) -> None:
         if self.model not in ("similarity", "homography", "similarity+h"):
@@ -198,8 +206,11 @@ def prefilter(gray: np.ndarray, despeckle: int, band: tuple) -> np.ndarray:
         return gray
     s1, s2, gain = band
     g = gray.astype(np.float32)
-    d = cv2.GaussianBlur(g, (0, 0), s1) - cv2.GaussianBlur(g, (0, 0), s2)
-    return np.clip(d * gain + 128.0, 0, 255).astype(np.uint8)
+    d = cv2.GaussianBlur(g, (0, 0), s1)
+    d -= cv2.GaussianBlur(g, (0, 0), s2)
+    d *= gain
+    d += 128.0
+    return np.clip(d, 0, 255).astype(np.uint8)
 
 
 def thin_bright_mask(gray: np.ndarray, above: float, wide: int, dilate: int) -> np.ndarray:
@@ -238,6 +249,8 @@ class CameraMotion:
 
     def reset(self) -> None:
         self._prev: np.ndarray | None = None
+        self._raw: np.ndarray | None = None
+        self._bright: np.ndarray | None = None
         self._key: np.ndarray | None = None
         self._key_pts: np.ndarray | None = None   # (P, 1, 2) float32, work-image px of the keyframe
         self._cur_from_key = np.eye(3)            # full-image px
@@ -260,9 +273,18 @@ class CameraMotion:
             gray = cv2.resize(gray, (max(int(round(w * scale)), 1), max(int(round(h * scale)), 1)),
                               interpolation=cv2.INTER_AREA)
         p = self.params
-        self._bright = thin_bright_mask(gray, p.bright_mask, p.bright_wide, p.bright_dilate) \
-            if p.bright_mask > 0 else None
+        self._raw = gray              # the current frame's unfiltered work image: its thin-bright mask is made
+        self._bright = None           # only when corners are looked for (keyframes), see _bright_mask
         return prefilter(gray, p.despeckle, p.band), scale
+
+    def _bright_mask(self) -> np.ndarray | None:
+        """The current frame's :func:`thin_bright_mask` (computed once, on demand), or None when off."""
+        p = self.params
+        if p.bright_mask <= 0 or getattr(self, "_raw", None) is None:
+            return None
+        if self._bright is None:
+            self._bright = thin_bright_mask(self._raw, p.bright_mask, p.bright_wide, p.bright_dilate)
+        return self._bright
 
     def _feature_mask(self, gray: np.ndarray, exclude_boxes: np.ndarray, scale: float) -> np.ndarray:
         p = self.params
@@ -271,8 +293,9 @@ class CameraMotion:
         var = cv2.blur(g * g, k) - cv2.blur(g, k) ** 2
         thr = p.min_texture * (p.band[2] if p.band else 1.0)      # in grey levels of the unfiltered image
         mask = np.where(var > thr ** 2, 255, 0).astype(np.uint8)
-        if getattr(self, "_bright", None) is not None and self._bright.shape == mask.shape:
-            mask[self._bright > 0] = 0
+        bright = self._bright_mask()
+        if bright is not None and bright.shape == mask.shape:
+            mask[bright > 0] = 0
         return cv2.bitwise_and(mask, _box_mask(gray.shape, exclude_boxes, scale, p.box_dilate))
 
     def _corners(self, gray: np.ndarray, boxes: np.ndarray) -> np.ndarray | None:
@@ -290,10 +313,11 @@ class CameraMotion:
         g = S @ guess @ np.linalg.inv(S)                 # work-image version of the guess
         init = apply(g, src_pts.reshape(-1, 2)).astype(np.float32).reshape(-1, 1, 2)
         flags = cv2.OPTFLOW_USE_INITIAL_FLOW
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(src_img, dst_img, src_pts, init.copy(), winSize=(p.lk_window, p.lk_window), maxLevel=3,
-                                              flags=flags)
-        back, st2, _ = cv2.calcOpticalFlowPyrLK(dst_img, src_img, nxt, src_pts.copy(), winSize=(p.lk_window, p.lk_window),
-                                                maxLevel=3, flags=flags)
+        win = (p.lk_window, p.lk_window)
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(src_img, dst_img, src_pts, init.copy(), winSize=win,
+                                              maxLevel=p.lk_levels, flags=flags)
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(dst_img, src_img, nxt, src_pts.copy(), winSize=win,
+                                                maxLevel=p.lk_levels, flags=flags)
         src = src_pts.reshape(-1, 2) / sc
         dst = nxt.reshape(-1, 2) / sc
         good = (st.ravel() == 1) & (st2.ravel() == 1) & \

@@ -30,12 +30,16 @@ texture extrapolates badly (measured: 6-11 px against 2.2 px over 2 s of moving-
 of a tilted camera's water plane is a homography (the best similarity is 0.9 px off after 1 s, 2.2 px after
 2 s of moving-uav).  Measured against the exact water-plane homography (``tests/track/test_motion_sim.py``).
 
-Speed: each frame is pre-filtered once (kept as the next frame's previous image); the thin-bright mask is
-made only when corners are looked for (keyframes, rekeys), not on every frame (same results, ~2.5 ms of
-~17 ms a 1280 x 720 frame saved).  Cheaper LK (fewer corners, smaller windows, fewer levels) or a
-decimated wide blur were measured and refused: on these renders the estimate is sensitive to any such
-perturbation (moving-uav worst frame 3.3 px moved to 2.7-7 px depending on the setting), failing the
-tests' bounds in some settings.
+Speed (1280 x 720 frames, median ms of ``step``, old and new side by side in one process on a loaded
+2-core machine): 14.7 ms -> 6.3 ms.  Each frame is pre-filtered once (kept as the next frame's previous
+image); the thin-bright mask is made only when corners are looked for (keyframes, rekeys; same results,
+~2.5 ms); the band-pass's sigma-16 blur is computed at a quarter size (:func:`wide_blur`, within 0.25 grey
+levels of the full Gaussian: ~4 ms less); LK uses a 15 px window and one pyramid level above the work
+image (was 21 px, 3 levels: ~4.5 ms less; the last estimate is the initial flow, so the residual motion is
+small).  Mean reprojection error against the exact homography over ten rendered runs (moving-uav seeds
+0-5, static-1 seeds 0-3, 1-2 s each; mean of the per-run means): 1.10 px before, 0.99 px after; the mean of
+the per-run worst frames 2.58 -> 2.24 px.  The estimate is sensitive to any such change (neighbouring
+settings, e.g. a 13 or 17 px window, scored 1.2-1.4 px), so these figures carry ~0.2 px of luck.
 
 Work is done on a grey image scaled to at most ``max_side`` px; the transform is returned in full-image px.
 :func:`transform_boxes` moves oriented boxes through such a transform and :func:`jacobian` gives its local
@@ -87,8 +91,9 @@ class CMCParams:
                                  # (foam, wakes, glint patches; 0 off)
     bright_dilate: int = 15      # px of the work image
     bright_wide: int = 15        # bright areas wider than this (px of the work image) are static scene, kept
-    lk_window: int = 21          # Lucas-Kanade window, px of the work image
-    lk_levels: int = 3           # Lucas-Kanade pyramid levels above the work image
+    lk_window: int = 15          # Lucas-Kanade window, px of the work image
+    lk_levels: int = 1           # Lucas-Kanade pyramid levels above the work image
+    band_decimate: int = 4       # the band-pass's coarse blur on the work image shrunk by up to this (1: exact)
 
     def __post_init__(self) -> None:
         if self.model not in ("similarity", "homography", "similarity+h"):
@@ -188,12 +193,13 @@ def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float) -> np.ndarray:
     return inside
 
 
-def prefilter(gray: np.ndarray, despeckle: int, band: tuple) -> np.ndarray:
+def prefilter(gray: np.ndarray, despeckle: int, band: tuple, decimate: int = 1) -> np.ndarray:
     """The uint8 image corners are found and tracked on: ``gray`` (H, W) uint8 with small bright specks
     removed (grey opening, ``despeckle`` px disc; sun glint) and band-passed (``band`` = (sigma_fine,
     sigma_coarse px, gain): difference of Gaussians times gain around 128).  The fine blur suppresses the
     short animated water (shimmer, foam grain) that scrolls in image space; the coarse one the image-fixed
     shading (vignette, glint patch, exposure gradients); swell, wakes' outlines and the static scene remain.
+    ``decimate`` > 1: the coarse blur is computed on the image shrunk by up to that factor (:func:`wide_blur`).
 
     >>> f = prefilter(np.full((40, 40), 50, np.uint8), 3, (2.0, 16.0, 20.0))   # flat: no structure left
     >>> f.dtype, int(f.max()) - int(f.min()) <= 1
@@ -207,10 +213,41 @@ def prefilter(gray: np.ndarray, despeckle: int, band: tuple) -> np.ndarray:
     s1, s2, gain = band
     g = gray.astype(np.float32)
     d = cv2.GaussianBlur(g, (0, 0), s1)
-    d -= cv2.GaussianBlur(g, (0, 0), s2)
+    d -= wide_blur(g, s2, decimate)
     d *= gain
     d += 128.0
     return np.clip(d, 0, 255).astype(np.uint8)
+
+
+def wide_blur(g: np.ndarray, sigma: float, decimate: int = 1) -> np.ndarray:
+    """A Gaussian blur of ``g`` (H, W) float32 with a wide ``sigma`` (px); ``decimate`` > 1: at a reduced size.
+
+    With ``decimate`` = 1 (or ``sigma`` < 6 px, or a tiny image) ``cv2.GaussianBlur(g, (0, 0), sigma)``.
+    Otherwise ``g`` is shrunk by the integer factor ``f = min(decimate, sigma // 3)`` (``cv2.INTER_AREA``: an
+    f x f box mean, whose zeros at the multiples of 1/f cycles/px keep the decimation from aliasing into the
+    low frequencies), blurred there with the sigma that makes box, small Gaussian and bilinear upsampling
+    (``cv2.INTER_LINEAR``) add up to ``sigma`` (variances (f² - 1)/12 + f² s² + f²/6 = sigma²), and brought
+    back to (H, W).  Measured on the simulator's 640 x 360 work images, sigma 16, f 4: within 0.4 grey
+    levels (of 0-255) of the full Gaussian away from the border (~5 within 2 sigma of it), at ~1/20 its time.
+
+    >>> g = np.random.default_rng(0).uniform(0, 255, (90, 160)).astype(np.float32)
+    >>> d = wide_blur(g, 16.0, 4) - cv2.GaussianBlur(g, (0, 0), 16.0)
+    >>> bool(np.abs(d[32:-32, 32:-32]).max() < 0.5)
+    True
+    """
+    f = min(int(sigma // 3), int(decimate))
+    h, w = g.shape
+    if f < 2 or h < 4 * f or w < 4 * f:
+        return cv2.GaussianBlur(g, (0, 0), sigma)
+    pad = int(np.ceil(3.0 * sigma / f)) * f      # reflected as cv2.GaussianBlur's border, then cut off
+    pb, pr = pad + (-h) % f, pad + (-w) % f      # bottom/right also round the size up to a multiple of f
+    gp = cv2.copyMakeBorder(g, pad, pb, pad, pr, cv2.BORDER_REFLECT_101)
+    hs, ws = gp.shape[0] // f, gp.shape[1] // f
+    var = (sigma * sigma - (f * f - 1) / 12.0 - f * f / 6.0) / (f * f)
+    small = cv2.resize(gp, (ws, hs), interpolation=cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (0, 0), float(np.sqrt(var)))
+    up = cv2.resize(small, (ws * f, hs * f), interpolation=cv2.INTER_LINEAR)
+    return np.ascontiguousarray(up[pad: pad + h, pad: pad + w])
 
 
 def thin_bright_mask(gray: np.ndarray, above: float, wide: int, dilate: int) -> np.ndarray:
@@ -275,7 +312,7 @@ class CameraMotion:
         p = self.params
         self._raw = gray              # the current frame's unfiltered work image: its thin-bright mask is made
         self._bright = None           # only when corners are looked for (keyframes), see _bright_mask
-        return prefilter(gray, p.despeckle, p.band), scale
+        return prefilter(gray, p.despeckle, p.band, p.band_decimate), scale
 
     def _bright_mask(self) -> np.ndarray | None:
         """The current frame's :func:`thin_bright_mask` (computed once, on demand), or None when off."""
@@ -432,4 +469,4 @@ class CameraMotion:
 
 
 __all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "jacobian", "linear_part", "prefilter", "thin_bright_mask",
-           "transform_boxes"]
+           "transform_boxes", "wide_blur"]

@@ -83,15 +83,18 @@ def simplify_hull(hull: np.ndarray, eps_px: float = HULL_SIMPLIFY_PX) -> np.ndar
 
     ``cv2.approxPolyDP`` (Douglas-Peucker, closed, tolerance ``eps_px``) keeps a subset of the vertices, and
     the convex hull of those is taken again.  The result lies inside ``hull`` and every point of ``hull`` is
-    within ``eps_px`` of it (Hausdorff distance <= ``eps_px``), so the gap between two simplified shapes is
-    at most ``2 eps_px`` wider than between the originals, never narrower: a pair's TTC can only grow, by at
-    most ``2 eps_px / s_n`` where ``s_n`` is the closing speed along the contact normal (px/s); a grazing pass
-    (contact normal almost across the relative motion) that was within ``2 eps_px`` of touching may become a
-    miss.  The 59-vertex mask hulls of the demo scene become 7-21 vertices (the polygon TTC's cost grows
-    with the square of the vertex count).  Measured on the demo scene (all-vs-all seed 0, 300 frames,
-    hulls, eps 0.5 px, same tracks): the TTC stage 6.1 -> 3.9 ms/frame; of 1097 collision rows 1095 kept,
-    TTC change median 0.01 s, max +0.26 s (slow closing), never earlier; 2 grazing rows dropped.  Fewer than 4 vertices, a non-finite or non-positive
-    ``eps_px``, or non-finite vertices: ``hull`` unchanged (as float64).
+    within ``eps_px`` of it (Hausdorff distance <= ``eps_px``; the kept vertices are ``hull``'s own, exact),
+    so the gap between two simplified shapes is at most ``2 eps_px`` wider than between the
+    originals, never narrower: a pair's TTC never comes earlier, and is later by about ``2 eps_px / s_n``,
+    ``s_n`` the closing speed along the contact normal (px/s; exact when the gap closes at that constant
+    rate, e.g. face-on or centre-on); a grazing pass (contact normal almost across the relative motion) can
+    be later by more, and one that was within ``2 eps_px`` of touching may become a miss.  The 59-vertex
+    mask hulls of the demo scene become 7-21 vertices (the polygon TTC's cost grows with the square of the
+    vertex count).  Measured on the demo scene (all-vs-all seed 0, 300 frames, hulls, eps 0.5 px, same
+    tracks, medians on a loaded machine): ``ttc_polygons`` 4.7 -> 2.3 ms/frame, the whole TTC stage 6.0 ->
+    3.8 ms/frame; of ~1100 collision rows 0-2 grazing ones dropped, the others' TTC change median 0.01 s,
+    max +0.18 to +0.26 s (slow closing), never earlier (all changes >= -1e-6 s).  Fewer than 4 vertices, a
+    non-finite or non-positive ``eps_px``, or non-finite vertices: ``hull`` unchanged (as float64).
 
     >>> t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
     >>> circle = np.column_stack([50 * np.cos(t), 50 * np.sin(t)])
@@ -104,13 +107,17 @@ def simplify_hull(hull: np.ndarray, eps_px: float = HULL_SIMPLIFY_PX) -> np.ndar
     h = np.asarray(hull, np.float64).reshape(-1, 2)
     if len(h) < 4 or not np.isfinite(eps_px) or eps_px <= 0 or not np.isfinite(h).all():
         return h
-    c = h.mean(axis=0)                        # about the centre: float32 keeps ~1e-5 px there
+    c = h.mean(axis=0)                        # about the centre: float32 keeps ~1e-5 px there for DP
     p = (h - c).astype(np.float32).reshape(-1, 1, 2)
     a = cv2.approxPolyDP(p, float(eps_px), True)
     if a is None or len(a) < 3:
         return h
-    out = cv2.convexHull(a).reshape(-1, 2).astype(np.float64) + c
-    return out if len(out) >= 3 else h
+    kept = cv2.convexHull(a).reshape(-1, 2)
+    if len(kept) < 3:
+        return h
+    # back to the exact float64 vertices the float32 ones came from (a subset of ``hull``'s)
+    idx = np.argmin(np.abs(kept[:, None, :] - p.reshape(1, -1, 2)).sum(axis=2), axis=1)
+    return h[idx]
 
 
 TRUTH_NOISE_LABEL = "truth-noise (simulated from ground truth; no learned detector yet)"

@@ -135,6 +135,12 @@ PAPER_WORST_TTC = "0.358 s ± 0.114 s"
 DETECTORS = ("model", "truth-noise", "none")
 #: How the learned detector is labelled in summary.json and the CLI.
 MODEL_LABEL = "model (learned vessel segmenter, models/detector.onnx; see detector.md)"
+#: Whether the shipped learned detector is the default on videos, image folders, cameras and streams.  Off
+#: while its held-out accuracy (models/detector.md) is too low to rely on: pass --detector model explicitly.
+MODEL_IS_DEFAULT = False
+NO_DEFAULT_MESSAGE = ("no default detector for this source: the learned model (models/detector.onnx) is "
+                      "experimental (see its model card, detector.md); pass --detector model to use it, or run on "
+                      "a simulated scenario folder (truth-noise)")
 NONE_MESSAGE = ("--detector none: no detector chosen; use --detector model (the shipped learned model) or, on a "
                 "simulated scenario folder, truth-noise")
 _RUN_FILES = ("tracks.csv", "tracks_mot.txt", "collisions.csv", "summary.json", "annotated.mp4", "report.json",
@@ -171,7 +177,9 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
     source = open_source(int(source_spec) if source_spec.strip().isdigit() else source_spec, fps=fps)
     try:
         scenario = source.kind == "scenario"
-        name = detector or ("truth-noise" if scenario else "model")
+        name = detector or ("truth-noise" if scenario else "model" if MODEL_IS_DEFAULT else None)
+        if name is None:
+            raise CliError(NO_DEFAULT_MESSAGE)
         if name == "none":
             raise CliError(NONE_MESSAGE)
         if name == "truth-noise" and not scenario:
@@ -235,12 +243,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def add_run(sub) -> None:
     p = sub.add_parser("run", help="video -> tracks and time-to-collision warnings in a run folder",
                        description="Detect, track and compute time to collision frame by frame; write tracks.csv, "
-                                   "tracks_mot.txt, collisions.csv, annotated.mp4 and summary.json. The detector "
-                                   "is the shipped learned model (models/detector.onnx: instance segmentation -> "
-                                   "rotated boxes) on videos, image folders, cameras and streams; on a simulated "
-                                   "scenario folder the default is truth-noise (detections simulated from the "
-                                   "folder's ground truth with realistic noise), --detector model runs the "
-                                   "learned one there too.")
+                                   "tracks_mot.txt, collisions.csv, annotated.mp4 and summary.json. Detectors: "
+                                   "model (the shipped learned one, models/detector.onnx: instance segmentation "
+                                   "-> rotated boxes; " + ("the default on videos, image folders, cameras and "
+                                   "streams" if MODEL_IS_DEFAULT else "experimental, opt-in") + ") and "
+                                   "truth-noise (the default on a simulated scenario folder: detections "
+                                   "simulated from the folder's ground truth with realistic noise).")
     p.add_argument("source", help="scenario folder, video file, folder of images, camera index or stream URL")
     p.add_argument("--out", default=None, help="run folder (default runs/run-NAME)")
     p.add_argument("--gsd", type=_positive_float, default=None, metavar="M_PER_PX",
@@ -248,8 +256,9 @@ def add_run(sub) -> None:
     p.add_argument("--fps", type=_positive_float, default=None, help="frame rate: frame k at k/F s (overrides "
                    "the source's clock; needed for a folder of images)")
     p.add_argument("--detector", choices=DETECTORS, default=None,
-                   help="model (the shipped learned detector; default except on scenario folders), truth-noise "
-                        "(default on scenario folders: simulated from ground truth, not a learned detector) or none")
+                   help="model (the shipped learned detector" + ("; default except on scenario folders"
+                        if MODEL_IS_DEFAULT else ", experimental") + "), truth-noise (default on scenario "
+                        "folders: simulated from ground truth, not a learned detector) or none")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",

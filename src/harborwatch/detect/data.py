@@ -158,7 +158,7 @@ def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: in
 def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
                  p_vessel: float = 0.8, augment: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``n`` square crops ``size`` px (``(n, size, size, 3)`` uint8, ``(n, size, size)`` sem, cls), each centred
-    near a random vessel pixel with probability ``p_vessel``; with ``augment``: flips, 90 degree turns,
+    near a vessel pixel with probability ``p_vessel`` (of a class drawn uniformly among the frame's); with ``augment``: flips, 90 degree turns,
     brightness/contrast, blur and noise."""
     N, H, W = samples.sem.shape
     size = min(size, H, W)
@@ -169,8 +169,12 @@ def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
         i = int(rng.integers(N))
         fg = None
         if rng.random() < p_vessel:
-            ys, xs = np.nonzero(samples.sem[i])
-            if len(ys):
+            # a class drawn uniformly among those in the frame, then one of its pixels: small craft (few
+            # pixels each) are centred as often as large ships
+            present = np.unique(samples.cls[i])
+            present = present[present != 255]
+            if len(present):
+                ys, xs = np.nonzero(samples.cls[i] == present[int(rng.integers(len(present)))])
                 q = int(rng.integers(len(ys)))
                 fg = (ys[q], xs[q])
         if fg is None:

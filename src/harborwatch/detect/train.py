@@ -9,8 +9,9 @@
    interior / boundary and the vessel class.
 2. Training: ``--steps`` Adam steps (one-cycle learning rate) on random ``--crop`` px square crops (mostly
    centred on vessels; flips, 90 degree turns, brightness/contrast, colour cast, blur, noise); loss = class-
-   weighted cross entropy of the 3 semantic channels + 0.5 x cross entropy of the vessel class on vessel
-   pixels.  ``--max-minutes`` stops the optimisation early (recorded in the card) on a slow machine.
+   weighted cross entropy of the 3 semantic channels (vessel pixels also weighted by class) + 0.5 x cross entropy of the vessel class on vessel
+   pixels.  ``--max-minutes`` stops the optimisation early (recorded in the card) on a slow machine; the learning-rate schedule
+   follows whichever of steps or time runs out first, so it still anneals.
 3. Export to ONNX (opset 17): input ``image`` (1, 384, 640, 3) uint8 BGR, output ``probs`` (1, 7, 384, 640)
    (softmax of both heads); ONNX Runtime is checked against torch (max abs difference).
 4. Held-out evaluation (scene seeds never trained on) of the exported model through the run-time
@@ -36,7 +37,9 @@ from ..types import CLASSES
 __all__ = ["TrainConfig", "train", "export_onnx", "evaluate_detector", "main"]
 
 #: Loss weights of background / interior / boundary (the boundary band is rare and decides the split).
-SEM_WEIGHTS = (1.0, 2.0, 5.0)
+SEM_WEIGHTS = (1.0, 1.0, 2.5)
+#: Extra loss weight of a vessel pixel by class (large, ferry, tug, small): small craft cover few pixels.
+CLASS_PIXEL_WEIGHTS = (1.0, 1.0, 1.5, 3.0)
 #: Truth instances with fewer visible pixels (full resolution) are neither required nor penalised.
 MIN_TRUTH_PX = 40
 
@@ -56,9 +59,26 @@ class TrainConfig:
     max_minutes: float = 15.0
     threads: int = 2
     card: bool = True
+    p_vessel: float = 0.6
+    checkpoint: Optional[str] = None
+    init: Optional[str] = None
+    cache: Optional[str] = None
 
 
 # ------------------------------------------------------------------------------------------------ training
+def one_cycle_lr(max_lr: float, progress: float, warmup: float = 0.1) -> float:
+    """Learning rate at ``progress`` in [0, 1]: linear warm-up from max_lr/25 over ``warmup``, then cosine to
+    ~0.
+
+    >>> round(one_cycle_lr(1.0, 0.0), 3), one_cycle_lr(1.0, 0.1), round(one_cycle_lr(1.0, 1.0), 6)
+    (0.04, 1.0, 0.0)
+    """
+    p = min(max(progress, 0.0), 1.0)
+    if p < warmup:
+        return max_lr * (0.04 + 0.96 * p / warmup)
+    return max_lr * 0.5 * (1.0 + np.cos(np.pi * (p - warmup) / (1.0 - warmup)))
+
+
 def train(cfg: TrainConfig, samples, progress: bool = True):
     """Train a :class:`~harborwatch.detect.model.VesselNet` on ``samples``; returns ``(net, info dict)``."""
     import torch
@@ -72,33 +92,43 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng([cfg.seed, 1234])
     net = VesselNet()
+    if cfg.init:
+        net.load_state_dict(torch.load(cfg.init, map_location="cpu"))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=1e-5)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(cfg.steps, 1), pct_start=0.15)
     w = torch.tensor(SEM_WEIGHTS, dtype=torch.float32)
+    cw = torch.tensor(CLASS_PIXEL_WEIGHTS, dtype=torch.float32)
     net.train()
     t0 = time.time()
     losses, steps_done = [], 0
     bar = tqdm(range(cfg.steps), desc="train", disable=not progress)
+    budget = cfg.max_minutes * 60
     for step in bar:
-        imgs, sem, cls = random_crops(samples, cfg.batch, cfg.crop, rng)
+        # progress: steps done, or the time budget used when that runs out first (the schedule still anneals)
+        progress_fraction = max(step / max(cfg.steps, 1), (time.time() - t0) / budget)
+        if progress_fraction >= 1.0:
+            break
+        imgs, sem, cls = random_crops(samples, cfg.batch, cfg.crop, rng, p_vessel=cfg.p_vessel)
         x = normalise(torch.from_numpy(imgs))
         out = net(x)
         sem_t = torch.from_numpy(sem.astype(np.int64))
         cls_t = torch.from_numpy(cls.astype(np.int64))
         cls_t[cls_t == 255] = -100
-        loss = F.cross_entropy(out[:, :3], sem_t, weight=w)
+        # per-pixel weight: the semantic channel's weight, times the vessel class's (small craft are few px)
+        pw = w[sem_t] * torch.where(cls_t >= 0, cw[cls_t.clamp(min=0)], torch.ones(()))
+        loss = (F.cross_entropy(out[:, :3], sem_t, reduction="none") * pw).sum() / pw.sum()
         if (cls_t >= 0).any():
             loss = loss + 0.5 * F.cross_entropy(out[:, 3:], cls_t, ignore_index=-100)
         opt.zero_grad()
         loss.backward()
+        for g in opt.param_groups:
+            g["lr"] = one_cycle_lr(cfg.lr, progress_fraction)
         opt.step()
-        sched.step()
         losses.append(float(loss.detach()))
         steps_done = step + 1
         bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
-        if time.time() - t0 > cfg.max_minutes * 60:
-            break
     net.eval()
+    if cfg.checkpoint:
+        torch.save(net.state_dict(), cfg.checkpoint)
     return net, {"steps": steps_done, "train_seconds": round(time.time() - t0, 1),
                  "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None}
 
@@ -287,9 +317,17 @@ def run(cfg: TrainConfig, command: str, progress: bool = True) -> dict:
     from .data import HELDOUT_SEED0, render_samples, scene_list
     from .infer import Detector
 
+    from .data import Samples
+
     t0 = time.time()
-    samples = render_samples(scene_list(cfg.scenes, cfg.seed), cfg.frames_per_scene, seed=cfg.seed,
-                             progress=progress)
+    if cfg.cache and Path(cfg.cache).is_file():
+        z = np.load(cfg.cache, allow_pickle=False)
+        samples = Samples(z["images"], z["sem"], z["cls"], [None] * len(z["images"]))
+    else:
+        samples = render_samples(scene_list(cfg.scenes, cfg.seed), cfg.frames_per_scene, seed=cfg.seed,
+                                 progress=progress)
+        if cfg.cache:
+            np.savez(cfg.cache, images=samples.images, sem=samples.sem, cls=samples.cls)
     t_data = time.time() - t0
     net, info = train(cfg, samples, progress=progress)
     out = Path(cfg.out)
@@ -321,6 +359,11 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--max-minutes", type=float, default=d.max_minutes, help="stop optimising after this long")
     ap.add_argument("--threads", type=int, default=d.threads)
     ap.add_argument("--no-card", action="store_true", help="do not write the model card")
+    ap.add_argument("--p-vessel", type=float, default=d.p_vessel, help="share of crops centred on a vessel")
+    ap.add_argument("--checkpoint", default=None, help="save the torch state_dict here (to continue training)")
+    ap.add_argument("--init", default=None, help="start from this torch state_dict instead of random weights")
+    ap.add_argument("--cache", default=None, help="npz of the rendered training samples: read if present, "
+                                                  "else written (same --scenes/--seed/--frames-per-scene)")
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
@@ -332,12 +375,15 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         raise ValueError("--seed must be >= 0")
     if not 32 <= args.crop <= 384 or args.crop % 32:
         raise ValueError("--crop must be a multiple of 32 in [32, 384]")
+    if not 0 <= args.p_vessel <= 1:
+        raise ValueError("--p-vessel must be in [0, 1]")
     if not (args.lr > 0 and args.max_minutes > 0):
         raise ValueError("--lr and --max-minutes must be positive")
     return TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
                        heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
-                       threads=args.threads, card=not args.no_card)
+                       threads=args.threads, card=not args.no_card, p_vessel=args.p_vessel,
+                       checkpoint=args.checkpoint, init=args.init, cache=args.cache)
 
 
 def main(argv: Optional[list[str]] = None, prog: str = "python -m harborwatch.detect.train") -> int:

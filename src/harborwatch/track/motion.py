@@ -93,6 +93,7 @@ class CMCParams:
     bright_wide: int = 15        # bright areas wider than this (px of the work image) are static scene, kept
     lk_window: int = 15          # Lucas-Kanade window, px of the work image
     lk_levels: int = 1           # Lucas-Kanade pyramid levels above the work image
+    lk_eps: float = 0.01         # Lucas-Kanade stops when an update moves less than this, px of the work image
     band_decimate: int = 4       # the band-pass's coarse blur on the work image shrunk by up to this (1: exact)
 
     def __post_init__(self) -> None:
@@ -351,10 +352,11 @@ class CameraMotion:
         init = apply(g, src_pts.reshape(-1, 2)).astype(np.float32).reshape(-1, 1, 2)
         flags = cv2.OPTFLOW_USE_INITIAL_FLOW
         win = (p.lk_window, p.lk_window)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, p.lk_eps)
         nxt, st, _ = cv2.calcOpticalFlowPyrLK(src_img, dst_img, src_pts, init.copy(), winSize=win,
-                                              maxLevel=p.lk_levels, flags=flags)
+                                              maxLevel=p.lk_levels, flags=flags, criteria=crit)
         back, st2, _ = cv2.calcOpticalFlowPyrLK(dst_img, src_img, nxt, src_pts.copy(), winSize=win,
-                                                maxLevel=p.lk_levels, flags=flags)
+                                                maxLevel=p.lk_levels, flags=flags, criteria=crit)
         src = src_pts.reshape(-1, 2) / sc
         dst = nxt.reshape(-1, 2) / sc
         good = (st.ravel() == 1) & (st2.ravel() == 1) & \

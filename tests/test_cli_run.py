@@ -28,7 +28,7 @@ from harborwatch.cli import main
 from harborwatch.eval import mot_metrics_dirs
 from harborwatch.eval.ttc import match_estimates
 from harborwatch.io.sinks import COLLISION_COLUMNS, TRACK_COLUMNS
-from harborwatch.cli import NONE_MESSAGE
+from harborwatch.cli import MODEL_IS_DEFAULT, NO_DEFAULT_MESSAGE, NONE_MESSAGE
 from harborwatch.pipeline import TRUTH_NOISE_LABEL
 from harborwatch.sim import simulate
 
@@ -116,7 +116,9 @@ def test_ttc_and_mot_against_truth(run_dir, scenario, capsys):
 
 
 def test_run_refuses_sources_without_a_detector(scenario, tmp_path, capsys):
-    # a plain video now defaults to the shipped learned detector (tests/detect runs it); "none" is refused
+    if not MODEL_IS_DEFAULT:   # the learned detector is opt-in (--detector model) while experimental
+        rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--out", str(tmp_path / "r")], capsys)
+        assert rc == 2 and err.strip() == f"harborwatch: error: {NO_DEFAULT_MESSAGE}"
     rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--detector", "none", "--out", str(tmp_path / "r")],
                       capsys)
     assert rc == 2 and err.strip() == f"harborwatch: error: {NONE_MESSAGE}"

@@ -122,7 +122,7 @@ class Detector:
     """
 
     def __init__(self, model: Union[str, os.PathLike, None] = None, threads: int = 2,
-                 score_threshold: float = 0.5, nms_iou: float = 0.1, min_area: int = 12) -> None:
+                 score_threshold: float = 0.65, nms_iou: float = 0.1, min_area: int = 12) -> None:
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"detector model not found: {path}")
@@ -139,8 +139,10 @@ class Detector:
         inp = self.session.get_inputs()
         out = self.session.get_outputs()
         shape = inp[0].shape if len(inp) == 1 else None
-        if (shape is None or len(shape) != 4 or shape[3] != 3 or not isinstance(shape[1], int)
-                or not isinstance(shape[2], int) or len(out) != 1):
+        oshape = out[0].shape if len(out) == 1 else None
+        if (shape is None or len(shape) != 4 or shape[0] != 1 or shape[3] != 3 or not isinstance(shape[1], int)
+                or not isinstance(shape[2], int) or inp[0].type != "tensor(uint8)" or oshape is None
+                or len(oshape) != 4 or oshape[1] != 7):
             raise ModelError(f"detector model {path} is not a vessel segmenter (expected one (1, H, W, 3) uint8 "
                              f"input and one (1, 7, H, W) output)")
         self.path = path

@@ -1,0 +1,78 @@
+"""`harborwatch run` with the learned detector (the default on plain image folders / videos) and `train`."""
+
+import json
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from harborwatch.cli import MODEL_IS_DEFAULT, MODEL_LABEL, NO_DEFAULT_MESSAGE, main
+from harborwatch.pipeline import TRUTH_NOISE_LABEL
+from harborwatch.sim import build_scenario, simulate
+from harborwatch.sim.render import Renderer
+
+
+def _cli(argv, capsys):
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_image_folder_runs_with_the_learned_detector(tmp_path, capsys):
+    sc = build_scenario("random", seed=777_001, harbor="port", vessels=4, camera="still", gsd=0.3)
+    r = Renderer(sc.world, sc.camera, seed=777_001)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k in range(6):
+        cv2.imwrite(str(folder / f"f{k:03d}.png"), r.render(k / 5.0, k).image)
+    out = tmp_path / "run"
+    default = [] if MODEL_IS_DEFAULT else ["--detector", "model"]
+    rc, text, err = _cli(["run", str(folder), "--fps", "5", "--out", str(out), "--no-video", *default], capsys)
+    assert rc == 0, err
+    assert MODEL_LABEL in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 6 and summary["detector"] == MODEL_LABEL
+    tracks = pd.read_csv(out / "tracks.csv")
+    assert len(tracks) > 0 and tracks["id"].nunique() >= 2
+
+
+def test_scenario_folder_keeps_truth_noise_default_and_accepts_model(tmp_path, capsys):
+    scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=4, fps=15, width=640, height=360, progress=False)
+    rc, text, _ = _cli(["run", str(scen), "--out", str(tmp_path / "r1"), "--no-video"], capsys)
+    assert rc == 0 and TRUTH_NOISE_LABEL in text
+    rc, text, _ = _cli(["run", str(scen), "--detector", "model", "--out", str(tmp_path / "r2"), "--no-video"], capsys)
+    assert rc == 0 and MODEL_LABEL in text
+    assert json.loads((tmp_path / "r2" / "summary.json").read_text())["detector"] == MODEL_LABEL
+
+
+def test_default_detector_of_plain_sources(tmp_path, capsys):
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a.png"), np.full((40, 60, 3), 90, np.uint8))
+    rc, text, err = _cli(["run", str(folder), "--fps", "5", "--out", str(tmp_path / "r"), "--no-video"], capsys)
+    if MODEL_IS_DEFAULT:
+        assert rc == 0 and MODEL_LABEL in text
+    else:
+        assert rc == 2 and err.strip() == f"harborwatch: error: {NO_DEFAULT_MESSAGE}"
+
+
+def test_model_missing_is_a_one_line_error(tmp_path, capsys, monkeypatch):
+    import harborwatch.detect.infer as infer
+
+    monkeypatch.setattr(infer, "DEFAULT_MODEL", tmp_path / "gone.onnx")
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a.png"), np.full((40, 60, 3), 90, np.uint8))
+    rc, _, err = _cli(["run", str(folder), "--fps", "5", "--out", str(tmp_path / "r"), "--detector", "model"], capsys)
+    assert rc == 2 and "detector model not found" in err and len(err.strip().splitlines()) == 1
+
+
+def test_train_subcommand_validates_and_documents(capsys):
+    rc, _, err = _cli(["train", "--crop", "33"], capsys)
+    assert rc == 2 and "--crop" in err and len(err.strip().splitlines()) == 1
+    rc, text, _ = _cli(["train", "--help"], capsys)
+    assert rc == 0 and "--seed" in text and "--out" in text

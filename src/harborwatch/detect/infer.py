@@ -175,24 +175,31 @@ class Detector:
         if n == 0:
             return Detections.empty()
         H, W = img.shape[:2]
+        h, w = labels.shape
         fg_small = probs[1] + probs[2]
-        fg_full = cv2.resize(fg_small, (W, H), interpolation=cv2.INTER_LINEAR) > 0.5
-        near_full = cv2.resize(nearest, (W, H), interpolation=cv2.INTER_NEAREST)
-        near_ok = cv2.dilate((labels > 0).astype(np.uint8), np.ones((3, 3), np.uint8))
-        near_ok = cv2.resize(near_ok, (W, H), interpolation=cv2.INTER_NEAREST) > 0
-        full = np.where(fg_full & near_ok, near_full, 0).astype(np.int32)
         flat = labels.ravel()
         counts = np.bincount(flat, minlength=n + 1)
         score = np.bincount(flat, weights=fg_small.ravel(), minlength=n + 1) / np.maximum(counts, 1)
         cls_sum = np.stack([np.bincount(flat, weights=probs[3 + c].ravel(), minlength=n + 1) for c in range(4)], 1)
+        # full-resolution masks: upsampled foreground probability, each pixel labelled by the nearest instance
+        fg_full = cv2.resize(fg_small, (W, H), interpolation=cv2.INTER_LINEAR) > 0.5
+        near_full = cv2.resize(nearest, (W, H), interpolation=cv2.INTER_NEAREST)
+        near_ok = cv2.dilate((labels > 0).astype(np.uint8), np.ones((3, 3), np.uint8))
+        near_ok = cv2.resize(near_ok, (W, H), interpolation=cv2.INTER_NEAREST) > 0
+        sx, sy = W / w, H / h
+        mx, my = int(np.ceil(2 * sx)) + 1, int(np.ceil(2 * sy)) + 1
         boxes, scores, classes, masks, origins, hulls = [], [], [], [], [], []
-        for k, sl in enumerate(ndimage.find_objects(full), start=1):
-            if sl is None:
-                continue
-            m = full[sl] == k
+        for k, sl in enumerate(ndimage.find_objects(labels), start=1):
+            if sl is None or score[k] < self.score_threshold:
+                continue      # scored at model scale: no full-resolution work for rejected instances
+            y0, y1 = max(0, int(sl[0].start * sy) - my), min(H, int(np.ceil(sl[0].stop * sy)) + my)
+            x0, x1 = max(0, int(sl[1].start * sx) - mx), min(W, int(np.ceil(sl[1].stop * sx)) + mx)
+            m = fg_full[y0:y1, x0:x1] & near_ok[y0:y1, x0:x1] & (near_full[y0:y1, x0:x1] == k)
             if int(m.sum()) < self.min_area:
                 continue
-            origin = (sl[1].start, sl[0].start)
+            ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
+            m = m[ys[0]:ys[-1] + 1, xs[0]:xs[-1] + 1]
+            origin = (x0 + int(xs[0]), y0 + int(ys[0]))
             box, hull = box_from_mask(m, origin)
             if not np.isfinite(box).all() or box[3] <= 0:
                 continue

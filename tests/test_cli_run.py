@@ -1,19 +1,20 @@
 """`harborwatch run / eval / demo` end to end on a short simulated all-vs-all scenario, and bad input.
 
 Scenario for the end-to-end tests: all-vs-all, seed 0, 150 frames at 15 fps (the whole 10 s, so all four
-designed collisions happen) rendered at 640 x 360 (0.4 m/px) to keep the test fast.  Bounds were measured on
-this scenario with truth-noise detector seeds 0-3 (see the report of engineer P1):
+designed collisions happen) rendered at 640 x 360 (0.4 m/px) to keep the test fast.  `run` by default gives
+the truth-noise detector mask-like hull outlines, so its TTC estimates first contact of the hulls; with
+--boxes-only it estimates first contact of the boxes.  Bounds were measured on this scenario with
+truth-noise detector seeds 0-3, on frames from t >= 1 s (tracks confirmed, Kalman velocity settled):
 
 * MOTA 89.6-91.6 -> assert > 85;
-* TTC mean |error| against the true oriented boxes (``ttc_box``, what a box-based TTC can reach) on frames
-  from t >= 1 s (tracks confirmed after 3 frames, Kalman velocity settled): per pair 0.06-0.63 s -> assert
-  < 0.8 s per pair, pooled over the pairs 0.25-0.37 s -> assert < 0.45 s; the error grows with the TTC
-  (velocity error x distance), so also the median relative error |e| / TTC (truth TTC > 0.5 s) 10.7-11.2 %
-  -> assert < 15 %;  against the hull outlines (the paper's truth) per pair up to 0.91 s (box corners reach
-  before a pointed bow) -> assert < 1.1 s;
-* missed estimations from t >= 1 s: 0-6 of 29-111 frames per pair -> assert <= 10 %;
+* hulls (default), against the true hull contact (``ttc``): per pair 0.06-0.61 s -> assert < 0.8 s, pooled
+  over the pairs 0.35-0.38 s -> assert < 0.45 s, median relative error |e| / TTC (truth TTC > 0.5 s)
+  9.7-11.8 % -> assert < 15 %; missed estimations 0-5 of 29-111 frames per pair -> assert <= 10 %;
+* --boxes-only, against the true box contact (``ttc_box``, what a box-based TTC can reach): per pair
+  0.06-0.63 s -> assert < 0.8 s, pooled 0.25-0.37 s -> assert < 0.45 s, median relative error 10.7-11.2 %
+  -> assert < 15 %; against the hull outlines per pair up to 0.91 s (box corners reach before a pointed
+  bow) -> assert < 1.1 s; missed 0-6 of 29-111 frames per pair -> assert <= 10 %;
 * false alarms whose predicted contact lies inside the scenario (before 10 s): 0-1 frames -> assert <= 3.
-Measured again after the tracker's camera-motion change of 06:29 UTC (the ranges include both).
 """
 
 from __future__ import annotations
@@ -58,6 +59,14 @@ def run_dir(scenario, tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def run_boxes(scenario, tmp_path_factory):
+    out = tmp_path_factory.mktemp("p1boxes") / "run"
+    rc = main(["run", str(scenario), "--out", str(out), "--boxes-only", "--no-video"])
+    assert rc == 0
+    return out
+
+
 def test_run_writes_every_file_with_its_columns(run_dir, scenario):
     for name in ("tracks.csv", "tracks_mot.txt", "collisions.csv", "annotated.mp4", "summary.json"):
         assert (run_dir / name).is_file() and (run_dir / name).stat().st_size > 0, name
@@ -78,7 +87,10 @@ def test_run_writes_every_file_with_its_columns(run_dir, scenario):
     np.testing.assert_allclose(times.to_numpy(), times.index.to_numpy() / 15.0, atol=1e-9)
 
 
-def test_ttc_and_mot_against_truth(run_dir, scenario, capsys):
+@pytest.mark.parametrize("mode", ["hulls", "boxes"])
+def test_ttc_and_mot_against_truth(mode, run_dir, run_boxes, scenario, capsys):
+    run_dir = run_dir if mode == "hulls" else run_boxes
+    assert json.loads((run_dir / "summary.json").read_text())["detector_hulls"] is (mode == "hulls")
     rc, out, _ = _cli(["eval", str(run_dir), str(scenario)], capsys)
     assert rc == 0 and "MOTA" in out and "paper" in out and "3/81" in out
     report = json.loads((run_dir / "report.json").read_text())
@@ -89,8 +101,10 @@ def test_ttc_and_mot_against_truth(run_dir, scenario, capsys):
     mapping = mot_metrics_dirs(run_dir, scenario).mapping
     col = pd.read_csv(run_dir / "collisions.csv")
     truth = pd.read_csv(scenario / "truth" / "ttc.csv")
+    own = "ttc" if mode == "hulls" else "ttc_box"          # the contact this mode estimates
+    checks = [("ttc", 0.8)] if mode == "hulls" else [("ttc_box", 0.8), ("ttc", 1.1)]
     pooled, relative = [], []
-    for column, per_pair_bound in (("ttc_box", 0.8), ("ttc", 1.1)):
+    for column, per_pair_bound in checks:
         table = match_estimates(col, truth, mapping, truth_column=column)
         late = table[table["time"] >= 1.0]
         assert {(a, b) for a, b in zip(late["truth_a"], late["truth_b"])} == COLLIDING
@@ -98,7 +112,7 @@ def test_ttc_and_mot_against_truth(run_dir, scenario, capsys):
             err = (g["est_ttc"] - g["truth_ttc"]).dropna().abs()
             assert g["est_ttc"].isna().sum() <= 0.1 * len(g), (a, b)
             assert err.mean() < per_pair_bound, (column, a, b, err.mean())
-            if column == "ttc_box":
+            if column == own:
                 pooled.append(err.to_numpy())
                 sure = g[g["truth_ttc"] > 0.5].dropna(subset=["est_ttc"])
                 relative.append(((sure["est_ttc"] - sure["truth_ttc"]).abs() / sure["truth_ttc"]).to_numpy())

@@ -23,6 +23,7 @@ _LAZY = {
     "eval": ("harborwatch.eval", None),
     "evaluate": ("harborwatch.eval", "evaluate"),
     "Pipeline": ("harborwatch.pipeline", "Pipeline"),
+    "Detector": ("harborwatch.detect", "Detector"),
 }
 
 

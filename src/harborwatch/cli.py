@@ -168,7 +168,8 @@ def _check_run_out(out: Path) -> None:
 
 
 def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps: float | None,
-                  detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0) -> tuple[Path, dict]:
+                  detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0,
+                  hulls: bool = True) -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
@@ -197,7 +198,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                 raise CliError(str(e)) from None
             label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
         else:
-            det = TruthNoiseDetector(source.name, seed=seed)
+            # hulls: the true outline moved by the box noise, as a mask detector gives (TTC on hulls, not boxes)
+            det = TruthNoiseDetector(source.name, seed=seed, hulls=hulls)
             label, hud_label = TRUTH_NOISE_LABEL, "truth-noise (simulated from ground truth, not a learned detector)"
         out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"
         _check_run_out(out)
@@ -235,7 +237,7 @@ def _print_run(out: Path, summary: dict) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     out, summary = _run_pipeline(args.source, Path(args.out) if args.out else None, gsd=args.gsd, fps=args.fps,
                                  detector=args.detector, method=args.method, video=not args.no_video,
-                                 appearance=args.appearance, seed=args.seed)
+                                 appearance=args.appearance, seed=args.seed, hulls=not args.boxes_only)
     _print_run(out, summary)
     return 0
 
@@ -264,6 +266,8 @@ def add_run(sub) -> None:
     p.add_argument("--appearance", action="store_true",
                    help="appearance descriptors (models/appearance.onnx) on the real frames for the tracker")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the truth-noise detector (default 0)")
+    p.add_argument("--boxes-only", action="store_true",
+                   help="truth-noise detector: boxes only, no mask-like hull outlines (TTC then on boxes)")
     p.set_defaults(func=_cmd_run)
 
 

@@ -206,7 +206,7 @@ def test_demo_simulates_runs_and_evaluates(tmp_path, capsys):
                  "run/annotated.mp4", "run/report.json", "run/ttc_vs_truth.png", "run/summary.json"):
         assert (out / name).is_file(), name
     assert str(out / "run" / "annotated.mp4") in text and str(out / "run" / "ttc_vs_truth.png") in text
-    assert "MOTA" in text and "no learned detector" in text
+    assert "MOTA" in text and "not by the learned detector" in text
     assert json.loads((out / "run" / "summary.json").read_text())["frames"] == 24
 
 

@@ -454,7 +454,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"  TTC plot:        {run_out / 'ttc_vs_truth.png'}")
     print(f"  report:          {run_out / 'report.json'}")
     print(f"  scenario:        {path} (video.mp4, truth/, preview.png)")
-    print("  (detections simulated from ground truth with noise: no learned detector yet)")
+    print("  (detections simulated from ground truth with noise, not by the learned detector: it is experimental)")
     return 0
 
 
@@ -462,7 +462,7 @@ def add_demo(sub) -> None:
     p = sub.add_parser("demo", help=f"simulate {DEFAULT_SCENARIO}, run the pipeline, evaluate, report",
                        description=f"Simulate the default scenario ({DEFAULT_SCENARIO}, seed 0) into OUT/scenario, "
                                    "run the pipeline on it with the truth-noise detector (simulated from ground "
-                                   "truth; no learned detector yet) into OUT/run, evaluate, and print the tables.")
+                                   "truth with noise, not the learned detector) into OUT/run, evaluate, and print the tables.")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--frames", type=_positive_int, default=None, help="frames to render (default: all)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")

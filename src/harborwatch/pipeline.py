@@ -120,7 +120,7 @@ def simplify_hull(hull: np.ndarray, eps_px: float = HULL_SIMPLIFY_PX) -> np.ndar
     return h[idx]
 
 
-TRUTH_NOISE_LABEL = "truth-noise (simulated from ground truth; no learned detector yet)"
+TRUTH_NOISE_LABEL = "truth-noise (simulated from ground truth with noise; not the learned detector)"
 NO_DETECTOR_MESSAGE = ("no vessel detector model is shipped yet; run on a simulated scenario folder with "
                        "--detector truth-noise")
 

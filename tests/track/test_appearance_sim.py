@@ -2,27 +2,13 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pandas as pd
 import pytest
 
 import harborwatch as hw
 from harborwatch.track.appearance import AppearanceEncoder, cosine_distance
-
-
-def _frames(path, wanted):
-    cap = cv2.VideoCapture(str(path))
-    out, i = {}, 0
-    while i <= max(wanted):
-        ok, img = cap.read()
-        if not ok:
-            break
-        if i in wanted:
-            out[i] = img
-        i += 1
-    cap.release()
-    return out
+from harborwatch.track.appearance_train import read_video_frames
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +16,7 @@ def scene(tmp_path_factory):
     # 8 s of random traffic at 1 fps; training used seeds 0-39 and 10000-10007
     scen = hw.simulate("random", tmp_path_factory.mktemp("appearance") / "s", seed=777, frames=9, fps=1.0)
     truth = pd.read_csv(scen / "truth" / "objects.csv")
-    return truth, _frames(scen / "video.mp4", {0, 8})
+    return truth, read_video_frames(scen / "video.mp4", {0, 8})
 
 
 def test_shipped_model_tells_vessels_apart_across_time(scene):

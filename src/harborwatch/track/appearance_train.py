@@ -71,7 +71,8 @@ def jitter_boxes(boxes: np.ndarray, rng: np.random.Generator, amount: float = 0.
     return b
 
 
-def _read_video(path: Path, wanted: set[int]) -> dict[int, np.ndarray]:
+def read_video_frames(path: Path, wanted: set[int]) -> dict[int, np.ndarray]:
+    """The frames of a video whose indices are in ``wanted`` (index -> BGR image), read in one pass."""
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise RuntimeError(f"cannot open the simulated video {path}")
@@ -101,7 +102,7 @@ def sim_scene_crops(preset: str, seed: int, group: int, label_offset: int, rng: 
         truth = pd.read_csv(scen / "truth" / "objects.csv")
         truth = truth[(truth["frame"] % every == 0) & (truth["visibility"] >= min_visibility)
                       & (truth["length"] >= min_length)]
-        images = _read_video(scen / "video.mp4", set(truth["frame"].astype(int).tolist()))
+        images = read_video_frames(scen / "video.mp4", set(truth["frame"].astype(int).tolist()))
     ids = {v: k for k, v in enumerate(sorted(truth["id"].unique()))}
     parts = []
     for f, rows in truth.groupby("frame"):

@@ -284,13 +284,19 @@ def _pier_shed(fr: _Frame, rng, props: list[Prop], a: float, b: float, pl: float
     props.append(_prop(fr, rng, "warehouse", (a + b) / 2, v, False, length, width))
 
 
-def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
+def _shore_setup(fr: _Frame, umin, umax, vmin, vmax) -> tuple[float, float, list[np.ndarray]]:
+    """Shared start of the port and marina builders: ``R`` (m, how far the land runs beyond the view, three
+    view sizes), ``span`` (m, visible shore length ``umax - umin``) and the land list holding the shore
+    (everything with ``v < 0``, reaching ``R`` beyond the view on the other three sides)."""
     R = 3.0 * max(umax - umin, vmax - vmin)
-    land = [fr.rect(umin - R, umax + R, -R, 0.0)]
+    return R, umax - umin, [fr.rect(umin - R, umax + R, -R, 0.0)]
+
+
+def _make_port(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
+    R, span, land = _shore_setup(fr, umin, umax, vmin, vmax)
     props: list[Prop] = []
     edges: list[np.ndarray] = []
     berths: list[Berth] = []
-    span = umax - umin
     # piers sticking out into the water
     n_piers = int(rng.integers(0, 3)) if span > 250 else 0
     piers = []
@@ -380,12 +386,10 @@ def _buoys(rng, fr, props, u0, u1, v0, v1, n) -> None:
 
 
 def _make_marina(rng, extent, fr: _Frame, umin, umax, vmin, vmax) -> Harbor:
-    R = 3.0 * max(umax - umin, vmax - vmin)
-    land = [fr.rect(umin - R, umax + R, -R, 0.0)]
+    R, span, land = _shore_setup(fr, umin, umax, vmin, vmax)
     props: list[Prop] = []
     edges: list[np.ndarray] = []
     berths: list[Berth] = []
-    span = umax - umin
     gap = rng.uniform(28, 45)
     # pontoons along part of the shore only, leaving open water for the larger traffic
     width = min(rng.uniform(0.35, 0.7) * span, 700.0)          # real marinas: a few hundred metres of shore

@@ -36,15 +36,6 @@ from harborwatch.sim import simulate
 COLLIDING = {(1, 3), (2, 7), (4, 7), (5, 6)}
 
 
-def _cli(argv, capsys):
-    try:
-        rc = main(argv)
-    except SystemExit as exc:
-        rc = exc.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory):
     out = tmp_path_factory.mktemp("p1") / "scenario"
@@ -88,10 +79,10 @@ def test_run_writes_every_file_with_its_columns(run_dir, scenario):
 
 
 @pytest.mark.parametrize("mode", ["hulls", "boxes"])
-def test_ttc_and_mot_against_truth(mode, run_dir, run_boxes, scenario, capsys):
+def test_ttc_and_mot_against_truth(mode, run_dir, run_boxes, scenario, cli):
     run_dir = run_dir if mode == "hulls" else run_boxes
     assert json.loads((run_dir / "summary.json").read_text())["detector_hulls"] is (mode == "hulls")
-    rc, out, _ = _cli(["eval", str(run_dir), str(scenario)], capsys)
+    rc, out, _ = cli(["eval", str(run_dir), str(scenario)])
     assert rc == 0 and "MOTA" in out and "paper" in out and "3/81" in out
     report = json.loads((run_dir / "report.json").read_text())
     assert report["mot"]["mota"] > 85.0
@@ -129,16 +120,15 @@ def test_ttc_and_mot_against_truth(mode, run_dir, run_boxes, scenario, capsys):
     assert wrong <= 3
 
 
-def test_run_refuses_sources_without_a_detector(scenario, tmp_path, capsys):
+def test_run_refuses_sources_without_a_detector(scenario, tmp_path, cli):
     if not MODEL_IS_DEFAULT:   # the learned detector is opt-in (--detector model) while experimental
-        rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--out", str(tmp_path / "r")], capsys)
+        rc, _, err = cli(["run", str(scenario / "video.mp4"), "--out", str(tmp_path / "r")])
         assert rc == 2 and err.strip() == f"harborwatch: error: {NO_DEFAULT_MESSAGE}"
-    rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--detector", "none", "--out", str(tmp_path / "r")],
-                      capsys)
+    rc, _, err = cli(["run", str(scenario / "video.mp4"), "--detector", "none", "--out", str(tmp_path / "r")])
     assert rc == 2 and err.strip() == f"harborwatch: error: {NONE_MESSAGE}"
-    rc, _, err = _cli(["run", str(scenario), "--detector", "none", "--out", str(tmp_path / "r2")], capsys)
+    rc, _, err = cli(["run", str(scenario), "--detector", "none", "--out", str(tmp_path / "r2")])
     assert rc == 2 and NONE_MESSAGE in err and len(err.strip().splitlines()) == 1
-    rc, _, err = _cli(["run", str(scenario / "video.mp4"), "--detector", "truth-noise"], capsys)
+    rc, _, err = cli(["run", str(scenario / "video.mp4"), "--detector", "truth-noise"])
     assert rc == 2 and "scenario folder" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists() and not (tmp_path / "r2").exists()
 
@@ -153,44 +143,43 @@ def _bad_inputs(tmp_path):
     return [(tmp_path / "missing.mp4", "no such file"), (empty, "empty"), (junk, "video"), (noimg, "no images")]
 
 
-def test_bad_input_is_one_line_nonzero(tmp_path, capsys):
+def test_bad_input_is_one_line_nonzero(tmp_path, cli):
     for path, words in _bad_inputs(tmp_path):
-        rc, _, err = _cli(["run", str(path), "--fps", "10", "--out", str(tmp_path / "out")], capsys)
+        rc, _, err = cli(["run", str(path), "--fps", "10", "--out", str(tmp_path / "out")])
         assert rc == 2 and words in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     for argv in (["run", "x", "--gsd", "nan"], ["run", "x", "--fps", "0"], ["run", "x", "--method", "magic"]):
-        rc, _, err = _cli(argv, capsys)
+        rc, _, err = cli(argv)
         assert rc == 2 and len(err.strip().splitlines()) == 1
-    rc, _, err = _cli(["eval", str(tmp_path / "nope"), str(tmp_path)], capsys)
+    rc, _, err = cli(["eval", str(tmp_path / "nope"), str(tmp_path)])
     assert rc == 2 and "not found" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
 
 
-def test_run_refuses_a_foreign_folder(scenario, tmp_path, capsys):
+def test_run_refuses_a_foreign_folder(scenario, tmp_path, cli):
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "thesis.tex").write_text("precious")
-    rc, _, err = _cli(["run", str(scenario), "--out", str(mine), "--no-video"], capsys)
+    rc, _, err = cli(["run", str(scenario), "--out", str(mine), "--no-video"])
     assert rc == 2 and "refusing" in err and (mine / "thesis.tex").read_text() == "precious"
 
 
-def test_every_command_has_help(capsys):
+def test_every_command_has_help(cli):
     for cmd in ("run", "eval", "demo"):
-        rc, out, _ = _cli([cmd, "--help"], capsys)
+        rc, out, _ = cli([cmd, "--help"])
         assert rc == 0 and "usage" in out.lower()
-    rc, out, _ = _cli(["run", "--help"], capsys)
+    rc, out, _ = cli(["run", "--help"])
     assert "truth-noise" in out and "--appearance" in out and "--gsd" in out
 
 
-def test_corner_method_with_appearance(scenario, tmp_path, capsys):
+def test_corner_method_with_appearance(scenario, tmp_path, cli):
     out = tmp_path / "corner"
-    rc, text, _ = _cli(["run", str(scenario), "--out", str(out), "--method", "corner", "--appearance", "--no-video"],
-                       capsys)
+    rc, text, _ = cli(["run", str(scenario), "--out", str(out), "--method", "corner", "--appearance", "--no-video"])
     assert rc == 0 and "truth-noise" in text and not (out / "annotated.mp4").exists()
     s = json.loads((out / "summary.json").read_text())
     assert s["method"] == "corner" and s["appearance"] is True
     col = pd.read_csv(out / "collisions.csv")
     assert (col["method"] == "corner").all()
-    rc, _, _ = _cli(["eval", str(out), str(scenario)], capsys)
+    rc, _, _ = cli(["eval", str(out), str(scenario)])
     report = json.loads((out / "report.json").read_text())
     assert rc == 0 and report["mot"]["mota"] > 85.0
     # measured on this scenario: worst mean |error| against the true boxes 0.58 s
@@ -198,9 +187,9 @@ def test_corner_method_with_appearance(scenario, tmp_path, capsys):
     assert report["ttc_box"]["worst_mean_abs_error"] < 0.8
 
 
-def test_demo_simulates_runs_and_evaluates(tmp_path, capsys):
+def test_demo_simulates_runs_and_evaluates(tmp_path, cli):
     out = tmp_path / "demo"
-    rc, text, _ = _cli(["demo", "--out", str(out), "--frames", "24"], capsys)
+    rc, text, _ = cli(["demo", "--out", str(out), "--frames", "24"])
     assert rc == 0
     for name in ("scenario/video.mp4", "scenario/truth/ttc.csv", "run/tracks.csv", "run/collisions.csv",
                  "run/annotated.mp4", "run/report.json", "run/ttc_vs_truth.png", "run/summary.json"):
@@ -210,7 +199,7 @@ def test_demo_simulates_runs_and_evaluates(tmp_path, capsys):
     assert json.loads((out / "run" / "summary.json").read_text())["frames"] == 24
 
 
-def test_damaged_scenario_video_is_a_counted_warning(scenario, tmp_path, capsys):
+def test_damaged_scenario_video_is_a_counted_warning(scenario, tmp_path, cli):
     import shutil
 
     copy = tmp_path / "damaged"
@@ -221,7 +210,7 @@ def test_damaged_scenario_video_is_a_counted_warning(scenario, tmp_path, capsys)
     data[mid: mid + 20_000] = np.random.default_rng(3).bytes(20_000)
     video.write_bytes(bytes(data))
     out = tmp_path / "run"
-    rc, text, _ = _cli(["run", str(copy), "--out", str(out), "--no-video"], capsys)
+    rc, text, _ = cli(["run", str(copy), "--out", str(out), "--no-video"])
     s = json.loads((out / "summary.json").read_text())
     assert rc == 0 and s["completed"] and 0 < s["frames"] < 150
     assert any("unreadable" in w for w in s["warnings"]) and "warning: " in text
@@ -229,7 +218,7 @@ def test_damaged_scenario_video_is_a_counted_warning(scenario, tmp_path, capsys)
     assert frames.max() == 149  # frames after the damage keep their index (and the truth's clock)
 
 
-def test_nan_truth_everywhere_runs_to_a_defined_empty_result(scenario, tmp_path, capsys):
+def test_nan_truth_everywhere_runs_to_a_defined_empty_result(scenario, tmp_path, cli):
     import shutil
 
     copy = tmp_path / "nan"
@@ -239,12 +228,12 @@ def test_nan_truth_everywhere_runs_to_a_defined_empty_result(scenario, tmp_path,
         truth[c] = np.nan
     truth.to_csv(copy / "truth" / "objects.csv", index=False)
     out = tmp_path / "run"
-    rc, _, err = _cli(["run", str(copy), "--out", str(out), "--no-video"], capsys)
+    rc, _, err = cli(["run", str(copy), "--out", str(out), "--no-video"])
     assert rc == 0 and "Traceback" not in err
     s = json.loads((out / "summary.json").read_text())
     assert s["completed"] and s["frames"] == 150
     assert len(pd.read_csv(out / "collisions.csv")) == 0
-    rc, text, err = _cli(["eval", str(out), str(copy)], capsys)
+    rc, text, err = cli(["eval", str(out), str(copy)])
     report = json.loads((out / "report.json").read_text())
     assert rc == 0 and report["ttc"]["total_missed"] == report["ttc"]["total_frames"] > 0  # every one missed
     assert report["ttc"]["worst_mean_abs_error"] is None and "Traceback" not in err

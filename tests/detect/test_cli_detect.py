@@ -7,22 +7,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harborwatch.cli import MODEL_IS_DEFAULT, MODEL_LABEL, NO_DEFAULT_MESSAGE, main
+from harborwatch.cli import MODEL_IS_DEFAULT, MODEL_LABEL, NO_DEFAULT_MESSAGE
 from harborwatch.pipeline import TRUTH_NOISE_LABEL
 from harborwatch.sim import build_scenario, simulate
 from harborwatch.sim.render import Renderer
 
 
-def _cli(argv, capsys):
-    try:
-        rc = main(argv)
-    except SystemExit as exc:
-        rc = exc.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def test_image_folder_runs_with_the_learned_detector(tmp_path, capsys):
+def test_image_folder_runs_with_the_learned_detector(tmp_path, cli):
     sc = build_scenario("random", seed=777_001, harbor="port", vessels=4, camera="still", gsd=0.3)
     r = Renderer(sc.world, sc.camera, seed=777_001)
     folder = tmp_path / "frames"
@@ -31,7 +22,7 @@ def test_image_folder_runs_with_the_learned_detector(tmp_path, capsys):
         cv2.imwrite(str(folder / f"f{k:03d}.png"), r.render(k / 5.0, k).image)
     out = tmp_path / "run"
     default = [] if MODEL_IS_DEFAULT else ["--detector", "model"]
-    rc, text, err = _cli(["run", str(folder), "--fps", "5", "--out", str(out), "--no-video", *default], capsys)
+    rc, text, err = cli(["run", str(folder), "--fps", "5", "--out", str(out), "--no-video", *default])
     assert rc == 0, err
     assert MODEL_LABEL in text
     summary = json.loads((out / "summary.json").read_text())
@@ -40,39 +31,39 @@ def test_image_folder_runs_with_the_learned_detector(tmp_path, capsys):
     assert len(tracks) > 0 and tracks["id"].nunique() >= 2
 
 
-def test_scenario_folder_keeps_truth_noise_default_and_accepts_model(tmp_path, capsys):
+def test_scenario_folder_keeps_truth_noise_default_and_accepts_model(tmp_path, cli):
     scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=4, fps=15, width=640, height=360, progress=False)
-    rc, text, _ = _cli(["run", str(scen), "--out", str(tmp_path / "r1"), "--no-video"], capsys)
+    rc, text, _ = cli(["run", str(scen), "--out", str(tmp_path / "r1"), "--no-video"])
     assert rc == 0 and TRUTH_NOISE_LABEL in text
-    rc, text, _ = _cli(["run", str(scen), "--detector", "model", "--out", str(tmp_path / "r2"), "--no-video"], capsys)
+    rc, text, _ = cli(["run", str(scen), "--detector", "model", "--out", str(tmp_path / "r2"), "--no-video"])
     assert rc == 0 and MODEL_LABEL in text
     assert json.loads((tmp_path / "r2" / "summary.json").read_text())["detector"] == MODEL_LABEL
 
 
-def test_default_detector_of_plain_sources(tmp_path, capsys):
+def test_default_detector_of_plain_sources(tmp_path, cli):
     folder = tmp_path / "imgs"
     folder.mkdir()
     cv2.imwrite(str(folder / "a.png"), np.full((40, 60, 3), 90, np.uint8))
-    rc, text, err = _cli(["run", str(folder), "--fps", "5", "--out", str(tmp_path / "r"), "--no-video"], capsys)
+    rc, text, err = cli(["run", str(folder), "--fps", "5", "--out", str(tmp_path / "r"), "--no-video"])
     if MODEL_IS_DEFAULT:
         assert rc == 0 and MODEL_LABEL in text
     else:
         assert rc == 2 and err.strip() == f"harborwatch: error: {NO_DEFAULT_MESSAGE}"
 
 
-def test_model_missing_is_a_one_line_error(tmp_path, capsys, monkeypatch):
+def test_model_missing_is_a_one_line_error(tmp_path, cli, monkeypatch):
     import harborwatch.detect.infer as infer
 
     monkeypatch.setattr(infer, "DEFAULT_MODEL", tmp_path / "gone.onnx")
     folder = tmp_path / "imgs"
     folder.mkdir()
     cv2.imwrite(str(folder / "a.png"), np.full((40, 60, 3), 90, np.uint8))
-    rc, _, err = _cli(["run", str(folder), "--fps", "5", "--out", str(tmp_path / "r"), "--detector", "model"], capsys)
+    rc, _, err = cli(["run", str(folder), "--fps", "5", "--out", str(tmp_path / "r"), "--detector", "model"])
     assert rc == 2 and "detector model not found" in err and len(err.strip().splitlines()) == 1
 
 
-def test_train_subcommand_validates_and_documents(capsys):
-    rc, _, err = _cli(["train", "--crop", "33"], capsys)
+def test_train_subcommand_validates_and_documents(cli):
+    rc, _, err = cli(["train", "--crop", "33"])
     assert rc == 2 and "--crop" in err and len(err.strip().splitlines()) == 1
-    rc, text, _ = _cli(["train", "--help"], capsys)
+    rc, text, _ = cli(["train", "--help"])
     assert rc == 0 and "--seed" in text and "--out" in text

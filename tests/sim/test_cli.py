@@ -8,17 +8,8 @@ import sys
 
 import pytest
 
-from harborwatch.cli import build_parser, main
+from harborwatch.cli import build_parser
 from harborwatch.sim import list_presets
-
-
-def _run(argv, capsys):
-    try:
-        rc = main(argv)
-    except SystemExit as exc:  # argparse's own errors
-        rc = exc.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def _no_scenario_left(folder):
@@ -28,25 +19,25 @@ def _no_scenario_left(folder):
     return not hidden and not any(p.name == "scenario.json" for p in folder.rglob("scenario.json"))
 
 
-def test_scenarios_lists_every_preset_one_line_each(capsys):
-    rc, out, _ = _run(["scenarios"], capsys)
+def test_scenarios_lists_every_preset_one_line_each(cli):
+    rc, out, _ = cli(["scenarios"])
     lines = out.strip().splitlines()
     assert rc == 0 and len(lines) == len(list_presets())
     assert [ln.split()[0] for ln in lines] == list(list_presets())
     assert any("all-vs-all" in ln and "pass through" in ln for ln in lines)
 
 
-def test_every_command_has_help(capsys):
+def test_every_command_has_help(cli):
     for cmd in ("demo", "simulate", "scenarios", "bench"):
-        rc, out, _ = _run([cmd, "--help"], capsys)
+        rc, out, _ = cli([cmd, "--help"])
         assert rc == 0 and "usage" in out.lower()
     assert {"demo", "simulate", "scenarios", "bench"} <= set(build_parser()._subparsers._group_actions[0].choices)
 
 
-def test_simulate_writes_the_folder(tmp_path, capsys):
+def test_simulate_writes_the_folder(tmp_path, cli):
     out = tmp_path / "s"
-    rc, text, _ = _run(["simulate", "angle-30", "--frames", "3", "--out", str(out), "--preview",
-                        "-o", "width=320", "-o", "height=180"], capsys)
+    rc, text, _ = cli(["simulate", "angle-30", "--frames", "3", "--out", str(out), "--preview",
+                        "-o", "width=320", "-o", "height=180"])
     assert rc == 0 and str(out) in text
     for name in ("scenario.json", "video.mp4", "truth/objects.csv", "truth/ttc.csv", "truth/gt.txt", "preview.png"):
         assert (out / name).is_file(), name
@@ -68,37 +59,37 @@ def test_simulate_writes_the_folder(tmp_path, capsys):
     ["simulate", "all-vs-all", "-o", "colour=blue"],
     ["simulate", "all-vs-all", "-o", "width=nan"],
 ])
-def test_bad_input_is_one_line_nonzero_and_writes_nothing(argv, tmp_path, capsys):
+def test_bad_input_is_one_line_nonzero_and_writes_nothing(argv, tmp_path, cli):
     out = tmp_path / "out"
-    rc, _, err = _run([*argv, "--out", str(out)], capsys)
+    rc, _, err = cli([*argv, "--out", str(out)])
     assert rc not in (0, None)
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in err
     assert not out.exists() and _no_scenario_left(tmp_path)
 
 
-def test_unwritable_output_is_one_line_error(tmp_path, capsys):
+def test_unwritable_output_is_one_line_error(tmp_path, cli):
     blocker = tmp_path / "a_file"
     blocker.write_text("not a folder")
-    rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(blocker / "sub")], capsys)
+    rc, _, err = cli(["simulate", "all-vs-all", "--frames", "2", "--out", str(blocker / "sub")])
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "cannot write" in err
     if os.geteuid() != 0:  # root ignores permission bits
         ro = tmp_path / "ro"
         ro.mkdir()
         ro.chmod(0o500)
         try:
-            rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(ro / "x")], capsys)
+            rc, _, err = cli(["simulate", "all-vs-all", "--frames", "2", "--out", str(ro / "x")])
             assert rc == 2 and len(err.strip().splitlines()) == 1
             assert not (ro / "x").exists()
         finally:
             ro.chmod(0o700)
 
 
-def test_refuses_to_replace_a_foreign_folder(tmp_path, capsys):
+def test_refuses_to_replace_a_foreign_folder(tmp_path, cli):
     foreign = tmp_path / "mine"
     foreign.mkdir()
     (foreign / "keep.txt").write_text("precious")
-    rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(foreign)], capsys)
+    rc, _, err = cli(["simulate", "all-vs-all", "--frames", "2", "--out", str(foreign)])
     assert rc == 2 and "refusing" in err and (foreign / "keep.txt").read_text() == "precious"
 
 
@@ -108,7 +99,7 @@ def test_console_script_exit_status(tmp_path):
     assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "unknown scenario" in proc.stderr
 
 
-def test_internal_failure_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
+def test_internal_failure_is_one_line_and_leaves_nothing(tmp_path, cli, monkeypatch):
     from harborwatch.sim.render import Renderer
 
     def broken(self, t, index=0):
@@ -117,7 +108,7 @@ def test_internal_failure_is_one_line_and_leaves_nothing(tmp_path, capsys, monke
     monkeypatch.setattr(Renderer, "render", broken)
     monkeypatch.delenv("HARBORWATCH_DEBUG", raising=False)
     out = tmp_path / "o"
-    rc, _, err = _run(["simulate", "all-vs-all", "--frames", "2", "--out", str(out)], capsys)
+    rc, _, err = cli(["simulate", "all-vs-all", "--frames", "2", "--out", str(out)])
     # the cleared progress bar leaves only carriage returns before the message: one terminal line
     assert rc == 1 and len(err.strip().split("\n")) == 1 and "renderer exploded" in err.split("\r")[-1]
     assert not out.exists() and _no_scenario_left(tmp_path)

@@ -23,20 +23,28 @@ from harborwatch.sim.scenarios import build_scenario  # noqa: E402
 TARGET_MS = 20.0
 
 
-def _scene_rows(label: str, preset: str, seed: int, frames: int, **options) -> list[dict]:
-    sc = build_scenario(preset, seed=seed, **options)
-    t0 = time.perf_counter()
-    r = Renderer(sc.world, sc.camera, seed=seed)
-    init_ms = (time.perf_counter() - t0) * 1e3
-    times = sc.times[: max(frames, 2)]
+def cycling_render(r: Renderer, times, frames: int, after=None):
+    """A no-argument callable for ``median_ms``: each call renders the next of the first ``max(frames, 2)``
+    frame times (s) of ``times`` with renderer ``r`` (cycling), so no call redraws the frame before it.
+    ``after(t, frame)``, if given, is called on each rendered frame and its result returned instead."""
+    times = times[: max(frames, 2)]
     state = {"k": 0}
 
     def one():
         k = state["k"] % len(times)
         state["k"] += 1
-        return r.render(float(times[k]), k)
+        f = r.render(float(times[k]), k)
+        return f if after is None else after(float(times[k]), f)
 
-    ms = median_ms(one, repeat=7 if frames > 10 else 5, number=3)
+    return one
+
+
+def _scene_rows(label: str, preset: str, seed: int, frames: int, **options) -> list[dict]:
+    sc = build_scenario(preset, seed=seed, **options)
+    t0 = time.perf_counter()
+    r = Renderer(sc.world, sc.camera, seed=seed)
+    init_ms = (time.perf_counter() - t0) * 1e3
+    ms = median_ms(cycling_render(r, sc.times, frames), repeat=7 if frames > 10 else 5, number=3)
     note = f"{len(sc.world.vessels)} vessels, {sc.world.harbor.style}, gsd {sc.camera.gsd(0.0):.2f} m/px"
     return [row(f"render {label}", ms, TARGET_MS, n=len(sc.world.vessels), note=note),
             row(f"init {label}", init_ms, None, n=len(sc.world.vessels), note="one-off: canvas, textures, tiles")]

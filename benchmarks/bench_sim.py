@@ -13,8 +13,8 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import cv2  # noqa: E402
-import numpy as np  # noqa: E402
 
+from bench_render import cycling_render  # noqa: E402
 from harness import median_ms, row  # noqa: E402
 
 from harborwatch.sim.export import frame_truth  # noqa: E402
@@ -29,23 +29,13 @@ def _frame_cost(preset: str, seed: int, frames: int) -> tuple[float, float, floa
     sc = build_scenario(preset, seed=seed)
     r = Renderer(sc.world, sc.camera, seed=seed)
     times = sc.times[: max(frames, 2)]
-    state = {"k": 0}
-
-    def render_only():
-        k = state["k"] % len(times)
-        state["k"] += 1
-        return r.render(float(times[k]), k)
-
     last = r.render(float(times[0]), 0)
 
     def truth_only():
         return frame_truth(sc, float(times[1]), last.labels)
 
-    def both():
-        k = state["k"] % len(times)
-        state["k"] += 1
-        f = r.render(float(times[k]), k)
-        return frame_truth(sc, float(times[k]), f.labels)
+    render_only = cycling_render(r, times, frames)
+    both = cycling_render(r, times, frames, after=lambda t, f: frame_truth(sc, t, f.labels))
 
     rep = 5 if frames <= 10 else 9
     return (median_ms(both, repeat=rep, number=3), median_ms(render_only, repeat=rep, number=3),

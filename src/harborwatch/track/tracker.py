@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from harborwatch.geometry import normalize_boxes, rotated_nms
 from harborwatch.types import CLASSES, Detections, Tracks
 
 from . import kalman as kf
@@ -91,22 +92,6 @@ class TrackerParams:
     adaptive_max: float = 100.0
     kalman: kf.KalmanParams = field(default_factory=kf.KalmanParams)
     cmc: CMCParams = field(default_factory=CMCParams)
-
-
-def _normalize(boxes: np.ndarray) -> np.ndarray:
-    """``length >= beam`` and angle in ``[-π/2, π/2)`` (the geometry module's convention)."""
-    try:
-        from harborwatch.geometry import normalize_boxes
-    except ImportError:  # pragma: no cover - geometry always ships with the package
-        normalize_boxes = None
-    if normalize_boxes is not None:
-        return np.asarray(normalize_boxes(boxes), dtype=np.float64).reshape(-1, 5)
-    out = boxes.copy()
-    swap = out[:, 2] < out[:, 3]
-    out[swap, 2], out[swap, 3] = boxes[swap, 3], boxes[swap, 2]
-    out[swap, 4] += np.pi / 2
-    out[:, 4] = kf.wrap_angle(out[:, 4])
-    return out
 
 
 class Tracker:
@@ -173,15 +158,13 @@ class Tracker:
         det = det.select(ok) if not ok.all() else det
         if len(det) == 0:
             return det
-        det = Detections(boxes=_normalize(det.boxes), scores=det.scores, classes=det.classes, masks=det.masks,
+        det = Detections(boxes=normalize_boxes(det.boxes), scores=det.scores, classes=det.classes, masks=det.masks,
                          mask_origins=det.mask_origins, hulls=det.hulls, embeddings=det.embeddings)
         if len(det) > 1 and p.dedup_iou < 1.0:
             det = self._dedup(det)
         return det
 
     def _dedup(self, det: Detections) -> Detections:
-        from harborwatch.geometry import rotated_nms
-
         cand = overlap_candidates(det.boxes, det.boxes)
         np.fill_diagonal(cand, False)
         near = np.flatnonzero(cand.any(axis=1))      # only boxes with a neighbour can be duplicates

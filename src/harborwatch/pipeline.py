@@ -475,12 +475,10 @@ class Pipeline:
             still = stationary_mask(vel, cov, self.stationary_speed_px_s, self.stationary_sigmas)
             vel_ttc = np.where(still[:, None], 0.0, vel)
         shapes = self._hull_shapes(tracks, idx) if self.ttc_method == "exact" and self.use_hulls else None
-        box_ttc = None
         if shapes is not None:
             from harborwatch.ttc import ttc_polygons
 
             res = ttc_polygons(shapes, vel_ttc, horizon_s=self.horizon_s, return_details=True)
-            box_ttc = ttc_matrix(boxes, vel_ttc, method="exact", horizon_s=self.horizon_s)
         else:
             res = ttc_matrix(boxes, vel_ttc, method=self.ttc_method, return_details=True, horizon_s=self.horizon_s)
         ii, jj = np.triu_indices(len(idx), 1)
@@ -499,7 +497,8 @@ class Pipeline:
         pairs_local = np.stack([ii, jj], axis=1)
         low, high, prob = ttc_interval(boxes, vel_ttc, cov, pairs=pairs_local, horizon_s=self.horizon_s,
                                        n_samples=self.interval_samples)
-        if box_ttc is not None:  # the boxes' interval moved by the hulls' lag behind the boxes at the mean velocity
+        if shapes is not None:  # the boxes' interval moved by the hulls' lag behind the boxes at the mean velocity
+            box_ttc = ttc_matrix(boxes, vel_ttc, method="exact", horizon_s=self.horizon_s)  # only on frames with hits
             lag = t - box_ttc[ii, jj]
             lag = np.where(np.isfinite(lag) & (lag > 0), lag, 0.0)
             low, high = low + lag, high + lag

@@ -71,13 +71,16 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     Returns ``(tracks, truth, info)``: tracks with :data:`TRACK_CSV_COLUMNS`, the truth table, and run info
     (frames, seconds, tracker warnings).
     """
+    from harborwatch.eval.mot import TRUTH_COLUMNS
+    from harborwatch.io.sources import read_scenario_meta
+    from harborwatch.io.tables import read_csv_checked
     from harborwatch.sim import build_scenario
     from harborwatch.track import Tracker
     from harborwatch.track.noise import NoiseModel, detections_from_truth
     from harborwatch.types import CLASSES
 
-    meta = json.loads((scenario_dir / "scenario.json").read_text())
-    truth = pd.read_csv(scenario_dir / "truth" / "objects.csv")
+    meta = read_scenario_meta(scenario_dir)
+    truth = read_csv_checked(scenario_dir / "truth" / "objects.csv", TRUTH_COLUMNS, "truth")
     fps, n_frames = float(meta["fps"]), int(meta["frames"])
     scenario = build_scenario(preset, seed=seed)
     occluders = scenario.world.occluders

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..types import CLASSES
 from .scenarios import Scenario, ScenarioError, build_scenario
-from .truth import (VELOCITY_DT, box_velocities, full_pixel_counts, projected_outlines, ttc_table,
+from .truth import (VELOCITY_DT, box_velocities, full_pixel_counts, outline_boxes, projected_outlines, ttc_table,
                     visible_boxes)
 
 __all__ = ["simulate", "write_scenario", "FrameTruth", "frame_truth", "OBJECT_COLUMNS", "TTC_COLUMNS"]
@@ -66,9 +66,7 @@ def frame_truth(scenario: Scenario, t: float, labels: np.ndarray) -> FrameTruth:
     world, cam = scenario.world, scenario.camera
     ids = world.ids
     outlines = projected_outlines(world, cam, t)
-    from ..geometry import box_from_points
-
-    boxes = (np.array([box_from_points(p)[0] for p in outlines]) if outlines else np.zeros((0, 5)))
+    boxes = outline_boxes(outlines)
     vel = box_velocities(world, cam, t, VELOCITY_DT, boxes=boxes, outlines=outlines)
     full = full_pixel_counts(outlines, (cam.width, cam.height))
     visible, aabb = visible_boxes(labels, ids, outlines)

@@ -35,7 +35,8 @@ from .render.labels import fill_label
 from .world import Motion, VesselSpec, World, body_to_world
 
 __all__ = ["Contact", "first_contact", "pair_contacts", "ttc_table", "projected_outlines", "projected_boxes",
-           "box_velocities", "full_pixel_counts", "visible_boxes", "CONTACT_TOLERANCE_M", "VELOCITY_DT"]
+           "box_velocities", "outline_boxes", "full_pixel_counts", "visible_boxes", "CONTACT_TOLERANCE_M",
+           "VELOCITY_DT"]
 
 #: Polygon distance (m) below which two outlines count as touching.
 CONTACT_TOLERANCE_M = 1e-10
@@ -43,10 +44,12 @@ CONTACT_TOLERANCE_M = 1e-10
 VELOCITY_DT = 1e-4
 
 
-def _box_from_points(points: np.ndarray) -> np.ndarray:
+def outline_boxes(outlines: list[np.ndarray]) -> np.ndarray:
+    """(N, 5) min-area boxes (px) of N projected outlines (each (K, 2) px), by
+    :func:`harborwatch.geometry.box_from_points`; no outline gives a (0, 5) array."""
     from ..geometry import box_from_points
 
-    return box_from_points(points)[0]
+    return np.array([box_from_points(p)[0] for p in outlines]) if len(outlines) else np.zeros((0, 5))
 
 
 @dataclass(frozen=True)
@@ -151,7 +154,7 @@ def projected_boxes(world: World, camera: Camera, t: float) -> np.ndarray:
     """(N, 5) min-area boxes (px) of the projected hull outlines at ``t`` s."""
     if not world.vessels:
         return np.zeros((0, 5))
-    return np.array([_box_from_points(p) for p in projected_outlines(world, camera, t)])
+    return outline_boxes(projected_outlines(world, camera, t))
 
 
 def _edge_of_box(points: np.ndarray, angle: float) -> int:
@@ -185,7 +188,7 @@ def box_velocities(world: World, camera: Camera, t: float, dt: float = VELOCITY_
         return np.zeros((0, 2))
     now = projected_outlines(world, camera, t) if outlines is None else outlines
     if boxes is None:
-        boxes = np.array([_box_from_points(p) for p in now])
+        boxes = outline_boxes(now)
     plus = projected_outlines(world, camera, t + dt)
     minus = projected_outlines(world, camera, t - dt)
     out = np.zeros((len(now), 2))

@@ -21,11 +21,6 @@ def gray3(a: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(a, cv2.COLOR_GRAY2BGR)
 
 
-def add_gray(roi: np.ndarray, a: np.ndarray, mask: np.ndarray | None = None) -> None:
-    """``roi += a`` (saturating) in every channel, in place, optionally only where ``mask`` != 0."""
-    cv2.add(roi, gray3(a), dst=roi, mask=mask)
-
-
 def blend_image(roi: np.ndarray, alpha: np.ndarray, src: np.ndarray) -> None:
     """``roi = roi * (1 - alpha/255) + src * alpha/255`` in place (``src`` (h, w, 3) uint8)."""
     a3 = gray3(alpha)

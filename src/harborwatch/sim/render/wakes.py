@@ -231,8 +231,3 @@ class WakePainter:
                         cv2.convertScaleAbs(alpha, alpha=_FOAM_TINT[2])])
         roi = img[Y0:Y1, X0:X1]
         cv2.add(roi, a3, dst=roi)
-
-
-def gsd_of(H: np.ndarray, wq: np.ndarray) -> float:
-    """Approximate m/px of the homography ``H`` near points whose projective weights are ``wq``."""
-    return 1.0 / max(float(np.sqrt(abs(np.linalg.det(H[:2, :2] / wq.mean())))), 1e-9)

@@ -93,13 +93,13 @@ def sim_scene_crops(preset: str, seed: int, group: int, label_offset: int, rng: 
                     min_visibility: float = 0.7,
                     min_length: float = 8.0, size: tuple[int, int] = CROP_SIZE) -> CropSet:
     """Crops of every well-visible vessel of one simulated scene (labels ``label_offset + k``)."""
-    import pandas as pd
-
+    from harborwatch.io.tables import read_csv_checked
     from harborwatch.sim import simulate
 
     with tempfile.TemporaryDirectory(prefix="hw-appearance-") as tmp:
         scen = Path(simulate(preset, Path(tmp) / "scene", seed=seed, frames=frames, fps=fps))
-        truth = pd.read_csv(scen / "truth" / "objects.csv")
+        truth = read_csv_checked(scen / "truth" / "objects.csv",
+                                 ("frame", "id", "cx", "cy", "length", "beam", "angle", "visibility"), "truth")
         truth = truth[(truth["frame"] % every == 0) & (truth["visibility"] >= min_visibility)
                       & (truth["length"] >= min_length)]
         images = read_video_frames(scen / "video.mp4", set(truth["frame"].astype(int).tolist()))

@@ -368,12 +368,7 @@ class Pipeline:
         camera index, URL) or an iterable of :class:`harborwatch.Frame`."""
         if self.detector is None:
             raise NoDetectorError(NO_DETECTOR_MESSAGE)
-        from harborwatch.io.sources import FrameListSource, open_source
-
-        if isinstance(source, (str, Path, int)):
-            source = open_source(source)
-        elif not hasattr(source, "warnings"):
-            source = FrameListSource(source)
+        source = _as_source(source)
         self.source = source
         self.first_seen = {}
         return self._run(source)
@@ -525,6 +520,20 @@ class Pipeline:
 
 # ---------------------------------------------------------------------------------------------- run folder
 
+def _as_source(source: Any) -> Any:
+    """``source`` as a frame source: a path, camera index or URL opened by
+    :func:`harborwatch.io.open_source`, an iterable of :class:`harborwatch.Frame` wrapped in a
+    :class:`harborwatch.io.sources.FrameListSource`; an object that already is a source (has ``warnings``)
+    as it is."""
+    from harborwatch.io.sources import FrameListSource, open_source
+
+    if isinstance(source, (str, Path, int)):
+        return open_source(source)
+    if not hasattr(source, "warnings"):
+        return FrameListSource(source)
+    return source
+
+
 def _draw(image: np.ndarray, res: FrameResult, gsd: Optional[float], hud: dict) -> np.ndarray:
     """The annotated frame: :func:`harborwatch.viz.draw.draw_frame` when available, else the HUD text only."""
     try:
@@ -556,12 +565,8 @@ def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, vi
     ``min_track_age_s``, ``detector_hulls`` (whether the detector gave hulls) and ``young_pairs_held_back``
     (pair-frames the young-track rule did not report)."""
     from harborwatch.io.sinks import RunWriter
-    from harborwatch.io.sources import FrameListSource, open_source
 
-    if isinstance(source, (str, Path, int)):
-        source = open_source(source)
-    elif not hasattr(source, "warnings"):
-        source = FrameListSource(source)
+    source = _as_source(source)
     results = pipeline.run(source)  # raises NoDetectorError before any file is written
     info = dict(info or {})
     info.setdefault("method", pipeline.ttc_method)

@@ -36,7 +36,7 @@ from typing import Sequence
 
 import numpy as np
 
-from harborwatch.geometry.boxes import box_corners
+from harborwatch.geometry.boxes import box_axes, box_corners
 from harborwatch.geometry.polygon import clip_convex, pad_polygons, polygon_centroid
 
 from .result import TTCResult
@@ -296,9 +296,7 @@ def ttc_exact(boxes, velocities, horizon_s: float = np.inf, return_details: bool
 
 def _box_axis_vectors(b: np.ndarray, ii: np.ndarray, jj: np.ndarray, kk: np.ndarray) -> np.ndarray:
     owner = np.where(kk < 2, ii, jj)
-    a = b[owner, 4]
-    e = np.column_stack([np.cos(a), np.sin(a)])
-    nrm = np.column_stack([-np.sin(a), np.cos(a)])
+    e, nrm = box_axes(b[owner, 4])
     return np.where((kk % 2 == 0)[:, None], e, nrm)
 
 

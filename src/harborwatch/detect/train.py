@@ -25,7 +25,6 @@ import argparse
 import json
 import sys
 import time
-import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Optional
@@ -136,36 +135,16 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
 def export_onnx(net, path: Path, sample_image: np.ndarray) -> float:
     """Export ``net`` wrapped by :class:`~harborwatch.detect.model.ExportWrapper` to ``path`` (opset 17);
     returns the max abs difference between ONNX Runtime and torch on ``sample_image`` (384, 640, 3) uint8."""
-    import onnx
-    import onnxruntime as ort
-    import torch
-
     from .data import MODEL_H, MODEL_W
     from .model import ExportWrapper
+    from .onnx_export import export_checked
 
     wrapper = ExportWrapper(net).eval()
-    x = torch.from_numpy(np.ascontiguousarray(sample_image[None]))
+    x = np.ascontiguousarray(sample_image[None])
     assert x.shape == (1, MODEL_H, MODEL_W, 3)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.onnx")
-    with warnings.catch_warnings():
-        # the TorchScript exporter (dynamo=False) is deprecated in torch 2.x but needs no onnxscript
-        warnings.simplefilter("ignore", DeprecationWarning)
-        warnings.simplefilter("ignore", FutureWarning)
-        warnings.simplefilter("ignore", UserWarning)
-        torch.onnx.export(wrapper, (x,), str(tmp), input_names=["image"], output_names=["probs"],
-                          opset_version=17, dynamo=False)
-    model = onnx.load(str(tmp))
-    model.metadata_props.add(key="harborwatch", value="vessel segmenter: probs = softmax(bg, interior, boundary) "
-                                                       "+ softmax(" + ", ".join(CLASSES) + ")")
-    onnx.checker.check_model(model)
-    onnx.save(model, str(path))
-    tmp.unlink(missing_ok=True)
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    got = sess.run(None, {"image": x.numpy()})[0]
-    with torch.no_grad():
-        ref = wrapper(x).numpy()
-    return float(np.abs(got - ref).max())
+    note = "vessel segmenter: probs = softmax(bg, interior, boundary) + softmax(" + ", ".join(CLASSES) + ")"
+    return export_checked(wrapper, x, path, "image", "probs", {"harborwatch": note},
+                          ignore=(DeprecationWarning, FutureWarning, UserWarning))
 
 
 # ---------------------------------------------------------------------------------------------- evaluation

@@ -23,7 +23,6 @@ import json
 import sys
 import tempfile
 import time
-import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Optional, Union
@@ -330,33 +329,14 @@ def train(cfg: TrainConfig, train_set: CropSet):
 
 def export_onnx(net, path: Path, sample: np.ndarray, meta: dict) -> float:
     """Export to ONNX (opset 17, dynamic batch), add metadata; returns max |onnxruntime - torch| on ``sample``."""
-    import onnx
-    import onnxruntime as ort
-    import torch
+    from harborwatch.detect.onnx_export import export_checked
 
-    path.parent.mkdir(parents=True, exist_ok=True)
     net.eval()
-    x = torch.from_numpy(np.ascontiguousarray(sample[: max(2, min(len(sample), 32))]))
+    x = np.ascontiguousarray(sample[: max(2, min(len(sample), 32))])
     if len(x) < 2:
-        x = x.repeat(2, 1, 1, 1)
-    tmp = path.with_suffix(".tmp.onnx")
-    with warnings.catch_warnings():
-        # the TorchScript exporter (dynamo=False) is deprecated in torch 2.x but needs no onnxscript
-        warnings.simplefilter("ignore", DeprecationWarning)
-        warnings.simplefilter("ignore", FutureWarning)
-        torch.onnx.export(net, (x,), str(tmp), input_names=["crops"], output_names=["embeddings"],
-                          dynamic_axes={"crops": {0: "n"}, "embeddings": {0: "n"}}, opset_version=17, dynamo=False)
-    model = onnx.load(str(tmp))
-    for k, v in meta.items():
-        model.metadata_props.add(key=str(k), value=str(v))
-    onnx.checker.check_model(model)
-    onnx.save(model, str(path))
-    tmp.unlink(missing_ok=True)
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    with torch.no_grad():
-        ref = net(x).numpy()
-    got = sess.run(None, {"crops": x.numpy()})[0]
-    return float(np.abs(got - ref).max())
+        x = np.concatenate([x, x], axis=0)
+    return export_checked(net, x, path, "crops", "embeddings", meta,
+                          dynamic_axes={"crops": {0: "n"}, "embeddings": {0: "n"}})
 
 
 def time_onnx(path: Path, crops: np.ndarray, threads: int = 2, repeat: int = 30) -> float:

@@ -452,7 +452,8 @@ class Pipeline:
     def collisions(self, tracks: Tracks, time_s: Optional[float] = None) -> Collisions:
         """The pairs of ``tracks`` on a collision course within ``horizon_s`` (module docstring); ``time_s``
         the frame's time (s), needed by the young-track rule's ``min_track_age_s`` (without it, no age rule)."""
-        from harborwatch.ttc import cpa, ttc_interval, ttc_matrix
+        from harborwatch.ttc import ttc_interval, ttc_matrix
+        from harborwatch.ttc.cpa import cpa_pairs
 
         idx = self.ttc_candidates(tracks)
         ages = None
@@ -506,15 +507,15 @@ class Pipeline:
             ii, jj, t, low, high, prob = ii[keep], jj[keep], t[keep], low[keep], high[keep], prob[keep]
             if not len(t):
                 return Collisions.empty(self.ttc_method)
-        tcpa, dcpa = cpa(boxes[:, :2], vel_ttc)
-        d = dcpa[ii, jj] * (self.gsd if self.gsd is not None else 1.0)
+        tcpa, dcpa = cpa_pairs(boxes[ii, :2], boxes[jj, :2], vel_ttc[ii], vel_ttc[jj])  # the kept pairs only
+        d = dcpa * (self.gsd if self.gsd is not None else 1.0)
         ids = tracks.ids[idx]
         a, b = ids[ii], ids[jj]
         swap = a > b
         pairs = np.stack([np.where(swap, b, a), np.where(swap, a, b)], axis=1)
         order = np.lexsort((pairs[:, 1], pairs[:, 0]))
         return Collisions(pairs=pairs[order], ttc=t[order], ttc_low=low[order], ttc_high=high[order],
-                          tcpa=tcpa[ii, jj][order], dcpa=d[order], contact=res.contact[ii, jj][order],
+                          tcpa=tcpa[order], dcpa=d[order], contact=res.contact[ii, jj][order],
                           method=self.ttc_method, probability=prob[order])
 
 

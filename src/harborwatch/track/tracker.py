@@ -283,8 +283,7 @@ class Tracker:
                 self.confirmed[r[~fast]] = True
                 self.hits[r[fast]] = 0          # stays tentative, deleted at its next miss
                 self.warnings["implausible_speed"] += int(fast.sum())
-            for t, d in zip(ti, di):
-                self._add_appearance(t, det, d)
+            self._add_appearance(ti, det, di)
         self.misses[unmatched_tracks] += 1
         self.last_score[unmatched_tracks] = np.nan
         dead = np.zeros(len(self), bool)
@@ -326,11 +325,16 @@ class Tracker:
         self.warnings["merged"] += int(out.sum())
         return out
 
-    def _add_appearance(self, t: int, det: Detections, d: int) -> None:
-        if det.embeddings is not None and np.all(np.isfinite(det.embeddings[d])):
-            self.galleries[t].append(np.asarray(det.embeddings[d], np.float32))
+    def _add_appearance(self, tracks: np.ndarray, det: Detections, rows: np.ndarray) -> None:
+        """Append the finite embeddings of detections ``rows`` to the galleries of ``tracks`` (paired (K,)
+        index arrays) and take their hulls."""
+        if det.embeddings is not None:
+            ok = np.all(np.isfinite(det.embeddings[rows]), axis=1)
+            for t, d in zip(tracks[ok].tolist(), rows[ok].tolist()):
+                self.galleries[t].append(np.asarray(det.embeddings[d], np.float32))
         if det.hulls is not None:
-            self.hulls[t] = det.hulls[d]
+            for t, d in zip(tracks.tolist(), rows.tolist()):
+                self.hulls[t] = det.hulls[d]
 
     def _spawn(self, det: Detections, boxes_ref: np.ndarray, rows: np.ndarray) -> None:
         if len(rows) == 0:
@@ -350,10 +354,10 @@ class Tracker:
         self._next_id += n
         for name, value in new.items():
             setattr(self, name, np.concatenate([getattr(self, name), value], axis=0))
-        for d in rows:
-            self.galleries.append(deque(maxlen=max(p.gallery_budget, 1)))
-            self.hulls.append(None)
-            self._add_appearance(len(self.galleries) - 1, det, d)
+        first = len(self.galleries)
+        self.galleries.extend(deque(maxlen=max(p.gallery_budget, 1)) for _ in range(n))
+        self.hulls.extend([None] * n)
+        self._add_appearance(np.arange(first, first + n), det, np.asarray(rows))
 
     def _moving_boxes(self, det: Detections) -> np.ndarray:
         """Boxes in the current image that move by themselves: detections except those on static tracks

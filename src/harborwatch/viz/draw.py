@@ -631,6 +631,8 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
             match[sel_d[m >= 0]] = sel_t[m[m >= 0]]
         d_col = [tuple(int(c) for c in t_col[k]) if k >= 0 else (_UNMATCHED if trk is not None else
                  tuple(int(c) for c in PALETTE[i % len(PALETTE)])) for i, k in enumerate(match)]
+        corners = box_corners(np.where(d_ok[:, None], det.boxes, 0.0))    # (D, 4, 2); rows not d_ok unused
+        corners_fx = _ipts(corners)
         for i in range(len(det)):
             done = False
             if det.masks is not None and det.masks[i] is not None:
@@ -640,12 +642,10 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
                 _fill_polygon(out, det.hulls[i], d_col[i], alpha)
                 done = True
             elif d_ok[i] and match[i] < 0:      # a matched one is filled by its track (hull or box) below
-                _fill_polygon(out, box_corners(det.boxes[i]), d_col[i], alpha)
+                _fill_polygon(out, corners[i], d_col[i], alpha)
             if done and match[i] >= 0:
                 filled[match[i]] = True
         if trk is None:                 # detections alone: their boxes and labels
-            corners = box_corners(np.where(d_ok[:, None], det.boxes, 0.0))
-            corners_fx = _ipts(corners)
             for i in np.flatnonzero(d_ok):
                 _draw_box(out, corners_fx[i], d_col[i], style.box_thickness, None)
             if style.show_labels:
@@ -654,8 +654,6 @@ def draw_frame(image_bgr: np.ndarray, *, detections: Optional[Detections] = None
                     top = corners[i][np.argmin(corners[i][:, 1])]
                     _label(out, text, top - (0, 4), scale, _ink_for(d_col[i]), d_col[i], placed)
         else:
-            corners = box_corners(np.where(d_ok[:, None], det.boxes, 0.0))
-            corners_fx = _ipts(corners)
             for i in np.flatnonzero(d_ok & (match < 0)):
                 _draw_box(out, corners_fx[i], _UNMATCHED, 1, None)
 

@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
+from ..geometry import rotated_iou
 from ..io.tables import read_csv_checked, require_columns
 
 BOX_COLUMNS: tuple[str, ...] = ("cx", "cy", "length", "beam", "angle")
@@ -69,14 +70,6 @@ def valid_boxes(boxes: np.ndarray) -> np.ndarray:
     return np.isfinite(boxes).all(axis=1) & (boxes[:, 2] > 0) & (boxes[:, 3] > 0)
 
 
-def _default_iou() -> IouFn:
-    try:
-        from harborwatch.geometry import rotated_iou
-    except ImportError as exc:  # pragma: no cover - only while the geometry package is missing
-        raise ImportError(f"MOT evaluation needs harborwatch.geometry.rotated_iou: {exc}") from exc
-    return rotated_iou
-
-
 def iou_matrix(truth_boxes: np.ndarray, hyp_boxes: np.ndarray, iou_fn: Optional[IouFn] = None) -> np.ndarray:
     """(N, M) rotated IoU between N truth and M hypothesis boxes (N, 5), (M, 5); 0 for invalid boxes.
 
@@ -87,7 +80,7 @@ def iou_matrix(truth_boxes: np.ndarray, hyp_boxes: np.ndarray, iou_fn: Optional[
     out = np.zeros((len(a), len(b)))
     va, vb = valid_boxes(a), valid_boxes(b)
     if va.any() and vb.any():
-        fn = iou_fn or _default_iou()
+        fn = iou_fn or rotated_iou
         sub = np.asarray(fn(a[va], b[vb]), dtype=float)
         out[np.ix_(va, vb)] = np.clip(np.nan_to_num(sub, nan=0.0), 0.0, 1.0)
     return out

@@ -149,11 +149,20 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
     reports velocities relative to the (stabilised) scene.  So the camera-induced image velocity at each
     truth centre, from the scenario's camera (``project(unproject(c, t), t +- 5 ms)``), is taken off the
     truth first.  Pairs from the MOT mapping (required truth, IoU >= 0.5), tracks at least ``min_age_s`` old,
-    truth at least ``min_speed`` px/s relative to the water.  Returns medians (percent, degrees) and counts.
+    truth at least ``min_speed`` px/s relative to the water.
+
+    Returns medians and 90th percentiles (percent, degrees) and counts over all such pairs, and the same with a
+    ``cv_`` prefix over the constant-velocity vessels only (the scenario's :class:`~harborwatch.sim.world.Motion`
+    has no acceleration and no turn; issue 4's target is stated for these): ``cv_n``,
+    ``cv_median_speed_error_pct``, ...
     """
     from harborwatch.sim import build_scenario
 
-    cam = build_scenario(preset, seed=seed).camera
+    scenario = build_scenario(preset, seed=seed)
+    cam = scenario.camera
+    constant = {int(v.id): v.motion.accel == 0.0 and v.motion.turn_rate == 0.0 for v in scenario.world.vessels}
+    empty = {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None,
+             "cv_n": 0, "cv_median_speed_error_pct": None, "cv_median_heading_error_deg": None}
     m = mapping[mapping["required"].to_numpy(bool)]
     born = tracks.groupby("id")["time"].min()
     tr = tracks.set_index(["frame", "id"])
@@ -161,7 +170,7 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
     keys_t = list(zip(m["frame"], m["track_id"]))
     keys_g = list(zip(m["frame"], m["truth_id"]))
     if not keys_t:
-        return {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None}
+        return empty
     tv = tr.loc[keys_t, ["time", "vx", "vy"]].to_numpy(float)
     g = gt.loc[keys_g, ["time", "cx", "cy", "vx", "vy"]].to_numpy(float)
     dt = 0.005
@@ -173,16 +182,20 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
     age = tv[:, 0] - born.loc[m["track_id"].to_numpy()].to_numpy(float)
     sp_true = np.hypot(v_true[:, 0], v_true[:, 1])
     ok = (age >= min_age_s) & (sp_true >= min_speed) & np.isfinite(tv[:, 1:]).all(axis=1)
-    if not ok.any():
-        return {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None}
-    v_est, v_true = tv[ok, 1:3], v_true[ok]
-    speed_err = np.abs(np.hypot(v_est[:, 0], v_est[:, 1]) / np.hypot(v_true[:, 0], v_true[:, 1]) - 1.0)
-    dh = np.arctan2(v_est[:, 1], v_est[:, 0]) - np.arctan2(v_true[:, 1], v_true[:, 0])
+    is_cv = np.array([constant.get(int(i), False) for i in m["truth_id"]], dtype=bool)
+    speed_err = np.abs(np.hypot(tv[:, 1], tv[:, 2]) / np.maximum(sp_true, 1e-12) - 1.0)
+    dh = np.arctan2(tv[:, 2], tv[:, 1]) - np.arctan2(v_true[:, 1], v_true[:, 0])
     head_err = np.degrees(np.abs((dh + np.pi) % (2 * np.pi) - np.pi))
-    return {"n": int(ok.sum()), "median_speed_error_pct": float(100 * np.median(speed_err)),
-            "median_heading_error_deg": float(np.median(head_err)),
-            "p90_speed_error_pct": float(100 * np.percentile(speed_err, 90)),
-            "p90_heading_error_deg": float(np.percentile(head_err, 90))}
+    out = dict(empty)
+    for prefix, sel in (("", ok), ("cv_", ok & is_cv)):
+        if not sel.any():
+            continue
+        out.update({f"{prefix}n": int(sel.sum()),
+                    f"{prefix}median_speed_error_pct": float(100 * np.median(speed_err[sel])),
+                    f"{prefix}median_heading_error_deg": float(np.median(head_err[sel])),
+                    f"{prefix}p90_speed_error_pct": float(100 * np.percentile(speed_err[sel], 90)),
+                    f"{prefix}p90_heading_error_deg": float(np.percentile(head_err[sel], 90))})
+    return out
 
 
 def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = True, min_score: float = 0.5,
@@ -231,14 +244,15 @@ def markdown(report: dict) -> str:
                      + f" | {p.get('mota', 'n/a')} | {p.get('motp', 'n/a')} |")
     lines.append("")
     lines.append("| scenario | velocity pairs | median speed error % | median heading error deg | p90 speed % | "
-                 "p90 heading deg |")
-    lines.append("|---|---|---|---|---|---|")
+                 "p90 heading deg | constant-velocity pairs | CV median speed % | CV median heading deg |")
+    lines.append("|---|---|---|---|---|---|---|---|---|")
     for name, s in report["presets"].items():
         v = s.get("velocity", {})
         f = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
         lines.append(f"| {name} | {v.get('n', 0)} | {f(v.get('median_speed_error_pct'))} | "
                      f"{f(v.get('median_heading_error_deg'))} | {f(v.get('p90_speed_error_pct'))} | "
-                     f"{f(v.get('p90_heading_error_deg'))} |")
+                     f"{f(v.get('p90_heading_error_deg'))} | {v.get('cv_n', 0)} | "
+                     f"{f(v.get('cv_median_speed_error_pct'))} | {f(v.get('cv_median_heading_error_deg'))} |")
     cmc_rows = [(name, s["run"]["cmc"]) for name, s in report["presets"].items() if s.get("run", {}).get("cmc")]
     if cmc_rows:
         lines.append("")

@@ -17,9 +17,14 @@ helpers = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(helpers)
 
 
-def test_rts_reduces_velocity_error_vs_truth():
+# The smoother's gain depends on how much the online filter already averages: with a filter that follows
+# manoeuvres (high process noise, the pre-2026-12-17 default) it removes about half the velocity error; with
+# the default low process noise (no image here, so the uncompensated 1 px/s^2 floor applies) about a third.
+@pytest.mark.parametrize("kalman, ratio", [(kf.KalmanParams(accel_rel=0.005, accel_px=1.0), 0.6),
+                                           (kf.KalmanParams(), 0.75)])
+def test_rts_reduces_velocity_error_vs_truth(kalman, ratio):
     truth = helpers.cv_truth(n=8, seconds=3.0, fps=30.0, seed=21)
-    trk = Tracker(offline=True)
+    trk = Tracker(offline=True, kalman=kalman)
     online: dict[int, list] = {}
     frames = detections_from_truth(truth, seed=2, model=NoiseModel(clutter_rate=0.0))
     for f, t, d in frames:
@@ -40,7 +45,7 @@ def test_rts_reduces_velocity_error_vs_truth():
             err_off.append(np.hypot(*(s["velocities"][k] - gv)))
     err_on, err_off = np.array(err_on), np.array(err_off)
     print(f"median velocity error online {np.median(err_on):.3f} px/s, smoothed {np.median(err_off):.3f} px/s")
-    assert np.median(err_off) < 0.6 * np.median(err_on), (np.median(err_off), np.median(err_on))
+    assert np.median(err_off) < ratio * np.median(err_on), (np.median(err_off), np.median(err_on))
     assert np.mean(err_off) < np.mean(err_on)
 
 

@@ -22,7 +22,10 @@ Per frame (``update(detections, time_s, image_bgr=None)``):
 3. *Camera motion* (when ``image_bgr`` is given and ``camera_motion``): the frame-to-frame similarity from the
    static scene (:mod:`.motion`) is chained into a stabilised reference frame (the first image's); track
    states live there, so their velocities are relative to the water.
-4. *Predict* every track by ``dt``.
+4. *Predict* every track by ``dt``.  On a frame whose camera motion is not compensated (no image, compensation
+   off, or its estimate failed) the centre's acceleration floor is raised to ``uncompensated_accel_px``: the
+   drone's own motion is then in the measurements, and the low default of :class:`.kalman.KalmanParams`
+   (meant for velocities relative to the water) would lag it.
 5. *Associate*: confirmed tracks, in the cascade by the number of updates since they were last seen, with the
    cost ``lambda_motion * d2 / gate + (1 - lambda_motion) * cosine`` gated by the squared Mahalanobis distance
    ``d2 <= gate`` (chi-square 95 %, 5 dof) and the cosine distance ``<= max_cosine_distance``; without
@@ -91,6 +94,9 @@ class TrackerParams:
     adaptive_rate: float = 0.1
     adaptive_max: float = 100.0
     kalman: kf.KalmanParams = field(default_factory=kf.KalmanParams)
+    uncompensated_accel_px: float = 1.0  # px/s^2: centre acceleration floor on frames whose camera motion is not
+                                         # compensated (no image, compensation off or failed): the drone's own
+                                         # drift and yaw are then unmodelled acceleration in image px
     cmc: CMCParams = field(default_factory=CMCParams)
 
 
@@ -115,6 +121,9 @@ class Tracker:
         self._offset = 0.0                 # internal clock = time_s + offset
         self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image
         self._cmc = CameraMotion(self.params.cmc)
+        self._compensated = False
+        self._kalman_uncompensated = replace(self.params.kalman, accel_px=max(self.params.kalman.accel_px,
+                                                                              self.params.uncompensated_accel_px))
         self.frame_count = 0
         self.history: dict[int, dict[str, list]] = {}
         self._alloc(0)
@@ -205,6 +214,7 @@ class Tracker:
         if not ok and self.frame_count > 0:
             self.warnings["camera_motion_failed"] += 1
         self._ref_from_cur = np.linalg.inv(A)
+        self._compensated = bool(ok) or self.frame_count == 0
 
     # ---------------------------------------------------------------- association
     def _associate(self, det: Detections, boxes_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -257,11 +267,13 @@ class Tracker:
         p = self.params
         det = self._clean(detections if detections is not None else Detections.empty())
         dt = self._advance_clock(time_s)
+        self._compensated = False
         self._compensate(image_bgr, det)
         boxes_ref = transform_boxes(det.boxes, self._ref_from_cur) if len(det) else np.zeros((0, 5))
 
         if len(self) and dt > 0:
-            self.means, self.covs = kf.predict(self.means, self.covs, dt, p.kalman,
+            kp = p.kalman if self._compensated else self._kalman_uncompensated
+            self.means, self.covs = kf.predict(self.means, self.covs, dt, kp,
                                                self.q_scale if p.adaptive_noise else None)
 
         matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref)

@@ -21,7 +21,7 @@ timings)``.  Per frame:
 tracker as ``Tracks.hulls``), the TTC and contact point are those of the hulls
 (:func:`harborwatch.ttc.ttc_polygons`, with the same velocities as the boxes; tracks without a hull use their
 box); a box reaches another box before the pointed bow inside it does.  Each hull, that of the track's last
-matched mask, is laid onto the track's CURRENT pose (:func:`harborwatch.track.noise.move_outline` from the
+matched mask, is laid onto the track's CURRENT pose (:func:`harborwatch.geometry.move_outline` from the
 hull's minimum-area box onto the track's box: translation, the turn of the box angle since the mask -- the
 smallest one modulo pi, so the mask's bow stays the bow; a box cannot tell bow from stern -- and a stretch to
 the track's smoothed length and beam).  ``ttc_low``/``ttc_high``/``probability`` stay those of the boxes
@@ -406,7 +406,7 @@ class Pipeline:
     @staticmethod
     def _hull_shapes(tracks: Tracks, idx: np.ndarray) -> Optional[list]:
         """Outlines for the exact TTC: each track's last mask hull laid onto its current box
-        (:func:`harborwatch.track.noise.move_outline` from the hull's own minimum-area box: translation to the
+        (:func:`harborwatch.geometry.move_outline` from the hull's own minimum-area box: translation to the
         box centre, rotation by the turn of the box angle since the mask, the smallest one modulo pi so the
         mask's bow stays the bow, and stretch to the track's smoothed length and beam, at most 2x), its box
         polygon where it has no usable hull; None when no track has a hull (then the boxes are used).  Each
@@ -414,7 +414,7 @@ class Pipeline:
         if tracks.hulls is None:
             return None
         from harborwatch.geometry import box_corners, min_area_box
-        from harborwatch.track.noise import move_outline
+        from harborwatch.geometry import move_outline
 
         corners = box_corners(tracks.boxes[idx]).reshape(-1, 4, 2)
         shapes, any_hull = [], False

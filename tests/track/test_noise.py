@@ -78,7 +78,8 @@ def test_false_positives_on_occluders():
 
 from harborwatch.geometry import box_corners, convex_hull, min_area_box  # noqa: E402
 from harborwatch.geometry.mask import box_at_angle  # noqa: E402
-from harborwatch.track.noise import move_outline, noisy_detections  # noqa: E402
+from harborwatch.geometry import move_outline  # noqa: E402
+from harborwatch.track.noise import noisy_detections  # noqa: E402
 
 
 def _bow_outline(box):

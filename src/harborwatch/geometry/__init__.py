@@ -19,6 +19,7 @@ from .boxes import (
     boxes_from_corners,
     boxes_from_cv_rects,
     boxes_to_cv_rects,
+    move_outline,
     normalize_boxes,
     wrap_angle,
 )
@@ -42,6 +43,7 @@ __all__ = [
     "boxes_from_corners",
     "boxes_from_cv_rects",
     "boxes_to_cv_rects",
+    "move_outline",
     "normalize_boxes",
     "wrap_angle",
     "rotated_iou",

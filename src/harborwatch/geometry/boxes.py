@@ -25,6 +25,7 @@ __all__ = [
     "box_axes",
     "CORNER_NAMES",
     "SIDE_NAMES",
+    "move_outline",
 ]
 
 #: Corner order of :func:`box_corners`: front-left, front-right, rear-right, rear-left.
@@ -179,3 +180,44 @@ def boxes_to_cv_rects(boxes) -> list[tuple[tuple[float, float], tuple[float, flo
     """
     b = _as_boxes(boxes)
     return [((float(r[0]), float(r[1])), (float(r[2]), float(r[3])), float(np.rad2deg(r[4]))) for r in b]
+
+
+def move_outline(points: np.ndarray, src_box: np.ndarray, dst_box: np.ndarray, scale: bool = True,
+                 max_scale: float = np.inf, square_ratio: float = 0.8) -> np.ndarray:
+    """An outline (K, 2) px that sits in ``src_box`` (5,) moved into ``dst_box`` (5,): translated from the
+    one centre to the other, rotated by the smallest turn that lays the source box's length axis on the
+    destination's, modulo pi (a box does not tell its bow from its stern: the outline keeps its own bow
+    where it was instead of flipping it), or modulo pi/2 when the source box is nearly square (beam /
+    length above ``square_ratio``: its length and beam may swap labels from one frame to the next), and,
+    with ``scale``, stretched along the source axes so that its extents follow the destination's length and
+    beam (ratios clipped to ``[1 / max_scale, max_scale]``; a zero source size is not stretched).  Non-finite
+    boxes or no points return the points unchanged.
+
+    >>> tri = np.array([[0.0, -1.0], [4.0, 0.0], [0.0, 1.0]])          # bow at +x, in box (2, 0, 4, 2, 0)
+    >>> move_outline(tri, np.array([2.0, 0, 4, 2, 0]), np.array([10.0, 10, 8, 2, 0.1])).round(3).tolist()
+    [[6.12, 8.606], [13.98, 10.399], [5.92, 10.596]]
+    >>> move_outline(tri, np.array([2.0, 0, 4, 2, 0]), np.array([10.0, 10, 8, 2, 0.1 - np.pi])).round(3).tolist()
+    [[6.12, 8.606], [13.98, 10.399], [5.92, 10.596]]
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    src = np.asarray(src_box, dtype=np.float64).reshape(5)
+    dst = np.asarray(dst_box, dtype=np.float64).reshape(5)
+    if not (np.isfinite(src).all() and np.isfinite(dst).all()) or len(p) == 0:
+        return p.copy()
+    turn = dst[4] - src[4]
+    square = src[2] > 0 and src[3] / src[2] > square_ratio
+    period = np.pi / 2 if square else np.pi
+    rot = (turn + period / 2) % period - period / 2                # smallest turn modulo the period
+    swapped = square and int(np.rint((turn - rot) / (np.pi / 2))) % 2 == 1  # source length along dst beam
+    c, s = np.cos(src[4]), np.sin(src[4])
+    q = p - src[:2]
+    along, across = q @ np.array([c, s]), q @ np.array([-s, c])
+    k_along = k_across = 1.0
+    if scale:
+        d_len, d_beam = (dst[3], dst[2]) if swapped else (dst[2], dst[3])
+        lim = max(float(max_scale), 1.0)
+        k_along = float(np.clip(d_len / src[2], 1 / lim, lim)) if src[2] > 0 else 1.0
+        k_across = float(np.clip(d_beam / src[3], 1 / lim, lim)) if src[3] > 0 else 1.0
+    a = src[4] + rot
+    u, v = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+    return dst[:2] + (k_along * along)[:, None] * u + (k_across * across)[:, None] * v

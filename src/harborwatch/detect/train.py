@@ -75,7 +75,7 @@ def one_cycle_lr(max_lr: float, progress: float, warmup: float = 0.1) -> float:
     p = min(max(progress, 0.0), 1.0)
     if p < warmup:
         return max_lr * (0.04 + 0.96 * p / warmup)
-    return max_lr * 0.5 * (1.0 + np.cos(np.pi * (p - warmup) / (1.0 - warmup)))
+    return float(max_lr * 0.5 * (1.0 + np.cos(np.pi * (p - warmup) / (1.0 - warmup))))
 
 
 def train(cfg: TrainConfig, samples, progress: bool = True):

@@ -19,8 +19,8 @@ Noise model (:class:`KalmanParams`), tied to the box size like Deep SORT's, but 
   Measured on the simulator's Table 1 scenes (seed 0; ``python -m harborwatch.eval.table1``, constant-velocity
   vessels, tracks >= 1 s old), median speed / heading error: static-1 2.14 % / 1.36 deg with the former
   0.005 length/s^2 + 1 px/s^2, 0.68 % / 0.54 deg now; static-2 0.77 % / 0.44 deg now; with 0.002 + 0.2
-  in between (0.81 % / 0.70 deg on static-1).  The price is lag on manoeuvring vessels (braking, turning:
-  static-2's 2.6-5.6 % speed error on those).  Box
+  in between (0.81 % / 0.70 deg on static-1).  Manoeuvring vessels (braking, turning) err more with either
+  setting, and no more with this one: static-2's, 6.07 % / 2.65 deg before, 5.57 % / 1.30 deg now.  Box
   sizes change only with altitude: ``size_accel_rel * size``; the angle: ``angle_accel`` rad/s^2.
 * measurement noise: centre ``pos_rel * length + pos_px`` px, sizes ``size_rel * size + pos_px`` px, angle
   ``angle_std`` rad, inflated for nearly square boxes (whose axis is ill defined) by ``aspect / (aspect - 1)``.

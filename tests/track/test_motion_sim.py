@@ -5,10 +5,15 @@ The true map of the water plane from the first image to the frame at ``t`` is
 (``Renderer.render``), one second (31 frames at 30 fps) per scenario, moving vessels' boxes masked.
 
 Bounds, from measurements on these renders (seed 0, 1280 x 720; mean over a 9 x 6 grid of image points):
-* moving-uav (flying, yawing, tilted drone; the image moves ~20 px in this second): worst frame 3.3 px
-  with the pre-filtered similarity fit (before it: 8-20 px, the estimate followed the scrolling glint and
-  shimmer); bound 4.5 px, and at most a quarter of the uncompensated error at t = 1 s.
-* static-1 (hovering jitter): worst frame 0.57 px (before: 1.3 px); bound 1.0 px.
+* moving-uav (flying, yawing, tilted drone; the image moves ~20 px in this second): worst frame 1.9 px
+  with the default "tilted" model (the former default, the pre-filtered similarity fit: 2.9 px; before the
+  pre-filter 8-20 px, the estimate followed the scrolling glint and shimmer); bound 3.0 px, and at most a
+  quarter of the uncompensated error at t = 1 s.
+* moving-uav over 2 s (61 frames) with the camera's tilt given (``CMCParams.tilt``, gimbal telemetry):
+  worst frame 2.7 px, mean 1.2 px (estimated tilt, not yet known this early: 4.4 / 2.0 px; the former
+  similarity default 4.7 / 2.5 px); bounds 3.5 and 1.8 px.
+* static-1 (hovering jitter): worst frame 0.25 px (former default 0.49 px, before the pre-filter 1.3 px);
+  bound 0.5 px.
 """
 
 import cv2
@@ -17,7 +22,7 @@ import pytest
 
 from harborwatch.sim import build_scenario
 from harborwatch.sim.render import Renderer
-from harborwatch.track.motion import CameraMotion, apply
+from harborwatch.track.motion import CameraMotion, CMCParams, apply
 
 
 def _moving_boxes(sc, t: float) -> np.ndarray:
@@ -37,11 +42,11 @@ def _moving_boxes(sc, t: float) -> np.ndarray:
     return np.array(out, float).reshape(-1, 5)
 
 
-def _errors(preset: str, frames: int = 31) -> tuple[np.ndarray, float]:
+def _errors(preset: str, frames: int = 31, params: CMCParams = CMCParams()) -> tuple[np.ndarray, float]:
     """Per-frame mean reprojection error (px) of the estimate, and the uncompensated error at the end."""
     sc = build_scenario(preset, seed=0)
     r = Renderer(sc.world, sc.camera, seed=0)
-    cm = CameraMotion()
+    cm = CameraMotion(params)
     gx, gy = np.meshgrid(np.linspace(0, sc.width - 1, 9), np.linspace(0, sc.height - 1, 6))
     grid = np.stack([gx.ravel(), gy.ravel()], axis=1)
     H0inv = np.linalg.inv(sc.camera.homography(0.0))
@@ -58,14 +63,21 @@ def _errors(preset: str, frames: int = 31) -> tuple[np.ndarray, float]:
 def test_moving_uav_follows_the_water_plane():
     errs, none = _errors("moving-uav")
     assert none > 10.0                          # the drone really moved the image
-    assert errs.max() < 4.5
+    assert errs.max() < 3.0
     assert errs[-1] < 0.25 * none
+
+
+def test_moving_uav_with_a_known_tilt_follows_the_water_plane_for_2_s():
+    pitch, roll = build_scenario("moving-uav", seed=0).camera.path.pose0[4:6]    # the gimbal's telemetry
+    errs, none = _errors("moving-uav", 61, CMCParams(tilt=(pitch, roll)))
+    assert none > 40.0
+    assert errs.max() < 3.5 and errs.mean() < 1.8
 
 
 @pytest.mark.parametrize("preset", ["static-1"])
 def test_hovering_jitter_is_sub_pixel(preset):
     errs, _ = _errors(preset)
-    assert errs.max() < 1.0
+    assert errs.max() < 0.5
 
 
 def test_table1_cmc_scores_a_known_drift():

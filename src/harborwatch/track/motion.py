@@ -1,10 +1,14 @@
 """Camera-motion compensation: image motion from the static scene, against a keyframe.
 
 A hovering or flying drone moves the whole image; a vessel's velocity must be measured against the water,
-not the image.  :class:`CameraMotion` estimates, for each new frame, the similarity transform (rotation,
-uniform scale, translation; or, with ``model="homography"``, a full homography; ``"similarity+h"``: a
-homography refit on the similarity's inliers) that maps the first image onto the current one, from the
-static scene (quays, moored vessels, land, the water's swell):
+not the image.  :class:`CameraMotion` estimates, for each new frame, the homography that maps the first
+image onto the current one, from the static scene (quays, moored vessels, land, the water's swell).  The
+default model, ``"tilted"``, is the physical one for a camera of fixed tilt over a flat scene: ``inv(R) S R``
+with ``S`` a similarity (shift, yaw, altitude) and ``R`` the rectification of the tilt
+(:func:`tilt_rectifier`: ``K Rx(pitch) Ry(roll) K^-1``, ``K`` from ``fov_deg``, principal point at the
+centre); the tilt is given (``CMCParams.tilt``, gimbal telemetry) or estimated on the way (below).  Others:
+``"similarity"`` (the tilt taken as zero), ``"homography"`` (a free 8-dof fit), ``"similarity+h"`` (a
+homography refit on the similarity's inliers).  Steps:
 
 0. a pre-filter (:func:`prefilter`): a grey opening removes small bright specks (sun glint), a band-pass
    (difference of Gaussians, 2 and 16 px of the work image, gain 20) removes the short animated water
@@ -17,29 +21,69 @@ static scene (quays, moored vessels, land, the water's swell):
 2. pyramidal Lucas-Kanade flow from the keyframe to the current frame (``cv2.calcOpticalFlowPyrLK``, the last
    estimate as initial flow), kept where the backward flow returns within ``max_fb_error`` px and the point
    does not land in a moving vessel's box now;
-3. RANSAC fit (``cv2.estimateAffinePartial2D``, or ``cv2.findHomography``).  Registering against a keyframe
-   instead of chaining frame-to-frame motions keeps the error of each frame from accumulating as a random
-   walk; a new keyframe is taken when too few corners still agree;
-4. a sanity check: once two estimates in a row succeeded, one whose frame corners land more than
+3. RANSAC fit (``cv2.estimateAffinePartial2D`` between the rectified points, or ``cv2.findHomography``),
+   then (``aperture_px``) an iteratively re-weighted least-squares refit on all the tracked pairs, each
+   weighed by its structure tensor (:func:`structure_tensors`, :func:`similarity_wls`): the water's swell
+   has long, mostly parallel crests, and a track on them knows the motion across the crests, not along
+   (RANSAC kept 12-30 of ~250 tracks at 0.5 px; on moving-uav with the true tilt the refit took the grid's
+   frame-to-frame jitter from 2.0 to 0.5 px).  Registering
+   against a keyframe instead of chaining frame-to-frame motions keeps the error of each frame from
+   accumulating as a random walk; a new keyframe is taken when too few corners still agree;
+4. (``background``) the keyframe's template is not one frame but the mean of its first 60 registered
+   frames, warped into it, and it is carried over (warped) into the next keyframe where their views
+   overlap: the glint, shimmer, foam grain and codec noise, which do not follow the water, fade out of it,
+   the corners are found on it, and a new keyframe inherits the old one's anchoring instead of one frame's
+   estimate (before it, moving-uav took a keyframe every ~10 frames and each froze that frame's error);
+5. (``"tilted"`` without a given tilt) every ``tilt_every`` frames the template is set aside, and the one
+   set aside ``tilt_baseline`` frames earlier is registered to the current frame; the tilt is refitted
+   (:func:`fit_tilt`: variable projection, one similarity per match set, ``scipy.optimize.least_squares``)
+   on the last ``tilt_sets`` such long-baseline match sets, and a tilt that moved by more than
+   ``tilt_step_deg`` is adopted with a new keyframe (earlier estimates stay; no jump).  Fitted on each
+   keyframe's own (short-baseline) matches instead, the tilt is barely observable (on moving-uav the
+   fit's cost differed by 0.06 % between the true tilt and one 3.7 deg off in roll) and the estimate
+   wandered (roll to -11 deg against the true -3.9).  With the long baselines it still ends biased on
+   moving-uav: (pitch, roll) (7.0, -7.1) deg against the true (7.6, -3.9), so a known tilt is worth giving;
+6. a sanity check: once two estimates in a row succeeded, one whose frame corners land more than
    ``max_jump_px`` from the constant-motion prediction is refused (``rejected`` counts them).  A refused or
    failed frame (fewer than ``min_inliers`` agree: featureless water, a blank or changed frame) returns the
    constant-motion prediction with ``ok=False``.
 
-The default is the similarity: on the simulator's renders a free homography fitted to the faint water
-texture extrapolates badly (measured: 6-11 px against 2.2 px over 2 s of moving-uav), although the true map
-of a tilted camera's water plane is a homography (the best similarity is 0.9 px off after 1 s, 2.2 px after
-2 s of moving-uav).  Measured against the exact water-plane homography (``tests/track/test_motion_sim.py``).
+Measured (seed 0 scenarios saved by ``table1``, 600 frames; the tracker with
+``KalmanParams(accel_px=0.1, accel_rel=0.001)``; median over matched constant-velocity vessels >= 1 s old of
+the speed / heading error relative to the water; "CMC" the median over frames of the mean drift of a 9 x 6
+grid of the first image against the exact water-plane homography, as ``table1.cmc_summary``):
 
-Speed (1280 x 720 frames, median ms of ``step``, old and new side by side in one process on a loaded
-2-core machine): 14.7 ms -> 6.3 ms.  Each frame is pre-filtered once (kept as the next frame's previous
-image); the thin-bright mask is made only when corners are looked for (keyframes, rekeys; same results,
-~2.5 ms); the band-pass's sigma-16 blur is computed at a quarter size (:func:`wide_blur`, within 0.25 grey
-levels of the full Gaussian: ~4 ms less); LK uses a 15 px window and one pyramid level above the work
-image (was 21 px, 3 levels: ~4.5 ms less; the last estimate is the initial flow, so the residual motion is
-small).  Mean reprojection error against the exact homography over ten rendered runs (moving-uav seeds
-0-5, static-1 seeds 0-3, 1-2 s each; mean of the per-run means): 1.10 px before, 0.99 px after; the mean of
-the per-run worst frames 2.58 -> 2.24 px.  The estimate is sensitive to any such change (neighbouring
-settings, e.g. a 13 or 17 px window, scored 1.2-1.4 px), so these figures carry ~0.2 px of luck.
+===========  ============================  ===============================  =========================
+preset       former default (similarity)   new default (tilted, estimated)  tilt given (telemetry)
+===========  ============================  ===============================  =========================
+moving-uav   CMC 24.1 px, 6.07 %, 2.43°    CMC 9.7 px, 1.90 %, 1.77°        CMC 4.7 px, 1.16 %, 1.12°
+static-1     1.27 px, 0.68 %, 0.54°        0.81 px, 0.72 %, 0.36°           -
+static-2     0.64 px, 0.77 %, 0.44°        0.63 px, 0.74 %, 0.42°           -
+occlusion    1.10 px, 1.21 %, 0.59°        0.59 px, 0.76 %, 0.40°           -
+===========  ============================  ===============================  =========================
+
+MOTA unchanged (moving-uav 99.60, static-2 99.32, occlusion 96.81; static-1 99.28 -> 99.54); the worst
+frame's CMC on moving-uav 47.7 -> 14.2 px.  With the exact homography fed in, moving-uav scores 0.98 %,
+0.43°: the rest of the heading error is still the compensation's (a fake water velocity of ~0.35 px/s
+left on the 8-19 px/s vessels).  Directly rendered runs of other seeds (150 frames each; mean of median
+/ worst frame / 1-s fake velocity): moving-uav seeds 1-4 3.79 / 8.79 px / 2.45 px/s before, 2.76 / 4.51
+/ 1.30 after; static-1 seeds 1-3 0.49 / 1.38 / 0.84 before, 0.49 / 1.09 / 0.70 after.  These figures
+carry luck: the drift is a random walk through the keyframes, and a numerically near-equivalent change
+(the structure tensors' border) moved moving-uav's CMC from 6.8 to 8.5 px; a 21 px LK window scored
+8.4 px, 1.31 %, 1.58° on moving-uav (equal on the other seeds) at ~2 ms more.  The moving-uav heading
+target of issue 4 (<= 1°) is not reached without the tilt
+given.  Measured with a scratch script running ``eval.table1.track_scenario`` and table1's velocity-error
+analysis on the saved scenarios, and against the exact homography on renders
+(``tests/track/test_motion_sim.py``, ``tests/track/test_motion_tilt.py``).
+
+Speed (1280 x 720 frames, median ms of ``step``, old and new default side by side in one process on a
+loaded 2-core machine, 150 frames): moving-uav 14.8 -> 22.9 ms (mean 17.3 -> 23.7), static-1 8.9 -> 12.9
+ms.  Per frame of the new default (moving-uav, profiled): LK 7 ms, the weighted refit ~2.5 ms (tensors by
+box filters), the background warp 1.5 ms, the tilt fits ~2 ms (amortised).  Earlier: each frame is
+pre-filtered once (kept as the next frame's previous image); the thin-bright mask is made only when
+corners are looked for (keyframes, rekeys); the band-pass's sigma-16 blur is computed at a quarter size
+(:func:`wide_blur`, within 0.25 grey levels of the full Gaussian); LK uses a 15 px window and one pyramid
+level above the work image (the last estimate is the initial flow, so the residual motion is small).
 
 Work is done on a grey image scaled to at most ``max_side`` px; the transform is returned in full-image px.
 :func:`transform_boxes` moves oriented boxes through such a transform and :func:`jacobian` gives its local
@@ -79,7 +123,9 @@ class CMCParams:
     ransac_px: float = 0.5       # RANSAC reprojection threshold, px of the full image
     min_inliers: int = 12
     rekey_fraction: float = 0.2  # new keyframe when fewer corners agree than this part of its first fit's
-    model: str = "similarity"    # "similarity" (rotation, scale, shift), "homography" (8 dof) or "similarity+h"
+    model: str = "tilted"        # "tilted" (a similarity in the frame rectified for a fixed camera tilt, the tilt
+                                 # known or estimated), "similarity" (rotation, scale, shift), "homography" (8 dof)
+                                 # or "similarity+h"
     despeckle: int = 3           # grey opening kernel, px of the work image (0: off): removes glint speckle
     band: tuple = (2.0, 16.0, 20.0)  # (sigma_fine, sigma_coarse px of the work image, gain): difference of
                                      # Gaussians; () off
@@ -95,10 +141,28 @@ class CMCParams:
     lk_levels: int = 1           # Lucas-Kanade pyramid levels above the work image
     lk_eps: float = 0.01         # Lucas-Kanade stops when an update moves less than this, px of the work image
     band_decimate: int = 4       # the band-pass's coarse blur on the work image shrunk by up to this (1: exact)
+    tilt: tuple = ()             # "tilted": known camera tilt (pitch, roll) rad (gimbal telemetry; convention of
+                                 # sim.camera: camera-to-world Rz(yaw) Rx(pitch) Ry(roll)); () estimate it
+    fov_deg: float = 70.0        # "tilted": horizontal field of view the rectification assumes, degrees
+    tilt_every: int = 15         # "tilted", tilt estimated: a match set is kept, and the tilt refitted, this often
+                                 # (frames)
+    tilt_sets: int = 40          # "tilted": match sets the tilt is fitted on (the latest; each up to 200 matches)
+    max_tilt_deg: float = 30.0   # "tilted": bound of the estimated pitch and roll
+    tilt_step_deg: float = 0.25  # "tilted": a refitted tilt is adopted (a new keyframe) when it moved more than this
+    tilt_baseline: int = 60      # "tilted": > 0 the tilt is fitted on matches between a keyframe template and the
+                                 # frame this many frames later (0: each keyframe's own matches)
+    aperture_px: float = 1.0     # "tilted", "similarity": > 0 the RANSAC similarity refitted on all pairs, each
+                                 # weighed by its structure tensor (aperture), Huber at this many px (similarity_wls)
+    background: int = 60         # > 0: the keyframe's template is the mean of its first this many frames registered
+                                 # to it, warped into it (image-space glint, shimmer and noise fade out); 0 off
 
     def __post_init__(self) -> None:
-        if self.model not in ("similarity", "homography", "similarity+h"):
-            raise ValueError(f"CMC model must be similarity, homography or similarity+h, got {self.model!r}")
+        if self.model not in ("similarity", "homography", "similarity+h", "tilted"):
+            raise ValueError(f"CMC model must be similarity, homography, similarity+h or tilted, got {self.model!r}")
+        if self.tilt and len(self.tilt) != 2:
+            raise ValueError(f"CMC tilt must be () or (pitch, roll) rad, got {self.tilt!r}")
+        if self.background < 0 or self.tilt_baseline < 0 or self.tilt_sets < 2 or self.tilt_every < 1:
+            raise ValueError("CMC background, tilt_baseline must be >= 0, tilt_sets >= 2, tilt_every >= 1")
         if self.band and (len(self.band) != 3 or not 0 < self.band[0] < self.band[1] or self.band[2] <= 0):
             raise ValueError(f"CMC band must be () or (sigma_fine < sigma_coarse, gain > 0), got {self.band!r}")
 
@@ -167,6 +231,156 @@ def transform_boxes(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     out[:, 3] = np.where(swap, length, beam)
     out[:, 4] = wrap_angle(np.where(swap, angle + np.pi / 2, angle))
     return out
+
+
+def tilt_rectifier(width: int, height: int, fov_deg: float, pitch: float, roll: float) -> np.ndarray:
+    """3 x 3: px of a camera tilted by ``pitch``, ``roll`` (rad) -> px of the nadir camera at the same place.
+
+    ``K Rx(pitch) Ry(roll) K^-1`` with ``K`` the pinhole of horizontal field of view ``fov_deg`` over a
+    ``width`` x ``height`` image, principal point at the image centre (the simulator's camera convention:
+    camera-to-world rotation ``Rz(yaw) Rx(pitch) Ry(roll)``).  Over a flat scene (the water) the nadir
+    camera's frame-to-frame map is a similarity ``S`` (shift, yaw, altitude), so the tilted camera's is the
+    homography ``inv(R) S R``.
+
+    >>> R = tilt_rectifier(1280, 720, 70.0, 0.0, 0.0); bool(np.allclose(R, np.eye(3)))
+    True
+    """
+    f = (width / 2) / np.tan(np.radians(fov_deg) / 2)
+    K = np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
+    cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+    T = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]]) @ \
+        np.array([[cr, 0.0, sr], [0.0, 1.0, 0.0], [-sr, 0.0, cr]])
+    R = K @ T @ np.linalg.inv(K)
+    return R / R[2, 2]
+
+
+def similarity_lsq(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """3 x 3 least-squares similarity (rotation, uniform scale, shift; no reflection) taking ``src`` (N, 2)
+    onto ``dst`` (N, 2), N >= 2, in closed form.
+
+    >>> a = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]); (similarity_lsq(a, 2 * a + 1).round(6) + 0.0)[:2].tolist()
+    [[2.0, 0.0, 1.0], [0.0, 2.0, 1.0]]
+    """
+    ms, md = src.mean(axis=0), dst.mean(axis=0)
+    a, b = src - ms, dst - md
+    den = float((a * a).sum())
+    if den <= 1e-12:
+        out = np.eye(3)
+        out[:2, 2] = md - ms
+        return out
+    c = float((a * b).sum()) / den                                  # s cos
+    d = float((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()) / den  # s sin
+    M = np.array([[c, -d], [d, c]])
+    out = np.eye(3)
+    out[:2, :2] = M
+    out[:2, 2] = md - M @ ms
+    return out
+
+
+def structure_tensors(img: np.ndarray, pts: np.ndarray, window: int) -> np.ndarray:
+    """(P, 2, 2): the grey-level structure tensor (sum of ``[gx, gy]^T [gx, gy]`` over a ``window`` px
+    square, Scharr gradients) of ``img`` (H, W) at the points ``pts`` (P, 2) px (rounded, clamped inside):
+    the information a Lucas-Kanade track with that window has about each direction of the motion (a corner
+    on straight wave crests knows the motion across them, not along).
+
+    >>> img = np.tile((np.arange(40) % 8 * 30).astype(np.uint8), (40, 1))      # stripes along y
+    >>> G = structure_tensors(img, np.array([[20.0, 20.0]]), 9)[0]; bool(G[0, 0] > 0 and G[1, 1] == 0)
+    True
+    """
+    g = img.astype(np.float32)
+    gx = cv2.Scharr(g, cv2.CV_32F, 1, 0) / 32.0
+    gy = cv2.Scharr(g, cv2.CV_32F, 0, 1) / 32.0
+    h, w = g.shape
+    r = window // 2
+    pts = np.asarray(pts, np.float64).reshape(-1, 2)
+    xs = np.clip(np.round(pts[:, 0]).astype(int), r, w - 1 - r)
+    ys = np.clip(np.round(pts[:, 1]).astype(int), r, h - 1 - r)
+    k = (2 * r + 1, 2 * r + 1)
+    out = np.empty((len(pts), 2, 2))
+    out[:, 0, 0] = cv2.boxFilter(gx * gx, -1, k, normalize=False)[ys, xs]
+    out[:, 0, 1] = out[:, 1, 0] = cv2.boxFilter(gx * gy, -1, k, normalize=False)[ys, xs]
+    out[:, 1, 1] = cv2.boxFilter(gy * gy, -1, k, normalize=False)[ys, xs]
+    return out
+
+
+def similarity_wls(src: np.ndarray, dst: np.ndarray, G: np.ndarray, S0: np.ndarray, c: float = 1.0,
+                   cut: float = 4.0, iters: int = 6) -> np.ndarray:
+    """3 x 3 similarity ``src`` -> ``dst`` (N, 2) by iteratively re-weighted least squares from ``S0``, each
+    pair's residual ``e`` weighed by its information ``G`` (N, 2, 2) (:func:`structure_tensors`, scaled so
+    the median point's is about the identity): ``sum rho(sqrt(e^T G e))``, Huber ``rho`` at ``c`` px, pairs
+    beyond ``cut`` px left out.  Tracks that only know the motion across a wave crest say nothing along it.
+
+    >>> a = np.random.default_rng(0).uniform(0, 100, (20, 2))
+    >>> S = np.array([[1.0, -0.1, 3.0], [0.1, 1.0, -2.0], [0, 0, 1]])
+    >>> bool(np.allclose(similarity_wls(a, apply(S, a), np.tile(np.eye(2), (20, 1, 1)), np.eye(3)), S))
+    True
+    """
+    src = np.asarray(src, np.float64)
+    dst = np.asarray(dst, np.float64)
+    m = src.mean(axis=0)
+    a, d = src - m, dst - m
+    n = len(a)
+    M = np.zeros((n, 2, 4))
+    M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = a[:, 0], -a[:, 1], 1.0
+    M[:, 1, 0], M[:, 1, 1], M[:, 1, 3] = a[:, 1], a[:, 0], 1.0
+    T = np.array([[1.0, 0.0, -m[0]], [0.0, 1.0, -m[1]], [0.0, 0.0, 1.0]])
+    S = T @ as_3x3(S0) @ np.linalg.inv(T)                # centred: a -> d
+    S = S / S[2, 2]
+    th = np.array([S[0, 0], S[1, 0], S[0, 2], S[1, 2]])
+    MtG = np.einsum("nji,njk->nik", M, G)                 # (N, 4, 2)
+    P = np.einsum("nij,njk->nik", MtG, M).reshape(n, 16)  # per pair M^T G M and M^T G d
+    q = np.einsum("nij,nj->ni", MtG, d)
+    for _ in range(iters):
+        e = d - M @ th
+        r = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", e, G, e), 0.0))
+        w = np.where(r < c, 1.0, c / np.maximum(r, 1e-12)) * (r < cut)
+        if (w > 0).sum() < 3:
+            break
+        try:
+            th = np.linalg.solve((w @ P).reshape(4, 4), w @ q)
+        except np.linalg.LinAlgError:
+            break
+    out = np.array([[th[0], -th[1], th[2]], [th[1], th[0], th[3]], [0.0, 0.0, 1.0]])
+    return np.linalg.inv(T) @ out @ T
+
+
+def fit_tilt(sets: list[tuple[np.ndarray, np.ndarray]], width: int, height: int, fov_deg: float,
+             x0: tuple = (0.0, 0.0), max_tilt_deg: float = 30.0, prior_deg: float = 10.0
+             ) -> tuple[float, float, float]:
+    """Camera tilt ``(pitch, roll, rms px)`` that makes matched static points ``sets`` (each a pair of (N, 2)
+    full px: a keyframe's and the current frame's) related by one similarity per set in the rectified frame
+    (:func:`tilt_rectifier`).  Variable projection: for a tilt, each set's similarity is its closed-form least
+    squares fit (:func:`similarity_lsq`) between the rectified points; the tilt minimises the robust
+    (soft-L1, 1 px) residuals with ``scipy.optimize.least_squares``, plus a weak pull towards no tilt
+    (1 px of residual per ``prior_deg``) so that a camera that barely moves is called nadir.  Points more
+    than 2 px off their set's fit at the start are left out first (RANSAC's work already done)."""
+    from scipy.optimize import least_squares
+
+    def residuals(x: np.ndarray, keep: list[np.ndarray] | None = None) -> np.ndarray:
+        R = tilt_rectifier(width, height, fov_deg, x[0], x[1])
+        out = []
+        for j, (a, b) in enumerate(sets):
+            if keep is not None:
+                a, b = a[keep[j]], b[keep[j]]
+            ra, rb = apply(R, a), apply(R, b)
+            out.append((rb - apply(similarity_lsq(ra, rb), ra)).ravel())
+        out.append(np.degrees(np.asarray(x[:2])) / prior_deg)
+        return np.concatenate(out)
+
+    x0 = np.asarray(x0, np.float64)
+    R = tilt_rectifier(width, height, fov_deg, x0[0], x0[1])
+    keep = []
+    for a, b in sets:
+        ra, rb = apply(R, a), apply(R, b)
+        r = np.linalg.norm(rb - apply(similarity_lsq(ra, rb), ra), axis=1)
+        k = r < max(2.0, 3.0 * float(np.median(r)))
+        keep.append(k if k.sum() >= 4 else np.ones(len(a), bool))
+    lim = np.radians(max_tilt_deg)
+    x0 = np.clip(x0, -0.99 * lim, 0.99 * lim)
+    sol = least_squares(residuals, x0, args=(keep,), bounds=([-lim, -lim], [lim, lim]), loss="soft_l1",
+                        f_scale=1.0, x_scale=0.01, diff_step=1e-4, max_nfev=60)
+    r = residuals(sol.x, keep)[:-2]
+    return float(sol.x[0]), float(sol.x[1]), float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
 
 
 def _box_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, dilate: float) -> np.ndarray:
@@ -270,15 +484,17 @@ def thin_bright_mask(gray: np.ndarray, above: float, wide: int, dilate: int) -> 
 class CameraMotion:
     """Camera motion from the static scene, registered against a keyframe (see the module docstring).
 
-    ``cm.step(image_bgr, exclude_boxes)`` returns ``(A, ok)``: the 3 x 3 similarity taking the FIRST frame's
-    px to this frame's (identity on the first frame).  ``exclude_boxes`` ``(K, 5)`` are boxes in *this* frame
+    ``cm.step(image_bgr, exclude_boxes)`` returns ``(A, ok)``: the 3 x 3 transform (a homography with the
+    "tilted" model, a similarity with "similarity") taking the FIRST frame's px to this frame's (identity on
+    the first frame).  ``exclude_boxes`` ``(K, 5)`` are boxes in *this* frame
     whose content moves by itself (moving vessels); corners are neither taken nor used inside them.
 
     Each frame is registered directly against a keyframe (corners found once, tracked with LK from the
     keyframe, the last estimate as the initial guess), so per-frame errors do not accumulate as they do when
     frame-to-frame motions are chained.  A new keyframe is taken, chained through a frame-to-frame estimate,
     when fewer than ``rekey_fraction`` of the keyframe's corners still agree.  When registration fails
-    (``ok`` False) the last good transform is returned.
+    (``ok`` False) the last good transform is returned.  ``tilt`` is the (pitch, roll) in use (rad),
+    ``tilt_fits`` counts the refitted tilts adopted.
     """
 
     def __init__(self, params: CMCParams = CMCParams()) -> None:
@@ -289,7 +505,9 @@ class CameraMotion:
         self._prev: np.ndarray | None = None
         self._raw: np.ndarray | None = None
         self._bright: np.ndarray | None = None
-        self._key: np.ndarray | None = None
+        self._key: np.ndarray | None = None       # the keyframe's template (work image, uint8)
+        self._acc: np.ndarray | None = None       # background > 0: its float32 running mean
+        self._acc_n = 0                           # frames in it
         self._key_pts: np.ndarray | None = None   # (P, 1, 2) float32, work-image px of the keyframe
         self._cur_from_key = np.eye(3)            # full-image px
         self._key_from_first = np.eye(3)
@@ -300,6 +518,15 @@ class CameraMotion:
         self.last_inliers = 0
         self.keyframes = 0
         self.rejected = 0                         # estimates refused as implausible jumps
+        p = self.params
+        self.tilt = tuple(float(v) for v in p.tilt) if p.tilt else (0.0, 0.0)   # "tilted": (pitch, roll) rad
+        self.tilt_fits = 0                        # "tilted": tilt refits adopted
+        self._rect: np.ndarray | None = None      # tilt_rectifier of self.tilt (full px), made on demand
+        self._matches: tuple[np.ndarray, np.ndarray] | None = None  # last registration's good pairs, full px
+        self._tilt_sets: list[tuple[np.ndarray, np.ndarray]] = []
+        self._tilt_count = 0
+        self._snaps: list[tuple] = []             # tilt_baseline: (template, corners, key_from_first, frame)
+        self._frame = 0
 
     def _work_image(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         img = np.asarray(image_bgr)
@@ -365,13 +592,23 @@ class CameraMotion:
             good &= ~_in_boxes(dst, boxes, p.box_dilate)
         if good.sum() < p.min_inliers:
             return None, 0
+        self._matches = (src[good], dst[good])
         if p.model == "homography":
             A, inliers = cv2.findHomography(src[good], dst[good], cv2.RANSAC, p.ransac_px, maxIters=2000,
                                             confidence=0.995)
+        elif p.model == "tilted":
+            R = self._rectifier()
+            rs, rd = apply(R, src[good]), apply(R, dst[good])
+            A, inliers = cv2.estimateAffinePartial2D(rs, rd, method=cv2.RANSAC, ransacReprojThreshold=p.ransac_px,
+                                                     maxIters=2000, confidence=0.995)
+            if A is not None:
+                A = np.linalg.inv(R) @ self._refit(as_3x3(A), rs, rd, src_img, src_pts.reshape(-1, 2)[good]) @ R
         else:
             A, inliers = cv2.estimateAffinePartial2D(src[good], dst[good], method=cv2.RANSAC,
                                                      ransacReprojThreshold=p.ransac_px, maxIters=2000,
                                                      confidence=0.995)
+            if A is not None and p.model == "similarity":
+                A = self._refit(as_3x3(A), src[good], dst[good], src_img, src_pts.reshape(-1, 2)[good])
         if A is None or inliers is None or int(inliers.sum()) < p.min_inliers or not np.all(np.isfinite(A)):
             return None, 0
         A = as_3x3(A)
@@ -382,6 +619,101 @@ class CameraMotion:
         if not 0.25 < det < 4.0 or np.abs(A[2, :2]).max() > 1e-2:    # not a drone's frame-to-frame motion
             return None, 0
         return A, int(inliers.sum())
+
+    def _refit(self, S: np.ndarray, src: np.ndarray, dst: np.ndarray, src_img: np.ndarray,
+               src_work: np.ndarray) -> np.ndarray:
+        """``aperture_px`` > 0: the RANSAC similarity ``S`` refitted on all the pairs ``src`` -> ``dst`` (N, 2)
+        by :func:`similarity_wls`, each weighed by its structure tensor in ``src_img`` at ``src_work`` (work
+        px), Huber at ``aperture_px``: many noisy, partly one-dimensional tracks beat RANSAC's few."""
+        p = self.params
+        if p.aperture_px <= 0 or len(src) < p.min_inliers:
+            return S
+        G = structure_tensors(src_img, src_work, p.lk_window)
+        tr = G[:, 0, 0] + G[:, 1, 1]
+        g0 = 0.5 * float(np.median(tr))
+        if not g0 > 0:
+            return S
+        G = G / g0 / np.maximum(tr / g0 / 8.0, 1.0)[:, None, None]    # median ~ identity, none above 4x it
+        return similarity_wls(src, dst, G, S, c=p.aperture_px, cut=4.0 * p.aperture_px)
+
+    def _rectifier(self) -> np.ndarray:
+        """The current tilt's :func:`tilt_rectifier` (full px; cached until the tilt changes)."""
+        if self._rect is None:
+            h, w = self._shape_full
+            self._rect = tilt_rectifier(w, h, self.params.fov_deg, *self.tilt)
+        return self._rect
+
+    def _keep_tilt_set(self, matches: tuple[np.ndarray, np.ndarray] | None) -> bool:
+        """Keep a keyframe registration's matches for the tilt fit, when there are enough that moved."""
+        if matches is None:
+            return False
+        a, b = matches
+        if len(a) < self.params.min_inliers or float(np.median(np.linalg.norm(b - a, axis=1))) < 2.0:
+            return False                                 # too few, or too little motion to tell anything
+        idx = np.unique(np.linspace(0, len(a) - 1, min(len(a), 200)).astype(int))
+        self._tilt_sets = (self._tilt_sets + [(a[idx], b[idx])])[-self.params.tilt_sets:]
+        return True
+
+    def _long_baseline_set(self, gray: np.ndarray, boxes: np.ndarray, cur_from_first: np.ndarray) -> bool:
+        """``tilt_baseline`` > 0 (called every ``tilt_every`` frames): the keyframe's template is set aside;
+        the oldest set aside, once ``tilt_baseline`` frames old, is registered to the current frame (the chain
+        of estimates as the guess) and those matches kept for the tilt fit (the tilt's trace in the matches
+        grows with the motion between their frames).  True when a set was kept."""
+        kept = False
+        if self._snaps and self._frame - self._snaps[0][3] >= self.params.tilt_baseline:
+            tmpl, pts, key_from_first, _ = self._snaps.pop(0)
+            saved = self._matches
+            self._register(tmpl, pts, gray, cur_from_first @ np.linalg.inv(key_from_first), boxes)
+            kept = self._keep_tilt_set(self._matches)
+            self._matches = saved
+        if self._key_pts is not None:
+            self._snaps.append((self._key.copy(), self._key_pts.copy(), self._key_from_first.copy(), self._frame))
+        return kept
+
+    def _update_tilt(self, gray: np.ndarray, boxes: np.ndarray, cur_from_first: np.ndarray) -> None:
+        """"tilted" with the tilt unknown, after a keyframe registration: every ``tilt_every`` frames keep a
+        match set (``tilt_baseline`` > 0: a long-baseline one, :meth:`_long_baseline_set`; else this
+        registration's, when it moved), refit the tilt on the kept sets, and adopt a changed tilt with a new
+        keyframe here (the estimates so far stay as they were; no jump)."""
+        p = self.params
+        self._tilt_count += 1
+        if self._tilt_count < p.tilt_every:
+            return
+        self._tilt_count = 0
+        if p.tilt_baseline > 0:
+            if not self._long_baseline_set(gray, boxes, cur_from_first):
+                return
+        elif not self._keep_tilt_set(self._matches):
+            return
+        if len(self._tilt_sets) < 2:
+            return
+        h, w = self._shape_full
+        pitch, roll, _ = fit_tilt(self._tilt_sets, w, h, p.fov_deg, self.tilt, p.max_tilt_deg)
+        if max(abs(pitch - self.tilt[0]), abs(roll - self.tilt[1])) < np.radians(self.params.tilt_step_deg):
+            return
+        self.tilt = (pitch, roll)
+        self._rect = None
+        self.tilt_fits += 1
+        self._new_key(gray, boxes, cur_from_first, self._cur_from_key)
+
+    def _warp_work(self, img: np.ndarray, dst_from_src: np.ndarray) -> np.ndarray:
+        """float32 work image ``img`` warped by the full-px homography ``dst_from_src``; NaN outside."""
+        sc = self._scale
+        S = np.diag([sc, sc, 1.0])
+        M = S @ dst_from_src @ np.linalg.inv(S)
+        h, w = img.shape
+        return cv2.warpPerspective(img.astype(np.float32, copy=False), M, (w, h), flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+
+    def _accumulate(self, gray: np.ndarray) -> None:
+        """``background`` > 0: the current frame (registered: ``_cur_from_key``) into the keyframe's template."""
+        if self._acc is None or self._acc_n >= self.params.background:
+            return
+        d = self._warp_work(gray, np.linalg.inv(self._cur_from_key)) - self._acc
+        np.nan_to_num(d, copy=False, nan=0.0)
+        self._acc_n += 1
+        self._acc += d / self._acc_n
+        self._key = np.clip(self._acc + 0.5, 0, 255).astype(np.uint8)
 
     def _refine_homography(self, S: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """A least-squares homography on the similarity's RANSAC inliers (``(P, 2)`` full px), kept when it
@@ -396,9 +728,25 @@ class CameraMotion:
             return S
         return Hm
 
-    def _new_key(self, gray: np.ndarray, boxes: np.ndarray, cur_from_first: np.ndarray) -> None:
-        self._key = gray
-        self._key_pts = self._corners(gray, boxes)
+    def _new_key(self, gray: np.ndarray, boxes: np.ndarray, cur_from_first: np.ndarray,
+                 cur_from_key: np.ndarray | None = None) -> None:
+        """A new keyframe at the current frame ``gray``; ``cur_from_key``: this frame from the old keyframe
+        (``background`` > 0: the old template is carried over, warped, where it covers the new view)."""
+        n = self.params.background
+        if n > 0 and cur_from_key is not None and self._acc is not None and self._acc.shape == gray.shape:
+            acc = self._warp_work(self._acc, cur_from_key)
+            g = gray.astype(np.float32)
+            bad = np.isnan(acc)
+            acc[bad] = g[bad]
+            self._acc_n = max(min(self._acc_n, n) // 2, 1) + 1      # the carried template, then this frame
+            acc += (g - acc) / self._acc_n
+            self._acc = acc
+            self._key = np.clip(acc + 0.5, 0, 255).astype(np.uint8)
+        else:
+            self._acc = gray.astype(np.float32) if n > 0 else None
+            self._acc_n = 1
+            self._key = gray
+        self._key_pts = self._corners(self._key, boxes)
         self._key_from_first = cur_from_first
         self._cur_from_key = np.eye(3)
         self._key_good: int | None = None
@@ -407,6 +755,7 @@ class CameraMotion:
     def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """``(current_from_first 3 x 3, ok)`` for the next frame ``image_bgr`` (H, W, 3) uint8 (or grey)."""
         gray, scale = self._work_image(image_bgr)
+        self._frame += 1
         boxes = np.zeros((0, 5)) if exclude_boxes is None else np.asarray(exclude_boxes, np.float64).reshape(-1, 5)
         prev = self._prev
         self._prev = gray
@@ -416,6 +765,7 @@ class CameraMotion:
             first = np.eye(3) if prev is None else self._cur_from_key @ self._key_from_first
             self._last_step = np.eye(3)
             self._steady = 0
+            self._rect, self._snaps, self._tilt_sets = None, [], []    # of the former frame size
             self._new_key(gray, boxes, first)
             return first, prev is None
         before = self._cur_from_key @ self._key_from_first
@@ -450,13 +800,20 @@ class CameraMotion:
         A, n = (None, 0)
         if self._key_pts is not None:
             A, n = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
+        key_matches = self._matches
         if A is not None and self._key_good is None:
             self._key_good = n          # corners that agree on the keyframe's first registration
         if A is not None and n >= max(self.params.min_inliers, self.params.rekey_fraction * self._key_good):
             self._cur_from_key = A
             self.last_inliers = n
-            return A @ self._key_from_first, True
+            self._accumulate(gray)
+            out = A @ self._key_from_first
+            if self.params.model == "tilted" and not self.params.tilt:
+                self._update_tilt(gray, boxes, out)
+            return out, True
         # the keyframe is worn out (or failed): chain one frame-to-frame step, then start a new keyframe here
+        if self.params.model == "tilted" and not self.params.tilt and self.params.tilt_baseline <= 0:
+            self._keep_tilt_set(key_matches)             # its longest baseline: the most telling for the tilt
         prev_pts = self._corners(prev, np.zeros((0, 5)))
         step = None
         if prev_pts is not None:
@@ -466,9 +823,11 @@ class CameraMotion:
         ok = step is not None
         cur_from_first = (step if ok else self._last_step) @ before
         self.last_inliers = n if ok else 0
-        self._new_key(gray, boxes, cur_from_first)
+        self._new_key(gray, boxes, cur_from_first,
+                      cur_from_first @ np.linalg.inv(self._key_from_first) if ok else None)
         return cur_from_first, ok
 
 
-__all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "jacobian", "linear_part", "prefilter", "thin_bright_mask",
+__all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "fit_tilt", "jacobian", "linear_part", "prefilter",
+           "similarity_lsq", "similarity_wls", "structure_tensors", "thin_bright_mask", "tilt_rectifier",
            "transform_boxes", "wide_blur"]

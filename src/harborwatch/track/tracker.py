@@ -19,8 +19,9 @@ Per frame (``update(detections, time_s, image_bgr=None)``):
 2. *Clean input*: rows with a non-finite box or a non-positive size are dropped (``warnings["bad_boxes"]``),
    scores below ``min_score`` are dropped, boxes are normalised (``length >= beam``), and a detection that
    overlaps a higher-scoring one with rotated IoU above ``dedup_iou`` is dropped as a duplicate.
-3. *Camera motion* (when ``image_bgr`` is given and ``camera_motion``): the frame-to-frame similarity from the
-   static scene (:mod:`.motion`) is chained into a stabilised reference frame (the first image's); track
+3. *Camera motion* (when ``image_bgr`` is given and ``camera_motion``): the image motion against the static
+   scene (:mod:`.motion`: by default a similarity in the frame rectified for the camera's tilt, i.e. a
+   homography in image px) maps every image into a stabilised reference frame (the first image's); track
    states live there, so their velocities are relative to the water.
 4. *Predict* every track by ``dt``.  On a frame whose camera motion is not compensated (no image, compensation
    off, or its estimate failed) the centre's acceleration floor is raised to ``uncompensated_accel_px``: the
@@ -446,7 +447,7 @@ class Tracker:
 
     @property
     def ref_from_current(self) -> np.ndarray:
-        """3 x 3 similarity from the current image's px to the stabilised reference frame's."""
+        """3 x 3 homography from the current image's px to the stabilised reference frame's."""
         return self._ref_from_cur.copy()
 
 

@@ -46,3 +46,77 @@ def test_pooled_counts_add_up_and_tracking_is_sane(report):
 def test_cli_rejects_bad_frames(capsys):
     assert table1.main(["--frames", "0"]) == 2
     assert "frames" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ --detector model (the learned detector)
+@pytest.fixture(scope="module")
+def model_report(tmp_path_factory):
+    """20 frames of one preset through the shipped learned detector (~2-10 s on a shared 2-core machine)."""
+    out = tmp_path_factory.mktemp("table1_model")
+    return out, table1.run_table1(out, frames=20, seed=0, presets=("occlusion",), detector="model", progress=False)
+
+
+def test_model_detector_report_is_well_formed(model_report):
+    out, rep = model_report
+    saved = json.loads((out / "table1.json").read_text())
+    st = saved["settings"]
+    assert st["detector"] == "model" and st["complete"] is True and st["presets_done"] == ["occlusion"]
+    assert st["min_score"] == table1.DEFAULT_MIN_SCORE["model"]           # the detector's own threshold
+    assert st["detector_model"].endswith("detector.onnx") and st["detector_ms_median"] > 0
+    s = saved["presets"]["occlusion"]
+    assert s["run"]["detector"] == "model" and s["run"]["frames"] == 20 and s["run"]["detector_ms_median"] > 0
+    # counts add up: every required truth box is matched or missed, MOTA from the counts, pooled = per preset
+    assert s["tp"] + s["fn"] == s["gt"] > 0
+    assert s["mota"] == pytest.approx(100 * (1 - (s["fn"] + s["fp"] + s["idsw"]) / s["gt"]))
+    for key in ("tp", "fn", "fp", "idsw", "gt"):
+        assert saved["combined"][key] == s[key]
+    assert s["tp"] > 0 and 0.0 <= s["motp"] <= 100.0
+    # the detections the tracker saw: the detector's scores, all at or above the threshold
+    dets = pd.read_csv(out / "occlusion" / "detections.csv")
+    assert list(dets.columns) == list(table1.DETECTION_CSV_COLUMNS)
+    assert len(dets) == s["run"]["detections"] > 0
+    assert dets["frame"].between(0, 19).all() and (dets["score"] >= st["min_score"]).all()
+    assert (dets["score"] <= 1).all() and dets["score"].nunique() > 1      # real scores, not a constant
+    md = (out / "table1.md").read_text()
+    assert "| occlusion |" in md and "harborwatch.detect.Detector" in md and "ms per frame" in md
+
+
+def test_missing_model_is_a_one_line_error(tmp_path, capsys):
+    missing = tmp_path / "nope.onnx"
+    assert table1.main(["--detector", "model", "--model", str(missing), "--frames", "5", "--out",
+                        str(tmp_path / "out"), "--quiet"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("table1: ") and "not found" in err and str(missing) in err and "\n" not in err
+    assert not (tmp_path / "out" / "static-1" / "scenario").exists()     # failed before simulating anything
+    from harborwatch.detect import ModelError
+
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not an onnx file")
+    with pytest.raises(ModelError):
+        table1.run_table1(tmp_path / "out2", frames=5, presets=("static-1",), detector="model", model=bad,
+                          progress=False)
+
+
+def test_cli_option_checks(capsys):
+    assert table1.main(["--model", "x.onnx"]) == 2                      # --model needs --detector model
+    assert "--detector model" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        table1.main(["--detector", "yolo"])
+    with pytest.raises(ValueError):
+        table1.resolve_min_score("yolo", None)
+    assert table1.resolve_min_score("noise", None) == 0.5 and table1.resolve_min_score("model", 0.3) == 0.3
+
+
+def test_failure_midway_keeps_the_presets_already_scored(model_report, tmp_path, capsys):
+    out, _ = model_report           # holds occlusion/scenario (20 frames) but no moving-uav scenario
+    rc = table1.main(["--frames", "20", "--presets", "occlusion", "moving-uav", "--scenarios", str(out),
+                      "--out", str(tmp_path), "--quiet"])
+    assert rc == 1 and "moving-uav" in capsys.readouterr().err
+    saved = json.loads((tmp_path / "table1.json").read_text())
+    assert saved["settings"]["complete"] is False and list(saved["presets"]) == ["occlusion"]
+    assert saved["settings"]["detector"] == "noise" and saved["presets"]["occlusion"]["gt"] > 0
+    assert "INCOMPLETE" in (tmp_path / "table1.md").read_text()
+    # a reused scenario of another length is refused, not silently scored
+    assert table1.main(["--frames", "25", "--presets", "occlusion", "--scenarios", str(out),
+                        "--out", str(tmp_path / "b"), "--quiet"]) == 1
+    assert "requested" in capsys.readouterr().err

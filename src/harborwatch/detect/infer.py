@@ -18,7 +18,11 @@ Steps per frame (H x W x 3 uint8 BGR, any size):
    the nearest model-scale instance (so edges are not blocky);
 5. per instance: score = mean foreground probability, class = the largest summed class probability,
    box + hull by rotating calipers (:func:`harborwatch.geometry.box_from_mask`); instances below
-   ``min_area`` px are dropped; rotated NMS at ``nms_iou`` (0.1, the paper's) and ``score_threshold``.
+   ``min_area`` px are dropped; rotated NMS at ``nms_iou`` (0.1, the paper's) and ``score_threshold``;
+6. box calibration (``box_scale``, :data:`BOX_SCALE`): the network's foreground bleeds a few px past the
+   hull on every side, so each kept box's length and beam are multiplied by fixed factors (about its centre;
+   the hull is moved with it, the mask is left as segmented).  The factors were fitted on held-out scenes
+   (seeds other than the Table 1 ones; ``harborwatch.eval.table1_tune``); ``box_scale=(1, 1)`` turns it off.
 """
 
 from __future__ import annotations
@@ -37,7 +41,10 @@ from ..types import Detections
 #: The shipped model.
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.onnx"
 
-__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL"]
+#: (length, beam) factors applied to every box of the shipped model (post-processing step 6; models/detector.md).
+BOX_SCALE: tuple[float, float] = (1.025, 0.7)
+
+__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "BOX_SCALE", "scale_boxes"]
 
 
 class ModelError(RuntimeError):
@@ -103,6 +110,28 @@ def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px:
     return labels, labels[jy, jx]
 
 
+def scale_boxes(boxes: np.ndarray, hulls, box_scale: tuple[float, float]) -> tuple[np.ndarray, list]:
+    """Boxes (N, 5) with length and beam multiplied by ``box_scale`` (about their centres, then normalised so
+    that length >= beam) and the hulls moved with them (:func:`harborwatch.geometry.boxes.move_outline`).
+
+    >>> b, _ = scale_boxes(np.array([[10.0, 5, 20, 10, 0.3]]), None, (0.9, 0.6)); b.round(3).tolist()
+    [[10.0, 5.0, 18.0, 6.0, 0.3]]
+    """
+    from ..geometry.boxes import move_outline, normalize_boxes
+
+    fl, fb = float(box_scale[0]), float(box_scale[1])
+    src = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    if (fl, fb) == (1.0, 1.0) or len(src) == 0:
+        return src.copy(), hulls
+    dst = src.copy()
+    dst[:, 2] *= fl
+    dst[:, 3] *= fb
+    dst = normalize_boxes(dst)
+    if hulls is not None:
+        hulls = [move_outline(h, a, b) for h, a, b in zip(hulls, src, dst)]
+    return dst, hulls
+
+
 def _check_image(image) -> np.ndarray:
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
@@ -115,14 +144,17 @@ class Detector:
 
     ``model``: path of an ONNX file (default: the shipped ``models/detector.onnx``); ``threads``: ONNX
     Runtime intra-op threads; ``score_threshold``: minimum instance score (mean foreground probability);
-    ``nms_iou``: rotated NMS IoU threshold; ``min_area``: minimum instance mask area in image px.
+    ``nms_iou``: rotated NMS IoU threshold; ``min_area``: minimum instance mask area in image px;
+    ``box_scale``: (length, beam) factors of the box calibration (default :data:`BOX_SCALE`, fitted for the
+    shipped model; ``(1, 1)``: the raw rotating-calipers boxes of the masks).
     ``detector(image_bgr, frame=None)`` -> :class:`harborwatch.Detections` with masks (cropped, with
     ``mask_origins``) and convex hulls; ``embeddings`` None.  Raises :class:`ModelError` for a missing or
     damaged model file and ``ValueError`` for an image that is not H x W x 3 uint8.
     """
 
     def __init__(self, model: Union[str, os.PathLike, None] = None, threads: int = 2,
-                 score_threshold: float = 0.65, nms_iou: float = 0.1, min_area: int = 12) -> None:
+                 score_threshold: float = 0.65, nms_iou: float = 0.1, min_area: int = 12,
+                 box_scale: Optional[tuple[float, float]] = None) -> None:
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"detector model not found: {path}")
@@ -151,6 +183,10 @@ class Detector:
         self.score_threshold = float(score_threshold)
         self.nms_iou = float(nms_iou)
         self.min_area = int(min_area)
+        bs = tuple(float(v) for v in (BOX_SCALE if box_scale is None else box_scale))
+        if len(bs) != 2 or not all(np.isfinite(v) and v > 0 for v in bs):
+            raise ValueError(f"box_scale must be two positive factors (length, beam), got {box_scale!r}")
+        self.box_scale = bs
 
     def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         """(7, h, w) float32 model-scale probabilities of the image's letterboxed region, and the scale
@@ -210,4 +246,7 @@ class Detector:
         det = Detections(boxes=np.array(boxes), scores=np.array(scores), classes=np.array(classes), masks=masks,
                          mask_origins=np.array(origins, np.int64), hulls=hulls)
         keep = rotated_nms(det.boxes, det.scores, self.nms_iou, self.score_threshold)
-        return det.select(keep)
+        det = det.select(keep)
+        if self.box_scale != (1.0, 1.0) and len(det):
+            det.boxes, det.hulls = scale_boxes(det.boxes, det.hulls, self.box_scale)
+        return det

@@ -1,6 +1,7 @@
 """The paper's Table 1, reproduced: MOT accuracy of our tracker on the four tracking scenarios.
 
     python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S] [--no-cmc] [--min-score P]
+                                      [--detector noise|model] [--model ONNX] [--n-init K] [--scenarios DIR]
 
 For each preset (static-1, static-2, occlusion, moving-uav) the simulator renders the scene
 (:func:`harborwatch.simulate`), the detector simulator (:mod:`harborwatch.track.noise`: per-class jitter,
@@ -15,8 +16,28 @@ Also: speed and heading errors of the tracks against the truth's water-relative 
 (:func:`velocity_errors`, tracks at least 1 s old), and the camera-motion compensation against the
 scenario's exact water-plane homography (:func:`cmc_summary`: how far the tracker's stabilised frame moves
 the water, px, and the fake water velocity that implies, px/s; ``run.cmc`` in the JSON).  Writes ``DIR/table1.json`` and ``DIR/table1.md`` and, per preset, ``DIR/<preset>/scenario/`` (the simulated
-scenario) and ``DIR/<preset>/tracks.csv``; prints the table beside the paper's numbers.  This is a
-tracker-only figure (truth plus noise, not the real detector); the paper's includes its detector's errors.
+scenario), ``DIR/<preset>/tracks.csv`` and ``DIR/<preset>/detections.csv`` (what the tracker was fed);
+prints the table beside the paper's numbers.  ``table1.json`` is rewritten after every preset
+(``settings.complete`` false until the last), so a run that fails midway keeps the presets already scored.
+
+Detectors (``--detector``):
+
+* ``noise`` (default): the truth plus realistic noise as above, a tracker-only figure (the paper's includes
+  its detector's errors).  ``--min-score`` (default 0.5) is the tracker's score threshold.
+* ``model``: the project's learned detector (:class:`harborwatch.detect.Detector`, ``models/detector.onnx``
+  or ``--model``, EXPERIMENTAL, see ``models/detector.md``) on every frame of the scenario's rendered
+  ``video.mp4``; the video is read once and the same frames feed the tracker's camera-motion compensation.
+  Scores are the detector's own (mean foreground probability of the instance); ``--min-score`` is the
+  detector's ``score_threshold`` (applied before its rotated NMS) and the tracker's: default 0.8, and the
+  tracker confirms a track after 5 hits (``--n-init``, default 3 otherwise), both chosen for the best MOTA on
+  held-out scenes (:mod:`harborwatch.eval.table1_tune`: the presets at seeds 1 and 2, never seed 0).
+  ``settings.detector_ms_median`` (and per preset ``run.detector_ms_median``) is the detector's median wall
+  time per frame.  A missing or damaged model file
+  (:class:`harborwatch.detect.ModelError`) stops the run before anything is simulated, with a one-line
+  message and exit code 1.
+
+``--scenarios DIR`` takes ``DIR/<preset>/scenario`` (e.g. an earlier run's ``--out``) instead of rendering,
+after checking that its preset, seed and frame count are the ones asked for.
 """
 
 from __future__ import annotations
@@ -42,6 +63,20 @@ PAPER: dict[str, dict[str, float]] = {
     "combined": {"mota": 90.89, "motp": 87.98, "tp": 19102, "fn": 625, "fp": 497, "idsw": 441},
 }
 
+DETECTORS: tuple[str, ...] = ("noise", "model")
+#: ``--min-score`` when none is given: the tracker's threshold for the noisy truth; for the learned model the
+#: detector threshold that gave the best pooled MOTA on held-out scenes (presets at seeds 1 and 2, never the
+#: Table 1 seed 0: ``python -m harborwatch.eval.table1_tune``; the model card's detection-F1 choice is 0.65).
+DEFAULT_MIN_SCORE: dict[str, float] = {"noise": 0.5, "model": 0.8}
+#: Tracker parameters per detector on top of the tracker's defaults (``--n-init`` overrides n_init): the
+#: learned model's false positives flicker, so a track is confirmed after 5 hits (chosen with the threshold).
+DEFAULT_TRACKER_PARAMS: dict[str, dict] = {"noise": {}, "model": {"n_init": 5}}
+DETECTOR_LABELS: dict[str, str] = {
+    "noise": "truth + harborwatch.track.noise.NoiseModel() (defaults)",
+    "model": "harborwatch.detect.Detector (learned, EXPERIMENTAL; models/detector.md) on the rendered video.mp4",
+}
+DETECTION_CSV_COLUMNS = ("frame", "time", "class", "cx", "cy", "length", "beam", "angle", "score")
+
 COLUMNS = ("mota", "motp", "idf1", "hota", "tp", "fn", "fp", "idsw")
 TRACK_CSV_COLUMNS = ("frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx", "vy", "score")
 
@@ -63,14 +98,50 @@ def _video_frames(path: Path) -> Iterator[np.ndarray | None]:
         yield None
 
 
-def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = True, min_score: float = 0.5,
-                   tracker_params: dict | None = None, noise_seed: int | None = None
+def resolve_min_score(detector: str, min_score: float | None) -> float:
+    """``min_score``, or the detector's default (:data:`DEFAULT_MIN_SCORE`) when None."""
+    if detector not in DETECTORS:
+        raise ValueError(f"detector must be one of {', '.join(DETECTORS)}, got {detector!r}")
+    return DEFAULT_MIN_SCORE[detector] if min_score is None else float(min_score)
+
+
+def load_detector(model: Any = None, min_score: float | None = None) -> Any:
+    """The learned detector for ``--detector model``: ``model`` a ready detector (returned as is), or the path
+    of an ONNX file (None: the shipped one), loaded with ``score_threshold = min_score`` (default
+    :data:`DEFAULT_MIN_SCORE` ``["model"]``).  Raises :class:`harborwatch.detect.ModelError` for a missing or
+    damaged file."""
+    if model is not None and callable(model) and not isinstance(model, (str, Path)):
+        return model
+    from harborwatch.detect import Detector
+
+    return Detector(model, score_threshold=resolve_min_score("model", min_score))
+
+
+def _detections_rows(k: int, t: float, d) -> list[tuple]:
+    from harborwatch.types import CLASSES
+
+    return [(k, t, CLASSES[int(d.classes[i])], *map(float, d.boxes[i]), float(d.scores[i])) for i in range(len(d))]
+
+
+def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = True, min_score: float | None = None,
+                   tracker_params: dict | None = None, noise_seed: int | None = None, detector: str = "noise",
+                   model: Any = None, progress: bool = False, detections_csv: Path | None = None
                    ) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
-    """Noisy detections of one simulated scenario through the tracker.
+    """Detections of one simulated scenario through the tracker.
+
+    ``detector``: ``"noise"`` (noisy truth, :mod:`harborwatch.track.noise`) or ``"model"`` (the learned
+    detector on every frame of ``video.mp4``; ``model`` a path or a ready detector, see :func:`load_detector`).
+    ``min_score`` None: the detector's default (:data:`DEFAULT_MIN_SCORE`).  ``tracker_params`` override
+    the tracker's defaults and the detector's (:data:`DEFAULT_TRACKER_PARAMS`).  ``progress``: a tqdm bar over
+    frames.  ``detections_csv``: where to write the detections fed to the tracker
+    (:data:`DETECTION_CSV_COLUMNS`).
 
     Returns ``(tracks, truth, info)``: tracks with :data:`TRACK_CSV_COLUMNS`, the truth table, and run info
-    (frames, seconds, tracker warnings).
+    (frames, seconds, tracker warnings; with the model, ``detector_ms_median`` / ``detector_ms_p90`` per frame).
+    Raises ``ValueError`` when the model's video has fewer frames than the scenario, and ``ModelError``.
     """
+    from tqdm import tqdm
+
     from harborwatch.eval.mot import TRUTH_COLUMNS
     from harborwatch.io.sources import read_scenario_meta
     from harborwatch.io.tables import read_csv_checked
@@ -79,37 +150,73 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     from harborwatch.track.noise import NoiseModel, detections_from_truth
     from harborwatch.types import CLASSES
 
+    min_score = resolve_min_score(detector, min_score)
+    scenario_dir = Path(scenario_dir)
     meta = read_scenario_meta(scenario_dir)
     truth = read_csv_checked(scenario_dir / "truth" / "objects.csv", TRUTH_COLUMNS, "truth")
     fps, n_frames = float(meta["fps"]), int(meta["frames"])
     scenario = build_scenario(preset, seed=seed)
-    occluders = scenario.world.occluders
     frames = [(k, k / fps) for k in range(n_frames)]
-    if noise_seed is None:
-        noise_seed = seed * 1000 + (PRESETS.index(preset) if preset in PRESETS else 99)
-    dets = detections_from_truth(truth, seed=noise_seed, model=NoiseModel(), occluders=occluders,
-                                 image_size=(int(meta["width"]), int(meta["height"])), frames=frames)
-    params = {"min_score": min_score, "camera_motion": cmc, **(tracker_params or {})}
+    video = scenario_dir / "video.mp4"
+    if detector == "model":
+        det_fn = load_detector(model, min_score)
+        images = _video_frames(video)          # read once: the detector's input and the tracker's CMC frames
+        dets = None
+    else:
+        det_fn = None
+        occluders = scenario.world.occluders
+        if noise_seed is None:
+            noise_seed = seed * 1000 + (PRESETS.index(preset) if preset in PRESETS else 99)
+        dets = detections_from_truth(truth, seed=noise_seed, model=NoiseModel(), occluders=occluders,
+                                     image_size=(int(meta["width"]), int(meta["height"])), frames=frames)
+        images = _video_frames(video) if cmc else iter(lambda: None, 0)
+    params = {"min_score": min_score, "camera_motion": cmc, **DEFAULT_TRACKER_PARAMS[detector],
+              **(tracker_params or {})}
     trk = Tracker(**params)
-    images = _video_frames(scenario_dir / "video.mp4") if cmc else iter(lambda: None, 0)
     rows: list[tuple] = []
+    det_rows: list[tuple] = []
+    det_ms: list[float] = []
+    n_dets = 0
     grid = cmc_grid(int(meta["width"]), int(meta["height"]))
     first_inv = np.linalg.inv(scenario.camera.homography(0.0))
     cmc_err: list[np.ndarray] = []          # per frame: (G, 2) reference px of the grid's water points
-    t0 = time.perf_counter()
-    for (k, t, d), img in zip(dets, images):
-        o = trk.update(d, t, img)
+    tracker_s = 0.0
+    t_start = time.perf_counter()
+    bar = tqdm(frames, desc=f"{detector} {preset}", unit="frame", disable=not progress, leave=False)
+    for i_frame, ((k, t), img) in enumerate(zip(bar, images)):
+        if det_fn is not None:
+            if img is None:
+                raise ValueError(f"{video}: video ends after {k} frames, the scenario has {n_frames}")
+            t0 = time.perf_counter()
+            d = det_fn(img)
+            det_ms.append(1000 * (time.perf_counter() - t0))
+        else:
+            d = dets[i_frame][2]
+        n_dets += len(d)
+        if detections_csv is not None:
+            det_rows.extend(_detections_rows(k, t, d))
+        t0 = time.perf_counter()
+        o = trk.update(d, t, img if cmc else None)
+        tracker_s += time.perf_counter() - t0
         if cmc:
             cmc_err.append(cmc_drift(trk.ref_from_current, scenario.camera.homography(t) @ first_inv, grid))
         for i in range(len(o)):
             rows.append((k, t, int(o.ids[i]), CLASSES[int(o.classes[i])], *o.boxes[i], *o.velocities[i],
                          float(o.scores[i])))
-    seconds = time.perf_counter() - t0
+    bar.close()
     tracks = pd.DataFrame(rows, columns=list(TRACK_CSV_COLUMNS))
-    info = {"frames": n_frames, "fps": fps, "tracker_seconds": seconds, "warnings": dict(trk.warnings),
-            "detections": int(sum(len(d) for _, _, d in dets))}
+    info = {"frames": n_frames, "fps": fps, "tracker_seconds": tracker_s,
+            "seconds": time.perf_counter() - t_start, "warnings": dict(trk.warnings), "detections": int(n_dets),
+            "detector": detector, "min_score": min_score,
+            "tracker_params": {k: v for k, v in params.items() if k not in ("min_score", "camera_motion")}}
+    if det_ms:
+        info.update(detector_ms_median=float(np.median(det_ms)), detector_ms_p90=float(np.percentile(det_ms, 90)),
+                    detector_model=str(getattr(det_fn, "path", type(det_fn).__name__)))
     if cmc_err:
         info["cmc"] = cmc_summary(np.stack(cmc_err), fps)
+    if detections_csv is not None:
+        pd.DataFrame(det_rows, columns=list(DETECTION_CSV_COLUMNS)).to_csv(detections_csv, index=False,
+                                                                            float_format="%.6f")
     return tracks, truth, info
 
 
@@ -198,32 +305,78 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
     return out
 
 
-def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = True, min_score: float = 0.5,
-               presets: Sequence[str] = PRESETS, progress: bool = True) -> dict[str, Any]:
-    """Simulate, track and score every preset; writes ``table1.json`` / ``table1.md`` into ``out``."""
+def _reused_scenario(scenarios: Path, preset: str, seed: int, frames: int | None) -> Path:
+    """``scenarios/<preset>/scenario`` after checking it is the scenario asked for (ValueError otherwise)."""
+    from harborwatch.io.sources import read_scenario_meta
+    from harborwatch.sim import build_scenario
+
+    sdir = Path(scenarios) / preset / "scenario"
+    meta = read_scenario_meta(sdir)
+    want = int(frames) if frames is not None else int(build_scenario(preset, seed=seed).frames)
+    got = (meta.get("preset"), int(meta.get("seed", -1)), int(meta.get("frames", -1)))
+    if got != (preset, int(seed), want):
+        raise ValueError(f"{sdir}: preset/seed/frames {got} are not the requested {(preset, int(seed), want)}")
+    return sdir
+
+
+def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = True, min_score: float | None = None,
+               presets: Sequence[str] = PRESETS, progress: bool = True, detector: str = "noise",
+               model: Any = None, scenarios: Path | None = None, n_init: int | None = None) -> dict[str, Any]:
+    """Simulate, track and score every preset; writes ``table1.json`` / ``table1.md`` into ``out``.
+
+    ``detector`` ``"noise"`` / ``"model"`` and ``model`` (path or ready detector) as in :func:`track_scenario`;
+    ``min_score`` None: the detector's default (:data:`DEFAULT_MIN_SCORE`); ``n_init`` None: the detector's
+    tracker default (:data:`DEFAULT_TRACKER_PARAMS`, else the tracker's).  ``scenarios``: a folder holding
+    ``<preset>/scenario`` already rendered for this seed and frame count (checked), used instead of rendering.
+    The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
+    loaded before anything is simulated, so a bad model file fails at once (``ModelError``).
+    """
     import harborwatch as hw
     from harborwatch.eval.mot import mot_metrics, pool, public_summary
 
+    min_score = resolve_min_score(detector, min_score)
+    det_fn = load_detector(model, min_score) if detector == "model" else None
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results, per = [], {}
-    for preset in presets:
-        sdir = hw.simulate(preset, out / preset / "scenario", seed=seed, frames=frames, progress=progress)
-        tracks, truth, info = track_scenario(Path(sdir), preset, seed, cmc=cmc, min_score=min_score)
+    results, per, det_ms = [], {}, []
+    tparams = {**DEFAULT_TRACKER_PARAMS[detector], **({} if n_init is None else {"n_init": int(n_init)})}
+    settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
+                "detector": detector, "detections": DETECTOR_LABELS[detector],
+                "tracker": "harborwatch.track.Tracker defaults, no appearance descriptor"
+                           + "".join(f", {k}={v}" for k, v in tparams.items()),
+                "tracker_params": tparams}
+    if det_fn is not None:
+        settings["detector_model"] = str(getattr(det_fn, "path", type(det_fn).__name__))
+    if scenarios is not None:
+        settings["scenarios"] = str(scenarios)
+    report: dict[str, Any] = {}
+    for i, preset in enumerate(presets):
+        (out / preset).mkdir(parents=True, exist_ok=True)
+        if scenarios is not None:
+            sdir = _reused_scenario(Path(scenarios), preset, seed, frames)
+        else:
+            sdir = hw.simulate(preset, out / preset / "scenario", seed=seed, frames=frames, progress=progress)
+        tracks, truth, info = track_scenario(Path(sdir), preset, seed, cmc=cmc, min_score=min_score,
+                                             detector=detector, model=det_fn, progress=progress,
+                                             tracker_params=tparams,
+                                             detections_csv=out / preset / "detections.csv")
         tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
         res = mot_metrics(tracks, truth, name=preset, frames=range(info["frames"]))
         results.append(res)
+        if "detector_ms_median" in info:
+            det_ms.append(info["detector_ms_median"])
         per[preset] = {**public_summary(res.summary), "run": info,
                        "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed)}
         if progress:
             s = per[preset]
             print(f"{preset}: MOTA {s['mota']:.2f} MOTP {s['motp']:.2f} IDSW {s['idsw']}", file=sys.stderr)
-    combined = public_summary(pool(results))
-    report = {"presets": per, "combined": combined, "paper": PAPER,
-              "settings": {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
-                           "detections": "truth + harborwatch.track.noise.NoiseModel() (defaults)",
-                           "tracker": "harborwatch.track.Tracker defaults, no appearance descriptor"}}
-    (out / "table1.json").write_text(json.dumps(report, indent=1) + "\n")
-    (out / "table1.md").write_text(markdown(report) + "\n")
+        done = i + 1 == len(presets)
+        st = {**settings, "complete": done, "presets_done": list(per)}
+        if det_ms:
+            st["detector_ms_median"] = float(np.median(det_ms))   # median of the per-preset medians
+        report = {"presets": per, "combined": public_summary(pool(results)), "paper": PAPER, "settings": st}
+        (out / "table1.json").write_text(json.dumps(report, indent=1) + "\n")
+        (out / "table1.md").write_text(markdown(report) + "\n")
     return report
 
 
@@ -267,6 +420,12 @@ def markdown(report: dict) -> str:
     lines.append(f"seed {st['seed']}, frames {st['frames'] or 'preset default'}, camera-motion compensation "
                  f"{'on' if st['camera_motion'] else 'off'}, min score {st['min_score']}; detections: "
                  f"{st['detections']}.")
+    if st.get("tracker_params"):
+        lines.append("Tracker parameters: " + ", ".join(f"{k}={v}" for k, v in st["tracker_params"].items()) + ".")
+    if st.get("detector_ms_median") is not None:
+        lines.append(f"Detector time: median {st['detector_ms_median']:.1f} ms per frame.")
+    if st.get("complete") is False:
+        lines.append(f"INCOMPLETE run: only {', '.join(st.get('presets_done', []))} scored.")
     return "\n".join(lines)
 
 
@@ -276,17 +435,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs/table1"), help="output folder (default runs/table1)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-cmc", action="store_true", help="no camera-motion compensation")
-    ap.add_argument("--min-score", type=float, default=0.5, help="detection score threshold (default 0.5)")
+    ap.add_argument("--min-score", type=float, default=None,
+                    help="detection score threshold (default: 0.5 for noise, the tracker's; 0.8 for model, the "
+                         "detector's and the tracker's)")
     ap.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS))
+    ap.add_argument("--detector", choices=list(DETECTORS), default="noise",
+                    help="noise: truth + realistic noise (default); model: the learned detector on the rendered video")
+    ap.add_argument("--model", type=Path, default=None,
+                    help="ONNX file for --detector model (default: the shipped models/detector.onnx)")
+    ap.add_argument("--scenarios", type=Path, default=None,
+                    help="reuse DIR/<preset>/scenario (an earlier run's --out) instead of rendering")
+    ap.add_argument("--n-init", type=int, default=None,
+                    help="tracker hits to confirm a track (default: the tracker's 3 for noise, 5 for model)")
+    ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames <= 0:
         print("table1: --frames must be a positive number", file=sys.stderr)
         return 2
+    if args.n_init is not None and args.n_init < 1:
+        print("table1: --n-init must be at least 1", file=sys.stderr)
+        return 2
+    if args.model is not None and args.detector != "model":
+        print("table1: --model needs --detector model", file=sys.stderr)
+        return 2
+    from harborwatch.detect.infer import ModelError
+
     try:
         report = run_table1(args.out, frames=args.frames, seed=args.seed, cmc=not args.no_cmc,
-                            min_score=args.min_score, presets=args.presets)
-    except (OSError, ValueError) as exc:
-        print(f"table1: {exc}", file=sys.stderr)
+                            min_score=args.min_score, presets=args.presets, detector=args.detector,
+                            model=args.model, scenarios=args.scenarios, progress=not args.quiet,
+                            n_init=args.n_init)
+    except (OSError, ValueError, ModelError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"table1: {msg}", file=sys.stderr)
         return 1
     print(markdown(report))
     print(f"\nwritten: {args.out / 'table1.json'}, {args.out / 'table1.md'}")

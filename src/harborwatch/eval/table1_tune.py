@@ -1,0 +1,279 @@
+"""Post-processing of the learned detector for Table 1, chosen on held-out scenes (never the Table 1 ones).
+
+    python -m harborwatch.eval.table1_tune --out DIR [--seeds 1 2] [--frames 150] [--presets ...]
+
+The Table 1 scenes are the four presets at seed 0 (:mod:`harborwatch.eval.table1`); this renders the same
+presets at other seeds (default 1 and 2, ``--frames`` each), runs :class:`harborwatch.detect.Detector` once per
+frame at a low score threshold (``CACHE_MIN_SCORE``) and caches every detection (raw boxes) with its mask area
+(``DIR/<preset>-s<seed>/detections.csv``).  Greedy rotated NMS is consistent under a higher score threshold (a
+box is only suppressed by higher-scoring ones), so the detections of any threshold >= the cache's are a
+filter of the cache (the minimum area is applied after NMS here, before it in the detector: an
+approximation).  The box calibration (:data:`harborwatch.detect.infer.BOX_SCALE`) is fitted on these
+pairs (:func:`fit_box_scale`, ``DIR/box_scale_fit.json``), then a sweep (one pass of coordinate ascent over
+:data:`GRID`: box calibration, score threshold, tracker ``n_init``, minimum mask area, starting from
+:data:`START`, the model card's 0.65 / 3 / 12 px with raw boxes) replays them through the same tracker and
+MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the frames of the video still feed
+camera-motion compensation) without running the network again.
+Writes ``DIR/sweep.csv`` (one row per configuration and scene) and prints the pooled MOTA per configuration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from harborwatch.eval.table1 import PRESETS
+
+CACHE_MIN_SCORE = 0.3
+CACHE_COLUMNS = ("frame", "time", "class", "cx", "cy", "length", "beam", "angle", "score", "area")
+#: Values tried per axis: box calibration (length, beam factors; "fit" = :func:`fit_box_scale` on these
+#: scenes), score threshold, minimum mask area px, tracker n_init.
+GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0), "fit"),
+                                  "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85),
+                                  "n_init": (3, 5, 8), "min_area": (12, 40, 100)}
+#: Where the coordinate ascent starts: the model card's settings, raw boxes.
+START = ((1.0, 1.0), 0.65, 3, 12)
+BOX = ["cx", "cy", "length", "beam", "angle"]
+
+
+def candidate_pairs(scenes: list[tuple[str, int, Path]], caches: dict, min_score: float = 0.65
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Every cached detection (score >= ``min_score``) with the truth box it overlaps most (rotated IoU >=
+    0.1), as two (P, 5) arrays: detections, truths."""
+    from harborwatch.eval.mot import TRUTH_COLUMNS
+    from harborwatch.geometry import rotated_iou
+    from harborwatch.io.tables import read_csv_checked
+
+    D, T = [], []
+    for preset, seed, sdir in scenes:
+        truth = read_csv_checked(Path(sdir) / "truth" / "objects.csv", TRUTH_COLUMNS, "truth")
+        tg = {int(f): g[BOX].to_numpy(float) for f, g in truth.groupby("frame")}
+        det = caches[(preset, seed)]
+        for k, d in det[det["score"] >= min_score].groupby("frame"):
+            g = tg.get(int(k))
+            if g is None:
+                continue
+            db = d[BOX].to_numpy(float)
+            iou = rotated_iou(db, g)
+            j = iou.argmax(axis=1)
+            ok = iou[np.arange(len(db)), j] >= 0.1
+            D.append(db[ok]), T.append(g[j[ok]])
+    return (np.concatenate(D), np.concatenate(T)) if D else (np.zeros((0, 5)), np.zeros((0, 5)))
+
+
+def fit_box_scale(D: np.ndarray, T: np.ndarray, lengths=np.arange(0.9, 1.051, 0.025),
+                  beams=np.arange(0.5, 1.001, 0.025)) -> tuple[tuple[float, float], dict]:
+    """The (length, beam) factors that put the most detection / truth pairs at rotated IoU >= 0.5 (Table 1's
+    match criterion); returns them and ``{(fl, fb): count}`` over the grid."""
+    from harborwatch.geometry.iou import rotated_iou_pairs
+
+    counts = {}
+    for fl in lengths:
+        for fb in beams:
+            s = D.copy()
+            s[:, 2] *= fl
+            s[:, 3] *= fb
+            counts[(round(float(fl), 3), round(float(fb), 3))] = int((rotated_iou_pairs(s, T) >= 0.5).sum())
+    best = max(counts, key=lambda k: (counts[k], -abs(k[0] - 1) - abs(k[1] - 1)))
+    return best, counts
+
+
+def cache_detections(scenario_dir: Path, detector, progress: bool = True) -> pd.DataFrame:
+    """Every frame of ``scenario_dir/video.mp4`` through ``detector``: :data:`CACHE_COLUMNS`."""
+    from tqdm import tqdm
+
+    from harborwatch.eval.table1 import _video_frames
+    from harborwatch.io.sources import read_scenario_meta
+    from harborwatch.types import CLASSES
+
+    meta = read_scenario_meta(scenario_dir)
+    fps, n = float(meta["fps"]), int(meta["frames"])
+    rows = []
+    for k, img in zip(tqdm(range(n), desc=f"detect {Path(scenario_dir).parent.name}", disable=not progress,
+                           leave=False), _video_frames(Path(scenario_dir) / "video.mp4")):
+        if img is None:
+            raise ValueError(f"{scenario_dir}: video ends after {k} frames")
+        d = detector(img)
+        for i in range(len(d)):
+            rows.append((k, k / fps, CLASSES[int(d.classes[i])], *map(float, d.boxes[i]), float(d.scores[i]),
+                         int(d.masks[i].sum()) if d.masks is not None else 0))
+    return pd.DataFrame(rows, columns=list(CACHE_COLUMNS))
+
+
+class Replay:
+    """A detector that hands out cached detections frame by frame (the image is ignored)."""
+
+    def __init__(self, dets: pd.DataFrame, n_frames: int, min_score: float = 0.0, min_area: int = 0,
+                 box_scale: tuple[float, float] = (1.0, 1.0)) -> None:
+        from harborwatch.detect.infer import scale_boxes
+        from harborwatch.types import CLASSES, Detections
+
+        keep = dets[(dets["score"] >= min_score) & (dets["area"] >= min_area)]
+        idx = {c: i for i, c in enumerate(CLASSES)}
+        groups = {int(f): g for f, g in keep.groupby("frame")}
+        self.frames = []
+        for k in range(n_frames):
+            g = groups.get(k)
+            if g is None:
+                self.frames.append(Detections.empty())
+            else:
+                self.frames.append(Detections(boxes=scale_boxes(g[BOX].to_numpy(float), None, box_scale)[0],
+                                              scores=g["score"].to_numpy(float),
+                                              classes=np.array([idx[c] for c in g["class"]], np.int64)))
+        self._k = 0
+        self.path = "replay"
+
+    def __call__(self, image, frame=None):
+        d = self.frames[self._k]
+        self._k += 1
+        return d
+
+
+def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: tuple[float, float],
+                 min_score: float, n_init: int, min_area: int) -> list[dict]:
+    """One configuration on every held-out scene: MOT counts per scene."""
+    from harborwatch.eval.mot import mot_metrics, public_summary
+    from harborwatch.eval.table1 import track_scenario
+    from harborwatch.io.sources import read_scenario_meta
+
+    out = []
+    for preset, seed, sdir in scenes:
+        n = int(read_scenario_meta(sdir)["frames"])
+        rep = Replay(caches[(preset, seed)], n, min_score, min_area, box_scale)
+        tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
+                                             tracker_params={"n_init": n_init})
+        s = public_summary(mot_metrics(tracks, truth, name=preset, frames=range(n)).summary)
+        out.append({"preset": preset, "seed": seed, "box_scale": f"{box_scale[0]:g}x{box_scale[1]:g}",
+                    "min_score": min_score, "n_init": n_init, "min_area": min_area,
+                    **{k: s[k] for k in ("mota", "motp", "idf1", "tp", "fn", "fp", "idsw", "gt")}})
+    return out
+
+
+KEYS = ["box_scale", "min_score", "n_init", "min_area"]
+
+
+def pooled(df: pd.DataFrame) -> pd.DataFrame:
+    """Counts added over scenes per configuration, MOTA from the pooled counts."""
+    g = df.groupby(KEYS)[["tp", "fn", "fp", "idsw", "gt"]].sum().reset_index()
+    g["mota"] = 100 * (1 - (g["fn"] + g["fp"] + g["idsw"]) / g["gt"])
+    return g.sort_values("mota", ascending=False)
+
+
+def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0, box_scale=(1.0, 1.0),
+                  min_score: float = 0.65, n_init: int = 3, presets: Sequence[str] = PRESETS) -> dict:
+    """Table 1 from the detections of an earlier ``table1 --detector model`` run (``run_dir/<preset>/
+    detections.csv``, raw boxes, its score threshold) with other post-processing (``box_scale``, a higher
+    ``min_score``, ``n_init``), the scenarios from ``scenarios/<preset>/scenario``, the frames still feeding
+    camera-motion compensation.  The box calibration acts after NMS and the tracker reads boxes, scores and
+    classes only, so this equals running the detector with that post-processing.  Writes ``out/table1.json``
+    and ``table1.md`` like :func:`harborwatch.eval.table1.run_table1`."""
+    from harborwatch.eval.mot import mot_metrics, pool, public_summary
+    from harborwatch.eval.table1 import PAPER, markdown, track_scenario, velocity_errors
+    from harborwatch.io.sources import read_scenario_meta
+
+    prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
+    if prior.get("detector") != "model" or float(prior["min_score"]) > min_score or prior.get("seed") != seed:
+        raise ValueError(f"{run_dir}: not a model run at seed {seed} with min score <= {min_score}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results, per = [], {}
+    for preset in presets:
+        sdir = Path(scenarios) / preset / "scenario"
+        n = int(read_scenario_meta(sdir)["frames"])
+        dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
+        rep = Replay(dets, n, min_score, 0, box_scale)
+        tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
+                                             tracker_params={"n_init": n_init})
+        info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)
+        (out / preset).mkdir(exist_ok=True)
+        tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
+        res = mot_metrics(tracks, truth, name=preset, frames=range(n))
+        results.append(res)
+        per[preset] = {**public_summary(res.summary), "run": info,
+                       "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed)}
+    st = {**prior, "min_score": min_score, "box_scale": list(box_scale), "n_init": n_init, "complete": True,
+          "presets_done": list(per), "replayed_from": str(run_dir),
+          "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
+    report = {"presets": per, "combined": public_summary(pool(results)), "paper": PAPER, "settings": st}
+    (out / "table1.json").write_text(json.dumps(report, indent=1) + "\n")
+    (out / "table1.md").write_text(markdown(report) + "\n")
+    return report
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import harborwatch as hw
+    from harborwatch.detect import Detector, ModelError
+
+    ap = argparse.ArgumentParser(prog="python -m harborwatch.eval.table1_tune", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--frames", type=int, default=150)
+    ap.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS))
+    ap.add_argument("--model", type=Path, default=None)
+    ap.add_argument("--cache-only", action="store_true", help="render and cache the detections, no sweep")
+    args = ap.parse_args(argv)
+    if 0 in args.seeds:
+        print("table1_tune: seed 0 is the Table 1 evaluation seed; tune on other seeds", file=sys.stderr)
+        return 2
+    try:
+        det = Detector(args.model, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0))   # raw boxes cached
+    except ModelError as exc:
+        print(f"table1_tune: {exc}", file=sys.stderr)
+        return 1
+    scenes, caches = [], {}
+    for seed in args.seeds:
+        for preset in args.presets:
+            d = args.out / f"{preset}-s{seed}"
+            sdir = d / "scenario"
+            if not (sdir / "video.mp4").is_file():
+                hw.simulate(preset, sdir, seed=seed, frames=args.frames, progress=True)
+            csv = d / "detections.csv"
+            if csv.is_file():
+                caches[(preset, seed)] = pd.read_csv(csv)
+            else:
+                caches[(preset, seed)] = cache_detections(sdir, det)
+                caches[(preset, seed)].to_csv(csv, index=False, float_format="%.6f")
+            scenes.append((preset, seed, sdir))
+    if args.cache_only:
+        return 0
+    D, T = candidate_pairs(scenes, caches)
+    fitted, counts = fit_box_scale(D, T)
+    fit_info = {"pairs": int(len(D)), "raw_iou50": counts.get((1.0, 1.0)), "fitted": list(fitted),
+                "fitted_iou50": counts[fitted]}
+    (args.out / "box_scale_fit.json").write_text(json.dumps(fit_info, indent=1) + "\n")
+    print("box scale fit:", json.dumps(fit_info), file=sys.stderr)
+    rows: list[dict] = []
+    done: set = set()
+
+    def run(cfg: tuple) -> float:
+        if cfg not in done:
+            done.add(cfg)
+            rows.extend(score_config(scenes, caches, *cfg))
+            pd.DataFrame(rows).to_csv(args.out / "sweep.csv", index=False)
+            print(json.dumps(pooled(pd.DataFrame(rows[-len(scenes):])).iloc[0].to_dict()), file=sys.stderr)
+        key = (f"{cfg[0][0]:g}x{cfg[0][1]:g}", *cfg[1:])
+        return float(pooled(pd.DataFrame(rows)).set_index(KEYS).loc[key, "mota"])
+
+    # coordinate ascent over GRID from START (the model card's settings, raw boxes), one axis at a time
+    best = START
+    for axis, values in enumerate(GRID.values()):
+        for v in values:
+            v = fitted if v == "fit" else v
+            cfg = tuple(v if i == axis else best[i] for i in range(len(best)))
+            if run(cfg) > run(best):
+                best = cfg
+    print("best:", best, file=sys.stderr)
+    df = pd.DataFrame(rows)
+    df.to_csv(args.out / "sweep.csv", index=False)
+    print(pooled(df).to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

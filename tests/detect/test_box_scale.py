@@ -1,0 +1,36 @@
+"""The detector's box calibration (post-processing step 6): boxes scaled about their centres, hulls moved
+with them, masks, scores and classes untouched; (1, 1) gives the raw rotating-calipers boxes."""
+
+import numpy as np
+import pytest
+
+from harborwatch.detect import Detector
+from harborwatch.detect.infer import BOX_SCALE, scale_boxes
+
+
+def test_scale_boxes_keeps_centres_and_convention():
+    boxes = np.array([[10.0, 5, 20, 10, 0.3], [50.0, 40, 12, 11, -1.2]])
+    hull = np.array([[0.0, 0], [20, 10], [5, 5]])
+    out, hulls = scale_boxes(boxes, [hull, hull], (1.0, 0.5))
+    assert np.allclose(out[:, :2], boxes[:, :2]) and np.allclose(out[:, 2], boxes[:, 2])
+    assert np.allclose(out[:, 3], boxes[:, 3] * 0.5) and (out[:, 2] >= out[:, 3]).all()
+    assert len(hulls) == 2 and hulls[0].shape == hull.shape
+    same, h = scale_boxes(boxes, [hull], (1.0, 1.0))
+    assert np.array_equal(same, boxes) and h[0] is hull
+    swapped, _ = scale_boxes(np.array([[0.0, 0, 10, 8, 0.0]]), None, (0.5, 1.0))   # beam now longer: renormalised
+    assert swapped[0, 2] == 8 and swapped[0, 3] == 5 and swapped[0, 4] == pytest.approx(-np.pi / 2)
+
+
+def test_detector_applies_the_calibration_after_nms():
+    from harborwatch.detect.data import HELDOUT_SEED0, render_samples
+
+    image = render_samples([("static-2", HELDOUT_SEED0 + 90_004, {})], frames_per_scene=1, seed=3,
+                           progress=False, full=True)[0][0]
+    raw, cal = Detector(box_scale=(1.0, 1.0))(image), Detector()(image)
+    assert len(raw) == len(cal) > 0
+    assert np.array_equal(raw.scores, cal.scores) and np.array_equal(raw.classes, cal.classes)
+    assert all(np.array_equal(a, b) for a, b in zip(raw.masks, cal.masks))
+    expect, _ = scale_boxes(raw.boxes, None, BOX_SCALE)
+    assert np.allclose(cal.boxes, expect)
+    with pytest.raises(ValueError, match="box_scale"):
+        Detector(box_scale=(1.0, 0.0))

@@ -192,13 +192,19 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
         if name == "model":
             from .detect import Detector, ModelError
 
+            from .eval.table1 import DEFAULT_MIN_SCORE, DEFAULT_TRACKER_PARAMS
+
+            # the operating point chosen for the learned model on held-out scenes (eval.table1_tune)
+            min_score, tracker_params = DEFAULT_MIN_SCORE["model"], DEFAULT_TRACKER_PARAMS["model"]
             try:
-                det = Detector()
+                det = Detector(score_threshold=min_score)
             except ModelError as e:
                 raise CliError(str(e)) from None
             label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
         else:
-            # hulls: the true outline moved by the box noise, as a mask detector gives (TTC on hulls, not boxes)
+            # hulls: the true outline moved by the box noise, as a mask detector gives (TTC on hulls, not boxes);
+            # min_score 0.5: the tracker evaluation's setting (eval.table1); drops most clutter false positives
+            min_score, tracker_params = 0.5, {}
             det = TruthNoiseDetector(source.name, seed=seed, hulls=hulls)
             label, hud_label = TRUTH_NOISE_LABEL, "truth-noise (simulated from ground truth, not a learned detector)"
         out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"
@@ -208,11 +214,12 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             from .track.appearance import AppearanceEncoder
 
             enc = AppearanceEncoder()
-        # min_score 0.5: the tracker evaluation's setting (eval.table1); drops most clutter false positives
-        pipe = Pipeline(detector=det, tracker=Tracker(min_score=0.5), gsd=gsd, ttc_method=method, appearance=enc)
+        pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, **tracker_params), gsd=gsd,
+                        ttc_method=method, appearance=enc)
         print(f"detector: {label}")
         hud = {"detector": hud_label, "TTC method": method}
-        info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": 0.5}
+        info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score,
+                **{f"tracker_{k}": v for k, v in tracker_params.items()}}
         if name == "truth-noise":
             info["detector_seed"] = seed
         summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True)

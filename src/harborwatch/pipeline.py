@@ -50,12 +50,14 @@ they are.
 ``timings`` per frame, ms: ``read`` (decoding the frame from the source), ``detect`` (appearance included),
 ``track``, ``ttc``; :func:`run_folder` adds ``draw`` and ``write`` (the rows, and the annotated frame's
 encoding when writing the video).  Without a detector, :meth:`Pipeline.run` raises
-:class:`NoDetectorError`: no learned vessel detector ships yet; on simulated scenario folders :class:`TruthNoiseDetector` stands in for one.
+:class:`NoDetectorError`: the shipped learned detector (:class:`harborwatch.detect.Detector`) is experimental
+and must be chosen explicitly; on simulated scenario folders :class:`TruthNoiseDetector` stands in for one.
+Usage, on the scenario folder ``make demo`` writes::
 
->>> import harborwatch as hw                                                       # doctest: +SKIP
->>> det = TruthNoiseDetector("runs/demo/scenario")                                 # doctest: +SKIP
->>> for res in hw.Pipeline(detector=det).run("runs/demo/scenario"):                # doctest: +SKIP
-...     print(res.frame.time, res.collisions.pairs.tolist(), res.collisions.ttc)
+    import harborwatch as hw
+    det = TruthNoiseDetector("runs/demo/scenario")
+    for res in hw.Pipeline(detector=det).run("runs/demo/scenario"):
+        print(res.frame.time, res.collisions.pairs.tolist(), res.collisions.ttc)
 """
 
 from __future__ import annotations

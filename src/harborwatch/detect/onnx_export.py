@@ -1,12 +1,10 @@
 """Export a torch module to ONNX and check it against torch (training time only; imports torch lazily).
 
 Shared by the detector's (:mod:`harborwatch.detect.train`) and the appearance model's
-(:mod:`harborwatch.track.appearance_train`) training scripts.
+(:mod:`harborwatch.track.appearance_train`) training scripts.  Usage (returns the largest absolute difference
+between ONNX Runtime's and torch's outputs on the example input)::
 
-    >>> import numpy as np, torch, tempfile, pathlib                     # doctest: +SKIP
-    >>> d = pathlib.Path(tempfile.mkdtemp())                               # doctest: +SKIP
-    >>> export_checked(torch.nn.Identity(), np.zeros((2, 3), np.float32), d / "m.onnx", "x", "y")  # doctest: +SKIP
-    0.0
+    max_abs_diff = export_checked(model, example_input_array, Path("model.onnx"), "image", "probs")
 """
 
 from __future__ import annotations

@@ -9,9 +9,11 @@
 The TTC part maps each run track to its truth vessel frame by frame with the MOT matching
 (:attr:`MotResult.mapping`: IoU >= 0.5, also on vessels less than half visible).
 
->>> import harborwatch as hw
->>> report = hw.evaluate("runs/demo", "runs/demo/scenario")      # doctest: +SKIP
->>> report["mot"]["mota"]                                          # doctest: +SKIP
+Usage, on the folders ``make demo`` writes::
+
+    import harborwatch as hw
+    report = hw.evaluate("runs/demo", "runs/demo/scenario")
+    report["mot"]["mota"]
 """
 
 from __future__ import annotations

@@ -15,13 +15,13 @@ Conventions of the returned numbers (the paper's Table 1): ``mota``, ``motp``, `
 (motmetrics' own MOTP is a distance, 1 - IoU); ``tp`` counts every matched truth box (switches included), ``gt``
 the required truth boxes, ``fp``, ``fn``, ``idsw`` as usual.  A metric whose denominator is zero is NaN.
 
-Example::
+Usage (``tracks_df`` and ``truth_df`` as read from a run folder's ``tracks.csv`` and a scenario's
+``truth/objects.csv``)::
 
-    >>> res = mot_metrics(tracks_df, truth_df, name="static-1")          # doctest: +SKIP
-    >>> res.table_row()["mota"], res.table_row()["idsw"]               # doctest: +SKIP
-    (97.3, 2)
-    >>> public_summary(pool([res_a, res_b]))["mota"]   # counts added, like the paper's "Combined"  # doctest: +SKIP
-    >>> res.mapping.head(1)          # frame, track_id, truth_id, iou, required  (for the TTC evaluation)  # doctest: +SKIP
+    res = mot_metrics(tracks_df, truth_df, name="static-1")
+    res.table_row()["mota"], res.table_row()["idsw"]
+    public_summary(pool([res_a, res_b]))["mota"]   # counts added, like the paper's "Combined"
+    res.mapping.head(1)          # frame, track_id, truth_id, iou, required  (for the TTC evaluation)
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@
 Floats: times and TTCs with 9 decimals (1e-9 s), positions and sizes 6 decimals (1e-6 px), angles 9; ``inf``
 and ``nan`` spelt so (pandas reads both).  Example::
 
-    with RunWriter("runs/x", gsd=0.2) as w:            # doctest: +SKIP
+    with RunWriter("runs/x", gsd=0.2) as w:
         for res in pipeline.run(source):
             w.write(res)
 """

@@ -19,9 +19,10 @@ gives a one-line :class:`SourceError` (a ``ValueError``) or ``FileNotFoundError`
 frames that fail mid-stream are counted and skipped; a video stops after ``max_consecutive_failures`` failed
 reads in a row (a truncated file), which is counted too.
 
->>> src = open_source("runs/demo/scenario")                       # doctest: +SKIP
->>> next(iter(src)).time                                           # doctest: +SKIP
-0.0
+Usage, on the scenario folder ``make demo`` writes::
+
+    src = open_source("runs/demo/scenario")
+    next(iter(src)).time          # 0.0 s
 """
 
 from __future__ import annotations

@@ -7,10 +7,12 @@ distance ``1 - a @ b`` between two descriptors is small for the same vessel and 
 
 Run time needs only numpy, OpenCV and onnxruntime (no torch).
 
->>> enc = AppearanceEncoder()                                   # doctest: +SKIP
->>> emb = enc(frame_bgr, detections.boxes)                      # doctest: +SKIP
->>> emb.shape, emb.dtype                                        # doctest: +SKIP
-((5, 128), dtype('float32'))
+>>> import numpy as np
+>>> enc = AppearanceEncoder()                                   # the shipped model
+>>> frame_bgr = np.zeros((120, 200, 3), np.uint8)
+>>> emb = enc(frame_bgr, np.array([[60.0, 50.0, 60.0, 16.0, 0.0], [140.0, 70.0, 40.0, 12.0, 0.5]]))
+>>> emb.shape, emb.dtype, bool(np.allclose(np.linalg.norm(emb, axis=1), 1.0, atol=1e-5))
+((2, 128), dtype('float32'), True)
 """
 
 from __future__ import annotations

@@ -167,3 +167,51 @@ def test_frame_size_change_drops_the_tilt_material():
         A, ok = cm.step(cv2.warpAffine(base, _sim(0.0, 1.0, -250.0 - 3 * k, -200.0)[:2], (W // 2, H // 2)))
         assert np.all(np.isfinite(A))
     assert all(s[0].shape == cm._key.shape for s in cm._snaps)
+
+
+def test_adopted_tilt_keeps_the_keyframe():
+    """``tilt_rekey`` False (the default): a refitted tilt is adopted without a new keyframe (each hand-off
+    freezes the current error); measured on this run 3 keyframes against 4, worst frame 8.7 against 9.3 px."""
+    kw = dict(model="tilted", tilt_every=3, tilt_baseline=6, tilt_step_deg=0.25, background=0)
+    err, cm = _tilted_run(CMCParams(**kw), frames=30)
+    err_r, cm_r = _tilted_run(CMCParams(tilt_rekey=True, **kw), frames=30)
+    assert cm.tilt_fits >= 1 and cm.tilt_fits == cm_r.tilt_fits
+    assert cm.keyframes == cm_r.keyframes - cm_r.tilt_fits
+    assert np.degrees(cm.tilt[0]) == pytest.approx(12.0, abs=1.0)
+    assert np.degrees(cm.tilt[1]) == pytest.approx(-5.0, abs=1.0)
+    assert err.max() <= err_r.max() + 0.1 and err[-1] - err[15] < 1.5
+
+
+def test_hand_off_through_the_keyframes_registration():
+    """``rekey_from_key``: a worn-out keyframe hands off through its own registration, not a frame-to-frame
+    one; with a keyframe every few frames (``rekey_fraction`` 0.9) the drift after 30 frames measured 0.11 px
+    against 0.16 px."""
+    kw = dict(model="tilted", tilt=(np.radians(12.0), np.radians(-5.0)), rekey_fraction=0.9, background=0)
+    err, cm = _tilted_run(CMCParams(**kw), frames=30)
+    err_f, cm_f = _tilted_run(CMCParams(rekey_from_key=False, **kw), frames=30)
+    assert cm.keyframes >= 4 and cm_f.keyframes >= 4
+    assert err.max() < 0.14 < err_f.max()
+
+
+def test_fit_tilt_weighed_by_structure_tensors():
+    """``tilt_aperture``: matches whose error lies along their crest (information only across it) bias the
+    plain fit, not the weighed one."""
+    rng = np.random.default_rng(2)
+    w, h, fov = 1280, 720, 70.0
+    R = tilt_rectifier(w, h, fov, np.radians(8.0), np.radians(-4.0))
+    Ri = np.linalg.inv(R)
+    plain, weighed = [], []
+    for j in range(6):
+        S = _sim(np.radians(1.0 + 0.4 * j), 1.0 + 0.01 * j, 15.0 + 3 * j, -10.0 + 2 * j)
+        a = rng.uniform([0, 0], [w, h], (150, 2))
+        b = apply(Ri @ S @ R, a) + rng.normal(0, 0.1, (150, 2))
+        G = np.tile(np.eye(2), (150, 1, 1))
+        crest = np.arange(150) < 100                      # these know x only; their y is off by 1-2 px
+        G[crest] = np.diag([1.0, 0.0])
+        b[crest, 1] += rng.uniform(1.0, 2.0, int(crest.sum())) * np.sign(a[crest, 0] - w / 2)
+        plain.append((a, b))
+        weighed.append((a, b, G))
+    p0, r0, _ = fit_tilt(plain, w, h, fov)
+    p1, r1, _ = fit_tilt(weighed, w, h, fov)
+    assert np.degrees(p1) == pytest.approx(8.0, abs=0.3) and np.degrees(r1) == pytest.approx(-4.0, abs=0.3)
+    assert max(abs(np.degrees(p0) - 8.0), abs(np.degrees(r0) + 4.0)) > 0.6

@@ -33,16 +33,26 @@ homography refit on the similarity's inliers).  Steps:
    frames, warped into it, and it is carried over (warped) into the next keyframe where their views
    overlap: the glint, shimmer, foam grain and codec noise, which do not follow the water, fade out of it,
    the corners are found on it, and a new keyframe inherits the old one's anchoring instead of one frame's
-   estimate (before it, moving-uav took a keyframe every ~10 frames and each froze that frame's error);
+   estimate (before it, moving-uav took a keyframe every ~10 frames and each froze that frame's error).
+   Each hand-off freezes the error of the estimate it is chained through, so (``rekey_from_key``) a
+   keyframe is handed off while it still registers (``rekey_fraction`` 0.3, was 0.2: at 0.2 the
+   keyframe's own fit had always already failed, below ``min_inliers``) and through that registration,
+   against the averaged template, instead of a frame-to-frame one on the raw previous frame;
 5. (``"tilted"`` without a given tilt) every ``tilt_every`` frames the template is set aside, and the one
    set aside ``tilt_baseline`` frames earlier is registered to the current frame; the tilt is refitted
    (:func:`fit_tilt`: variable projection, one similarity per match set, ``scipy.optimize.least_squares``)
    on the last ``tilt_sets`` such long-baseline match sets, and a tilt that moved by more than
-   ``tilt_step_deg`` is adopted with a new keyframe (earlier estimates stay; no jump).  Fitted on each
+   ``tilt_step_deg`` is adopted: the keyframe stays and its next registrations use the new tilt (earlier
+   estimates stay; the current one moves by the correction, sub-pixel).  Adopting it with a new keyframe
+   (``tilt_rekey``, the former behaviour) froze the current error at each of moving-uav's ~19 adoptions,
+   a third of its keyframes.  Fitted on each
    keyframe's own (short-baseline) matches instead, the tilt is barely observable (on moving-uav the
    fit's cost differed by 0.06 % between the true tilt and one 3.7 deg off in roll) and the estimate
    wandered (roll to -11 deg against the true -3.9).  With the long baselines it still ends biased on
-   moving-uav: (pitch, roll) (7.0, -7.1) deg against the true (7.6, -3.9), so a known tilt is worth giving;
+   moving-uav: (pitch, roll) (6.8, -7.4) deg against the true (7.6, -3.9), so a known tilt is worth giving.
+   Weighing the fit's residuals by the matches' structure tensors (``tilt_aperture``, :func:`similarity_gls`)
+   took the end estimate to (7.7, -6.3) deg but did not help the velocities (moving-uav 7.1 px, 1.93 %, 1.14°
+   against 6.4 px, 1.56 %, 1.01° without it; seeds 1-4 no better), so it is off;
 6. a sanity check: once two estimates in a row succeeded, one whose frame corners land more than
    ``max_jump_px`` from the constant-motion prediction is refused (``rejected`` counts them).  A refused or
    failed frame (fewer than ``min_inliers`` agree: featureless water, a blank or changed frame) returns the
@@ -53,35 +63,45 @@ Measured (seed 0 scenarios saved by ``table1``, 600 frames; the tracker with
 the speed / heading error relative to the water; "CMC" the median over frames of the mean drift of a 9 x 6
 grid of the first image against the exact water-plane homography, as ``table1.cmc_summary``):
 
-===========  ============================  ===============================  =========================
-preset       former default (similarity)   new default (tilted, estimated)  tilt given (telemetry)
-===========  ============================  ===============================  =========================
-moving-uav   CMC 24.1 px, 6.07 %, 2.43°    CMC 9.7 px, 1.90 %, 1.77°        CMC 4.7 px, 1.16 %, 1.12°
-static-1     1.27 px, 0.68 %, 0.54°        0.81 px, 0.72 %, 0.36°           -
-static-2     0.64 px, 0.77 %, 0.44°        0.63 px, 0.74 %, 0.42°           -
-occlusion    1.10 px, 1.21 %, 0.59°        0.59 px, 0.76 %, 0.40°           -
-===========  ============================  ===============================  =========================
+==========  ======================  ======================  ======================  ======================
+preset      similarity (former)     tilted (47dd6a1)        tilted (default)        tilt given (telemetry)
+==========  ======================  ======================  ======================  ======================
+moving-uav  24.1 px, 6.07 %, 2.43°  9.7 px, 1.90 %, 1.77°   6.4 px, 1.56 %, 1.01°   4.4 px, 0.88 %, 1.06°
+static-1    1.27 px, 0.68 %, 0.54°  0.81 px, 0.72 %, 0.36°  0.46 px, 0.69 %, 0.32°  -
+static-2    0.64 px, 0.77 %, 0.44°  0.63 px, 0.74 %, 0.42°  0.55 px, 0.76 %, 0.41°  -
+occlusion   1.10 px, 1.21 %, 0.59°  0.59 px, 0.76 %, 0.40°  0.46 px, 0.78 %, 0.42°  -
+==========  ======================  ======================  ======================  ======================
 
-MOTA unchanged (moving-uav 99.60, static-2 99.32, occlusion 96.81; static-1 99.28 -> 99.54); the worst
-frame's CMC on moving-uav 47.7 -> 14.2 px.  With the exact homography fed in, moving-uav scores 0.98 %,
-0.43°: the rest of the heading error is still the compensation's (a fake water velocity of ~0.35 px/s
-left on the 8-19 px/s vessels).  Directly rendered runs of other seeds (150 frames each; mean of median
-/ worst frame / 1-s fake velocity): moving-uav seeds 1-4 3.79 / 8.79 px / 2.45 px/s before, 2.76 / 4.51
-/ 1.30 after; static-1 seeds 1-3 0.49 / 1.38 / 0.84 before, 0.49 / 1.09 / 0.70 after.  These figures
-carry luck: the drift is a random walk through the keyframes, and a numerically near-equivalent change
-(the structure tensors' border) moved moving-uav's CMC from 6.8 to 8.5 px; a 21 px LK window scored
-8.4 px, 1.31 %, 1.58° on moving-uav (equal on the other seeds) at ~2 ms more.  The moving-uav heading
-target of issue 4 (<= 1°) is not reached without the tilt
-given.  Measured with a scratch script running ``eval.table1.track_scenario`` and table1's velocity-error
-analysis on the saved scenarios, and against the exact homography on renders
-(``tests/track/test_motion_sim.py``, ``tests/track/test_motion_tilt.py``).
+The default's column differs from 47dd6a1's by the hand-offs: a tilt adopted without a new keyframe
+(``tilt_rekey`` False: moving-uav 9.7 -> 7.7 px, 1.90 -> 1.66 %, 1.77 -> 1.00°, 29 -> 20 keyframes), then the
+keyframe handed off through its own registration at ``rekey_fraction`` 0.3 (``rekey_from_key``: 7.7 -> 6.4 px,
+1.66 -> 1.56 %, 1.00 -> 1.01°; ``rekey_fraction`` 0.3 with frame-to-frame hand-offs: 6.8 px, 1.89 %, 1.37°;
+0.4: 8.0 px, 1.50 %, 1.26°). Directly rendered moving-uav seeds 1-4 (300 frames; mean of median / worst frame
+/ 1-s fake velocity): 47dd6a1 4.31 / 5.86 px / 1.10 px/s, ``tilt_rekey`` False 3.79 / 5.07 / 1.13, the default
+3.46 / 4.95 / 1.07. The heading error on moving-uav is at the issue's 1° only by luck of the draw (the same
+figure ranged 0.99-1.37° over near-equivalent settings); the rest is the hand-offs' random walk (even with the
+tilt given, 4.4 px against 0.98 %, 0.43° with the exact homography). MOTA unchanged (moving-uav 99.60,
+static-1 99.54, static-2 99.32, occlusion 96.81); the worst frame's CMC on moving-uav 14.2 -> 10.8 px. Earlier
+(47dd6a1), against the former similarity default: MOTA unchanged (moving-uav 99.60, static-2 99.32, occlusion
+96.81; static-1 99.28 -> 99.54); the worst frame's CMC on moving-uav 47.7 -> 14.2 px. With the exact
+homography fed in, moving-uav scores 0.98 %, 0.43°: the rest of the heading error is still the compensation's
+(a fake water velocity of ~0.35 px/s left on the 8-19 px/s vessels). Directly rendered runs of other seeds
+(150 frames each; mean of median / worst frame / 1-s fake velocity): moving-uav seeds 1-4 3.79 / 8.79 px /
+2.45 px/s before, 2.76 / 4.51 / 1.30 after; static-1 seeds 1-3 0.49 / 1.38 / 0.84 before, 0.49 / 1.09 / 0.70
+after. These figures carry luck: the drift is a random walk through the keyframes, and a numerically
+near-equivalent change (the structure tensors' border) moved moving-uav's CMC from 6.8 to 8.5 px; a 21 px LK
+window scored 8.4 px, 1.31 %, 1.58° on moving-uav (equal on the other seeds) at ~2 ms more. Measured with a
+scratch script running ``eval.table1.track_scenario`` and table1's velocity-error analysis on the saved
+scenarios, and against the exact homography on renders (``tests/track/test_motion_sim.py``,
+``tests/track/test_motion_tilt.py``).
 
-Speed (1280 x 720 frames, median ms of ``step``, old and new default side by side in one process on a
-loaded 2-core machine, 150 frames): moving-uav 14.8 -> 22.9 ms (mean 17.3 -> 23.7), static-1 8.9 -> 12.9
-ms.  Per frame of the new default (moving-uav, profiled): LK 7 ms, the weighted refit ~2.5 ms (tensors by
-box filters), the background warp 1.5 ms, the tilt fits ~2 ms (amortised).  Earlier: each frame is
-pre-filtered once (kept as the next frame's previous image); the thin-bright mask is made only when
-corners are looked for (keyframes, rekeys); the band-pass's sigma-16 blur is computed at a quarter size
+Speed of the hand-off changes: none measurable (moving-uav 240 frames, 24.9 ms median either way; static-1 150
+frames, 12.2 ms). Speed of 47dd6a1 (1280 x 720 frames, median ms of ``step``, the former and it side by side
+in one process on a loaded 2-core machine, 150 frames): moving-uav 14.8 -> 22.9 ms (mean 17.3 -> 23.7),
+static-1 8.9 -> 12.9 ms. Per frame of the new default (moving-uav, profiled): LK 7 ms, the weighted refit ~2.5
+ms (tensors by box filters), the background warp 1.5 ms, the tilt fits ~2 ms (amortised). Earlier: each frame
+is pre-filtered once (kept as the next frame's previous image); the thin-bright mask is made only when corners
+are looked for (keyframes, rekeys); the band-pass's sigma-16 blur is computed at a quarter size
 (:func:`wide_blur`, within 0.25 grey levels of the full Gaussian); LK uses a 15 px window and one pyramid
 level above the work image (the last estimate is the initial flow, so the residual motion is small).
 
@@ -122,7 +142,7 @@ class CMCParams:
     max_fb_error: float = 1.0    # forward-backward flow consistency, px of the work image
     ransac_px: float = 0.5       # RANSAC reprojection threshold, px of the full image
     min_inliers: int = 12
-    rekey_fraction: float = 0.2  # new keyframe when fewer corners agree than this part of its first fit's
+    rekey_fraction: float = 0.3  # new keyframe when fewer corners agree than this part of its first fit's
     model: str = "tilted"        # "tilted" (a similarity in the frame rectified for a fixed camera tilt, the tilt
                                  # known or estimated), "similarity" (rotation, scale, shift), "homography" (8 dof)
                                  # or "similarity+h"
@@ -148,11 +168,16 @@ class CMCParams:
                                  # (frames)
     tilt_sets: int = 40          # "tilted": match sets the tilt is fitted on (the latest; each up to 200 matches)
     max_tilt_deg: float = 30.0   # "tilted": bound of the estimated pitch and roll
-    tilt_step_deg: float = 0.25  # "tilted": a refitted tilt is adopted (a new keyframe) when it moved more than this
+    tilt_step_deg: float = 0.25  # "tilted": a refitted tilt is adopted when it moved more than this
     tilt_baseline: int = 60      # "tilted": > 0 the tilt is fitted on matches between a keyframe template and the
                                  # frame this many frames later (0: each keyframe's own matches)
     aperture_px: float = 1.0     # "tilted", "similarity": > 0 the RANSAC similarity refitted on all pairs, each
                                  # weighed by its structure tensor (aperture), Huber at this many px (similarity_wls)
+    rekey_from_key: bool = True  # a worn-out keyframe's own (weak) registration, when it has min_inliers, chains the
+                                 # new keyframe (False: a frame-to-frame registration from the previous frame)
+    tilt_rekey: bool = False     # "tilted": an adopted tilt also starts a new keyframe (False: the keyframe stays, its
+                                 # next registrations use the new tilt)
+    tilt_aperture: bool = False  # "tilted": the tilt fit weighs each match by its structure tensor (as aperture_px)
     background: int = 60         # > 0: the keyframe's template is the mean of its first this many frames registered
                                  # to it, warped into it (image-space glint, shimmer and noise fade out); 0 off
 
@@ -344,37 +369,82 @@ def similarity_wls(src: np.ndarray, dst: np.ndarray, G: np.ndarray, S0: np.ndarr
     return np.linalg.inv(T) @ out @ T
 
 
-def fit_tilt(sets: list[tuple[np.ndarray, np.ndarray]], width: int, height: int, fov_deg: float,
+def similarity_gls(src: np.ndarray, dst: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """3 x 3 similarity ``src`` -> ``dst`` (N, 2) minimising ``sum e^T G e`` (``G`` (N, 2, 2) each pair's
+    information, :func:`structure_tensors`) in closed form (one 4 x 4 solve); a singular system falls back
+    to :func:`similarity_lsq`.
+
+    >>> a = np.random.default_rng(0).uniform(0, 100, (20, 2)); S = similarity_lsq(a, 1.1 * a + 3)
+    >>> bool(np.allclose(similarity_gls(a, apply(S, a), np.tile(np.eye(2), (20, 1, 1))), S))
+    True
+    """
+    src = np.asarray(src, np.float64)
+    dst = np.asarray(dst, np.float64)
+    m = src.mean(axis=0)
+    a, d = src - m, dst - m
+    n = len(a)
+    M = np.zeros((n, 2, 4))
+    M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = a[:, 0], -a[:, 1], 1.0
+    M[:, 1, 0], M[:, 1, 1], M[:, 1, 3] = a[:, 1], a[:, 0], 1.0
+    MtG = np.einsum("nji,njk->nik", M, G)
+    try:
+        th = np.linalg.solve(np.einsum("nij,njk->ik", MtG, M), np.einsum("nij,nj->i", MtG, d))
+    except np.linalg.LinAlgError:
+        return similarity_lsq(src, dst)
+    out = np.array([[th[0], -th[1], th[2]], [th[1], th[0], th[3]], [0.0, 0.0, 1.0]])
+    T = np.array([[1.0, 0.0, -m[0]], [0.0, 1.0, -m[1]], [0.0, 0.0, 1.0]])
+    return np.linalg.inv(T) @ out @ T
+
+
+def fit_tilt(sets: list[tuple], width: int, height: int, fov_deg: float,
              x0: tuple = (0.0, 0.0), max_tilt_deg: float = 30.0, prior_deg: float = 10.0
              ) -> tuple[float, float, float]:
     """Camera tilt ``(pitch, roll, rms px)`` that makes matched static points ``sets`` (each a pair of (N, 2)
-    full px: a keyframe's and the current frame's) related by one similarity per set in the rectified frame
-    (:func:`tilt_rectifier`).  Variable projection: for a tilt, each set's similarity is its closed-form least
-    squares fit (:func:`similarity_lsq`) between the rectified points; the tilt minimises the robust
-    (soft-L1, 1 px) residuals with ``scipy.optimize.least_squares``, plus a weak pull towards no tilt
-    (1 px of residual per ``prior_deg``) so that a camera that barely moves is called nadir.  Points more
-    than 2 px off their set's fit at the start are left out first (RANSAC's work already done)."""
+    full px: a keyframe's and the current frame's, optionally with a third member, their information
+    (N, 2, 2), :func:`structure_tensors` scaled so the median point's is about the identity) related by one
+    similarity per set in the rectified frame (:func:`tilt_rectifier`).  Variable projection: for a tilt,
+    each set's similarity is its closed-form least squares fit between the rectified points
+    (:func:`similarity_lsq`, or :func:`similarity_gls` with the information: a track on a swell crest counts
+    across the crest, not along it); the tilt minimises the robust (soft-L1, 1 px) residuals (whitened by
+    the information) with ``scipy.optimize.least_squares``, plus a weak pull towards no tilt (1 px of
+    residual per ``prior_deg``) so that a camera that barely moves is called nadir.  Points more than 2 px
+    off their set's fit at the start are left out first (RANSAC's work already done)."""
     from scipy.optimize import least_squares
+
+    sets = [tuple(s) for s in sets]
+    chol = []
+    for s in sets:
+        if len(s) > 2 and s[2] is not None:
+            G = np.asarray(s[2], np.float64) + 1e-3 * np.eye(2)
+            chol.append(np.linalg.cholesky(G))              # G = L L^T: |L^T e|^2 = e^T G e
+        else:
+            chol.append(None)
+
+    def set_residuals(R: np.ndarray, j: int, k: np.ndarray | None) -> np.ndarray:
+        a, b = sets[j][0], sets[j][1]
+        L = chol[j]
+        if k is not None:
+            a, b = a[k], b[k]
+            L = None if L is None else L[k]
+        ra, rb = apply(R, a), apply(R, b)
+        if L is None:
+            return rb - apply(similarity_lsq(ra, rb), ra)
+        e = rb - apply(similarity_gls(ra, rb, L @ np.transpose(L, (0, 2, 1))), ra)
+        return np.einsum("nji,nj->ni", L, e)
 
     def residuals(x: np.ndarray, keep: list[np.ndarray] | None = None) -> np.ndarray:
         R = tilt_rectifier(width, height, fov_deg, x[0], x[1])
-        out = []
-        for j, (a, b) in enumerate(sets):
-            if keep is not None:
-                a, b = a[keep[j]], b[keep[j]]
-            ra, rb = apply(R, a), apply(R, b)
-            out.append((rb - apply(similarity_lsq(ra, rb), ra)).ravel())
+        out = [set_residuals(R, j, None if keep is None else keep[j]).ravel() for j in range(len(sets))]
         out.append(np.degrees(np.asarray(x[:2])) / prior_deg)
         return np.concatenate(out)
 
     x0 = np.asarray(x0, np.float64)
     R = tilt_rectifier(width, height, fov_deg, x0[0], x0[1])
     keep = []
-    for a, b in sets:
-        ra, rb = apply(R, a), apply(R, b)
-        r = np.linalg.norm(rb - apply(similarity_lsq(ra, rb), ra), axis=1)
+    for j in range(len(sets)):
+        r = np.linalg.norm(set_residuals(R, j, None), axis=1)
         k = r < max(2.0, 3.0 * float(np.median(r)))
-        keep.append(k if k.sum() >= 4 else np.ones(len(a), bool))
+        keep.append(k if k.sum() >= 4 else np.ones(len(r), bool))
     lim = np.radians(max_tilt_deg)
     x0 = np.clip(x0, -0.99 * lim, 0.99 * lim)
     sol = least_squares(residuals, x0, args=(keep,), bounds=([-lim, -lim], [lim, lim]), loss="soft_l1",
@@ -491,8 +561,9 @@ class CameraMotion:
 
     Each frame is registered directly against a keyframe (corners found once, tracked with LK from the
     keyframe, the last estimate as the initial guess), so per-frame errors do not accumulate as they do when
-    frame-to-frame motions are chained.  A new keyframe is taken, chained through a frame-to-frame estimate,
-    when fewer than ``rekey_fraction`` of the keyframe's corners still agree.  When registration fails
+    frame-to-frame motions are chained.  A new keyframe is taken when fewer than ``rekey_fraction`` of the
+    keyframe's corners still agree, chained through the old keyframe's last registration (or, when that
+    failed, a frame-to-frame estimate).  When registration fails
     (``ok`` False) the last good transform is returned.  ``tilt`` is the (pitch, roll) in use (rad),
     ``tilt_fits`` counts the refitted tilts adopted.
     """
@@ -523,6 +594,7 @@ class CameraMotion:
         self.tilt_fits = 0                        # "tilted": tilt refits adopted
         self._rect: np.ndarray | None = None      # tilt_rectifier of self.tilt (full px), made on demand
         self._matches: tuple[np.ndarray, np.ndarray] | None = None  # last registration's good pairs, full px
+        self._match_G: np.ndarray | None = None   # and their information (the refit's structure tensors)
         self._tilt_sets: list[tuple[np.ndarray, np.ndarray]] = []
         self._tilt_count = 0
         self._snaps: list[tuple] = []             # tilt_baseline: (template, corners, key_from_first, frame)
@@ -593,6 +665,7 @@ class CameraMotion:
         if good.sum() < p.min_inliers:
             return None, 0
         self._matches = (src[good], dst[good])
+        self._match_G = None
         if p.model == "homography":
             A, inliers = cv2.findHomography(src[good], dst[good], cv2.RANSAC, p.ransac_px, maxIters=2000,
                                             confidence=0.995)
@@ -634,6 +707,7 @@ class CameraMotion:
         if not g0 > 0:
             return S
         G = G / g0 / np.maximum(tr / g0 / 8.0, 1.0)[:, None, None]    # median ~ identity, none above 4x it
+        self._match_G = G
         return similarity_wls(src, dst, G, S, c=p.aperture_px, cut=4.0 * p.aperture_px)
 
     def _rectifier(self) -> np.ndarray:
@@ -643,15 +717,17 @@ class CameraMotion:
             self._rect = tilt_rectifier(w, h, self.params.fov_deg, *self.tilt)
         return self._rect
 
-    def _keep_tilt_set(self, matches: tuple[np.ndarray, np.ndarray] | None) -> bool:
-        """Keep a keyframe registration's matches for the tilt fit, when there are enough that moved."""
+    def _keep_tilt_set(self, matches: tuple[np.ndarray, np.ndarray] | None, G: np.ndarray | None = None) -> bool:
+        """Keep a keyframe registration's matches (and ``tilt_aperture``: their information ``G``) for the
+        tilt fit, when there are enough that moved."""
         if matches is None:
             return False
         a, b = matches
         if len(a) < self.params.min_inliers or float(np.median(np.linalg.norm(b - a, axis=1))) < 2.0:
             return False                                 # too few, or too little motion to tell anything
         idx = np.unique(np.linspace(0, len(a) - 1, min(len(a), 200)).astype(int))
-        self._tilt_sets = (self._tilt_sets + [(a[idx], b[idx])])[-self.params.tilt_sets:]
+        G = G[idx] if G is not None and self.params.tilt_aperture and len(G) == len(a) else None
+        self._tilt_sets = (self._tilt_sets + [(a[idx], b[idx], G)])[-self.params.tilt_sets:]
         return True
 
     def _long_baseline_set(self, gray: np.ndarray, boxes: np.ndarray, cur_from_first: np.ndarray) -> bool:
@@ -662,10 +738,10 @@ class CameraMotion:
         kept = False
         if self._snaps and self._frame - self._snaps[0][3] >= self.params.tilt_baseline:
             tmpl, pts, key_from_first, _ = self._snaps.pop(0)
-            saved = self._matches
+            saved = self._matches, self._match_G
             self._register(tmpl, pts, gray, cur_from_first @ np.linalg.inv(key_from_first), boxes)
-            kept = self._keep_tilt_set(self._matches)
-            self._matches = saved
+            kept = self._keep_tilt_set(self._matches, self._match_G)
+            self._matches, self._match_G = saved
         if self._key_pts is not None:
             self._snaps.append((self._key.copy(), self._key_pts.copy(), self._key_from_first.copy(), self._frame))
         return kept
@@ -683,7 +759,7 @@ class CameraMotion:
         if p.tilt_baseline > 0:
             if not self._long_baseline_set(gray, boxes, cur_from_first):
                 return
-        elif not self._keep_tilt_set(self._matches):
+        elif not self._keep_tilt_set(self._matches, self._match_G):
             return
         if len(self._tilt_sets) < 2:
             return
@@ -694,7 +770,8 @@ class CameraMotion:
         self.tilt = (pitch, roll)
         self._rect = None
         self.tilt_fits += 1
-        self._new_key(gray, boxes, cur_from_first, self._cur_from_key)
+        if p.tilt_rekey:
+            self._new_key(gray, boxes, cur_from_first, self._cur_from_key)
 
     def _warp_work(self, img: np.ndarray, dst_from_src: np.ndarray) -> np.ndarray:
         """float32 work image ``img`` warped by the full-px homography ``dst_from_src``; NaN outside."""
@@ -800,7 +877,7 @@ class CameraMotion:
         A, n = (None, 0)
         if self._key_pts is not None:
             A, n = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
-        key_matches = self._matches
+        key_matches = self._matches, self._match_G
         if A is not None and self._key_good is None:
             self._key_good = n          # corners that agree on the keyframe's first registration
         if A is not None and n >= max(self.params.min_inliers, self.params.rekey_fraction * self._key_good):
@@ -811,11 +888,14 @@ class CameraMotion:
             if self.params.model == "tilted" and not self.params.tilt:
                 self._update_tilt(gray, boxes, out)
             return out, True
-        # the keyframe is worn out (or failed): chain one frame-to-frame step, then start a new keyframe here
+        # the keyframe is worn out (or failed): chain through its last registration (rekey_from_key) or one
+        # frame-to-frame step, then start a new keyframe here
         if self.params.model == "tilted" and not self.params.tilt and self.params.tilt_baseline <= 0:
-            self._keep_tilt_set(key_matches)             # its longest baseline: the most telling for the tilt
-        prev_pts = self._corners(prev, np.zeros((0, 5)))
+            self._keep_tilt_set(*key_matches)           # its longest baseline: the most telling for the tilt
         step = None
+        if A is not None and self.params.rekey_from_key:
+            step = A @ np.linalg.inv(self._cur_from_key)
+        prev_pts = self._corners(prev, np.zeros((0, 5))) if step is None else None
         if prev_pts is not None:
             step, n = self._register(prev, prev_pts, gray, self._last_step, boxes)
         if step is None and A is not None:
@@ -829,5 +909,5 @@ class CameraMotion:
 
 
 __all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "fit_tilt", "jacobian", "linear_part", "prefilter",
-           "similarity_lsq", "similarity_wls", "structure_tensors", "thin_bright_mask", "tilt_rectifier",
-           "transform_boxes", "wide_blur"]
+           "similarity_gls", "similarity_lsq", "similarity_wls", "structure_tensors", "thin_bright_mask",
+           "tilt_rectifier", "transform_boxes", "wide_blur"]

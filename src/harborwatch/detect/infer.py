@@ -8,7 +8,13 @@
 
 Steps per frame (H x W x 3 uint8 BGR, any size):
 
-1. letterbox into the model's 640 x 384 input (:func:`harborwatch.detect.data.letterbox`);
+1. letterbox into the model's 640 x 384 input (:func:`harborwatch.detect.data.letterbox`; a 1280 x 720 frame
+   is halved) — or, with ``Detector(scale=s)`` (tiled inference), the frame resized by ``s`` (1 = full
+   resolution) and cut into overlapping 640 x 384 tiles (3 x 2 for 1280 x 720 at ``s=1``; ``tiles=(cols,
+   rows)`` to choose), one network run per tile (the graph's batch is fixed at 1), the probabilities
+   stitched by a weighted average (weights ramp down over 32 px towards tile edges inside the image), and
+   ``fuse=True`` also runs the halved frame and keeps, per pixel, the map with the larger foreground
+   probability; steps 3-5 then run on the stitched map;
 2. the network gives per pixel P(background), P(interior), P(boundary) and 4 class probabilities;
 3. :func:`extract_instances`: interiors (argmax) split into 4-connected components are the seeds; every
    foreground pixel (P(interior) + P(boundary) > 0.5) joins the nearest seed of its own foreground
@@ -44,7 +50,13 @@ DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.on
 #: (length, beam) factors applied to every box of the shipped model (post-processing step 6; models/detector.md).
 BOX_SCALE: tuple[float, float] = (1.025, 0.7)
 
-__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "BOX_SCALE", "scale_boxes"]
+#: The same for tiled inference (``Detector(scale=...)``): fitted at ``scale=1`` (full resolution, where the
+#: foreground's bleed of a few network px is half as many image px) on the held-out Table 1 presets (seeds 1, 2;
+#: models/detector.md, "Tiled full-resolution inference"), used as the default for any ``scale``.
+BOX_SCALE_TILED: tuple[float, float] = (0.925, 0.8)
+
+__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "BOX_SCALE", "BOX_SCALE_TILED",
+           "scale_boxes"]
 
 
 class ModelError(RuntimeError):
@@ -146,7 +158,13 @@ class Detector:
     Runtime intra-op threads; ``score_threshold``: minimum instance score (mean foreground probability);
     ``nms_iou``: rotated NMS IoU threshold; ``min_area``: minimum instance mask area in image px;
     ``box_scale``: (length, beam) factors of the box calibration (default :data:`BOX_SCALE`, fitted for the
-    shipped model; ``(1, 1)``: the raw rotating-calipers boxes of the masks).
+    shipped model; ``(1, 1)``: the raw rotating-calipers boxes of the masks; default with ``scale``:
+    :data:`BOX_SCALE_TILED`).  ``scale``: None (default) letterboxes the whole frame into one network input
+    (1280 x 720 is halved); a factor in [0.05, 4] runs the network on overlapping tiles of the frame resized
+    by it (1.0 = full resolution, ~6x the network time for 1280 x 720); ``tiles``: (columns, rows) of that
+    grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when ``scale`` is None);
+    ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  Bad values raise
+    ``ValueError``.
     ``detector(image_bgr, frame=None)`` -> :class:`harborwatch.Detections` with masks (cropped, with
     ``mask_origins``) and convex hulls; ``embeddings`` None.  Raises :class:`ModelError` for a missing or
     damaged model file and ``ValueError`` for an image that is not H x W x 3 uint8.
@@ -154,7 +172,8 @@ class Detector:
 
     def __init__(self, model: Union[str, os.PathLike, None] = None, threads: int = 2,
                  score_threshold: float = 0.65, nms_iou: float = 0.1, min_area: int = 12,
-                 box_scale: Optional[tuple[float, float]] = None) -> None:
+                 box_scale: Optional[tuple[float, float]] = None, scale: Optional[float] = None,
+                 tiles: Optional[tuple[int, int]] = None, fuse: bool = False) -> None:
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"detector model not found: {path}")
@@ -183,23 +202,116 @@ class Detector:
         self.score_threshold = float(score_threshold)
         self.nms_iou = float(nms_iou)
         self.min_area = int(min_area)
-        bs = tuple(float(v) for v in (BOX_SCALE if box_scale is None else box_scale))
+        if scale is None and tiles is not None:
+            scale = 1.0
+        if scale is not None:
+            try:
+                sc = float(scale)
+            except (TypeError, ValueError):
+                raise ValueError(f"scale must be a positive number (image px -> network px) or None, got {scale!r}") from None
+            if not (np.isfinite(sc) and 0.05 <= sc <= 4.0):
+                raise ValueError(f"scale must be in [0.05, 4] (1 = full resolution) or None, got {scale!r}")
+            scale = sc
+        if tiles is not None:
+            try:
+                tl = tuple(int(v) for v in tiles)
+                ok = len(tl) == 2 and all(v >= 1 and v <= 16 and float(v) == float(t) for v, t in zip(tl, tiles))
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ValueError(f"tiles must be (columns, rows), two integers in 1..16, got {tiles!r}")
+            tiles = tl
+        if fuse and scale is None:
+            raise ValueError("fuse=True needs scale= or tiles= (it fuses the tiled map with the halved one)")
+        #: None: the whole frame letterboxed into one network input (the model card's setting); a factor: the
+        #: frame resized by it (1.0 = full resolution) and cut into overlapping network-sized tiles.
+        self.scale = scale
+        self.tiles = tiles
+        self.fuse = bool(fuse)
+        default_bs = BOX_SCALE if scale is None else BOX_SCALE_TILED
+        bs = tuple(float(v) for v in (default_bs if box_scale is None else box_scale))
         if len(bs) != 2 or not all(np.isfinite(v) and v > 0 for v in bs):
             raise ValueError(f"box_scale must be two positive factors (length, beam), got {box_scale!r}")
         self.box_scale = bs
 
-    def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
-        """(7, h, w) float32 model-scale probabilities of the image's letterboxed region, and the scale
-        (model px per image px)."""
+    def tile_grid(self, h: int, w: int) -> tuple[list[int], list[int]]:
+        """Top-left corners (ys, xs) of the network-sized tiles that cover an h x w (already scaled) image:
+        ``tiles`` (columns, rows) if given, else the fewest tiles with at least 32 px overlap; tiles spread
+        evenly, the last one flush with the image edge (an image smaller than a tile: one tile, padded)."""
+        def starts(n_px: int, t: int, n: Optional[int]) -> list[int]:
+            if n_px <= t:
+                return [0]
+            if n is None:
+                n = int(np.ceil((n_px - 32) / (t - 32)))
+            n = max(n, int(np.ceil(n_px / t)))
+            if n == 1:
+                return [0]
+            return [int(round(i * (n_px - t) / (n - 1))) for i in range(n)]
+        cols, rows = (None, None) if self.tiles is None else self.tiles
+        return starts(h, self.height, rows), starts(w, self.width, cols)
+
+    def _letterboxed(self, img: np.ndarray) -> tuple[np.ndarray, float]:
         from .data import letterbox
 
-        img = _check_image(image_bgr)
         box, scale = letterbox(img, self.width, self.height)
         out = self.session.run(None, {self.input_name: box[None]})[0][0]
         h, w = img.shape[:2]
         nh = max(1, min(self.height, int(round(h * scale))))
         nw = max(1, min(self.width, int(round(w * scale))))
         return np.ascontiguousarray(out[:, :nh, :nw]), scale
+
+    def _tiled(self, img: np.ndarray) -> tuple[np.ndarray, float]:
+        orig = img
+        H, W = img.shape[:2]
+        s = float(self.scale)
+        h, w = max(1, int(round(H * s))), max(1, int(round(W * s)))
+        if (h, w) != (H, W):
+            img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
+        th, tw = self.height, self.width
+        ys, xs = self.tile_grid(h, w)
+        # blending weights: a ramp over 32 px from each tile edge that lies inside the image (overlaps are
+        # averaged with most weight on the tile further from its own border; borders of the image keep 1)
+        acc = np.zeros((7, h, w), np.float32)
+        wsum = np.zeros((h, w), np.float32)
+        ramp = 32.0
+        for y in ys:
+            for x in xs:
+                tile = np.zeros((th, tw, 3), np.uint8)
+                crop = img[y:y + th, x:x + tw]
+                ch, cw = crop.shape[:2]
+                tile[:ch, :cw] = crop
+                out = self.session.run(None, {self.input_name: tile[None]})[0][0][:, :ch, :cw]
+                wy = np.ones(ch, np.float32)
+                wx = np.ones(cw, np.float32)
+                r = (np.arange(ch, dtype=np.float32) + 1) / ramp
+                if y > 0:
+                    wy = np.minimum(wy, r)
+                if y + ch < h:
+                    wy = np.minimum(wy, r[::-1])
+                r = (np.arange(cw, dtype=np.float32) + 1) / ramp
+                if x > 0:
+                    wx = np.minimum(wx, r)
+                if x + cw < w:
+                    wx = np.minimum(wx, r[::-1])
+                wt = np.clip(wy[:, None] * wx[None, :], 1e-3, 1.0)
+                acc[:, y:y + ch, x:x + cw] += out * wt
+                wsum[y:y + ch, x:x + cw] += wt
+        acc /= wsum
+        if self.fuse:
+            # both scales: where the halved (letterboxed) map is more confident of foreground, take it
+            small, _ = self._letterboxed(orig)
+            up = np.stack([cv2.resize(c, (w, h), interpolation=cv2.INTER_LINEAR) for c in small])
+            take = (up[1] + up[2]) > (acc[1] + acc[2])
+            acc = np.where(take[None], up, acc)
+        return acc, s
+
+    def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
+        """(7, h, w) float32 network-scale probabilities of the image and the scale (network px per image
+        px): the letterboxed frame (``scale`` None), or the stitched tiles of the frame resized by ``scale``."""
+        img = _check_image(image_bgr)
+        if self.scale is None:
+            return self._letterboxed(img)
+        return self._tiled(img)
 
     def __call__(self, image_bgr: np.ndarray, frame=None) -> Detections:
         img = _check_image(image_bgr)
@@ -218,10 +330,11 @@ class Detector:
         score = np.bincount(flat, weights=fg_small.ravel(), minlength=n + 1) / np.maximum(counts, 1)
         cls_sum = np.stack([np.bincount(flat, weights=probs[3 + c].ravel(), minlength=n + 1) for c in range(4)], 1)
         # full-resolution masks: upsampled foreground probability, each pixel labelled by the nearest instance
-        fg_full = cv2.resize(fg_small, (W, H), interpolation=cv2.INTER_LINEAR) > 0.5
-        near_full = cv2.resize(nearest, (W, H), interpolation=cv2.INTER_NEAREST)
+        same = (h, w) == (H, W)
+        fg_full = (fg_small if same else cv2.resize(fg_small, (W, H), interpolation=cv2.INTER_LINEAR)) > 0.5
+        near_full = nearest if same else cv2.resize(nearest, (W, H), interpolation=cv2.INTER_NEAREST)
         near_ok = cv2.dilate((labels > 0).astype(np.uint8), np.ones((3, 3), np.uint8))
-        near_ok = cv2.resize(near_ok, (W, H), interpolation=cv2.INTER_NEAREST) > 0
+        near_ok = (near_ok if same else cv2.resize(near_ok, (W, H), interpolation=cv2.INTER_NEAREST)) > 0
         sx, sy = W / w, H / h
         mx, my = int(np.ceil(2 * sx)) + 1, int(np.ceil(2 * sy)) + 1
         boxes, scores, classes, masks, origins, hulls = [], [], [], [], [], []

@@ -105,16 +105,17 @@ def resolve_min_score(detector: str, min_score: float | None) -> float:
     return DEFAULT_MIN_SCORE[detector] if min_score is None else float(min_score)
 
 
-def load_detector(model: Any = None, min_score: float | None = None) -> Any:
+def load_detector(model: Any = None, min_score: float | None = None, options: dict | None = None) -> Any:
     """The learned detector for ``--detector model``: ``model`` a ready detector (returned as is), or the path
     of an ONNX file (None: the shipped one), loaded with ``score_threshold = min_score`` (default
-    :data:`DEFAULT_MIN_SCORE` ``["model"]``).  Raises :class:`harborwatch.detect.ModelError` for a missing or
-    damaged file."""
+    :data:`DEFAULT_MIN_SCORE` ``["model"]``) and ``options`` (more :class:`harborwatch.detect.Detector`
+    keywords, e.g. ``{"scale": 1.0}`` for tiled full-resolution inference).  Raises
+    :class:`harborwatch.detect.ModelError` for a missing or damaged file, ``ValueError`` for bad options."""
     if model is not None and callable(model) and not isinstance(model, (str, Path)):
         return model
     from harborwatch.detect import Detector
 
-    return Detector(model, score_threshold=resolve_min_score("model", min_score))
+    return Detector(model, score_threshold=resolve_min_score("model", min_score), **(options or {}))
 
 
 def _detections_rows(k: int, t: float, d) -> list[tuple]:
@@ -321,21 +322,23 @@ def _reused_scenario(scenarios: Path, preset: str, seed: int, frames: int | None
 
 def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = True, min_score: float | None = None,
                presets: Sequence[str] = PRESETS, progress: bool = True, detector: str = "noise",
-               model: Any = None, scenarios: Path | None = None, n_init: int | None = None) -> dict[str, Any]:
+               model: Any = None, scenarios: Path | None = None, n_init: int | None = None,
+               detector_options: dict | None = None) -> dict[str, Any]:
     """Simulate, track and score every preset; writes ``table1.json`` / ``table1.md`` into ``out``.
 
     ``detector`` ``"noise"`` / ``"model"`` and ``model`` (path or ready detector) as in :func:`track_scenario`;
     ``min_score`` None: the detector's default (:data:`DEFAULT_MIN_SCORE`); ``n_init`` None: the detector's
     tracker default (:data:`DEFAULT_TRACKER_PARAMS`, else the tracker's).  ``scenarios``: a folder holding
     ``<preset>/scenario`` already rendered for this seed and frame count (checked), used instead of rendering.
-    The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
+    ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
+    ``tiles``, ``fuse``), recorded in ``settings.detector_options``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
     loaded before anything is simulated, so a bad model file fails at once (``ModelError``).
     """
     import harborwatch as hw
     from harborwatch.eval.mot import mot_metrics, pool, public_summary
 
     min_score = resolve_min_score(detector, min_score)
-    det_fn = load_detector(model, min_score) if detector == "model" else None
+    det_fn = load_detector(model, min_score, detector_options) if detector == "model" else None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, per, det_ms = [], {}, []
@@ -347,6 +350,9 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
                 "tracker_params": tparams}
     if det_fn is not None:
         settings["detector_model"] = str(getattr(det_fn, "path", type(det_fn).__name__))
+        if detector_options:
+            settings["detector_options"] = {k: (list(v) if isinstance(v, tuple) else v)
+                                            for k, v in detector_options.items()}
     if scenarios is not None:
         settings["scenarios"] = str(scenarios)
     report: dict[str, Any] = {}
@@ -447,6 +453,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="reuse DIR/<preset>/scenario (an earlier run's --out) instead of rendering")
     ap.add_argument("--n-init", type=int, default=None,
                     help="tracker hits to confirm a track (default: the tracker's 3 for noise, 5 for model)")
+    ap.add_argument("--detector-scale", type=float, default=None,
+                    help="--detector model: run the network on overlapping tiles of the frame resized by this factor "
+                         "(1 = full resolution; default: the whole frame letterboxed, i.e. halved)")
+    ap.add_argument("--detector-tiles", type=int, nargs=2, default=None, metavar=("COLS", "ROWS"),
+                    help="--detector model: tile grid (default with --detector-scale: fewest with >= 32 px overlap)")
+    ap.add_argument("--detector-fuse", action="store_true",
+                    help="--detector model with --detector-scale: also the halved map, max-fused")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames <= 0:
@@ -458,13 +471,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.model is not None and args.detector != "model":
         print("table1: --model needs --detector model", file=sys.stderr)
         return 2
+    opts = {k: v for k, v in (("scale", args.detector_scale),
+                              ("tiles", None if args.detector_tiles is None else tuple(args.detector_tiles)),
+                              ("fuse", True if args.detector_fuse else None)) if v is not None}
+    if opts and args.detector != "model":
+        print("table1: --detector-scale/--detector-tiles/--detector-fuse need --detector model", file=sys.stderr)
+        return 2
     from harborwatch.detect.infer import ModelError
 
     try:
         report = run_table1(args.out, frames=args.frames, seed=args.seed, cmc=not args.no_cmc,
                             min_score=args.min_score, presets=args.presets, detector=args.detector,
                             model=args.model, scenarios=args.scenarios, progress=not args.quiet,
-                            n_init=args.n_init)
+                            n_init=args.n_init, detector_options=opts or None)
     except (OSError, ValueError, ModelError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"table1: {msg}", file=sys.stderr)

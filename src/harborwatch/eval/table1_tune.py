@@ -217,13 +217,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS))
     ap.add_argument("--model", type=Path, default=None)
     ap.add_argument("--cache-only", action="store_true", help="render and cache the detections, no sweep")
+    ap.add_argument("--detector-scale", type=float, default=None,
+                    help="Detector(scale=...): run the network on overlapping tiles of the frame resized by this "
+                         "factor (1 = full resolution; default: the whole frame letterboxed, i.e. halved)")
+    ap.add_argument("--detector-tiles", type=int, nargs=2, default=None, metavar=("COLS", "ROWS"),
+                    help="Detector(tiles=...): tile grid for --detector-scale (default: fewest with >= 32 px overlap)")
+    ap.add_argument("--detector-fuse", action="store_true", help="Detector(fuse=True): also the halved map, max-fused")
+    ap.add_argument("--threads", type=int, default=2, help="ONNX Runtime threads (default 2)")
     args = ap.parse_args(argv)
     if 0 in args.seeds:
         print("table1_tune: seed 0 is the Table 1 evaluation seed; tune on other seeds", file=sys.stderr)
         return 2
     try:
-        det = Detector(args.model, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0))   # raw boxes cached
-    except ModelError as exc:
+        det = Detector(args.model, threads=args.threads, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0),
+                       scale=args.detector_scale, tiles=args.detector_tiles, fuse=args.detector_fuse)  # raw boxes
+    except (ModelError, ValueError) as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1
     scenes, caches = [], {}

@@ -1,0 +1,20 @@
+"""The tiled-inference options of eval.table1 / eval.table1_tune reach the detector; bad values are clear errors."""
+
+from harborwatch.eval import table1, table1_tune
+
+
+def test_table1_detector_options(tmp_path, capsys):
+    assert table1.main(["--detector-scale", "1"]) == 2                   # needs --detector model
+    assert "--detector model" in capsys.readouterr().err
+    rc = table1.main(["--detector", "model", "--detector-scale", "0", "--presets", "static-1", "--frames", "2",
+                      "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "scale" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "static-1" / "scenario").exists()             # refused before rendering
+    det = table1.load_detector(None, None, {"scale": 1.0, "tiles": (3, 2)})
+    assert det.scale == 1.0 and det.tiles == (3, 2) and det.score_threshold == 0.8
+
+
+def test_table1_tune_rejects_bad_detector_options(tmp_path, capsys):
+    assert table1_tune.main(["--out", str(tmp_path), "--detector-tiles", "0", "2", "--cache-only"]) == 1
+    assert "tiles" in capsys.readouterr().err

@@ -340,15 +340,8 @@ def similarity_wls(src: np.ndarray, dst: np.ndarray, G: np.ndarray, S0: np.ndarr
     >>> bool(np.allclose(similarity_wls(a, apply(S, a), np.tile(np.eye(2), (20, 1, 1)), np.eye(3)), S))
     True
     """
-    src = np.asarray(src, np.float64)
-    dst = np.asarray(dst, np.float64)
-    m = src.mean(axis=0)
-    a, d = src - m, dst - m
-    n = len(a)
-    M = np.zeros((n, 2, 4))
-    M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = a[:, 0], -a[:, 1], 1.0
-    M[:, 1, 0], M[:, 1, 1], M[:, 1, 3] = a[:, 1], a[:, 0], 1.0
-    T = np.array([[1.0, 0.0, -m[0]], [0.0, 1.0, -m[1]], [0.0, 0.0, 1.0]])
+    d, M, T = _similarity_system(src, dst)
+    n = len(d)
     S = T @ as_3x3(S0) @ np.linalg.inv(T)                # centred: a -> d
     S = S / S[2, 2]
     th = np.array([S[0, 0], S[1, 0], S[0, 2], S[1, 2]])
@@ -365,8 +358,7 @@ def similarity_wls(src: np.ndarray, dst: np.ndarray, G: np.ndarray, S0: np.ndarr
             th = np.linalg.solve((w @ P).reshape(4, 4), w @ q)
         except np.linalg.LinAlgError:
             break
-    out = np.array([[th[0], -th[1], th[2]], [th[1], th[0], th[3]], [0.0, 0.0, 1.0]])
-    return np.linalg.inv(T) @ out @ T
+    return _similarity_from(th, T)
 
 
 def similarity_gls(src: np.ndarray, dst: np.ndarray, G: np.ndarray) -> np.ndarray:
@@ -378,21 +370,33 @@ def similarity_gls(src: np.ndarray, dst: np.ndarray, G: np.ndarray) -> np.ndarra
     >>> bool(np.allclose(similarity_gls(a, apply(S, a), np.tile(np.eye(2), (20, 1, 1))), S))
     True
     """
-    src = np.asarray(src, np.float64)
-    dst = np.asarray(dst, np.float64)
-    m = src.mean(axis=0)
-    a, d = src - m, dst - m
-    n = len(a)
-    M = np.zeros((n, 2, 4))
-    M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = a[:, 0], -a[:, 1], 1.0
-    M[:, 1, 0], M[:, 1, 1], M[:, 1, 3] = a[:, 1], a[:, 0], 1.0
+    d, M, T = _similarity_system(src, dst)
     MtG = np.einsum("nji,njk->nik", M, G)
     try:
         th = np.linalg.solve(np.einsum("nij,njk->ik", MtG, M), np.einsum("nij,nj->i", MtG, d))
     except np.linalg.LinAlgError:
         return similarity_lsq(src, dst)
-    out = np.array([[th[0], -th[1], th[2]], [th[1], th[0], th[3]], [0.0, 0.0, 1.0]])
+    return _similarity_from(th, T)
+
+
+def _similarity_system(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The linear system of a similarity fit ``src`` -> ``dst`` (N, 2), both centred on ``src``'s mean:
+    ``(d (N, 2), M (N, 2, 4), T 3 x 3)`` with ``d = M @ theta`` for ``theta = (s cos, s sin, tx, ty)`` of the
+    centred map, and ``T`` the centring translation."""
+    src = np.asarray(src, np.float64)
+    dst = np.asarray(dst, np.float64)
+    m = src.mean(axis=0)
+    a, d = src - m, dst - m
+    M = np.zeros((len(a), 2, 4))
+    M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = a[:, 0], -a[:, 1], 1.0
+    M[:, 1, 0], M[:, 1, 1], M[:, 1, 3] = a[:, 1], a[:, 0], 1.0
     T = np.array([[1.0, 0.0, -m[0]], [0.0, 1.0, -m[1]], [0.0, 0.0, 1.0]])
+    return d, M, T
+
+
+def _similarity_from(theta: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """The 3 x 3 similarity in the original px from the centred fit's ``theta`` (4,) and centring ``T``."""
+    out = np.array([[theta[0], -theta[1], theta[2]], [theta[1], theta[0], theta[3]], [0.0, 0.0, 1.0]])
     return np.linalg.inv(T) @ out @ T
 
 

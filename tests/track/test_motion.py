@@ -214,3 +214,23 @@ def test_failed_frame_returns_the_constant_motion_prediction():
     assert not ok
     step = steps[-1] @ np.linalg.inv(steps[-2])
     assert np.allclose(A, step @ steps[-1], atol=1e-6)
+
+
+def test_a_refused_jump_stays_out_of_the_keyframe_template():
+    # a still camera, then one frame 12 px off: registered, but refused as a jump (max_jump_px 5): it must not
+    # be averaged into the keyframe's template (nor feed the tilt fit), or its error would stay with the keyframe
+    from harborwatch.track.motion import CMCParams
+
+    base = scene(4)
+    A = camera(0.0)
+    cm = CameraMotion(CMCParams(max_jump_px=5.0))
+    for _ in range(5):
+        cm.step(render(base, A))
+    acc, n = cm._acc.copy(), cm._acc_n
+    jumped = A.copy()
+    jumped[0, 2] += 12.0
+    est, ok = cm.step(render(base, jumped))
+    assert not ok and cm.rejected == 1
+    assert cm._acc_n == n and np.array_equal(cm._acc, acc)
+    est, ok = cm.step(render(base, A))              # back in place: accepted and averaged in again
+    assert ok and cm._acc_n == n + 1

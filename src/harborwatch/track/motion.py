@@ -852,7 +852,7 @@ class CameraMotion:
         before = self._cur_from_key @ self._key_from_first
         pred = self._last_step @ before                   # constant frame-to-frame motion
         keys = self.keyframes
-        est, ok = self._estimate(gray, boxes, prev, before)
+        est, ok = self._estimate(gray, boxes, prev, before, pred)
         if ok and self._steady >= 2 and self._departure(est, pred) > self.params.max_jump_px:
             ok = False                                    # implausible jump: keep the prediction
             self.rejected += 1
@@ -875,9 +875,11 @@ class CameraMotion:
         d = apply(A, c) - apply(B, c)
         return float(np.max(np.hypot(d[:, 0], d[:, 1]))) if np.all(np.isfinite(d)) else np.inf
 
-    def _estimate(self, gray: np.ndarray, boxes: np.ndarray, prev: np.ndarray, before: np.ndarray
-                  ) -> tuple[np.ndarray, bool]:
-        """Register ``gray`` against the keyframe (rekeying when worn out); ``(current_from_first, ok)``."""
+    def _estimate(self, gray: np.ndarray, boxes: np.ndarray, prev: np.ndarray, before: np.ndarray,
+                  pred: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Register ``gray`` against the keyframe (rekeying when worn out); ``(current_from_first, ok)``.
+        An estimate that :meth:`step` will refuse as a jump from the constant-motion prediction ``pred`` is
+        kept out of the keyframe template and the tilt fit."""
         A, n = (None, 0)
         if self._key_pts is not None:
             A, n = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
@@ -887,8 +889,10 @@ class CameraMotion:
         if A is not None and n >= max(self.params.min_inliers, self.params.rekey_fraction * self._key_good):
             self._cur_from_key = A
             self.last_inliers = n
-            self._accumulate(gray)
             out = A @ self._key_from_first
+            if self._steady >= 2 and self._departure(out, pred) > self.params.max_jump_px:
+                return out, True                          # step() refuses it: it must not enter the template
+            self._accumulate(gray)
             if self.params.model == "tilted" and not self.params.tilt:
                 self._update_tilt(gray, boxes, out)
             return out, True

@@ -202,9 +202,11 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                 raise CliError(str(e)) from None
             label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
         else:
+            from .eval.table1 import DEFAULT_MIN_SCORE, DEFAULT_TRACKER_PARAMS
+
             # hulls: the true outline moved by the box noise, as a mask detector gives (TTC on hulls, not boxes);
             # min_score 0.5: the tracker evaluation's setting (eval.table1); drops most clutter false positives
-            min_score, tracker_params = 0.5, {}
+            min_score, tracker_params = DEFAULT_MIN_SCORE["noise"], DEFAULT_TRACKER_PARAMS["noise"]
             det = TruthNoiseDetector(source.name, seed=seed, hulls=hulls)
             label, hud_label = TRUTH_NOISE_LABEL, "truth-noise (simulated from ground truth, not a learned detector)"
         out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"

@@ -847,6 +847,7 @@ class CameraMotion:
             self._last_step = np.eye(3)
             self._steady = 0
             self._rect, self._snaps, self._tilt_sets = None, [], []    # of the former frame size
+            self._matches, self._match_G, self._tilt_count = None, None, 0
             self._new_key(gray, boxes, first)
             return first, prev is None
         before = self._cur_from_key @ self._key_from_first

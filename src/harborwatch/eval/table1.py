@@ -335,7 +335,6 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     loaded before anything is simulated, so a bad model file fails at once (``ModelError``).
     """
     import harborwatch as hw
-    from harborwatch.eval.mot import mot_metrics, pool, public_summary
 
     min_score = resolve_min_score(detector, min_score)
     det_fn = load_detector(model, min_score, detector_options) if detector == "model" else None
@@ -366,13 +365,10 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
                                              detector=detector, model=det_fn, progress=progress,
                                              tracker_params=tparams,
                                              detections_csv=out / preset / "detections.csv")
-        tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
-        res = mot_metrics(tracks, truth, name=preset, frames=range(info["frames"]))
+        res, per[preset] = score_preset(out, preset, seed, tracks, truth, info)
         results.append(res)
         if "detector_ms_median" in info:
             det_ms.append(info["detector_ms_median"])
-        per[preset] = {**public_summary(res.summary), "run": info,
-                       "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed)}
         if progress:
             s = per[preset]
             print(f"{preset}: MOTA {s['mota']:.2f} MOTP {s['motp']:.2f} IDSW {s['idsw']}", file=sys.stderr)
@@ -380,9 +376,31 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         st = {**settings, "complete": done, "presets_done": list(per)}
         if det_ms:
             st["detector_ms_median"] = float(np.median(det_ms))   # median of the per-preset medians
-        report = {"presets": per, "combined": public_summary(pool(results)), "paper": PAPER, "settings": st}
-        (out / "table1.json").write_text(json.dumps(report, indent=1) + "\n")
-        (out / "table1.md").write_text(markdown(report) + "\n")
+        report = write_report(out, per, results, st)
+    return report
+
+
+def score_preset(out: Path, preset: str, seed: int, tracks: pd.DataFrame, truth: pd.DataFrame,
+                 info: dict) -> tuple[Any, dict]:
+    """Writes ``out/<preset>/tracks.csv`` and scores it: ``(MotResult, the preset's report entry)`` (the
+    public MOT summary, ``run`` = ``info``, ``velocity`` = :func:`velocity_errors`)."""
+    from harborwatch.eval.mot import mot_metrics, public_summary
+
+    (out / preset).mkdir(parents=True, exist_ok=True)
+    tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
+    res = mot_metrics(tracks, truth, name=preset, frames=range(info["frames"]))
+    return res, {**public_summary(res.summary), "run": info,
+                 "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed)}
+
+
+def write_report(out: Path, per: dict, results: list, settings: dict) -> dict:
+    """``out/table1.json`` and ``table1.md`` from the presets scored so far (``per``, their MOT ``results``
+    pooled into ``combined``); called after every preset, so a run that fails midway keeps what it scored."""
+    from harborwatch.eval.mot import pool, public_summary
+
+    report = {"presets": per, "combined": public_summary(pool(results)), "paper": PAPER, "settings": settings}
+    (out / "table1.json").write_text(json.dumps(report, indent=1) + "\n")
+    (out / "table1.md").write_text(markdown(report) + "\n")
     return report
 
 

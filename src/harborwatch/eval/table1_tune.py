@@ -173,8 +173,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0, box_
     camera-motion compensation.  The box calibration acts after NMS and the tracker reads boxes, scores and
     classes only, so this equals running the detector with that post-processing.  Writes ``out/table1.json``
     and ``table1.md`` like :func:`harborwatch.eval.table1.run_table1`."""
-    from harborwatch.eval.mot import mot_metrics, pool, public_summary
-    from harborwatch.eval.table1 import PAPER, markdown, track_scenario, velocity_errors
+    from harborwatch.eval.table1 import score_preset, track_scenario, write_report
     from harborwatch.io.sources import read_scenario_meta
 
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
@@ -191,18 +190,12 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0, box_
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params={"n_init": n_init})
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)
-        (out / preset).mkdir(exist_ok=True)
-        tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
-        res = mot_metrics(tracks, truth, name=preset, frames=range(n))
+        res, per[preset] = score_preset(out, preset, seed, tracks, truth, info)
         results.append(res)
-        per[preset] = {**public_summary(res.summary), "run": info,
-                       "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed)}
-    st = {**prior, "min_score": min_score, "box_scale": list(box_scale), "n_init": n_init, "complete": True,
-          "presets_done": list(per), "replayed_from": str(run_dir),
-          "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
-    report = {"presets": per, "combined": public_summary(pool(results)), "paper": PAPER, "settings": st}
-    (out / "table1.json").write_text(json.dumps(report, indent=1) + "\n")
-    (out / "table1.md").write_text(markdown(report) + "\n")
+        st = {**prior, "min_score": min_score, "box_scale": list(box_scale), "n_init": n_init,
+              "complete": len(per) == len(presets), "presets_done": list(per), "replayed_from": str(run_dir),
+              "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
+        report = write_report(out, per, results, st)
     return report
 
 

@@ -120,3 +120,18 @@ def test_failure_midway_keeps_the_presets_already_scored(model_report, tmp_path,
     assert table1.main(["--frames", "25", "--presets", "occlusion", "--scenarios", str(out),
                         "--out", str(tmp_path / "b"), "--quiet"]) == 1
     assert "requested" in capsys.readouterr().err
+
+
+def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
+    # the recorded detections through the same post-processing give the same tracks and counts
+    from harborwatch.eval import table1_tune
+
+    out, rep = model_report
+    st = rep["settings"]
+    again = table1_tune.replay_table1(out, out, tmp_path / "replay", seed=0, box_scale=(1.0, 1.0),
+                                      min_score=st["min_score"], n_init=table1.DEFAULT_TRACKER_PARAMS["model"]["n_init"],
+                                      presets=("occlusion",))
+    for key in ("tp", "fn", "fp", "idsw", "gt"):
+        assert again["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
+    saved = json.loads((tmp_path / "replay" / "table1.json").read_text())
+    assert saved["settings"]["complete"] and saved["settings"]["presets_done"] == ["occlusion"]

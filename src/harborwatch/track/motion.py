@@ -854,7 +854,7 @@ class CameraMotion:
         pred = self._last_step @ before                   # constant frame-to-frame motion
         keys = self.keyframes
         est, ok = self._estimate(gray, boxes, prev, before, pred)
-        if ok and self._steady >= 2 and self._departure(est, pred) > self.params.max_jump_px:
+        if ok and self._refused(est, pred):
             ok = False                                    # implausible jump: keep the prediction
             self.rejected += 1
         self._steady = self._steady + 1 if ok else 0
@@ -868,6 +868,11 @@ class CameraMotion:
         else:
             self._last_step = est @ np.linalg.inv(before)
         return est, ok
+
+    def _refused(self, est: np.ndarray, pred: np.ndarray) -> bool:
+        """Whether :meth:`step` refuses the estimate ``est`` as a jump from the constant-motion prediction
+        ``pred`` (once two estimates in a row succeeded)."""
+        return self._steady >= 2 and self._departure(est, pred) > self.params.max_jump_px
 
     def _departure(self, A: np.ndarray, B: np.ndarray) -> float:
         """Largest distance (full px) between the images of the frame's corners under ``A`` and ``B``."""
@@ -891,7 +896,7 @@ class CameraMotion:
             self._cur_from_key = A
             self.last_inliers = n
             out = A @ self._key_from_first
-            if self._steady >= 2 and self._departure(out, pred) > self.params.max_jump_px:
+            if self._refused(out, pred):
                 return out, True                          # step() refuses it: it must not enter the template
             self._accumulate(gray)
             if self.params.model == "tilted" and not self.params.tilt:
@@ -912,8 +917,9 @@ class CameraMotion:
         ok = step is not None
         cur_from_first = (step if ok else self._last_step) @ before
         self.last_inliers = n if ok else 0
+        carry = ok and not self._refused(cur_from_first, pred)   # a refused step must not warp the template over
         self._new_key(gray, boxes, cur_from_first,
-                      cur_from_first @ np.linalg.inv(self._key_from_first) if ok else None)
+                      cur_from_first @ np.linalg.inv(self._key_from_first) if carry else None)
         return cur_from_first, ok
 
 

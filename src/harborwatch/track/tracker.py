@@ -123,8 +123,6 @@ class Tracker:
         self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image
         self._cmc = CameraMotion(self.params.cmc)
         self._compensated = False
-        self._kalman_uncompensated = replace(self.params.kalman, accel_px=max(self.params.kalman.accel_px,
-                                                                              self.params.uncompensated_accel_px))
         self.frame_count = 0
         self.history: dict[int, dict[str, list]] = {}
         self._alloc(0)
@@ -273,7 +271,8 @@ class Tracker:
         boxes_ref = transform_boxes(det.boxes, self._ref_from_cur) if len(det) else np.zeros((0, 5))
 
         if len(self) and dt > 0:
-            kp = p.kalman if self._compensated else self._kalman_uncompensated
+            kp = p.kalman if self._compensated else replace(
+                p.kalman, accel_px=max(p.kalman.accel_px, p.uncompensated_accel_px))
             self.means, self.covs = kf.predict(self.means, self.covs, dt, kp,
                                                self.q_scale if p.adaptive_noise else None)
 

@@ -200,6 +200,7 @@ class Detector:
         self.input_name = inp[0].name
         self.height, self.width = int(shape[1]), int(shape[2])
         self.score_threshold = float(score_threshold)
+        self._blend_cache: dict = {}     # tiled inference: blend weights per image size
         self.nms_iou = float(nms_iou)
         self.min_area = int(min_area)
         if scale is None and tiles is not None:
@@ -268,42 +269,54 @@ class Detector:
         if (h, w) != (H, W):
             img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
         th, tw = self.height, self.width
-        ys, xs = self.tile_grid(h, w)
-        # blending weights: a ramp over 32 px from each tile edge that lies inside the image (overlaps are
-        # averaged with most weight on the tile further from its own border; borders of the image keep 1)
         acc = np.zeros((7, h, w), np.float32)
-        wsum = np.zeros((h, w), np.float32)
-        ramp = 32.0
-        for y in ys:
-            for x in xs:
-                tile = np.zeros((th, tw, 3), np.uint8)
-                crop = img[y:y + th, x:x + tw]
-                ch, cw = crop.shape[:2]
-                tile[:ch, :cw] = crop
-                out = self.session.run(None, {self.input_name: tile[None]})[0][0][:, :ch, :cw]
-                wy = np.ones(ch, np.float32)
-                wx = np.ones(cw, np.float32)
-                r = (np.arange(ch, dtype=np.float32) + 1) / ramp
-                if y > 0:
-                    wy = np.minimum(wy, r)
-                if y + ch < h:
-                    wy = np.minimum(wy, r[::-1])
-                r = (np.arange(cw, dtype=np.float32) + 1) / ramp
-                if x > 0:
-                    wx = np.minimum(wx, r)
-                if x + cw < w:
-                    wx = np.minimum(wx, r[::-1])
-                wt = np.clip(wy[:, None] * wx[None, :], 1e-3, 1.0)
-                acc[:, y:y + ch, x:x + cw] += out * wt
-                wsum[y:y + ch, x:x + cw] += wt
+        tiles, wsum = self._blend_weights(h, w)
+        for y, x, wt in tiles:
+            ch, cw = wt.shape
+            tile = np.zeros((th, tw, 3), np.uint8)
+            tile[:ch, :cw] = img[y:y + th, x:x + tw]
+            out = self.session.run(None, {self.input_name: tile[None]})[0][0][:, :ch, :cw]
+            acc[:, y:y + ch, x:x + cw] += out * wt
         acc /= wsum
         if self.fuse:
             # both scales: where the halved (letterboxed) map is more confident of foreground, take it
             small, _ = self._letterboxed(orig)
-            up = np.stack([cv2.resize(c, (w, h), interpolation=cv2.INTER_LINEAR) for c in small])
+            up = cv2.resize(np.ascontiguousarray(small.transpose(1, 2, 0)), (w, h),
+                            interpolation=cv2.INTER_LINEAR).transpose(2, 0, 1)
             take = (up[1] + up[2]) > (acc[1] + acc[2])
             acc = np.where(take[None], up, acc)
         return acc, s
+
+    def _blend_weights(self, h: int, w: int) -> tuple[list, np.ndarray]:
+        """Per tile of an (h, w) image ``(y, x, weights (ch, cw))`` and the weights' sum (h, w), made once per
+        size: a ramp over 32 px from each tile edge that lies inside the image (overlaps are averaged with most
+        weight on the tile further from its own border; borders of the image keep 1)."""
+        cache = self._blend_cache
+        if (h, w) not in cache:
+            th, tw = self.height, self.width
+            ys, xs = self.tile_grid(h, w)
+            ramp = 32.0
+            tiles, wsum = [], np.zeros((h, w), np.float32)
+            for y in ys:
+                for x in xs:
+                    ch, cw = min(th, h - y), min(tw, w - x)
+                    wy = np.ones(ch, np.float32)
+                    wx = np.ones(cw, np.float32)
+                    r = (np.arange(ch, dtype=np.float32) + 1) / ramp
+                    if y > 0:
+                        wy = np.minimum(wy, r)
+                    if y + ch < h:
+                        wy = np.minimum(wy, r[::-1])
+                    r = (np.arange(cw, dtype=np.float32) + 1) / ramp
+                    if x > 0:
+                        wx = np.minimum(wx, r)
+                    if x + cw < w:
+                        wx = np.minimum(wx, r[::-1])
+                    wt = np.clip(wy[:, None] * wx[None, :], 1e-3, 1.0)
+                    tiles.append((y, x, wt))
+                    wsum[y:y + ch, x:x + cw] += wt
+            cache[(h, w)] = (tiles, wsum)
+        return cache[(h, w)]
 
     def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         """(7, h, w) float32 network-scale probabilities of the image and the scale (network px per image

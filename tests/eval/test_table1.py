@@ -135,3 +135,17 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
         assert again["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
     saved = json.loads((tmp_path / "replay" / "table1.json").read_text())
     assert saved["settings"]["complete"] and saved["settings"]["presets_done"] == ["occlusion"]
+
+
+def test_cached_detections_equal_the_run_detections(model_report):
+    # table1_tune's cache: the same detector on the same frames gives the rows the run wrote, plus mask areas
+    from harborwatch.eval import table1_tune
+
+    out, rep = model_report
+    det = table1.load_detector(None, rep["settings"]["min_score"])
+    cached = table1_tune.cache_detections(out / "occlusion" / "scenario", det, progress=False)
+    written = pd.read_csv(out / "occlusion" / "detections.csv")
+    assert list(cached.columns[:-1]) == list(written.columns) and cached.columns[-1] == "area"
+    assert len(cached) == len(written) > 0 and (cached["area"] > 0).all()
+    np.testing.assert_allclose(cached[["cx", "cy", "length", "beam", "angle", "score"]].to_numpy(),
+                               written[["cx", "cy", "length", "beam", "angle", "score"]].to_numpy(), atol=1e-5)

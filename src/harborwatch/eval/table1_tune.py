@@ -88,9 +88,8 @@ def cache_detections(scenario_dir: Path, detector, progress: bool = True) -> pd.
     """Every frame of ``scenario_dir/video.mp4`` through ``detector``: :data:`CACHE_COLUMNS`."""
     from tqdm import tqdm
 
-    from harborwatch.eval.table1 import _video_frames
+    from harborwatch.eval.table1 import _detections_rows, _video_frames
     from harborwatch.io.sources import read_scenario_meta
-    from harborwatch.types import CLASSES
 
     meta = read_scenario_meta(scenario_dir)
     fps, n = float(meta["fps"]), int(meta["frames"])
@@ -100,9 +99,8 @@ def cache_detections(scenario_dir: Path, detector, progress: bool = True) -> pd.
         if img is None:
             raise ValueError(f"{scenario_dir}: video ends after {k} frames")
         d = detector(img)
-        for i in range(len(d)):
-            rows.append((k, k / fps, CLASSES[int(d.classes[i])], *map(float, d.boxes[i]), float(d.scores[i]),
-                         int(d.masks[i].sum()) if d.masks is not None else 0))
+        areas = [int(m.sum()) for m in d.masks] if d.masks is not None else [0] * len(d)
+        rows.extend((*r, a) for r, a in zip(_detections_rows(k, k / fps, d), areas))
     return pd.DataFrame(rows, columns=list(CACHE_COLUMNS))
 
 

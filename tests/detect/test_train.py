@@ -33,3 +33,59 @@ def test_bad_arguments_are_one_line_errors(args, msg, capsys):
     with pytest.raises(SystemExit) as e:
         main(args)
     assert e.value.code == 2 and msg in capsys.readouterr().err
+
+
+def test_shipped_detector_weights_load_back_into_the_network():
+    import onnx
+    import onnxruntime as ort
+    import torch
+
+    from harborwatch.detect.infer import DEFAULT_MODEL
+    from harborwatch.detect.model import ExportWrapper, VesselNet
+    from harborwatch.detect.train import load_exported_weights
+
+    x = np.random.default_rng(1).integers(0, 255, (1, 384, 640, 3), dtype=np.uint8)
+    sess = ort.InferenceSession(str(DEFAULT_MODEL), providers=["CPUExecutionProvider"])
+    ref = sess.run(None, {"image": x})[0]
+    n_file = sum(n.op_type == "Conv" for n in onnx.load(str(DEFAULT_MODEL)).graph.node)
+    for fine in (False, True):
+        net = VesselNet(fine=fine)
+        n = load_exported_weights(net, DEFAULT_MODEL)
+        n_net = sum(isinstance(m, torch.nn.Conv2d) for m in net.modules())
+        assert n == n_file
+        with torch.no_grad():
+            got = ExportWrapper(net.eval())(torch.from_numpy(x)).numpy()
+        if n == n_net:
+            # the architecture the file was exported from reproduces it
+            assert np.abs(got - ref).max() < 1e-4
+        else:
+            # a fine net from a 1/4-only file: the fine head starts at zero, so the outputs differ only by
+            # the 1/4 logits being upsampled in two steps instead of one
+            assert fine and n_net - n == 5 and np.abs(got - ref).mean() < 0.05
+
+
+def test_load_exported_weights_refuses_another_architecture_and_damaged_files(tmp_path):
+    from harborwatch.detect.infer import DEFAULT_MODEL
+    from harborwatch.detect.model import VesselNet
+    from harborwatch.detect.train import load_exported_weights
+
+    with pytest.raises(ValueError, match="shape|convolutions"):
+        load_exported_weights(VesselNet(width=0.5), DEFAULT_MODEL)
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(DEFAULT_MODEL.read_bytes()[:5000])
+    with pytest.raises(ValueError, match="cannot read"):
+        load_exported_weights(VesselNet(), bad)
+
+
+def test_frozen_batch_norms_keep_their_statistics():
+    import torch
+
+    from harborwatch.detect.model import VesselNet
+    from harborwatch.detect.train import _freeze_batch_norms
+
+    net = VesselNet().train()
+    _freeze_batch_norms(net)
+    before = net.ltd1[1].running_mean.clone()
+    net(torch.randn(2, 3, 64, 64) * 5 + 3)
+    assert torch.equal(net.ltd1[1].running_mean, before)
+    assert net.ltd1[1].weight.requires_grad

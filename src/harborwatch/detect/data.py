@@ -19,6 +19,7 @@ presets.  Training and held-out scenes use disjoint seed ranges (:data:`HELDOUT_
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Iterable, Optional
 
@@ -31,11 +32,14 @@ from ..types import CLASSES
 MODEL_W, MODEL_H = 640, 384
 #: Scene seeds at or above this are never used for training (held-out evaluation).
 HELDOUT_SEED0 = 100_000
+#: Training scene seeds start here: seeds below are the evaluation scenes of the presets (Table 1 at seed 0,
+#: detector tuning at seeds 1-2, TTC at seeds 0-4, ...), which training must never see.
+TRAIN_SEED0 = 1_000
 #: Preset -> probability of drawing it.
 PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion": 0.05, "moving-uav": 0.05,
                   "all-vs-all": 0.04, "angle": 0.04}
 
-__all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "Samples", "scene_list", "render_samples", "targets_from_labels",
+__all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "TRAIN_SEED0", "Samples", "scene_list", "render_samples", "targets_from_labels",
            "letterbox", "PRESET_WEIGHTS"]
 
 
@@ -56,12 +60,17 @@ class Samples:
 def scene_list(n: int, seed: int = 0, heldout: bool = False) -> list[tuple[str, int, dict]]:
     """``n`` scenes ``(preset, scene_seed, options)`` drawn deterministically from ``seed``.
 
-    Scene seeds are ``seed * 10007 + k`` (training) or ``HELDOUT_SEED0 + seed * 10007 + k`` (held out)."""
+    Scene seeds are ``TRAIN_SEED0 + seed * 10007 + k`` (training) or ``HELDOUT_SEED0 + seed * 10007 + k``
+    (held out); both stay clear of the preset seeds below :data:`TRAIN_SEED0` that the evaluations use.
+
+    >>> min(s for _, s, _ in scene_list(50, seed=0)) >= TRAIN_SEED0
+    True
+    """
     rng = np.random.default_rng([seed, 4242, int(heldout)])
     names = list(PRESET_WEIGHTS)
     p = np.array([PRESET_WEIGHTS[k] for k in names])
     out = []
-    base = (HELDOUT_SEED0 if heldout else 0) + seed * 10007
+    base = (HELDOUT_SEED0 if heldout else TRAIN_SEED0) + seed * 10007
     for k in range(n):
         preset = str(rng.choice(names, p=p / p.sum()))
         opts: dict = {}
@@ -134,14 +143,24 @@ def _render_scene(preset: str, seed: int, opts: dict, n_frames: int, rng: np.ran
 def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: int = 3, seed: int = 0,
                    progress: bool = True, full: bool = False) -> Samples | list:
     """Render every scene's frames; model-scale :class:`Samples`, or (``full=True``) a list of full-resolution
-    ``(image, labels, classes_by_id, (preset, seed, options, t))`` for evaluation."""
+    ``(image, labels, classes_by_id, (preset, seed, options, t))`` for evaluation.  A scene the simulator
+    cannot lay out (:class:`~harborwatch.sim.scenarios.ScenarioError`) is skipped with a warning."""
     from tqdm import tqdm
 
     scenes = list(scenes)
     rng = np.random.default_rng([seed, 99])
     images, sems, clss, frames, full_out = [], [], [], [], []
+    from ..sim.scenarios import ScenarioError
+
+    skipped = []
     for preset, s, opts in tqdm(scenes, desc="render scenes", disable=not progress, leave=False):
-        for sc, classes, t, f in _render_scene(preset, s, opts, frames_per_scene, rng):
+        try:
+            rendered = list(_render_scene(preset, s, opts, frames_per_scene, rng))
+        except ScenarioError as e:
+            # a drawn combination the simulator cannot lay out (e.g. too many collisions for the area)
+            skipped.append((preset, s, str(e)))
+            continue
+        for sc, classes, t, f in rendered:
             meta = (preset, s, opts, t)
             if full:
                 full_out.append((f.image, f.labels, classes, meta))
@@ -150,6 +169,9 @@ def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: in
             lab, _ = letterbox(f.labels, interpolation=cv2.INTER_NEAREST)
             sem, cls = targets_from_labels(lab, classes)
             images.append(img), sems.append(sem), clss.append(cls), frames.append(meta)
+    if skipped:
+        warnings.warn(f"{len(skipped)} of {len(scenes)} scenes could not be laid out and were skipped, "
+                      f"e.g. {skipped[0][0]} seed {skipped[0][1]}: {skipped[0][2]}", stacklevel=2)
     if full:
         return full_out
     return Samples(np.stack(images), np.stack(sems), np.stack(clss), frames)

@@ -1,12 +1,18 @@
 """The vessel segmentation network (torch; training and export only, never imported at run time).
 
-A Fast-SCNN-like net (Poudel et al. 2019) with one extra fusion step at 1/4 resolution, because the
+A Fast-SCNN-like net (Poudel et al. 2019) with extra fusion steps at 1/4 and 1/2 resolution, because the
 smallest craft are only a few pixels wide at the model's input scale:
 
 * learning to downsample: conv s2 (32) -> depthwise-separable s2 (48, kept as the 1/4 skip) -> s2 (64, 1/8);
 * global feature extractor: inverted-residual bottlenecks at 1/16 and 1/32, then pyramid pooling;
 * feature fusion at 1/8 (global features upsampled + the 1/8 skip), then at 1/4 (+ the 1/4 skip);
-* classifier: 7 channels at 1/4, upsampled bilinearly to the input size.
+* classifier: 7 channels at 1/4;
+* with ``fine=True`` (the default) a residual refinement at 1/2: the 1/4 features (projected to 24 channels,
+  upsampled) + the 1/2 skip, one 3x3 conv, and a second 7-channel head (zero-initialised)
+  whose logits are added to the 1/4 head's upsampled ones.  At the model's halved input a small craft is
+  3-5 px wide, one cell of the 1/4 grid: its interior / boundary split needs the finer grid.  In ONNX
+  Runtime it costs about as much as the rest of the decoder (within the timing noise of the whole net);
+* the logits upsampled bilinearly to the input size.
 
 Outputs per pixel: 3 logits ``background / vessel interior / vessel boundary`` (:data:`SEM_CHANNELS`) and
 4 class logits in the order of :data:`harborwatch.CLASSES`.  :class:`ExportWrapper` takes a
@@ -87,8 +93,9 @@ class PyramidPooling(nn.Module):
 class VesselNet(nn.Module):
     """Fast-SCNN-like segmentation net; ``forward`` (B, 3, H, W) normalised -> (B, 7, H, W) logits."""
 
-    def __init__(self, width: float = 1.0) -> None:
+    def __init__(self, width: float = 1.0, fine: bool = True) -> None:
         super().__init__()
+        self.fine = fine
         c = lambda n: max(8, int(round(n * width)))  # noqa: E731
         self.ltd1 = _cbr(3, c(32), 3, 2)
         self.ltd2 = DSConv(c(32), c(48), 2)
@@ -105,6 +112,14 @@ class VesselNet(nn.Module):
         self.fuse4_high = _cbr(c(96), c(64), 1, relu=False)
         self.refine = nn.Sequential(DSConv(c(64), c(64)), DSConv(c(64), c(64)))
         self.head = nn.Conv2d(c(64), len(SEM_CHANNELS) + N_CLASSES, 1)
+        if fine:
+            self.fine2_low = _cbr(c(32), c(24), 1, relu=False)
+            self.fine2_high = _cbr(c(64), c(24), 1, relu=False)     # projected at 1/4, then upsampled
+            self.fine2_refine = _cbr(c(24), c(24), 3)     # dense 3x3: cheaper to train here than DSConv
+            self.fine2_head = nn.Conv2d(c(24), len(SEM_CHANNELS) + N_CLASSES, 1)
+            # zero at the start: a net warm-started from a 1/4-only one begins with that one's outputs
+            nn.init.zeros_(self.fine2_head.weight)
+            nn.init.zeros_(self.fine2_head.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[2:]
@@ -116,7 +131,14 @@ class VesselNet(nn.Module):
         f8 = F.relu(self.fuse8_low(x8) + self.fuse8_high(g))
         f8 = F.interpolate(f8, size=x4.shape[2:], mode="bilinear", align_corners=False)
         f4 = F.relu(self.fuse4_low(x4) + self.fuse4_high(f8))
-        out = self.head(self.refine(f4))
+        r4 = self.refine(f4)
+        out = self.head(r4)
+        if self.fine:
+            size2 = x2.shape[2:]
+            f2 = F.relu(self.fine2_low(x2) + F.interpolate(self.fine2_high(r4), size=size2, mode="bilinear",
+                                                            align_corners=False))
+            out = (F.interpolate(out, size=size2, mode="bilinear", align_corners=False)
+                   + self.fine2_head(self.fine2_refine(f2)))
         return F.interpolate(out, size=(h, w), mode="bilinear", align_corners=False)
 
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..types import CLASSES
 
-__all__ = ["TrainConfig", "train", "export_onnx", "evaluate_detector", "main"]
+__all__ = ["TrainConfig", "train", "load_exported_weights", "export_onnx", "evaluate_detector", "main"]
 
 #: Loss weights of background / interior / boundary (the boundary band is rare and decides the split).
 SEM_WEIGHTS = (1.0, 1.0, 2.5)
@@ -62,9 +62,83 @@ class TrainConfig:
     checkpoint: Optional[str] = None
     init: Optional[str] = None
     cache: Optional[str] = None
+    freeze_bn: bool = False
 
 
 # ------------------------------------------------------------------------------------------------ training
+def load_exported_weights(net, onnx_path: str | Path) -> int:
+    """Load the weights of a shipped ``detector.onnx`` into ``net`` (a :class:`VesselNet`); returns how many
+    convolutions were loaded.
+
+    The exporter folds each batch norm into its convolution, so every conv of ``net`` gets the folded weight
+    and its batch norm becomes the identity plus the folded bias (running mean 0, variance 1 - eps, scale 1).
+    Train such a net with frozen batch norms (:attr:`TrainConfig.freeze_bn`): batch statistics would undo the
+    folding.  Convolutions are matched in the order they run (the ONNX graph keeps the trace order); layers
+    that ``net`` has and the file lacks (the ``fine2_*`` refinement of a 1/4-only model) keep their
+    initialisation.  Raises ``ValueError`` when the shapes do not line up (another architecture)."""
+    import onnx
+    import torch
+    from onnx import numpy_helper
+    from torch import nn
+
+    from .model import ExportWrapper
+
+    try:
+        model = onnx.load(str(onnx_path))
+    except Exception as e:  # noqa: BLE001 - a damaged file: say which and why
+        raise ValueError(f"cannot read {onnx_path}: {e}") from e
+    inits = {t.name: numpy_helper.to_array(t) for t in model.graph.initializer}
+    onnx_convs = [(inits[n.input[1]], inits[n.input[2]] if len(n.input) > 2 else None)
+                  for n in model.graph.node if n.op_type == "Conv"]
+    order: list[tuple[str, nn.Conv2d]] = []
+    names = {m: k for k, m in net.named_modules()}
+    hooks = [m.register_forward_hook(lambda mod, _i, _o: order.append((names[mod], mod)))
+             for m in net.modules() if isinstance(m, nn.Conv2d)]
+    was_training = net.training
+    net.eval()
+    with torch.no_grad():
+        ExportWrapper(net)(torch.zeros(1, 64, 64, 3, dtype=torch.uint8))
+    for h in hooks:
+        h.remove()
+    convs = order
+    if len(convs) != len(onnx_convs):
+        convs = [(k, m) for k, m in order if not k.startswith("fine2_")]   # a file without the 1/2 refinement
+    if len(convs) != len(onnx_convs):
+        raise ValueError(f"{onnx_path}: {len(onnx_convs)} convolutions, the network has {len(order)}")
+    bn_of = {}
+    for k, m in net.named_modules():
+        if isinstance(m, nn.Sequential) and len(m) >= 2 and isinstance(m[0], nn.Conv2d) \
+                and isinstance(m[1], nn.BatchNorm2d):
+            bn_of[m[0]] = m[1]
+    with torch.no_grad():
+        for (k, conv), (w, b) in zip(convs, onnx_convs):
+            if tuple(conv.weight.shape) != w.shape:
+                raise ValueError(f"{onnx_path}: conv {k} has shape {tuple(conv.weight.shape)}, the file {w.shape}")
+            conv.weight.copy_(torch.from_numpy(w))
+            bias = torch.zeros(w.shape[0]) if b is None else torch.from_numpy(b)
+            bn = bn_of.get(conv)
+            if bn is not None:
+                bn.weight.fill_(1.0)
+                bn.bias.copy_(bias)
+                bn.running_mean.zero_()
+                bn.running_var.fill_(1.0 - bn.eps)
+            elif conv.bias is not None:
+                conv.bias.copy_(bias)
+            else:
+                raise ValueError(f"{onnx_path}: conv {k} has a bias in the file but none in the network")
+    net.train(was_training)
+    return len(convs)
+
+
+def _freeze_batch_norms(net) -> None:
+    """Batch norms use (and keep) their running statistics; their scale and shift still learn."""
+    from torch import nn
+
+    for m in net.modules():
+        if isinstance(m, nn.BatchNorm2d):
+            m.eval()
+
+
 def one_cycle_lr(max_lr: float, progress: float, warmup: float = 0.1) -> float:
     """Learning rate at ``progress`` in [0, 1]: linear warm-up from max_lr/25 over ``warmup``, then cosine to
     ~0.
@@ -91,12 +165,16 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng([cfg.seed, 1234])
     net = VesselNet()
-    if cfg.init:
+    if cfg.init and str(cfg.init).endswith(".onnx"):
+        load_exported_weights(net, cfg.init)
+    elif cfg.init:
         net.load_state_dict(torch.load(cfg.init, map_location="cpu"))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=1e-5)
     w = torch.tensor(SEM_WEIGHTS, dtype=torch.float32)
     cw = torch.tensor(CLASS_PIXEL_WEIGHTS, dtype=torch.float32)
     net.train()
+    if cfg.freeze_bn:
+        _freeze_batch_norms(net)
     t0 = time.time()
     losses, steps_done = [], 0
     bar = tqdm(range(cfg.steps), desc="train", disable=not progress)
@@ -340,7 +418,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--no-card", action="store_true", help="do not write the model card")
     ap.add_argument("--p-vessel", type=float, default=d.p_vessel, help="share of crops centred on a vessel")
     ap.add_argument("--checkpoint", default=None, help="save the torch state_dict here (to continue training)")
-    ap.add_argument("--init", default=None, help="start from this torch state_dict instead of random weights")
+    ap.add_argument("--init", default=None, help="start from this torch state_dict (.pt) or shipped detector "
+                                                 "(.onnx, batch norms folded: implies --freeze-bn)")
+    ap.add_argument("--freeze-bn", action="store_true", help="keep batch-norm statistics fixed while training")
     ap.add_argument("--cache", default=None, help="npz of the rendered training samples: read if present, "
                                                   "else written (same --scenes/--seed/--frames-per-scene)")
 
@@ -362,7 +442,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                        heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
                        threads=args.threads, card=not args.no_card, p_vessel=args.p_vessel,
-                       checkpoint=args.checkpoint, init=args.init, cache=args.cache)
+                       checkpoint=args.checkpoint, init=args.init, cache=args.cache,
+                       freeze_bn=bool(args.freeze_bn or (args.init and str(args.init).endswith(".onnx"))))
 
 
 def main(argv: Optional[list[str]] = None, prog: str = "python -m harborwatch.detect.train") -> int:

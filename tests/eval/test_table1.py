@@ -128,13 +128,34 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
 
     out, rep = model_report
     st = rep["settings"]
-    again = table1_tune.replay_table1(out, out, tmp_path / "replay", seed=0, box_scale=(1.0, 1.0),
+    assert st["box_scale"] == list(table1.load_detector(None, st["min_score"]).box_scale)
+    again = table1_tune.replay_table1(out, out, tmp_path / "replay", seed=0, box_scale=st["box_scale"],
                                       min_score=st["min_score"], n_init=table1.DEFAULT_TRACKER_PARAMS["model"]["n_init"],
                                       presets=("occlusion",))
     for key in ("tp", "fn", "fp", "idsw", "gt"):
         assert again["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
     saved = json.loads((tmp_path / "replay" / "table1.json").read_text())
     assert saved["settings"]["complete"] and saved["settings"]["presets_done"] == ["occlusion"]
+    # raw boxes asked of calibrated detections: they are un-scaled, so the counts change
+    raw = table1_tune.replay_table1(out, out, tmp_path / "raw", seed=0, box_scale=(1.0, 1.0),
+                                    min_score=st["min_score"], n_init=table1.DEFAULT_TRACKER_PARAMS["model"]["n_init"],
+                                    presets=("occlusion",))
+    assert raw["settings"]["box_scale"] == [1.0, 1.0]
+    assert (raw["presets"]["occlusion"]["tp"], raw["presets"]["occlusion"]["fp"]) != \
+        (rep["presets"]["occlusion"]["tp"], rep["presets"]["occlusion"]["fp"])
+
+
+def test_replay_refuses_a_run_that_does_not_record_its_box_calibration(model_report, tmp_path):
+    from harborwatch.eval import table1_tune
+
+    out, rep = model_report
+    old = tmp_path / "old"
+    old.mkdir()
+    settings = {k: v for k, v in rep["settings"].items() if k != "box_scale"}
+    (old / "table1.json").write_text(json.dumps({"settings": settings}))
+    with pytest.raises(ValueError, match="box calibration"):
+        table1_tune.replay_table1(old, out, tmp_path / "r", seed=0, min_score=rep["settings"]["min_score"],
+                                  presets=("occlusion",))
 
 
 def test_cached_detections_equal_the_run_detections(model_report):

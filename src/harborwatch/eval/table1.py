@@ -349,6 +349,9 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
                 "tracker_params": tparams}
     if det_fn is not None:
         settings["detector_model"] = str(getattr(det_fn, "path", type(det_fn).__name__))
+        if getattr(det_fn, "box_scale", None) is not None:
+            # the (length, beam) calibration already in detections.csv: a replay must know it
+            settings["box_scale"] = [float(v) for v in det_fn.box_scale]
         if detector_options:
             settings["detector_options"] = {k: (list(v) if isinstance(v, tuple) else v)
                                             for k, v in detector_options.items()}

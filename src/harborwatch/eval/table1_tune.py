@@ -23,7 +23,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 import pandas as pd
@@ -164,19 +164,30 @@ def pooled(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0, box_scale=(1.0, 1.0),
-                  min_score: float = 0.65, n_init: int = 3, presets: Sequence[str] = PRESETS) -> dict:
+                  min_score: float = 0.65, n_init: int = 3, presets: Sequence[str] = PRESETS,
+                  recorded_box_scale: Optional[Sequence[float]] = None) -> dict:
     """Table 1 from the detections of an earlier ``table1 --detector model`` run (``run_dir/<preset>/
-    detections.csv``, raw boxes, its score threshold) with other post-processing (``box_scale``, a higher
+    detections.csv`` at its score threshold) with other post-processing (``box_scale``, a higher
     ``min_score``, ``n_init``), the scenarios from ``scenarios/<preset>/scenario``, the frames still feeding
     camera-motion compensation.  The box calibration acts after NMS and the tracker reads boxes, scores and
-    classes only, so this equals running the detector with that post-processing.  Writes ``out/table1.json``
-    and ``table1.md`` like :func:`harborwatch.eval.table1.run_table1`."""
+    classes only, so this equals running the detector with that post-processing.
+
+    ``box_scale`` is the calibration the replayed boxes end with: the recorded boxes already carry the run's
+    own (``settings.box_scale``, or ``recorded_box_scale`` for runs that did not record it; ``ValueError`` when
+    neither says), so they are scaled by the ratio (exact while the beam factor does not exceed the length
+    factor, so that no box turns its long side).  Writes ``out/table1.json`` and ``table1.md`` like
+    :func:`harborwatch.eval.table1.run_table1`."""
     from harborwatch.eval.table1 import score_preset, track_scenario, write_report
     from harborwatch.io.sources import read_scenario_meta
 
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
     if prior.get("detector") != "model" or float(prior["min_score"]) > min_score or prior.get("seed") != seed:
         raise ValueError(f"{run_dir}: not a model run at seed {seed} with min score <= {min_score}")
+    recorded = prior.get("box_scale") if recorded_box_scale is None else recorded_box_scale
+    if recorded is None:
+        raise ValueError(f"{run_dir}: its settings do not record the box calibration of its detections; "
+                         "pass recorded_box_scale (1, 1 for raw boxes)")
+    relative = (float(box_scale[0]) / float(recorded[0]), float(box_scale[1]) / float(recorded[1]))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, per = [], {}
@@ -184,13 +195,13 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0, box_
         sdir = Path(scenarios) / preset / "scenario"
         n = int(read_scenario_meta(sdir)["frames"])
         dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
-        rep = Replay(dets, n, min_score, 0, box_scale)
+        rep = Replay(dets, n, min_score, 0, relative)
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params={"n_init": n_init})
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)
         res, per[preset] = score_preset(out, preset, seed, tracks, truth, info)
         results.append(res)
-        st = {**prior, "min_score": min_score, "box_scale": list(box_scale), "n_init": n_init,
+        st = {**prior, "min_score": min_score, "box_scale": [float(v) for v in box_scale], "n_init": n_init,
               "complete": len(per) == len(presets), "presets_done": list(per), "replayed_from": str(run_dir),
               "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
         report = write_report(out, per, results, st)

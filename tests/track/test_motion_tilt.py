@@ -215,3 +215,23 @@ def test_fit_tilt_weighed_by_structure_tensors():
     p1, r1, _ = fit_tilt(weighed, w, h, fov)
     assert np.degrees(p1) == pytest.approx(8.0, abs=0.3) and np.degrees(r1) == pytest.approx(-4.0, abs=0.3)
     assert max(abs(np.degrees(p0) - 8.0), abs(np.degrees(r0) + 4.0)) > 0.6
+
+
+def test_structure_tensors_equal_whole_image_filters_also_at_the_borders():
+    # the per-point patches must give what Scharr + box filters over the whole image give (OpenCV's
+    # reflected borders included), for points inside, on and outside the image edges
+    import cv2
+
+    rng = np.random.default_rng(5)
+    img = cv2.GaussianBlur(rng.integers(0, 255, (90, 130)).astype(np.uint8), (0, 0), 1.2)
+    pts = np.concatenate([rng.uniform(-4, 134, (60, 2)), [[0, 0], [129, 89], [2, 45], [64, 88.6]]])
+    for window in (5, 15):
+        r = window // 2
+        g = img.astype(np.float32)
+        gx = cv2.Scharr(g, cv2.CV_32F, 1, 0) / 32.0
+        gy = cv2.Scharr(g, cv2.CV_32F, 0, 1) / 32.0
+        xs = np.clip(np.round(pts[:, 0]).astype(int), r, 129 - r)
+        ys = np.clip(np.round(pts[:, 1]).astype(int), r, 89 - r)
+        box = lambda a: cv2.boxFilter(a, -1, (window, window), normalize=False)[ys, xs]  # noqa: E731
+        want = np.stack([box(gx * gx), box(gx * gy), box(gx * gy), box(gy * gy)], 1).reshape(-1, 2, 2)
+        np.testing.assert_allclose(structure_tensors(img, pts, window), want, rtol=1e-5, atol=1e-3)

@@ -312,19 +312,32 @@ def structure_tensors(img: np.ndarray, pts: np.ndarray, window: int) -> np.ndarr
     >>> G = structure_tensors(img, np.array([[20.0, 20.0]]), 9)[0]; bool(G[0, 0] > 0 and G[1, 1] == 0)
     True
     """
-    g = img.astype(np.float32)
-    gx = cv2.Scharr(g, cv2.CV_32F, 1, 0) / 32.0
-    gy = cv2.Scharr(g, cv2.CV_32F, 0, 1) / 32.0
-    h, w = g.shape
+    img = np.asarray(img)
+    h, w = img.shape[:2]
     r = window // 2
     pts = np.asarray(pts, np.float64).reshape(-1, 2)
     xs = np.clip(np.round(pts[:, 0]).astype(int), r, w - 1 - r)
     ys = np.clip(np.round(pts[:, 1]).astype(int), r, h - 1 - r)
-    k = (2 * r + 1, 2 * r + 1)
+    # only the (window + 2)^2 patches around the points, borders reflected like cv2.Scharr's default
+    # (BORDER_REFLECT_101): a few hundred points need ~5 % of a whole-image filter's pixels
+    off = np.arange(-r - 1, r + 2)
+
+    def reflect(i: np.ndarray, n: int) -> np.ndarray:
+        i = np.abs(i)
+        return np.where(i > n - 1, 2 * (n - 1) - i, i)
+
+    yy = reflect(ys[:, None] + off[None, :], h)
+    xx = reflect(xs[:, None] + off[None, :], w)
+    g = img[yy[:, :, None], xx[:, None, :]].astype(np.float32)          # (P, window + 2, window + 2)
+    # Scharr: smoothing (3, 10, 3) across, central difference along; / 32 as before
+    dx = g[:, :, 2:] - g[:, :, :-2]
+    gx = (3.0 * (dx[:, :-2] + dx[:, 2:]) + 10.0 * dx[:, 1:-1]) / 32.0
+    dy = g[:, 2:, :] - g[:, :-2, :]
+    gy = (3.0 * (dy[:, :, :-2] + dy[:, :, 2:]) + 10.0 * dy[:, :, 1:-1]) / 32.0
     out = np.empty((len(pts), 2, 2))
-    out[:, 0, 0] = cv2.boxFilter(gx * gx, -1, k, normalize=False)[ys, xs]
-    out[:, 0, 1] = out[:, 1, 0] = cv2.boxFilter(gx * gy, -1, k, normalize=False)[ys, xs]
-    out[:, 1, 1] = cv2.boxFilter(gy * gy, -1, k, normalize=False)[ys, xs]
+    out[:, 0, 0] = np.einsum("pij,pij->p", gx, gx)
+    out[:, 0, 1] = out[:, 1, 0] = np.einsum("pij,pij->p", gx, gy)
+    out[:, 1, 1] = np.einsum("pij,pij->p", gy, gy)
     return out
 
 

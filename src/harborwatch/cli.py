@@ -192,21 +192,21 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
         if name == "model":
             from .detect import Detector, ModelError
 
-            from .eval.table1 import DEFAULT_MIN_SCORE, DEFAULT_TRACKER_PARAMS
+            from .eval.table1 import tracker_defaults
 
-            # the operating point chosen for the learned model on held-out scenes (eval.table1_tune)
-            min_score, tracker_params = DEFAULT_MIN_SCORE["model"], DEFAULT_TRACKER_PARAMS["model"]
+            # the model's own operating point, chosen on held-out scenes (eval.table1_tune --calibrate)
             try:
-                det = Detector(score_threshold=min_score)
+                det = Detector()
             except ModelError as e:
                 raise CliError(str(e)) from None
+            min_score, tracker_params = det.score_threshold, tracker_defaults(det)
             label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
         else:
-            from .eval.table1 import DEFAULT_MIN_SCORE, DEFAULT_TRACKER_PARAMS
+            from .eval.table1 import DEFAULT_MIN_SCORE
 
             # hulls: the true outline moved by the box noise, as a mask detector gives (TTC on hulls, not boxes);
             # min_score 0.5: the tracker evaluation's setting (eval.table1); drops most clutter false positives
-            min_score, tracker_params = DEFAULT_MIN_SCORE["noise"], DEFAULT_TRACKER_PARAMS["noise"]
+            min_score, tracker_params = DEFAULT_MIN_SCORE["noise"], {}
             det = TruthNoiseDetector(source.name, seed=seed, hulls=hulls)
             label, hud_label = TRUTH_NOISE_LABEL, "truth-noise (simulated from ground truth, not a learned detector)"
         out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"

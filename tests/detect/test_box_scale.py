@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from harborwatch.detect import Detector
-from harborwatch.detect.infer import BOX_SCALE, scale_boxes
+from harborwatch.detect.infer import scale_boxes
 
 
 def test_scale_boxes_keeps_centres_and_convention():
@@ -26,11 +26,13 @@ def test_detector_applies_the_calibration_after_nms():
 
     image = render_samples([("static-2", HELDOUT_SEED0 + 90_004, {})], frames_per_scene=1, seed=3,
                            progress=False, full=True)[0][0]
-    raw, cal = Detector(box_scale=(1.0, 1.0))(image), Detector()(image)
+    calibrated = Detector()
+    assert calibrated.box_scale == calibrated.calibration["box_scale"] != (1.0, 1.0)   # the shipped file's own
+    raw, cal = Detector(box_scale=(1.0, 1.0))(image), calibrated(image)
     assert len(raw) == len(cal) > 0
     assert np.array_equal(raw.scores, cal.scores) and np.array_equal(raw.classes, cal.classes)
     assert all(np.array_equal(a, b) for a, b in zip(raw.masks, cal.masks))
-    expect, _ = scale_boxes(raw.boxes, None, BOX_SCALE)
+    expect, _ = scale_boxes(raw.boxes, None, calibrated.box_scale)
     assert np.allclose(cal.boxes, expect)
     with pytest.raises(ValueError, match="box_scale"):
         Detector(box_scale=(1.0, 0.0))

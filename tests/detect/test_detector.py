@@ -23,9 +23,14 @@ FRESH = [("random", HELDOUT_SEED0 + 90_001, {"harbor": "marina", "moored": 6, "v
          ("static-2", HELDOUT_SEED0 + 90_003, {})]
 
 
+#: The score threshold the bounds were measured at (the model's calibrated operating point is tuned for
+#: tracking, where a higher threshold pays; see models/detector.md).
+MEASURED_AT = 0.65
+
+
 @pytest.fixture(scope="module")
 def det():
-    return Detector()
+    return Detector(score_threshold=MEASURED_AT)
 
 
 def test_shipped_model_is_small_and_documented():

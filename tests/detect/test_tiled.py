@@ -12,7 +12,6 @@ import pytest
 from harborwatch import Detections
 from harborwatch.detect import Detector
 from harborwatch.detect.data import HELDOUT_SEED0, render_samples
-from harborwatch.detect.infer import BOX_SCALE, BOX_SCALE_TILED
 from harborwatch.detect.train import evaluate_detector
 
 SMALL_SCENE = ("random", HELDOUT_SEED0 + 90_005, {"harbor": "open", "vessels": 8, "gsd": 0.45})
@@ -50,7 +49,7 @@ def test_tiled_output_contract(frames, tiled):
     probs, s = tiled.probabilities(image[:500, :700])                  # 2 x 2 tiles, averaged overlaps
     assert probs.shape == (7, 500, 700) and s == 1.0 and np.isfinite(probs).all()
     np.testing.assert_allclose(probs[:3].sum(0), 1.0, atol=1e-4)      # averaged softmaxes stay normalised
-    assert tiled.box_scale == BOX_SCALE_TILED and Detector().box_scale == BOX_SCALE
+    assert tiled.box_scale == tiled.calibration["box_scale_tiled"] and Detector().box_scale == tiled.calibration["box_scale"]
     assert len(tiled(np.zeros((720, 1280, 3), np.uint8))) == 0
 
 

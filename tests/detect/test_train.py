@@ -61,7 +61,8 @@ def test_shipped_detector_weights_load_back_into_the_network():
         else:
             # a fine net from a 1/4-only file: the fine head starts at zero, so the outputs differ only by
             # the 1/4 logits being upsampled in two steps instead of one
-            assert fine and n_net - n == 5 and np.abs(got - ref).mean() < 0.05
+            n_fine = sum(isinstance(m, torch.nn.Conv2d) for k, m in net.named_modules() if k.startswith("fine2_"))
+            assert fine and n_net - n == n_fine > 0 and np.abs(got - ref).mean() < 0.05
 
 
 def test_load_exported_weights_refuses_another_architecture_and_damaged_files(tmp_path):

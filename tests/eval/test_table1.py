@@ -61,7 +61,11 @@ def test_model_detector_report_is_well_formed(model_report):
     saved = json.loads((out / "table1.json").read_text())
     st = saved["settings"]
     assert st["detector"] == "model" and st["complete"] is True and st["presets_done"] == ["occlusion"]
-    assert st["min_score"] == table1.DEFAULT_MIN_SCORE["model"]           # the detector's own threshold
+    from harborwatch.detect import Detector
+
+    shipped = Detector()
+    assert st["min_score"] == shipped.score_threshold == shipped.calibration["score_threshold"]  # the model's own
+    assert st["tracker_params"] == {"n_init": shipped.calibration["n_init"]}
     assert st["detector_model"].endswith("detector.onnx") and st["detector_ms_median"] > 0
     s = saved["presets"]["occlusion"]
     assert s["run"]["detector"] == "model" and s["run"]["frames"] == 20 and s["run"]["detector_ms_median"] > 0
@@ -130,7 +134,7 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
     st = rep["settings"]
     assert st["box_scale"] == list(table1.load_detector(None, st["min_score"]).box_scale)
     again = table1_tune.replay_table1(out, out, tmp_path / "replay", seed=0, box_scale=st["box_scale"],
-                                      min_score=st["min_score"], n_init=table1.DEFAULT_TRACKER_PARAMS["model"]["n_init"],
+                                      min_score=st["min_score"], n_init=st["tracker_params"]["n_init"],
                                       presets=("occlusion",))
     for key in ("tp", "fn", "fp", "idsw", "gt"):
         assert again["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
@@ -138,7 +142,7 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
     assert saved["settings"]["complete"] and saved["settings"]["presets_done"] == ["occlusion"]
     # raw boxes asked of calibrated detections: they are un-scaled, so the counts change
     raw = table1_tune.replay_table1(out, out, tmp_path / "raw", seed=0, box_scale=(1.0, 1.0),
-                                    min_score=st["min_score"], n_init=table1.DEFAULT_TRACKER_PARAMS["model"]["n_init"],
+                                    min_score=st["min_score"], n_init=st["tracker_params"]["n_init"],
                                     presets=("occlusion",))
     assert raw["settings"]["box_scale"] == [1.0, 1.0]
     assert (raw["presets"]["occlusion"]["tp"], raw["presets"]["occlusion"]["fp"]) != \

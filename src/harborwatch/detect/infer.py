@@ -25,10 +25,14 @@ Steps per frame (H x W x 3 uint8 BGR, any size):
 5. per instance: score = mean foreground probability, class = the largest summed class probability,
    box + hull by rotating calipers (:func:`harborwatch.geometry.box_from_mask`); instances below
    ``min_area`` px are dropped; rotated NMS at ``nms_iou`` (0.1, the paper's) and ``score_threshold``;
-6. box calibration (``box_scale``, :data:`BOX_SCALE`): the network's foreground bleeds a few px past the
-   hull on every side, so each kept box's length and beam are multiplied by fixed factors (about its centre;
-   the hull is moved with it, the mask is left as segmented).  The factors were fitted on held-out scenes
-   (seeds other than the Table 1 ones; ``harborwatch.eval.table1_tune``); ``box_scale=(1, 1)`` turns it off.
+6. box calibration (``box_scale``): the network's foreground bleeds a few px past the hull on every side, so
+   each kept box's length and beam are multiplied by fixed factors (about its centre; the hull is moved
+   with it, the mask is left as segmented).
+
+The factors, the score threshold and the tracker's ``n_init`` for this model's detections are the model's
+own operating point, chosen on held-out scenes (seeds other than the Table 1 ones; ``python -m
+harborwatch.eval.table1_tune --calibrate``) and stored in the ONNX file (:mod:`harborwatch.detect.calibration`);
+``Detector.calibration`` holds it, explicit arguments override it, ``box_scale=(1, 1)`` gives the raw boxes.
 """
 
 from __future__ import annotations
@@ -42,21 +46,16 @@ import numpy as np
 from scipy import ndimage
 
 from ..geometry import box_from_mask, rotated_nms
+from .calibration import FALLBACK_SCORE_THRESHOLD, read_calibration
 from ..types import Detections
 
 #: The shipped model.
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.onnx"
 
-#: (length, beam) factors applied to every box of the shipped model (post-processing step 6; models/detector.md).
-BOX_SCALE: tuple[float, float] = (1.025, 0.7)
+#: Minimum instance mask area, image px, of a model whose calibration does not set one.
+MIN_AREA = 12
 
-#: The same for tiled inference (``Detector(scale=...)``): fitted at ``scale=1`` (full resolution, where the
-#: foreground's bleed of a few network px is half as many image px) on the held-out Table 1 presets (seeds 1, 2;
-#: models/detector.md, "Tiled full-resolution inference"), used as the default for any ``scale``.
-BOX_SCALE_TILED: tuple[float, float] = (0.925, 0.8)
-
-__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "BOX_SCALE", "BOX_SCALE_TILED",
-           "scale_boxes"]
+__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes"]
 
 
 class ModelError(RuntimeError):
@@ -155,11 +154,15 @@ class Detector:
     """Learned vessel detector (instance segmentation -> rotated boxes), ONNX Runtime on the CPU.
 
     ``model``: path of an ONNX file (default: the shipped ``models/detector.onnx``); ``threads``: ONNX
-    Runtime intra-op threads; ``score_threshold``: minimum instance score (mean foreground probability);
-    ``nms_iou``: rotated NMS IoU threshold; ``min_area``: minimum instance mask area in image px;
-    ``box_scale``: (length, beam) factors of the box calibration (default :data:`BOX_SCALE`, fitted for the
-    shipped model; ``(1, 1)``: the raw rotating-calipers boxes of the masks; default with ``scale``:
-    :data:`BOX_SCALE_TILED`).  ``scale``: None (default) letterboxes the whole frame into one network input
+    Runtime intra-op threads; ``score_threshold``: minimum instance score (mean foreground probability;
+    default: the model's calibration, else
+    :data:`~harborwatch.detect.calibration.FALLBACK_SCORE_THRESHOLD`);
+    ``nms_iou``: rotated NMS IoU threshold; ``min_area``: minimum instance mask area in image px (default:
+    the model's calibration, else :data:`MIN_AREA`);
+    ``box_scale``: (length, beam) factors of the box calibration (default: the model's calibration,
+    ``box_scale`` or with ``scale`` ``box_scale_tiled``; else ``(1, 1)``, the raw rotating-calipers boxes).
+    ``calibration``: the operating point read from the file (:mod:`harborwatch.detect.calibration`; ``{}``
+    when it has none), e.g. its ``n_init`` for the tracker.  ``scale``: None (default) letterboxes the whole frame into one network input
     (1280 x 720 is halved); a factor in [0.05, 4] runs the network on overlapping tiles of the frame resized
     by it (1.0 = full resolution, ~6x the network time for 1280 x 720); ``tiles``: (columns, rows) of that
     grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when ``scale`` is None);
@@ -171,7 +174,7 @@ class Detector:
     """
 
     def __init__(self, model: Union[str, os.PathLike, None] = None, threads: int = 2,
-                 score_threshold: float = 0.65, nms_iou: float = 0.1, min_area: int = 12,
+                 score_threshold: Optional[float] = None, nms_iou: float = 0.1, min_area: Optional[int] = None,
                  box_scale: Optional[tuple[float, float]] = None, scale: Optional[float] = None,
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False) -> None:
         path = Path(model) if model is not None else DEFAULT_MODEL
@@ -196,13 +199,19 @@ class Detector:
                 or len(oshape) != 4 or oshape[1] != 7):
             raise ModelError(f"detector model {path} is not a vessel segmenter (expected one (1, H, W, 3) uint8 "
                              f"input and one (1, 7, H, W) output)")
+        try:
+            self.calibration = read_calibration(self.session)
+        except ValueError as e:
+            raise ModelError(f"detector model {path} carries a damaged calibration: {e}") from None
         self.path = path
         self.input_name = inp[0].name
         self.height, self.width = int(shape[1]), int(shape[2])
+        if score_threshold is None:
+            score_threshold = self.calibration.get("score_threshold", FALLBACK_SCORE_THRESHOLD)
         self.score_threshold = float(score_threshold)
         self._blend_cache: dict = {}     # tiled inference: blend weights per image size
         self.nms_iou = float(nms_iou)
-        self.min_area = int(min_area)
+        self.min_area = int(self.calibration.get("min_area", MIN_AREA) if min_area is None else min_area)
         if scale is None and tiles is not None:
             scale = 1.0
         if scale is not None:
@@ -229,7 +238,7 @@ class Detector:
         self.scale = scale
         self.tiles = tiles
         self.fuse = bool(fuse)
-        default_bs = BOX_SCALE if scale is None else BOX_SCALE_TILED
+        default_bs = self.calibration.get("box_scale" if scale is None else "box_scale_tiled", (1.0, 1.0))
         bs = tuple(float(v) for v in (default_bs if box_scale is None else box_scale))
         if len(bs) != 2 or not all(np.isfinite(v) and v > 0 for v in bs):
             raise ValueError(f"box_scale must be two positive factors (length, beam), got {box_scale!r}")

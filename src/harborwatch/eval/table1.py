@@ -64,13 +64,10 @@ PAPER: dict[str, dict[str, float]] = {
 }
 
 DETECTORS: tuple[str, ...] = ("noise", "model")
-#: ``--min-score`` when none is given: the tracker's threshold for the noisy truth; for the learned model the
-#: detector threshold that gave the best pooled MOTA on held-out scenes (presets at seeds 1 and 2, never the
-#: Table 1 seed 0: ``python -m harborwatch.eval.table1_tune``; the model card's detection-F1 choice is 0.65).
-DEFAULT_MIN_SCORE: dict[str, float] = {"noise": 0.5, "model": 0.8}
-#: Tracker parameters per detector on top of the tracker's defaults (``--n-init`` overrides n_init): the
-#: learned model's false positives flicker, so a track is confirmed after 5 hits (chosen with the threshold).
-DEFAULT_TRACKER_PARAMS: dict[str, dict] = {"noise": {}, "model": {"n_init": 5}}
+#: ``--min-score`` when none is given, for the noisy truth (the tracker's threshold).  The learned model's comes
+#: from its own file: the operating point chosen on held-out scenes (presets at seeds 1 and 2, never the Table 1
+#: seed 0: ``python -m harborwatch.eval.table1_tune --calibrate``; :mod:`harborwatch.detect.calibration`).
+DEFAULT_MIN_SCORE: dict[str, float] = {"noise": 0.5}
 DETECTOR_LABELS: dict[str, str] = {
     "noise": "truth + harborwatch.track.noise.NoiseModel() (defaults)",
     "model": "harborwatch.detect.Detector (learned, EXPERIMENTAL; models/detector.md) on the rendered video.mp4",
@@ -98,24 +95,32 @@ def _video_frames(path: Path) -> Iterator[np.ndarray | None]:
         yield None
 
 
-def resolve_min_score(detector: str, min_score: float | None) -> float:
-    """``min_score``, or the detector's default (:data:`DEFAULT_MIN_SCORE`) when None."""
+def resolve_min_score(detector: str, min_score: float | None) -> float | None:
+    """``min_score``, or the detector's default when None: :data:`DEFAULT_MIN_SCORE` for the noisy truth,
+    None for the learned model (its file's calibration decides, see :func:`load_detector`)."""
     if detector not in DETECTORS:
         raise ValueError(f"detector must be one of {', '.join(DETECTORS)}, got {detector!r}")
-    return DEFAULT_MIN_SCORE[detector] if min_score is None else float(min_score)
+    return DEFAULT_MIN_SCORE.get(detector) if min_score is None else float(min_score)
 
 
 def load_detector(model: Any = None, min_score: float | None = None, options: dict | None = None) -> Any:
     """The learned detector for ``--detector model``: ``model`` a ready detector (returned as is), or the path
-    of an ONNX file (None: the shipped one), loaded with ``score_threshold = min_score`` (default
-    :data:`DEFAULT_MIN_SCORE` ``["model"]``) and ``options`` (more :class:`harborwatch.detect.Detector`
-    keywords, e.g. ``{"scale": 1.0}`` for tiled full-resolution inference).  Raises
+    of an ONNX file (None: the shipped one), loaded with ``score_threshold = min_score`` (None: the model's
+    calibrated threshold) and ``options`` (more :class:`harborwatch.detect.Detector` keywords, e.g.
+    ``{"scale": 1.0}`` for tiled full-resolution inference).  Raises
     :class:`harborwatch.detect.ModelError` for a missing or damaged file, ``ValueError`` for bad options."""
     if model is not None and callable(model) and not isinstance(model, (str, Path)):
         return model
     from harborwatch.detect import Detector
 
     return Detector(model, score_threshold=resolve_min_score("model", min_score), **(options or {}))
+
+
+def tracker_defaults(det: Any) -> dict:
+    """Tracker parameters a detector asks for on top of the tracker's defaults: the learned model's calibrated
+    ``n_init`` (its false positives flicker, so tracks are confirmed after more hits); ``{}`` otherwise."""
+    cal = getattr(det, "calibration", None) or {}
+    return {"n_init": int(cal["n_init"])} if "n_init" in cal else {}
 
 
 def _detections_rows(k: int, t: float, d) -> list[tuple]:
@@ -132,8 +137,8 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
 
     ``detector``: ``"noise"`` (noisy truth, :mod:`harborwatch.track.noise`) or ``"model"`` (the learned
     detector on every frame of ``video.mp4``; ``model`` a path or a ready detector, see :func:`load_detector`).
-    ``min_score`` None: the detector's default (:data:`DEFAULT_MIN_SCORE`).  ``tracker_params`` override
-    the tracker's defaults and the detector's (:data:`DEFAULT_TRACKER_PARAMS`).  ``progress``: a tqdm bar over
+    ``min_score`` None: the detector's default (:func:`resolve_min_score`; the model's: its calibrated
+    threshold).  ``tracker_params`` override the tracker's defaults and the detector's (:func:`tracker_defaults`).  ``progress``: a tqdm bar over
     frames.  ``detections_csv``: where to write the detections fed to the tracker
     (:data:`DETECTION_CSV_COLUMNS`).
 
@@ -161,6 +166,8 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     video = scenario_dir / "video.mp4"
     if detector == "model":
         det_fn = load_detector(model, min_score)
+        if min_score is None:
+            min_score = float(det_fn.score_threshold)
         images = _video_frames(video)          # read once: the detector's input and the tracker's CMC frames
         dets = None
     else:
@@ -171,8 +178,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         dets = detections_from_truth(truth, seed=noise_seed, model=NoiseModel(), occluders=occluders,
                                      image_size=(int(meta["width"]), int(meta["height"])), frames=frames)
         images = _video_frames(video) if cmc else iter(lambda: None, 0)
-    params = {"min_score": min_score, "camera_motion": cmc, **DEFAULT_TRACKER_PARAMS[detector],
-              **(tracker_params or {})}
+    params = {"min_score": min_score, "camera_motion": cmc, **tracker_defaults(det_fn), **(tracker_params or {})}
     trk = Tracker(**params)
     rows: list[tuple] = []
     det_rows: list[tuple] = []
@@ -327,8 +333,8 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     """Simulate, track and score every preset; writes ``table1.json`` / ``table1.md`` into ``out``.
 
     ``detector`` ``"noise"`` / ``"model"`` and ``model`` (path or ready detector) as in :func:`track_scenario`;
-    ``min_score`` None: the detector's default (:data:`DEFAULT_MIN_SCORE`); ``n_init`` None: the detector's
-    tracker default (:data:`DEFAULT_TRACKER_PARAMS`, else the tracker's).  ``scenarios``: a folder holding
+    ``min_score`` None: the detector's default (:func:`resolve_min_score`); ``n_init`` None: the detector's
+    tracker default (:func:`tracker_defaults`, else the tracker's).  ``scenarios``: a folder holding
     ``<preset>/scenario`` already rendered for this seed and frame count (checked), used instead of rendering.
     ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
     ``tiles``, ``fuse``), recorded in ``settings.detector_options``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
@@ -338,10 +344,12 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
 
     min_score = resolve_min_score(detector, min_score)
     det_fn = load_detector(model, min_score, detector_options) if detector == "model" else None
+    if det_fn is not None and min_score is None:
+        min_score = float(det_fn.score_threshold)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, per, det_ms = [], {}, []
-    tparams = {**DEFAULT_TRACKER_PARAMS[detector], **({} if n_init is None else {"n_init": int(n_init)})}
+    tparams = {**tracker_defaults(det_fn), **({} if n_init is None else {"n_init": int(n_init)})}
     settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
                 "tracker": "harborwatch.track.Tracker defaults, no appearance descriptor"
@@ -463,8 +471,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-cmc", action="store_true", help="no camera-motion compensation")
     ap.add_argument("--min-score", type=float, default=None,
-                    help="detection score threshold (default: 0.5 for noise, the tracker's; 0.8 for model, the "
-                         "detector's and the tracker's)")
+                    help="detection score threshold (default: 0.5 for noise, the tracker's; for model the model "
+                         "file's calibrated threshold, the detector's and the tracker's)")
     ap.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS))
     ap.add_argument("--detector", choices=list(DETECTORS), default="noise",
                     help="noise: truth + realistic noise (default); model: the learned detector on the rendered video")
@@ -473,7 +481,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--scenarios", type=Path, default=None,
                     help="reuse DIR/<preset>/scenario (an earlier run's --out) instead of rendering")
     ap.add_argument("--n-init", type=int, default=None,
-                    help="tracker hits to confirm a track (default: the tracker's 3 for noise, 5 for model)")
+                    help="tracker hits to confirm a track (default: the tracker's 3; for model the model file's "
+                         "calibrated n_init)")
     ap.add_argument("--detector-scale", type=float, default=None,
                     help="--detector model: run the network on overlapping tiles of the frame resized by this factor "
                          "(1 = full resolution; default: the whole frame letterboxed, i.e. halved)")

@@ -8,13 +8,17 @@ frame at a low score threshold (``CACHE_MIN_SCORE``) and caches every detection 
 (``DIR/<preset>-s<seed>/detections.csv``).  Greedy rotated NMS is consistent under a higher score threshold (a
 box is only suppressed by higher-scoring ones), so the detections of any threshold >= the cache's are a
 filter of the cache (the minimum area is applied after NMS here, before it in the detector: an
-approximation).  The box calibration (:data:`harborwatch.detect.infer.BOX_SCALE`) is fitted on these
+approximation).  The box calibration (``Detector(box_scale=...)``) is fitted on these
 pairs (:func:`fit_box_scale`, ``DIR/box_scale_fit.json``), then a sweep (one pass of coordinate ascent over
 :data:`GRID`: box calibration, score threshold, tracker ``n_init``, minimum mask area, starting from
 :data:`START`, the model card's 0.65 / 3 / 12 px with raw boxes) replays them through the same tracker and
 MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the frames of the video still feed
 camera-motion compensation) without running the network again.
 Writes ``DIR/sweep.csv`` (one row per configuration and scene) and prints the pooled MOTA per configuration.
+``--calibrate`` writes the best configuration into the model file as its operating point
+(:mod:`harborwatch.detect.calibration`: ``box_scale`` — ``box_scale_tiled`` with ``--detector-scale`` —,
+``score_threshold``, ``n_init``, ``min_area``), which the detector, ``table1 --detector model`` and
+``harborwatch run --detector model`` then use.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ CACHE_COLUMNS = ("frame", "time", "class", "cx", "cy", "length", "beam", "angle"
 #: Values tried per axis: box calibration (length, beam factors; "fit" = :func:`fit_box_scale` on these
 #: scenes), score threshold, minimum mask area px, tracker n_init.
 GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0), "fit"),
-                                  "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85),
+                                  "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9),
                                   "n_init": (3, 5, 8), "min_area": (12, 40, 100)}
 #: Where the coordinate ascent starts: the model card's settings, raw boxes.
 START = ((1.0, 1.0), 0.65, 3, 12)
@@ -226,7 +230,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="Detector(tiles=...): tile grid for --detector-scale (default: fewest with >= 32 px overlap)")
     ap.add_argument("--detector-fuse", action="store_true", help="Detector(fuse=True): also the halved map, max-fused")
     ap.add_argument("--threads", type=int, default=2, help="ONNX Runtime threads (default 2)")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="write the best configuration into the model file as its operating point (needs onnx)")
     args = ap.parse_args(argv)
+    if args.calibrate and args.cache_only:
+        print("table1_tune: --calibrate needs the sweep (not --cache-only)", file=sys.stderr)
+        return 2
     if 0 in args.seeds:
         print("table1_tune: seed 0 is the Table 1 evaluation seed; tune on other seeds", file=sys.stderr)
         return 2
@@ -282,7 +291,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     df = pd.DataFrame(rows)
     df.to_csv(args.out / "sweep.csv", index=False)
     print(pooled(df).to_string(index=False))
+    if args.calibrate:
+        stored = calibrate(det.path, best, tiled=args.detector_scale is not None or args.detector_tiles is not None,
+                           chosen_on=f"{', '.join(args.presets)} at seeds {', '.join(map(str, args.seeds))} "
+                                     f"({args.frames} frames each), best pooled MOTA {run(best):.2f}: "
+                                     f"python -m harborwatch.eval.table1_tune {' '.join(argv or sys.argv[1:])}")
+        print(f"calibration written into {det.path}: {json.dumps(stored)}", file=sys.stderr)
     return 0
+
+
+def calibrate(model_path: Path, best: tuple, tiled: bool = False, chosen_on: str = "") -> dict:
+    """Write a sweep's ``best`` configuration ``(box_scale, min_score, n_init, min_area)`` into the model file's
+    calibration (keeping its other keys; ``tiled``: the box scale goes to ``box_scale_tiled`` and the threshold,
+    ``n_init`` and area, chosen for tiled inference, are not written).  Returns the stored calibration."""
+    from harborwatch.detect.calibration import read_calibration, write_calibration
+
+    box_scale, min_score, n_init, min_area = best
+    cal = dict(read_calibration(model_path))
+    if tiled:
+        cal["box_scale_tiled"] = [float(v) for v in box_scale]
+    else:
+        cal.update(box_scale=[float(v) for v in box_scale], score_threshold=float(min_score), n_init=int(n_init),
+                   min_area=int(min_area), chosen_on=chosen_on)
+    return write_calibration(model_path, cal)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,113 @@
+"""A detector model's operating point, carried in its own ONNX file (metadata key :data:`METADATA_KEY`).
+
+The post-processing a learned model needs depends on that model: how far its foreground bleeds past the hull
+(the box calibration, length and beam factors), the instance score threshold, and how many hits the tracker
+should ask before it trusts a track of its detections.  All are chosen on held-out scenes after training
+(``python -m harborwatch.eval.table1_tune --out DIR --calibrate``) and written into the model file, so a
+retrained model brings its own and an old setting never meets a new model.
+
+Keys (all optional): ``box_scale`` (length, beam) for the letterboxed frame; ``box_scale_tiled`` the same for
+tiled inference (``Detector(scale=...)``); ``score_threshold``; ``min_area`` (instance mask px);
+``n_init`` (tracker confirmation hits);
+``chosen_on`` (free text: which scenes, which command).  A model without the key runs uncalibrated: raw
+boxes, score threshold :data:`FALLBACK_SCORE_THRESHOLD`, the detector's own minimum area, the tracker's own
+``n_init``.
+
+Reading needs only ONNX Runtime; writing needs the ``onnx`` package (the ``train`` extra).
+
+>>> parse_calibration('{"box_scale": [1.0, 0.75], "score_threshold": 0.8, "n_init": 5}')["box_scale"]
+(1.0, 0.75)
+>>> parse_calibration(None)
+{}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Mapping, Optional, Union
+
+#: ONNX metadata property holding the JSON operating point.
+METADATA_KEY = "harborwatch.calibration"
+#: Instance score threshold of a model that carries no calibration (a detection-F1 choice of the first model).
+FALLBACK_SCORE_THRESHOLD = 0.65
+
+__all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "read_calibration",
+           "write_calibration"]
+
+
+def _factors(value: Any, key: str) -> tuple[float, float]:
+    try:
+        f = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"calibration {key} must be two positive numbers (length, beam), got {value!r}") from None
+    if len(f) != 2 or not all(math.isfinite(v) and v > 0 for v in f):
+        raise ValueError(f"calibration {key} must be two positive numbers (length, beam), got {value!r}")
+    return f  # type: ignore[return-value]
+
+
+def parse_calibration(text: Optional[str]) -> dict[str, Any]:
+    """The operating point from its JSON ``text`` (None or empty: ``{}``), checked; ``ValueError`` names the
+    bad key."""
+    if not text:
+        return {}
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"calibration is not JSON: {e}") from None
+    if not isinstance(raw, dict):
+        raise ValueError(f"calibration must be a JSON object, got {type(raw).__name__}")
+    out: dict[str, Any] = {}
+    for key in ("box_scale", "box_scale_tiled"):
+        if raw.get(key) is not None:
+            out[key] = _factors(raw[key], key)
+    if raw.get("score_threshold") is not None:
+        s = raw["score_threshold"]
+        if not (isinstance(s, (int, float)) and 0.0 <= float(s) <= 1.0):
+            raise ValueError(f"calibration score_threshold must be in [0, 1], got {s!r}")
+        out["score_threshold"] = float(s)
+    if raw.get("n_init") is not None:
+        n = raw["n_init"]
+        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 100):
+            raise ValueError(f"calibration n_init must be an integer in 1..100, got {n!r}")
+        out["n_init"] = int(n)
+    if raw.get("min_area") is not None:
+        a = raw["min_area"]
+        if not (isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 100_000):
+            raise ValueError(f"calibration min_area must be an integer px count in 0..100000, got {a!r}")
+        out["min_area"] = int(a)
+    if raw.get("chosen_on") is not None:
+        out["chosen_on"] = str(raw["chosen_on"])
+    return out
+
+
+def read_calibration(session_or_path: Any) -> dict[str, Any]:
+    """The operating point of an ONNX Runtime session or model file (``{}`` when it carries none)."""
+    if isinstance(session_or_path, (str, os.PathLike)):
+        import onnxruntime as ort
+
+        session_or_path = ort.InferenceSession(str(session_or_path), providers=["CPUExecutionProvider"])
+    meta = session_or_path.get_modelmeta().custom_metadata_map
+    return parse_calibration(meta.get(METADATA_KEY))
+
+
+def write_calibration(path: Union[str, os.PathLike], calibration: Mapping[str, Any]) -> dict[str, Any]:
+    """Write ``calibration`` (checked by :func:`parse_calibration`) into the ONNX file at ``path``, replacing
+    any earlier one; the graph and weights are untouched.  Written through a temporary file, so a failure
+    leaves the model as it was.  Returns the calibration as stored."""
+    import onnx
+
+    text = json.dumps({k: (list(v) if isinstance(v, tuple) else v) for k, v in calibration.items()})
+    stored = parse_calibration(text)
+    path = Path(path)
+    model = onnx.load(str(path))
+    props = [p for p in model.metadata_props if p.key != METADATA_KEY]
+    del model.metadata_props[:]
+    model.metadata_props.extend(props)
+    model.metadata_props.add(key=METADATA_KEY, value=text)
+    tmp = path.with_suffix(".calibrating.onnx")
+    onnx.save(model, str(tmp))
+    os.replace(tmp, path)
+    return stored

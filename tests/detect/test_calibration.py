@@ -1,0 +1,94 @@
+"""A model file carries its own operating point; a file without one runs uncalibrated; a damaged one is refused."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from harborwatch.detect import DEFAULT_MODEL, Detector, ModelError
+from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_KEY, parse_calibration,
+                                            read_calibration)
+
+
+@pytest.mark.parametrize("text, msg", [
+    ("[1, 2]", "JSON object"), ("{nope", "not JSON"), ('{"box_scale": [1.0]}', "box_scale"),
+    ('{"box_scale_tiled": [1.0, -0.5]}', "box_scale_tiled"), ('{"box_scale": [1.0, NaN]}', "box_scale"),
+    ('{"score_threshold": 1.5}', "score_threshold"), ('{"n_init": 0}', "n_init"), ('{"n_init": 2.5}', "n_init"),
+    ('{"n_init": true}', "n_init")])
+def test_bad_calibrations_name_their_key(text, msg):
+    with pytest.raises(ValueError, match=msg):
+        parse_calibration(text)
+
+
+def test_shipped_model_carries_a_complete_operating_point():
+    cal = read_calibration(DEFAULT_MODEL)
+    assert set(cal) >= {"box_scale", "box_scale_tiled", "score_threshold", "n_init", "chosen_on"}
+    det = Detector()
+    assert det.calibration == cal and det.score_threshold == cal["score_threshold"]
+    assert det.box_scale == cal["box_scale"] and Detector(scale=1.0).box_scale == cal["box_scale_tiled"]
+    # explicit arguments win
+    assert Detector(score_threshold=0.3, box_scale=(1, 1)).score_threshold == 0.3
+
+
+def _copy_with(tmp_path, value):
+    onnx = pytest.importorskip("onnx")
+    model = onnx.load(str(DEFAULT_MODEL))
+    props = [p for p in model.metadata_props if p.key != METADATA_KEY]
+    del model.metadata_props[:]
+    model.metadata_props.extend(props)
+    if value is not None:
+        model.metadata_props.add(key=METADATA_KEY, value=value)
+    path = tmp_path / "m.onnx"
+    onnx.save(model, str(path))
+    return path
+
+
+def test_a_model_without_calibration_runs_raw(tmp_path):
+    det = Detector(_copy_with(tmp_path, None))
+    assert det.calibration == {} and det.box_scale == (1.0, 1.0)
+    assert det.score_threshold == FALLBACK_SCORE_THRESHOLD and Detector(det.path, scale=1.0).box_scale == (1.0, 1.0)
+    from harborwatch.eval.table1 import tracker_defaults
+
+    assert tracker_defaults(det) == {} and tracker_defaults(Detector()) == {"n_init": Detector().calibration["n_init"]}
+
+
+def test_a_damaged_calibration_is_a_model_error(tmp_path):
+    with pytest.raises(ModelError, match="calibration.*score_threshold"):
+        Detector(_copy_with(tmp_path, json.dumps({"score_threshold": "high"})))
+
+
+def test_write_calibration_replaces_the_old_one_and_keeps_the_graph(tmp_path):
+    pytest.importorskip("onnx")
+    from harborwatch.detect.calibration import write_calibration
+
+    path = tmp_path / "m.onnx"
+    shutil.copy(DEFAULT_MODEL, path)
+    stored = write_calibration(path, {"box_scale": (1.0, 0.75), "score_threshold": 0.7, "n_init": 4})
+    assert stored == {"box_scale": (1.0, 0.75), "score_threshold": 0.7, "n_init": 4}
+    assert read_calibration(path) == stored                    # replaced, not merged with the shipped one
+    image = np.random.default_rng(0).integers(0, 255, (360, 640, 3), dtype=np.uint8)
+    a, _ = Detector(path).probabilities(image)
+    b, _ = Detector().probabilities(image)
+    assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="n_init"):
+        write_calibration(path, {"n_init": -1})
+    assert read_calibration(path) == stored                    # a refused write leaves the file as it was
+
+
+def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
+    pytest.importorskip("onnx")
+    from harborwatch.eval.table1_tune import calibrate
+
+    path = tmp_path / "m.onnx"
+    shutil.copy(DEFAULT_MODEL, path)
+    tiled_before = read_calibration(path)["box_scale_tiled"]
+    stored = calibrate(path, ((1.05, 0.65), 0.75, 4, 40), chosen_on="seeds 1-2")
+    assert stored["box_scale"] == (1.05, 0.65) and stored["score_threshold"] == 0.75
+    assert stored["n_init"] == 4 and stored["min_area"] == 40 and stored["chosen_on"] == "seeds 1-2"
+    assert stored["box_scale_tiled"] == tiled_before                        # other keys kept
+    det = Detector(path)
+    assert (det.box_scale, det.score_threshold, det.min_area) == ((1.05, 0.65), 0.75, 40)
+    # a tiled sweep sets only the tiled box scale
+    again = calibrate(path, ((0.9, 0.85), 0.5, 3, 12), tiled=True)
+    assert again["box_scale_tiled"] == (0.9, 0.85) and again["score_threshold"] == 0.75

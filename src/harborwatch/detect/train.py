@@ -357,6 +357,10 @@ def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
         lines.append(f"| {k} | {ev[k]} |")
     lines += ["", "Recall per class (required truths): " + ", ".join(
         f"{k} {v} (n={ev['truths_per_class'][k]})" for k, v in ev["recall_per_class"].items()), "",
+        "## Operating point", "",
+        "The file is written uncalibrated (raw boxes, score threshold 0.65, the tracker's own `n_init`). Choose "
+        "its operating point on held-out scenes and store it in the file: `python -m harborwatch.eval.table1_tune "
+        f"--out DIR --model {path} --calibrate` (`harborwatch.detect.calibration`).", "",
         "## Speed", "",
         f"Median {ev['median_ms']} ms per 1280 x 720 frame (network + instances + boxes, 2 threads) measured during "
         "the evaluation on a shared 2-core machine; `python benchmarks/run.py detect` measures it alone.", "",

@@ -323,6 +323,8 @@ def evaluate_detector(detector, frames: list, iou_threshold: float = 0.5, progre
 
 # ------------------------------------------------------------------------------------------------ the card
 def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
+    from .calibration import FALLBACK_SCORE_THRESHOLD
+
     card = path.with_suffix(".md")
     ev = info["heldout"]
     lines = [
@@ -358,7 +360,8 @@ def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
     lines += ["", "Recall per class (required truths): " + ", ".join(
         f"{k} {v} (n={ev['truths_per_class'][k]})" for k, v in ev["recall_per_class"].items()), "",
         "## Operating point", "",
-        "The file is written uncalibrated (raw boxes, score threshold 0.65, the tracker's own `n_init`). Choose "
+        f"The file is written uncalibrated (raw boxes, score threshold {FALLBACK_SCORE_THRESHOLD}, the tracker's "
+        "own `n_init`). Choose "
         "its operating point on held-out scenes and store it in the file: `python -m harborwatch.eval.table1_tune "
         f"--out DIR --model {path} --calibrate` (`harborwatch.detect.calibration`).", "",
         "## Speed", "",

@@ -75,8 +75,8 @@ occlusion   1.10 px, 1.21 %, 0.59°  0.59 px, 0.76 %, 0.40°  0.46 px, 0.78 %, 0
 \* 6.4 px, 1.56 %, 1.01° (MOTA 99.60) until cb97514, which computes the structure tensors exactly on the
 points' patches instead of with whole-image float32 box filters: the tensors changed by ~3e-7 (relative),
 moving-uav's heading by half a degree (MOTA 99.28); the old code's figures were a lucky draw of that
-sensitivity; the other three presets moved by 0.02 at most (static-2 0.77 %, 0.39°).  The rest of this section quotes the figures as measured
-then.
+sensitivity; the other three presets moved by 0.02 at most (static-2 0.77 %, 0.39°).  The rest of this
+section quotes the figures as measured then.
 
 The default's column differs from 47dd6a1's by the hand-offs: a tilt adopted without a new keyframe
 (``tilt_rekey`` False: moving-uav 9.7 -> 7.7 px, 1.90 -> 1.66 %, 1.77 -> 1.00°, 29 -> 20 keyframes), then the

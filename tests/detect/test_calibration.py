@@ -15,7 +15,8 @@ from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_K
     ("[1, 2]", "JSON object"), ("{nope", "not JSON"), ('{"box_scale": [1.0]}', "box_scale"),
     ('{"box_scale_tiled": [1.0, -0.5]}', "box_scale_tiled"), ('{"box_scale": [1.0, NaN]}', "box_scale"),
     ('{"score_threshold": 1.5}', "score_threshold"), ('{"n_init": 0}', "n_init"), ('{"n_init": 2.5}', "n_init"),
-    ('{"n_init": true}', "n_init")])
+    ('{"n_init": true}', "n_init"), ('{"score_threshold": true}', "score_threshold"),
+    ('{"min_area": -3}', "min_area"), ('{"min_area": "big"}', "min_area")])
 def test_bad_calibrations_name_their_key(text, msg):
     with pytest.raises(ValueError, match=msg):
         parse_calibration(text)
@@ -92,3 +93,22 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     # a tiled sweep sets only the tiled box scale
     again = calibrate(path, ((0.9, 0.85), 0.5, 3, 12), tiled=True)
     assert again["box_scale_tiled"] == (0.9, 0.85) and again["score_threshold"] == 0.75
+
+
+def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):
+    from harborwatch.eval.table1_tune import check_cache_model, model_fingerprint
+
+    shipped = Detector(score_threshold=0.3, box_scale=(1, 1))
+    check_cache_model(tmp_path, shipped)                     # first use: recorded
+    check_cache_model(tmp_path, shipped)                     # same network: fine
+    # the calibration written into the file does not change the fingerprint, other weights or settings do
+    (tmp_path / "a").mkdir()
+    bare = _copy_with(tmp_path / "a", None)
+    assert model_fingerprint(Detector(bare, score_threshold=0.3, box_scale=(1, 1))) == model_fingerprint(shipped)
+    with pytest.raises(ValueError, match="another model"):
+        check_cache_model(tmp_path, Detector(score_threshold=0.3, scale=1.0))
+    stale = tmp_path / "old"
+    (stale / "static-1-s1").mkdir(parents=True)
+    (stale / "static-1-s1" / "detections.csv").write_text("frame\n")
+    with pytest.raises(ValueError, match="unrecorded"):
+        check_cache_model(stale, shipped)

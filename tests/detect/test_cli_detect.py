@@ -27,8 +27,11 @@ def test_image_folder_runs_with_the_learned_detector(tmp_path, cli):
     assert MODEL_LABEL in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == 6 and summary["detector"] == MODEL_LABEL
-    # the learned model's operating point (chosen on held-out scenes, eval.table1_tune), not the truth-noise one
-    assert summary["tracker_min_score"] == 0.8 and summary["tracker_n_init"] == 5
+    # the learned model's operating point (its file's calibration, eval.table1_tune), not the truth-noise one
+    from harborwatch.detect import Detector
+
+    cal = Detector().calibration
+    assert summary["tracker_min_score"] == cal["score_threshold"] and summary["tracker_n_init"] == cal["n_init"]
     tracks = pd.read_csv(out / "tracks.csv")
     assert len(tracks) > 0 and tracks["id"].nunique() >= 2
 

@@ -26,3 +26,8 @@ def test_a_scene_that_cannot_be_laid_out_is_skipped_with_a_warning():
         s = render_samples([UNFITTABLE, ok], frames_per_scene=1, seed=0, progress=False)
     assert len(s) == 1 and s.frames[0][1] == ok[1]
     assert s.images.shape == (1, 384, 640, 3) and set(np.unique(s.sem)) <= {0, 1, 2}
+
+
+def test_many_unfittable_scenes_are_an_error_not_a_warning():
+    with pytest.raises(ValueError, match="2 of 2 scenes could not be laid out"):
+        render_samples([UNFITTABLE, UNFITTABLE], frames_per_scene=1, seed=0, progress=False)

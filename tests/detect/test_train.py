@@ -50,8 +50,13 @@ def test_shipped_detector_weights_load_back_into_the_network():
     n_file = sum(n.op_type == "Conv" for n in onnx.load(str(DEFAULT_MODEL)).graph.node)
     for fine in (False, True):
         net = VesselNet(fine=fine)
-        n = load_exported_weights(net, DEFAULT_MODEL)
         n_net = sum(isinstance(m, torch.nn.Conv2d) for m in net.modules())
+        if n_net < n_file:
+            # a 1/4-only net cannot take a file with the 1/2 refinement: refused, not half-loaded
+            with pytest.raises(ValueError, match="convolutions"):
+                load_exported_weights(net, DEFAULT_MODEL)
+            continue
+        n = load_exported_weights(net, DEFAULT_MODEL)
         assert n == n_file
         with torch.no_grad():
             got = ExportWrapper(net.eval())(torch.from_numpy(x)).numpy()
@@ -87,6 +92,23 @@ def test_frozen_batch_norms_keep_their_statistics():
     net = VesselNet().train()
     _freeze_batch_norms(net)
     before = net.ltd1[1].running_mean.clone()
-    net(torch.randn(2, 3, 64, 64) * 5 + 3)
+    x = torch.randn(2, 3, 64, 64) * 5 + 3
+    y = net(x)
     assert torch.equal(net.ltd1[1].running_mean, before)
-    assert net.ltd1[1].weight.requires_grad
+    # normalised by the running statistics, as at inference, not by the batch's (which would undo folding)
+    bn = net.ltd1[1]
+    z = net.ltd1[0](x)
+    want = (z - bn.running_mean[None, :, None, None]) / torch.sqrt(bn.running_var[None, :, None, None] + bn.eps)
+    torch.testing.assert_close(bn(z), want * bn.weight[None, :, None, None] + bn.bias[None, :, None, None])
+    assert torch.isfinite(y).all()
+
+
+def test_a_sample_cache_of_other_scenes_is_refused(tmp_path):
+    cache = tmp_path / "c.npz"
+    z = np.zeros((1, 384, 640), np.uint8)
+    np.savez(cache, images=np.zeros((1, 384, 640, 3), np.uint8), sem=z, cls=z)      # no recipe: an old cache
+    cfg = TrainConfig(out=str(tmp_path / "m.onnx"), scenes=2, frames_per_scene=1, steps=1, batch=1, crop=64,
+                      cache=str(cache))
+    with pytest.raises(ValueError, match="other scenes"):
+        run(cfg, "test", progress=False)
+    assert not (tmp_path / "m.onnx").exists()

@@ -145,8 +145,17 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
                                     min_score=st["min_score"], n_init=st["tracker_params"]["n_init"],
                                     presets=("occlusion",))
     assert raw["settings"]["box_scale"] == [1.0, 1.0]
-    assert (raw["presets"]["occlusion"]["tp"], raw["presets"]["occlusion"]["fp"]) != \
-        (rep["presets"]["occlusion"]["tp"], rep["presets"]["occlusion"]["fp"])
+    # and the boxes handed to the tracker are the recorded ones divided by the recorded calibration
+    from harborwatch.detect.infer import scale_boxes
+
+    dets = pd.read_csv(out / "occlusion" / "detections.csv").assign(area=np.inf)
+    k = int(dets["frame"].iloc[0])
+    b = table1_tune.Replay(dets, k + 1, st["min_score"], 0, (1 / st["box_scale"][0], 1 / st["box_scale"][1]))
+    got = b.frames[k].boxes
+    rec = dets[dets["frame"] == k][["cx", "cy", "length", "beam", "angle"]].to_numpy(float)
+    assert np.allclose(got[:, 2:4], rec[:, 2:4] / np.array(st["box_scale"]))
+    back, _ = scale_boxes(got, None, tuple(st["box_scale"]))
+    assert np.allclose(back, rec)
 
 
 def test_replay_refuses_a_run_that_does_not_record_its_box_calibration(model_report, tmp_path):

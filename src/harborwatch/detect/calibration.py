@@ -65,7 +65,7 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
             out[key] = _factors(raw[key], key)
     if raw.get("score_threshold") is not None:
         s = raw["score_threshold"]
-        if not (isinstance(s, (int, float)) and 0.0 <= float(s) <= 1.0):
+        if not (isinstance(s, (int, float)) and not isinstance(s, bool) and 0.0 <= float(s) <= 1.0):
             raise ValueError(f"calibration score_threshold must be in [0, 1], got {s!r}")
         out["score_threshold"] = float(s)
     if raw.get("n_init") is not None:
@@ -99,8 +99,9 @@ def write_calibration(path: Union[str, os.PathLike], calibration: Mapping[str, A
     leaves the model as it was.  Returns the calibration as stored."""
     import onnx
 
-    text = json.dumps({k: (list(v) if isinstance(v, tuple) else v) for k, v in calibration.items()})
-    stored = parse_calibration(text)
+    stored = parse_calibration(json.dumps({k: (list(v) if isinstance(v, tuple) else v)
+                                           for k, v in calibration.items()}))
+    text = json.dumps({k: (list(v) if isinstance(v, tuple) else v) for k, v in stored.items()})   # known keys
     path = Path(path)
     model = onnx.load(str(path))
     props = [p for p in model.metadata_props if p.key != METADATA_KEY]
@@ -108,6 +109,9 @@ def write_calibration(path: Union[str, os.PathLike], calibration: Mapping[str, A
     model.metadata_props.extend(props)
     model.metadata_props.add(key=METADATA_KEY, value=text)
     tmp = path.with_suffix(".calibrating.onnx")
-    onnx.save(model, str(tmp))
-    os.replace(tmp, path)
+    try:
+        onnx.save(model, str(tmp))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return stored

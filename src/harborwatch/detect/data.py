@@ -144,7 +144,8 @@ def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: in
                    progress: bool = True, full: bool = False) -> Samples | list:
     """Render every scene's frames; model-scale :class:`Samples`, or (``full=True``) a list of full-resolution
     ``(image, labels, classes_by_id, (preset, seed, options, t))`` for evaluation.  A scene the simulator
-    cannot lay out (:class:`~harborwatch.sim.scenarios.ScenarioError`) is skipped with a warning."""
+    cannot lay out (:class:`~harborwatch.sim.scenarios.ScenarioError`) is skipped with a warning; more than
+    a tenth of them (at least two) raise ``ValueError``."""
     from tqdm import tqdm
 
     scenes = list(scenes)
@@ -169,6 +170,10 @@ def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: in
             lab, _ = letterbox(f.labels, interpolation=cv2.INTER_NEAREST)
             sem, cls = targets_from_labels(lab, classes)
             images.append(img), sems.append(sem), clss.append(cls), frames.append(meta)
+    if skipped and len(skipped) > max(1, len(scenes) // 10):
+        # more than the odd unlucky draw: a bug in the scene options, not bad luck
+        raise ValueError(f"{len(skipped)} of {len(scenes)} scenes could not be laid out, e.g. {skipped[0][0]} "
+                         f"seed {skipped[0][1]}: {skipped[0][2]}")
     if skipped:
         warnings.warn(f"{len(skipped)} of {len(scenes)} scenes could not be laid out and were skipped, "
                       f"e.g. {skipped[0][0]} seed {skipped[0][1]}: {skipped[0][2]}", stacklevel=2)

@@ -173,7 +173,7 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
     w = torch.tensor(SEM_WEIGHTS, dtype=torch.float32)
     cw = torch.tensor(CLASS_PIXEL_WEIGHTS, dtype=torch.float32)
     net.train()
-    if cfg.freeze_bn:
+    if cfg.freeze_bn or str(cfg.init or "").endswith(".onnx"):     # folded batch norms: statistics would undo them
         _freeze_batch_norms(net)
     t0 = time.time()
     losses, steps_done = [], 0
@@ -324,6 +324,7 @@ def evaluate_detector(detector, frames: list, iou_threshold: float = 0.5, progre
 # ------------------------------------------------------------------------------------------------ the card
 def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
     from .calibration import FALLBACK_SCORE_THRESHOLD
+    from .data import TRAIN_SEED0
 
     card = path.with_suffix(".md")
     ev = info["heldout"]
@@ -340,7 +341,8 @@ def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
         "## Training", "",
         f"- command: `{command}`",
         f"- seed {cfg.seed}; data: {info['train_frames']} frames from {cfg.scenes} simulated scenes "
-        f"(`harborwatch.detect.data.scene_list`, seeds < {info['heldout_seed0']}: mostly `random` traffic with "
+        f"(`harborwatch.detect.data.scene_list`, seeds {TRAIN_SEED0} to {info['heldout_seed0'] - 1}: mostly `random` "
+        "traffic with "
         "varied gsd 0.15-0.5 m/px, port/marina/open harbors, clear/haze/fog/dusk weather, still/hover/flying "
         "cameras, moored vessels, occluders, designed collisions; plus static-1, static-2, occlusion, moving-uav, "
         "all-vs-all, angle-DEG)",
@@ -384,14 +386,19 @@ def run(cfg: TrainConfig, command: str, progress: bool = True) -> dict:
     from .data import Samples
 
     t0 = time.time()
+    scenes = scene_list(cfg.scenes, cfg.seed)
+    recipe = json.dumps({"scenes": scenes, "frames_per_scene": cfg.frames_per_scene, "seed": cfg.seed})
     if cfg.cache and Path(cfg.cache).is_file():
         z = np.load(cfg.cache, allow_pickle=False)
+        # a cache of other scenes (or of the seeds before TRAIN_SEED0, which held evaluation scenes) is refused
+        if "recipe" not in z.files or str(z["recipe"]) != recipe:
+            raise ValueError(f"{cfg.cache} was rendered for other scenes than --scenes {cfg.scenes} --seed "
+                             f"{cfg.seed} --frames-per-scene {cfg.frames_per_scene}; delete it or pass another --cache")
         samples = Samples(z["images"], z["sem"], z["cls"], [None] * len(z["images"]))
     else:
-        samples = render_samples(scene_list(cfg.scenes, cfg.seed), cfg.frames_per_scene, seed=cfg.seed,
-                                 progress=progress)
+        samples = render_samples(scenes, cfg.frames_per_scene, seed=cfg.seed, progress=progress)
         if cfg.cache:
-            np.savez(cfg.cache, images=samples.images, sem=samples.sem, cls=samples.cls)
+            np.savez(cfg.cache, images=samples.images, sem=samples.sem, cls=samples.cls, recipe=np.array(recipe))
     t_data = time.time() - t0
     net, info = train(cfg, samples, progress=progress)
     out = Path(cfg.out)

@@ -28,9 +28,10 @@ Detectors (``--detector``):
   or ``--model``, EXPERIMENTAL, see ``models/detector.md``) on every frame of the scenario's rendered
   ``video.mp4``; the video is read once and the same frames feed the tracker's camera-motion compensation.
   Scores are the detector's own (mean foreground probability of the instance); ``--min-score`` is the
-  detector's ``score_threshold`` (applied before its rotated NMS) and the tracker's: default 0.8, and the
-  tracker confirms a track after 5 hits (``--n-init``, default 3 otherwise), both chosen for the best MOTA on
-  held-out scenes (:mod:`harborwatch.eval.table1_tune`: the presets at seeds 1 and 2, never seed 0).
+  detector's ``score_threshold`` (applied before its rotated NMS) and the tracker's; by default both it and
+  the tracker's ``n_init`` are the model file's own operating point (:mod:`harborwatch.detect.calibration`),
+  chosen for the best MOTA on held-out scenes (:mod:`harborwatch.eval.table1_tune --calibrate`: the presets
+  at seeds 1 and 2, never seed 0).
   ``settings.detector_ms_median`` (and per preset ``run.detector_ms_median``) is the detector's median wall
   time per frame.  A missing or damaged model file
   (:class:`harborwatch.detect.ModelError`) stops the run before anything is simulated, with a one-line
@@ -116,6 +117,14 @@ def load_detector(model: Any = None, min_score: float | None = None, options: di
     return Detector(model, score_threshold=resolve_min_score("model", min_score), **(options or {}))
 
 
+def _own_threshold(det: Any) -> float:
+    """A ready detector's own score threshold; ``ValueError`` for one that has none (pass ``min_score``)."""
+    s = getattr(det, "score_threshold", None)
+    if s is None:
+        raise ValueError(f"{type(det).__name__} has no score_threshold of its own: pass min_score")
+    return float(s)
+
+
 def tracker_defaults(det: Any) -> dict:
     """Tracker parameters a detector asks for on top of the tracker's defaults: the learned model's calibrated
     ``n_init`` (its false positives flicker, so tracks are confirmed after more hits); ``{}`` otherwise."""
@@ -167,7 +176,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     if detector == "model":
         det_fn = load_detector(model, min_score)
         if min_score is None:
-            min_score = float(det_fn.score_threshold)
+            min_score = _own_threshold(det_fn)
         images = _video_frames(video)          # read once: the detector's input and the tracker's CMC frames
         dets = None
     else:
@@ -345,7 +354,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     min_score = resolve_min_score(detector, min_score)
     det_fn = load_detector(model, min_score, detector_options) if detector == "model" else None
     if det_fn is not None and min_score is None:
-        min_score = float(det_fn.score_threshold)
+        min_score = _own_threshold(det_fn)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, per, det_ms = [], {}, []

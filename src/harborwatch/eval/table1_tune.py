@@ -24,7 +24,9 @@ Writes ``DIR/sweep.csv`` (one row per configuration and scene) and prints the po
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
@@ -160,6 +162,36 @@ def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: t
 KEYS = ["box_scale", "min_score", "n_init", "min_area"]
 
 
+def model_fingerprint(det) -> str:
+    """What the detector's network computes, independent of the file's metadata (a calibration written into
+    it does not change it): a hash of its probabilities, rounded to 1e-3, on a fixed synthetic frame, plus the
+    inference settings that change the cached detections."""
+    rng = np.random.default_rng(20261217)
+    img = np.clip(rng.normal(110, 40, (360, 640, 3)), 0, 255).astype(np.uint8)
+    img[100:130, 200:320] = 230                              # something vessel-like
+    probs, _ = det.probabilities(img)
+    h = hashlib.sha256(np.round(probs.astype(np.float64), 3).tobytes())
+    h.update(json.dumps([det.scale, det.tiles, det.fuse, det.score_threshold, det.min_area]).encode())
+    return h.hexdigest()[:16]
+
+
+def check_cache_model(out: Path, det) -> None:
+    """``out/cache_model.json`` records which network filled the caches under ``out``; a folder cached by
+    another one (or by this one with other inference settings) is refused (``ValueError``), so that its
+    detections can neither be scored nor calibrated into the wrong model."""
+    path = Path(out) / "cache_model.json"
+    mine = {"fingerprint": model_fingerprint(det), "model": str(det.path)}
+    if path.is_file():
+        theirs = json.loads(path.read_text())
+        if theirs.get("fingerprint") != mine["fingerprint"]:
+            raise ValueError(f"{out} holds detections of another model or setting ({theirs.get('model')}); "
+                             "use a new --out")
+    elif any(Path(out).glob("*/detections.csv")):
+        raise ValueError(f"{out} holds detections of an unrecorded model; use a new --out")
+    else:
+        path.write_text(json.dumps(mine, indent=1) + "\n")
+
+
 def pooled(df: pd.DataFrame) -> pd.DataFrame:
     """Counts added over scenes per configuration, MOTA from the pooled counts."""
     g = df.groupby(KEYS)[["tp", "fn", "fp", "idsw", "gt"]].sum().reset_index()
@@ -205,7 +237,11 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0, box_
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)
         res, per[preset] = score_preset(out, preset, seed, tracks, truth, info)
         results.append(res)
+        tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init)}
         st = {**prior, "min_score": min_score, "box_scale": [float(v) for v in box_scale], "n_init": n_init,
+              "tracker_params": tparams,
+              "tracker": "harborwatch.track.Tracker defaults, no appearance descriptor"
+                         + "".join(f", {k}={v}" for k, v in tparams.items()),
               "complete": len(per) == len(presets), "presets_done": list(per), "replayed_from": str(run_dir),
               "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
         report = write_report(out, per, results, st)
@@ -240,9 +276,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("table1_tune: seed 0 is the Table 1 evaluation seed; tune on other seeds", file=sys.stderr)
         return 2
     try:
+        # raw boxes, the smallest area of the grid: the cache must not carry an earlier calibration's filters
         det = Detector(args.model, threads=args.threads, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0),
-                       scale=args.detector_scale, tiles=args.detector_tiles, fuse=args.detector_fuse)  # raw boxes
+                       min_area=min(GRID["min_area"]), scale=args.detector_scale, tiles=args.detector_tiles,
+                       fuse=args.detector_fuse)
     except (ModelError, ValueError) as exc:
+        print(f"table1_tune: {exc}", file=sys.stderr)
+        return 1
+    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        check_cache_model(args.out, det)
+    except ValueError as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1
     scenes, caches = [], {}
@@ -295,7 +339,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         stored = calibrate(det.path, best, tiled=args.detector_scale is not None or args.detector_tiles is not None,
                            chosen_on=f"{', '.join(args.presets)} at seeds {', '.join(map(str, args.seeds))} "
                                      f"({args.frames} frames each), best pooled MOTA {run(best):.2f}: "
-                                     f"python -m harborwatch.eval.table1_tune {' '.join(argv or sys.argv[1:])}")
+                                     "python -m harborwatch.eval.table1_tune "
+                                     f"{shlex.join(list(sys.argv[1:] if argv is None else argv))}")
         print(f"calibration written into {det.path}: {json.dumps(stored)}", file=sys.stderr)
     return 0
 

@@ -334,7 +334,7 @@ def structure_tensors(img: np.ndarray, pts: np.ndarray, window: int) -> np.ndarr
 
     yy = reflect(ys[:, None] + off[None, :], h)
     xx = reflect(xs[:, None] + off[None, :], w)
-    g = img[yy[:, :, None], xx[:, None, :]].astype(np.float32)          # (P, window + 2, window + 2)
+    g = img[yy[:, :, None], xx[:, None, :]].astype(np.float64)          # (P, window + 2, window + 2)
     # Scharr: smoothing (3, 10, 3) across, central difference along; / 32 as before
     dx = g[:, :, 2:] - g[:, :, :-2]
     gx = (3.0 * (dx[:, :-2] + dx[:, 2:]) + 10.0 * dx[:, 1:-1]) / 32.0

@@ -133,9 +133,7 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
     out, rep = model_report
     st = rep["settings"]
     assert st["box_scale"] == list(table1.load_detector(None, st["min_score"]).box_scale)
-    again = table1_tune.replay_table1(out, out, tmp_path / "replay", seed=0, box_scale=st["box_scale"],
-                                      min_score=st["min_score"], n_init=st["tracker_params"]["n_init"],
-                                      presets=("occlusion",))
+    again = table1_tune.replay_table1(out, out, tmp_path / "replay", seed=0, presets=("occlusion",))
     for key in ("tp", "fn", "fp", "idsw", "gt"):
         assert again["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
     saved = json.loads((tmp_path / "replay" / "table1.json").read_text())

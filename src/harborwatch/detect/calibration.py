@@ -7,7 +7,8 @@ should ask before it trusts a track of its detections.  All are chosen on held-o
 retrained model brings its own and an old setting never meets a new model.
 
 Keys (all optional): ``box_scale`` (length, beam) for the letterboxed frame; ``box_scale_tiled`` the same for
-tiled inference (``Detector(scale=...)``); ``score_threshold``; ``min_area`` (instance mask px);
+tiled inference (``Detector(scale=...)``; the other keys serve both ways of running the network, so a tiled
+detector takes the letterboxed threshold unless given one); ``score_threshold``; ``min_area`` (instance mask px);
 ``n_init`` (tracker confirmation hits);
 ``chosen_on`` (free text: which scenes, which command).  A model without the key runs uncalibrated: raw
 boxes, score threshold :data:`FALLBACK_SCORE_THRESHOLD`, the detector's own minimum area, the tracker's own

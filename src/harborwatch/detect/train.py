@@ -17,6 +17,10 @@
 4. Held-out evaluation (scene seeds never trained on) of the exported model through the run-time
    :class:`harborwatch.detect.Detector` on full 1280 x 720 frames (:func:`evaluate_detector`).
 5. Model card (``.md`` beside the model): command, seed, data, training time, accuracy, speed.
+
+The file is written uncalibrated.  Before it is used (or shipped as ``src/harborwatch/models/detector.onnx``),
+choose and store its operating point on held-out scenes: ``python -m harborwatch.eval.table1_tune --out DIR
+--model FILE --calibrate`` (:mod:`harborwatch.detect.calibration`).
 """
 
 from __future__ import annotations

@@ -199,14 +199,16 @@ def pooled(df: pd.DataFrame) -> pd.DataFrame:
     return g.sort_values("mota", ascending=False)
 
 
-def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0, box_scale=(1.0, 1.0),
-                  min_score: float = 0.65, n_init: int = 3, presets: Sequence[str] = PRESETS,
+def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
+                  box_scale: Optional[Sequence[float]] = None, min_score: Optional[float] = None,
+                  n_init: Optional[int] = None, presets: Sequence[str] = PRESETS,
                   recorded_box_scale: Optional[Sequence[float]] = None) -> dict:
     """Table 1 from the detections of an earlier ``table1 --detector model`` run (``run_dir/<preset>/
     detections.csv`` at its score threshold) with other post-processing (``box_scale``, a higher
     ``min_score``, ``n_init``), the scenarios from ``scenarios/<preset>/scenario``, the frames still feeding
     camera-motion compensation.  The box calibration acts after NMS and the tracker reads boxes, scores and
-    classes only, so this equals running the detector with that post-processing.
+    classes only, so this equals running the detector with that post-processing.  Each of ``box_scale``,
+    ``min_score`` and ``n_init`` left None is the run's own (its settings; ``n_init`` else the tracker's 3).
 
     ``box_scale`` is the calibration the replayed boxes end with: the recorded boxes already carry the run's
     own (``settings.box_scale``, or ``recorded_box_scale`` for runs that did not record it; ``ValueError`` when
@@ -217,12 +219,15 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0, box_
     from harborwatch.io.sources import read_scenario_meta
 
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
+    min_score = float(prior["min_score"]) if min_score is None else float(min_score)
+    n_init = int(prior.get("tracker_params", {}).get("n_init", 3)) if n_init is None else int(n_init)
     if prior.get("detector") != "model" or float(prior["min_score"]) > min_score or prior.get("seed") != seed:
         raise ValueError(f"{run_dir}: not a model run at seed {seed} with min score <= {min_score}")
     recorded = prior.get("box_scale") if recorded_box_scale is None else recorded_box_scale
     if recorded is None:
         raise ValueError(f"{run_dir}: its settings do not record the box calibration of its detections; "
                          "pass recorded_box_scale (1, 1 for raw boxes)")
+    box_scale = recorded if box_scale is None else box_scale
     relative = (float(box_scale[0]) / float(recorded[0]), float(box_scale[1]) / float(recorded[1]))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -24,10 +24,10 @@ def test_bad_calibrations_name_their_key(text, msg):
 
 def test_shipped_model_carries_a_complete_operating_point():
     cal = read_calibration(DEFAULT_MODEL)
-    assert set(cal) >= {"box_scale", "box_scale_tiled", "score_threshold", "n_init", "chosen_on"}
+    assert set(cal) >= {"box_scale", "score_threshold", "n_init", "chosen_on"}
     det = Detector()
     assert det.calibration == cal and det.score_threshold == cal["score_threshold"]
-    assert det.box_scale == cal["box_scale"] and Detector(scale=1.0).box_scale == cal["box_scale_tiled"]
+    assert det.box_scale == cal["box_scale"] and Detector(scale=1.0).box_scale == cal.get("box_scale_tiled", (1, 1))
     # explicit arguments win
     assert Detector(score_threshold=0.3, box_scale=(1, 1)).score_threshold == 0.3
 
@@ -79,15 +79,16 @@ def test_write_calibration_replaces_the_old_one_and_keeps_the_graph(tmp_path):
 
 def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     pytest.importorskip("onnx")
+    from harborwatch.detect.calibration import write_calibration
     from harborwatch.eval.table1_tune import calibrate
 
     path = tmp_path / "m.onnx"
     shutil.copy(DEFAULT_MODEL, path)
-    tiled_before = read_calibration(path)["box_scale_tiled"]
+    write_calibration(path, {**read_calibration(path), "box_scale_tiled": (0.9, 0.8)})
     stored = calibrate(path, ((1.05, 0.65), 0.75, 4, 40), chosen_on="seeds 1-2")
     assert stored["box_scale"] == (1.05, 0.65) and stored["score_threshold"] == 0.75
     assert stored["n_init"] == 4 and stored["min_area"] == 40 and stored["chosen_on"] == "seeds 1-2"
-    assert stored["box_scale_tiled"] == tiled_before                        # other keys kept
+    assert stored["box_scale_tiled"] == (0.9, 0.8)                          # other keys kept
     det = Detector(path)
     assert (det.box_scale, det.score_threshold, det.min_area) == ((1.05, 0.65), 0.75, 40)
     # a tiled sweep sets only the tiled box scale

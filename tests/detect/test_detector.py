@@ -1,8 +1,9 @@
 """The shipped detector: finds the vessels of fresh held-out renders; bad models, black and odd frames.
 
-Accuracy bounds (measured on the shipped model, 2026-12-14, on the 3 FRESH frames below: 28 required vessels,
-16 matched at rotated IoU >= 0.5 — recall 0.57 —, 18 false positives — precision 0.47 —, mask IoU 0.74).
-The bounds leave room for a few matches flipping under other ONNX Runtime builds / CPUs (recall 0.40 allows 4-5 fewer matches of 28)
+Accuracy bounds (measured on the shipped model v6, 2026-12-17, at score threshold 0.65 on the 3 FRESH frames
+below: 28 required vessels, 19 matched at rotated IoU >= 0.5 — recall 0.68 —, 28 false positives — precision
+0.40 —, mask IoU 0.76; v5 gave 16 matched, 18 false positives, mask IoU 0.74).  The bounds leave room for a few
+matches flipping under other ONNX Runtime builds / CPUs (recall 0.55 allows 3-4 fewer matches of 28)
 and still fail for a broken model (an untrained one scores 0) or a broken instance extraction / box step.
 """
 
@@ -14,7 +15,7 @@ from harborwatch.detect import DEFAULT_MODEL, Detector, ModelError
 from harborwatch.detect.data import HELDOUT_SEED0, render_samples
 from harborwatch.detect.train import evaluate_detector
 
-RECALL_MIN = 0.40
+RECALL_MIN = 0.55
 PRECISION_MIN = 0.30
 
 #: Scene seeds far from the training seeds (< HELDOUT_SEED0) and from the card's held-out seeds.
@@ -43,7 +44,7 @@ def test_shipped_model_finds_the_vessels_of_fresh_frames(det):
     frames = render_samples(FRESH, frames_per_scene=1, seed=5, progress=False, full=True)
     ev = evaluate_detector(det, frames, progress=False)
     assert ev["truths"] >= 10
-    # bounds: see the module docstring (measured recall 0.57, precision 0.47)
+    # bounds: see the module docstring (measured recall 0.68, precision 0.40)
     assert ev["recall"] >= RECALL_MIN, ev
     assert ev["precision"] >= PRECISION_MIN, ev
     assert ev["mask_iou"] >= 0.6, ev

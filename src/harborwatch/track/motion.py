@@ -66,17 +66,18 @@ grid of the first image against the exact water-plane homography, as ``table1.cm
 ==========  ======================  ======================  ======================  ======================
 preset      similarity (former)     tilted (47dd6a1)        tilted (default)        tilt given (telemetry)
 ==========  ======================  ======================  ======================  ======================
-moving-uav  24.1 px, 6.07 %, 2.43°  9.7 px, 1.90 %, 1.77°   6.6 px, 1.70 %, 1.52°*  4.4 px, 0.88 %, 1.06°
+moving-uav  24.1 px, 6.07 %, 2.43°  9.7 px, 1.90 %, 1.77°   7.2 px, 1.75 %, 1.22°*  4.4 px, 0.88 %, 1.06°
 static-1    1.27 px, 0.68 %, 0.54°  0.81 px, 0.72 %, 0.36°  0.46 px, 0.69 %, 0.32°  -
 static-2    0.64 px, 0.77 %, 0.44°  0.63 px, 0.74 %, 0.42°  0.55 px, 0.76 %, 0.41°  -
 occlusion   1.10 px, 1.21 %, 0.59°  0.59 px, 0.76 %, 0.40°  0.46 px, 0.78 %, 0.42°  -
 ==========  ======================  ======================  ======================  ======================
 
-\* 6.4 px, 1.56 %, 1.01° (MOTA 99.60) until cb97514, which computes the structure tensors exactly on the
-points' patches instead of with whole-image float32 box filters: the tensors changed by ~3e-7 (relative),
-moving-uav's heading by half a degree (MOTA 99.28); the old code's figures were a lucky draw of that
-sensitivity; the other three presets moved by 0.02 at most (static-2 0.77 %, 0.39°).  The rest of this
-section quotes the figures as measured then.
+\* 6.4 px, 1.56 %, 1.01° (MOTA 99.60) until cb97514, which computes the structure tensors on the points'
+patches instead of with whole-image float32 box filters; summed in float32 that gave 6.6 px, 1.70 %, 1.52°
+(MOTA 99.28), summed in float64 (fe1ad0e, the code now) 7.2 px, 1.75 %, 1.22° (MOTA 99.60).  The tensors of
+the three differ by ~3e-7 (relative): moving-uav's heading error scatters by half a degree on rounding alone,
+so any one figure of it is a draw; the other three presets moved by 0.07 at most.  The rest of this section
+quotes the figures as measured then.
 
 The default's column differs from 47dd6a1's by the hand-offs: a tilt adopted without a new keyframe
 (``tilt_rekey`` False: moving-uav 9.7 -> 7.7 px, 1.90 -> 1.66 %, 1.77 -> 1.00°, 29 -> 20 keyframes), then the

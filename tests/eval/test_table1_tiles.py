@@ -12,7 +12,7 @@ def test_table1_detector_options(tmp_path, capsys):
     assert rc == 1 and "scale" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "static-1" / "scenario").exists()             # refused before rendering
     det = table1.load_detector(None, None, {"scale": 1.0, "tiles": (3, 2)})
-    assert det.scale == 1.0 and det.tiles == (3, 2) and det.score_threshold == 0.8
+    assert det.scale == 1.0 and det.tiles == (3, 2) and det.score_threshold == det.calibration["score_threshold"]
 
 
 def test_table1_tune_rejects_bad_detector_options(tmp_path, capsys):

@@ -46,8 +46,8 @@ import numpy as np
 from scipy import ndimage
 
 from ..geometry import box_from_mask, rotated_nms
-from .calibration import FALLBACK_SCORE_THRESHOLD, read_calibration
 from ..types import Detections
+from .calibration import FALLBACK_SCORE_THRESHOLD, read_calibration
 
 #: The shipped model.
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.onnx"
@@ -163,8 +163,8 @@ class Detector:
     ``box_scale`` or with ``scale`` ``box_scale_tiled``; else ``(1, 1)``, the raw rotating-calipers boxes).
     ``calibration``: the operating point read from the file (:mod:`harborwatch.detect.calibration`; ``{}``
     when it has none), e.g. its ``n_init`` for the tracker.  ``scale``: None (default) letterboxes the whole
-    frame into one network input (1280 x 720 is halved); a factor in [0.05, 4] runs the network on overlapping tiles of the frame resized
-    by it (1.0 = full resolution, ~6x the network time for 1280 x 720); ``tiles``: (columns, rows) of that
+    frame into one network input (1280 x 720 is halved); a factor in [0.05, 4] runs the network on
+    overlapping tiles of the frame resized by it (1.0 = full resolution, ~6x the network time for 1280 x 720); ``tiles``: (columns, rows) of that
     grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when ``scale`` is None);
     ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  Bad values raise
     ``ValueError``.

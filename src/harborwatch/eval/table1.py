@@ -117,6 +117,12 @@ def load_detector(model: Any = None, min_score: float | None = None, options: di
     return Detector(model, score_threshold=resolve_min_score("model", min_score), **(options or {}))
 
 
+def tracker_label(params: dict) -> str:
+    """The report's one-line description of the tracker run with ``params`` on top of its defaults."""
+    return "harborwatch.track.Tracker defaults, no appearance descriptor" + "".join(
+        f", {k}={v}" for k, v in params.items())
+
+
 def _own_threshold(det: Any) -> float:
     """A ready detector's own score threshold; ``ValueError`` for one that has none (pass ``min_score``)."""
     s = getattr(det, "score_threshold", None)
@@ -361,8 +367,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     tparams = {**tracker_defaults(det_fn), **({} if n_init is None else {"n_init": int(n_init)})}
     settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
-                "tracker": "harborwatch.track.Tracker defaults, no appearance descriptor"
-                           + "".join(f", {k}={v}" for k, v in tparams.items()),
+                "tracker": tracker_label(tparams),
                 "tracker_params": tparams}
     if det_fn is not None:
         settings["detector_model"] = str(getattr(det_fn, "path", type(det_fn).__name__))

@@ -215,7 +215,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     neither says), so they are scaled by the ratio (exact while the beam factor does not exceed the length
     factor, so that no box turns its long side).  Writes ``out/table1.json`` and ``table1.md`` like
     :func:`harborwatch.eval.table1.run_table1`."""
-    from harborwatch.eval.table1 import score_preset, track_scenario, write_report
+    from harborwatch.eval.table1 import score_preset, track_scenario, tracker_label, write_report
     from harborwatch.io.sources import read_scenario_meta
 
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
@@ -245,8 +245,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init)}
         st = {**prior, "min_score": min_score, "box_scale": [float(v) for v in box_scale], "n_init": n_init,
               "tracker_params": tparams,
-              "tracker": "harborwatch.track.Tracker defaults, no appearance descriptor"
-                         + "".join(f", {k}={v}" for k, v in tparams.items()),
+              "tracker": tracker_label(tparams),
               "complete": len(per) == len(presets), "presets_done": list(per), "replayed_from": str(run_dir),
               "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
         report = write_report(out, per, results, st)

@@ -39,8 +39,8 @@ TRAIN_SEED0 = 1_000
 PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion": 0.05, "moving-uav": 0.05,
                   "all-vs-all": 0.04, "angle": 0.04}
 
-__all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "TRAIN_SEED0", "Samples", "scene_list", "render_samples", "targets_from_labels",
-           "letterbox", "PRESET_WEIGHTS"]
+__all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "TRAIN_SEED0", "Samples", "scene_list", "render_samples",
+           "targets_from_labels", "letterbox", "PRESET_WEIGHTS"]
 
 
 @dataclass
@@ -170,13 +170,12 @@ def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: in
             lab, _ = letterbox(f.labels, interpolation=cv2.INTER_NEAREST)
             sem, cls = targets_from_labels(lab, classes)
             images.append(img), sems.append(sem), clss.append(cls), frames.append(meta)
-    if skipped and len(skipped) > max(1, len(scenes) // 10):
-        # more than the odd unlucky draw: a bug in the scene options, not bad luck
-        raise ValueError(f"{len(skipped)} of {len(scenes)} scenes could not be laid out, e.g. {skipped[0][0]} "
-                         f"seed {skipped[0][1]}: {skipped[0][2]}")
     if skipped:
-        warnings.warn(f"{len(skipped)} of {len(scenes)} scenes could not be laid out and were skipped, "
-                      f"e.g. {skipped[0][0]} seed {skipped[0][1]}: {skipped[0][2]}", stacklevel=2)
+        what = (f"{len(skipped)} of {len(scenes)} scenes could not be laid out, e.g. {skipped[0][0]} seed "
+                f"{skipped[0][1]}: {skipped[0][2]}")
+        if len(skipped) > max(1, len(scenes) // 10):
+            raise ValueError(what)     # more than the odd unlucky draw: a bug in the scene options, not bad luck
+        warnings.warn(what + " (skipped)", stacklevel=2)
     if full:
         return full_out
     return Samples(np.stack(images), np.stack(sems), np.stack(clss), frames)

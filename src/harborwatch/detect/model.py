@@ -11,7 +11,7 @@ smallest craft are only a few pixels wide at the model's input scale:
   upsampled) + the 1/2 skip, one 3x3 conv, and a second 7-channel head (zero-initialised)
   whose logits are added to the 1/4 head's upsampled ones.  At the model's halved input a small craft is
   3-5 px wide, one cell of the 1/4 grid: its interior / boundary split needs the finer grid.  In ONNX
-  Runtime it costs about as much as the rest of the decoder (within the timing noise of the whole net);
+  Runtime it costs ~3 % of the network (59.4 against 57.4 ms at 640 x 384, 2 threads, models/detector.md);
 * the logits upsampled bilinearly to the input size.
 
 Outputs per pixel: 3 logits ``background / vessel interior / vessel boundary`` (:data:`SEM_CHANNELS`) and

@@ -461,7 +461,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
                        threads=args.threads, card=not args.no_card, p_vessel=args.p_vessel,
                        checkpoint=args.checkpoint, init=args.init, cache=args.cache,
-                       freeze_bn=bool(args.freeze_bn or (args.init and str(args.init).endswith(".onnx"))))
+                       freeze_bn=bool(args.freeze_bn))
 
 
 def main(argv: Optional[list[str]] = None, prog: str = "python -m harborwatch.detect.train") -> int:

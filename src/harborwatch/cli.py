@@ -192,14 +192,14 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
         if name == "model":
             from .detect import Detector, ModelError
 
-            from .eval.table1 import tracker_defaults
+            from .detect.calibration import tracker_params as calibrated_tracker_params
 
             # the model's own operating point, chosen on held-out scenes (eval.table1_tune --calibrate)
             try:
                 det = Detector()
             except ModelError as e:
                 raise CliError(str(e)) from None
-            min_score, tracker_params = det.score_threshold, tracker_defaults(det)
+            min_score, tracker_params = det.score_threshold, calibrated_tracker_params(det)
             label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
         else:
             from .eval.table1 import DEFAULT_MIN_SCORE

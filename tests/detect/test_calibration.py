@@ -49,9 +49,9 @@ def test_a_model_without_calibration_runs_raw(tmp_path):
     det = Detector(_copy_with(tmp_path, None))
     assert det.calibration == {} and det.box_scale == (1.0, 1.0)
     assert det.score_threshold == FALLBACK_SCORE_THRESHOLD and Detector(det.path, scale=1.0).box_scale == (1.0, 1.0)
-    from harborwatch.eval.table1 import tracker_defaults
+    from harborwatch.detect.calibration import tracker_params
 
-    assert tracker_defaults(det) == {} and tracker_defaults(Detector()) == {"n_init": Detector().calibration["n_init"]}
+    assert tracker_params(det) == {} and tracker_params(Detector()) == {"n_init": Detector().calibration["n_init"]}
 
 
 def test_a_damaged_calibration_is_a_model_error(tmp_path):

@@ -36,7 +36,7 @@ METADATA_KEY = "harborwatch.calibration"
 FALLBACK_SCORE_THRESHOLD = 0.65
 
 __all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "read_calibration",
-           "write_calibration"]
+           "write_calibration", "tracker_params"]
 
 
 def _factors(value: Any, key: str) -> tuple[float, float]:
@@ -82,6 +82,19 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
     if raw.get("chosen_on") is not None:
         out["chosen_on"] = str(raw["chosen_on"])
     return out
+
+
+def tracker_params(detector: Any) -> dict[str, Any]:
+    """Tracker parameters a detector's calibration asks for on top of the tracker's defaults (its ``n_init``:
+    a learned model's false positives flicker, so its tracks are confirmed after more hits); ``{}`` for a
+    detector without a calibration (any callable).
+
+    >>> class D: calibration = {"n_init": 5, "score_threshold": 0.8}
+    >>> tracker_params(D()), tracker_params(print)
+    ({'n_init': 5}, {})
+    """
+    cal = getattr(detector, "calibration", None) or {}
+    return {"n_init": int(cal["n_init"])} if "n_init" in cal else {}
 
 
 def read_calibration(session_or_path: Any) -> dict[str, Any]:

@@ -45,7 +45,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from ..geometry import box_from_mask, rotated_nms
+from ..geometry import box_from_mask, move_outline, normalize_boxes, rotated_nms
 from ..types import Detections
 from .calibration import FALLBACK_SCORE_THRESHOLD, read_calibration
 
@@ -128,8 +128,6 @@ def scale_boxes(boxes: np.ndarray, hulls, box_scale: tuple[float, float]) -> tup
     >>> b, _ = scale_boxes(np.array([[10.0, 5, 20, 10, 0.3]]), None, (0.9, 0.6)); b.round(3).tolist()
     [[10.0, 5.0, 18.0, 6.0, 0.3]]
     """
-    from ..geometry.boxes import move_outline, normalize_boxes
-
     fl, fb = float(box_scale[0]), float(box_scale[1])
     src = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
     if (fl, fb) == (1.0, 1.0) or len(src) == 0:
@@ -330,16 +328,16 @@ class Detector:
     def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         """(7, h, w) float32 network-scale probabilities of the image and the scale (network px per image
         px): the letterboxed frame (``scale`` None), or the stitched tiles of the frame resized by ``scale``."""
-        img = _check_image(image_bgr)
-        if self.scale is None:
-            return self._letterboxed(img)
-        return self._tiled(img)
+        return self._probabilities(_check_image(image_bgr))
+
+    def _probabilities(self, img: np.ndarray) -> tuple[np.ndarray, float]:
+        return self._letterboxed(img) if self.scale is None else self._tiled(img)
 
     def __call__(self, image_bgr: np.ndarray, frame=None) -> Detections:
         img = _check_image(image_bgr)
         if img.size == 0 or int(img.max()) == int(img.min()):
             return Detections.empty()      # a uniform (e.g. black) frame shows nothing
-        probs, _ = self.probabilities(img)
+        probs, _ = self._probabilities(img)                 # checked above
         labels, nearest = extract_instances(probs[:3])
         n = int(labels.max())
         if n == 0:

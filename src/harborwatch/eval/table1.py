@@ -53,6 +53,8 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 import pandas as pd
 
+from harborwatch.detect.calibration import tracker_params as calibrated_tracker_params
+
 PRESETS: tuple[str, ...] = ("static-1", "static-2", "occlusion", "moving-uav")
 
 #: Tøttrup et al. 2022, Table 1 (MOTA, MOTP, TP, FN, FP, IDSW).
@@ -131,13 +133,6 @@ def _own_threshold(det: Any) -> float:
     return float(s)
 
 
-def tracker_defaults(det: Any) -> dict:
-    """Tracker parameters a detector asks for on top of the tracker's defaults: the learned model's calibrated
-    ``n_init`` (its false positives flicker, so tracks are confirmed after more hits); ``{}`` otherwise."""
-    cal = getattr(det, "calibration", None) or {}
-    return {"n_init": int(cal["n_init"])} if "n_init" in cal else {}
-
-
 def _detections_rows(k: int, t: float, d) -> list[tuple]:
     from harborwatch.types import CLASSES
 
@@ -153,7 +148,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     ``detector``: ``"noise"`` (noisy truth, :mod:`harborwatch.track.noise`) or ``"model"`` (the learned
     detector on every frame of ``video.mp4``; ``model`` a path or a ready detector, see :func:`load_detector`).
     ``min_score`` None: the detector's default (:func:`resolve_min_score`; the model's: its calibrated
-    threshold).  ``tracker_params`` override the tracker's defaults and the detector's (:func:`tracker_defaults`).  ``progress``: a tqdm bar over
+    threshold).  ``tracker_params`` override the tracker's defaults and the detector's (:func:`harborwatch.detect.calibration.tracker_params`).  ``progress``: a tqdm bar over
     frames.  ``detections_csv``: where to write the detections fed to the tracker
     (:data:`DETECTION_CSV_COLUMNS`).
 
@@ -193,7 +188,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         dets = detections_from_truth(truth, seed=noise_seed, model=NoiseModel(), occluders=occluders,
                                      image_size=(int(meta["width"]), int(meta["height"])), frames=frames)
         images = _video_frames(video) if cmc else iter(lambda: None, 0)
-    params = {"min_score": min_score, "camera_motion": cmc, **tracker_defaults(det_fn), **(tracker_params or {})}
+    params = {"min_score": min_score, "camera_motion": cmc, **calibrated_tracker_params(det_fn), **(tracker_params or {})}
     trk = Tracker(**params)
     rows: list[tuple] = []
     det_rows: list[tuple] = []
@@ -349,7 +344,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
 
     ``detector`` ``"noise"`` / ``"model"`` and ``model`` (path or ready detector) as in :func:`track_scenario`;
     ``min_score`` None: the detector's default (:func:`resolve_min_score`); ``n_init`` None: the detector's
-    tracker default (:func:`tracker_defaults`, else the tracker's).  ``scenarios``: a folder holding
+    tracker default (:func:`harborwatch.detect.calibration.tracker_params`, else the tracker's).  ``scenarios``: a folder holding
     ``<preset>/scenario`` already rendered for this seed and frame count (checked), used instead of rendering.
     ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
     ``tiles``, ``fuse``), recorded in ``settings.detector_options``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
@@ -364,7 +359,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, per, det_ms = [], {}, []
-    tparams = {**tracker_defaults(det_fn), **({} if n_init is None else {"n_init": int(n_init)})}
+    tparams = {**calibrated_tracker_params(det_fn), **({} if n_init is None else {"n_init": int(n_init)})}
     settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
                 "tracker": tracker_label(tparams),

@@ -34,10 +34,10 @@ from typing import Any, Optional, Sequence
 import numpy as np
 import pandas as pd
 
-from harborwatch.eval.table1 import PRESETS
+from harborwatch.eval.table1 import DETECTION_CSV_COLUMNS, PRESETS
 
 CACHE_MIN_SCORE = 0.3
-CACHE_COLUMNS = ("frame", "time", "class", "cx", "cy", "length", "beam", "angle", "score", "area")
+CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
 #: Values tried per axis: box calibration (length, beam factors; "fit" = :func:`fit_box_scale` on these
 #: scenes), score threshold, minimum mask area px, tracker n_init.
 GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0), "fit"),
@@ -68,7 +68,7 @@ def candidate_pairs(scenes: list[tuple[str, int, Path]], caches: dict, min_score
             db = d[BOX].to_numpy(float)
             iou = rotated_iou(db, g)
             j = iou.argmax(axis=1)
-            ok = iou[np.arange(len(db)), j] >= 0.1
+            ok = iou.max(axis=1) >= 0.1
             D.append(db[ok]), T.append(g[j[ok]])
     return (np.concatenate(D), np.concatenate(T)) if D else (np.zeros((0, 5)), np.zeros((0, 5)))
 

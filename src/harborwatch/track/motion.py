@@ -616,13 +616,22 @@ class CameraMotion:
         p = self.params
         self.tilt = tuple(float(v) for v in p.tilt) if p.tilt else (0.0, 0.0)   # "tilted": (pitch, roll) rad
         self.tilt_fits = 0                        # "tilted": tilt refits adopted
+        self._reset_frame_state()
+        self._frame = 0
+
+    def _reset_frame_state(self) -> None:
+        """What belongs to one frame size: cleared on reset and when the frames change size."""
         self._rect: np.ndarray | None = None      # tilt_rectifier of self.tilt (full px), made on demand
         self._matches: tuple[np.ndarray, np.ndarray] | None = None  # last registration's good pairs, full px
         self._match_G: np.ndarray | None = None   # and their information (the refit's structure tensors)
         self._tilt_sets: list[tuple[np.ndarray, np.ndarray]] = []
         self._tilt_count = 0
         self._snaps: list[tuple] = []             # tilt_baseline: (template, corners, key_from_first, frame)
-        self._frame = 0
+
+    @property
+    def _estimating_tilt(self) -> bool:
+        """The tilted model without a given tilt: the tilt is fitted on the way."""
+        return self.params.model == "tilted" and not self.params.tilt
 
     def _work_image(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         img = np.asarray(image_bgr)
@@ -866,8 +875,7 @@ class CameraMotion:
             first = np.eye(3) if prev is None else self._cur_from_key @ self._key_from_first
             self._last_step = np.eye(3)
             self._steady = 0
-            self._rect, self._snaps, self._tilt_sets = None, [], []    # of the former frame size
-            self._matches, self._match_G, self._tilt_count = None, None, 0
+            self._reset_frame_state()                     # of the former frame size
             self._new_key(gray, boxes, first)
             return first, prev is None
         before = self._cur_from_key @ self._key_from_first
@@ -919,12 +927,12 @@ class CameraMotion:
             if self._refused(out, pred):
                 return out, True                          # step() refuses it: it must not enter the template
             self._accumulate(gray)
-            if self.params.model == "tilted" and not self.params.tilt:
+            if self._estimating_tilt:
                 self._update_tilt(gray, boxes, out)
             return out, True
         # the keyframe is worn out (or failed): chain through its last registration (rekey_from_key) or one
         # frame-to-frame step, then start a new keyframe here
-        if self.params.model == "tilted" and not self.params.tilt and self.params.tilt_baseline <= 0:
+        if self._estimating_tilt and self.params.tilt_baseline <= 0:
             self._keep_tilt_set(*key_matches)           # its longest baseline: the most telling for the tilt
         step = None
         if A is not None and self.params.rekey_from_key:

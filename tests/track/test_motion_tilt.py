@@ -193,28 +193,28 @@ def test_hand_off_through_the_keyframes_registration():
     assert err.max() < 0.14 < err_f.max()
 
 
-def test_fit_tilt_weighed_by_structure_tensors():
-    """``tilt_aperture``: matches whose error lies along their crest (information only across it) bias the
-    plain fit, not the weighed one."""
-    rng = np.random.default_rng(2)
-    w, h, fov = 1280, 720, 70.0
-    R = tilt_rectifier(w, h, fov, np.radians(8.0), np.radians(-4.0))
-    Ri = np.linalg.inv(R)
-    plain, weighed = [], []
-    for j in range(6):
-        S = _sim(np.radians(1.0 + 0.4 * j), 1.0 + 0.01 * j, 15.0 + 3 * j, -10.0 + 2 * j)
-        a = rng.uniform([0, 0], [w, h], (150, 2))
-        b = apply(Ri @ S @ R, a) + rng.normal(0, 0.1, (150, 2))
-        G = np.tile(np.eye(2), (150, 1, 1))
-        crest = np.arange(150) < 100                      # these know x only; their y is off by 1-2 px
-        G[crest] = np.diag([1.0, 0.0])
-        b[crest, 1] += rng.uniform(1.0, 2.0, int(crest.sum())) * np.sign(a[crest, 0] - w / 2)
-        plain.append((a, b))
-        weighed.append((a, b, G))
-    p0, r0, _ = fit_tilt(plain, w, h, fov)
-    p1, r1, _ = fit_tilt(weighed, w, h, fov)
-    assert np.degrees(p1) == pytest.approx(8.0, abs=0.3) and np.degrees(r1) == pytest.approx(-4.0, abs=0.3)
-    assert max(abs(np.degrees(p0) - 8.0), abs(np.degrees(r0) + 4.0)) > 0.6
+def test_set_residuals_equal_one_similarity_fit_per_set():
+    """fit_tilt's vectorised residuals equal a closed-form similarity fitted to each set on its own,
+    including a set without extent (one point repeated: a shift only) and sets of different sizes."""
+    from harborwatch.track.motion import _set_residuals
+
+    rng = np.random.default_rng(3)
+    sets = []
+    for j, n in enumerate((5, 40, 200, 7)):
+        a = rng.uniform(0, 1000, (n, 2))
+        b = apply(_sim(0.02 * j, 1.0 + 0.01 * j, 5.0 * j, -3.0), a) + rng.normal(0, 0.5, (n, 2))
+        sets.append((a, b))
+    sets.append((np.tile([[300.0, 200.0]], (6, 1)), np.tile([[310.0, 190.0]], (6, 1)) + rng.normal(0, 0.3, (6, 2))))
+    P = max(len(a) for a, _ in sets)
+    A, B, w = np.zeros((len(sets), P, 2)), np.zeros((len(sets), P, 2)), np.zeros((len(sets), P))
+    for j, (a, b) in enumerate(sets):
+        A[j, :len(a)], B[j, :len(a)], w[j, :len(a)] = a, b, 1.0
+    A[0, 10:] = 1e6                                        # padding must not count, whatever it holds
+    out = _set_residuals(A, B, w)
+    assert np.all(out[w == 0] == 0)
+    got = out[w > 0]
+    want = np.concatenate([b - apply(similarity_lsq(a, b), a) for a, b in sets])
+    assert np.allclose(got, want, atol=1e-9)
 
 
 def test_structure_tensors_equal_whole_image_filters_also_at_the_borders():

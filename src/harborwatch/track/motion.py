@@ -1,4 +1,4 @@
-"""Camera-motion compensation: image motion from the static scene, against a keyframe.
+r"""Camera-motion compensation: image motion from the static scene, against a keyframe.
 
 A hovering or flying drone moves the whole image; a vessel's velocity must be measured against the water,
 not the image.  :class:`CameraMotion` estimates, for each new frame, the homography that maps the first
@@ -50,9 +50,9 @@ homography refit on the similarity's inliers).  Steps:
    fit's cost differed by 0.06 % between the true tilt and one 3.7 deg off in roll) and the estimate
    wandered (roll to -11 deg against the true -3.9).  With the long baselines it still ends biased on
    moving-uav: (pitch, roll) (6.8, -7.4) deg against the true (7.6, -3.9), so a known tilt is worth giving.
-   Weighing the fit's residuals by the matches' structure tensors (``tilt_aperture``, :func:`similarity_gls`)
-   took the end estimate to (7.7, -6.3) deg but did not help the velocities (moving-uav 7.1 px, 1.93 %, 1.14°
-   against 6.4 px, 1.56 %, 1.01° without it; seeds 1-4 no better), so it is off;
+   Weighing the fit's residuals by the matches' structure tensors was tried and dropped: it took the end
+   estimate to (7.7, -6.3) deg but did not help the velocities (moving-uav 7.1 px, 1.93 %, 1.14° against
+   6.4 px, 1.56 %, 1.01° without it; seeds 1-4 no better);
 6. a sanity check: once two estimates in a row succeeded, one whose frame corners land more than
    ``max_jump_px`` from the constant-motion prediction is refused (``rejected`` counts them).  A refused or
    failed frame (fewer than ``min_inliers`` agree: featureless water, a blank or changed frame) returns the
@@ -74,7 +74,8 @@ occlusion   1.10 px, 1.21 %, 0.59°  0.59 px, 0.76 %, 0.40°  0.46 px, 0.78 %, 0
 
 \* 6.4 px, 1.56 %, 1.01° (MOTA 99.60) until cb97514, which computes the structure tensors on the points'
 patches instead of with whole-image float32 box filters; summed in float32 that gave 6.6 px, 1.70 %, 1.52°
-(MOTA 99.28), summed in float64 (fe1ad0e, the code now) 7.2 px, 1.75 %, 1.22° (MOTA 99.60).  The tensors of
+(MOTA 99.28), summed in float64 (fe1ad0e) 7.2 px, 1.75 %, 1.22° (MOTA 99.60); with :func:`fit_tilt`'s sets
+summed in one padded array (the code now; the same tilts to 4 digits) 7.1 px, 2.00 %, 1.22°.  The tensors of
 the three differ by ~3e-7 (relative): moving-uav's heading error scatters by half a degree on rounding alone,
 so any one figure of it is a draw; the other three presets moved by 0.07 at most.  The rest of this section
 quotes the figures as measured then.
@@ -184,7 +185,6 @@ class CMCParams:
                                  # new keyframe (False: a frame-to-frame registration from the previous frame)
     tilt_rekey: bool = False     # "tilted": an adopted tilt also starts a new keyframe (False: the keyframe stays, its
                                  # next registrations use the new tilt)
-    tilt_aperture: bool = False  # "tilted": the tilt fit weighs each match by its structure tensor (as aperture_px)
     background: int = 60         # > 0: the keyframe's template is the mean of its first this many frames registered
                                  # to it, warped into it (image-space glint, shimmer and noise fade out); 0 off
 
@@ -381,24 +381,6 @@ def similarity_wls(src: np.ndarray, dst: np.ndarray, G: np.ndarray, S0: np.ndarr
     return _similarity_from(th, T)
 
 
-def similarity_gls(src: np.ndarray, dst: np.ndarray, G: np.ndarray) -> np.ndarray:
-    """3 x 3 similarity ``src`` -> ``dst`` (N, 2) minimising ``sum e^T G e`` (``G`` (N, 2, 2) each pair's
-    information, :func:`structure_tensors`) in closed form (one 4 x 4 solve); a singular system falls back
-    to :func:`similarity_lsq`.
-
-    >>> a = np.random.default_rng(0).uniform(0, 100, (20, 2)); S = similarity_lsq(a, 1.1 * a + 3)
-    >>> bool(np.allclose(similarity_gls(a, apply(S, a), np.tile(np.eye(2), (20, 1, 1))), S))
-    True
-    """
-    d, M, T = _similarity_system(src, dst)
-    MtG = np.einsum("nji,njk->nik", M, G)
-    try:
-        th = np.linalg.solve(np.einsum("nij,njk->ik", MtG, M), np.einsum("nij,nj->i", MtG, d))
-    except np.linalg.LinAlgError:
-        return similarity_lsq(src, dst)
-    return _similarity_from(th, T)
-
-
 def _similarity_system(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The linear system of a similarity fit ``src`` -> ``dst`` (N, 2), both centred on ``src``'s mean:
     ``(d (N, 2), M (N, 2, 4), T 3 x 3)`` with ``d = M @ theta`` for ``theta = (s cos, s sin, tx, ty)`` of the
@@ -420,60 +402,69 @@ def _similarity_from(theta: np.ndarray, T: np.ndarray) -> np.ndarray:
     return np.linalg.inv(T) @ out @ T
 
 
+def _set_residuals(ra: np.ndarray, rb: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Residuals ``rb - S_j(ra)`` (n, P, 2) of every pair against its own set's closed-form least-squares
+    similarity ``S_j`` (:func:`similarity_lsq`), all ``n`` sets at once: ``ra``, ``rb`` (n, P, 2) hold set
+    ``j``'s pairs in row ``j``, padded; ``w`` (n, P) is 1 for a pair, 0 for padding (whose residual is 0)."""
+    cnt = np.maximum(w.sum(axis=1), 1.0)[:, None, None]
+    wx = w[:, :, None]
+    a = ra - (wx * ra).sum(axis=1, keepdims=True) / cnt
+    b = rb - (wx * rb).sum(axis=1, keepdims=True) / cnt
+    den = (w * (a * a).sum(axis=2)).sum(axis=1)
+    ok = den > 1e-12                                    # a set without extent: a shift only, as similarity_lsq
+    safe = np.where(ok, den, 1.0)
+    c = np.where(ok, (w * (a * b).sum(axis=2)).sum(axis=1) / safe, 1.0)[:, None]                     # s cos
+    d = np.where(ok, (w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])).sum(axis=1) / safe, 0.0)[:, None]
+    e = b - np.stack([c * a[..., 0] - d * a[..., 1], d * a[..., 0] + c * a[..., 1]], axis=2)
+    return e * wx
+
+
 def fit_tilt(sets: list[tuple], width: int, height: int, fov_deg: float,
              x0: tuple = (0.0, 0.0), max_tilt_deg: float = 30.0, prior_deg: float = 10.0
              ) -> tuple[float, float, float]:
     """Camera tilt ``(pitch, roll, rms px)`` that makes matched static points ``sets`` (each a pair of (N, 2)
-    full px: a keyframe's and the current frame's, optionally with a third member, their information
-    (N, 2, 2), :func:`structure_tensors` scaled so the median point's is about the identity) related by one
-    similarity per set in the rectified frame (:func:`tilt_rectifier`).  Variable projection: for a tilt,
-    each set's similarity is its closed-form least squares fit between the rectified points
-    (:func:`similarity_lsq`, or :func:`similarity_gls` with the information: a track on a swell crest counts
-    across the crest, not along it); the tilt minimises the robust (soft-L1, 1 px) residuals (whitened by
-    the information) with ``scipy.optimize.least_squares``, plus a weak pull towards no tilt (1 px of
-    residual per ``prior_deg``) so that a camera that barely moves is called nadir.  Points more than 2 px
-    off their set's fit at the start are left out first (RANSAC's work already done)."""
+    full px: a keyframe's and the current frame's) related by one similarity per set in the rectified frame
+    (:func:`tilt_rectifier`).  Variable projection: for a tilt, each set's similarity is its closed-form
+    least-squares fit between the rectified points (:func:`similarity_lsq`, all sets in one vectorised pass);
+    the tilt minimises the robust (soft-L1, 1 px) residuals with ``scipy.optimize.least_squares``, plus a
+    weak pull towards no tilt (1 px of residual per ``prior_deg``) so that a camera that barely moves is
+    called nadir.  Points more than 2 px (and 3 medians) off their set's fit at the start are left out first
+    (RANSAC's work already done).
+
+    >>> R = tilt_rectifier(640, 480, 70.0, 0.1, -0.05); Ri = np.linalg.inv(R)
+    >>> g = np.random.default_rng(0).uniform(0, 640, (2, 60, 2)) * [1, 0.75]
+    >>> S = [similarity_lsq(np.zeros((1, 2)), np.array([[dx, 9.0]])) for dx in (20.0, -15.0)]
+    >>> sets = [(apply(Ri, p), apply(Ri @ s, p)) for p, s in zip(apply(R, g.reshape(-1, 2)).reshape(2, 60, 2), S)]
+    >>> np.round(fit_tilt(sets, 640, 480, 70.0)[:2], 2).tolist()   # the weak pull to nadir: 0.099, -0.049
+    [0.1, -0.05]
+    """
     from scipy.optimize import least_squares
 
-    sets = [tuple(s) for s in sets]
-    chol = []
-    for s in sets:
-        if len(s) > 2 and s[2] is not None:
-            G = np.asarray(s[2], np.float64) + 1e-3 * np.eye(2)
-            chol.append(np.linalg.cholesky(G))              # G = L L^T: |L^T e|^2 = e^T G e
-        else:
-            chol.append(None)
+    sets = [(np.asarray(s[0], np.float64).reshape(-1, 2), np.asarray(s[1], np.float64).reshape(-1, 2)) for s in sets]
+    n, P = len(sets), max([len(a) for a, _ in sets], default=0)
+    A, B, W = np.zeros((n, P, 2)), np.zeros((n, P, 2)), np.zeros((n, P))   # the sets, padded to one array
+    for j, (a, b) in enumerate(sets):
+        A[j, :len(a)], B[j, :len(a)], W[j, :len(a)] = a, b, 1.0
 
-    def set_residuals(R: np.ndarray, j: int, k: np.ndarray | None) -> np.ndarray:
-        a, b = sets[j][0], sets[j][1]
-        L = chol[j]
-        if k is not None:
-            a, b = a[k], b[k]
-            L = None if L is None else L[k]
-        ra, rb = apply(R, a), apply(R, b)
-        if L is None:
-            return rb - apply(similarity_lsq(ra, rb), ra)
-        e = rb - apply(similarity_gls(ra, rb, L @ np.transpose(L, (0, 2, 1))), ra)
-        return np.einsum("nji,nj->ni", L, e)
-
-    def residuals(x: np.ndarray, keep: list[np.ndarray] | None = None) -> np.ndarray:
+    def set_residuals(x: np.ndarray, w: np.ndarray) -> np.ndarray:
         R = tilt_rectifier(width, height, fov_deg, x[0], x[1])
-        out = [set_residuals(R, j, None if keep is None else keep[j]).ravel() for j in range(len(sets))]
-        out.append(np.degrees(np.asarray(x[:2])) / prior_deg)
-        return np.concatenate(out)
+        return _set_residuals(apply(R, A).reshape(n, P, 2), apply(R, B).reshape(n, P, 2), w)
+
+    def residuals(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        return np.concatenate([set_residuals(x, w).ravel(), np.degrees(np.asarray(x[:2])) / prior_deg])
 
     x0 = np.asarray(x0, np.float64)
-    R = tilt_rectifier(width, height, fov_deg, x0[0], x0[1])
-    keep = []
-    for j in range(len(sets)):
-        r = np.linalg.norm(set_residuals(R, j, None), axis=1)
-        k = r < max(2.0, 3.0 * float(np.median(r)))
-        keep.append(k if k.sum() >= 4 else np.ones(len(r), bool))
+    r = np.linalg.norm(set_residuals(x0, W), axis=2)
+    keep = W.copy()
+    for j, (a, _) in enumerate(sets):
+        k = r[j, :len(a)] < max(2.0, 3.0 * float(np.median(r[j, :len(a)]))) if len(a) else None
+        if k is not None and k.sum() >= 4:
+            keep[j, :len(a)] = k
     lim = np.radians(max_tilt_deg)
     x0 = np.clip(x0, -0.99 * lim, 0.99 * lim)
     sol = least_squares(residuals, x0, args=(keep,), bounds=([-lim, -lim], [lim, lim]), loss="soft_l1",
                         f_scale=1.0, x_scale=0.01, diff_step=1e-4, max_nfev=60)
-    r = residuals(sol.x, keep)[:-2]
+    r = set_residuals(sol.x, keep)[keep > 0]
     return float(sol.x[0]), float(sol.x[1]), float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
 
 
@@ -622,8 +613,7 @@ class CameraMotion:
     def _reset_frame_state(self) -> None:
         """What belongs to one frame size: cleared on reset and when the frames change size."""
         self._rect: np.ndarray | None = None      # tilt_rectifier of self.tilt (full px), made on demand
-        self._matches: tuple[np.ndarray, np.ndarray] | None = None  # last registration's good pairs, full px
-        self._match_G: np.ndarray | None = None   # and their information (the refit's structure tensors)
+        self._key_matches: tuple[np.ndarray, np.ndarray] | None = None  # the keyframe's latest matched pairs
         self._tilt_sets: list[tuple[np.ndarray, np.ndarray]] = []
         self._tilt_count = 0
         self._snaps: list[tuple] = []             # tilt_baseline: (template, corners, key_from_first, frame)
@@ -675,8 +665,10 @@ class CameraMotion:
         return None if pts is None or len(pts) < p.min_inliers else pts.astype(np.float32)
 
     def _register(self, src_img: np.ndarray, src_pts: np.ndarray, dst_img: np.ndarray, guess: np.ndarray,
-                  boxes: np.ndarray) -> tuple[np.ndarray | None, int]:
-        """Similarity (full px) src -> dst from corners of src, LK-tracked from the guess; and its inliers."""
+                  boxes: np.ndarray) -> tuple[np.ndarray | None, int, tuple[np.ndarray, np.ndarray] | None]:
+        """``(A, inliers, matches)``: the similarity (full px) src -> dst from corners of src, LK-tracked from
+        the guess (None, 0 when it fails), and the tracked pairs ``(src, dst)`` (N, 2) full px the fit was
+        made on (None when too few were tracked)."""
         p = self.params
         sc = self._scale
         S = np.diag([sc, sc, 1.0])
@@ -696,9 +688,8 @@ class CameraMotion:
         if len(boxes):
             good &= ~_in_boxes(dst, boxes, p.box_dilate)
         if good.sum() < p.min_inliers:
-            return None, 0
-        self._matches = (src[good], dst[good])
-        self._match_G = None
+            return None, 0, None
+        matches = (src[good], dst[good])
         if p.model == "homography":
             A, inliers = cv2.findHomography(src[good], dst[good], cv2.RANSAC, p.ransac_px, maxIters=2000,
                                             confidence=0.995)
@@ -716,15 +707,15 @@ class CameraMotion:
             if A is not None and p.model == "similarity":
                 A = self._refit(as_3x3(A), src[good], dst[good], src_img, src_pts.reshape(-1, 2)[good])
         if A is None or inliers is None or int(inliers.sum()) < p.min_inliers or not np.all(np.isfinite(A)):
-            return None, 0
+            return None, 0, matches
         A = as_3x3(A)
         if p.model == "similarity+h" and int(inliers.sum()) >= p.min_homography_inliers:
             A = self._refine_homography(A, src[good][inliers.ravel() > 0], dst[good][inliers.ravel() > 0])
         A = A / A[2, 2] if abs(A[2, 2]) > 1e-12 else A
         det = float(np.linalg.det(A[:2, :2]))
         if not 0.25 < det < 4.0 or np.abs(A[2, :2]).max() > 1e-2:    # not a drone's frame-to-frame motion
-            return None, 0
-        return A, int(inliers.sum())
+            return None, 0, matches
+        return A, int(inliers.sum()), matches
 
     def _refit(self, S: np.ndarray, src: np.ndarray, dst: np.ndarray, src_img: np.ndarray,
                src_work: np.ndarray) -> np.ndarray:
@@ -740,7 +731,6 @@ class CameraMotion:
         if not g0 > 0:
             return S
         G = G / g0 / np.maximum(tr / g0 / 8.0, 1.0)[:, None, None]    # median ~ identity, none above 4x it
-        self._match_G = G
         return similarity_wls(src, dst, G, S, c=p.aperture_px, cut=4.0 * p.aperture_px)
 
     def _rectifier(self) -> np.ndarray:
@@ -750,17 +740,16 @@ class CameraMotion:
             self._rect = tilt_rectifier(w, h, self.params.fov_deg, *self.tilt)
         return self._rect
 
-    def _keep_tilt_set(self, matches: tuple[np.ndarray, np.ndarray] | None, G: np.ndarray | None = None) -> bool:
-        """Keep a keyframe registration's matches (and ``tilt_aperture``: their information ``G``) for the
-        tilt fit, when there are enough that moved."""
+    def _keep_tilt_set(self, matches: tuple[np.ndarray, np.ndarray] | None) -> bool:
+        """Keep a registration's matched pairs (up to 200 of them) for the tilt fit, when there are enough
+        that moved."""
         if matches is None:
             return False
         a, b = matches
         if len(a) < self.params.min_inliers or float(np.median(np.linalg.norm(b - a, axis=1))) < 2.0:
             return False                                 # too few, or too little motion to tell anything
         idx = np.unique(np.linspace(0, len(a) - 1, min(len(a), 200)).astype(int))
-        G = G[idx] if G is not None and self.params.tilt_aperture and len(G) == len(a) else None
-        self._tilt_sets = (self._tilt_sets + [(a[idx], b[idx], G)])[-self.params.tilt_sets:]
+        self._tilt_sets = (self._tilt_sets + [(a[idx], b[idx])])[-self.params.tilt_sets:]
         return True
 
     def _long_baseline_set(self, gray: np.ndarray, boxes: np.ndarray, cur_from_first: np.ndarray) -> bool:
@@ -771,10 +760,8 @@ class CameraMotion:
         kept = False
         if self._snaps and self._frame - self._snaps[0][3] >= self.params.tilt_baseline:
             tmpl, pts, key_from_first, _ = self._snaps.pop(0)
-            saved = self._matches, self._match_G
-            self._register(tmpl, pts, gray, cur_from_first @ np.linalg.inv(key_from_first), boxes)
-            kept = self._keep_tilt_set(self._matches, self._match_G)
-            self._matches, self._match_G = saved
+            _, _, matches = self._register(tmpl, pts, gray, cur_from_first @ np.linalg.inv(key_from_first), boxes)
+            kept = self._keep_tilt_set(matches)
         if self._key_pts is not None:
             self._snaps.append((self._key.copy(), self._key_pts.copy(), self._key_from_first.copy(), self._frame))
         return kept
@@ -792,7 +779,7 @@ class CameraMotion:
         if p.tilt_baseline > 0:
             if not self._long_baseline_set(gray, boxes, cur_from_first):
                 return
-        elif not self._keep_tilt_set(self._matches, self._match_G):
+        elif not self._keep_tilt_set(self._key_matches):
             return
         if len(self._tilt_sets) < 2:
             return
@@ -860,6 +847,7 @@ class CameraMotion:
         self._key_from_first = cur_from_first
         self._cur_from_key = np.eye(3)
         self._key_good: int | None = None
+        self._key_matches = None
         self.keyframes += 1
 
     def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
@@ -881,8 +869,8 @@ class CameraMotion:
         before = self._cur_from_key @ self._key_from_first
         pred = self._last_step @ before                   # constant frame-to-frame motion
         keys = self.keyframes
-        est, ok = self._estimate(gray, boxes, prev, before, pred)
-        if ok and self._refused(est, pred):
+        est, ok, refused = self._estimate(gray, boxes, prev, before, pred)
+        if refused:
             ok = False                                    # implausible jump: keep the prediction
             self.rejected += 1
         self._steady = self._steady + 1 if ok else 0
@@ -910,14 +898,16 @@ class CameraMotion:
         return float(np.max(np.hypot(d[:, 0], d[:, 1]))) if np.all(np.isfinite(d)) else np.inf
 
     def _estimate(self, gray: np.ndarray, boxes: np.ndarray, prev: np.ndarray, before: np.ndarray,
-                  pred: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Register ``gray`` against the keyframe (rekeying when worn out); ``(current_from_first, ok)``.
-        An estimate that :meth:`step` will refuse as a jump from the constant-motion prediction ``pred`` is
-        kept out of the keyframe template and the tilt fit."""
-        A, n = (None, 0)
+                  pred: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+        """Register ``gray`` against the keyframe (rekeying when worn out); ``(current_from_first, ok,
+        refused)``, ``refused`` when ``ok`` but a jump from the constant-motion prediction ``pred``
+        (:meth:`_refused`): such an estimate is kept out of the keyframe template and the tilt fit, and
+        :meth:`step` returns the prediction instead."""
+        A, n, matches = (None, 0, None)
         if self._key_pts is not None:
-            A, n = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
-        key_matches = self._matches, self._match_G
+            A, n, matches = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
+        if matches is not None:
+            self._key_matches = matches                   # the keyframe's latest (longest-baseline) pairs
         if A is not None and self._key_good is None:
             self._key_good = n          # corners that agree on the keyframe's first registration
         if A is not None and n >= max(self.params.min_inliers, self.params.rekey_fraction * self._key_good):
@@ -925,32 +915,32 @@ class CameraMotion:
             self.last_inliers = n
             out = A @ self._key_from_first
             if self._refused(out, pred):
-                return out, True                          # step() refuses it: it must not enter the template
+                return out, True, True                    # it must not enter the template
             self._accumulate(gray)
             if self._estimating_tilt:
                 self._update_tilt(gray, boxes, out)
-            return out, True
+            return out, True, False
         # the keyframe is worn out (or failed): chain through its last registration (rekey_from_key) or one
         # frame-to-frame step, then start a new keyframe here
         if self._estimating_tilt and self.params.tilt_baseline <= 0:
-            self._keep_tilt_set(*key_matches)           # its longest baseline: the most telling for the tilt
+            self._keep_tilt_set(self._key_matches)      # its longest baseline: the most telling for the tilt
         step = None
         if A is not None and self.params.rekey_from_key:
             step = A @ np.linalg.inv(self._cur_from_key)
         prev_pts = self._corners(prev, np.zeros((0, 5))) if step is None else None
         if prev_pts is not None:
-            step, n = self._register(prev, prev_pts, gray, self._last_step, boxes)
+            step, n, _ = self._register(prev, prev_pts, gray, self._last_step, boxes)
         if step is None and A is not None:
             step, n = A @ np.linalg.inv(self._cur_from_key), n   # a weak keyframe fit beats nothing
         ok = step is not None
         cur_from_first = (step if ok else self._last_step) @ before
         self.last_inliers = n if ok else 0
-        carry = ok and not self._refused(cur_from_first, pred)   # a refused step must not warp the template over
+        refused = ok and self._refused(cur_from_first, pred)   # a refused step must not warp the template over
         self._new_key(gray, boxes, cur_from_first,
-                      cur_from_first @ np.linalg.inv(self._key_from_first) if carry else None)
-        return cur_from_first, ok
+                      cur_from_first @ np.linalg.inv(self._key_from_first) if ok and not refused else None)
+        return cur_from_first, ok, refused
 
 
 __all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "fit_tilt", "jacobian", "linear_part", "prefilter",
-           "similarity_gls", "similarity_lsq", "similarity_wls", "structure_tensors", "thin_bright_mask",
+           "similarity_lsq", "similarity_wls", "structure_tensors", "thin_bright_mask",
            "tilt_rectifier", "transform_boxes", "wide_blur"]

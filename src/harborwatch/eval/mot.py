@@ -314,6 +314,21 @@ def _pct(num: float, den: float) -> float:
     return float(100.0 * num / den) if den > 0 else float("nan")
 
 
+def mota(gt, fn, fp, idsw):
+    """MOTA in percent, ``100 (1 - (FN + FP + IDSW) / GT)``, NaN where ``gt`` is 0; scalars or arrays
+    (e.g. pandas columns of counts pooled per configuration).
+
+    >>> mota(200, 10, 5, 1), mota(0, 0, 0, 0)
+    (92.0, nan)
+    >>> mota(np.array([100, 50]), np.array([0, 5]), np.array([0, 0]), np.array([0, 0])).tolist()
+    [100.0, 90.0]
+    """
+    gt = np.asarray(gt, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(gt > 0, 100.0 * (1.0 - (np.asarray(fn) + np.asarray(fp) + np.asarray(idsw)) / gt), np.nan)
+    return float(out) if out.ndim == 0 else out
+
+
 def summarize(counts: dict) -> dict:
     """Metrics from raw counts (the keys :func:`mot_metrics` puts in ``summary``, summed for pooling).
 
@@ -322,7 +337,7 @@ def summarize(counts: dict) -> dict:
     """
     out = dict(counts)
     gt, tp, fp = counts["gt"], counts["tp"], counts["fp"]
-    out["mota"] = float(100.0 * (1.0 - (counts["fn"] + fp + counts["idsw"]) / gt)) if gt > 0 else float("nan")
+    out["mota"] = mota(gt, counts["fn"], fp, counts["idsw"])
     out["motp"] = _pct(counts["iou_sum"], tp)
     out["idf1"] = _pct(2 * counts["idtp"], 2 * counts["idtp"] + counts["idfp"] + counts["idfn"])
     out["idp"] = _pct(counts["idtp"], counts["idtp"] + counts["idfp"])
@@ -475,5 +490,5 @@ def mot_metrics_dirs(run_dir: Union[str, Path], truth_dir: Union[str, Path], **k
 
 
 __all__ = ["BOX_COLUMNS", "HOTA_ALPHAS", "FrameMatch", "HotaCounts", "MotResult", "filter_low_visibility",
-           "frame_matches", "hota_counts", "iou_matrix", "mot_metrics", "mot_metrics_dirs", "pool",
+           "frame_matches", "hota_counts", "iou_matrix", "mot_metrics", "mot_metrics_dirs", "mota", "pool",
            "public_summary", "read_csv_checked", "summarize", "valid_boxes"]

@@ -48,7 +48,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 import pandas as pd
@@ -358,7 +358,6 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         min_score = _own_threshold(det_fn)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results, per, det_ms = [], {}, []
     tparams = {**calibrated_tracker_params(det_fn), **({} if n_init is None else {"n_init": int(n_init)})}
     settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
@@ -374,17 +373,30 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
                                             for k, v in detector_options.items()}
     if scenarios is not None:
         settings["scenarios"] = str(scenarios)
-    report: dict[str, Any] = {}
-    for i, preset in enumerate(presets):
+
+    def track(preset: str) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
         (out / preset).mkdir(parents=True, exist_ok=True)
         if scenarios is not None:
             sdir = _reused_scenario(Path(scenarios), preset, seed, frames)
         else:
             sdir = hw.simulate(preset, out / preset / "scenario", seed=seed, frames=frames, progress=progress)
-        tracks, truth, info = track_scenario(Path(sdir), preset, seed, cmc=cmc, min_score=min_score,
-                                             detector=detector, model=det_fn, progress=progress,
-                                             tracker_params=tparams,
-                                             detections_csv=out / preset / "detections.csv")
+        return track_scenario(Path(sdir), preset, seed, cmc=cmc, min_score=min_score, detector=detector,
+                              model=det_fn, progress=progress, tracker_params=tparams,
+                              detections_csv=out / preset / "detections.csv")
+
+    return score_presets(out, presets, seed, settings, track, progress)
+
+
+def score_presets(out: Path, presets: Sequence[str], seed: int, settings: dict,
+                  track: Callable[[str], tuple[pd.DataFrame, pd.DataFrame, dict]], progress: bool = False) -> dict:
+    """Each preset in turn: ``track(preset)`` -> ``(tracks, truth, info)`` (:func:`track_scenario`), scored
+    (:func:`score_preset`), and the report rewritten (:func:`write_report`; ``settings`` plus ``complete``,
+    false until the last preset, ``presets_done`` and the median detector time), so that a run failing
+    midway keeps the presets already scored.  Returns the last report."""
+    results, per, det_ms = [], {}, []
+    report: dict[str, Any] = {}
+    for i, preset in enumerate(presets):
+        tracks, truth, info = track(preset)
         res, per[preset] = score_preset(out, preset, seed, tracks, truth, info)
         results.append(res)
         if "detector_ms_median" in info:
@@ -392,8 +404,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         if progress:
             s = per[preset]
             print(f"{preset}: MOTA {s['mota']:.2f} MOTP {s['motp']:.2f} IDSW {s['idsw']}", file=sys.stderr)
-        done = i + 1 == len(presets)
-        st = {**settings, "complete": done, "presets_done": list(per)}
+        st = {**settings, "complete": i + 1 == len(presets), "presets_done": list(per)}
         if det_ms:
             st["detector_ms_median"] = float(np.median(det_ms))   # median of the per-preset medians
         report = write_report(out, per, results, st)

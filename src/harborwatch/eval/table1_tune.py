@@ -34,6 +34,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 import pandas as pd
 
+from harborwatch.eval.mot import mota
 from harborwatch.eval.table1 import DETECTION_CSV_COLUMNS, PRESETS
 
 CACHE_MIN_SCORE = 0.3
@@ -195,7 +196,7 @@ def check_cache_model(out: Path, det) -> None:
 def pooled(df: pd.DataFrame) -> pd.DataFrame:
     """Counts added over scenes per configuration, MOTA from the pooled counts."""
     g = df.groupby(KEYS)[["tp", "fn", "fp", "idsw", "gt"]].sum().reset_index()
-    g["mota"] = 100 * (1 - (g["fn"] + g["fp"] + g["idsw"]) / g["gt"])
+    g["mota"] = mota(g["gt"], g["fn"], g["fp"], g["idsw"])
     return g.sort_values("mota", ascending=False)
 
 
@@ -215,7 +216,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     neither says), so they are scaled by the ratio (exact while the beam factor does not exceed the length
     factor, so that no box turns its long side).  Writes ``out/table1.json`` and ``table1.md`` like
     :func:`harborwatch.eval.table1.run_table1`."""
-    from harborwatch.eval.table1 import score_preset, track_scenario, tracker_label, write_report
+    from harborwatch.eval.table1 import score_presets, track_scenario, tracker_label
     from harborwatch.io.sources import read_scenario_meta
 
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
@@ -231,25 +232,22 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     relative = (float(box_scale[0]) / float(recorded[0]), float(box_scale[1]) / float(recorded[1]))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results, per = [], {}
-    for preset in presets:
+    tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init)}
+    settings = {**prior, "min_score": min_score, "box_scale": [float(v) for v in box_scale], "n_init": n_init,
+                "tracker_params": tparams, "tracker": tracker_label(tparams), "replayed_from": str(run_dir),
+                "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
+
+    def track(preset: str) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
         sdir = Path(scenarios) / preset / "scenario"
         n = int(read_scenario_meta(sdir)["frames"])
         dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
         rep = Replay(dets, n, min_score, 0, relative)
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params={"n_init": n_init})
-        info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)
-        res, per[preset] = score_preset(out, preset, seed, tracks, truth, info)
-        results.append(res)
-        tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init)}
-        st = {**prior, "min_score": min_score, "box_scale": [float(v) for v in box_scale], "n_init": n_init,
-              "tracker_params": tparams,
-              "tracker": tracker_label(tparams),
-              "complete": len(per) == len(presets), "presets_done": list(per), "replayed_from": str(run_dir),
-              "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
-        report = write_report(out, per, results, st)
-    return report
+        info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)    # a replay times nothing
+        return tracks, truth, info
+
+    return score_presets(out, presets, seed, settings, track)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

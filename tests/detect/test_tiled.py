@@ -81,6 +81,16 @@ def test_tile_grid_covers_the_image():
         assert isinstance(res, Detections) and np.isfinite(res.boxes).all()
 
 
+def test_blend_weights_sum_to_one_at_every_pixel():
+    d = Detector(scale=1.0)
+    for h, w in [(720, 1280), (1080, 1920), (385, 641), (100, 100)]:
+        total = np.zeros((h, w))
+        for y, x, wt in d._blend_weights(h, w):
+            assert wt.min() > 0                          # every tile counts wherever it lies
+            total[y:y + wt.shape[0], x:x + wt.shape[1]] += wt
+        np.testing.assert_allclose(total, 1.0, rtol=1e-6)
+
+
 @pytest.mark.parametrize("kw, msg", [({"scale": 0}, "scale"), ({"scale": -1.0}, "scale"), ({"scale": "big"}, "scale"),
                                      ({"scale": float("nan")}, "scale"), ({"scale": 10}, "scale"),
                                      ({"tiles": (0, 2)}, "tiles"), ({"tiles": (2,)}, "tiles"),

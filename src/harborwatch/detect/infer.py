@@ -277,14 +277,12 @@ class Detector:
             img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
         th, tw = self.height, self.width
         acc = np.zeros((7, h, w), np.float32)
-        tiles, wsum = self._blend_weights(h, w)
-        for y, x, wt in tiles:
+        for y, x, wt in self._blend_weights(h, w):
             ch, cw = wt.shape
             tile = np.zeros((th, tw, 3), np.uint8)
             tile[:ch, :cw] = img[y:y + th, x:x + tw]
             out = self.session.run(None, {self.input_name: tile[None]})[0][0][:, :ch, :cw]
             acc[:, y:y + ch, x:x + cw] += out * wt
-        acc /= wsum
         if self.fuse:
             # both scales: where the halved (letterboxed) map is more confident of foreground, take it
             small, _ = self._letterboxed(orig)
@@ -294,10 +292,11 @@ class Detector:
             acc = np.where(take[None], up, acc)
         return acc, s
 
-    def _blend_weights(self, h: int, w: int) -> tuple[list, np.ndarray]:
-        """Per tile of an (h, w) image ``(y, x, weights (ch, cw))`` and the weights' sum (h, w), made once per
-        size: a ramp over 32 px from each tile edge that lies inside the image (overlaps are averaged with most
-        weight on the tile further from its own border; borders of the image keep 1)."""
+    def _blend_weights(self, h: int, w: int) -> list:
+        """Per tile of an (h, w) image ``(y, x, weights (ch, cw))``, made once per size, the weights of every
+        pixel summing to 1 over the tiles: a ramp over 32 px from each tile edge that lies inside the image
+        (overlaps are averaged with most weight on the tile further from its own border; borders of the image
+        keep 1)."""
         cache = self._blend_cache
         if (h, w) not in cache:
             th, tw = self.height, self.width
@@ -322,7 +321,7 @@ class Detector:
                     wt = np.clip(wy[:, None] * wx[None, :], 1e-3, 1.0)
                     tiles.append((y, x, wt))
                     wsum[y:y + ch, x:x + cw] += wt
-            cache[(h, w)] = (tiles, wsum)
+            cache[(h, w)] = [(y, x, wt / wsum[y:y + wt.shape[0], x:x + wt.shape[1]]) for y, x, wt in tiles]
         return cache[(h, w)]
 
     def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:

@@ -235,3 +235,13 @@ def test_structure_tensors_equal_whole_image_filters_also_at_the_borders():
         box = lambda a: cv2.boxFilter(a, -1, (window, window), normalize=False)[ys, xs]  # noqa: E731
         want = np.stack([box(gx * gx), box(gx * gy), box(gx * gy), box(gy * gy)], 1).reshape(-1, 2, 2)
         np.testing.assert_allclose(structure_tensors(img, pts, window), want, rtol=1e-5, atol=1e-3)
+
+
+def test_structure_tensors_of_a_subset_are_the_subset_of_the_tensors():
+    # CameraMotion makes a frozen keyframe's tensors once for all its corners and picks each frame's tracked
+    # ones out of them: that must be bit-identical to computing them for those points alone
+    rng = np.random.default_rng(11)
+    img = rng.integers(0, 256, (240, 320), dtype=np.uint8)
+    pts = rng.uniform([-5, -5], [325, 245], (300, 2))
+    sub = rng.random(300) < 0.4
+    assert np.array_equal(structure_tensors(img, pts, 15)[sub], structure_tensors(img, pts[sub], 15))

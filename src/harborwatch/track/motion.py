@@ -665,10 +665,12 @@ class CameraMotion:
         return None if pts is None or len(pts) < p.min_inliers else pts.astype(np.float32)
 
     def _register(self, src_img: np.ndarray, src_pts: np.ndarray, dst_img: np.ndarray, guess: np.ndarray,
-                  boxes: np.ndarray) -> tuple[np.ndarray | None, int, tuple[np.ndarray, np.ndarray] | None]:
+                  boxes: np.ndarray, src_tensors: np.ndarray | None = None
+                  ) -> tuple[np.ndarray | None, int, tuple[np.ndarray, np.ndarray] | None]:
         """``(A, inliers, matches)``: the similarity (full px) src -> dst from corners of src, LK-tracked from
         the guess (None, 0 when it fails), and the tracked pairs ``(src, dst)`` (N, 2) full px the fit was
-        made on (None when too few were tracked)."""
+        made on (None when too few were tracked).  ``src_tensors``: the :func:`structure_tensors` of all
+        ``src_pts`` in ``src_img`` when known (a frozen keyframe template's), else computed as needed."""
         p = self.params
         sc = self._scale
         S = np.diag([sc, sc, 1.0])
@@ -699,13 +701,15 @@ class CameraMotion:
             A, inliers = cv2.estimateAffinePartial2D(rs, rd, method=cv2.RANSAC, ransacReprojThreshold=p.ransac_px,
                                                      maxIters=2000, confidence=0.995)
             if A is not None:
-                A = np.linalg.inv(R) @ self._refit(as_3x3(A), rs, rd, src_img, src_pts.reshape(-1, 2)[good]) @ R
+                A = np.linalg.inv(R) @ self._refit(as_3x3(A), rs, rd, src_img, src_pts.reshape(-1, 2)[good],
+                                                   None if src_tensors is None else src_tensors[good]) @ R
         else:
             A, inliers = cv2.estimateAffinePartial2D(src[good], dst[good], method=cv2.RANSAC,
                                                      ransacReprojThreshold=p.ransac_px, maxIters=2000,
                                                      confidence=0.995)
             if A is not None and p.model == "similarity":
-                A = self._refit(as_3x3(A), src[good], dst[good], src_img, src_pts.reshape(-1, 2)[good])
+                A = self._refit(as_3x3(A), src[good], dst[good], src_img, src_pts.reshape(-1, 2)[good],
+                                None if src_tensors is None else src_tensors[good])
         if A is None or inliers is None or int(inliers.sum()) < p.min_inliers or not np.all(np.isfinite(A)):
             return None, 0, matches
         A = as_3x3(A)
@@ -718,14 +722,16 @@ class CameraMotion:
         return A, int(inliers.sum()), matches
 
     def _refit(self, S: np.ndarray, src: np.ndarray, dst: np.ndarray, src_img: np.ndarray,
-               src_work: np.ndarray) -> np.ndarray:
+               src_work: np.ndarray, G: np.ndarray | None = None) -> np.ndarray:
         """``aperture_px`` > 0: the RANSAC similarity ``S`` refitted on all the pairs ``src`` -> ``dst`` (N, 2)
         by :func:`similarity_wls`, each weighed by its structure tensor in ``src_img`` at ``src_work`` (work
-        px), Huber at ``aperture_px``: many noisy, partly one-dimensional tracks beat RANSAC's few."""
+        px; or ``G``, those tensors already made), Huber at ``aperture_px``: many noisy, partly one-dimensional
+        tracks beat RANSAC's few."""
         p = self.params
         if p.aperture_px <= 0 or len(src) < p.min_inliers:
             return S
-        G = structure_tensors(src_img, src_work, p.lk_window)
+        if G is None:
+            G = structure_tensors(src_img, src_work, p.lk_window)
         tr = G[:, 0, 0] + G[:, 1, 1]
         g0 = 0.5 * float(np.median(tr))
         if not g0 > 0:
@@ -812,6 +818,15 @@ class CameraMotion:
         self._acc += d / self._acc_n
         self._key = np.clip(self._acc + 0.5, 0, 255).astype(np.uint8)
 
+    def _frozen_key_tensors(self) -> np.ndarray | None:
+        """The :func:`structure_tensors` of the keyframe's corners in its template, made once the template
+        no longer changes (``background`` frames averaged, or ``background`` off); None before."""
+        if self._key_pts is None or (self._acc is not None and self._acc_n < self.params.background):
+            return None
+        if self._key_tensors is None:
+            self._key_tensors = structure_tensors(self._key, self._key_pts.reshape(-1, 2), self.params.lk_window)
+        return self._key_tensors
+
     def _refine_homography(self, S: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """A least-squares homography on the similarity's RANSAC inliers (``(P, 2)`` full px), kept when it
         stays within ``max_h_departure`` px of the similarity over the image (else the similarity)."""
@@ -848,6 +863,7 @@ class CameraMotion:
         self._cur_from_key = np.eye(3)
         self._key_good: int | None = None
         self._key_matches = None
+        self._key_tensors: np.ndarray | None = None
         self.keyframes += 1
 
     def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
@@ -905,7 +921,8 @@ class CameraMotion:
         :meth:`step` returns the prediction instead."""
         A, n, matches = (None, 0, None)
         if self._key_pts is not None:
-            A, n, matches = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes)
+            A, n, matches = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes,
+                                           self._frozen_key_tensors() if self.params.aperture_px > 0 else None)
         if matches is not None:
             self._key_matches = matches                   # the keyframe's latest (longest-baseline) pairs
         if A is not None and self._key_good is None:

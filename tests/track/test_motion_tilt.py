@@ -245,3 +245,28 @@ def test_structure_tensors_of_a_subset_are_the_subset_of_the_tensors():
     pts = rng.uniform([-5, -5], [325, 245], (300, 2))
     sub = rng.random(300) < 0.4
     assert np.array_equal(structure_tensors(img, pts, 15)[sub], structure_tensors(img, pts[sub], 15))
+
+
+def test_fit_tilt_refuses_sets_that_are_not_pairs():
+    a = np.zeros((10, 2))
+    with pytest.raises(ValueError, match="pairs|sets"):
+        fit_tilt([(a, a, np.tile(np.eye(2), (10, 1, 1)))], W, H, 70.0)
+
+
+def test_a_match_set_is_kept_for_the_tilt_fit_once():
+    """tilt_baseline 0: each keyframe registration's matches may be kept; a frame that then fails (blank)
+    must not keep the same matches a second time (they would weigh double in the fit)."""
+    base = _texture()
+    R = tilt_rectifier(W, H, 70.0, np.radians(12.0), np.radians(-5.0))
+    Ri = np.linalg.inv(R)
+    w2n = _sim(0.0, 1.0, -230.0, -210.0)
+    cm = CameraMotion(CMCParams(model="tilted", tilt_every=1, tilt_baseline=0, background=0))
+    for k in range(30):
+        S = _sim(np.radians(0.5 * k), 1.0 + 0.004 * k, -4.0 * k, 2.0 * k)
+        img = cv2.warpPerspective(base, Ri @ S @ w2n, (W, H))
+        cm.step(np.full_like(img, 60) if k % 7 == 6 else img)
+    sets = cm._tilt_sets
+    assert len(sets) >= 5
+    for i in range(len(sets)):
+        for j in range(i):
+            assert not (sets[i][0].shape == sets[j][0].shape and np.array_equal(sets[i][0], sets[j][0]))

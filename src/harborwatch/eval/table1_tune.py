@@ -233,6 +233,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init)}
+    prior = {k: v for k, v in prior.items() if k != "detector_ms_median"}     # a replay times no detector
     settings = {**prior, "min_score": min_score, "box_scale": [float(v) for v in box_scale], "n_init": n_init,
                 "tracker_params": tparams, "tracker": tracker_label(tparams), "replayed_from": str(run_dir),
                 "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}

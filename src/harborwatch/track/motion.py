@@ -77,7 +77,8 @@ patches instead of with whole-image float32 box filters; summed in float32 that 
 (MOTA 99.28), summed in float64 (fe1ad0e) 7.2 px, 1.75 %, 1.22° (MOTA 99.60); with :func:`fit_tilt`'s sets
 summed in one padded array (the code now; the same tilts to 4 digits) 7.1 px, 2.00 %, 1.22°.  The tensors of
 the three differ by ~3e-7 (relative): moving-uav's heading error scatters by half a degree on rounding alone,
-so any one figure of it is a draw; the other three presets moved by 0.07 at most.  The rest of this section
+so any one figure of it is a draw; the other three presets moved by 0.07 at most (0.09 for static-2's
+speed over all moving vessels with the padded tilt fit).  The rest of this section
 quotes the figures as measured then.
 
 The default's column differs from 47dd6a1's by the hand-offs: a tilt adopted without a new keyframe
@@ -429,7 +430,8 @@ def fit_tilt(sets: list[tuple], width: int, height: int, fov_deg: float,
     the tilt minimises the robust (soft-L1, 1 px) residuals with ``scipy.optimize.least_squares``, plus a
     weak pull towards no tilt (1 px of residual per ``prior_deg``) so that a camera that barely moves is
     called nadir.  Points more than 2 px (and 3 medians) off their set's fit at the start are left out first
-    (RANSAC's work already done).
+    (RANSAC's work already done), unless fewer than 4 of the set would remain.  A set that is not a pair
+    raises ``ValueError``.
 
     >>> R = tilt_rectifier(640, 480, 70.0, 0.1, -0.05); Ri = np.linalg.inv(R)
     >>> g = np.random.default_rng(0).uniform(0, 640, (2, 60, 2)) * [1, 0.75]
@@ -440,6 +442,9 @@ def fit_tilt(sets: list[tuple], width: int, height: int, fov_deg: float,
     """
     from scipy.optimize import least_squares
 
+    sets = list(sets)
+    if any(len(s) != 2 for s in sets):
+        raise ValueError("fit_tilt takes match sets (src, dst) of (N, 2) px each")
     sets = [(np.asarray(s[0], np.float64).reshape(-1, 2), np.asarray(s[1], np.float64).reshape(-1, 2)) for s in sets]
     n, P = len(sets), max([len(a) for a, _ in sets], default=0)
     A, B, W = np.zeros((n, P, 2)), np.zeros((n, P, 2)), np.zeros((n, P))   # the sets, padded to one array
@@ -601,6 +606,8 @@ class CameraMotion:
         self._last_step = np.eye(3)               # last frame-to-frame motion (current <- previous)
         self._shape_full = (0, 0)
         self._steady = 0                          # consecutive good estimates (the prediction needs two)
+        self._key_good: int | None = None         # the keyframe's first registration's inliers
+        self._key_tensors: np.ndarray | None = None  # its corners' structure tensors, once its template is frozen
         self.last_inliers = 0
         self.keyframes = 0
         self.rejected = 0                         # estimates refused as implausible jumps
@@ -617,6 +624,11 @@ class CameraMotion:
         self._tilt_sets: list[tuple[np.ndarray, np.ndarray]] = []
         self._tilt_count = 0
         self._snaps: list[tuple] = []             # tilt_baseline: (template, corners, key_from_first, frame)
+
+    @property
+    def _refits(self) -> bool:
+        """Whether registrations are refitted by :meth:`_refit` (and so need structure tensors)."""
+        return self.params.aperture_px > 0 and self.params.model in ("tilted", "similarity")
 
     @property
     def _estimating_tilt(self) -> bool:
@@ -787,6 +799,8 @@ class CameraMotion:
                 return
         elif not self._keep_tilt_set(self._key_matches):
             return
+        else:
+            self._key_matches = None                     # kept once: a failing next frame must not keep it again
         if len(self._tilt_sets) < 2:
             return
         h, w = self._shape_full
@@ -861,9 +875,9 @@ class CameraMotion:
         self._key_pts = self._corners(self._key, boxes)
         self._key_from_first = cur_from_first
         self._cur_from_key = np.eye(3)
-        self._key_good: int | None = None
+        self._key_good = None
         self._key_matches = None
-        self._key_tensors: np.ndarray | None = None
+        self._key_tensors = None
         self.keyframes += 1
 
     def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
@@ -922,7 +936,7 @@ class CameraMotion:
         A, n, matches = (None, 0, None)
         if self._key_pts is not None:
             A, n, matches = self._register(self._key, self._key_pts, gray, self._cur_from_key, boxes,
-                                           self._frozen_key_tensors() if self.params.aperture_px > 0 else None)
+                                           self._frozen_key_tensors() if self._refits else None)
         if matches is not None:
             self._key_matches = matches                   # the keyframe's latest (longest-baseline) pairs
         if A is not None and self._key_good is None:
@@ -941,6 +955,7 @@ class CameraMotion:
         # frame-to-frame step, then start a new keyframe here
         if self._estimating_tilt and self.params.tilt_baseline <= 0:
             self._keep_tilt_set(self._key_matches)      # its longest baseline: the most telling for the tilt
+            self._key_matches = None
         step = None
         if A is not None and self.params.rekey_from_key:
             step = A @ np.linalg.inv(self._cur_from_key)

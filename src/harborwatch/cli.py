@@ -193,10 +193,11 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             from .detect import Detector, ModelError
 
             from .detect.calibration import tracker_params as calibrated_tracker_params
+            from .detect.calibration import use_second_stage
 
             # the model's own operating point, chosen on held-out scenes (eval.table1_tune --calibrate)
             try:
-                det = Detector()
+                det = use_second_stage(Detector())
             except ModelError as e:
                 raise CliError(str(e)) from None
             min_score, tracker_params = det.score_threshold, calibrated_tracker_params(det)

@@ -85,15 +85,49 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     path = tmp_path / "m.onnx"
     shutil.copy(DEFAULT_MODEL, path)
     write_calibration(path, {**read_calibration(path), "box_scale_tiled": (0.9, 0.8)})
-    stored = calibrate(path, ((1.05, 0.65), 0.75, 4, 40), chosen_on="seeds 1-2")
+    stored = calibrate(path, ((1.05, 0.65), 0.75, 4, 40, None), chosen_on="seeds 1-2")
     assert stored["box_scale"] == (1.05, 0.65) and stored["score_threshold"] == 0.75
     assert stored["n_init"] == 4 and stored["min_area"] == 40 and stored["chosen_on"] == "seeds 1-2"
     assert stored["box_scale_tiled"] == (0.9, 0.8)                          # other keys kept
     det = Detector(path)
     assert (det.box_scale, det.score_threshold, det.min_area) == ((1.05, 0.65), 0.75, 40)
+    assert "low_score" not in stored and det.low_score is None
     # a tiled sweep sets only the tiled box scale
-    again = calibrate(path, ((0.9, 0.85), 0.5, 3, 12), tiled=True)
+    again = calibrate(path, ((0.9, 0.85), 0.5, 3, 12, 0.4), tiled=True)
     assert again["box_scale_tiled"] == (0.9, 0.85) and again["score_threshold"] == 0.75
+    assert "low_score" not in again
+    # a second stage is written, and removed again by a best without one
+    assert calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6))["low_score"] == 0.6
+    assert "low_score" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None))
+
+
+def test_low_score_second_stage_from_the_calibration(tmp_path):
+    """``low_score`` in the calibration: off in a plain Detector; use_second_stage makes the detector also
+    return the instances in [low_score, threshold) (the ones at or above it unchanged) and the tracker
+    parameters carry it."""
+    pytest.importorskip("onnx")
+    from harborwatch.detect.calibration import tracker_params, use_second_stage, write_calibration
+    from harborwatch.detect.data import HELDOUT_SEED0, render_samples
+
+    path = tmp_path / "m.onnx"
+    shutil.copy(DEFAULT_MODEL, path)
+    write_calibration(path, {**read_calibration(path), "score_threshold": 0.85, "low_score": 0.5})
+    image = render_samples([("static-2", HELDOUT_SEED0 + 7, {})], 1, seed=3, progress=False, full=True)[0][0]
+    plain = Detector(path)
+    assert plain.low_score is None and "low_score" not in tracker_params(plain)
+    hi = plain(image)
+    both = use_second_stage(Detector(path))(image)
+    assert both.scores.min() >= 0.5 and (both.scores < 0.85).any()      # a marina gives some under 0.85
+    assert np.allclose(np.sort(both.scores[both.scores >= 0.85]), np.sort(hi.scores))
+    assert tracker_params(use_second_stage(Detector(path))) == {"n_init": read_calibration(path)["n_init"],
+                                                                "low_score": 0.5}
+    # a threshold given at or under the floor leaves no second stage
+    assert use_second_stage(Detector(path, score_threshold=0.5)).low_score is None
+    for bad in ({"score_threshold": 0.6, "low_score": 0.7}, {"low_score": 1.5}):
+        with pytest.raises(ValueError, match="low_score"):
+            write_calibration(path, bad)
+    with pytest.raises(ValueError, match="low_score"):
+        Detector(path, low_score=float("nan"))
 
 
 def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):

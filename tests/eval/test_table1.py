@@ -65,7 +65,9 @@ def test_model_detector_report_is_well_formed(model_report):
 
     shipped = Detector()
     assert st["min_score"] == shipped.score_threshold == shipped.calibration["score_threshold"]  # the model's own
-    assert st["tracker_params"] == {"n_init": shipped.calibration["n_init"]}
+    from harborwatch.detect.calibration import tracker_params, use_second_stage
+
+    assert st["tracker_params"] == tracker_params(use_second_stage(Detector()))   # n_init (and any low_score)
     assert st["detector_model"].endswith("detector.onnx") and st["detector_ms_median"] > 0
     s = saved["presets"]["occlusion"]
     assert s["run"]["detector"] == "model" and s["run"]["frames"] == 20 and s["run"]["detector_ms_median"] > 0
@@ -181,3 +183,21 @@ def test_cached_detections_equal_the_run_detections(model_report):
     assert len(cached) == len(written) > 0 and (cached["area"] > 0).all()
     np.testing.assert_allclose(cached[["cx", "cy", "length", "beam", "angle", "score"]].to_numpy(),
                                written[["cx", "cy", "length", "beam", "angle", "score"]].to_numpy(), atol=1e-5)
+
+
+def test_sweep_scores_a_second_stage_configuration(model_report):
+    # table1_tune.score_config with a low_score: the tracker also takes the cached detections between the
+    # floor and the threshold, so it matches at least as many truths, and the row says which floor it used
+    from harborwatch.detect import Detector
+    from harborwatch.eval import table1_tune
+
+    out, _ = model_report
+    sdir = out / "occlusion" / "scenario"
+    det = Detector(score_threshold=table1_tune.CACHE_MIN_SCORE, box_scale=(1.0, 1.0), min_area=12)
+    caches = {("occlusion", 0): table1_tune.cache_detections(sdir, det, progress=False)}
+    scenes = [("occlusion", 0, sdir)]
+    off = table1_tune.score_config(scenes, caches, (0.975, 0.75), 0.85, 3, 12)
+    on = table1_tune.score_config(scenes, caches, (0.975, 0.75), 0.85, 3, 12, low_score=0.5)
+    assert off[0]["low_score"] == "off" and on[0]["low_score"] == "0.5"
+    assert on[0]["tp"] >= off[0]["tp"] and on[0]["gt"] == off[0]["gt"] > 0
+    assert sorted(table1_tune.pooled(pd.DataFrame(off + on))["low_score"]) == ["0.5", "off"]   # two configurations

@@ -207,3 +207,37 @@ def test_import_track_does_not_load_onnxruntime():
             "assert 'onnxruntime' not in sys.modules, 'loaded'; "
             "assert callable(t.smooth) and callable(t.noisy_detections)")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_low_score_stage_keeps_a_confirmed_track_but_starts_none():
+    """ByteTrack's second stage (``low_score``): a confirmed vessel whose score dips under ``min_score``
+    stays matched (status confirmed, updated, same id); a low-score detection elsewhere starts no track; off
+    (the default), the dip is a miss."""
+    def run(**kw):
+        trk = Tracker(n_init=2, min_score=0.8, report_tentative=True, **kw)
+        outs = []
+        for k in range(12):
+            s = 0.9 if k < 4 or k >= 10 else 0.6          # frames 4-9: the vessel scores under the threshold
+            boxes = [[100 + 5 * k, 50, 80, 20, 0], [400, 300, 40, 12, 0.5]]   # second: clutter at 0.6
+            outs.append(trk.update(det(boxes, scores=np.array([s, 0.6])), k / 10))
+        return trk, outs
+
+    trk, outs = run(low_score=0.5)
+    assert all(o.ids.tolist() == [1] and o.status.tolist() == ["confirmed"] for o in outs[2:])
+    assert outs[9].scores[0] == pytest.approx(0.6)               # updated by the low-score detection
+    assert outs[9].boxes[0, 0] == pytest.approx(145, abs=1.0)     # and follows it
+    assert trk.warnings["bad_boxes"] == 0 and len(trk) == 1       # the clutter never became a track
+    trk_off, outs_off = run()
+    assert outs_off[5].status.tolist() == ["lost"]                # without the stage: coasting
+    # a low-score detection far from the track is not taken by the second stage
+    trk = Tracker(n_init=1, min_score=0.8, low_score=0.5)
+    trk.update(det([[100, 50, 80, 20, 0]]), 0.0)
+    o = trk.update(det([[300, 50, 80, 20, 0]], scores=np.array([0.6])), 0.1)
+    assert o.status.tolist() == ["lost"] and len(trk) == 1
+
+
+@pytest.mark.parametrize("kw", [{"low_score": 0.9, "min_score": 0.8}, {"low_score": float("nan")},
+                                {"low_score": 0.1, "min_score": 0.5, "low_iou_distance": 0.0}])
+def test_bad_low_score_settings_are_value_errors(kw):
+    with pytest.raises(ValueError, match="low_score"):
+        Tracker(**kw)

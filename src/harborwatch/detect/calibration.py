@@ -9,7 +9,9 @@ retrained model brings its own and an old setting never meets a new model.
 Keys (all optional): ``box_scale`` (length, beam) for the letterboxed frame; ``box_scale_tiled`` the same for
 tiled inference (``Detector(scale=...)``; the other keys serve both ways of running the network, so a tiled
 detector takes the letterboxed threshold unless given one); ``score_threshold``; ``min_area`` (instance mask px);
-``n_init`` (tracker confirmation hits);
+``n_init`` (tracker confirmation hits); ``low_score`` (<= ``score_threshold``: the floor of the tracker's
+second association stage, ByteTrack's: detections scoring in ``[low_score, score_threshold)`` only extend
+confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`);
 ``chosen_on`` (free text: which scenes, which command).  A model without the key runs uncalibrated: raw
 boxes, score threshold :data:`FALLBACK_SCORE_THRESHOLD`, the detector's own minimum area, the tracker's own
 ``n_init``.
@@ -36,7 +38,7 @@ METADATA_KEY = "harborwatch.calibration"
 FALLBACK_SCORE_THRESHOLD = 0.65
 
 __all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "read_calibration",
-           "write_calibration", "tracker_params"]
+           "write_calibration", "tracker_params", "use_second_stage"]
 
 
 def _factors(value: Any, key: str) -> tuple[float, float]:
@@ -79,22 +81,44 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         if not (isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 100_000):
             raise ValueError(f"calibration min_area must be an integer px count in 0..100000, got {a!r}")
         out["min_area"] = int(a)
+    if raw.get("low_score") is not None:
+        s = raw["low_score"]
+        if not (isinstance(s, (int, float)) and not isinstance(s, bool) and 0.0 <= float(s) <= 1.0):
+            raise ValueError(f"calibration low_score must be in [0, 1], got {s!r}")
+        if float(s) > out.get("score_threshold", 1.0):
+            raise ValueError(f"calibration low_score {s!r} is above its score_threshold {out['score_threshold']}")
+        out["low_score"] = float(s)
     if raw.get("chosen_on") is not None:
         out["chosen_on"] = str(raw["chosen_on"])
     return out
 
 
 def tracker_params(detector: Any) -> dict[str, Any]:
-    """Tracker parameters a detector's calibration asks for on top of the tracker's defaults (its ``n_init``:
-    a learned model's false positives flicker, so its tracks are confirmed after more hits); ``{}`` for a
-    detector without a calibration (any callable).
+    """Tracker parameters a detector asks for on top of the tracker's defaults: its calibration's ``n_init``
+    (a learned model's false positives flicker, so its tracks are confirmed after more hits), and
+    ``low_score`` when the detector returns detections under its threshold for the second stage
+    (:func:`use_second_stage`); ``{}`` for a detector without either (any callable).
 
-    >>> class D: calibration = {"n_init": 5, "score_threshold": 0.8}
+    >>> class D: calibration = {"n_init": 5, "score_threshold": 0.8}; low_score = 0.6
     >>> tracker_params(D()), tracker_params(print)
-    ({'n_init': 5}, {})
+    ({'n_init': 5, 'low_score': 0.6}, {})
     """
     cal = getattr(detector, "calibration", None) or {}
-    return {"n_init": int(cal["n_init"])} if "n_init" in cal else {}
+    out: dict[str, Any] = {"n_init": int(cal["n_init"])} if "n_init" in cal else {}
+    if getattr(detector, "low_score", None) is not None:
+        out["low_score"] = float(detector.low_score)
+    return out
+
+
+def use_second_stage(detector: Any) -> Any:
+    """Set a :class:`~harborwatch.detect.Detector`'s ``low_score`` to its calibration's, so that it also
+    returns the detections a tracker's second stage takes (a no-op without one, or when it is not below the
+    detector's threshold); returns the detector.  For tracking pipelines (``table1 --detector model``,
+    ``harborwatch run --detector model``); a detector used for detections alone leaves it off."""
+    low = (getattr(detector, "calibration", None) or {}).get("low_score")
+    if low is not None and hasattr(detector, "low_score"):
+        detector.low_score = low
+    return detector
 
 
 def read_calibration(session_or_path: Any) -> dict[str, Any]:

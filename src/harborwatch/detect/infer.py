@@ -164,8 +164,11 @@ class Detector:
     frame into one network input (1280 x 720 is halved); a factor in [0.05, 4] runs the network on
     overlapping tiles of the frame resized by it (1.0 = full resolution, ~6x the network time for 1280 x 720); ``tiles``: (columns, rows) of that
     grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when ``scale`` is None);
-    ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  Bad values raise
-    ``ValueError``.
+    ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  ``low_score``
+    (default None: off): also return the instances scoring in ``[low_score, score_threshold)``, for a
+    tracker's second association stage (:class:`harborwatch.track.TrackerParams` ``low_score``; the
+    calibrated one is set by :func:`harborwatch.detect.calibration.use_second_stage`); settable, and None
+    when not below the threshold.  Bad values raise ``ValueError``.
     ``detector(image_bgr, frame=None)`` -> :class:`harborwatch.Detections` with masks (cropped, with
     ``mask_origins``) and convex hulls; ``embeddings`` None.  Raises :class:`ModelError` for a missing or
     damaged model file and ``ValueError`` for an image that is not H x W x 3 uint8.
@@ -174,7 +177,8 @@ class Detector:
     def __init__(self, model: Union[str, os.PathLike, None] = None, threads: int = 2,
                  score_threshold: Optional[float] = None, nms_iou: float = 0.1, min_area: Optional[int] = None,
                  box_scale: Optional[tuple[float, float]] = None, scale: Optional[float] = None,
-                 tiles: Optional[tuple[int, int]] = None, fuse: bool = False) -> None:
+                 tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
+                 low_score: Optional[float] = None) -> None:
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"detector model not found: {path}")
@@ -207,6 +211,7 @@ class Detector:
         if score_threshold is None:
             score_threshold = self.calibration.get("score_threshold", FALLBACK_SCORE_THRESHOLD)
         self.score_threshold = float(score_threshold)
+        self.low_score = low_score
         self._blend_cache: dict = {}     # tiled inference: blend weights per image size
         self.nms_iou = float(nms_iou)
         self.min_area = int(self.calibration.get("min_area", MIN_AREA) if min_area is None else min_area)
@@ -324,6 +329,29 @@ class Detector:
             cache[(h, w)] = [(y, x, wt / wsum[y:y + wt.shape[0], x:x + wt.shape[1]]) for y, x, wt in tiles]
         return cache[(h, w)]
 
+    @property
+    def low_score(self) -> Optional[float]:
+        """The floor of the second-stage detections (None: only those at ``score_threshold`` or above)."""
+        return self._low_score
+
+    @low_score.setter
+    def low_score(self, value: Optional[float]) -> None:
+        if value is None:
+            self._low_score = None
+            return
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"low_score must be a score in [0, 1] or None, got {value!r}") from None
+        if not (np.isfinite(v) and 0.0 <= v <= 1.0):
+            raise ValueError(f"low_score must be a score in [0, 1] or None, got {value!r}")
+        self._low_score = v if v < self.score_threshold else None
+
+    @property
+    def _floor(self) -> float:
+        """The lowest instance score returned."""
+        return self.score_threshold if self._low_score is None else self._low_score
+
     def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         """(7, h, w) float32 network-scale probabilities of the image and the scale (network px per image
         px): the letterboxed frame (``scale`` None), or the stitched tiles of the frame resized by ``scale``."""
@@ -358,7 +386,7 @@ class Detector:
         mx, my = int(np.ceil(2 * sx)) + 1, int(np.ceil(2 * sy)) + 1
         boxes, scores, classes, masks, origins, hulls = [], [], [], [], [], []
         for k, sl in enumerate(ndimage.find_objects(labels), start=1):
-            if sl is None or score[k] < self.score_threshold:
+            if sl is None or score[k] < self._floor:
                 continue      # scored at model scale: no full-resolution work for rejected instances
             y0, y1 = max(0, int(sl[0].start * sy) - my), min(H, int(np.ceil(sl[0].stop * sy)) + my)
             x0, x1 = max(0, int(sl[1].start * sx) - mx), min(W, int(np.ceil(sl[1].stop * sx)) + mx)
@@ -377,7 +405,7 @@ class Detector:
             return Detections.empty()
         det = Detections(boxes=np.array(boxes), scores=np.array(scores), classes=np.array(classes), masks=masks,
                          mask_origins=np.array(origins, np.int64), hulls=hulls)
-        keep = rotated_nms(det.boxes, det.scores, self.nms_iou, self.score_threshold)
+        keep = rotated_nms(det.boxes, det.scores, self.nms_iou, self._floor)
         det = det.select(keep)
         if self.box_scale != (1.0, 1.0) and len(det):
             det.boxes, det.hulls = scale_boxes(det.boxes, det.hulls, self.box_scale)

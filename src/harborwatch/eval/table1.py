@@ -109,14 +109,17 @@ def resolve_min_score(detector: str, min_score: float | None) -> float | None:
 def load_detector(model: Any = None, min_score: float | None = None, options: dict | None = None) -> Any:
     """The learned detector for ``--detector model``: ``model`` a ready detector (returned as is), or the path
     of an ONNX file (None: the shipped one), loaded with ``score_threshold = min_score`` (None: the model's
-    calibrated threshold) and ``options`` (more :class:`harborwatch.detect.Detector` keywords, e.g.
+    calibrated threshold), returning too the detections for the tracker's second stage when its calibration
+    has a ``low_score`` below that threshold (:func:`harborwatch.detect.calibration.use_second_stage`), and
+    ``options`` (more :class:`harborwatch.detect.Detector` keywords, e.g.
     ``{"scale": 1.0}`` for tiled full-resolution inference).  Raises
     :class:`harborwatch.detect.ModelError` for a missing or damaged file, ``ValueError`` for bad options."""
     if model is not None and callable(model) and not isinstance(model, (str, Path)):
         return model
     from harborwatch.detect import Detector
+    from harborwatch.detect.calibration import use_second_stage
 
-    return Detector(model, score_threshold=resolve_min_score("model", min_score), **(options or {}))
+    return use_second_stage(Detector(model, score_threshold=resolve_min_score("model", min_score), **(options or {})))
 
 
 def tracker_label(params: dict) -> str:

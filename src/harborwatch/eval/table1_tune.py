@@ -10,14 +10,16 @@ box is only suppressed by higher-scoring ones), so the detections of any thresho
 filter of the cache (the minimum area is applied after NMS here, before it in the detector: an
 approximation).  The box calibration (``Detector(box_scale=...)``) is fitted on these
 pairs (:func:`fit_box_scale`, ``DIR/box_scale_fit.json``), then a sweep (one pass of coordinate ascent over
-:data:`GRID`: box calibration, score threshold, tracker ``n_init``, minimum mask area, starting from
-:data:`START`, the model card's 0.65 / 3 / 12 px with raw boxes) replays them through the same tracker and
+:data:`GRID`: box calibration, score threshold, tracker ``n_init``, minimum mask area, the tracker's
+second-stage ``low_score`` (ByteTrack's association of the detections under the threshold to confirmed
+tracks; off or a floor below the threshold), starting from :data:`START`, the model card's 0.65 / 3 / 12 px
+with raw boxes and no second stage) replays them through the same tracker and
 MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the frames of the video still feed
 camera-motion compensation) without running the network again.
 Writes ``DIR/sweep.csv`` (one row per configuration and scene) and prints the pooled MOTA per configuration.
 ``--calibrate`` writes the best configuration into the model file as its operating point
 (:mod:`harborwatch.detect.calibration`: ``box_scale`` — ``box_scale_tiled`` with ``--detector-scale`` —,
-``score_threshold``, ``n_init``, ``min_area``), which the detector, ``table1 --detector model`` and
+``score_threshold``, ``n_init``, ``min_area``, ``low_score``), which the detector, ``table1 --detector model`` and
 ``harborwatch run --detector model`` then use.
 """
 
@@ -43,9 +45,10 @@ CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
 #: scenes), score threshold, minimum mask area px, tracker n_init.
 GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0), "fit"),
                                   "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9),
-                                  "n_init": (3, 5, 8), "min_area": (12, 40, 100)}
-#: Where the coordinate ascent starts: the model card's settings, raw boxes.
-START = ((1.0, 1.0), 0.65, 3, 12)
+                                  "n_init": (3, 5, 8), "min_area": (12, 40, 100),
+                                  "low_score": (None, 0.5, 0.6, 0.7, 0.8)}
+#: Where the coordinate ascent starts: the model card's settings, raw boxes, no second stage.
+START = ((1.0, 1.0), 0.65, 3, 12, None)
 BOX = ["cx", "cy", "length", "beam", "angle"]
 
 
@@ -141,8 +144,9 @@ class Replay:
 
 
 def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: tuple[float, float],
-                 min_score: float, n_init: int, min_area: int) -> list[dict]:
-    """One configuration on every held-out scene: MOT counts per scene."""
+                 min_score: float, n_init: int, min_area: int, low_score: Optional[float] = None) -> list[dict]:
+    """One configuration on every held-out scene: MOT counts per scene.  ``low_score`` (below
+    ``min_score``): the tracker's second stage takes the detections down to it."""
     from harborwatch.eval.mot import mot_metrics, public_summary
     from harborwatch.eval.table1 import track_scenario
     from harborwatch.io.sources import read_scenario_meta
@@ -150,17 +154,23 @@ def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: t
     out = []
     for preset, seed, sdir in scenes:
         n = int(read_scenario_meta(sdir)["frames"])
-        rep = Replay(caches[(preset, seed)], n, min_score, min_area, box_scale)
+        rep = Replay(caches[(preset, seed)], n, min_score if low_score is None else min(min_score, low_score),
+                     min_area, box_scale)
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
-                                             tracker_params={"n_init": n_init})
+                                             tracker_params={"n_init": n_init, "low_score": low_score})
         s = public_summary(mot_metrics(tracks, truth, name=preset, frames=range(n)).summary)
         out.append({"preset": preset, "seed": seed, "box_scale": f"{box_scale[0]:g}x{box_scale[1]:g}",
-                    "min_score": min_score, "n_init": n_init, "min_area": min_area,
+                    "min_score": min_score, "n_init": n_init, "min_area": min_area, "low_score": _low_label(low_score),
                     **{k: s[k] for k in ("mota", "motp", "idf1", "tp", "fn", "fp", "idsw", "gt")}})
     return out
 
 
-KEYS = ["box_scale", "min_score", "n_init", "min_area"]
+KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score"]
+
+
+def _low_label(low_score: Optional[float]) -> str:
+    """The sweep table's ``low_score`` column: ``off`` or the floor."""
+    return "off" if low_score is None else f"{float(low_score):g}"
 
 
 def model_fingerprint(det) -> str:
@@ -242,9 +252,10 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         sdir = Path(scenarios) / preset / "scenario"
         n = int(read_scenario_meta(sdir)["frames"])
         dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
-        rep = Replay(dets, n, min_score, 0, relative)
+        low = tparams.get("low_score")         # a second stage: its detections under the threshold are recorded
+        rep = Replay(dets, n, min_score if low is None else min(min_score, low), 0, relative)
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
-                                             tracker_params={"n_init": n_init})
+                                             tracker_params=tparams)
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)    # a replay times nothing
         return tracks, truth, info
 
@@ -318,12 +329,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     done: set = set()
 
     def run(cfg: tuple) -> float:
+        if cfg[4] is not None and cfg[4] >= cfg[1]:
+            return -np.inf                 # a second-stage floor must lie below the threshold
         if cfg not in done:
             done.add(cfg)
             rows.extend(score_config(scenes, caches, *cfg))
             pd.DataFrame(rows).to_csv(args.out / "sweep.csv", index=False)
             print(json.dumps(pooled(pd.DataFrame(rows[-len(scenes):])).iloc[0].to_dict()), file=sys.stderr)
-        key = (f"{cfg[0][0]:g}x{cfg[0][1]:g}", *cfg[1:])
+        key = (f"{cfg[0][0]:g}x{cfg[0][1]:g}", *cfg[1:4], _low_label(cfg[4]))
         return float(pooled(pd.DataFrame(rows)).set_index(KEYS).loc[key, "mota"])
 
     # coordinate ascent over GRID from START (the model card's settings, raw boxes), one axis at a time
@@ -349,18 +362,22 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def calibrate(model_path: Path, best: tuple, tiled: bool = False, chosen_on: str = "") -> dict:
-    """Write a sweep's ``best`` configuration ``(box_scale, min_score, n_init, min_area)`` into the model file's
-    calibration (keeping its other keys; ``tiled``: the box scale goes to ``box_scale_tiled`` and the threshold,
-    ``n_init`` and area, chosen for tiled inference, are not written).  Returns the stored calibration."""
+    """Write a sweep's ``best`` configuration ``(box_scale, min_score, n_init, min_area, low_score)`` into the
+    model file's calibration (keeping its other keys; ``low_score`` None removes the key; ``tiled``: the box
+    scale goes to ``box_scale_tiled`` and the threshold, ``n_init``, area and low score, chosen for tiled
+    inference, are not written).  Returns the stored calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
-    box_scale, min_score, n_init, min_area = best
+    box_scale, min_score, n_init, min_area, low_score = best
     cal = dict(read_calibration(model_path))
     if tiled:
         cal["box_scale_tiled"] = [float(v) for v in box_scale]
     else:
         cal.update(box_scale=[float(v) for v in box_scale], score_threshold=float(min_score), n_init=int(n_init),
                    min_area=int(min_area), chosen_on=chosen_on)
+        cal.pop("low_score", None)
+        if low_score is not None:
+            cal["low_score"] = float(low_score)
     return write_calibration(model_path, cal)
 
 

@@ -17,8 +17,9 @@ Per frame (``update(detections, time_s, image_bgr=None)``):
    repeated one (no prediction), after which time runs on from the new clock (the jump is absorbed in an
    offset, so track ages and velocities are unaffected).
 2. *Clean input*: rows with a non-finite box or a non-positive size are dropped (``warnings["bad_boxes"]``),
-   scores below ``min_score`` are dropped, boxes are normalised (``length >= beam``), and a detection that
-   overlaps a higher-scoring one with rotated IoU above ``dedup_iou`` is dropped as a duplicate.
+   scores below ``min_score`` are dropped (below ``low_score`` when it is set), boxes are normalised
+   (``length >= beam``), and a detection that overlaps a higher-scoring one with rotated IoU above
+   ``dedup_iou`` is dropped as a duplicate.
 3. *Camera motion* (when ``image_bgr`` is given and ``camera_motion``): the image motion against the static
    scene (:mod:`.motion`: by default a similarity in the frame rectified for the camera's tilt, i.e. a
    homography in image px) maps every image into a stabilised reference frame (the first image's); track
@@ -33,7 +34,11 @@ Per frame (``update(detections, time_s, image_bgr=None)``):
    embeddings the cost is ``d2 / gate``.  Then tentative tracks and the confirmed tracks left (Deep SORT: only
    those missed once; here ``iou_max_misses``, all by default: vessels seen from above never overlap, so a
    coasting track's box overlapping a detection is strong evidence), against the detections left, on
-   ``1 - rotated IoU <= max_iou_distance``.
+   ``1 - rotated IoU <= max_iou_distance``.  All of this on the detections scoring at least ``min_score``.
+   With ``low_score`` set (ByteTrack's second association, Zhang et al. 2022), the confirmed tracks still
+   unmatched then take the detections scoring in ``[low_score, min_score)`` on ``1 - rotated IoU <=
+   low_iou_distance``: a vessel whose score dips under the threshold for a few frames keeps its track and
+   its updates, while such detections alone never start one.
 6. *Life*: matched tracks are corrected (their process noise adapts to their innovations, see
    :func:`.kalman.adapt_noise_scale`); a tentative track is confirmed after ``n_init`` hits and deleted on
    its first miss, and is not confirmed while it moves faster than ``max_speed_lengths`` of its own lengths per
@@ -82,7 +87,11 @@ class TrackerParams:
                                        # (None: all; Deep SORT uses 1)
     merge_iou: float = 0.1             # a coasting track overlapping a matched one this much is a duplicate
     max_speed_lengths: float = 5.0     # a track faster than this many of its lengths per second is no vessel
-    min_score: float = 0.0             # detections below are ignored
+    min_score: float = 0.0             # detections below are ignored (but see low_score)
+    low_score: float | None = None     # ByteTrack's second stage: detections scoring in [low_score, min_score) may
+                                       # only extend confirmed tracks the other stages left unmatched (rotated IoU
+                                       # >= 1 - low_iou_distance); they start no track.  None: off
+    low_iou_distance: float = 0.5      # the second stage's gate on 1 - rotated IoU
     dedup_iou: float = 0.8             # duplicate detections above this rotated IoU are dropped
     report_lost_s: float = 1.0         # coasting confirmed tracks are reported this long, s
     report_tentative: bool = False
@@ -114,6 +123,11 @@ class Tracker:
         self.params = replace(params, **overrides)
         if self.params.n_init < 1 or self.params.max_age_s < 0:
             raise ValueError("n_init must be >= 1 and max_age_s >= 0")
+        lo = self.params.low_score
+        if lo is not None and not (np.isfinite(lo) and lo <= self.params.min_score) or \
+                not 0.0 < self.params.low_iou_distance <= 1.0:
+            raise ValueError(f"low_score must be None or a finite score <= min_score ({self.params.min_score}), and "
+                             f"low_iou_distance in (0, 1]; got {lo!r}, {self.params.low_iou_distance!r}")
         self.warnings: dict[str, int] = {"bad_boxes": 0, "time_backwards": 0, "repeated_time": 0,
                                          "duplicates": 0, "camera_motion_failed": 0, "merged": 0,
                                          "implausible_speed": 0}
@@ -162,7 +176,7 @@ class Tracker:
         b = det.boxes
         ok = np.all(np.isfinite(b), axis=1) & (b[:, 2] > 0) & (b[:, 3] > 0) & np.isfinite(det.scores)
         self.warnings["bad_boxes"] += int((~ok).sum())
-        ok &= det.scores >= p.min_score
+        ok &= det.scores >= (p.min_score if p.low_score is None else min(p.min_score, p.low_score))
         det = det.select(ok) if not ok.all() else det
         if len(det) == 0:
             return det
@@ -260,6 +274,21 @@ class Tracker:
         free[matches[:, 0]] = False
         return matches, np.flatnonzero(free), remaining
 
+    def _associate_low(self, matches: np.ndarray, unmatched_tracks: np.ndarray, low: np.ndarray,
+                       boxes_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """ByteTrack's second stage: the confirmed ``unmatched_tracks`` against the low-score detections
+        ``low`` (rows of ``boxes_ref``) on ``1 - rotated IoU <= low_iou_distance``; returns the matches with
+        these added and the tracks still unmatched.  Unmatched low-score detections are dropped."""
+        cand = unmatched_tracks[self.confirmed[unmatched_tracks]]
+        if len(cand) == 0 or len(low) == 0:
+            return matches, unmatched_tracks
+        m, _, _ = min_cost_matching(iou_cost(self.means[cand, :5], boxes_ref[low]), self.params.low_iou_distance)
+        if len(m) == 0:
+            return matches, unmatched_tracks
+        extra = np.stack([cand[m[:, 0]], low[m[:, 1]]], axis=1)
+        return (np.concatenate([matches, extra], axis=0),
+                np.setdiff1d(unmatched_tracks, extra[:, 0], assume_unique=True))
+
     # ---------------------------------------------------------------- the frame
     def update(self, detections: Detections | None, time_s: float, image_bgr: np.ndarray | None = None) -> Tracks:
         """Advance to ``time_s`` (s), absorb ``detections`` (may be None or empty), return the tracks."""
@@ -276,7 +305,15 @@ class Tracker:
             self.means, self.covs = kf.predict(self.means, self.covs, dt, kp,
                                                self.q_scale if p.adaptive_noise else None)
 
-        matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref)
+        low = det.scores < p.min_score if len(det) else np.zeros(0, bool)   # only with low_score set
+        if low.any():
+            high = np.flatnonzero(~low)
+            matches, unmatched_tracks, unmatched_dets = self._associate(det.select(high), boxes_ref[high])
+            matches[:, 1], unmatched_dets = high[matches[:, 1]], high[unmatched_dets]
+            matches, unmatched_tracks = self._associate_low(matches, unmatched_tracks, np.flatnonzero(low),
+                                                            boxes_ref)
+        else:
+            matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref)
         ti, di = matches[:, 0], matches[:, 1]
         if len(ti):
             if p.adaptive_noise:

@@ -32,6 +32,7 @@ def test_image_folder_runs_with_the_learned_detector(tmp_path, cli):
 
     cal = Detector().calibration
     assert summary["tracker_min_score"] == cal["score_threshold"] and summary["tracker_n_init"] == cal["n_init"]
+    assert summary.get("tracker_low_score") == cal.get("low_score")              # its second stage, if any
     tracks = pd.read_csv(out / "tracks.csv")
     assert len(tracks) > 0 and tracks["id"].nunique() >= 2
 

@@ -81,7 +81,8 @@ def test_model_detector_report_is_well_formed(model_report):
     dets = pd.read_csv(out / "occlusion" / "detections.csv")
     assert list(dets.columns) == list(table1.DETECTION_CSV_COLUMNS)
     assert len(dets) == s["run"]["detections"] > 0
-    assert dets["frame"].between(0, 19).all() and (dets["score"] >= st["min_score"]).all()
+    floor = min(st["min_score"], st["tracker_params"].get("low_score") or 1.0)   # the second stage's too
+    assert dets["frame"].between(0, 19).all() and (dets["score"] >= floor).all()
     assert (dets["score"] <= 1).all() and dets["score"].nunique() > 1      # real scores, not a constant
     md = (out / "table1.md").read_text()
     assert "| occlusion |" in md and "harborwatch.detect.Detector" in md and "ms per frame" in md
@@ -152,7 +153,8 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
     k = int(dets["frame"].iloc[0])
     b = table1_tune.Replay(dets, k + 1, st["min_score"], 0, (1 / st["box_scale"][0], 1 / st["box_scale"][1]))
     got = b.frames[k].boxes
-    rec = dets[dets["frame"] == k][["cx", "cy", "length", "beam", "angle"]].to_numpy(float)
+    rec = dets[(dets["frame"] == k) & (dets["score"] >= st["min_score"])][["cx", "cy", "length", "beam", "angle"]]
+    rec = rec.to_numpy(float)
     assert np.allclose(got[:, 2:4], rec[:, 2:4] / np.array(st["box_scale"]))
     back, _ = scale_boxes(got, None, tuple(st["box_scale"]))
     assert np.allclose(back, rec)

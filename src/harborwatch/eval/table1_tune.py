@@ -9,8 +9,9 @@ frame at a low score threshold (``CACHE_MIN_SCORE``) and caches every detection 
 box is only suppressed by higher-scoring ones), so the detections of any threshold >= the cache's are a
 filter of the cache (the minimum area is applied after NMS here, before it in the detector: an
 approximation).  The box calibration (``Detector(box_scale=...)``) is fitted on these
-pairs (:func:`fit_box_scale`, ``DIR/box_scale_fit.json``), then a sweep (one pass of coordinate ascent over
-:data:`GRID`: box calibration, score threshold, tracker ``n_init``, minimum mask area, the tracker's
+pairs (:func:`fit_box_scale`, ``DIR/box_scale_fit.json``), then a sweep (coordinate ascent over :data:`GRID`,
+passes repeated until one changes nothing, at most :data:`MAX_PASSES`, so that the threshold is chosen again
+once ``n_init`` and the second stage have moved: box calibration, score threshold, tracker ``n_init``, minimum mask area, the tracker's
 second-stage ``low_score`` (ByteTrack's association of the detections under the threshold to confirmed
 tracks; off or a floor below the threshold), starting from :data:`START`, the model card's 0.65 / 3 / 12 px
 with raw boxes and no second stage) replays them through the same tracker and
@@ -44,9 +45,11 @@ CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
 #: Values tried per axis: box calibration (length, beam factors; "fit" = :func:`fit_box_scale` on these
 #: scenes), score threshold, minimum mask area px, tracker n_init.
 GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0), "fit"),
-                                  "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9),
-                                  "n_init": (3, 5, 8), "min_area": (12, 40, 100),
+                                  "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.875, 0.9, 0.925, 0.95),
+                                  "n_init": (3, 4, 5, 6, 8), "min_area": (12, 40, 100),
                                   "low_score": (None, 0.5, 0.6, 0.7, 0.8)}
+#: Coordinate-ascent passes at most (a pass that changes nothing ends the sweep).
+MAX_PASSES = 3
 #: Where the coordinate ascent starts: the model card's settings, raw boxes, no second stage.
 START = ((1.0, 1.0), 0.65, 3, 12, None)
 BOX = ["cx", "cy", "length", "beam", "angle"]
@@ -232,8 +235,11 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
     min_score = float(prior["min_score"]) if min_score is None else float(min_score)
     n_init = int(prior.get("tracker_params", {}).get("n_init", 3)) if n_init is None else int(n_init)
-    if prior.get("detector") != "model" or float(prior["min_score"]) > min_score or prior.get("seed") != seed:
-        raise ValueError(f"{run_dir}: not a model run at seed {seed} with min score <= {min_score}")
+    # the run recorded its detections down to its threshold, or to its second stage's floor
+    low = prior.get("tracker_params", {}).get("low_score")
+    floor = float(prior["min_score"]) if low is None else min(float(prior["min_score"]), float(low))
+    if prior.get("detector") != "model" or floor > min_score or prior.get("seed") != seed:
+        raise ValueError(f"{run_dir}: not a model run at seed {seed} with detections down to {min_score}")
     recorded = prior.get("box_scale") if recorded_box_scale is None else recorded_box_scale
     if recorded is None:
         raise ValueError(f"{run_dir}: its settings do not record the box calibration of its detections; "
@@ -339,14 +345,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         key = (f"{cfg[0][0]:g}x{cfg[0][1]:g}", *cfg[1:4], _low_label(cfg[4]))
         return float(pooled(pd.DataFrame(rows)).set_index(KEYS).loc[key, "mota"])
 
-    # coordinate ascent over GRID from START (the model card's settings, raw boxes), one axis at a time
+    # coordinate ascent over GRID from START (the model card's settings, raw boxes), one axis at a time, until a
+    # pass changes nothing (axes interact: a sharper model's best threshold depends on n_init and the second stage)
     best = START
-    for axis, values in enumerate(GRID.values()):
-        for v in values:
-            v = fitted if v == "fit" else v
-            cfg = tuple(v if i == axis else best[i] for i in range(len(best)))
-            if run(cfg) > run(best):
-                best = cfg
+    for _ in range(MAX_PASSES):
+        start = best
+        for axis, values in enumerate(GRID.values()):
+            for v in values:
+                v = fitted if v == "fit" else v
+                cfg = tuple(v if i == axis else best[i] for i in range(len(best)))
+                if run(cfg) > run(best):
+                    best = cfg
+        if best == start:
+            break
     print("best:", best, file=sys.stderr)
     df = pd.DataFrame(rows)
     df.to_csv(args.out / "sweep.csv", index=False)

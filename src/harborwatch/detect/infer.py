@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Optional, Union
+from typing import Any, Optional, Union
 
 import cv2
 import numpy as np
@@ -141,6 +141,17 @@ def scale_boxes(boxes: np.ndarray, hulls, box_scale: tuple[float, float]) -> tup
     return dst, hulls
 
 
+def _bounded(value: Any, name: str, lo: float, hi: float, what: str) -> float:
+    """``value`` as a finite float in ``[lo, hi]``, else ``ValueError`` ("``name`` must be ``what``")."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not (np.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return v
+
+
 def _check_image(image) -> np.ndarray:
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
@@ -218,13 +229,8 @@ class Detector:
         if scale is None and tiles is not None:
             scale = 1.0
         if scale is not None:
-            try:
-                sc = float(scale)
-            except (TypeError, ValueError):
-                raise ValueError(f"scale must be a positive number (image px -> network px) or None, got {scale!r}") from None
-            if not (np.isfinite(sc) and 0.05 <= sc <= 4.0):
-                raise ValueError(f"scale must be in [0.05, 4] (1 = full resolution) or None, got {scale!r}")
-            scale = sc
+            scale = _bounded(scale, "scale", 0.05, 4.0, "a number in [0.05, 4] (image px -> network px; 1 = full "
+                             "resolution) or None")
         if tiles is not None:
             try:
                 tl = tuple(int(v) for v in tiles)
@@ -336,16 +342,8 @@ class Detector:
 
     @low_score.setter
     def low_score(self, value: Optional[float]) -> None:
-        if value is None:
-            self._low_score = None
-            return
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"low_score must be a score in [0, 1] or None, got {value!r}") from None
-        if not (np.isfinite(v) and 0.0 <= v <= 1.0):
-            raise ValueError(f"low_score must be a score in [0, 1] or None, got {value!r}")
-        self._low_score = v if v < self.score_threshold else None
+        v = None if value is None else _bounded(value, "low_score", 0.0, 1.0, "a score in [0, 1] or None")
+        self._low_score = v if v is not None and v < self.score_threshold else None
 
     @property
     def _floor(self) -> float:

@@ -118,8 +118,8 @@ def load_exported_weights(net, onnx_path: str | Path) -> int:
         for (k, conv), (w, b) in zip(convs, onnx_convs):
             if tuple(conv.weight.shape) != w.shape:
                 raise ValueError(f"{onnx_path}: conv {k} has shape {tuple(conv.weight.shape)}, the file {w.shape}")
-            conv.weight.copy_(torch.from_numpy(w))
-            bias = torch.zeros(w.shape[0]) if b is None else torch.from_numpy(b)
+            conv.weight.copy_(torch.from_numpy(np.array(w)))    # onnx arrays are read-only
+            bias = torch.zeros(w.shape[0]) if b is None else torch.from_numpy(np.array(b))
             bn = bn_of.get(conv)
             if bn is not None:
                 bn.weight.fill_(1.0)

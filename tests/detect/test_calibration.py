@@ -121,8 +121,12 @@ def test_low_score_second_stage_from_the_calibration(tmp_path):
     assert np.allclose(np.sort(both.scores[both.scores >= 0.85]), np.sort(hi.scores))
     assert tracker_params(use_second_stage(Detector(path))) == {"n_init": read_calibration(path)["n_init"],
                                                                 "low_score": 0.5}
-    # a threshold given at or under the floor leaves no second stage
+    # a threshold given at or under the floor leaves no second stage; an explicit floor is kept
     assert use_second_stage(Detector(path, score_threshold=0.5)).low_score is None
+    assert use_second_stage(Detector(path, low_score=0.6)).low_score == 0.6
+    lowered = Detector(path, low_score=0.6)
+    lowered.score_threshold = 0.4                  # changed after the floor: nothing in [0.4, 0.6) is lost
+    assert lowered._floor == 0.4 and "low_score" not in tracker_params(lowered)
     for bad in ({"score_threshold": 0.6, "low_score": 0.7}, {"low_score": 1.5}):
         with pytest.raises(ValueError, match="low_score"):
             write_calibration(path, bad)

@@ -81,7 +81,8 @@ def test_model_detector_report_is_well_formed(model_report):
     dets = pd.read_csv(out / "occlusion" / "detections.csv")
     assert list(dets.columns) == list(table1.DETECTION_CSV_COLUMNS)
     assert len(dets) == s["run"]["detections"] > 0
-    floor = min(st["min_score"], st["tracker_params"].get("low_score") or 1.0)   # the second stage's too
+    low = st["tracker_params"].get("low_score")
+    floor = st["min_score"] if low is None else min(st["min_score"], low)       # the second stage's too
     assert dets["frame"].between(0, 19).all() and (dets["score"] >= floor).all()
     assert (dets["score"] <= 1).all() and dets["score"].nunique() > 1      # real scores, not a constant
     md = (out / "table1.md").read_text()
@@ -198,8 +199,16 @@ def test_sweep_scores_a_second_stage_configuration(model_report):
     det = Detector(score_threshold=table1_tune.CACHE_MIN_SCORE, box_scale=(1.0, 1.0), min_area=12)
     caches = {("occlusion", 0): table1_tune.cache_detections(sdir, det, progress=False)}
     scenes = [("occlusion", 0, sdir)]
-    off = table1_tune.score_config(scenes, caches, (0.975, 0.75), 0.85, 3, 12)
-    on = table1_tune.score_config(scenes, caches, (0.975, 0.75), 0.85, 3, 12, low_score=0.5)
+    off = table1_tune.score_config(scenes, caches, (0.975, 0.75), 0.93, 1, 12)
+    on = table1_tune.score_config(scenes, caches, (0.975, 0.75), 0.93, 1, 12, low_score=0.5)
     assert off[0]["low_score"] == "off" and on[0]["low_score"] == "0.5"
     assert on[0]["tp"] >= off[0]["tp"] and on[0]["gt"] == off[0]["gt"] > 0
+    # the replayed detections under the threshold reach the tracker and update its tracks (a coasting track is
+    # reported too, so a short dip need not change the counts): scores under 0.93 only with the stage
+    for low in (None, 0.5):
+        rep = table1_tune.Replay(caches[("occlusion", 0)], 20, 0.93 if low is None else low, 12, (0.975, 0.75))
+        tracks, _, _ = table1.track_scenario(sdir, "occlusion", 0, min_score=0.93, detector="model", model=rep,
+                                             tracker_params={"n_init": 1, "low_score": low})
+        dipped = int(((tracks["score"] < 0.93) & (tracks["score"] >= 0.5)).sum())
+        assert (dipped > 0) == (low is not None), low
     assert sorted(table1_tune.pooled(pd.DataFrame(off + on))["low_score"]) == ["0.5", "off"]   # two configurations

@@ -211,22 +211,30 @@ def test_import_track_does_not_load_onnxruntime():
 
 def test_low_score_stage_keeps_a_confirmed_track_but_starts_none():
     """ByteTrack's second stage (``low_score``): a confirmed vessel whose score dips under ``min_score``
-    stays matched (status confirmed, updated, same id); a low-score detection elsewhere starts no track; off
-    (the default), the dip is a miss."""
+    stays matched (status confirmed, updated, same id); a low-score detection elsewhere starts no track, a
+    high-score one does; off (the default), the dip is a miss.  The clutter comes first in every frame and a
+    new vessel appears mid-way, so the rows of the two stages are mixed."""
     def run(**kw):
         trk = Tracker(n_init=2, min_score=0.8, report_tentative=True, **kw)
         outs = []
         for k in range(12):
             s = 0.9 if k < 4 or k >= 10 else 0.6          # frames 4-9: the vessel scores under the threshold
-            boxes = [[100 + 5 * k, 50, 80, 20, 0], [400, 300, 40, 12, 0.5]]   # second: clutter at 0.6
-            outs.append(trk.update(det(boxes, scores=np.array([s, 0.6])), k / 10))
+            boxes = [[400, 300, 40, 12, 0.5], [100 + 5 * k, 50, 80, 20, 0]]   # first: clutter at 0.6
+            scores = [0.6, s]
+            if k >= 6:                                     # a second vessel, well scored, from frame 6
+                boxes.append([700, 500 - 4 * k, 60, 15, 1.2])
+                scores.append(0.95)
+            outs.append(trk.update(det(boxes, scores=np.array(scores)), k / 10))
         return trk, outs
 
     trk, outs = run(low_score=0.5)
-    assert all(o.ids.tolist() == [1] and o.status.tolist() == ["confirmed"] for o in outs[2:])
-    assert outs[9].scores[0] == pytest.approx(0.6)               # updated by the low-score detection
-    assert outs[9].boxes[0, 0] == pytest.approx(145, abs=1.0)     # and follows it
-    assert trk.warnings["bad_boxes"] == 0 and len(trk) == 1       # the clutter never became a track
+    assert all(o.ids.tolist()[:1] == [1] and o.status.tolist()[0] == "confirmed" for o in outs[2:])
+    o = outs[9]
+    assert o.ids.tolist() == [1, 2] and o.status.tolist() == ["confirmed", "confirmed"]
+    assert o.scores[0] == pytest.approx(0.6) and o.scores[1] == pytest.approx(0.95)
+    assert o.boxes[0, 0] == pytest.approx(145, abs=1.0)          # the dipping vessel follows its detection
+    assert o.boxes[1, 1] == pytest.approx(500 - 36, abs=1.0)
+    assert len(trk) == 2                                         # the clutter never became a track
     trk_off, outs_off = run()
     assert outs_off[5].status.tolist() == ["lost"]                # without the stage: coasting
     # a low-score detection far from the track is not taken by the second stage

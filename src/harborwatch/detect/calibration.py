@@ -105,18 +105,19 @@ def tracker_params(detector: Any) -> dict[str, Any]:
     """
     cal = getattr(detector, "calibration", None) or {}
     out: dict[str, Any] = {"n_init": int(cal["n_init"])} if "n_init" in cal else {}
-    if getattr(detector, "low_score", None) is not None:
-        out["low_score"] = float(detector.low_score)
+    low = getattr(detector, "low_score", None)
+    if low is not None and low < getattr(detector, "score_threshold", 1.0):
+        out["low_score"] = float(low)
     return out
 
 
 def use_second_stage(detector: Any) -> Any:
     """Set a :class:`~harborwatch.detect.Detector`'s ``low_score`` to its calibration's, so that it also
-    returns the detections a tracker's second stage takes (a no-op without one, or when it is not below the
-    detector's threshold); returns the detector.  For tracking pipelines (``table1 --detector model``,
+    returns the detections a tracker's second stage takes (a no-op without one, when the detector was given
+    its own, or when it is not below the detector's threshold); returns the detector.  For tracking pipelines (``table1 --detector model``,
     ``harborwatch run --detector model``); a detector used for detections alone leaves it off."""
     low = (getattr(detector, "calibration", None) or {}).get("low_score")
-    if low is not None and hasattr(detector, "low_score"):
+    if low is not None and hasattr(detector, "low_score") and detector.low_score is None:   # explicit one stays
         detector.low_score = low
     return detector
 

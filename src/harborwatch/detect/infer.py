@@ -24,7 +24,8 @@ Steps per frame (H x W x 3 uint8 BGR, any size):
    the nearest model-scale instance (so edges are not blocky);
 5. per instance: score = mean foreground probability, class = the largest summed class probability,
    box + hull by rotating calipers (:func:`harborwatch.geometry.box_from_mask`); instances below
-   ``min_area`` px are dropped; rotated NMS at ``nms_iou`` (0.1, the paper's) and ``score_threshold``;
+   ``min_area`` px are dropped; rotated NMS at ``nms_iou`` (0.1, the paper's) and ``score_threshold`` (or
+   ``low_score`` below it, for a tracker's second stage);
 6. box calibration (``box_scale``): the network's foreground bleeds a few px past the hull on every side, so
    each kept box's length and beam are multiplied by fixed factors (about its centre; the hull is moved
    with it, the mask is left as segmented).
@@ -347,8 +348,8 @@ class Detector:
 
     @property
     def _floor(self) -> float:
-        """The lowest instance score returned."""
-        return self.score_threshold if self._low_score is None else self._low_score
+        """The lowest instance score returned (the threshold may have been changed after ``low_score``)."""
+        return self.score_threshold if self._low_score is None else min(self.score_threshold, self._low_score)
 
     def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         """(7, h, w) float32 network-scale probabilities of the image and the scale (network px per image

@@ -28,8 +28,10 @@ Detectors (``--detector``):
   or ``--model``, EXPERIMENTAL, see ``models/detector.md``) on every frame of the scenario's rendered
   ``video.mp4``; the video is read once and the same frames feed the tracker's camera-motion compensation.
   Scores are the detector's own (mean foreground probability of the instance); ``--min-score`` is the
-  detector's ``score_threshold`` (applied before its rotated NMS) and the tracker's; by default both it and
-  the tracker's ``n_init`` are the model file's own operating point (:mod:`harborwatch.detect.calibration`),
+  detector's ``score_threshold`` (applied before its rotated NMS) and the tracker's; when the model's
+  calibration has a ``low_score`` below it, the detector also returns (and ``detections.csv`` records) the
+  detections down to that floor, for the tracker's second stage (``TrackerParams.low_score``); by default the
+  threshold, the floor and the tracker's ``n_init`` are the model file's own operating point (:mod:`harborwatch.detect.calibration`),
   chosen for the best MOTA on held-out scenes (:mod:`harborwatch.eval.table1_tune --calibrate`: the presets
   at seeds 1 and 2, never seed 0).
   ``settings.detector_ms_median`` (and per preset ``run.detector_ms_median``) is the detector's median wall

@@ -42,8 +42,9 @@ from harborwatch.eval.table1 import DETECTION_CSV_COLUMNS, PRESETS
 
 CACHE_MIN_SCORE = 0.3
 CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
-#: Values tried per axis: box calibration (length, beam factors; "fit" = :func:`fit_box_scale` on these
-#: scenes), score threshold, minimum mask area px, tracker n_init.
+#: Values tried per axis, in the order of the ascent: box calibration (length, beam factors; "fit" =
+#: :func:`fit_box_scale` on these scenes), score threshold, tracker n_init, minimum mask area px, the tracker's
+#: second-stage floor (None: off; a floor not below the threshold means off, :func:`_valid`).
 GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0), "fit"),
                                   "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.875, 0.9, 0.925, 0.95),
                                   "n_init": (3, 4, 5, 6, 8), "min_area": (12, 40, 100),
@@ -169,6 +170,15 @@ def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: t
 
 
 KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score"]
+
+
+def _valid(cfg: tuple) -> tuple:
+    """A sweep configuration whose second-stage floor is not below its threshold has no second stage.
+
+    >>> _valid(((1.0, 1.0), 0.8, 3, 12, 0.8)), _valid(((1.0, 1.0), 0.85, 3, 12, 0.8))[4]
+    (((1.0, 1.0), 0.8, 3, 12, None), 0.8)
+    """
+    return cfg if cfg[4] is None or cfg[4] < cfg[1] else (*cfg[:4], None)
 
 
 def _low_label(low_score: Optional[float]) -> str:
@@ -335,8 +345,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     done: set = set()
 
     def run(cfg: tuple) -> float:
-        if cfg[4] is not None and cfg[4] >= cfg[1]:
-            return -np.inf                 # a second-stage floor must lie below the threshold
         if cfg not in done:
             done.add(cfg)
             rows.extend(score_config(scenes, caches, *cfg))
@@ -347,13 +355,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     # coordinate ascent over GRID from START (the model card's settings, raw boxes), one axis at a time, until a
     # pass changes nothing (axes interact: a sharper model's best threshold depends on n_init and the second stage)
-    best = START
+    best = _valid(START)
     for _ in range(MAX_PASSES):
         start = best
         for axis, values in enumerate(GRID.values()):
             for v in values:
                 v = fitted if v == "fit" else v
-                cfg = tuple(v if i == axis else best[i] for i in range(len(best)))
+                cfg = _valid(tuple(v if i == axis else best[i] for i in range(len(best))))
                 if run(cfg) > run(best):
                     best = cfg
         if best == start:

@@ -23,7 +23,8 @@ Per frame (``update(detections, time_s, image_bgr=None)``):
 3. *Camera motion* (when ``image_bgr`` is given and ``camera_motion``): the image motion against the static
    scene (:mod:`.motion`: by default a similarity in the frame rectified for the camera's tilt, i.e. a
    homography in image px) maps every image into a stabilised reference frame (the first image's); track
-   states live there, so their velocities are relative to the water.
+   states live there, so their velocities are relative to the water (the boxes of moving detections, the
+   second stage's included, are kept out of its estimate).
 4. *Predict* every track by ``dt``.  On a frame whose camera motion is not compensated (no image, compensation
    off, or its estimate failed) the centre's acceleration floor is raised to ``uncompensated_accel_px``: the
    drone's own motion is then in the measurements, and the low default of :class:`.kalman.KalmanParams`

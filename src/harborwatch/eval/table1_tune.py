@@ -39,6 +39,7 @@ import pandas as pd
 
 from harborwatch.eval.mot import mota
 from harborwatch.eval.table1 import DETECTION_CSV_COLUMNS, PRESETS
+from harborwatch.track.tracker import score_floor
 
 CACHE_MIN_SCORE = 0.3
 CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
@@ -158,8 +159,7 @@ def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: t
     out = []
     for preset, seed, sdir in scenes:
         n = int(read_scenario_meta(sdir)["frames"])
-        rep = Replay(caches[(preset, seed)], n, min_score if low_score is None else min(min_score, low_score),
-                     min_area, box_scale)
+        rep = Replay(caches[(preset, seed)], n, score_floor(min_score, low_score), min_area, box_scale)
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params={"n_init": n_init, "low_score": low_score})
         s = public_summary(mot_metrics(tracks, truth, name=preset, frames=range(n)).summary)
@@ -247,8 +247,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     n_init = int(prior.get("tracker_params", {}).get("n_init", 3)) if n_init is None else int(n_init)
     # the run recorded its detections down to its threshold, or to its second stage's floor
     low = prior.get("tracker_params", {}).get("low_score")
-    floor = float(prior["min_score"]) if low is None else min(float(prior["min_score"]), float(low))
-    if prior.get("detector") != "model" or floor > min_score or prior.get("seed") != seed:
+    if prior.get("detector") != "model" or score_floor(prior["min_score"], low) > min_score or prior.get("seed") != seed:
         raise ValueError(f"{run_dir}: not a model run at seed {seed} with detections down to {min_score}")
     recorded = prior.get("box_scale") if recorded_box_scale is None else recorded_box_scale
     if recorded is None:
@@ -268,8 +267,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         sdir = Path(scenarios) / preset / "scenario"
         n = int(read_scenario_meta(sdir)["frames"])
         dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
-        low = tparams.get("low_score")         # a second stage: its detections under the threshold are recorded
-        rep = Replay(dets, n, min_score if low is None else min(min_score, low), 0, relative)
+        rep = Replay(dets, n, score_floor(min_score, tparams.get("low_score")), 0, relative)
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params=tparams)
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)    # a replay times nothing
@@ -342,16 +340,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     (args.out / "box_scale_fit.json").write_text(json.dumps(fit_info, indent=1) + "\n")
     print("box scale fit:", json.dumps(fit_info), file=sys.stderr)
     rows: list[dict] = []
-    done: set = set()
+    scores: dict[tuple, float] = {}           # pooled MOTA per configuration, each scored once
 
     def run(cfg: tuple) -> float:
-        if cfg not in done:
-            done.add(cfg)
-            rows.extend(score_config(scenes, caches, *cfg))
+        if cfg not in scores:
+            new = score_config(scenes, caches, *cfg)
+            rows.extend(new)
             pd.DataFrame(rows).to_csv(args.out / "sweep.csv", index=False)
-            print(json.dumps(pooled(pd.DataFrame(rows[-len(scenes):])).iloc[0].to_dict()), file=sys.stderr)
-        key = (f"{cfg[0][0]:g}x{cfg[0][1]:g}", *cfg[1:4], _low_label(cfg[4]))
-        return float(pooled(pd.DataFrame(rows)).set_index(KEYS).loc[key, "mota"])
+            best_row = pooled(pd.DataFrame(new)).iloc[0]
+            print(json.dumps(best_row.to_dict()), file=sys.stderr)
+            scores[cfg] = float(best_row["mota"])
+        return scores[cfg]
 
     # coordinate ascent over GRID from START (the model card's settings, raw boxes), one axis at a time, until a
     # pass changes nothing (axes interact: a sharper model's best threshold depends on n_init and the second stage)

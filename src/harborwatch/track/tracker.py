@@ -111,6 +111,16 @@ class TrackerParams:
     cmc: CMCParams = field(default_factory=CMCParams)
 
 
+def score_floor(min_score: float, low_score: float | None = None) -> float:
+    """The lowest detection score a tracker with these settings takes: ``min_score``, or the second stage's
+    ``low_score`` below it.
+
+    >>> score_floor(0.85), score_floor(0.85, 0.7), score_floor(0.85, 0.9)
+    (0.85, 0.7, 0.85)
+    """
+    return float(min_score) if low_score is None else min(float(min_score), float(low_score))
+
+
 class Tracker:
     """Online multi-vessel tracker (see the module docstring).  ``Tracker(**params)`` or
     ``Tracker(params=TrackerParams(...))``; keyword arguments override fields of ``params``."""
@@ -177,7 +187,7 @@ class Tracker:
         b = det.boxes
         ok = np.all(np.isfinite(b), axis=1) & (b[:, 2] > 0) & (b[:, 3] > 0) & np.isfinite(det.scores)
         self.warnings["bad_boxes"] += int((~ok).sum())
-        ok &= det.scores >= (p.min_score if p.low_score is None else min(p.min_score, p.low_score))
+        ok &= det.scores >= score_floor(p.min_score, p.low_score)
         det = det.select(ok) if not ok.all() else det
         if len(det) == 0:
             return det
@@ -488,4 +498,4 @@ class Tracker:
         return self._ref_from_cur.copy()
 
 
-__all__ = ["Tracker", "TrackerParams"]
+__all__ = ["Tracker", "TrackerParams", "score_floor"]

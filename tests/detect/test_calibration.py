@@ -16,7 +16,9 @@ from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_K
     ('{"box_scale_tiled": [1.0, -0.5]}', "box_scale_tiled"), ('{"box_scale": [1.0, NaN]}', "box_scale"),
     ('{"score_threshold": 1.5}', "score_threshold"), ('{"n_init": 0}', "n_init"), ('{"n_init": 2.5}', "n_init"),
     ('{"n_init": true}', "n_init"), ('{"score_threshold": true}', "score_threshold"),
-    ('{"min_area": -3}', "min_area"), ('{"min_area": "big"}', "min_area")])
+    ('{"min_area": -3}', "min_area"), ('{"min_area": "big"}', "min_area"),
+    ('{"box_scale_tiled": [1, 1], "scale": 0}', "scale"), ('{"box_scale_tiled": [1, 1], "scale": "full"}', "scale"),
+    ('{"scale": 1.0}', "box_scale_tiled")])
 def test_bad_calibrations_name_their_key(text, msg):
     with pytest.raises(ValueError, match=msg):
         parse_calibration(text)
@@ -92,10 +94,19 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     det = Detector(path)
     assert (det.box_scale, det.score_threshold, det.min_area) == ((1.05, 0.65), 0.75, 40)
     assert "low_score" not in stored and det.low_score is None
-    # a tiled sweep sets only the tiled box scale
-    again = calibrate(path, ((0.9, 0.85), 0.5, 3, 12, 0.4), tiled=True)
-    assert again["box_scale_tiled"] == (0.9, 0.85) and again["score_threshold"] == 0.75
-    assert "low_score" not in again
+    # a tiled sweep stores its input scale with the tiled box scale and its operating point: a Detector then
+    # runs tiled at that scale by default; scale=None still letterboxes, with the letterboxed box scale
+    again = calibrate(path, ((0.9, 0.85), 0.5, 3, 12, 0.4), scale=0.75)
+    assert again["box_scale_tiled"] == (0.9, 0.85) and again["scale"] == 0.75
+    assert again["box_scale"] == (1.05, 0.65) and again["score_threshold"] == 0.5 and again["low_score"] == 0.4
+    tiled = Detector(path)
+    assert (tiled.scale, tiled.box_scale, tiled.score_threshold) == (0.75, (0.9, 0.85), 0.5)
+    assert (Detector(path, scale=None).scale, Detector(path, scale=None).box_scale) == (None, (1.05, 0.65))
+    assert Detector(path, scale=1.0).scale == 1.0 and Detector(path, tiles=(2, 2)).scale == 1.0
+    with pytest.raises(ValueError, match="scale"):
+        Detector(path, scale="auto")
+    assert "scale" not in calibrate(path, ((1.05, 0.65), 0.75, 4, 40, None))       # a letterboxed sweep: off
+    assert Detector(path).scale is None
     # a second stage is written, and removed again by a best without one
     assert calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6))["low_score"] == 0.6
     assert "low_score" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None))

@@ -31,3 +31,52 @@ def test_a_scene_that_cannot_be_laid_out_is_skipped_with_a_warning():
 def test_many_unfittable_scenes_are_an_error_not_a_warning():
     with pytest.raises(ValueError, match="2 of 2 scenes could not be laid out"):
         render_samples([UNFITTABLE, UNFITTABLE], frames_per_scene=1, seed=0, progress=False)
+
+
+@pytest.fixture(scope="module")
+def both_scales():
+    """One marina frame stored at model scale and at full resolution (same scene, same time)."""
+    scene = [("static-2", TRAIN_SEED0 + 4, {})]
+    return (render_samples(scene, frames_per_scene=1, seed=0, progress=False),
+            render_samples(scene, frames_per_scene=1, seed=0, progress=False, image_scale=1.0))
+
+
+def test_full_resolution_samples_keep_their_label_maps(both_scales):
+    small, full = both_scales
+    assert small.image_scale == 0.5 and small.labels is None
+    assert full.image_scale == 1.0 and full.images.shape == (1, 768, 1280, 3) and full.labels.shape == (1, 768, 1280)
+    assert ((full.labels > 0) == (full.sem > 0)).all()
+    with pytest.raises(ValueError, match="image_scale"):
+        render_samples([("static-2", TRAIN_SEED0 + 4, {})], 1, progress=False, image_scale=2.0)
+
+
+def test_a_crop_zoomed_to_half_matches_the_model_scale_sample(both_scales):
+    """A full-resolution crop halved is the model-scale sample's crop: same picture, same targets, and the
+    boundary band recomputed one px wide (not the full-resolution band thinned by the resize)."""
+    from harborwatch.detect.data import crop_resized
+
+    small, full = both_scales
+    for y0, x0 in ((0, 0), (64, 320)):
+        im, se, cl = crop_resized(full, 0, 2 * y0, 2 * x0, 512, 256)
+        ref = (small.images[0, y0:y0 + 256, x0:x0 + 256], small.sem[0, y0:y0 + 256, x0:x0 + 256],
+               small.cls[0, y0:y0 + 256, x0:x0 + 256])
+        assert np.abs(im.astype(int) - ref[0]).mean() < 1.0
+        fg = (se > 0) | (ref[1] > 0)
+        assert fg.sum() > 100 and (se == ref[1])[fg].mean() > 0.9
+        band = (se == 2).sum() / max(1, (se > 0).sum())
+        assert abs(band - (ref[1] == 2).sum() / (ref[1] > 0).sum()) < 0.05
+        assert ((cl != 255) == (se > 0)).mean() > 0.99
+
+
+def test_zoomed_random_crops_and_their_limits(both_scales):
+    from harborwatch.detect.data import random_crops
+
+    small, full = both_scales
+    rng = np.random.default_rng(0)
+    im, se, cl = random_crops(full, 6, 128, rng, zoom=(0.5, 1.0))
+    assert im.shape == (6, 128, 128, 3) and se.shape == cl.shape == (6, 128, 128) and set(np.unique(se)) <= {0, 1, 2}
+    with pytest.raises(ValueError, match="zoom"):
+        random_crops(full, 1, 128, rng, zoom=(0.5, 1.5))          # would upsample
+    with pytest.raises(ValueError, match="label maps"):
+        random_crops(small, 1, 128, rng, zoom=(0.25, 0.5))
+    random_crops(small, 1, 128, rng, zoom=(0.5, 0.5))             # no resize: fine without label maps

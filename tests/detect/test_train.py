@@ -27,8 +27,27 @@ def test_two_step_training_exports_an_onnx_that_matches_torch(tmp_path):
     assert res.boxes.shape[1] == 5
 
 
+def test_zoomed_training_keeps_full_resolution_frames_and_its_cache_says_so(tmp_path):
+    """--zoom: frames rendered at full resolution (their cache holds the label maps), crops at drawn zooms,
+    an export of the usual input size, the zoom in the card; the cache is refused by a run without zoom."""
+    out, cache = tmp_path / "z.onnx", tmp_path / "c.npz"
+    cfg = TrainConfig(out=str(out), seed=3, scenes=2, frames_per_scene=1, steps=2, batch=2, crop=64,
+                      heldout_scenes=1, heldout_frames=1, zoom=(0.5, 1.0), cache=str(cache))
+    assert cfg.image_scale == 1.0 and TrainConfig().image_scale == 0.5
+    info = run(cfg, "test", progress=False)
+    assert info["steps"] == 2 and info["ort_max_abs_diff"] < 1e-4
+    z = np.load(cache)
+    assert z["images"].shape[1:] == (768, 1280, 3) and z["labels"].shape == z["sem"].shape
+    assert "at zooms 0.5-1.0 network px per frame px" in out.with_suffix(".md").read_text()
+    again = run(TrainConfig(**{**cfg.__dict__, "steps": 1, "card": False}), "test", progress=False)
+    assert again["steps"] == 1                                                     # the cache is read back
+    with pytest.raises(ValueError, match="another resolution"):
+        run(TrainConfig(**{**cfg.__dict__, "zoom": None, "card": False}), "test", progress=False)
+
+
 @pytest.mark.parametrize("args, msg", [(["--crop", "50"], "--crop"), (["--steps", "0"], "--steps"),
-                                       (["--seed", "-1"], "--seed")])
+                                       (["--seed", "-1"], "--seed"), (["--zoom", "0.8", "0.5"], "--zoom"),
+                                       (["--zoom", "0.5", "2"], "--zoom")])
 def test_bad_arguments_are_one_line_errors(args, msg, capsys):
     with pytest.raises(SystemExit) as e:
         main(args)

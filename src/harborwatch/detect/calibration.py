@@ -12,7 +12,9 @@ detector takes the letterboxed threshold unless given one); ``score_threshold``;
 ``n_init`` (tracker confirmation hits); ``low_score`` (<= ``score_threshold``: the floor of the tracker's
 second association stage, ByteTrack's: detections scoring in ``[low_score, score_threshold)`` only extend
 confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`);
-``chosen_on`` (free text: which scenes, which command).  A model without the key runs uncalibrated: raw
+``scale`` (network px per frame px the operating point was chosen at: with it a ``Detector`` runs tiled at
+that scale by default, and its box calibration is ``box_scale_tiled``); ``chosen_on`` (free text: which
+scenes, which command).  A model without the key runs uncalibrated: raw
 boxes, score threshold :data:`FALLBACK_SCORE_THRESHOLD`, the detector's own minimum area, the tracker's own
 ``n_init``.
 
@@ -88,6 +90,13 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         if float(s) > out.get("score_threshold", 1.0):
             raise ValueError(f"calibration low_score {s!r} is above its score_threshold {out['score_threshold']}")
         out["low_score"] = float(s)
+    if raw.get("scale") is not None:
+        v = raw["scale"]
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0.05 <= float(v) <= 4.0):
+            raise ValueError(f"calibration scale must be a number in [0.05, 4] (network px per frame px), got {v!r}")
+        if "box_scale_tiled" not in out:
+            raise ValueError("calibration scale needs the box_scale_tiled it was chosen with")
+        out["scale"] = float(v)
     if raw.get("chosen_on") is not None:
         out["chosen_on"] = str(raw["chosen_on"])
     return out

@@ -13,6 +13,13 @@ Scenes are drawn deterministically from a seed (:func:`scene_list`): mostly ``ra
 ground sample distance, harbor style, weather, camera motion, moored count and occluders, plus the paper's
 presets.  Training and held-out scenes use disjoint seed ranges (:data:`HELDOUT_SEED0`).
 
+*Zoom* (scale augmentation): :func:`render_samples` with ``image_scale=1`` keeps the frames at full
+resolution with their label maps, and :func:`random_crops` with ``zoom=(lo, hi)`` resizes each crop so that
+one network px covers ``1 / z`` frame px, ``z`` drawn log-uniformly in ``[lo, hi]`` (0.5 = the halved frame
+the letterboxed detector sees, 1 = full resolution, as tiled inference ``Detector(scale=1)`` sees it).  The
+targets are then computed from the resized label map, so the boundary band stays one network px wide at
+every zoom.
+
 >>> s = scene_list(3, seed=0); len(s), s[0][0] in PRESET_WEIGHTS
 (3, True)
 """
@@ -40,18 +47,24 @@ PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion
                   "all-vs-all": 0.04, "angle": 0.04}
 
 __all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "TRAIN_SEED0", "Samples", "scene_list", "render_samples",
-           "targets_from_labels", "letterbox", "PRESET_WEIGHTS"]
+           "targets_from_labels", "letterbox", "PRESET_WEIGHTS", "random_crops", "crop_resized"]
 
 
 @dataclass
 class Samples:
-    """Model-scale training arrays: ``images`` (N, h, w, 3) uint8 BGR, ``sem`` (N, h, w) uint8 in {0, 1, 2},
-    ``cls`` (N, h, w) uint8 class index or 255; ``frames`` a list of (preset, seed, options, t) per sample."""
+    """Training arrays: ``images`` (N, h, w, 3) uint8 BGR, ``sem`` (N, h, w) uint8 in {0, 1, 2}, ``cls``
+    (N, h, w) uint8 class index or 255; ``frames`` a list of (preset, seed, options, t) per sample.
+
+    ``image_scale``: stored px per frame px (0.5: model scale, the letterboxed halved frame; 1: full
+    resolution).  ``labels`` (N, h, w) uint16 vessel ids (0 = none), kept for zoomed crops
+    (:func:`random_crops`), which recompute ``sem`` from them; None when not kept."""
 
     images: np.ndarray
     sem: np.ndarray
     cls: np.ndarray
     frames: list
+    image_scale: float = 0.5
+    labels: Optional[np.ndarray] = None
 
     def __len__(self) -> int:
         return len(self.images)
@@ -141,16 +154,21 @@ def _render_scene(preset: str, seed: int, opts: dict, n_frames: int, rng: np.ran
 
 
 def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: int = 3, seed: int = 0,
-                   progress: bool = True, full: bool = False) -> Samples | list:
-    """Render every scene's frames; model-scale :class:`Samples`, or (``full=True``) a list of full-resolution
+                   progress: bool = True, full: bool = False, image_scale: float = 0.5) -> Samples | list:
+    """Render every scene's frames; :class:`Samples` letterboxed at ``image_scale`` (0.5: model scale; 1:
+    full resolution, with the label maps kept for zoomed crops), or (``full=True``) a list of full-resolution
     ``(image, labels, classes_by_id, (preset, seed, options, t))`` for evaluation.  A scene the simulator
     cannot lay out (:class:`~harborwatch.sim.scenarios.ScenarioError`) is skipped with a warning; more than
     a tenth of them (at least two) raise ``ValueError``."""
     from tqdm import tqdm
 
     scenes = list(scenes)
+    if not (isinstance(image_scale, (int, float)) and 0.5 <= image_scale <= 1.0):
+        raise ValueError(f"image_scale must be in [0.5, 1] (stored px per frame px), got {image_scale!r}")
+    keep_labels = image_scale != 0.5
+    box_w, box_h = int(round(MODEL_W * image_scale / 0.5)), int(round(MODEL_H * image_scale / 0.5))
     rng = np.random.default_rng([seed, 99])
-    images, sems, clss, frames, full_out = [], [], [], [], []
+    images, sems, clss, frames, full_out, labs = [], [], [], [], [], []
     from ..sim.scenarios import ScenarioError
 
     skipped = []
@@ -166,10 +184,12 @@ def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: in
             if full:
                 full_out.append((f.image, f.labels, classes, meta))
                 continue
-            img, _ = letterbox(f.image)
-            lab, _ = letterbox(f.labels, interpolation=cv2.INTER_NEAREST)
+            img, _ = letterbox(f.image, box_w, box_h)
+            lab, _ = letterbox(f.labels, box_w, box_h, interpolation=cv2.INTER_NEAREST)
             sem, cls = targets_from_labels(lab, classes)
             images.append(img), sems.append(sem), clss.append(cls), frames.append(meta)
+            if keep_labels:
+                labs.append(np.ascontiguousarray(lab, dtype=np.uint16))
     if skipped:
         what = (f"{len(skipped)} of {len(scenes)} scenes could not be laid out, e.g. {skipped[0][0]} seed "
                 f"{skipped[0][1]}: {skipped[0][2]}")
@@ -178,21 +198,54 @@ def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: in
         warnings.warn(what + " (skipped)", stacklevel=2)
     if full:
         return full_out
-    return Samples(np.stack(images), np.stack(sems), np.stack(clss), frames)
+    return Samples(np.stack(images), np.stack(sems), np.stack(clss), frames, float(image_scale),
+                   np.stack(labs) if keep_labels else None)
+
+
+def crop_resized(samples: Samples, i: int, y0: int, x0: int, region: int, out: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample ``i``'s square ``region`` (stored px, top-left ``y0, x0``) resized to ``out`` px: image by area
+    averaging, class map by nearest, ``sem`` recomputed from the nearest-resized label map (so its boundary
+    band is one output px wide); the stored arrays themselves when ``region == out``."""
+    sl = (i, slice(y0, y0 + region), slice(x0, x0 + region))
+    im, cl = samples.images[sl], samples.cls[sl]
+    if region == out:
+        return im, samples.sem[sl], cl
+    if samples.labels is None:
+        raise ValueError("resized crops need samples rendered with their label maps (image_scale > 0.5)")
+    im = cv2.resize(im, (out, out), interpolation=cv2.INTER_AREA)
+    cl = cv2.resize(cl, (out, out), interpolation=cv2.INTER_NEAREST)
+    lab = cv2.resize(samples.labels[sl], (out, out), interpolation=cv2.INTER_NEAREST)
+    return im, targets_from_labels(lab, {})[0], cl
 
 
 def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
-                 p_vessel: float = 0.8, augment: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 p_vessel: float = 0.8, augment: bool = True,
+                 zoom: Optional[tuple[float, float]] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``n`` square crops ``size`` px (``(n, size, size, 3)`` uint8, ``(n, size, size)`` sem, cls), each centred
     near a vessel pixel with probability ``p_vessel`` (of a class drawn uniformly among the frame's); with ``augment``: flips, 90 degree turns,
-    brightness/contrast, blur and noise."""
+    brightness/contrast, blur and noise.
+
+    ``zoom``: ``(lo, hi)`` network px per frame px, each crop's drawn log-uniformly (None: the samples' own
+    ``image_scale``, no resizing).  A crop at zoom ``z`` covers ``size * image_scale / z`` stored px, resized
+    to ``size`` (area averaging for the image, nearest for the label map, from which ``sem`` is recomputed).
+    Zooming above the stored scale is refused (it would upsample), and zooming needs ``samples.labels``."""
     N, H, W = samples.sem.shape
-    size = min(size, H, W)
-    imgs = np.empty((n, size, size, 3), np.uint8)
-    sems = np.empty((n, size, size), np.uint8)
-    clss = np.empty((n, size, size), np.uint8)
+    if zoom is not None:
+        lo, hi = (float(v) for v in zoom)
+        if not (0 < lo <= hi <= samples.image_scale + 1e-9):
+            raise ValueError(f"zoom must be (lo, hi) with 0 < lo <= hi <= the samples' image_scale "
+                             f"{samples.image_scale}, got {zoom!r}")
+        if samples.labels is None and (lo, hi) != (samples.image_scale, samples.image_scale):
+            raise ValueError("zoomed crops need samples rendered with their label maps (image_scale > 0.5)")
+    imgs = np.empty((n, min(size, H, W), min(size, H, W), 3), np.uint8)
+    sems = np.empty(imgs.shape[:3], np.uint8)
+    clss = np.empty(imgs.shape[:3], np.uint8)
     for j in range(n):
         i = int(rng.integers(N))
+        # this crop's extent in stored px: `size` network px at zoom z
+        f = 1.0 if zoom is None else float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) / samples.image_scale
+        region = min(int(round(size / f)), H, W)
         fg = None
         if rng.random() < p_vessel:
             # a class drawn uniformly among those in the frame, then one of its pixels: small craft (few
@@ -204,13 +257,11 @@ def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
                 q = int(rng.integers(len(ys)))
                 fg = (ys[q], xs[q])
         if fg is None:
-            y0, x0 = int(rng.integers(H - size + 1)), int(rng.integers(W - size + 1))
+            y0, x0 = int(rng.integers(H - region + 1)), int(rng.integers(W - region + 1))
         else:
-            y0 = int(np.clip(fg[0] - rng.integers(size // 8, size - size // 8), 0, H - size))
-            x0 = int(np.clip(fg[1] - rng.integers(size // 8, size - size // 8), 0, W - size))
-        im = samples.images[i, y0:y0 + size, x0:x0 + size]
-        se = samples.sem[i, y0:y0 + size, x0:x0 + size]
-        cl = samples.cls[i, y0:y0 + size, x0:x0 + size]
+            y0 = int(np.clip(fg[0] - rng.integers(region // 8, region - region // 8), 0, H - region))
+            x0 = int(np.clip(fg[1] - rng.integers(region // 8, region - region // 8), 0, W - region))
+        im, se, cl = crop_resized(samples, i, y0, x0, region, imgs.shape[1])
         if augment:
             k = int(rng.integers(4))
             im, se, cl = (np.rot90(a, k) for a in (im, se, cl))

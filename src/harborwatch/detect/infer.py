@@ -172,8 +172,9 @@ class Detector:
     ``box_scale``: (length, beam) factors of the box calibration (default: the model's calibration,
     ``box_scale`` or with ``scale`` ``box_scale_tiled``; else ``(1, 1)``, the raw rotating-calipers boxes).
     ``calibration``: the operating point read from the file (:mod:`harborwatch.detect.calibration`; ``{}``
-    when it has none), e.g. its ``n_init`` for the tracker.  ``scale``: None (default) letterboxes the whole
-    frame into one network input (1280 x 720 is halved); a factor in [0.05, 4] runs the network on
+    when it has none), e.g. its ``n_init`` for the tracker.  ``scale``: ``"calibrated"`` (default) takes
+    the calibration's ``scale`` (the input scale its operating point was chosen at), else letterboxes; None
+    letterboxes the whole frame into one network input (1280 x 720 is halved); a factor in [0.05, 4] runs the network on
     overlapping tiles of the frame resized by it (1.0 = full resolution, ~6x the network time for 1280 x 720); ``tiles``: (columns, rows) of that
     grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when ``scale`` is None);
     ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  ``low_score``
@@ -188,7 +189,7 @@ class Detector:
 
     def __init__(self, model: Union[str, os.PathLike, None] = None, threads: int = 2,
                  score_threshold: Optional[float] = None, nms_iou: float = 0.1, min_area: Optional[int] = None,
-                 box_scale: Optional[tuple[float, float]] = None, scale: Optional[float] = None,
+                 box_scale: Optional[tuple[float, float]] = None, scale: Union[float, None, str] = "calibrated",
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
                  low_score: Optional[float] = None) -> None:
         path = Path(model) if model is not None else DEFAULT_MODEL
@@ -227,6 +228,10 @@ class Detector:
         self._blend_cache: dict = {}     # tiled inference: blend weights per image size
         self.nms_iou = float(nms_iou)
         self.min_area = int(self.calibration.get("min_area", MIN_AREA) if min_area is None else min_area)
+        if isinstance(scale, str):
+            if scale != "calibrated":
+                raise ValueError(f"scale must be 'calibrated', None or a number, got {scale!r}")
+            scale = self.calibration.get("scale") if tiles is None else None
         if scale is None and tiles is not None:
             scale = 1.0
         if scale is not None:

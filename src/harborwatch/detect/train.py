@@ -67,6 +67,14 @@ class TrainConfig:
     init: Optional[str] = None
     cache: Optional[str] = None
     freeze_bn: bool = False
+    #: (lo, hi) network px per frame px of the training crops, drawn log-uniformly; None = 0.5 (the halved
+    #: frame, as the letterboxed detector sees it).  hi > 0.5 keeps the frames at full resolution.
+    zoom: Optional[tuple[float, float]] = None
+
+    @property
+    def image_scale(self) -> float:
+        """Stored px per frame px of the rendered training frames."""
+        return 1.0 if self.zoom is not None and max(self.zoom) > 0.5 else 0.5
 
 
 # ------------------------------------------------------------------------------------------------ training
@@ -188,7 +196,8 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
         progress_fraction = max(step / max(cfg.steps, 1), (time.time() - t0) / budget)
         if progress_fraction >= 1.0:
             break
-        imgs, sem, cls = random_crops(samples, cfg.batch, cfg.crop, rng, p_vessel=cfg.p_vessel)
+        imgs, sem, cls = random_crops(samples, cfg.batch, cfg.crop, rng, p_vessel=cfg.p_vessel,
+                                       zoom=cfg.zoom)
         x = normalise(torch.from_numpy(imgs))
         out = net(x)
         sem_t = torch.from_numpy(sem.astype(np.int64))
@@ -212,6 +221,15 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
         torch.save(net.state_dict(), cfg.checkpoint)
     return net, {"steps": steps_done, "train_seconds": round(time.time() - t0, 1),
                  "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None}
+
+
+def _model_input(image: np.ndarray, image_scale: float) -> np.ndarray:
+    """A stored training image brought to the network's input size (the export's check sample)."""
+    if image_scale == 0.5:
+        return image
+    from .data import MODEL_H, MODEL_W
+    import cv2
+    return cv2.resize(image, (MODEL_W, MODEL_H), interpolation=cv2.INTER_AREA)
 
 
 def export_onnx(net, path: Path, sample_image: np.ndarray) -> float:
@@ -350,7 +368,9 @@ def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
         "varied gsd 0.15-0.5 m/px, port/marina/open harbors, clear/haze/fog/dusk weather, still/hover/flying "
         "cameras, moored vessels, occluders, designed collisions; plus static-1, static-2, occlusion, moving-uav, "
         "all-vs-all, angle-DEG)",
-        f"- {info['steps']} Adam steps, batch {cfg.batch}, {cfg.crop} px crops, one-cycle lr {cfg.lr}; "
+        f"- {info['steps']} Adam steps, batch {cfg.batch}, {cfg.crop} px crops"
+        f"{'' if cfg.zoom is None else f' at zooms {cfg.zoom[0]}-{cfg.zoom[1]} network px per frame px'}, "
+        f"one-cycle lr {cfg.lr}; "
         f"data {info['data_seconds']:.0f} s + training {info['train_seconds']:.0f} s on {cfg.threads} CPU threads "
         f"(total {info['total_seconds'] / 60:.1f} min); final loss {info['final_loss']}", "",
         "## Held-out accuracy", "",
@@ -391,22 +411,30 @@ def run(cfg: TrainConfig, command: str, progress: bool = True) -> dict:
 
     t0 = time.time()
     scenes = scene_list(cfg.scenes, cfg.seed)
-    recipe = json.dumps({"scenes": scenes, "frames_per_scene": cfg.frames_per_scene, "seed": cfg.seed})
+    recipe = {"scenes": scenes, "frames_per_scene": cfg.frames_per_scene, "seed": cfg.seed}
+    if cfg.image_scale != 0.5:      # (model-scale caches keep the recipe they were written with)
+        recipe["image_scale"] = cfg.image_scale
+    recipe = json.dumps(recipe)
     if cfg.cache and Path(cfg.cache).is_file():
         z = np.load(cfg.cache, allow_pickle=False)
         # a cache of other scenes (or of the seeds before TRAIN_SEED0, which held evaluation scenes) is refused
         if "recipe" not in z.files or str(z["recipe"]) != recipe:
-            raise ValueError(f"{cfg.cache} was rendered for other scenes than --scenes {cfg.scenes} --seed "
-                             f"{cfg.seed} --frames-per-scene {cfg.frames_per_scene}; delete it or pass another --cache")
-        samples = Samples(z["images"], z["sem"], z["cls"], [None] * len(z["images"]))
+            raise ValueError(f"{cfg.cache} was rendered for other scenes (or another resolution) than --scenes "
+                             f"{cfg.scenes} --seed {cfg.seed} --frames-per-scene {cfg.frames_per_scene} --zoom "
+                             f"{cfg.zoom}; delete it or pass another --cache")
+        samples = Samples(z["images"], z["sem"], z["cls"], [None] * len(z["images"]), cfg.image_scale,
+                          z["labels"] if "labels" in z.files else None)
     else:
-        samples = render_samples(scenes, cfg.frames_per_scene, seed=cfg.seed, progress=progress)
+        samples = render_samples(scenes, cfg.frames_per_scene, seed=cfg.seed, progress=progress,
+                                 image_scale=cfg.image_scale)
         if cfg.cache:
-            np.savez(cfg.cache, images=samples.images, sem=samples.sem, cls=samples.cls, recipe=np.array(recipe))
+            extra = {} if samples.labels is None else {"labels": samples.labels}
+            np.savez(cfg.cache, images=samples.images, sem=samples.sem, cls=samples.cls, recipe=np.array(recipe),
+                     **extra)
     t_data = time.time() - t0
     net, info = train(cfg, samples, progress=progress)
     out = Path(cfg.out)
-    info["ort_max_abs_diff"] = export_onnx(net, out, samples.images[0])
+    info["ort_max_abs_diff"] = export_onnx(net, out, _model_input(samples.images[0], samples.image_scale))
     info["parameters"] = int(sum(p.numel() for p in net.parameters()))
     held = render_samples(scene_list(cfg.heldout_scenes, cfg.seed, heldout=True), cfg.heldout_frames,
                           seed=cfg.seed + 1, progress=progress, full=True)
@@ -439,6 +467,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--init", default=None, help="start from this torch state_dict (.pt) or shipped detector "
                                                  "(.onnx, batch norms folded: implies --freeze-bn)")
     ap.add_argument("--freeze-bn", action="store_true", help="keep batch-norm statistics fixed while training")
+    ap.add_argument("--zoom", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                    help="scale augmentation: each crop at a zoom drawn log-uniformly in [LO, HI], network px per "
+                         "frame px (0.5 = the halved frame the default detector sees, 1 = full resolution as tiled "
+                         "inference sees it); HI > 0.5 renders the frames at full resolution (default: 0.5 only)")
     ap.add_argument("--cache", default=None, help="npz of the rendered training samples: read if present, "
                                                   "else written (same --scenes/--seed/--frames-per-scene)")
 
@@ -456,12 +488,15 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         raise ValueError("--p-vessel must be in [0, 1]")
     if not (args.lr > 0 and args.max_minutes > 0):
         raise ValueError("--lr and --max-minutes must be positive")
+    zoom = None if args.zoom is None else tuple(float(v) for v in args.zoom)
+    if zoom is not None and not (0.1 <= zoom[0] <= zoom[1] <= 1.0):
+        raise ValueError("--zoom must be LO HI with 0.1 <= LO <= HI <= 1")
     return TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
                        heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
                        threads=args.threads, card=not args.no_card, p_vessel=args.p_vessel,
                        checkpoint=args.checkpoint, init=args.init, cache=args.cache,
-                       freeze_bn=bool(args.freeze_bn))
+                       freeze_bn=bool(args.freeze_bn), zoom=zoom)
 
 
 def main(argv: Optional[list[str]] = None, prog: str = "python -m harborwatch.detect.train") -> int:

@@ -19,9 +19,11 @@ MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the fram
 camera-motion compensation) without running the network again.
 Writes ``DIR/sweep.csv`` (one row per configuration and scene) and prints the pooled MOTA per configuration.
 ``--calibrate`` writes the best configuration into the model file as its operating point
-(:mod:`harborwatch.detect.calibration`: ``box_scale`` — ``box_scale_tiled`` with ``--detector-scale`` —,
-``score_threshold``, ``n_init``, ``min_area``, ``low_score``), which the detector, ``table1 --detector model`` and
-``harborwatch run --detector model`` then use.
+(:mod:`harborwatch.detect.calibration`: ``box_scale``, ``score_threshold``, ``n_init``, ``min_area``,
+``low_score``; with ``--detector-scale S`` the box scale as ``box_scale_tiled`` and ``scale`` S, so that the
+detector runs tiled at S by default), which the detector, ``table1 --detector model`` and ``harborwatch run
+--detector model`` then use.  To choose between input scales, sweep each into its own ``--out`` and calibrate
+with the best.
 """
 
 from __future__ import annotations
@@ -300,6 +302,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.calibrate and args.cache_only:
         print("table1_tune: --calibrate needs the sweep (not --cache-only)", file=sys.stderr)
         return 2
+    if args.calibrate and (args.detector_tiles is not None or args.detector_fuse):
+        print("table1_tune: --calibrate stores an input scale (--detector-scale), not a tile grid or fusion",
+              file=sys.stderr)
+        return 2
     if 0 in args.seeds:
         print("table1_tune: seed 0 is the Table 1 evaluation seed; tune on other seeds", file=sys.stderr)
         return 2
@@ -370,7 +376,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     df.to_csv(args.out / "sweep.csv", index=False)
     print(pooled(df).to_string(index=False))
     if args.calibrate:
-        stored = calibrate(det.path, best, tiled=args.detector_scale is not None or args.detector_tiles is not None,
+        stored = calibrate(det.path, best, scale=det.scale,
                            chosen_on=f"{', '.join(args.presets)} at seeds {', '.join(map(str, args.seeds))} "
                                      f"({args.frames} frames each), best pooled MOTA {run(best):.2f}: "
                                      "python -m harborwatch.eval.table1_tune "
@@ -379,23 +385,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def calibrate(model_path: Path, best: tuple, tiled: bool = False, chosen_on: str = "") -> dict:
+def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "") -> dict:
     """Write a sweep's ``best`` configuration ``(box_scale, min_score, n_init, min_area, low_score)`` into the
-    model file's calibration (keeping its other keys; ``low_score`` None removes the key; ``tiled``: the box
-    scale goes to ``box_scale_tiled`` and the threshold, ``n_init``, area and low score, chosen for tiled
-    inference, are not written).  Returns the stored calibration."""
+    model file as its operating point (keeping its other keys; ``low_score`` None removes the key).  ``scale``:
+    the input scale of tiled inference the sweep's detections were made at: stored as the calibration's
+    ``scale`` (a ``Detector`` then runs tiled at it by default) with the box scale as ``box_scale_tiled``;
+    None (letterboxed detections): the box scale goes to ``box_scale`` and any stored ``scale`` is removed.
+    Returns the stored calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
     box_scale, min_score, n_init, min_area, low_score = best
     cal = dict(read_calibration(model_path))
-    if tiled:
-        cal["box_scale_tiled"] = [float(v) for v in box_scale]
+    cal.update(score_threshold=float(min_score), n_init=int(n_init), min_area=int(min_area), chosen_on=chosen_on)
+    cal.pop("scale", None)
+    if scale is None:
+        cal["box_scale"] = [float(v) for v in box_scale]
     else:
-        cal.update(box_scale=[float(v) for v in box_scale], score_threshold=float(min_score), n_init=int(n_init),
-                   min_area=int(min_area), chosen_on=chosen_on)
-        cal.pop("low_score", None)
-        if low_score is not None:
-            cal["low_score"] = float(low_score)
+        cal.update(box_scale_tiled=[float(v) for v in box_scale], scale=float(scale))
+    cal.pop("low_score", None)
+    if low_score is not None:
+        cal["low_score"] = float(low_score)
     return write_calibration(model_path, cal)
 
 

@@ -69,6 +69,8 @@ def test_model_detector_report_is_well_formed(model_report):
 
     assert st["tracker_params"] == tracker_params(use_second_stage(Detector()))   # n_init (and any low_score)
     assert st["detector_model"].endswith("detector.onnx") and st["detector_ms_median"] > 0
+    assert st["detector_scale"] == shipped.scale                      # the calibration's input scale (or None)
+    assert "Detector input: " in (out / "table1.md").read_text()
     s = saved["presets"]["occlusion"]
     assert s["run"]["detector"] == "model" and s["run"]["frames"] == 20 and s["run"]["detector_ms_median"] > 0
     # counts add up: every required truth box is matched or missed, MOTA from the counts, pooled = per preset

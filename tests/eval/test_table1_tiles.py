@@ -18,3 +18,6 @@ def test_table1_detector_options(tmp_path, capsys):
 def test_table1_tune_rejects_bad_detector_options(tmp_path, capsys):
     assert table1_tune.main(["--out", str(tmp_path), "--detector-tiles", "0", "2", "--cache-only"]) == 1
     assert "tiles" in capsys.readouterr().err
+    # a calibration stores an input scale, not a tile grid or a fusion
+    assert table1_tune.main(["--out", str(tmp_path), "--detector-tiles", "2", "2", "--calibrate"]) == 2
+    assert "--detector-scale" in capsys.readouterr().err

@@ -9,7 +9,7 @@
 Steps per frame (H x W x 3 uint8 BGR, any size):
 
 1. letterbox into the model's 640 x 384 input (:func:`harborwatch.detect.data.letterbox`; a 1280 x 720 frame
-   is halved) — or, with ``Detector(scale=s)`` (tiled inference), the frame resized by ``s`` (1 = full
+   is halved) — or, with ``Detector(scale=s)`` or a calibration holding ``scale`` (tiled inference), the frame resized by ``s`` (1 = full
    resolution) and cut into overlapping 640 x 384 tiles (3 x 2 for 1280 x 720 at ``s=1``; ``tiles=(cols,
    rows)`` to choose), one network run per tile (the graph's batch is fixed at 1), the probabilities
    stitched by a weighted average (weights ramp down over 32 px towards tile edges inside the image), and
@@ -34,6 +34,8 @@ The factors, the score threshold and the tracker's ``n_init`` for this model's d
 own operating point, chosen on held-out scenes (seeds other than the Table 1 ones; ``python -m
 harborwatch.eval.table1_tune --calibrate``) and stored in the ONNX file (:mod:`harborwatch.detect.calibration`);
 ``Detector.calibration`` holds it, explicit arguments override it, ``box_scale=(1, 1)`` gives the raw boxes.
+A model trained with scale augmentation (``train --zoom``) may be calibrated at a tiled input scale; it then
+runs tiled at that scale unless given ``scale=None`` (letterboxed) or another one.
 """
 
 from __future__ import annotations

@@ -373,6 +373,9 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         if getattr(det_fn, "box_scale", None) is not None:
             # the (length, beam) calibration already in detections.csv: a replay must know it
             settings["box_scale"] = [float(v) for v in det_fn.box_scale]
+        if hasattr(det_fn, "scale"):
+            # None: the whole frame letterboxed (halved); a factor: tiled at it (the calibration's or the options')
+            settings["detector_scale"] = det_fn.scale
         if detector_options:
             settings["detector_options"] = {k: (list(v) if isinstance(v, tuple) else v)
                                             for k, v in detector_options.items()}
@@ -482,6 +485,10 @@ def markdown(report: dict) -> str:
                  f"{st['detections']}.")
     if st.get("tracker_params"):
         lines.append("Tracker parameters: " + ", ".join(f"{k}={v}" for k, v in st["tracker_params"].items()) + ".")
+    if "detector_scale" in st:
+        sc = st["detector_scale"]
+        lines.append("Detector input: " + ("the whole frame letterboxed (halved)." if sc is None else
+                                           f"tiles of the frame resized by {sc:g}."))
     if st.get("detector_ms_median") is not None:
         lines.append(f"Detector time: median {st['detector_ms_median']:.1f} ms per frame.")
     if st.get("complete") is False:

@@ -26,9 +26,9 @@ def test_detector_applies_the_calibration_after_nms():
 
     image = render_samples([("static-2", HELDOUT_SEED0 + 90_004, {})], frames_per_scene=1, seed=3,
                            progress=False, full=True)[0][0]
-    calibrated = Detector()
+    calibrated = Detector(scale=None)
     assert calibrated.box_scale == calibrated.calibration["box_scale"] != (1.0, 1.0)   # the shipped file's own
-    raw, cal = Detector(box_scale=(1.0, 1.0))(image), calibrated(image)
+    raw, cal = Detector(box_scale=(1.0, 1.0), scale=None)(image), calibrated(image)
     assert len(raw) == len(cal) > 0
     assert np.array_equal(raw.scores, cal.scores) and np.array_equal(raw.classes, cal.classes)
     assert all(np.array_equal(a, b) for a, b in zip(raw.masks, cal.masks))

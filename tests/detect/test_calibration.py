@@ -29,7 +29,10 @@ def test_shipped_model_carries_a_complete_operating_point():
     assert set(cal) >= {"box_scale", "score_threshold", "n_init", "chosen_on"}
     det = Detector()
     assert det.calibration == cal and det.score_threshold == cal["score_threshold"]
-    assert det.box_scale == cal["box_scale"] and Detector(scale=1.0).box_scale == cal.get("box_scale_tiled", (1, 1))
+    assert det.scale == cal.get("scale")                            # tiled at the calibration's scale, if any
+    assert det.box_scale == cal["box_scale_tiled" if "scale" in cal else "box_scale"]
+    assert Detector(scale=None).box_scale == cal["box_scale"]
+    assert Detector(scale=1.0).box_scale == cal.get("box_scale_tiled", (1, 1))
     # explicit arguments win
     assert Detector(score_threshold=0.3, box_scale=(1, 1)).score_threshold == 0.3
 

@@ -51,13 +51,13 @@ def test_tiled_output_contract(frames, tiled):
     assert probs.shape == (7, 500, 700) and s == 1.0 and np.isfinite(probs).all()
     np.testing.assert_allclose(probs[:3].sum(0), 1.0, atol=1e-4)      # averaged softmaxes stay normalised
     cal = tiled.calibration
-    assert tiled.box_scale == cal.get("box_scale_tiled", (1.0, 1.0)) and Detector().box_scale == cal["box_scale"]
+    assert tiled.box_scale == cal.get("box_scale_tiled", (1.0, 1.0)) and Detector(scale=None).box_scale == cal["box_scale"]
     assert len(tiled(np.zeros((720, 1280, 3), np.uint8))) == 0
 
 
 def test_one_tile_equals_the_letterboxed_path(frames):
     image = frames[0][0]                                  # 1280 x 720: at scale 0.5 exactly one 640 x 360 tile
-    a, sa = Detector().probabilities(image)
+    a, sa = Detector(scale=None).probabilities(image)
     b, sb = Detector(scale=0.5).probabilities(image)
     assert a.shape == b.shape == (7, 360, 640) and sa == sb == 0.5
     np.testing.assert_allclose(a, b, atol=1e-5)

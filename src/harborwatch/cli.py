@@ -23,7 +23,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 __all__ = ["main", "build_parser", "CliError", "COMMANDS"]
 
@@ -167,9 +167,22 @@ def _check_run_out(out: Path) -> None:
             raise CliError(f"refusing to write into {out}: it holds other files ({', '.join(sorted(foreign)[:3])})")
 
 
+def _detector_scale(text: str) -> Any:
+    """``--detector-scale``: 'letterbox' (None), 'calibrated' (the model's own) or a factor in [0.05, 4]."""
+    if text.strip().lower() in ("letterbox", "calibrated"):
+        return None if text.strip().lower() == "letterbox" else "calibrated"
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be 'letterbox', 'calibrated' or a number, got {text!r}") from None
+    if not 0.05 <= v <= 4.0:
+        raise argparse.ArgumentTypeError(f"must be in [0.05, 4] (network px per frame px), got {text!r}")
+    return v
+
+
 def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps: float | None,
                   detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0,
-                  hulls: bool = True) -> tuple[Path, dict]:
+                  hulls: bool = True, detector_scale: Any = "calibrated") -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
@@ -183,6 +196,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             raise CliError(NO_DEFAULT_MESSAGE)
         if name == "none":
             raise CliError(NONE_MESSAGE)
+        if detector_scale != "calibrated" and name != "model":
+            raise CliError("--detector-scale needs --detector model")
         if name == "truth-noise" and not scenario:
             raise CliError(f"--detector truth-noise needs a simulated scenario folder (scenario.json, video.mp4, "
                            f"truth/objects.csv), not {source.kind} {source.name}; use --detector model")
@@ -197,8 +212,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
 
             # the model's own operating point, chosen on held-out scenes (eval.table1_tune --calibrate)
             try:
-                det = use_second_stage(Detector())
-            except ModelError as e:
+                det = use_second_stage(Detector(scale=detector_scale))
+            except (ModelError, ValueError) as e:
                 raise CliError(str(e)) from None
             min_score, tracker_params = det.score_threshold, calibrated_tracker_params(det)
             label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
@@ -225,6 +240,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                 **{f"tracker_{k}": v for k, v in tracker_params.items()}}
         if name == "truth-noise":
             info["detector_seed"] = seed
+        else:
+            info["detector_scale"] = det.scale          # None: letterboxed (halved); a factor: tiled at it
         summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True)
     finally:
         source.close()
@@ -247,7 +264,8 @@ def _print_run(out: Path, summary: dict) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     out, summary = _run_pipeline(args.source, Path(args.out) if args.out else None, gsd=args.gsd, fps=args.fps,
                                  detector=args.detector, method=args.method, video=not args.no_video,
-                                 appearance=args.appearance, seed=args.seed, hulls=not args.boxes_only)
+                                 appearance=args.appearance, seed=args.seed, hulls=not args.boxes_only,
+                                 detector_scale=args.detector_scale)
     _print_run(out, summary)
     return 0
 
@@ -271,6 +289,10 @@ def add_run(sub) -> None:
                    help="model (the shipped learned detector" + ("; default except on scenario folders"
                         if MODEL_IS_DEFAULT else ", experimental") + "), truth-noise (default on scenario "
                         "folders: simulated from ground truth, not a learned detector) or none")
+    p.add_argument("--detector-scale", type=_detector_scale, default="calibrated", metavar="letterbox|calibrated|S",
+                   help="--detector model: the network's input: 'letterbox' (the whole frame halved, fastest) or "
+                        "tiles of the frame resized by S (1 = full resolution; default: the scale the model's "
+                        "operating point was chosen at, see detector.md; its threshold serves any input)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",
@@ -475,6 +497,10 @@ def add_demo(sub) -> None:
                                    "truth with noise, not the learned detector) into OUT/run, evaluate, and print the tables.")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--frames", type=_positive_int, default=None, help="frames to render (default: all)")
+    p.add_argument("--detector-scale", type=_detector_scale, default="calibrated", metavar="letterbox|calibrated|S",
+                   help="--detector model: the network's input: 'letterbox' (the whole frame halved, fastest) or "
+                        "tiles of the frame resized by S (1 = full resolution; default: the scale the model's "
+                        "operating point was chosen at, see detector.md; its threshold serves any input)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.set_defaults(func=_cmd_demo)

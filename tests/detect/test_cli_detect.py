@@ -73,3 +73,27 @@ def test_train_subcommand_validates_and_documents(cli):
     assert rc == 2 and "--crop" in err and len(err.strip().splitlines()) == 1
     rc, text, _ = cli(["train", "--help"])
     assert rc == 0 and "--seed" in text and "--out" in text
+
+
+def test_detector_scale_option_reaches_the_detector(tmp_path, cli):
+    """--detector-scale: letterboxed or tiled input for --detector model, recorded in summary.json; bad values
+    and other detectors are one-line errors."""
+    from harborwatch.detect import Detector
+
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for k in range(2):
+        cv2.imwrite(str(folder / f"a{k}.png"), np.full((120, 200, 3), 90, np.uint8))
+    base = ["run", str(folder), "--fps", "5", "--no-video", "--detector", "model"]
+    for opt, want in (([], Detector().scale), (["--detector-scale", "letterbox"], None),
+                      (["--detector-scale", "0.75"], 0.75)):
+        out = tmp_path / f"r{len(opt)}{want}"
+        rc, _, err = cli(base + ["--out", str(out)] + opt)
+        assert rc == 0, err
+        assert json.loads((out / "summary.json").read_text())["detector_scale"] == want
+    for bad in ("0", "big"):
+        rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), "--detector-scale", bad])
+        assert rc == 2 and "--detector-scale" in err and len(err.strip().splitlines()) <= 2
+    scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)
+    rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", "--detector-scale", "1"])
+    assert rc == 2 and "--detector-scale needs --detector model" in err

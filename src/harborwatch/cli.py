@@ -497,10 +497,6 @@ def add_demo(sub) -> None:
                                    "truth with noise, not the learned detector) into OUT/run, evaluate, and print the tables.")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--frames", type=_positive_int, default=None, help="frames to render (default: all)")
-    p.add_argument("--detector-scale", type=_detector_scale, default="calibrated", metavar="letterbox|calibrated|S",
-                   help="--detector model: the network's input: 'letterbox' (the whole frame halved, fastest) or "
-                        "tiles of the frame resized by S (1 = full resolution; default: the scale the model's "
-                        "operating point was chosen at, see detector.md; its threshold serves any input)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.set_defaults(func=_cmd_demo)

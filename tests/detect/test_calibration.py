@@ -151,13 +151,16 @@ def test_low_score_second_stage_from_the_calibration(tmp_path):
 def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):
     from harborwatch.eval.table1_tune import check_cache_model, model_fingerprint
 
-    shipped = Detector(score_threshold=0.3, box_scale=(1, 1))
+    shipped = Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12)   # as the tuner caches
     check_cache_model(tmp_path, shipped)                     # first use: recorded
     check_cache_model(tmp_path, shipped)                     # same network: fine
     # the calibration written into the file does not change the fingerprint, other weights or settings do
     (tmp_path / "a").mkdir()
     bare = _copy_with(tmp_path / "a", None)
-    assert model_fingerprint(Detector(bare, score_threshold=0.3, box_scale=(1, 1))) == model_fingerprint(shipped)
+    assert model_fingerprint(Detector(bare, score_threshold=0.3, box_scale=(1, 1), min_area=12)) == \
+        model_fingerprint(shipped)
+    # (the bare copy letterboxes: it has no calibrated scale; a calibrated tiled scale is a setting of its own)
+    assert Detector(bare).scale is None
     with pytest.raises(ValueError, match="another model"):
         check_cache_model(tmp_path, Detector(score_threshold=0.3, scale=1.0))
     stale = tmp_path / "old"

@@ -1,10 +1,12 @@
 """The shipped detector: finds the vessels of fresh held-out renders; bad models, black and odd frames.
 
-Accuracy bounds (measured on the shipped model v6, 2026-12-17, at score threshold 0.65 on the 3 FRESH frames
-below: 28 required vessels, 19 matched at rotated IoU >= 0.5 — recall 0.68 —, 28 false positives — precision
-0.40 —, mask IoU 0.76; v5 gave 16 matched, 18 false positives, mask IoU 0.74).  The bounds leave room for a few
-matches flipping under other ONNX Runtime builds / CPUs (recall 0.55 allows 3-4 fewer matches of 28)
-and still fail for a broken model (an untrained one scores 0) or a broken instance extraction / box step.
+Accuracy bounds (measured on the shipped model v8, 2026-12-18, at score threshold 0.65 and its calibrated input,
+tiles at full resolution, on the 3 FRESH frames below: 28 required vessels, 24 matched at rotated IoU >= 0.5
+— recall 0.86 —, 10 false positives — precision 0.71 —, mask IoU 0.82; letterboxed it gives 23 / 9 / 0.72;
+v6 gave 19 matched, 28 false positives, mask IoU 0.76).  The bounds leave room for a few matches flipping
+under other ONNX Runtime builds / CPUs (recall 0.75 allows 3 fewer matches of 28) and still fail for a
+model no better than v6 (precision 0.40), a broken model (an untrained one scores 0) or a broken instance
+extraction / box step.
 """
 
 import numpy as np
@@ -15,8 +17,8 @@ from harborwatch.detect import DEFAULT_MODEL, Detector, ModelError
 from harborwatch.detect.data import HELDOUT_SEED0, render_samples
 from harborwatch.detect.train import evaluate_detector
 
-RECALL_MIN = 0.55
-PRECISION_MIN = 0.30
+RECALL_MIN = 0.75
+PRECISION_MIN = 0.55
 
 #: Scene seeds far from the training seeds (< HELDOUT_SEED0) and from the card's held-out seeds.
 FRESH = [("random", HELDOUT_SEED0 + 90_001, {"harbor": "marina", "moored": 6, "vessels": 4, "gsd": 0.25}),
@@ -44,10 +46,10 @@ def test_shipped_model_finds_the_vessels_of_fresh_frames(det):
     frames = render_samples(FRESH, frames_per_scene=1, seed=5, progress=False, full=True)
     ev = evaluate_detector(det, frames, progress=False)
     assert ev["truths"] >= 10
-    # bounds: see the module docstring (measured recall 0.68, precision 0.40)
+    # bounds: see the module docstring (measured recall 0.86, precision 0.71)
     assert ev["recall"] >= RECALL_MIN, ev
     assert ev["precision"] >= PRECISION_MIN, ev
-    assert ev["mask_iou"] >= 0.6, ev
+    assert ev["mask_iou"] >= 0.7, ev
     # the records are well formed: boxes inside the frame, masks and hulls per detection
     image = frames[0][0]
     res = det(image)

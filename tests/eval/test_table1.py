@@ -206,9 +206,18 @@ def test_sweep_scores_a_second_stage_configuration(model_report):
     assert off[0]["low_score"] == "off" and on[0]["low_score"] == "0.5"
     assert on[0]["tp"] >= off[0]["tp"] and on[0]["gt"] == off[0]["gt"] > 0
     # the replayed detections under the threshold reach the tracker and update its tracks (a coasting track is
-    # reported too, so a short dip need not change the counts): scores under 0.93 only with the stage
+    # reported too, so a short dip need not change the counts): one vessel's detections pushed under the
+    # threshold for 5 frames give track rows scoring under it only with the stage
+    dets = caches[("occlusion", 0)].copy()
+    first = dets[(dets["frame"] == 4) & (dets["score"] >= 0.93)]
+    assert len(first), "no confident detection to dip"
+    x, y = first.iloc[0][["cx", "cy"]]
+    for k in range(8, 13):
+        rows = dets.index[dets["frame"] == k]
+        near = dets.loc[rows, ["cx", "cy"]].sub([x, y]).pow(2).sum(axis=1).idxmin()
+        dets.loc[near, "score"] = 0.6
     for low in (None, 0.5):
-        rep = table1_tune.Replay(caches[("occlusion", 0)], 20, 0.93 if low is None else low, 12, (0.975, 0.75))
+        rep = table1_tune.Replay(dets, 20, 0.93 if low is None else low, 12, (0.975, 0.75))
         tracks, _, _ = table1.track_scenario(sdir, "occlusion", 0, min_score=0.93, detector="model", model=rep,
                                              tracker_params={"n_init": 1, "low_score": low})
         dipped = int(((tracks["score"] < 0.93) & (tracks["score"] >= 0.5)).sum())

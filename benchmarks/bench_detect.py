@@ -1,7 +1,8 @@
 """Learned vessel detector speed per 1280 x 720 frame (ONNX Runtime, 2 threads).
 
 Rows: the network alone (letterbox + ONNX Runtime), instance extraction on its output, and the whole
-``Detector`` call (network + instances + full-resolution masks + boxes + NMS) on a simulated harbor frame.
+``Detector`` call (network + instances + full-resolution masks + boxes + NMS) on a simulated harbor frame,
+letterboxed and, when the model's calibration asks for it, tiled at its input scale.
 Target: real time at 30 fps would be 33 ms per frame for the whole pipeline; the detector's share ~ 20 ms.
 """
 
@@ -23,16 +24,23 @@ def _frame():
 def run(quick: bool) -> list[dict]:
     repeat = 5 if quick else 15
     img = _frame()
-    det = Detector(threads=2)
+    det = Detector(threads=2, scale=None)               # the whole frame letterboxed (halved)
     n = len(det(img))
     probs, _ = det.probabilities(img)
     rows = [row("network 640x384, 2 threads", median_ms(lambda: det.probabilities(img), repeat=repeat, number=1),
                 n=1, note="letterbox + ONNX Runtime"),
             row("instance extraction", median_ms(lambda: extract_instances(probs[:3]), repeat=repeat, number=1),
                 note="components + nearest-seed growth, model scale"),
-            row("Detector, 1280x720 frame", median_ms(lambda: det(img), repeat=repeat, number=1), target=20.0, n=n,
-                note=f"{n} vessels found; network + instances + masks + boxes + NMS")]
+            row("Detector letterboxed, 1280x720 frame", median_ms(lambda: det(img), repeat=repeat, number=1),
+                target=20.0, n=n, note=f"{n} vessels found; network + instances + masks + boxes + NMS")]
+    cal = Detector(threads=2)                           # the model's operating point (tiled when calibrated so)
+    if cal.scale is not None:
+        nc = len(cal(img))
+        tiles = len(cal._blend_weights(*(int(round(v * cal.scale)) for v in img.shape[:2])))
+        rows.append(row(f"Detector tiled at scale {cal.scale:g} (the calibrated input), 1280x720 frame",
+                        median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
+                        note=f"{tiles} network runs; {nc} vessels found"))
     if not quick:
-        det1 = Detector(threads=1)
-        rows.append(row("Detector, 1 thread", median_ms(lambda: det1(img), repeat=repeat, number=1), n=n))
+        det1 = Detector(threads=1, scale=None)
+        rows.append(row("Detector letterboxed, 1 thread", median_ms(lambda: det1(img), repeat=repeat, number=1), n=n))
     return rows

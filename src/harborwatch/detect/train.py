@@ -10,7 +10,9 @@
 2. Training: ``--steps`` Adam steps (one-cycle learning rate) on random ``--crop`` px square crops (mostly
    centred on vessels; flips, 90 degree turns, brightness/contrast, colour cast, blur, noise); loss = class-
    weighted cross entropy of the 3 semantic channels (vessel pixels also weighted by class) + 0.5 x cross entropy of the vessel class on vessel
-   pixels.  ``--max-minutes`` stops the optimisation early (recorded in the card) on a slow machine; the learning-rate schedule
+   pixels.  ``--zoom LO HI`` (scale augmentation) keeps the frames at full resolution and takes each crop at a
+   zoom drawn log-uniformly in [LO, HI] network px per frame px (0.5: the halved frame; 1: full resolution, as
+   tiled inference sees it).  ``--max-minutes`` stops the optimisation early (recorded in the card) on a slow machine; the learning-rate schedule
    follows whichever of steps or time runs out first, so it still anneals.
 3. Export to ONNX (opset 17): input ``image`` (1, 384, 640, 3) uint8 BGR, output ``probs`` (1, 7, 384, 640)
    (softmax of both heads); ONNX Runtime is checked against torch (max abs difference).

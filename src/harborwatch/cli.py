@@ -169,15 +169,12 @@ def _check_run_out(out: Path) -> None:
 
 def _detector_scale(text: str) -> Any:
     """``--detector-scale``: 'letterbox' (None), 'calibrated' (the model's own) or a factor in [0.05, 4]."""
-    if text.strip().lower() in ("letterbox", "calibrated"):
-        return None if text.strip().lower() == "letterbox" else "calibrated"
+    from .detect.infer import parse_scale
+
     try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be 'letterbox', 'calibrated' or a number, got {text!r}") from None
-    if not 0.05 <= v <= 4.0:
-        raise argparse.ArgumentTypeError(f"must be in [0.05, 4] (network px per frame px), got {text!r}")
-    return v
+        return parse_scale(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps: float | None,
@@ -292,7 +289,8 @@ def add_run(sub) -> None:
     p.add_argument("--detector-scale", type=_detector_scale, default="calibrated", metavar="letterbox|calibrated|S",
                    help="--detector model: the network's input: 'letterbox' (the whole frame halved, fastest) or "
                         "tiles of the frame resized by S (1 = full resolution; default: the scale the model's "
-                        "operating point was chosen at, see detector.md; its threshold serves any input)")
+                        "operating point was chosen at, see detector.md; the threshold and n_init stay the ones chosen "
+                        "at that scale)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",

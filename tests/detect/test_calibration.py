@@ -105,7 +105,7 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     tiled = Detector(path)
     assert (tiled.scale, tiled.box_scale, tiled.score_threshold) == (0.75, (0.9, 0.85), 0.5)
     assert (Detector(path, scale=None).scale, Detector(path, scale=None).box_scale) == (None, (1.05, 0.65))
-    assert Detector(path, scale=1.0).scale == 1.0 and Detector(path, tiles=(2, 2)).scale == 1.0
+    assert Detector(path, scale=1.0).scale == 1.0 and Detector(path, tiles=(2, 2)).scale == 0.75   # tiles keep it
     with pytest.raises(ValueError, match="scale"):
         Detector(path, scale="auto")
     assert "scale" not in calibrate(path, ((1.05, 0.65), 0.75, 4, 40, None))       # a letterboxed sweep: off

@@ -34,6 +34,7 @@ def test_zoomed_training_keeps_full_resolution_frames_and_its_cache_says_so(tmp_
     cfg = TrainConfig(out=str(out), seed=3, scenes=2, frames_per_scene=1, steps=2, batch=2, crop=64,
                       heldout_scenes=1, heldout_frames=1, zoom=(0.5, 1.0), cache=str(cache))
     assert cfg.image_scale == 1.0 and TrainConfig().image_scale == 0.5
+    assert TrainConfig(zoom=(0.4, 0.5)).image_scale == 1.0 and TrainConfig(zoom=(0.5, 0.5)).image_scale == 0.5
     info = run(cfg, "test", progress=False)
     assert info["steps"] == 2 and info["ort_max_abs_diff"] < 1e-4
     z = np.load(cache)
@@ -47,7 +48,7 @@ def test_zoomed_training_keeps_full_resolution_frames_and_its_cache_says_so(tmp_
 
 @pytest.mark.parametrize("args, msg", [(["--crop", "50"], "--crop"), (["--steps", "0"], "--steps"),
                                        (["--seed", "-1"], "--seed"), (["--zoom", "0.8", "0.5"], "--zoom"),
-                                       (["--zoom", "0.5", "2"], "--zoom")])
+                                       (["--zoom", "0.5", "2"], "--zoom"), (["--zoom", "0.3", "1"], "--crop / 720")])
 def test_bad_arguments_are_one_line_errors(args, msg, capsys):
     with pytest.raises(SystemExit) as e:
         main(args)

@@ -11,6 +11,8 @@ def test_table1_detector_options(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 1 and "scale" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "static-1" / "scenario").exists()             # refused before rendering
+    assert table1.main(["--detector-scale", "huge"]) == 1 and "--detector-scale" in capsys.readouterr().err
+    assert table1.load_detector(None, None, {"scale": None}).scale is None          # --detector-scale letterbox
     det = table1.load_detector(None, None, {"scale": 1.0, "tiles": (3, 2)})
     assert det.scale == 1.0 and det.tiles == (3, 2) and det.score_threshold == det.calibration["score_threshold"]
 

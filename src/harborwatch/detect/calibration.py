@@ -7,8 +7,9 @@ should ask before it trusts a track of its detections.  All are chosen on held-o
 retrained model brings its own and an old setting never meets a new model.
 
 Keys (all optional): ``box_scale`` (length, beam) for the letterboxed frame; ``box_scale_tiled`` the same for
-tiled inference (``Detector(scale=...)``; the other keys serve both ways of running the network, so a tiled
-detector takes the letterboxed threshold unless given one); ``score_threshold``; ``min_area`` (instance mask px);
+tiled inference (``Detector(scale=...)``); the other keys serve both ways of running the network, chosen at
+the input ``scale`` says (letterboxed when absent), so a detector run the other way takes them unless given
+its own; ``score_threshold``; ``min_area`` (instance mask px);
 ``n_init`` (tracker confirmation hits); ``low_score`` (<= ``score_threshold``: the floor of the tracker's
 second association stage, ByteTrack's: detections scoring in ``[low_score, score_threshold)`` only extend
 confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`);

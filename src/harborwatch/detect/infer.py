@@ -58,7 +58,7 @@ DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.on
 #: Minimum instance mask area, image px, of a model whose calibration does not set one.
 MIN_AREA = 12
 
-__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes"]
+__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes", "parse_scale"]
 
 
 class ModelError(RuntimeError):
@@ -162,6 +162,25 @@ def _check_image(image) -> np.ndarray:
     return img
 
 
+def parse_scale(text: str) -> Union[float, None, str]:
+    """A command line's detector input: ``"letterbox"`` -> None, ``"calibrated"`` -> ``"calibrated"``, else a
+    factor in [0.05, 4] (``ValueError`` otherwise).
+
+    >>> parse_scale("letterbox"), parse_scale("calibrated"), parse_scale("0.75")
+    (None, 'calibrated', 0.75)
+    """
+    t = str(text).strip().lower()
+    if t in ("letterbox", "calibrated"):
+        return None if t == "letterbox" else "calibrated"
+    try:
+        v = float(t)
+    except ValueError:
+        raise ValueError(f"must be 'letterbox', 'calibrated' or a number, got {text!r}") from None
+    if not 0.05 <= v <= 4.0:
+        raise ValueError(f"must be in [0.05, 4] (network px per frame px), got {text!r}")
+    return v
+
+
 class Detector:
     """Learned vessel detector (instance segmentation -> rotated boxes), ONNX Runtime on the CPU.
 
@@ -178,7 +197,7 @@ class Detector:
     the calibration's ``scale`` (the input scale its operating point was chosen at), else letterboxes; None
     letterboxes the whole frame into one network input (1280 x 720 is halved); a factor in [0.05, 4] runs the network on
     overlapping tiles of the frame resized by it (1.0 = full resolution, ~6x the network time for 1280 x 720); ``tiles``: (columns, rows) of that
-    grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when ``scale`` is None);
+    grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when there is no scale);
     ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  ``low_score``
     (default None: off): also return the instances scoring in ``[low_score, score_threshold)``, for a
     tracker's second association stage (:class:`harborwatch.track.TrackerParams` ``low_score``; the
@@ -233,7 +252,7 @@ class Detector:
         if isinstance(scale, str):
             if scale != "calibrated":
                 raise ValueError(f"scale must be 'calibrated', None or a number, got {scale!r}")
-            scale = self.calibration.get("scale") if tiles is None else None
+            scale = self.calibration.get("scale")             # (tiles without one: scale 1, below)
         if scale is None and tiles is not None:
             scale = 1.0
         if scale is not None:

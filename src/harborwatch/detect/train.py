@@ -70,13 +70,13 @@ class TrainConfig:
     cache: Optional[str] = None
     freeze_bn: bool = False
     #: (lo, hi) network px per frame px of the training crops, drawn log-uniformly; None = 0.5 (the halved
-    #: frame, as the letterboxed detector sees it).  hi > 0.5 keeps the frames at full resolution.
+    #: frame, as the letterboxed detector sees it).  Any other zoom keeps the frames at full resolution.
     zoom: Optional[tuple[float, float]] = None
 
     @property
     def image_scale(self) -> float:
         """Stored px per frame px of the rendered training frames."""
-        return 1.0 if self.zoom is not None and max(self.zoom) > 0.5 else 0.5
+        return 0.5 if self.zoom is None or tuple(self.zoom) == (0.5, 0.5) else 1.0
 
 
 # ------------------------------------------------------------------------------------------------ training
@@ -471,8 +471,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--freeze-bn", action="store_true", help="keep batch-norm statistics fixed while training")
     ap.add_argument("--zoom", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                     help="scale augmentation: each crop at a zoom drawn log-uniformly in [LO, HI], network px per "
-                         "frame px (0.5 = the halved frame the default detector sees, 1 = full resolution as tiled "
-                         "inference sees it); HI > 0.5 renders the frames at full resolution (default: 0.5 only)")
+                         "frame px (0.5 = the halved frame the letterboxed detector sees, 1 = full resolution as tiled "
+                         "inference sees it; LO >= crop / 720); renders the frames at full resolution (default: 0.5 "
+                         "only, at model scale)")
     ap.add_argument("--cache", default=None, help="npz of the rendered training samples: read if present, "
                                                   "else written (same --scenes/--seed/--frames-per-scene)")
 
@@ -493,6 +494,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     zoom = None if args.zoom is None else tuple(float(v) for v in args.zoom)
     if zoom is not None and not (0.1 <= zoom[0] <= zoom[1] <= 1.0):
         raise ValueError("--zoom must be LO HI with 0.1 <= LO <= HI <= 1")
+    if zoom is not None and zoom[0] < args.crop / 720:
+        # a crop at zoom z covers crop / z frame px, which must fit the 720 px frame height (else it is clamped)
+        raise ValueError(f"--zoom LO must be at least --crop / 720 = {args.crop / 720:.3f} (a crop must fit the frame)")
     return TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
                        heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,

@@ -515,13 +515,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--n-init", type=int, default=None,
                     help="tracker hits to confirm a track (default: the tracker's 3; for model the model file's "
                          "calibrated n_init)")
-    ap.add_argument("--detector-scale", type=float, default=None,
-                    help="--detector model: run the network on overlapping tiles of the frame resized by this factor "
-                         "(1 = full resolution; default: the whole frame letterboxed, i.e. halved)")
+    ap.add_argument("--detector-scale", default=None, metavar="letterbox|calibrated|S",
+                    help="--detector model: 'letterbox' (the whole frame halved), or overlapping tiles of the frame "
+                         "resized by S (1 = full resolution); default: the model file's calibrated input scale")
     ap.add_argument("--detector-tiles", type=int, nargs=2, default=None, metavar=("COLS", "ROWS"),
                     help="--detector model: tile grid (default with --detector-scale: fewest with >= 32 px overlap)")
     ap.add_argument("--detector-fuse", action="store_true",
-                    help="--detector model with --detector-scale: also the halved map, max-fused")
+                    help="--detector model, tiled (a scale given or calibrated): also the halved map, max-fused")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames <= 0:
@@ -533,9 +533,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.model is not None and args.detector != "model":
         print("table1: --model needs --detector model", file=sys.stderr)
         return 2
-    opts = {k: v for k, v in (("scale", args.detector_scale),
-                              ("tiles", None if args.detector_tiles is None else tuple(args.detector_tiles)),
-                              ("fuse", True if args.detector_fuse else None)) if v is not None}
+    opts: dict = {}
+    if args.detector_scale is not None:
+        from harborwatch.detect.infer import parse_scale
+
+        try:
+            opts["scale"] = parse_scale(args.detector_scale)      # None: letterboxed; "calibrated": the file's
+        except ValueError as exc:
+            print(f"table1: --detector-scale {exc}", file=sys.stderr)
+            return 1
+    if args.detector_tiles is not None:
+        opts["tiles"] = tuple(args.detector_tiles)
+    if args.detector_fuse:
+        opts["fuse"] = True
     if opts and args.detector != "model":
         print("table1: --detector-scale/--detector-tiles/--detector-fuse need --detector model", file=sys.stderr)
         return 2

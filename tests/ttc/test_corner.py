@@ -563,3 +563,18 @@ def test_negative_sizes_and_huge_values():
         r = ttc_matrix_corner(huge, hv, return_details=True)
     assert np.array_equal(t, t.T) and not np.isnan(t).any() and np.array_equal(r.ttc, t)
     assert t[1, 2] == pytest.approx(0.5)  # a 1e300-long vessel at 1e300 px/s still gives a sane time
+
+
+def test_equal_velocities_in_line_never_meet():
+    """Found by the hypothesis test: two vessels in line with the same velocity, one near the origin. Their
+    speeds' difference is rounding (~1e-15 px/s), which once gave a 'contact' in 5.9e16 s; the exact method
+    says never, and so must the corner method."""
+    boxes = np.array([[1.11022302e-13, 1.11022302e-13, 2.0, 1.0, -2.35619449],
+                      [-150.0, -150.0, 2.0, 1.0, -2.35619449]])
+    vel = np.array([[-15.0, -15.0], [-15.0, -15.0]])
+    t = ttc_matrix_corner(boxes, vel)
+    assert np.isinf(t[0, 1]) and np.isinf(t[1, 0])
+    # a real closing in line, however slow, is still found
+    slow = vel.copy()
+    slow[1] = [-15.0 + 1e-3, -15.0 + 1e-3]                       # the one ahead slightly slower
+    assert np.isfinite(ttc_matrix_corner(boxes, slow)[0, 1])

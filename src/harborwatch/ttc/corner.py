@@ -215,7 +215,8 @@ def ttc_pairs_corner(c1, u1, speed1, hl1, hw1, c2, u2, speed2, hl2, hw2,
     ahead, behind = de1 > reach, de1 < -reach
     gap = np.where(ahead, de1 - reach, -reach - de1)
     closing = np.where(ahead, -closing_rate, closing_rate)
-    ok_par = parallel & (np.abs(dn1) <= hw1 + hw2) & (ahead | behind) & (closing > 0.0)
+    # a closing rate within rounding of zero (equal velocities: v2 - v1 of two equal speeds) is no closing
+    ok_par = parallel & (np.abs(dn1) <= hw1 + hw2) & (ahead | behind) & (closing > 1e-12 * (v1 + v2))
     t_par = masked(gap / closing, ok_par)
 
     if details:

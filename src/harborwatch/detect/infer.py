@@ -172,13 +172,8 @@ def parse_scale(text: str) -> Union[float, None, str]:
     t = str(text).strip().lower()
     if t in ("letterbox", "calibrated"):
         return None if t == "letterbox" else "calibrated"
-    try:
-        v = float(t)
-    except ValueError:
-        raise ValueError(f"must be 'letterbox', 'calibrated' or a number, got {text!r}") from None
-    if not 0.05 <= v <= 4.0:
-        raise ValueError(f"must be in [0.05, 4] (network px per frame px), got {text!r}")
-    return v
+    return _bounded(t, "scale", 0.05, 4.0, "'letterbox', 'calibrated' or a number in [0.05, 4] (network px per "
+                    "frame px)")
 
 
 class Detector:

@@ -20,6 +20,21 @@ def test_training_scenes_never_use_the_evaluation_seeds():
     assert scene_list(40, 0) == scene_list(40, 0)
 
 
+def test_scene_weights_choose_the_kinds_drawn():
+    from collections import Counter
+
+    kind = lambda p: "angle" if p.startswith("angle-") else p  # noqa: E731
+    assert scene_list(60, 2, weights=None) == scene_list(60, 2)           # None means the default weights
+    only = Counter(kind(p) for p, _, _ in scene_list(200, 5, weights={"static-1": 1, "static-2": 3}))
+    assert set(only) == {"static-1", "static-2"} and 110 < only["static-2"] < 190
+    seeds = [s for _, s, _ in scene_list(200, 5, weights={"static-1": 1})]
+    assert min(seeds) >= TRAIN_SEED0 and len(set(seeds)) == 200              # still clear of evaluation seeds
+    for bad, msg in (({"harbour": 1}, "unknown scene kind"), ({"random": -1}, "finite"),
+                     ({"random": 0}, "not all zero"), ({"random": float("nan")}, "finite")):
+        with pytest.raises(ValueError, match=msg):
+            scene_list(3, 0, weights=bad)
+
+
 def test_a_scene_that_cannot_be_laid_out_is_skipped_with_a_warning():
     ok = ("static-2", TRAIN_SEED0 + 4, {})
     with pytest.warns(UserWarning, match="1 of 2 scenes could not be laid out.*seed 1013"):

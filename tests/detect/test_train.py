@@ -48,11 +48,35 @@ def test_zoomed_training_keeps_full_resolution_frames_and_its_cache_says_so(tmp_
 
 @pytest.mark.parametrize("args, msg", [(["--crop", "50"], "--crop"), (["--steps", "0"], "--steps"),
                                        (["--seed", "-1"], "--seed"), (["--zoom", "0.8", "0.5"], "--zoom"),
-                                       (["--zoom", "0.5", "2"], "--zoom"), (["--zoom", "0.3", "1"], "--crop / 720")])
+                                       (["--zoom", "0.5", "2"], "--zoom"), (["--zoom", "0.3", "1"], "--crop / 720"),
+                                       (["--mix", "random=0.5,harbour=1"], "unknown scene kind harbour"),
+                                       (["--mix", "random=-1"], "number >= 0"), (["--mix", "random"], "KIND=W"),
+                                       (["--mix", "random=nan"], "number >= 0"),
+                                       (["--mix", "random=0,static-1=0"], "all zero"),
+                                       (["--mix", "random=1,random=2"], "twice")])
 def test_bad_arguments_are_one_line_errors(args, msg, capsys):
     with pytest.raises(SystemExit) as e:
         main(args)
     assert e.value.code == 2 and msg in capsys.readouterr().err
+
+
+def test_a_scene_mix_reaches_the_scenes_and_the_card(tmp_path):
+    """--mix draws only the named kinds in their shares, and the card records it."""
+    from harborwatch.detect.train import config_from_args, parse_mix
+
+    assert parse_mix("static-1=1, static-2=3") == {"static-1": 1.0, "static-2": 3.0}
+    out = tmp_path / "mix.onnx"
+    cfg = TrainConfig(out=str(out), seed=4, scenes=2, frames_per_scene=1, steps=1, batch=2, crop=64,
+                      heldout_scenes=1, heldout_frames=1, mix={"static-2": 1.0})
+    run(cfg, "test", progress=False)
+    assert "scene kinds drawn in the shares static-2 1.0" in out.with_suffix(".md").read_text()
+    import argparse
+
+    from harborwatch.detect.train import add_arguments
+    ap = argparse.ArgumentParser()
+    add_arguments(ap)
+    assert config_from_args(ap.parse_args([])).mix is None
+    assert config_from_args(ap.parse_args(["--mix", "random=2,angle=1"])).mix == {"random": 2.0, "angle": 1.0}
 
 
 def test_shipped_detector_weights_load_back_into_the_network():

@@ -70,8 +70,13 @@ class Samples:
         return len(self.images)
 
 
-def scene_list(n: int, seed: int = 0, heldout: bool = False) -> list[tuple[str, int, dict]]:
+def scene_list(n: int, seed: int = 0, heldout: bool = False,
+               weights: Optional[dict[str, float]] = None) -> list[tuple[str, int, dict]]:
     """``n`` scenes ``(preset, scene_seed, options)`` drawn deterministically from ``seed``.
+
+    ``weights`` (default :data:`PRESET_WEIGHTS`) gives the relative share of each scene kind, keys among
+    :data:`PRESET_WEIGHTS`'s; kinds left out are not drawn.  Raises ``ValueError`` on an unknown kind or
+    weights that are negative, non-finite or all zero.
 
     Scene seeds are ``TRAIN_SEED0 + seed * 10007 + k`` (training) or ``HELDOUT_SEED0 + seed * 10007 + k``
     (held out); both stay clear of the preset seeds below :data:`TRAIN_SEED0` that the evaluations use.
@@ -79,9 +84,15 @@ def scene_list(n: int, seed: int = 0, heldout: bool = False) -> list[tuple[str, 
     >>> min(s for _, s, _ in scene_list(50, seed=0)) >= TRAIN_SEED0
     True
     """
+    weights = PRESET_WEIGHTS if weights is None else weights
+    unknown = sorted(set(weights) - set(PRESET_WEIGHTS))
+    if unknown:
+        raise ValueError(f"unknown scene kind {', '.join(unknown)}; expected among {', '.join(PRESET_WEIGHTS)}")
     rng = np.random.default_rng([seed, 4242, int(heldout)])
     names = list(PRESET_WEIGHTS)
-    p = np.array([PRESET_WEIGHTS[k] for k in names])
+    p = np.array([float(weights.get(k, 0.0)) for k in names])
+    if not (np.all(np.isfinite(p)) and np.all(p >= 0) and p.sum() > 0):
+        raise ValueError(f"scene weights must be finite, >= 0 and not all zero; got {dict(weights)}")
     out = []
     base = (HELDOUT_SEED0 if heldout else TRAIN_SEED0) + seed * 10007
     for k in range(n):

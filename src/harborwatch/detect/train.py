@@ -38,6 +38,7 @@ from typing import Optional
 import numpy as np
 
 from ..types import CLASSES
+from .data import PRESET_WEIGHTS
 
 __all__ = ["TrainConfig", "train", "load_exported_weights", "export_onnx", "evaluate_detector", "main"]
 
@@ -72,6 +73,9 @@ class TrainConfig:
     #: (lo, hi) network px per frame px of the training crops, drawn log-uniformly; None = 0.5 (the halved
     #: frame, as the letterboxed detector sees it).  Any other zoom keeps the frames at full resolution.
     zoom: Optional[tuple[float, float]] = None
+    #: relative share of each scene kind (keys of :data:`harborwatch.detect.data.PRESET_WEIGHTS`); None = those
+    #: default weights.
+    mix: Optional[dict[str, float]] = None
 
     @property
     def image_scale(self) -> float:
@@ -369,7 +373,8 @@ def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
         "traffic with "
         "varied gsd 0.15-0.5 m/px, port/marina/open harbors, clear/haze/fog/dusk weather, still/hover/flying "
         "cameras, moored vessels, occluders, designed collisions; plus static-1, static-2, occlusion, moving-uav, "
-        "all-vs-all, angle-DEG)",
+        "all-vs-all, angle-DEG)" + ("" if cfg.mix is None else
+                                    "; scene kinds drawn in the shares " + ", ".join(f"{k} {v}" for k, v in cfg.mix.items())),
         f"- {info['steps']} Adam steps, batch {cfg.batch}, {cfg.crop} px crops"
         f"{'' if cfg.zoom is None else f' at zooms {cfg.zoom[0]}-{cfg.zoom[1]} network px per frame px'}, "
         f"one-cycle lr {cfg.lr}; "
@@ -412,7 +417,7 @@ def run(cfg: TrainConfig, command: str, progress: bool = True) -> dict:
     from .data import Samples
 
     t0 = time.time()
-    scenes = scene_list(cfg.scenes, cfg.seed)
+    scenes = scene_list(cfg.scenes, cfg.seed, weights=cfg.mix)
     recipe = {"scenes": scenes, "frames_per_scene": cfg.frames_per_scene, "seed": cfg.seed}
     if cfg.image_scale != 0.5:      # (model-scale caches keep the recipe they were written with)
         recipe["image_scale"] = cfg.image_scale
@@ -474,8 +479,40 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                          "frame px (0.5 = the halved frame the letterboxed detector sees, 1 = full resolution as tiled "
                          "inference sees it; LO >= crop / 720); renders the frames at full resolution (default: 0.5 "
                          "only, at model scale)")
+    ap.add_argument("--mix", default=None, metavar="KIND=W,...",
+                    help="relative share of each training scene kind, e.g. random=0.4,static-1=0.2 (kinds: "
+                         + ", ".join(PRESET_WEIGHTS) + "; kinds left out are not drawn; default: "
+                         + ",".join(f"{k}={v}" for k, v in PRESET_WEIGHTS.items()) + ")")
     ap.add_argument("--cache", default=None, help="npz of the rendered training samples: read if present, "
                                                   "else written (same --scenes/--seed/--frames-per-scene)")
+
+
+def parse_mix(text: str) -> dict[str, float]:
+    """``{"random": 0.4, "static-1": 0.2}`` from ``"random=0.4,static-1=0.2"``; ``ValueError`` with a one-line
+    reason on anything else (an unknown kind, a weight that is not a finite number >= 0, all weights zero).
+
+    >>> parse_mix("random=0.5, static-2=0.5")
+    {'random': 0.5, 'static-2': 0.5}
+    """
+    out: dict[str, float] = {}
+    for part in (p.strip() for p in text.split(",")):
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        try:
+            w = float(value) if sep else float("nan")
+        except ValueError:
+            w = float("nan")
+        if not sep or not name or not (w >= 0 and np.isfinite(w)):
+            raise ValueError(f"--mix takes KIND=W,... with W a number >= 0; got {part!r}")
+        if name in out:
+            raise ValueError(f"--mix names {name} twice")
+        out[name] = w
+    unknown = sorted(set(out) - set(PRESET_WEIGHTS))
+    if unknown:
+        raise ValueError(f"--mix: unknown scene kind {', '.join(unknown)}; expected among {', '.join(PRESET_WEIGHTS)}")
+    if sum(out.values()) <= 0:
+        raise ValueError("--mix: the weights are all zero")
+    return out
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
@@ -497,12 +534,13 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     if zoom is not None and zoom[0] < args.crop / 720:
         # a crop at zoom z covers crop / z frame px, which must fit the 720 px frame height (else it is clamped)
         raise ValueError(f"--zoom LO must be at least --crop / 720 = {args.crop / 720:.3f} (a crop must fit the frame)")
+    mix = None if args.mix is None else parse_mix(args.mix)
     return TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
                        heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
                        threads=args.threads, card=not args.no_card, p_vessel=args.p_vessel,
                        checkpoint=args.checkpoint, init=args.init, cache=args.cache,
-                       freeze_bn=bool(args.freeze_bn), zoom=zoom)
+                       freeze_bn=bool(args.freeze_bn), zoom=zoom, mix=mix)
 
 
 def main(argv: Optional[list[str]] = None, prog: str = "python -m harborwatch.detect.train") -> int:

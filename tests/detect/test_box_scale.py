@@ -21,6 +21,15 @@ def test_scale_boxes_keeps_centres_and_convention():
     assert swapped[0, 2] == 8 and swapped[0, 3] == 5 and swapped[0, 4] == pytest.approx(-np.pi / 2)
 
 
+def test_box_margins_take_px_off_after_the_factors_never_below_half():
+    boxes = np.array([[10.0, 5, 40, 10, 0.3], [50.0, 40, 6, 3, -1.2]])
+    out, _ = scale_boxes(boxes, None, (0.5, 1.0), (4.0, 2.0))
+    assert np.allclose(out[0, :5], [10, 5, 16, 8, 0.3])                    # 40 * 0.5 - 4, 10 - 2
+    assert np.allclose(out[1, 2:4], [1.5, 1.5])                            # both clamped at half of 3 x 3
+    same, _ = scale_boxes(boxes, None, (1.0, 1.0), (0.0, 0.0))
+    assert np.array_equal(same, boxes)
+
+
 def test_detector_applies_the_calibration_after_nms():
     from harborwatch.detect.data import HELDOUT_SEED0, render_samples
 
@@ -36,3 +45,5 @@ def test_detector_applies_the_calibration_after_nms():
     assert np.allclose(cal.boxes, expect)
     with pytest.raises(ValueError, match="box_scale"):
         Detector(box_scale=(1.0, 0.0))
+    margin = Detector(box_scale=(1.0, 1.0), box_margin=(3.0, 4.0), scale=None)(image)
+    assert np.allclose(margin.boxes, scale_boxes(raw.boxes, None, (1.0, 1.0), (3.0, 4.0))[0])

@@ -18,7 +18,8 @@ from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_K
     ('{"n_init": true}', "n_init"), ('{"score_threshold": true}', "score_threshold"),
     ('{"min_area": -3}', "min_area"), ('{"min_area": "big"}', "min_area"),
     ('{"box_scale_tiled": [1, 1], "scale": 0}', "scale"), ('{"box_scale_tiled": [1, 1], "scale": "full"}', "scale"),
-    ('{"scale": 1.0}', "box_scale_tiled")])
+    ('{"scale": 1.0}', "box_scale_tiled"), ('{"box_margin": [1.0, -2]}', "box_margin"),
+    ('{"box_margin_tiled": [3]}', "box_margin_tiled"), ('{"box_margin": [1, "x"]}', "box_margin")])
 def test_bad_calibrations_name_their_key(text, msg):
     with pytest.raises(ValueError, match=msg):
         parse_calibration(text)
@@ -110,6 +111,18 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
         Detector(path, scale="auto")
     assert "scale" not in calibrate(path, ((1.05, 0.65), 0.75, 4, 40, None))       # a letterboxed sweep: off
     assert Detector(path).scale is None
+    # a box calibration with margins stores them beside the factors, for the input it was chosen at; one
+    # without margins removes them again
+    m = calibrate(path, ((1.0, 1.0, 3.0, 4.5), 0.85, 4, 100, None), scale=1.0)
+    assert m["box_scale_tiled"] == (1.0, 1.0) and m["box_margin_tiled"] == (3.0, 4.5) and "box_margin" not in m
+    assert (Detector(path).box_scale, Detector(path).box_margin) == ((1.0, 1.0), (3.0, 4.5))
+    assert Detector(path, scale=None).box_margin == (0.0, 0.0)              # the letterboxed input has none
+    assert Detector(path, box_scale=(1.0, 1.0)).box_margin == (0.0, 0.0)    # explicit box_scale: raw boxes
+    assert Detector(path, box_margin=(1, 2)).box_margin == (1.0, 2.0)
+    for bad in ((1.0, -1.0), (1.0,), (np.nan, 0), "wide"):
+        with pytest.raises(ValueError, match="box_margin"):
+            Detector(path, box_margin=bad)
+    assert "box_margin_tiled" not in calibrate(path, ((0.9, 0.8, 0.0, 0.0), 0.85, 4, 100, None), scale=1.0)
     # a second stage is written, and removed again by a best without one
     assert calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6))["low_score"] == 0.6
     assert "low_score" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None))

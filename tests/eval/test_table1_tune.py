@@ -6,17 +6,36 @@ import pandas as pd
 from harborwatch.eval import table1_tune
 
 
-def test_fit_box_scale_recovers_a_known_inflation():
-    rng = np.random.default_rng(0)
-    truth = np.column_stack([rng.uniform(0, 500, 200), rng.uniform(0, 500, 200), rng.uniform(15, 60, 200),
-                             rng.uniform(4, 12, 200), rng.uniform(-1.5, 1.5, 200)])
+def _truths(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng, np.column_stack([rng.uniform(0, 500, n), rng.uniform(0, 500, n), rng.uniform(15, 60, n),
+                                 rng.uniform(4, 12, n), rng.uniform(-1.5, 1.5, n)])
+
+
+def test_fit_box_calibration_recovers_a_known_inflation():
+    rng, truth = _truths()
     det = truth.copy()
     det[:, 3] /= 0.5                                             # beams twice too wide, 5 % too long,
     det[:, 2] *= 1.05                                            # centres off by ~1 px: no IoU >= 0.5 left
     det[:, :2] += rng.normal(0, 1.0, (200, 2))
-    (fl, fb), counts = table1_tune.fit_box_scale(det, truth)
-    assert counts[(1.0, 1.0)] < 20 and counts[(fl, fb)] >= 190     # the least shrink that matches (almost) all
-    assert fb < 0.9 and fl <= 1.0
+    best, table = table1_tune.fit_box_calibration(det, truth)
+    assert table[(1.0, 1.0, 0.0, 0.0)][0] < 20 and table[best][0] >= 190
+    fl, fb, ml, mb = best
+    assert (ml, mb) == (0.0, 0.0) and 0.45 <= fb <= 0.55 and 0.925 <= fl <= 1.0    # a factor fits a factor
+
+
+def test_fit_box_calibration_recovers_a_bleed_of_so_many_px_a_side():
+    """A foreground that bleeds 2 px past the hull on every side is a margin of 4 px, whatever the size: the
+    fit finds it, and it fits better than any factor (which suits one size only)."""
+    rng, truth = _truths(seed=1)
+    det = truth.copy()
+    det[:, 2:4] += 4.0
+    det[:, :2] += rng.normal(0, 0.5, (200, 2))
+    best, table = table1_tune.fit_box_calibration(det, truth)
+    assert best[:2] == (1.0, 1.0) and 3.0 <= best[2] <= 5.0 and 3.0 <= best[3] <= 5.0
+    factors_only = max((k for k in table if k[2:] == (0.0, 0.0)), key=lambda k: table[k][0] * table[k][1])
+    assert table[best][1] > table[factors_only][1] + 0.03                  # mean IoU of the matches (+0.04)
+    assert table[best][0] >= table[factors_only][0]
 
 
 def test_replay_filters_and_scales():
@@ -29,3 +48,6 @@ def test_replay_filters_and_scales():
     assert [len(f) for f in frames] == [1, 0, 1]
     assert frames[0].boxes[0, 3] == 5.0 and frames[2].classes[0] == 0 and frames[2].scores[0] == 0.95
     assert len(table1_tune.Replay(dets, 3, min_area=500)(None)) == 0
+    margin = table1_tune.Replay(dets, 3, min_score=0.8, box_scale=(1.0, 1.0, 4.0, 2.0))(None)
+    assert np.allclose(margin.boxes[0, 2:4], [16.0, 8.0])
+    assert table1_tune.box_label((1.0, 1.0, 4.0, 2.0)) == "1x1-4x2px" and table1_tune.box_label((0.9, 0.8)) == "0.9x0.8"

@@ -1,12 +1,13 @@
 """A detector model's operating point, carried in its own ONNX file (metadata key :data:`METADATA_KEY`).
 
 The post-processing a learned model needs depends on that model: how far its foreground bleeds past the hull
-(the box calibration, length and beam factors), the instance score threshold, and how many hits the tracker
+(the box calibration: length and beam factors, then margins in px), the instance score threshold, and how many hits the tracker
 should ask before it trusts a track of its detections.  All are chosen on held-out scenes after training
 (``python -m harborwatch.eval.table1_tune --out DIR --calibrate``) and written into the model file, so a
 retrained model brings its own and an old setting never meets a new model.
 
-Keys (all optional): ``box_scale`` (length, beam) for the letterboxed frame; ``box_scale_tiled`` the same for
+Keys (all optional): ``box_scale`` (length, beam) factors for the letterboxed frame and ``box_margin``
+(length, beam) image px taken off after them; ``box_scale_tiled`` and ``box_margin_tiled`` the same for
 tiled inference (``Detector(scale=...)``); the other keys serve both ways of running the network, chosen at
 the input ``scale`` says (letterboxed when absent), so a detector run the other way takes them unless given
 its own; ``score_threshold``; ``min_area`` (instance mask px);
@@ -54,6 +55,16 @@ def _factors(value: Any, key: str) -> tuple[float, float]:
     return f  # type: ignore[return-value]
 
 
+def _margins(value: Any, key: str) -> tuple[float, float]:
+    try:
+        m = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        m = ()
+    if len(m) != 2 or not all(math.isfinite(v) and 0 <= v <= 1000 for v in m):
+        raise ValueError(f"calibration {key} must be two px counts in [0, 1000] (length, beam), got {value!r}")
+    return m  # type: ignore[return-value]
+
+
 def parse_calibration(text: Optional[str]) -> dict[str, Any]:
     """The operating point from its JSON ``text`` (None or empty: ``{}``), checked; ``ValueError`` names the
     bad key."""
@@ -69,6 +80,9 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
     for key in ("box_scale", "box_scale_tiled"):
         if raw.get(key) is not None:
             out[key] = _factors(raw[key], key)
+    for key in ("box_margin", "box_margin_tiled"):
+        if raw.get(key) is not None:
+            out[key] = _margins(raw[key], key)
     if raw.get("score_threshold") is not None:
         s = raw["score_threshold"]
         if not (isinstance(s, (int, float)) and not isinstance(s, bool) and 0.0 <= float(s) <= 1.0):

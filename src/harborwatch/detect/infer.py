@@ -26,14 +26,17 @@ Steps per frame (H x W x 3 uint8 BGR, any size):
    box + hull by rotating calipers (:func:`harborwatch.geometry.box_from_mask`); instances below
    ``min_area`` px are dropped; rotated NMS at ``nms_iou`` (0.1, the paper's) and ``score_threshold`` (or
    ``low_score`` below it, for a tracker's second stage);
-6. box calibration (``box_scale``): the network's foreground bleeds a few px past the hull on every side, so
-   each kept box's length and beam are multiplied by fixed factors (about its centre; the hull is moved
-   with it, the mask is left as segmented).
+6. box calibration (``box_scale``, ``box_margin``): the network's foreground bleeds a few px past the hull
+   on every side, so each kept box's length and beam are multiplied by fixed factors and then shortened by
+   fixed margins in image px (about its centre, never below half the scaled size; the hull is moved with
+   it, the mask is left as segmented).  A bleed of so many px a side is a margin: it fits a small craft and
+   a large ship alike, where one factor fits only one size.
 
 The factors, the score threshold and the tracker's ``n_init`` for this model's detections are the model's
 own operating point, chosen on held-out scenes (seeds other than the Table 1 ones; ``python -m
 harborwatch.eval.table1_tune --calibrate``) and stored in the ONNX file (:mod:`harborwatch.detect.calibration`);
-``Detector.calibration`` holds it, explicit arguments override it, ``box_scale=(1, 1)`` gives the raw boxes.
+``Detector.calibration`` holds it, explicit arguments override it, ``box_scale=(1, 1)`` gives the raw boxes
+(an explicit ``box_scale`` replaces the whole box calibration: its margin is then ``box_margin`` or 0).
 A model trained with scale augmentation (``train --zoom``) may be calibrated at a tiled input scale; it then
 runs tiled at that scale unless given ``scale=None`` (letterboxed) or another one.
 """
@@ -124,20 +127,26 @@ def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px:
     return labels, labels[jy, jx]
 
 
-def scale_boxes(boxes: np.ndarray, hulls, box_scale: tuple[float, float]) -> tuple[np.ndarray, list]:
-    """Boxes (N, 5) with length and beam multiplied by ``box_scale`` (about their centres, then normalised so
-    that length >= beam) and the hulls moved with them (:func:`harborwatch.geometry.boxes.move_outline`).
+def scale_boxes(boxes: np.ndarray, hulls, box_scale: tuple[float, float],
+                box_margin: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, list]:
+    """Boxes (N, 5) with length and beam multiplied by ``box_scale`` and then shortened by ``box_margin``
+    (length, beam) px, each never below half its scaled value (about their centres, then normalised so that
+    length >= beam), and the hulls moved with them (:func:`harborwatch.geometry.boxes.move_outline`).
 
     >>> b, _ = scale_boxes(np.array([[10.0, 5, 20, 10, 0.3]]), None, (0.9, 0.6)); b.round(3).tolist()
     [[10.0, 5.0, 18.0, 6.0, 0.3]]
+    >>> b, _ = scale_boxes(np.array([[10.0, 5, 20, 10, 0.3], [0, 0, 8, 3, 0]]), None, (1, 1), (3, 4)); b.round(3).tolist()
+    [[10.0, 5.0, 17.0, 6.0, 0.3], [0.0, 0.0, 5.0, 1.5, 0.0]]
     """
     fl, fb = float(box_scale[0]), float(box_scale[1])
+    ml, mb = float(box_margin[0]), float(box_margin[1])
     src = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-    if (fl, fb) == (1.0, 1.0) or len(src) == 0:
+    if (fl, fb, ml, mb) == (1.0, 1.0, 0.0, 0.0) or len(src) == 0:
         return src.copy(), hulls
     dst = src.copy()
-    dst[:, 2] *= fl
-    dst[:, 3] *= fb
+    for k, f, m in ((2, fl, ml), (3, fb, mb)):
+        scaled = src[:, k] * f
+        dst[:, k] = np.maximum(scaled - m, 0.5 * scaled)
     dst = normalize_boxes(dst)
     if hulls is not None:
         hulls = [move_outline(h, a, b) for h, a, b in zip(hulls, src, dst)]
@@ -186,7 +195,9 @@ class Detector:
     ``nms_iou``: rotated NMS IoU threshold; ``min_area``: minimum instance mask area in image px (default:
     the model's calibration, else :data:`MIN_AREA`);
     ``box_scale``: (length, beam) factors of the box calibration (default: the model's calibration,
-    ``box_scale`` or with ``scale`` ``box_scale_tiled``; else ``(1, 1)``, the raw rotating-calipers boxes).
+    ``box_scale`` or with ``scale`` ``box_scale_tiled``; else ``(1, 1)``, the raw rotating-calipers boxes);
+    ``box_margin``: (length, beam) image px taken off after the factors (default: the calibration's
+    ``box_margin`` / ``box_margin_tiled`` when ``box_scale`` is not given, else ``(0, 0)``).
     ``calibration``: the operating point read from the file (:mod:`harborwatch.detect.calibration`; ``{}``
     when it has none), e.g. its ``n_init`` for the tracker.  ``scale``: ``"calibrated"`` (default) takes
     the calibration's ``scale`` (the input scale its operating point was chosen at), else letterboxes; None
@@ -207,7 +218,7 @@ class Detector:
                  score_threshold: Optional[float] = None, nms_iou: float = 0.1, min_area: Optional[int] = None,
                  box_scale: Optional[tuple[float, float]] = None, scale: Union[float, None, str] = "calibrated",
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
-                 low_score: Optional[float] = None) -> None:
+                 low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None) -> None:
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"detector model not found: {path}")
@@ -269,11 +280,23 @@ class Detector:
         self.scale = scale
         self.tiles = tiles
         self.fuse = bool(fuse)
-        default_bs = self.calibration.get("box_scale" if scale is None else "box_scale_tiled", (1.0, 1.0))
+        tiled = "" if scale is None else "_tiled"
+        default_bs = self.calibration.get("box_scale" + tiled, (1.0, 1.0))
         bs = tuple(float(v) for v in (default_bs if box_scale is None else box_scale))
         if len(bs) != 2 or not all(np.isfinite(v) and v > 0 for v in bs):
             raise ValueError(f"box_scale must be two positive factors (length, beam), got {box_scale!r}")
+        #: (length, beam) factors of the box calibration
         self.box_scale = bs
+        if box_margin is None:
+            box_margin = self.calibration.get("box_margin" + tiled, (0.0, 0.0)) if box_scale is None else (0.0, 0.0)
+        try:
+            bm = tuple(float(v) for v in box_margin)
+        except (TypeError, ValueError):
+            bm = ()
+        if len(bm) != 2 or not all(np.isfinite(v) and 0 <= v <= 1000 for v in bm):
+            raise ValueError(f"box_margin must be two px counts in [0, 1000] (length, beam), got {box_margin!r}")
+        #: (length, beam) image px the box calibration takes off after the factors
+        self.box_margin = bm
 
     def tile_grid(self, h: int, w: int) -> tuple[list[int], list[int]]:
         """Top-left corners (ys, xs) of the network-sized tiles that cover an h x w (already scaled) image:
@@ -427,6 +450,6 @@ class Detector:
                          mask_origins=np.array(origins, np.int64), hulls=hulls)
         keep = rotated_nms(det.boxes, det.scores, self.nms_iou, self._floor)
         det = det.select(keep)
-        if self.box_scale != (1.0, 1.0) and len(det):
-            det.boxes, det.hulls = scale_boxes(det.boxes, det.hulls, self.box_scale)
+        if (self.box_scale != (1.0, 1.0) or self.box_margin != (0.0, 0.0)) and len(det):
+            det.boxes, det.hulls = scale_boxes(det.boxes, det.hulls, self.box_scale, self.box_margin)
         return det

@@ -8,8 +8,8 @@ frame at a low score threshold (``CACHE_MIN_SCORE``) and caches every detection 
 (``DIR/<preset>-s<seed>/detections.csv``).  Greedy rotated NMS is consistent under a higher score threshold (a
 box is only suppressed by higher-scoring ones), so the detections of any threshold >= the cache's are a
 filter of the cache (the minimum area is applied after NMS here, before it in the detector: an
-approximation).  The box calibration (``Detector(box_scale=...)``) is fitted on these
-pairs (:func:`fit_box_scale`, ``DIR/box_scale_fit.json``), then a sweep (coordinate ascent over :data:`GRID`,
+approximation).  The box calibration (``Detector(box_scale=..., box_margin=...)``) is fitted on these
+pairs (:func:`fit_box_calibration`, ``DIR/box_scale_fit.json``), then a sweep (coordinate ascent over :data:`GRID`,
 passes repeated until one changes nothing, at most :data:`MAX_PASSES`, so that the threshold is chosen again
 once ``n_init`` and the second stage have moved: box calibration, score threshold, tracker ``n_init``, minimum mask area, the tracker's
 second-stage ``low_score`` (ByteTrack's association of the detections under the threshold to confirmed
@@ -19,8 +19,9 @@ MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the fram
 camera-motion compensation) without running the network again.
 Writes ``DIR/sweep.csv`` (one row per configuration and scene) and prints the pooled MOTA per configuration.
 ``--calibrate`` writes the best configuration into the model file as its operating point
-(:mod:`harborwatch.detect.calibration`: ``box_scale``, ``score_threshold``, ``n_init``, ``min_area``,
-``low_score``; with ``--detector-scale S`` the box scale as ``box_scale_tiled`` and ``scale`` S, so that the
+(:mod:`harborwatch.detect.calibration`: ``box_scale``, ``box_margin``, ``score_threshold``, ``n_init``,
+``min_area``, ``low_score``; with ``--detector-scale S`` the box calibration as ``box_scale_tiled`` and
+``box_margin_tiled`` and ``scale`` S, so that the
 detector runs tiled at S by default), which the detector, ``table1 --detector model`` and ``harborwatch run
 --detector model`` then use.  To choose between input scales, sweep each into its own ``--out`` and calibrate
 with the best.
@@ -45,17 +46,17 @@ from harborwatch.track.tracker import score_floor
 
 CACHE_MIN_SCORE = 0.3
 CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
-#: Values tried per axis, in the order of the ascent: box calibration (length, beam factors; "fit" =
-#: :func:`fit_box_scale` on these scenes), score threshold, tracker n_init, minimum mask area px, the tracker's
+#: Values tried per axis, in the order of the ascent: box calibration (length, beam factors, length, beam
+#: margins px; "fit" = :func:`fit_box_calibration` on these scenes), score threshold, tracker n_init, minimum mask area px, the tracker's
 #: second-stage floor (None: off; a floor not below the threshold means off, :func:`_valid`).
-GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0), "fit"),
+GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0, 0.0, 0.0), "fit"),
                                   "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.875, 0.9, 0.925, 0.95),
                                   "n_init": (3, 4, 5, 6, 8), "min_area": (12, 40, 100),
                                   "low_score": (None, 0.5, 0.6, 0.7, 0.8)}
 #: Coordinate-ascent passes at most (a pass that changes nothing ends the sweep).
 MAX_PASSES = 3
 #: Where the coordinate ascent starts: the model card's settings, raw boxes, no second stage.
-START = ((1.0, 1.0), 0.65, 3, 12, None)
+START = ((1.0, 1.0, 0.0, 0.0), 0.65, 3, 12, None)
 BOX = ["cx", "cy", "length", "beam", "angle"]
 
 
@@ -84,21 +85,43 @@ def candidate_pairs(scenes: list[tuple[str, int, Path]], caches: dict, min_score
     return (np.concatenate(D), np.concatenate(T)) if D else (np.zeros((0, 5)), np.zeros((0, 5)))
 
 
-def fit_box_scale(D: np.ndarray, T: np.ndarray, lengths=np.arange(0.9, 1.051, 0.025),
-                  beams=np.arange(0.5, 1.001, 0.025)) -> tuple[tuple[float, float], dict]:
-    """The (length, beam) factors that put the most detection / truth pairs at rotated IoU >= 0.5 (Table 1's
-    match criterion); returns them and ``{(fl, fb): count}`` over the grid."""
+def box_calibration(box: Sequence[float]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``(factors, margins)`` of a box calibration given as ``(fl, fb)`` or ``(fl, fb, ml, mb)``.
+
+    >>> box_calibration((0.9, 0.8)), box_calibration((1, 1, 3, 4.5))
+    (((0.9, 0.8), (0.0, 0.0)), ((1.0, 1.0), (3.0, 4.5)))
+    """
+    b = tuple(float(v) for v in box)
+    if len(b) not in (2, 4):
+        raise ValueError(f"a box calibration is (fl, fb) or (fl, fb, ml, mb), got {box!r}")
+    return (b[0], b[1]), ((b[2], b[3]) if len(b) == 4 else (0.0, 0.0))
+
+
+def box_label(box: Sequence[float]) -> str:
+    """The sweep table's ``box_scale`` column: ``0.9x0.775`` (factors), ``1x1-3x4.5px`` (with margins)."""
+    (fl, fb), (ml, mb) = box_calibration(box)
+    return f"{fl:g}x{fb:g}" + ("" if (ml, mb) == (0.0, 0.0) else f"-{ml:g}x{mb:g}px")
+
+
+def fit_box_calibration(D: np.ndarray, T: np.ndarray, lengths=np.arange(0.9, 1.051, 0.025),
+                        beams=np.arange(0.5, 1.001, 0.025), length_margins=np.arange(0.0, 8.01, 0.5),
+                        beam_margins=np.arange(0.0, 10.01, 0.5)) -> tuple[tuple, dict]:
+    """The box calibration ``(fl, fb, ml, mb)`` that maximises the summed rotated IoU of the detection / truth
+    pairs at IoU >= 0.5, over two families: factors alone (``lengths`` x ``beams``) and margins alone
+    (``length_margins`` x ``beam_margins`` px).  The sum counts both Table 1's matches (MOTA) and how well
+    they fit (MOTP).  Returns it and ``{calibration: (pairs at IoU >= 0.5, their mean IoU)}``."""
+    from harborwatch.detect.infer import scale_boxes
     from harborwatch.geometry.iou import rotated_iou_pairs
 
-    counts = {}
-    for fl in lengths:
-        for fb in beams:
-            s = D.copy()
-            s[:, 2] *= fl
-            s[:, 3] *= fb
-            counts[(round(float(fl), 3), round(float(fb), 3))] = int((rotated_iou_pairs(s, T) >= 0.5).sum())
-    best = max(counts, key=lambda k: (counts[k], -abs(k[0] - 1) - abs(k[1] - 1)))
-    return best, counts
+    grid = [(round(float(fl), 3), round(float(fb), 3), 0.0, 0.0) for fl in lengths for fb in beams]
+    grid += [(1.0, 1.0, round(float(ml), 3), round(float(mb), 3)) for ml in length_margins for mb in beam_margins]
+    table: dict[tuple, tuple[int, float]] = {}
+    for cfg in dict.fromkeys(grid):
+        iou = rotated_iou_pairs(scale_boxes(D, None, cfg[:2], cfg[2:])[0], T)
+        hit = iou >= 0.5
+        table[cfg] = (int(hit.sum()), float(iou[hit].mean()) if hit.any() else 0.0)
+    best = max(table, key=lambda k: (table[k][0] * table[k][1], -abs(k[0] - 1) - abs(k[1] - 1) - k[2] - k[3]))
+    return best, table
 
 
 def cache_detections(scenario_dir: Path, detector, progress: bool = True) -> pd.DataFrame:
@@ -125,10 +148,11 @@ class Replay:
     """A detector that hands out cached detections frame by frame (the image is ignored)."""
 
     def __init__(self, dets: pd.DataFrame, n_frames: int, min_score: float = 0.0, min_area: int = 0,
-                 box_scale: tuple[float, float] = (1.0, 1.0)) -> None:
+                 box_scale: Sequence[float] = (1.0, 1.0)) -> None:
         from harborwatch.detect.infer import scale_boxes
         from harborwatch.types import CLASSES, Detections
 
+        factors, margins = box_calibration(box_scale)
         keep = dets[(dets["score"] >= min_score) & (dets["area"] >= min_area)]
         idx = {c: i for i, c in enumerate(CLASSES)}
         groups = {int(f): g for f, g in keep.groupby("frame")}
@@ -138,7 +162,7 @@ class Replay:
             if g is None:
                 self.frames.append(Detections.empty())
             else:
-                self.frames.append(Detections(boxes=scale_boxes(g[BOX].to_numpy(float), None, box_scale)[0],
+                self.frames.append(Detections(boxes=scale_boxes(g[BOX].to_numpy(float), None, factors, margins)[0],
                                               scores=g["score"].to_numpy(float),
                                               classes=np.array([idx[c] for c in g["class"]], np.int64)))
         self._k = 0
@@ -150,7 +174,7 @@ class Replay:
         return d
 
 
-def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: tuple[float, float],
+def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: Sequence[float],
                  min_score: float, n_init: int, min_area: int, low_score: Optional[float] = None) -> list[dict]:
     """One configuration on every held-out scene: MOT counts per scene.  ``low_score`` (below
     ``min_score``): the tracker's second stage takes the detections down to it."""
@@ -165,7 +189,7 @@ def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: t
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params={"n_init": n_init, "low_score": low_score})
         s = public_summary(mot_metrics(tracks, truth, name=preset, frames=range(n)).summary)
-        out.append({"preset": preset, "seed": seed, "box_scale": f"{box_scale[0]:g}x{box_scale[1]:g}",
+        out.append({"preset": preset, "seed": seed, "box_scale": box_label(box_scale),
                     "min_score": min_score, "n_init": n_init, "min_area": min_area, "low_score": _low_label(low_score),
                     **{k: s[k] for k in ("mota", "motp", "idf1", "tp", "fn", "fp", "idsw", "gt")}})
     return out
@@ -177,8 +201,8 @@ KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score"]
 def _valid(cfg: tuple) -> tuple:
     """A sweep configuration whose second-stage floor is not below its threshold has no second stage.
 
-    >>> _valid(((1.0, 1.0), 0.8, 3, 12, 0.8)), _valid(((1.0, 1.0), 0.85, 3, 12, 0.8))[4]
-    (((1.0, 1.0), 0.8, 3, 12, None), 0.8)
+    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, 0.8)), _valid(((1.0, 1.0), 0.85, 3, 12, 0.8))[4]
+    (((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, None), 0.8)
     """
     return cfg if cfg[4] is None or cfg[4] < cfg[1] else (*cfg[:4], None)
 
@@ -255,6 +279,9 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     if recorded is None:
         raise ValueError(f"{run_dir}: its settings do not record the box calibration of its detections; "
                          "pass recorded_box_scale (1, 1 for raw boxes)")
+    if box_scale is not None and any(float(v) for v in prior.get("box_margin") or ()):
+        raise ValueError(f"{run_dir}: its boxes carry a box margin {prior['box_margin']}, which a replay cannot undo; "
+                         "run table1 again with the other box calibration")
     box_scale = recorded if box_scale is None else box_scale
     relative = (float(box_scale[0]) / float(recorded[0]), float(box_scale[1]) / float(recorded[1]))
     out = Path(out)
@@ -340,9 +367,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.cache_only:
         return 0
     D, T = candidate_pairs(scenes, caches)
-    fitted, counts = fit_box_scale(D, T)
-    fit_info = {"pairs": int(len(D)), "raw_iou50": counts.get((1.0, 1.0)), "fitted": list(fitted),
-                "fitted_iou50": counts[fitted]}
+    fitted, table = fit_box_calibration(D, T)
+    by_count = max((k for k in table if k[2:] == (0.0, 0.0)), key=lambda k: table[k][0])
+    fit_info = {"pairs": int(len(D)), "raw_iou50": table[(1.0, 1.0, 0.0, 0.0)][0],
+                "raw_mean_iou": round(table[(1.0, 1.0, 0.0, 0.0)][1], 4), "fitted": list(fitted),
+                "fitted_iou50": table[fitted][0], "fitted_mean_iou": round(table[fitted][1], 4),
+                "most_matches_by_factors": list(by_count), "its_iou50": table[by_count][0],
+                "its_mean_iou": round(table[by_count][1], 4)}
     (args.out / "box_scale_fit.json").write_text(json.dumps(fit_info, indent=1) + "\n")
     print("box scale fit:", json.dumps(fit_info), file=sys.stderr)
     rows: list[dict] = []
@@ -386,22 +417,28 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "") -> dict:
-    """Write a sweep's ``best`` configuration ``(box_scale, min_score, n_init, min_area, low_score)`` into the
-    model file as its operating point (keeping its other keys; ``low_score`` None removes the key).  ``scale``:
-    the input scale of tiled inference the sweep's detections were made at: stored as the calibration's
-    ``scale`` (a ``Detector`` then runs tiled at it by default) with the box scale as ``box_scale_tiled``;
-    None (letterboxed detections): the box scale goes to ``box_scale`` and any stored ``scale`` is removed.
-    Returns the stored calibration."""
+    """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score)`` into the
+    model file as its operating point (keeping its other keys; ``low_score`` None removes the key); ``box`` is
+    ``(fl, fb)`` or ``(fl, fb, ml, mb)`` (:func:`box_calibration`).  ``scale``: the input scale of tiled
+    inference the sweep's detections were made at: stored as the calibration's ``scale`` (a ``Detector`` then
+    runs tiled at it by default) with the box calibration as ``box_scale_tiled`` / ``box_margin_tiled``; None
+    (letterboxed detections): it goes to ``box_scale`` / ``box_margin`` and any stored ``scale`` is removed.
+    A box calibration without margins removes the stored margin of that input.  Returns the stored
+    calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
-    box_scale, min_score, n_init, min_area, low_score = best
+    box, min_score, n_init, min_area, low_score = best
+    box_scale, box_margin = box_calibration(box)
     cal = dict(read_calibration(model_path))
     cal.update(score_threshold=float(min_score), n_init=int(n_init), min_area=int(min_area), chosen_on=chosen_on)
     cal.pop("scale", None)
-    if scale is None:
-        cal["box_scale"] = [float(v) for v in box_scale]
-    else:
-        cal.update(box_scale_tiled=[float(v) for v in box_scale], scale=float(scale))
+    tiled = "" if scale is None else "_tiled"
+    cal["box_scale" + tiled] = [float(v) for v in box_scale]
+    cal.pop("box_margin" + tiled, None)
+    if box_margin != (0.0, 0.0):
+        cal["box_margin" + tiled] = [float(v) for v in box_margin]
+    if scale is not None:
+        cal["scale"] = float(scale)
     cal.pop("low_score", None)
     if low_score is not None:
         cal["low_score"] = float(low_score)

@@ -28,6 +28,11 @@ def test_box_margins_take_px_off_after_the_factors_never_below_half():
     assert np.allclose(out[1, 2:4], [1.5, 1.5])                            # both clamped at half of 3 x 3
     same, _ = scale_boxes(boxes, None, (1.0, 1.0), (0.0, 0.0))
     assert np.array_equal(same, boxes)
+    # a margin that leaves the beam longer than the length stretches the hull, it does not turn it
+    bow = np.array([[-5.0, -3.75], [5.0, 0.0], [-5.0, 3.75]])
+    out, (hull,) = scale_boxes(np.array([[0.0, 0, 10, 7.5, 0]]), [bow], (1.0, 1.0), (6.0, 1.5))
+    assert np.allclose(out[0, 2:4], [6.0, 5.0]) and abs(abs(out[0, 4]) - np.pi / 2) < 1e-9   # renormalised box
+    assert np.allclose(hull, [[-2.5, -3.0], [2.5, 0.0], [-2.5, 3.0]])                       # bow still at +x
 
 
 def test_detector_applies_the_calibration_after_nms():

@@ -69,7 +69,7 @@ def test_a_scene_mix_reaches_the_scenes_and_the_card(tmp_path):
     cfg = TrainConfig(out=str(out), seed=4, scenes=2, frames_per_scene=1, steps=1, batch=2, crop=64,
                       heldout_scenes=1, heldout_frames=1, mix={"static-2": 1.0})
     run(cfg, "test", progress=False)
-    assert "scene kinds drawn in the shares static-2 1.0" in out.with_suffix(".md").read_text()
+    assert "scene kinds drawn in the shares static-2 100 %" in out.with_suffix(".md").read_text()
     import argparse
 
     from harborwatch.detect.train import add_arguments

@@ -139,13 +139,16 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
     out, rep = model_report
     st = rep["settings"]
     assert st["box_scale"] == list(table1.load_detector(None, st["min_score"]).box_scale)
+    assert st["box_margin"] == list(table1.load_detector(None, st["min_score"]).box_margin)
     again = table1_tune.replay_table1(out, out, tmp_path / "replay", seed=0, presets=("occlusion",))
     for key in ("tp", "fn", "fp", "idsw", "gt"):
         assert again["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
     saved = json.loads((tmp_path / "replay" / "table1.json").read_text())
     assert saved["settings"]["complete"] and saved["settings"]["presets_done"] == ["occlusion"]
-    # raw boxes asked of calibrated detections: they are un-scaled, so the counts change
-    raw = table1_tune.replay_table1(out, out, tmp_path / "raw", seed=0, box_scale=(1.0, 1.0),
+    # raw boxes asked of calibrated detections: they are un-scaled, so the counts change (a copy of the run that
+    # records no margin, so that the factors' arithmetic is tested whatever margin the shipped model has)
+    nomargin = _run_copy(out, tmp_path / "nomargin", box_margin=[0.0, 0.0])
+    raw = table1_tune.replay_table1(nomargin, out, tmp_path / "raw", seed=0, box_scale=(1.0, 1.0),
                                     min_score=st["min_score"], n_init=st["tracker_params"]["n_init"],
                                     presets=("occlusion",))
     assert raw["settings"]["box_scale"] == [1.0, 1.0]
@@ -161,6 +164,40 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
     assert np.allclose(got[:, 2:4], rec[:, 2:4] / np.array(st["box_scale"]))
     back, _ = scale_boxes(got, None, tuple(st["box_scale"]))
     assert np.allclose(back, rec)
+
+
+def _run_copy(out, dest, **settings):
+    """A copy of a model run's table1.json (settings updated) and its occlusion detections."""
+    import shutil
+
+    (dest / "occlusion").mkdir(parents=True)
+    shutil.copy(out / "occlusion" / "detections.csv", dest / "occlusion" / "detections.csv")
+    saved = json.loads((out / "table1.json").read_text())
+    saved["settings"].update(settings)
+    (dest / "table1.json").write_text(json.dumps(saved))
+    return dest
+
+
+def test_replay_with_box_margins(model_report, tmp_path):
+    """Margins cannot be undone: a run whose boxes carry one replays only with its own box calibration (and
+    then exactly); a run without one replays with margins added after the factors."""
+    from harborwatch.eval import table1_tune
+
+    out, rep = model_report
+    st = rep["settings"]
+    with_margin = _run_copy(out, tmp_path / "m", box_margin=[3.0, 4.0])
+    with pytest.raises(ValueError, match="margin"):
+        table1_tune.replay_table1(with_margin, out, tmp_path / "r1", seed=0, box_scale=(1.0, 1.0),
+                                  presets=("occlusion",))
+    same = table1_tune.replay_table1(with_margin, out, tmp_path / "r2", seed=0,
+                                     box_scale=(*st["box_scale"], 3.0, 4.0), presets=("occlusion",))
+    for key in ("tp", "fn", "fp", "idsw"):
+        assert same["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
+    nomargin = _run_copy(out, tmp_path / "n", box_margin=[0.0, 0.0])
+    added = table1_tune.replay_table1(nomargin, out, tmp_path / "r3", seed=0,
+                                      box_scale=(*st["box_scale"], 2.0, 3.0), presets=("occlusion",))
+    assert added["settings"]["box_margin"] == [2.0, 3.0] and added["settings"]["box_scale"] == st["box_scale"]
+    assert "box_margin (2.0, 3.0)" in added["settings"]["detections"]
 
 
 def test_replay_refuses_a_run_that_does_not_record_its_box_calibration(model_report, tmp_path):

@@ -15,7 +15,8 @@ its own; ``score_threshold``; ``min_area`` (instance mask px);
 second association stage, ByteTrack's: detections scoring in ``[low_score, score_threshold)`` only extend
 confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`);
 ``scale`` (network px per frame px the operating point was chosen at: with it a ``Detector`` runs tiled at
-that scale by default, and its box calibration is ``box_scale_tiled``); ``chosen_on`` (free text: which
+that scale by default, and its box calibration is ``box_scale_tiled`` / ``box_margin_tiled``, margins in
+frame px at that scale); ``chosen_on`` (free text: which
 scenes, which command).  A model without the key runs uncalibrated: raw
 boxes, score threshold :data:`FALLBACK_SCORE_THRESHOLD`, the detector's own minimum area, the tracker's own
 ``n_init``.

@@ -42,7 +42,7 @@ HELDOUT_SEED0 = 100_000
 #: Training scene seeds start here: seeds below are the evaluation scenes of the presets (Table 1 at seed 0,
 #: detector tuning at seeds 1-2, TTC at seeds 0-4, ...), which training must never see.
 TRAIN_SEED0 = 1_000
-#: Preset -> probability of drawing it.
+#: Scene kind -> its default relative share of the training scenes (``scene_list(weights=...)`` replaces it).
 PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion": 0.05, "moving-uav": 0.05,
                   "all-vs-all": 0.04, "angle": 0.04}
 
@@ -90,9 +90,13 @@ def scene_list(n: int, seed: int = 0, heldout: bool = False,
         raise ValueError(f"unknown scene kind {', '.join(unknown)}; expected among {', '.join(PRESET_WEIGHTS)}")
     rng = np.random.default_rng([seed, 4242, int(heldout)])
     names = list(PRESET_WEIGHTS)
-    p = np.array([float(weights.get(k, 0.0)) for k in names])
+    try:
+        p = np.array([float(weights.get(k, 0.0)) for k in names])
+    except (TypeError, ValueError):
+        p = np.array([np.nan])
     if not (np.all(np.isfinite(p)) and np.all(p >= 0) and p.sum() > 0):
-        raise ValueError(f"scene weights must be finite, >= 0 and not all zero; got {dict(weights)}")
+        raise ValueError(f"scene weights must be finite numbers >= 0, not all zero; got {dict(weights)}")
+    p = p / p.max()                                   # (huge finite weights must not overflow the sum)
     out = []
     base = (HELDOUT_SEED0 if heldout else TRAIN_SEED0) + seed * 10007
     for k in range(n):

@@ -32,7 +32,7 @@ Steps per frame (H x W x 3 uint8 BGR, any size):
    it, the mask is left as segmented).  A bleed of so many px a side is a margin: it fits a small craft and
    a large ship alike, where one factor fits only one size.
 
-The factors, the score threshold and the tracker's ``n_init`` for this model's detections are the model's
+The box factors and margins, the score threshold and the tracker's ``n_init`` for this model's detections are the model's
 own operating point, chosen on held-out scenes (seeds other than the Table 1 ones; ``python -m
 harborwatch.eval.table1_tune --calibrate``) and stored in the ONNX file (:mod:`harborwatch.detect.calibration`);
 ``Detector.calibration`` holds it, explicit arguments override it, ``box_scale=(1, 1)`` gives the raw boxes
@@ -147,10 +147,9 @@ def scale_boxes(boxes: np.ndarray, hulls, box_scale: tuple[float, float],
     for k, f, m in ((2, fl, ml), (3, fb, mb)):
         scaled = src[:, k] * f
         dst[:, k] = np.maximum(scaled - m, 0.5 * scaled)
-    dst = normalize_boxes(dst)
-    if hulls is not None:
+    if hulls is not None:       # (before normalising: a box whose beam now exceeds its length is stretched, not turned)
         hulls = [move_outline(h, a, b) for h, a, b in zip(hulls, src, dst)]
-    return dst, hulls
+    return normalize_boxes(dst), hulls
 
 
 def _bounded(value: Any, name: str, lo: float, hi: float, what: str) -> float:
@@ -197,7 +196,10 @@ class Detector:
     ``box_scale``: (length, beam) factors of the box calibration (default: the model's calibration,
     ``box_scale`` or with ``scale`` ``box_scale_tiled``; else ``(1, 1)``, the raw rotating-calipers boxes);
     ``box_margin``: (length, beam) image px taken off after the factors (default: the calibration's
-    ``box_margin`` / ``box_margin_tiled`` when ``box_scale`` is not given, else ``(0, 0)``).
+    ``box_margin`` / ``box_margin_tiled`` when ``box_scale`` is not given, else ``(0, 0)``: an explicit
+    ``box_scale`` replaces the whole box calibration, an explicit ``box_margin`` only the margins).  A bleed
+    is so many network px, so a tiled run at another scale than the calibration's takes the calibrated
+    margins times (calibrated scale / its scale).
     ``calibration``: the operating point read from the file (:mod:`harborwatch.detect.calibration`; ``{}``
     when it has none), e.g. its ``n_init`` for the tracker.  ``scale``: ``"calibrated"`` (default) takes
     the calibration's ``scale`` (the input scale its operating point was chosen at), else letterboxes; None
@@ -289,6 +291,8 @@ class Detector:
         self.box_scale = bs
         if box_margin is None:
             box_margin = self.calibration.get("box_margin" + tiled, (0.0, 0.0)) if box_scale is None else (0.0, 0.0)
+            if scale is not None and "scale" in self.calibration:      # margins are network px at its scale
+                box_margin = tuple(float(v) * self.calibration["scale"] / scale for v in box_margin)
         try:
             bm = tuple(float(v) for v in box_margin)
         except (TypeError, ValueError):

@@ -1,7 +1,8 @@
 """Train, evaluate and export the vessel segmenter (torch; training only).
 
     python -m harborwatch.detect.train --out src/harborwatch/models/detector.onnx --seed 0 \
-        [--scenes N] [--frames-per-scene K] [--steps S] [--batch B] [--crop PX] [--heldout-scenes M]
+        [--scenes N] [--frames-per-scene K] [--steps S] [--batch B] [--crop PX] [--heldout-scenes M] \
+        [--zoom LO HI] [--mix KIND=W,...] [--init FILE] [--cache FILE]
 
 1. Data (:mod:`harborwatch.detect.data`): ``--scenes`` simulated scenes (mostly ``random`` traffic with varied
    gsd, harbor, weather, camera, moored vessels, occluders and designed collisions, plus the paper's
@@ -350,6 +351,13 @@ def evaluate_detector(detector, frames: list, iou_threshold: float = 0.5, progre
 
 
 # ------------------------------------------------------------------------------------------------ the card
+def _mix_text(mix: dict[str, float]) -> str:
+    """``"scene kinds drawn in the shares static-1 25 %, random 75 % (--mix)"``: the kinds drawn, normalised."""
+    total = sum(mix.values())
+    kinds = ", ".join(f"{k} {100 * v / total:.0f} %" for k, v in mix.items() if v > 0)
+    return f"scene kinds drawn in the shares {kinds} (`--mix`; `random` is varied traffic, the others presets)"
+
+
 def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
     from .calibration import FALLBACK_SCORE_THRESHOLD
     from .data import TRAIN_SEED0
@@ -369,12 +377,11 @@ def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
         "## Training", "",
         f"- command: `{command}`",
         f"- seed {cfg.seed}; data: {info['train_frames']} frames from {cfg.scenes} simulated scenes "
-        f"(`harborwatch.detect.data.scene_list`, seeds {TRAIN_SEED0} to {info['heldout_seed0'] - 1}: mostly `random` "
-        "traffic with "
-        "varied gsd 0.15-0.5 m/px, port/marina/open harbors, clear/haze/fog/dusk weather, still/hover/flying "
-        "cameras, moored vessels, occluders, designed collisions; plus static-1, static-2, occlusion, moving-uav, "
-        "all-vs-all, angle-DEG)" + ("" if cfg.mix is None else
-                                    "; scene kinds drawn in the shares " + ", ".join(f"{k} {v}" for k, v in cfg.mix.items())),
+        f"(`harborwatch.detect.data.scene_list`, seeds {TRAIN_SEED0} to {info['heldout_seed0'] - 1}: "
+        + (_mix_text(cfg.mix) if cfg.mix is not None else "mostly `random` traffic with "
+           "varied gsd 0.15-0.5 m/px, port/marina/open harbors, clear/haze/fog/dusk weather, still/hover/flying "
+           "cameras, moored vessels, occluders, designed collisions; plus static-1, static-2, occlusion, moving-uav, "
+           "all-vs-all, angle-DEG") + ")",
         f"- {info['steps']} Adam steps, batch {cfg.batch}, {cfg.crop} px crops"
         f"{'' if cfg.zoom is None else f' at zooms {cfg.zoom[0]}-{cfg.zoom[1]} network px per frame px'}, "
         f"one-cycle lr {cfg.lr}; "
@@ -428,7 +435,7 @@ def run(cfg: TrainConfig, command: str, progress: bool = True) -> dict:
         if "recipe" not in z.files or str(z["recipe"]) != recipe:
             raise ValueError(f"{cfg.cache} was rendered for other scenes (or another resolution) than --scenes "
                              f"{cfg.scenes} --seed {cfg.seed} --frames-per-scene {cfg.frames_per_scene} --zoom "
-                             f"{cfg.zoom}; delete it or pass another --cache")
+                             f"{cfg.zoom} --mix {cfg.mix}; delete it or pass another --cache")
         samples = Samples(z["images"], z["sem"], z["cls"], [None] * len(z["images"]), cfg.image_scale,
                           z["labels"] if "labels" in z.files else None)
     else:
@@ -484,7 +491,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                          + ", ".join(PRESET_WEIGHTS) + "; kinds left out are not drawn; default: "
                          + ",".join(f"{k}={v}" for k, v in PRESET_WEIGHTS.items()) + ")")
     ap.add_argument("--cache", default=None, help="npz of the rendered training samples: read if present, "
-                                                  "else written (same --scenes/--seed/--frames-per-scene)")
+                                                  "else written (same --scenes/--seed/--frames-per-scene/--zoom/--mix)")
 
 
 def parse_mix(text: str) -> dict[str, float]:

@@ -17,7 +17,8 @@ tracks; off or a floor below the threshold), starting from :data:`START`, the mo
 with raw boxes and no second stage) replays them through the same tracker and
 MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the frames of the video still feed
 camera-motion compensation) without running the network again.
-Writes ``DIR/sweep.csv`` (one row per configuration and scene) and prints the pooled MOTA per configuration.
+Writes ``DIR/sweep.csv`` (one row per configuration and scene; its ``box_scale`` column is the box calibration,
+``0.9x0.775`` for factors, ``1x1-3x4.5px`` with margins) and prints the pooled MOTA per configuration.
 ``--calibrate`` writes the best configuration into the model file as its operating point
 (:mod:`harborwatch.detect.calibration`: ``box_scale``, ``box_margin``, ``score_threshold``, ``n_init``,
 ``min_area``, ``low_score``; with ``--detector-scale S`` the box calibration as ``box_scale_tiled`` and
@@ -91,9 +92,14 @@ def box_calibration(box: Sequence[float]) -> tuple[tuple[float, float], tuple[fl
     >>> box_calibration((0.9, 0.8)), box_calibration((1, 1, 3, 4.5))
     (((0.9, 0.8), (0.0, 0.0)), ((1.0, 1.0), (3.0, 4.5)))
     """
-    b = tuple(float(v) for v in box)
-    if len(b) not in (2, 4):
-        raise ValueError(f"a box calibration is (fl, fb) or (fl, fb, ml, mb), got {box!r}")
+    try:
+        b = tuple(float(v) for v in box)
+    except (TypeError, ValueError):
+        b = ()
+    ok = len(b) in (2, 4) and all(np.isfinite(v) for v in b) and b[0] > 0 and b[1] > 0
+    if not (ok and all(0 <= v <= 1000 for v in b[2:])):
+        raise ValueError(f"a box calibration is (fl, fb) or (fl, fb, ml, mb): factors > 0, margins in [0, 1000] px; "
+                         f"got {box!r}")
     return (b[0], b[1]), ((b[2], b[3]) if len(b) == 4 else (0.0, 0.0))
 
 
@@ -104,8 +110,8 @@ def box_label(box: Sequence[float]) -> str:
 
 
 def fit_box_calibration(D: np.ndarray, T: np.ndarray, lengths=np.arange(0.9, 1.051, 0.025),
-                        beams=np.arange(0.5, 1.001, 0.025), length_margins=np.arange(0.0, 8.01, 0.5),
-                        beam_margins=np.arange(0.0, 10.01, 0.5)) -> tuple[tuple, dict]:
+                        beams=np.arange(0.5, 1.001, 0.025), length_margins=np.arange(0.0, 12.01, 0.5),
+                        beam_margins=np.arange(0.0, 12.01, 0.5)) -> tuple[tuple, dict]:
     """The box calibration ``(fl, fb, ml, mb)`` that maximises the summed rotated IoU of the detection / truth
     pairs at IoU >= 0.5, over two families: factors alone (``lengths`` x ``beams``) and margins alone
     (``length_margins`` x ``beam_margins`` px).  The sum counts both Table 1's matches (MOTA) and how well
@@ -201,7 +207,7 @@ KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score"]
 def _valid(cfg: tuple) -> tuple:
     """A sweep configuration whose second-stage floor is not below its threshold has no second stage.
 
-    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, 0.8)), _valid(((1.0, 1.0), 0.85, 3, 12, 0.8))[4]
+    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, 0.8)), _valid(((1.0, 1.0, 0.0, 0.0), 0.85, 3, 12, 0.8))[4]
     (((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, None), 0.8)
     """
     return cfg if cfg[4] is None or cfg[4] < cfg[1] else (*cfg[:4], None)
@@ -260,10 +266,12 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     classes only, so this equals running the detector with that post-processing.  Each of ``box_scale``,
     ``min_score`` and ``n_init`` left None is the run's own (its settings; ``n_init`` else the tracker's 3).
 
-    ``box_scale`` is the calibration the replayed boxes end with: the recorded boxes already carry the run's
-    own (``settings.box_scale``, or ``recorded_box_scale`` for runs that did not record it; ``ValueError`` when
-    neither says), so they are scaled by the ratio (exact while the beam factor does not exceed the length
-    factor, so that no box turns its long side).  Writes ``out/table1.json`` and ``table1.md`` like
+    ``box_scale`` is the calibration the replayed boxes end with, ``(fl, fb)`` or ``(fl, fb, ml, mb)`` with
+    margins (:func:`box_calibration`): the recorded boxes already carry the run's own (``settings.box_scale``
+    and ``settings.box_margin``, or ``recorded_box_scale`` for runs that did not record it; ``ValueError`` when
+    neither says), so they are scaled by the ratio of the factors (exact while the beam factor does not exceed
+    the length factor, so that no box turns its long side), then shortened by the margins.  A margin cannot
+    be undone: a run whose boxes carry one replays only with its own box calibration (``ValueError`` else).  Writes ``out/table1.json`` and ``table1.md`` like
     :func:`harborwatch.eval.table1.run_table1`."""
     from harborwatch.eval.table1 import score_presets, track_scenario, tracker_label
     from harborwatch.io.sources import read_scenario_meta
@@ -279,24 +287,31 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     if recorded is None:
         raise ValueError(f"{run_dir}: its settings do not record the box calibration of its detections; "
                          "pass recorded_box_scale (1, 1 for raw boxes)")
-    if box_scale is not None and any(float(v) for v in prior.get("box_margin") or ()):
-        raise ValueError(f"{run_dir}: its boxes carry a box margin {prior['box_margin']}, which a replay cannot undo; "
-                         "run table1 again with the other box calibration")
-    box_scale = recorded if box_scale is None else box_scale
-    relative = (float(box_scale[0]) / float(recorded[0]), float(box_scale[1]) / float(recorded[1]))
+    rec_factors = box_calibration(recorded)[0]
+    rec_margins = box_calibration((1.0, 1.0, *(prior.get("box_margin") or (0.0, 0.0))))[1]
+    factors, margins = (rec_factors, rec_margins) if box_scale is None else box_calibration(box_scale)
+    if rec_margins != (0.0, 0.0):
+        if (factors, margins) != (rec_factors, rec_margins):
+            raise ValueError(f"{run_dir}: its boxes carry a box margin {list(rec_margins)}, which a replay cannot "
+                             "undo; run table1 again with the other box calibration")
+        relative, add = (1.0, 1.0), (0.0, 0.0)
+    else:
+        relative, add = (factors[0] / rec_factors[0], factors[1] / rec_factors[1]), margins
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init)}
     prior = {k: v for k, v in prior.items() if k != "detector_ms_median"}     # a replay times no detector
-    settings = {**prior, "min_score": min_score, "box_scale": [float(v) for v in box_scale], "n_init": n_init,
-                "tracker_params": tparams, "tracker": tracker_label(tparams), "replayed_from": str(run_dir),
-                "detections": prior["detections"] + f", replayed with box_scale {tuple(box_scale)}, n_init {n_init}"}
+    settings = {**prior, "min_score": min_score, "box_scale": list(factors), "box_margin": list(margins),
+                "n_init": n_init, "tracker_params": tparams, "tracker": tracker_label(tparams),
+                "replayed_from": str(run_dir),
+                "detections": prior["detections"] + f", replayed with box_scale {factors}, box_margin {margins}, "
+                                                    f"n_init {n_init}"}
 
     def track(preset: str) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
         sdir = Path(scenarios) / preset / "scenario"
         n = int(read_scenario_meta(sdir)["frames"])
         dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
-        rep = Replay(dets, n, score_floor(min_score, tparams.get("low_score")), 0, relative)
+        rep = Replay(dets, n, score_floor(min_score, tparams.get("low_score")), 0, (*relative, *add))
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params=tparams)
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)    # a replay times nothing
@@ -368,7 +383,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     D, T = candidate_pairs(scenes, caches)
     fitted, table = fit_box_calibration(D, T)
-    by_count = max((k for k in table if k[2:] == (0.0, 0.0)), key=lambda k: table[k][0])
+    by_count = max((k for k in table if k[2:] == (0.0, 0.0)),
+                   key=lambda k: (table[k][0], -abs(k[0] - 1) - abs(k[1] - 1)))     # (ties: the least shrink)
     fit_info = {"pairs": int(len(D)), "raw_iou50": table[(1.0, 1.0, 0.0, 0.0)][0],
                 "raw_mean_iou": round(table[(1.0, 1.0, 0.0, 0.0)][1], 4), "fitted": list(fitted),
                 "fitted_iou50": table[fitted][0], "fitted_mean_iou": round(table[fitted][1], 4),

@@ -123,6 +123,15 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
         with pytest.raises(ValueError, match="box_margin"):
             Detector(path, box_margin=bad)
     assert "box_margin_tiled" not in calibrate(path, ((0.9, 0.8, 0.0, 0.0), 0.85, 4, 100, None), scale=1.0)
+    # --calibrate-box: only the box calibration of one input, the rest kept
+    from harborwatch.eval.table1_tune import calibrate_box
+
+    before = read_calibration(path)
+    boxed = calibrate_box(path, (1.0, 1.0, 2.0, 5.0), None)
+    assert boxed["box_scale"] == (1.0, 1.0) and boxed["box_margin"] == (2.0, 5.0)
+    assert {k: v for k, v in boxed.items() if k not in ("box_scale", "box_margin")} == \
+        {k: v for k, v in before.items() if k not in ("box_scale", "box_margin")}
+    assert Detector(path, scale=None).box_margin == (2.0, 5.0)
     # a second stage is written, and removed again by a best without one
     assert calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6))["low_score"] == 0.6
     assert "low_score" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None))

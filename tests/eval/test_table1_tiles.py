@@ -23,3 +23,12 @@ def test_table1_tune_rejects_bad_detector_options(tmp_path, capsys):
     # a calibration stores an input scale, not a tile grid or a fusion
     assert table1_tune.main(["--out", str(tmp_path), "--detector-tiles", "2", "2", "--calibrate"]) == 2
     assert "--detector-scale" in capsys.readouterr().err
+    assert table1_tune.main(["--out", str(tmp_path), "--calibrate-box", "--calibrate"]) == 2
+    assert "--calibrate-box" in capsys.readouterr().err
+    # the box calibration of the input the operating point was chosen at comes with it
+    from harborwatch.detect import Detector
+
+    chosen = Detector().calibration.get("scale")
+    argv = ["--out", str(tmp_path / "b"), "--calibrate-box"] + ([] if chosen is None else ["--detector-scale", str(chosen)])
+    assert table1_tune.main(argv) == 2 and "--calibrate)" in capsys.readouterr().err
+    assert not (tmp_path / "b").exists()

@@ -25,7 +25,8 @@ Writes ``DIR/sweep.csv`` (one row per configuration and scene; its ``box_scale``
 ``box_margin_tiled`` and ``scale`` S, so that the
 detector runs tiled at S by default), which the detector, ``table1 --detector model`` and ``harborwatch run
 --detector model`` then use.  To choose between input scales, sweep each into its own ``--out`` and calibrate
-with the best.
+with the best.  ``--calibrate-box`` writes only the fitted box calibration, for the other input (e.g. the
+letterboxed frame of a model whose operating point was chosen tiled), without a sweep.
 """
 
 from __future__ import annotations
@@ -340,12 +341,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2, help="ONNX Runtime threads (default 2)")
     ap.add_argument("--calibrate", action="store_true",
                     help="write the best configuration into the model file as its operating point (needs onnx)")
+    ap.add_argument("--calibrate-box", action="store_true",
+                    help="write only the fitted box calibration for this input (the other one than the file's "
+                         "operating point was chosen at, e.g. the letterboxed frame of a model calibrated tiled) "
+                         "into the model file; no sweep (needs onnx)")
     args = ap.parse_args(argv)
     if args.calibrate and args.cache_only:
         print("table1_tune: --calibrate needs the sweep (not --cache-only)", file=sys.stderr)
         return 2
-    if args.calibrate and (args.detector_tiles is not None or args.detector_fuse):
-        print("table1_tune: --calibrate stores an input scale (--detector-scale), not a tile grid or fusion",
+    if args.calibrate_box and (args.calibrate or args.cache_only):
+        print("table1_tune: --calibrate-box is a calibration of its own (not with --calibrate or --cache-only)",
+              file=sys.stderr)
+        return 2
+    if (args.calibrate or args.calibrate_box) and (args.detector_tiles is not None or args.detector_fuse):
+        print("table1_tune: a calibration stores an input scale (--detector-scale), not a tile grid or fusion",
               file=sys.stderr)
         return 2
     if 0 in args.seeds:
@@ -359,6 +368,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ModelError, ValueError) as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1
+    if args.calibrate_box and det.scale == det.calibration.get("scale"):
+        print(f"table1_tune: the operating point of {det.path} was chosen at this input; its box calibration "
+              "comes with it (--calibrate)", file=sys.stderr)
+        return 2
     args.out.mkdir(parents=True, exist_ok=True)
     try:
         check_cache_model(args.out, det)
@@ -392,6 +405,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "its_mean_iou": round(table[by_count][1], 4)}
     (args.out / "box_scale_fit.json").write_text(json.dumps(fit_info, indent=1) + "\n")
     print("box scale fit:", json.dumps(fit_info), file=sys.stderr)
+    if args.calibrate_box:
+        stored = calibrate_box(det.path, fitted, det.scale)
+        print(f"box calibration written into {det.path}: {json.dumps(stored)}", file=sys.stderr)
+        return 0
     rows: list[dict] = []
     scores: dict[tuple, float] = {}           # pooled MOTA per configuration, each scored once
 
@@ -430,6 +447,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      f"{shlex.join(list(sys.argv[1:] if argv is None else argv))}")
         print(f"calibration written into {det.path}: {json.dumps(stored)}", file=sys.stderr)
     return 0
+
+
+def calibrate_box(model_path: Path, box: Sequence[float], scale: Optional[float]) -> dict:
+    """Write only a box calibration ``box`` (:func:`box_calibration`) into the model file, for the letterboxed
+    input (``scale`` None: ``box_scale`` / ``box_margin``) or the tiled one (``box_scale_tiled`` /
+    ``box_margin_tiled``), keeping every other key.  Returns the stored calibration."""
+    from harborwatch.detect.calibration import read_calibration, write_calibration
+
+    factors, margins = box_calibration(box)
+    tiled = "" if scale is None else "_tiled"
+    cal = dict(read_calibration(model_path))
+    cal["box_scale" + tiled] = [float(v) for v in factors]
+    cal.pop("box_margin" + tiled, None)
+    if margins != (0.0, 0.0):
+        cal["box_margin" + tiled] = [float(v) for v in margins]
+    return write_calibration(model_path, cal)
 
 
 def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "") -> dict:

@@ -41,12 +41,14 @@ def test_detector_applies_the_calibration_after_nms():
     image = render_samples([("static-2", HELDOUT_SEED0 + 90_004, {})], frames_per_scene=1, seed=3,
                            progress=False, full=True)[0][0]
     calibrated = Detector(scale=None)
-    assert calibrated.box_scale == calibrated.calibration["box_scale"] != (1.0, 1.0)   # the shipped file's own
+    cal = calibrated.calibration                                                      # the shipped file's own
+    assert (calibrated.box_scale, calibrated.box_margin) == (cal["box_scale"], cal.get("box_margin", (0.0, 0.0)))
+    assert (calibrated.box_scale, calibrated.box_margin) != ((1.0, 1.0), (0.0, 0.0))
     raw, cal = Detector(box_scale=(1.0, 1.0), scale=None)(image), calibrated(image)
     assert len(raw) == len(cal) > 0
     assert np.array_equal(raw.scores, cal.scores) and np.array_equal(raw.classes, cal.classes)
     assert all(np.array_equal(a, b) for a, b in zip(raw.masks, cal.masks))
-    expect, _ = scale_boxes(raw.boxes, None, calibrated.box_scale)
+    expect, _ = scale_boxes(raw.boxes, None, calibrated.box_scale, calibrated.box_margin)
     assert np.allclose(cal.boxes, expect)
     with pytest.raises(ValueError, match="box_scale"):
         Detector(box_scale=(1.0, 0.0))

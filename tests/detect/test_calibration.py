@@ -34,6 +34,8 @@ def test_shipped_model_carries_a_complete_operating_point():
     assert det.box_scale == cal["box_scale_tiled" if "scale" in cal else "box_scale"]
     assert Detector(scale=None).box_scale == cal["box_scale"]
     assert Detector(scale=1.0).box_scale == cal.get("box_scale_tiled", (1, 1))
+    tiled = "box_margin_tiled" if "scale" in cal else "box_margin"
+    assert det.box_margin == cal.get(tiled, (0.0, 0.0)) and Detector(scale=None).box_margin == cal.get("box_margin", (0.0, 0.0))
     # explicit arguments win
     assert Detector(score_threshold=0.3, box_scale=(1, 1)).score_threshold == 0.3
 

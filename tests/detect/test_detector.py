@@ -1,9 +1,10 @@
 """The shipped detector: finds the vessels of fresh held-out renders; bad models, black and odd frames.
 
-Accuracy bounds (measured on the shipped model v8, 2026-12-18, at score threshold 0.65 and its calibrated input,
-tiles at full resolution, on the 3 FRESH frames below: 28 required vessels, 24 matched at rotated IoU >= 0.5
-— recall 0.86 —, 10 false positives — precision 0.71 —, mask IoU 0.82; letterboxed it gives 23 / 9 / 0.72;
-v6 gave 19 matched, 28 false positives, mask IoU 0.76).  The bounds leave room for a few matches flipping
+Accuracy bounds (measured on the shipped model v9, 2026-12-18, at score threshold 0.65 and its calibrated input,
+tiles at full resolution with its box margins, on the 3 FRESH frames below: 28 required vessels, 25 matched at
+rotated IoU >= 0.5 — recall 0.89 —, 9 false positives — precision 0.74 —, mask IoU 0.83; letterboxed it gives
+22 / 13 / 0.71; v8 gave 24 / 10 / 0.82 tiled with its box factors; v6 gave 19 matched, 28 false positives,
+mask IoU 0.76).  The bounds leave room for a few matches flipping
 under other ONNX Runtime builds / CPUs (recall 0.75 allows 3 fewer matches of 28) and still fail for a
 model no better than v6 (precision 0.40), a broken model (an untrained one scores 0) or a broken instance
 extraction / box step.

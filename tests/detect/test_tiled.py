@@ -1,10 +1,10 @@
 """Tiled (full-resolution) inference: ``Detector(scale=..., tiles=..., fuse=...)``.
 
 The small-vessel case (one frame of a fresh open-water scene at 0.45 m/px, score threshold 0.8), measured
-2026-12-18 with the shipped model v8 (each input with its own calibrated box scale): the halved frame finds 5
-of 8 vessels (small craft 0 of 3), the full-resolution tiles 6 (small craft 1 of 3), neither with a false
-positive.  (v6, 2026-12-17: 5 and 7 with 2 false positives added; v5: 5 and 8.)  The bounds ask for at least
-1 more match, more small craft, and at most 1 more false positive.
+2026-12-18 with the shipped model v9 (each input with its own calibrated box margins): the halved frame finds 5
+of 8 vessels (small craft 0 of 3) and no false positive, the full-resolution tiles 7 (small craft 2 of 3) and
+1 false positive.  (v8: 5 and 6, no false positive; v6, 2026-12-17: 5 and 7 with 2 false positives added; v5:
+5 and 8.)  The bounds ask for at least 1 more match, more small craft, and at most 1 more false positive.
 """
 
 import numpy as np
@@ -52,6 +52,7 @@ def test_tiled_output_contract(frames, tiled):
     np.testing.assert_allclose(probs[:3].sum(0), 1.0, atol=1e-4)      # averaged softmaxes stay normalised
     cal = tiled.calibration
     assert tiled.box_scale == cal.get("box_scale_tiled", (1.0, 1.0)) and Detector(scale=None).box_scale == cal["box_scale"]
+    assert tiled.box_margin == cal.get("box_margin_tiled", (0.0, 0.0))
     assert len(tiled(np.zeros((720, 1280, 3), np.uint8))) == 0
 
 

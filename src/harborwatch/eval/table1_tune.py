@@ -368,7 +368,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ModelError, ValueError) as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1
-    if args.calibrate_box and det.scale == det.calibration.get("scale"):
+    if args.calibrate_box and "score_threshold" in det.calibration and det.scale == det.calibration.get("scale"):
         print(f"table1_tune: the operating point of {det.path} was chosen at this input; its box calibration "
               "comes with it (--calibrate)", file=sys.stderr)
         return 2

@@ -43,7 +43,7 @@ METADATA_KEY = "harborwatch.calibration"
 FALLBACK_SCORE_THRESHOLD = 0.65
 
 __all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "read_calibration",
-           "write_calibration", "tracker_params", "use_second_stage"]
+           "write_calibration", "tracker_params", "use_second_stage", "box_margins"]
 
 
 def _factors(value: Any, key: str) -> tuple[float, float]:
@@ -56,13 +56,19 @@ def _factors(value: Any, key: str) -> tuple[float, float]:
     return f  # type: ignore[return-value]
 
 
-def _margins(value: Any, key: str) -> tuple[float, float]:
+def box_margins(value: Any, name: str = "box_margin") -> tuple[float, float]:
+    """``value`` as the (length, beam) px of a box margin, two finite numbers in [0, 1000]; else
+    ``ValueError`` ("``name`` must be ...").
+
+    >>> box_margins([2, 4.5])
+    (2.0, 4.5)
+    """
     try:
         m = tuple(float(v) for v in value)
     except (TypeError, ValueError):
         m = ()
     if len(m) != 2 or not all(math.isfinite(v) and 0 <= v <= 1000 for v in m):
-        raise ValueError(f"calibration {key} must be two px counts in [0, 1000] (length, beam), got {value!r}")
+        raise ValueError(f"{name} must be two px counts in [0, 1000] (length, beam), got {value!r}")
     return m  # type: ignore[return-value]
 
 
@@ -83,7 +89,7 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
             out[key] = _factors(raw[key], key)
     for key in ("box_margin", "box_margin_tiled"):
         if raw.get(key) is not None:
-            out[key] = _margins(raw[key], key)
+            out[key] = box_margins(raw[key], f"calibration {key}")
     if raw.get("score_threshold") is not None:
         s = raw["score_threshold"]
         if not (isinstance(s, (int, float)) and not isinstance(s, bool) and 0.0 <= float(s) <= 1.0):

@@ -53,7 +53,7 @@ from scipy import ndimage
 
 from ..geometry import box_from_mask, move_outline, normalize_boxes, rotated_nms
 from ..types import Detections
-from .calibration import FALLBACK_SCORE_THRESHOLD, read_calibration
+from .calibration import FALLBACK_SCORE_THRESHOLD, box_margins, read_calibration
 
 #: The shipped model.
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.onnx"
@@ -293,14 +293,8 @@ class Detector:
             box_margin = self.calibration.get("box_margin" + tiled, (0.0, 0.0)) if box_scale is None else (0.0, 0.0)
             if scale is not None and "scale" in self.calibration:      # margins are network px at its scale
                 box_margin = tuple(float(v) * self.calibration["scale"] / scale for v in box_margin)
-        try:
-            bm = tuple(float(v) for v in box_margin)
-        except (TypeError, ValueError):
-            bm = ()
-        if len(bm) != 2 or not all(np.isfinite(v) and 0 <= v <= 1000 for v in bm):
-            raise ValueError(f"box_margin must be two px counts in [0, 1000] (length, beam), got {box_margin!r}")
         #: (length, beam) image px the box calibration takes off after the factors
-        self.box_margin = bm
+        self.box_margin = box_margins(box_margin)
 
     def tile_grid(self, h: int, w: int) -> tuple[list[int], list[int]]:
         """Top-left corners (ys, xs) of the network-sized tiles that cover an h x w (already scaled) image:

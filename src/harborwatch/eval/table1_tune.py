@@ -93,15 +93,15 @@ def box_calibration(box: Sequence[float]) -> tuple[tuple[float, float], tuple[fl
     >>> box_calibration((0.9, 0.8)), box_calibration((1, 1, 3, 4.5))
     (((0.9, 0.8), (0.0, 0.0)), ((1.0, 1.0), (3.0, 4.5)))
     """
+    from harborwatch.detect.calibration import box_margins
+
     try:
         b = tuple(float(v) for v in box)
     except (TypeError, ValueError):
         b = ()
-    ok = len(b) in (2, 4) and all(np.isfinite(v) for v in b) and b[0] > 0 and b[1] > 0
-    if not (ok and all(0 <= v <= 1000 for v in b[2:])):
-        raise ValueError(f"a box calibration is (fl, fb) or (fl, fb, ml, mb): factors > 0, margins in [0, 1000] px; "
-                         f"got {box!r}")
-    return (b[0], b[1]), ((b[2], b[3]) if len(b) == 4 else (0.0, 0.0))
+    if not (len(b) in (2, 4) and all(np.isfinite(v) and v > 0 for v in b[:2])):
+        raise ValueError(f"a box calibration is (fl, fb) or (fl, fb, ml, mb) with factors > 0; got {box!r}")
+    return (b[0], b[1]), (box_margins(b[2:], "box margins") if len(b) == 4 else (0.0, 0.0))
 
 
 def box_label(box: Sequence[float]) -> str:
@@ -455,14 +455,19 @@ def calibrate_box(model_path: Path, box: Sequence[float], scale: Optional[float]
     ``box_margin_tiled``), keeping every other key.  Returns the stored calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
+    return write_calibration(model_path, _with_box(read_calibration(model_path), box, scale))
+
+
+def _with_box(cal: dict, box: Sequence[float], scale: Optional[float]) -> dict:
+    """``cal`` with the box calibration ``box`` for the letterboxed (``scale`` None) or the tiled input; a box
+    without margins removes that input's stored margins."""
     factors, margins = box_calibration(box)
     tiled = "" if scale is None else "_tiled"
-    cal = dict(read_calibration(model_path))
+    cal = {k: v for k, v in cal.items() if k != "box_margin" + tiled}
     cal["box_scale" + tiled] = [float(v) for v in factors]
-    cal.pop("box_margin" + tiled, None)
     if margins != (0.0, 0.0):
         cal["box_margin" + tiled] = [float(v) for v in margins]
-    return write_calibration(model_path, cal)
+    return cal
 
 
 def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "") -> dict:
@@ -477,15 +482,9 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
     box, min_score, n_init, min_area, low_score = best
-    box_scale, box_margin = box_calibration(box)
-    cal = dict(read_calibration(model_path))
+    cal = _with_box(read_calibration(model_path), box, scale)
     cal.update(score_threshold=float(min_score), n_init=int(n_init), min_area=int(min_area), chosen_on=chosen_on)
     cal.pop("scale", None)
-    tiled = "" if scale is None else "_tiled"
-    cal["box_scale" + tiled] = [float(v) for v in box_scale]
-    cal.pop("box_margin" + tiled, None)
-    if box_margin != (0.0, 0.0):
-        cal["box_margin" + tiled] = [float(v) for v in box_margin]
     if scale is not None:
         cal["scale"] = float(scale)
     cal.pop("low_score", None)

@@ -47,7 +47,7 @@ PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion
                   "all-vs-all": 0.04, "angle": 0.04}
 
 __all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "TRAIN_SEED0", "Samples", "scene_list", "render_samples",
-           "targets_from_labels", "letterbox", "PRESET_WEIGHTS", "random_crops", "crop_resized"]
+           "targets_from_labels", "letterbox", "PRESET_WEIGHTS", "random_crops", "crop_resized", "scene_shares"]
 
 
 @dataclass
@@ -70,6 +70,26 @@ class Samples:
         return len(self.images)
 
 
+def scene_shares(weights: dict[str, float]) -> np.ndarray:
+    """The relative ``weights`` of scene kinds as one share per kind of :data:`PRESET_WEIGHTS` (in its order,
+    0 for kinds left out, the largest 1); ``ValueError`` on an unknown kind or weights that are not finite
+    numbers >= 0, or all zero.
+
+    >>> scene_shares({"static-1": 2, "random": 4}).tolist()
+    [1.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
+    """
+    unknown = sorted(set(weights) - set(PRESET_WEIGHTS))
+    if unknown:
+        raise ValueError(f"unknown scene kind {', '.join(unknown)}; expected among {', '.join(PRESET_WEIGHTS)}")
+    try:
+        p = np.array([float(weights.get(k, 0.0)) for k in PRESET_WEIGHTS])
+    except (TypeError, ValueError):
+        p = np.array([np.nan])
+    if not (np.all(np.isfinite(p)) and np.all(p >= 0) and p.sum() > 0):
+        raise ValueError(f"scene weights must be finite numbers >= 0, not all zero; got {dict(weights)}")
+    return p / p.max()                                # (huge finite weights must not overflow a sum)
+
+
 def scene_list(n: int, seed: int = 0, heldout: bool = False,
                weights: Optional[dict[str, float]] = None) -> list[tuple[str, int, dict]]:
     """``n`` scenes ``(preset, scene_seed, options)`` drawn deterministically from ``seed``.
@@ -84,19 +104,9 @@ def scene_list(n: int, seed: int = 0, heldout: bool = False,
     >>> min(s for _, s, _ in scene_list(50, seed=0)) >= TRAIN_SEED0
     True
     """
-    weights = PRESET_WEIGHTS if weights is None else weights
-    unknown = sorted(set(weights) - set(PRESET_WEIGHTS))
-    if unknown:
-        raise ValueError(f"unknown scene kind {', '.join(unknown)}; expected among {', '.join(PRESET_WEIGHTS)}")
+    p = scene_shares(PRESET_WEIGHTS if weights is None else weights)
     rng = np.random.default_rng([seed, 4242, int(heldout)])
     names = list(PRESET_WEIGHTS)
-    try:
-        p = np.array([float(weights.get(k, 0.0)) for k in names])
-    except (TypeError, ValueError):
-        p = np.array([np.nan])
-    if not (np.all(np.isfinite(p)) and np.all(p >= 0) and p.sum() > 0):
-        raise ValueError(f"scene weights must be finite numbers >= 0, not all zero; got {dict(weights)}")
-    p = p / p.max()                                   # (huge finite weights must not overflow the sum)
     out = []
     base = (HELDOUT_SEED0 if heldout else TRAIN_SEED0) + seed * 10007
     for k in range(n):

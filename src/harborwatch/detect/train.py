@@ -39,7 +39,7 @@ from typing import Optional
 import numpy as np
 
 from ..types import CLASSES
-from .data import PRESET_WEIGHTS
+from .data import PRESET_WEIGHTS, scene_shares
 
 __all__ = ["TrainConfig", "train", "load_exported_weights", "export_onnx", "evaluate_detector", "main"]
 
@@ -514,11 +514,10 @@ def parse_mix(text: str) -> dict[str, float]:
         if name in out:
             raise ValueError(f"--mix names {name} twice")
         out[name] = w
-    unknown = sorted(set(out) - set(PRESET_WEIGHTS))
-    if unknown:
-        raise ValueError(f"--mix: unknown scene kind {', '.join(unknown)}; expected among {', '.join(PRESET_WEIGHTS)}")
-    if sum(out.values()) <= 0:
-        raise ValueError("--mix: the weights are all zero")
+    try:
+        scene_shares(out)
+    except ValueError as e:
+        raise ValueError(f"--mix: {e}") from None
     return out
 
 

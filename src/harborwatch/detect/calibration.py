@@ -43,16 +43,22 @@ METADATA_KEY = "harborwatch.calibration"
 FALLBACK_SCORE_THRESHOLD = 0.65
 
 __all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "read_calibration",
-           "write_calibration", "tracker_params", "use_second_stage", "box_margins"]
+           "write_calibration", "tracker_params", "use_second_stage", "box_factors", "box_margins"]
 
 
-def _factors(value: Any, key: str) -> tuple[float, float]:
+def box_factors(value: Any, name: str = "box_scale") -> tuple[float, float]:
+    """``value`` as the (length, beam) factors of a box calibration, two finite numbers > 0; else
+    ``ValueError`` ("``name`` must be ...").
+
+    >>> box_factors([1, 0.75])
+    (1.0, 0.75)
+    """
     try:
         f = tuple(float(v) for v in value)
     except (TypeError, ValueError):
-        raise ValueError(f"calibration {key} must be two positive numbers (length, beam), got {value!r}") from None
+        f = ()
     if len(f) != 2 or not all(math.isfinite(v) and v > 0 for v in f):
-        raise ValueError(f"calibration {key} must be two positive numbers (length, beam), got {value!r}")
+        raise ValueError(f"{name} must be two positive numbers (length, beam), got {value!r}")
     return f  # type: ignore[return-value]
 
 
@@ -86,7 +92,7 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key in ("box_scale", "box_scale_tiled"):
         if raw.get(key) is not None:
-            out[key] = _factors(raw[key], key)
+            out[key] = box_factors(raw[key], f"calibration {key}")
     for key in ("box_margin", "box_margin_tiled"):
         if raw.get(key) is not None:
             out[key] = box_margins(raw[key], f"calibration {key}")

@@ -53,7 +53,7 @@ from scipy import ndimage
 
 from ..geometry import box_from_mask, move_outline, normalize_boxes, rotated_nms
 from ..types import Detections
-from .calibration import FALLBACK_SCORE_THRESHOLD, box_margins, read_calibration
+from .calibration import FALLBACK_SCORE_THRESHOLD, box_factors, box_margins, read_calibration
 
 #: The shipped model.
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.onnx"
@@ -284,11 +284,8 @@ class Detector:
         self.fuse = bool(fuse)
         tiled = "" if scale is None else "_tiled"
         default_bs = self.calibration.get("box_scale" + tiled, (1.0, 1.0))
-        bs = tuple(float(v) for v in (default_bs if box_scale is None else box_scale))
-        if len(bs) != 2 or not all(np.isfinite(v) and v > 0 for v in bs):
-            raise ValueError(f"box_scale must be two positive factors (length, beam), got {box_scale!r}")
         #: (length, beam) factors of the box calibration
-        self.box_scale = bs
+        self.box_scale = box_factors(default_bs if box_scale is None else box_scale)
         if box_margin is None:
             box_margin = self.calibration.get("box_margin" + tiled, (0.0, 0.0)) if box_scale is None else (0.0, 0.0)
             if scale is not None and "scale" in self.calibration:      # margins are network px at its scale

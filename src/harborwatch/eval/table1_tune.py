@@ -93,15 +93,15 @@ def box_calibration(box: Sequence[float]) -> tuple[tuple[float, float], tuple[fl
     >>> box_calibration((0.9, 0.8)), box_calibration((1, 1, 3, 4.5))
     (((0.9, 0.8), (0.0, 0.0)), ((1.0, 1.0), (3.0, 4.5)))
     """
-    from harborwatch.detect.calibration import box_margins
+    from harborwatch.detect.calibration import box_factors, box_margins
 
     try:
-        b = tuple(float(v) for v in box)
-    except (TypeError, ValueError):
-        b = ()
-    if not (len(b) in (2, 4) and all(np.isfinite(v) and v > 0 for v in b[:2])):
-        raise ValueError(f"a box calibration is (fl, fb) or (fl, fb, ml, mb) with factors > 0; got {box!r}")
-    return (b[0], b[1]), (box_margins(b[2:], "box margins") if len(b) == 4 else (0.0, 0.0))
+        b = list(box)
+    except TypeError:
+        b = []
+    if len(b) not in (2, 4):
+        raise ValueError(f"a box calibration is (fl, fb) or (fl, fb, ml, mb); got {box!r}")
+    return box_factors(b[:2], "box factors"), (box_margins(b[2:], "box margins") if len(b) == 4 else (0.0, 0.0))
 
 
 def box_label(box: Sequence[float]) -> str:

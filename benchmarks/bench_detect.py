@@ -36,7 +36,8 @@ def run(quick: bool) -> list[dict]:
     cal = Detector(threads=2)                           # the model's operating point (tiled when calibrated so)
     if cal.scale is not None:
         nc = len(cal(img))
-        tiles = len(cal._blend_weights(*(int(round(v * cal.scale)) for v in img.shape[:2])))
+        ys, xs = cal.tile_grid(*(int(round(v * cal.scale)) for v in img.shape[:2]))
+        tiles = len(ys) * len(xs)
         rows.append(row(f"Detector tiled at scale {cal.scale:g} (the calibrated input), 1280x720 frame",
                         median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
                         note=f"{tiles} network runs; {nc} vessels found"))

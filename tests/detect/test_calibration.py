@@ -121,6 +121,8 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     assert Detector(path, scale=None).box_margin == (0.0, 0.0)              # the letterboxed input has none
     assert Detector(path, box_scale=(1.0, 1.0)).box_margin == (0.0, 0.0)    # explicit box_scale: raw boxes
     assert Detector(path, box_margin=(1, 2)).box_margin == (1.0, 2.0)
+    # a bleed is network px: tiled at half the calibrated scale, a frame px holds half as many of them
+    assert Detector(path, scale=0.5).box_margin == (6.0, 9.0)
     for bad in ((1.0, -1.0), (1.0,), (np.nan, 0), "wide"):
         with pytest.raises(ValueError, match="box_margin"):
             Detector(path, box_margin=bad)

@@ -46,6 +46,18 @@ __all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "rea
            "write_calibration", "tracker_params", "use_second_stage", "box_factors", "box_margins"]
 
 
+def _length_beam(value: Any, name: str, ok, what: str) -> tuple[float, float]:
+    """``value`` as two finite floats (length, beam) that each pass ``ok``; else ``ValueError`` ("``name``
+    must be ``what`` (length, beam), got ...")."""
+    try:
+        pair = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        pair = ()
+    if len(pair) != 2 or not all(math.isfinite(v) and ok(v) for v in pair):
+        raise ValueError(f"{name} must be {what} (length, beam), got {value!r}")
+    return pair  # type: ignore[return-value]
+
+
 def box_factors(value: Any, name: str = "box_scale") -> tuple[float, float]:
     """``value`` as the (length, beam) factors of a box calibration, two finite numbers > 0; else
     ``ValueError`` ("``name`` must be ...").
@@ -53,13 +65,7 @@ def box_factors(value: Any, name: str = "box_scale") -> tuple[float, float]:
     >>> box_factors([1, 0.75])
     (1.0, 0.75)
     """
-    try:
-        f = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        f = ()
-    if len(f) != 2 or not all(math.isfinite(v) and v > 0 for v in f):
-        raise ValueError(f"{name} must be two positive numbers (length, beam), got {value!r}")
-    return f  # type: ignore[return-value]
+    return _length_beam(value, name, lambda v: v > 0, "two positive numbers")
 
 
 def box_margins(value: Any, name: str = "box_margin") -> tuple[float, float]:
@@ -69,13 +75,7 @@ def box_margins(value: Any, name: str = "box_margin") -> tuple[float, float]:
     >>> box_margins([2, 4.5])
     (2.0, 4.5)
     """
-    try:
-        m = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        m = ()
-    if len(m) != 2 or not all(math.isfinite(v) and 0 <= v <= 1000 for v in m):
-        raise ValueError(f"{name} must be two px counts in [0, 1000] (length, beam), got {value!r}")
-    return m  # type: ignore[return-value]
+    return _length_beam(value, name, lambda v: 0 <= v <= 1000, "two px counts in [0, 1000]")
 
 
 def parse_calibration(text: Optional[str]) -> dict[str, Any]:

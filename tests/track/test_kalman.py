@@ -158,3 +158,59 @@ def test_position_nis_mean_is_two_when_model_is_right():
     zp, S = kf.project(m, c, P)
     z = zp + np.stack([rng.multivariate_normal(np.zeros(5), S[0]) for _ in range(3000)])
     assert np.mean(kf.position_nis(m, c, z, P)) == pytest.approx(2.0, rel=0.1)
+
+
+def _random_states(n, seed):
+    rng = np.random.default_rng(seed)
+    boxes = np.column_stack([rng.uniform(0, 800, n), rng.uniform(0, 800, n), rng.uniform(20, 300, n),
+                             rng.uniform(5, 40, n), rng.uniform(-1.5, 1.5, n)])
+    m, c = kf.initiate(boxes, P)
+    m[:, 5:7] = rng.normal(0, 20, (n, 2))
+    m, c = kf.predict(m, c, rng.uniform(0.03, 2.0, n), P)     # correlated position / velocity blocks
+    return rng, boxes, m, c
+
+
+def test_predict_covariance_is_f_p_ft_plus_q():
+    # predict applies F P F^T by blocks; it must equal the textbook product with the transition matrices
+    rng, _, m, c = _random_states(12, 11)
+    dts = rng.uniform(0.0, 1.5, 12)
+    q_scale = rng.uniform(1, 5, 12)
+    _, cp = kf.predict(m, c, dts, P, q_scale)
+    F = kf.transition(dts, 12)
+    expect = F @ c @ F.transpose(0, 2, 1) + kf.process_noise(m, dts, P, q_scale)
+    np.testing.assert_allclose(cp, expect, rtol=1e-12, atol=1e-9)
+
+
+def test_update_covariance_is_the_textbook_form():
+    rng, boxes, m, c = _random_states(12, 12)
+    z = boxes + rng.normal(0, 2, boxes.shape) * [1, 1, 1, 1, 0.01]
+    _, cu = kf.update(m, c, z, P)
+    _, S = kf.project(m, c, P)
+    PHt = c[:, :, :5]
+    K = PHt @ np.linalg.inv(S)
+    np.testing.assert_allclose(cu, c - K @ S @ K.transpose(0, 2, 1), rtol=1e-9, atol=1e-9)
+
+
+def test_position_nis_is_the_centre_mahalanobis_distance():
+    rng, boxes, m, c = _random_states(12, 13)
+    z = boxes + rng.normal(0, 5, boxes.shape)
+    zp, S = kf.project(m, c, P)
+    y = z[:, :2] - zp[:, :2]
+    expect = np.einsum("ni,nij,nj->n", y, np.linalg.inv(S[:, :2, :2]), y)
+    np.testing.assert_allclose(kf.position_nis(m, c, z, P), expect, rtol=1e-10)
+    np.testing.assert_allclose(np.diag(kf.gating_distance(m, c, z, P, only_position=True)), expect, rtol=1e-10)
+
+
+def test_gated_distance_is_exact_inside_the_gate_and_inf_outside():
+    # tracks spread over the frame and boxes near some of them: the gated call computes only the pairs whose
+    # centre alone passes, yet every pair within the gate has the full distance and none is lost
+    rng, boxes, m, c = _random_states(40, 14)
+    z = np.concatenate([boxes[:25] + rng.normal(0, 3, (25, 5)) * [1, 1, 1, 1, 0.02],
+                        rng.uniform(0, 800, (15, 5)) * [1, 1, 0.3, 0.05, 0.002]])
+    full = kf.gating_distance(m, c, z, P)
+    gated = kf.gating_distance(m, c, z, P, threshold=kf.CHI2_95_5)
+    inside = full <= kf.CHI2_95_5
+    assert 20 <= inside.sum() < inside.size / 4          # the case exercises both sides
+    np.testing.assert_array_equal(gated <= kf.CHI2_95_5, inside)
+    np.testing.assert_allclose(gated[inside], full[inside], rtol=1e-12)
+    assert np.all(np.isinf(gated[~inside]) | (gated[~inside] == full[~inside]))

@@ -24,6 +24,15 @@ __all__ = [
 CLIP_TOL_PX = 1e-9
 
 
+def _next_vertex(a: np.ndarray, axis: int) -> np.ndarray:
+    """``a`` with each vertex replaced by the next one, cyclically along ``axis``: a roll by -1 at a fraction
+    of ``np.roll``'s fixed cost (these arrays are small and the clipper shifts several per edge)."""
+    k = a.shape[axis]
+    idx = np.arange(1, k + 1)
+    idx[-1] = 0
+    return np.take(a, idx, axis=axis)
+
+
 def polygon_signed_area(poly) -> np.ndarray:
     """Shoelace signed area (px²) of polygons (..., K, 2) -> (...); positive when counter-clockwise in (x, y).
 
@@ -34,7 +43,7 @@ def polygon_signed_area(poly) -> np.ndarray:
     if p.shape[-2] == 0:
         return np.zeros(p.shape[:-2])
     x, y = p[..., 0], p[..., 1]
-    xn, yn = np.roll(x, -1, axis=-1), np.roll(y, -1, axis=-1)
+    xn, yn = _next_vertex(x, -1), _next_vertex(y, -1)
     return 0.5 * np.sum(x * yn - xn * y, axis=-1)
 
 
@@ -60,7 +69,7 @@ def polygon_centroid(poly) -> np.ndarray:
     ref = p.mean(axis=-2, keepdims=True)
     q = p - ref
     x, y = q[..., 0], q[..., 1]
-    xn, yn = np.roll(x, -1, axis=-1), np.roll(y, -1, axis=-1)
+    xn, yn = _next_vertex(x, -1), _next_vertex(y, -1)
     cr = x * yn - xn * y
     a = 0.5 * cr.sum(axis=-1)
     cx = ((x + xn) * cr).sum(axis=-1)
@@ -97,11 +106,11 @@ def pad_polygons(polys: Sequence[np.ndarray], k: int | None = None) -> tuple[np.
 def _compact(cand: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Move valid candidate vertices to the front (stable), pad by the last valid one, trim the width."""
     order = np.argsort(~valid, axis=1, kind="stable")
-    pts = np.take_along_axis(cand, order[..., None], axis=1)
     count = valid.sum(axis=1)
     width = max(int(count.max(initial=0)), 1)
-    pts = pts[:, :width]
-    last = np.take_along_axis(pts, np.maximum(count - 1, 0)[:, None, None], axis=1)
+    rows = np.arange(len(cand))
+    pts = cand[rows[:, None], order[:, :width]]
+    last = pts[rows, np.maximum(count - 1, 0)][:, None, :]
     pad = np.arange(width)[None, :] >= count[:, None]
     pts = np.where(pad[..., None], last, pts)
     return pts, count
@@ -133,7 +142,7 @@ def clip_convex(subject, clip) -> tuple[np.ndarray, np.ndarray]:
     alive = finite & (orient != 0)
     count = np.where(alive, s.shape[1], 0)
     pts = s
-    qn = np.roll(q, -1, axis=1)
+    qn = _next_vertex(q, 1)
     for m in range(q.shape[1]):
         a = q[:, m]  # (P, 2)
         edge = qn[:, m] - a
@@ -142,9 +151,9 @@ def clip_convex(subject, clip) -> tuple[np.ndarray, np.ndarray]:
         d = orient[:, None] * (edge[:, None, 0] * rel[..., 1] - edge[:, None, 1] * rel[..., 0])
         inside = d >= -CLIP_TOL_PX * elen[:, None]
         # Padding vertices (beyond count) repeat the last valid one, so the cyclic structure is kept.
-        nxt = np.roll(pts, -1, axis=1)
-        dn = np.roll(d, -1, axis=1)
-        inn = np.roll(inside, -1, axis=1)
+        nxt = _next_vertex(pts, 1)
+        dn = _next_vertex(d, 1)
+        inn = _next_vertex(inside, 1)
         cross = inside != inn
         denom = d - dn
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -162,8 +162,12 @@ def predict(mean: np.ndarray, cov: np.ndarray, dt, p: KalmanParams = KalmanParam
     new_mean = mean.copy()
     new_mean[:, :NDIM] += dt[:, None] * mean[:, NDIM:]
     new_mean[:, 4] = wrap_angle(new_mean[:, 4])
-    F = transition(dt, n)
-    new_cov = F @ cov @ F.transpose(0, 2, 1) + process_noise(mean, dt, p, q_scale)
+    # F P F^T for F = [[I, dt I], [0, I]] (see transition), as two block updates: rows, then columns
+    fp = cov.copy()
+    fp[:, :NDIM, :] += dt[:, None, None] * cov[:, NDIM:, :]
+    new_cov = fp.copy()
+    new_cov[:, :, :NDIM] += dt[:, None, None] * fp[:, :, NDIM:]
+    new_cov += process_noise(mean, dt, p, q_scale)
     return _fix_long_side(new_mean, 0.5 * (new_cov + new_cov.transpose(0, 2, 1)))
 
 
@@ -202,23 +206,51 @@ def align(predicted: np.ndarray, boxes: np.ndarray, std: np.ndarray) -> np.ndarr
 
 
 def gating_distance(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams = KalmanParams(),
-                    only_position: bool = False) -> np.ndarray:
+                    only_position: bool = False, threshold: float | None = None) -> np.ndarray:
     """Squared Mahalanobis distances ``(N, M)`` between N track states and M boxes ``(M, 5)``.
 
-    Compare with :data:`CHI2_95_5` (or :data:`CHI2_95_2` when ``only_position``).
+    Compare with :data:`CHI2_95_5` (or :data:`CHI2_95_2` when ``only_position``).  With ``threshold`` (a gate),
+    only pairs that can pass it are computed exactly and the others are ``+inf``: a pair is skipped when its
+    centre alone is farther than ``threshold`` (the squared distance of the centre's marginal never exceeds
+    the full one), so ``d2 <= threshold`` is unchanged and tracks far from every box cost almost nothing.
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, NDIM)
     n, m = len(mean), len(boxes)
     if n == 0 or m == 0:
         return np.zeros((n, m))
     z_pred, S = project(mean, cov, p)
+    if only_position or threshold is not None:
+        d2_pos = _centre_distance(z_pred, S, boxes)
+        if only_position:
+            return d2_pos
+        ti, bi = np.nonzero(d2_pos <= threshold)
+        out = np.full((n, m), np.inf)
+        if len(ti):
+            std = np.sqrt(np.diagonal(S, axis1=1, axis2=2))
+            y = align(z_pred[ti], boxes[bi], std[ti]) - z_pred[ti]
+            S_inv = np.linalg.inv(S)[ti]
+            out[ti, bi] = np.einsum("pi,pij,pj->p", y, S_inv, y)
+        return out
     std = np.sqrt(np.diagonal(S, axis1=1, axis2=2))  # (N, 5)
     z = align(z_pred[:, None, :], boxes[None, :, :], std[:, None, :])  # (N, M, 5)
     y = z - z_pred[:, None, :]
-    if only_position:
-        y, S = y[..., :2], S[:, :2, :2]
     S_inv = np.linalg.inv(S)
     return np.einsum("nmi,nij,nmj->nm", y, S_inv, y)
+
+
+def _centre_distance(z_pred: np.ndarray, S: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distance ``(N, M)`` of the box centres under each prediction's 2 x 2 centre block
+    (closed-form inverse: a 2 x 2 covariance is positive definite here, its measurement noise is > 0)."""
+    dx = boxes[None, :, 0] - z_pred[:, 0, None]
+    dy = boxes[None, :, 1] - z_pred[:, 1, None]
+    return _quadratic_2x2(S[:, None], dx, dy)
+
+
+def _quadratic_2x2(S: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """``(dx, dy) S^-1 (dx, dy)^T`` by the closed-form inverse of the leading 2 x 2 blocks ``S[..., :2, :2]``
+    (broadcast against ``dx``, ``dy``); ``S`` positive definite."""
+    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
+    return (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / (a * c - b * b)
 
 
 def update(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams = KalmanParams()
@@ -234,7 +266,7 @@ def update(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams
     PHt = cov[:, :, :NDIM]                                   # (N, 10, 5)
     K = np.linalg.solve(S, PHt.transpose(0, 2, 1)).transpose(0, 2, 1)  # (N, 10, 5); S symmetric
     new_mean = mean + np.einsum("nij,nj->ni", K, y)
-    new_cov = cov - K @ S @ K.transpose(0, 2, 1)
+    new_cov = cov - K @ PHt.transpose(0, 2, 1)               # K S K^T = K PHt^T since K = PHt S^-1
     new_cov = 0.5 * (new_cov + new_cov.transpose(0, 2, 1))
     new_mean[:, 4] = wrap_angle(new_mean[:, 4])
     return _fix_long_side(new_mean, new_cov)
@@ -244,9 +276,10 @@ def position_nis(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: Kalman
                  ) -> np.ndarray:
     """Normalised innovation squared of the centre ``(N,)`` for N states and their N matched boxes (2 dof,
     mean 2 when the filter's noise model is right)."""
-    z_pred, S = project(mean, cov, p)
-    y = np.asarray(boxes, np.float64).reshape(-1, NDIM)[:, :2] - z_pred[:, :2]
-    return np.einsum("ni,nij,nj->n", y, np.linalg.inv(S[:, :2, :2]), y)
+    pos_var = measurement_std(mean, p)[:, 0] ** 2
+    S = cov[:, :2, :2] + pos_var[:, None, None] * np.eye(2)
+    dx, dy = (np.asarray(boxes, np.float64).reshape(-1, NDIM)[:, :2] - mean[:, :2]).T
+    return _quadratic_2x2(S, dx, dy)
 
 
 def adapt_noise_scale(scale: np.ndarray, nis: np.ndarray, rate: float = 0.1, max_scale: float = 100.0

@@ -246,19 +246,20 @@ class Tracker:
         n_tracks, n_det = len(self), len(det)
         if n_tracks == 0 or n_det == 0:
             return np.zeros((0, 2), np.int64), np.arange(n_tracks), np.arange(n_det)
-        d2 = kf.gating_distance(self.means, self.covs, boxes_ref, p.kalman)  # (T, M)
+        d2 = kf.gating_distance(self.means, self.covs, boxes_ref, p.kalman, threshold=p.gate)  # (T, M), inf: out
         emb = det.embeddings
         if emb is not None:
             emb = np.where(np.all(np.isfinite(emb), axis=1, keepdims=True), emb, 0.0).astype(np.float32)
 
         def cascade_cost(ti: np.ndarray, di: np.ndarray) -> np.ndarray:
-            motion = d2[np.ix_(ti, di)] / p.gate
+            d2_sub = d2[np.ix_(ti, di)]
+            motion = np.where(d2_sub <= p.gate, d2_sub / p.gate, INFTY_COST)
             if emb is None:
-                return gate(motion, d2[np.ix_(ti, di)], p.gate)
+                return motion
             app = cosine_distance([np.asarray(self.galleries[i]) if len(self.galleries[i]) else
                                    np.zeros((0, emb.shape[1]), np.float32) for i in ti], emb[di])
             cost = p.lambda_motion * motion + (1.0 - p.lambda_motion) * app
-            cost = gate(cost, d2[np.ix_(ti, di)], p.gate)
+            cost = gate(cost, d2_sub, p.gate)
             cost[app > p.max_cosine_distance] = INFTY_COST
             return cost
 

@@ -44,7 +44,8 @@ def min_cost_matching(cost: np.ndarray, max_cost: float) -> tuple[np.ndarray, np
     c = np.minimum(c, max_cost + 1e-5 if max_cost < INFTY_COST else INFTY_COST)
     rows, cols = linear_sum_assignment(c)
     ok = cost[rows, cols] <= max_cost
-    matches = np.stack([rows[ok], cols[ok]], axis=1).astype(np.int64)
+    matches = np.empty((int(ok.sum()), 2), np.int64)
+    matches[:, 0], matches[:, 1] = rows[ok], cols[ok]
     free_rows = np.ones(t, bool)
     free_rows[matches[:, 0]] = False
     free_cols = np.ones(m, bool)
@@ -88,9 +89,11 @@ def overlap_candidates(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b = np.asarray(b, np.float64).reshape(-1, 5)
     ra = 0.5 * np.hypot(a[:, 2], a[:, 3])
     rb = 0.5 * np.hypot(b[:, 2], b[:, 3])
-    d2 = ((a[:, None, :2] - b[None, :, :2]) ** 2).sum(axis=2)
+    dx = a[:, None, 0] - b[None, :, 0]
+    dy = a[:, None, 1] - b[None, :, 1]
+    reach = ra[:, None] + rb[None, :]
     with np.errstate(invalid="ignore"):
-        return d2 < (ra[:, None] + rb[None, :]) ** 2
+        return dx * dx + dy * dy < reach * reach
 
 
 #: Up to this many candidate pairs, IoU is computed pair by pair with OpenCV (no vectorisation overhead).

@@ -93,8 +93,13 @@ def measurement_std(boxes: np.ndarray, p: KalmanParams) -> np.ndarray:
     aspect = length / np.maximum(beam, 1e-9)
     pos = p.pos_rel * length + p.pos_px
     ang = p.angle_std * np.minimum(aspect / np.maximum(aspect - 1.0, 1e-3), 20.0)
-    return np.stack([pos, pos, p.size_rel * length + p.pos_px, p.size_rel * beam + p.pos_px,
-                     np.minimum(ang, np.pi / 4)], axis=-1)
+    out = np.empty(length.shape + (NDIM,))
+    out[..., 0] = pos
+    out[..., 1] = pos
+    out[..., 2] = p.size_rel * length + p.pos_px
+    out[..., 3] = p.size_rel * beam + p.pos_px
+    out[..., 4] = np.minimum(ang, np.pi / 4)
+    return out
 
 
 def initiate(boxes: np.ndarray, p: KalmanParams = KalmanParams()) -> tuple[np.ndarray, np.ndarray]:
@@ -126,8 +131,11 @@ def process_noise(mean: np.ndarray, dt: np.ndarray, p: KalmanParams, q_scale=Non
     dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,))
     length, beam = _sizes(mean, p)
     acc_pos = p.accel_rel * length + p.accel_px
-    q = np.stack([acc_pos, acc_pos, p.size_accel_rel * length, p.size_accel_rel * beam,
-                  np.full(n, p.angle_accel)], axis=-1) ** 2  # (N, 5) spectral densities
+    q = np.empty((n, NDIM))                                   # (N, 5) spectral densities
+    q[:, 0] = q[:, 1] = acc_pos ** 2
+    q[:, 2] = (p.size_accel_rel * length) ** 2
+    q[:, 3] = (p.size_accel_rel * beam) ** 2
+    q[:, 4] = p.angle_accel ** 2
     if q_scale is not None:
         q[:, :2] *= np.broadcast_to(np.asarray(q_scale, dtype=np.float64), (n,))[:, None]
     Q = np.zeros((n, 2 * NDIM, 2 * NDIM))

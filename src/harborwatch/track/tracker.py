@@ -452,7 +452,8 @@ class Tracker:
         speed = np.hypot(vel[:, 0], vel[:, 1])
         with np.errstate(invalid="ignore", divide="ignore"):
             u = vel / np.where(speed > 0, speed, 1.0)[:, None]
-        sigma = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", u, cv, u), 0.0))
+        var = u[:, 0] ** 2 * cv[:, 0, 0] + 2.0 * u[:, 0] * u[:, 1] * cv[:, 0, 1] + u[:, 1] ** 2 * cv[:, 1, 1]
+        sigma = np.sqrt(np.maximum(var, 0.0))
         ok = (speed >= p.heading_min_speed) & (speed >= p.heading_sigmas * sigma)
         return np.where(ok, np.arctan2(vel[:, 1], vel[:, 0]), np.nan)
 
@@ -468,9 +469,11 @@ class Tracker:
                           covariances=np.zeros((0, 2, 2)), classes=np.zeros(0, np.int64),
                           status=np.zeros(0, object), headings=np.zeros(0), scores=np.zeros(0), hulls=[])
         boxes, vel, cv = self._state_in_image(self.means[idx], self.covs[idx])
-        status = np.where(~self.confirmed[idx], "tentative", np.where(self.misses[idx] == 0, "confirmed", "lost"))
+        status = np.full(len(idx), "confirmed", dtype=object)
+        status[self.misses[idx] > 0] = "lost"
+        status[~self.confirmed[idx]] = "tentative"
         return Tracks(ids=self.ids[idx].copy(), boxes=boxes, velocities=vel, covariances=cv,
-                      classes=self.class_votes[idx].argmax(axis=1), status=status.astype(object),
+                      classes=self.class_votes[idx].argmax(axis=1), status=status,
                       headings=self._headings(vel, cv), scores=self.last_score[idx].copy(),
                       hulls=[self.hulls[i] for i in idx])
 

@@ -1,4 +1,4 @@
-"""Learned vessel detector speed per 1280 x 720 frame (ONNX Runtime, 2 threads).
+"""Learned vessel detector speed per 1280 x 720 frame (ONNX Runtime, 2 threads; OpenVINO beside it when installed).
 
 Rows: the network alone (letterbox + ONNX Runtime), instance extraction on its output, and the whole
 ``Detector`` call (network + instances + full-resolution masks + boxes + NMS) on a simulated harbor frame,
@@ -41,7 +41,35 @@ def run(quick: bool) -> list[dict]:
         rows.append(row(f"Detector tiled at scale {cal.scale:g} (the calibrated input), 1280x720 frame",
                         median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
                         note=f"{tiles} network runs; {nc} vessels found"))
+    rows += openvino_rows(img, probs, repeat, cal.scale)
     if not quick:
         det1 = Detector(threads=1, scale=None)
         rows.append(row("Detector letterboxed, 1 thread", median_ms(lambda: det1(img), repeat=repeat, number=1), n=n))
+    return rows
+
+
+def openvino_rows(img, probs_ref, repeat: int, scale) -> list[dict]:
+    """The optional OpenVINO backends (``Detector(backend=...)``) on the same frame: the network alone, and the
+    whole call at the calibrated input, with how far their probabilities are from ONNX Runtime's."""
+    import numpy as np
+
+    from harborwatch.detect import ModelError
+
+    rows = []
+    for backend in ("openvino", "openvino-bf16"):
+        try:
+            det = Detector(threads=2, scale=None, backend=backend)
+        except ModelError as exc:
+            rows.append(row(f"network 640x384, {backend}", float("nan"), note=str(exc)))
+            continue
+        diff = float(np.abs(det.probabilities(img)[0] - probs_ref).max())
+        rows.append(row(f"network 640x384, {backend}, 2 threads",
+                        median_ms(lambda: det.probabilities(img), repeat=repeat, number=1), n=1,
+                        note=f"letterbox + OpenVINO; max |p - p_onnxruntime| = {diff:.2g}"))
+        if scale is not None:
+            cal = Detector(threads=2, backend=backend)
+            nc = len(cal(img))
+            rows.append(row(f"Detector tiled at scale {scale:g}, {backend}, 1280x720 frame",
+                            median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
+                            note=f"{nc} vessels found"))
     return rows

@@ -97,3 +97,19 @@ def test_detector_scale_option_reaches_the_detector(tmp_path, cli):
     scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)
     rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", "--detector-scale", "1"])
     assert rc == 2 and "--detector-scale needs --detector model" in err
+
+
+def test_detector_backend_option_reaches_the_detector(tmp_path, cli):
+    """--detector-backend: recorded in summary.json; an unknown name or another detector is a one-line error."""
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a0.png"), np.full((120, 200, 3), 90, np.uint8))
+    base = ["run", str(folder), "--fps", "5", "--no-video", "--detector", "model", "--detector-scale", "letterbox"]
+    rc, _, err = cli(base + ["--out", str(tmp_path / "ov"), "--detector-backend", "openvino-bf16"])
+    assert rc == 0, err
+    assert json.loads((tmp_path / "ov" / "summary.json").read_text())["detector_backend"] == "openvino-bf16"
+    rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), "--detector-backend", "tensorrt"])
+    assert rc == 2 and "backend must be one of" in err and len(err.strip().splitlines()) == 1
+    scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)
+    rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", "--detector-backend", "openvino"])
+    assert rc == 2 and "--detector-backend needs --detector model" in err

@@ -53,6 +53,7 @@ from scipy import ndimage
 
 from ..geometry import box_from_mask, move_outline, normalize_boxes, rotated_nms
 from ..types import Detections
+from .backends import BACKENDS, BackendError, make_runner
 from .calibration import FALLBACK_SCORE_THRESHOLD, box_factors, box_margins, read_calibration
 
 #: The shipped model.
@@ -210,7 +211,9 @@ class Detector:
     (default None: off): also return the instances scoring in ``[low_score, score_threshold)``, for a
     tracker's second association stage (:class:`harborwatch.track.TrackerParams` ``low_score``; the
     calibrated one is set by :func:`harborwatch.detect.calibration.use_second_stage`); settable, and None
-    when not below the threshold.  Bad values raise ``ValueError``.
+    when not below the threshold.  ``backend``: ``"onnxruntime"`` (default), ``"openvino"`` or
+    ``"openvino-bf16"`` (optional, ``pip install openvino``; see :mod:`harborwatch.detect.backends`).
+    Bad values raise ``ValueError``.
     ``detector(image_bgr, frame=None)`` -> :class:`harborwatch.Detections` with masks (cropped, with
     ``mask_origins``) and convex hulls; ``embeddings`` None.  Raises :class:`ModelError` for a missing or
     damaged model file and ``ValueError`` for an image that is not H x W x 3 uint8.
@@ -220,7 +223,10 @@ class Detector:
                  score_threshold: Optional[float] = None, nms_iou: float = 0.1, min_area: Optional[int] = None,
                  box_scale: Optional[tuple[float, float]] = None, scale: Union[float, None, str] = "calibrated",
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
-                 low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None) -> None:
+                 low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None,
+                 backend: str = "onnxruntime") -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"detector model not found: {path}")
@@ -231,7 +237,8 @@ class Detector:
             opts.intra_op_num_threads = int(threads)
             opts.inter_op_num_threads = 1
             opts.log_severity_level = 3
-            self.session = ort.InferenceSession(path.read_bytes(), opts, providers=["CPUExecutionProvider"])
+            model_bytes = path.read_bytes()
+            self.session = ort.InferenceSession(model_bytes, opts, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises several types for damaged files
             raise ModelError(f"detector model {path} could not be loaded: {str(e).splitlines()[0][:200]}") from None
         inp = self.session.get_inputs()
@@ -249,6 +256,12 @@ class Detector:
             raise ModelError(f"detector model {path} carries a damaged calibration: {e}") from None
         self.path = path
         self.input_name = inp[0].name
+        #: the inference backend (:data:`harborwatch.detect.backends.BACKENDS`)
+        self.backend = backend
+        try:
+            self._run = make_runner(backend, model_bytes, self.session, self.input_name, int(threads))
+        except BackendError as e:
+            raise ModelError(str(e)) from None
         self.height, self.width = int(shape[1]), int(shape[2])
         if score_threshold is None:
             score_threshold = self.calibration.get("score_threshold", FALLBACK_SCORE_THRESHOLD)
@@ -313,7 +326,7 @@ class Detector:
         from .data import letterbox
 
         box, scale = letterbox(img, self.width, self.height)
-        out = self.session.run(None, {self.input_name: box[None]})[0][0]
+        out = self._run(box[None])[0]
         h, w = img.shape[:2]
         nh = max(1, min(self.height, int(round(h * scale))))
         nw = max(1, min(self.width, int(round(w * scale))))
@@ -332,7 +345,7 @@ class Detector:
             ch, cw = wt.shape
             tile = np.zeros((th, tw, 3), np.uint8)
             tile[:ch, :cw] = img[y:y + th, x:x + tw]
-            out = self.session.run(None, {self.input_name: tile[None]})[0][0][:, :ch, :cw]
+            out = self._run(tile[None])[0][:, :ch, :cw]
             acc[:, y:y + ch, x:x + cw] += out * wt
         if self.fuse:
             # both scales: where the halved (letterboxed) map is more confident of foreground, take it

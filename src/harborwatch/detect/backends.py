@@ -1,0 +1,67 @@
+"""Inference backends for the detector's network: ONNX Runtime (always) and OpenVINO (optional).
+
+Every backend runs the same ONNX file on the CPU and maps one ``(1, H, W, 3)`` uint8 input to its
+``(1, 7, H, W)`` float32 output (:func:`make_runner`).  The ONNX Runtime session is opened in every case:
+it checks the file and holds its metadata (the calibration), whichever backend then runs it.
+
+- ``"onnxruntime"`` (default): ONNX Runtime's CPU provider, float32.
+- ``"openvino"``: OpenVINO's CPU plugin in float32 (``pip install openvino``); the same probabilities to
+  ~1e-6, somewhat faster on most x86 CPUs.
+- ``"openvino-bf16"``: OpenVINO with bfloat16 inference (on CPUs with AVX-512 BF16 or AMX; elsewhere
+  OpenVINO runs float32).  About 2.5x ONNX Runtime's speed on the development machine, with probabilities
+  off by up to a few 0.01, so detections near the score threshold can change: the operating point stored
+  in the model was chosen on float32 outputs.
+
+The backends' speed and agreement are measured by ``python benchmarks/run.py detect``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+#: Backend names accepted by :func:`make_runner` (and ``Detector(backend=...)``, ``--detector-backend``).
+BACKENDS = ("onnxruntime", "openvino", "openvino-bf16")
+
+Runner = Callable[[np.ndarray], np.ndarray]
+
+
+class BackendError(RuntimeError):
+    """A backend that is not installed or cannot compile the model."""
+
+
+def make_runner(backend: str, model_bytes: bytes, session, input_name: str, threads: int) -> Runner:
+    """A function ``(1, H, W, 3) uint8 -> (1, 7, H, W) float32`` (a fresh array each call) running the model.
+
+    ``session`` is the model's open ONNX Runtime session (used as is by ``"onnxruntime"``);
+    ``model_bytes`` the ONNX file's bytes (compiled by OpenVINO).  Raises ``ValueError`` for an unknown
+    backend and :class:`BackendError` when OpenVINO is missing or fails on the model.
+    """
+    if backend == "onnxruntime":
+        return lambda x: session.run(None, {input_name: x})[0]
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown detector backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    try:
+        import openvino as ov
+    except ImportError:
+        raise BackendError(f"detector backend {backend!r} needs OpenVINO: pip install openvino") from None
+    precision = "bf16" if backend == "openvino-bf16" else "f32"
+    try:
+        core = ov.Core()
+        model = core.read_model(model=model_bytes, weights=b"")
+        compiled = core.compile_model(model, "CPU", {"INFERENCE_PRECISION_HINT": precision,
+                                                     "INFERENCE_NUM_THREADS": int(threads),
+                                                     "PERFORMANCE_HINT": "LATENCY"})
+        request = compiled.create_infer_request()
+    except Exception as e:  # noqa: BLE001 - OpenVINO raises its own RuntimeError subclasses
+        raise BackendError(f"OpenVINO could not compile the detector: {str(e).splitlines()[0][:200]}") from None
+
+    def run(x: np.ndarray) -> np.ndarray:
+        # the request reuses its output buffer on the next call: hand out a copy
+        return np.array(request.infer({0: x})[0], dtype=np.float32, copy=True)
+
+    return run
+
+
+__all__ = ["BACKENDS", "BackendError", "Runner", "make_runner"]

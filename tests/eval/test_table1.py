@@ -110,6 +110,8 @@ def test_missing_model_is_a_one_line_error(tmp_path, capsys):
 def test_cli_option_checks(capsys):
     assert table1.main(["--model", "x.onnx"]) == 2                      # --model needs --detector model
     assert "--detector model" in capsys.readouterr().err
+    assert table1.main(["--detector-backend", "openvino"]) == 2         # so does --detector-backend
+    assert "--detector-backend need --detector model" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         table1.main(["--detector", "yolo"])
     with pytest.raises(ValueError):

@@ -524,6 +524,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="--detector model: tile grid (default with --detector-scale: fewest with >= 32 px overlap)")
     ap.add_argument("--detector-fuse", action="store_true",
                     help="--detector model, tiled (a scale given or calibrated): also the halved map, max-fused")
+    ap.add_argument("--detector-backend", default=None, metavar="onnxruntime|openvino|openvino-bf16",
+                    help="--detector model: inference backend (default onnxruntime; OpenVINO needs 'pip install "
+                         "openvino')")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames <= 0:
@@ -548,8 +551,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         opts["tiles"] = tuple(args.detector_tiles)
     if args.detector_fuse:
         opts["fuse"] = True
+    if args.detector_backend is not None:
+        opts["backend"] = args.detector_backend
     if opts and args.detector != "model":
-        print("table1: --detector-scale/--detector-tiles/--detector-fuse need --detector model", file=sys.stderr)
+        print("table1: --detector-scale/--detector-tiles/--detector-fuse/--detector-backend need --detector model",
+              file=sys.stderr)
         return 2
     from harborwatch.detect.infer import ModelError
 

@@ -177,10 +177,19 @@ def _detector_scale(text: str) -> Any:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+def _detector_backend(text: str) -> str:
+    """``--detector-backend``: one of :data:`harborwatch.detect.backends.BACKENDS` (imported only when given)."""
+    from .detect.backends import BACKENDS
+
+    if text not in BACKENDS:
+        raise argparse.ArgumentTypeError(f"choose one of {', '.join(BACKENDS)}, not {text!r}")
+    return text
+
+
 def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps: float | None,
                   detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0,
                   hulls: bool = True, detector_scale: Any = "calibrated",
-                  detector_backend: str = "onnxruntime") -> tuple[Path, dict]:
+                  detector_backend: str | None = None) -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
@@ -196,7 +205,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             raise CliError(NONE_MESSAGE)
         if detector_scale != "calibrated" and name != "model":
             raise CliError("--detector-scale needs --detector model")
-        if detector_backend != "onnxruntime" and name != "model":
+        if detector_backend is not None and name != "model":
             raise CliError("--detector-backend needs --detector model")
         if name == "truth-noise" and not scenario:
             raise CliError(f"--detector truth-noise needs a simulated scenario folder (scenario.json, video.mp4, "
@@ -212,7 +221,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
 
             # the model's own operating point, chosen on held-out scenes (eval.table1_tune --calibrate)
             try:
-                det = use_second_stage(Detector(scale=detector_scale, backend=detector_backend))
+                det = use_second_stage(Detector(scale=detector_scale, backend=detector_backend or "onnxruntime"))
             except (ModelError, ValueError) as e:
                 raise CliError(str(e)) from None
             min_score, tracker_params = det.score_threshold, calibrated_tracker_params(det)
@@ -295,10 +304,11 @@ def add_run(sub) -> None:
                         "tiles of the frame resized by S (1 = full resolution; default: the scale the model's "
                         "operating point was chosen at, see detector.md; the threshold and n_init stay the ones chosen "
                         "at that scale)")
-    p.add_argument("--detector-backend", default="onnxruntime", metavar="onnxruntime|openvino|openvino-bf16",
+    p.add_argument("--detector-backend", type=_detector_backend, default=None,
+                   metavar="onnxruntime|openvino|openvino-bf16",
                    help="--detector model: inference backend: onnxruntime (default), openvino (float32) or "
-                        "openvino-bf16 (about 2.5x faster on CPUs with bfloat16, probabilities within a few 0.01); "
-                        "the OpenVINO ones need 'pip install openvino'")
+                        "openvino-bf16 (2-2.5x faster network runs on CPUs with bfloat16, probabilities within a few "
+                        "0.01); the OpenVINO ones need 'pip install openvino'")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",
@@ -503,10 +513,6 @@ def add_demo(sub) -> None:
                                    "truth with noise, not the learned detector) into OUT/run, evaluate, and print the tables.")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--frames", type=_positive_int, default=None, help="frames to render (default: all)")
-    p.add_argument("--detector-backend", default="onnxruntime", metavar="onnxruntime|openvino|openvino-bf16",
-                   help="--detector model: inference backend: onnxruntime (default), openvino (float32) or "
-                        "openvino-bf16 (about 2.5x faster on CPUs with bfloat16, probabilities within a few 0.01); "
-                        "the OpenVINO ones need 'pip install openvino'")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.set_defaults(func=_cmd_demo)

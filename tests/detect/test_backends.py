@@ -40,10 +40,22 @@ def test_openvino_float32_matches_onnxruntime(frame, reference):
     found = det(frame)
     assert len(det_ref) >= 3
     assert len(found) == len(det_ref) and _matched(found, det_ref, 0.99) == len(det_ref)
-    # the output buffer is handed out as a copy: a second call does not change the first result
-    first = det.probabilities(frame)[0]
+
+
+
+def test_openvino_runner_hands_out_its_own_arrays():
+    # a full-size input (no crop copies it downstream): the first result must survive the second call
+    from harborwatch.detect.backends import make_runner
+    from harborwatch.detect.infer import DEFAULT_MODEL
+
+    det = Detector(scale=None)
+    run = make_runner("openvino", DEFAULT_MODEL.read_bytes(), det.session, det.input_name, 2)
+    rng = np.random.default_rng(0)
+    x1 = rng.integers(0, 255, (1, det.height, det.width, 3), dtype=np.uint8)
+    first = run(x1)
     kept = first.copy()
-    det.probabilities(np.ascontiguousarray(frame[::-1]))
+    second = run(np.ascontiguousarray(x1[:, ::-1]))
+    assert not np.array_equal(second, kept)                  # a different input: a different output
     np.testing.assert_array_equal(first, kept)
 
 
@@ -63,6 +75,8 @@ def test_openvino_bf16_stays_close(frame, reference):
 def test_unknown_backend_is_a_value_error():
     with pytest.raises(ValueError, match="backend must be one of"):
         Detector(backend="tensorrt")
+    with pytest.raises(ValueError, match="backend must be one of"):
+        Detector(model="/nonexistent/model.onnx", backend="tensorrt")     # the name is checked first
     assert BACKENDS[0] == "onnxruntime"
 
 

@@ -103,13 +103,16 @@ def test_detector_backend_option_reaches_the_detector(tmp_path, cli):
     """--detector-backend: recorded in summary.json; an unknown name or another detector is a one-line error."""
     folder = tmp_path / "imgs"
     folder.mkdir()
-    cv2.imwrite(str(folder / "a0.png"), np.full((120, 200, 3), 90, np.uint8))
+    # a textured frame, so that the network runs (a uniform one is answered before inference)
+    cv2.imwrite(str(folder / "a0.png"), np.random.default_rng(0).integers(0, 255, (120, 200, 3), dtype=np.uint8))
     base = ["run", str(folder), "--fps", "5", "--no-video", "--detector", "model", "--detector-scale", "letterbox"]
-    rc, _, err = cli(base + ["--out", str(tmp_path / "ov"), "--detector-backend", "openvino-bf16"])
-    assert rc == 0, err
-    assert json.loads((tmp_path / "ov" / "summary.json").read_text())["detector_backend"] == "openvino-bf16"
+    for backend in ("openvino-bf16", None):
+        out = tmp_path / f"r-{backend}"
+        rc, _, err = cli(base + ["--out", str(out)] + (["--detector-backend", backend] if backend else []))
+        assert rc == 0, err
+        assert json.loads((out / "summary.json").read_text())["detector_backend"] == (backend or "onnxruntime")
     rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), "--detector-backend", "tensorrt"])
-    assert rc == 2 and "backend must be one of" in err and len(err.strip().splitlines()) == 1
+    assert rc == 2 and "--detector-backend" in err and "openvino-bf16" in err and len(err.strip().splitlines()) <= 2
     scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)
     rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", "--detector-backend", "openvino"])
     assert rc == 2 and "--detector-backend needs --detector model" in err

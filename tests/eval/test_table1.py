@@ -113,6 +113,8 @@ def test_cli_option_checks(capsys):
     assert table1.main(["--detector-backend", "openvino"]) == 2         # so does --detector-backend
     assert "--detector-backend need --detector model" in capsys.readouterr().err
     with pytest.raises(SystemExit):
+        table1.main(["--detector", "model", "--detector-backend", "tensorrt"])   # argparse: exit 2 up front
+    with pytest.raises(SystemExit):
         table1.main(["--detector", "yolo"])
     with pytest.raises(ValueError):
         table1.resolve_min_score("yolo", None)

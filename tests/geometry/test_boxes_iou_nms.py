@@ -213,3 +213,11 @@ def test_clip_random_convex_hulls_against_shapely():
     ref = shapely.area(shapely.intersection(np.array(ga), np.array(gb)))
     np.testing.assert_allclose(got, ref, atol=1e-7)
     assert (ref > 0).sum() > 100
+
+
+def test_clip_with_no_vertices_is_empty_not_an_error():
+    _, count = clip_convex(np.zeros((2, 4, 2)), np.zeros((2, 0, 2)))
+    assert count.tolist() == [0, 0]
+    _, count = clip_convex(np.zeros((0, 4, 2)), np.zeros((0, 4, 2)))
+    assert count.shape == (0,)
+    assert polygon_area(np.zeros((3, 0, 2))).tolist() == [0.0, 0.0, 0.0]

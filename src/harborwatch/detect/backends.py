@@ -8,9 +8,11 @@ it checks the file and holds its metadata (the calibration), whichever backend t
 - ``"openvino"``: OpenVINO's CPU plugin in float32 (``pip install openvino``); the same probabilities to
   ~1e-6, somewhat faster on most x86 CPUs.
 - ``"openvino-bf16"``: OpenVINO with bfloat16 inference (on CPUs with AVX-512 BF16 or AMX; elsewhere
-  OpenVINO runs float32).  About 2.5x ONNX Runtime's speed on the development machine, with probabilities
-  off by up to a few 0.01, so detections near the score threshold can change: the operating point stored
-  in the model was chosen on float32 outputs.
+  OpenVINO runs float32).  2-2.5x ONNX Runtime's speed per network run on the development machine (AVX-512
+  BF16, no AMX), with probabilities off by up to a few 0.01, so detections near the score threshold can
+  change: the operating point stored in the model was chosen on float32 outputs.
+
+A runner holds one OpenVINO infer request: call it from one thread at a time (a Detector per thread).
 
 The backends' speed and agreement are measured by ``python benchmarks/run.py detect``.
 """
@@ -38,10 +40,10 @@ def make_runner(backend: str, model_bytes: bytes, session, input_name: str, thre
     ``model_bytes`` the ONNX file's bytes (compiled by OpenVINO).  Raises ``ValueError`` for an unknown
     backend and :class:`BackendError` when OpenVINO is missing or fails on the model.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if backend == "onnxruntime":
         return lambda x: session.run(None, {input_name: x})[0]
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown detector backend {backend!r}; choose one of {', '.join(BACKENDS)}")
     try:
         import openvino as ov
     except ImportError:
@@ -58,8 +60,8 @@ def make_runner(backend: str, model_bytes: bytes, session, input_name: str, thre
         raise BackendError(f"OpenVINO could not compile the detector: {str(e).splitlines()[0][:200]}") from None
 
     def run(x: np.ndarray) -> np.ndarray:
-        # the request reuses its output buffer on the next call: hand out a copy
-        return np.array(request.infer({0: x})[0], dtype=np.float32, copy=True)
+        # share_outputs=False (the default, spelled out): a copy, not a view of the buffer the next call rewrites
+        return request.infer({0: x}, share_outputs=False)[0]
 
     return run
 

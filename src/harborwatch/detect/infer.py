@@ -188,8 +188,8 @@ def parse_scale(text: str) -> Union[float, None, str]:
 class Detector:
     """Learned vessel detector (instance segmentation -> rotated boxes), ONNX Runtime on the CPU.
 
-    ``model``: path of an ONNX file (default: the shipped ``models/detector.onnx``); ``threads``: ONNX
-    Runtime intra-op threads; ``score_threshold``: minimum instance score (mean foreground probability;
+    ``model``: path of an ONNX file (default: the shipped ``models/detector.onnx``); ``threads``: the
+    backend's inference threads (ONNX Runtime intra-op, OpenVINO ``INFERENCE_NUM_THREADS``); ``score_threshold``: minimum instance score (mean foreground probability;
     default: the model's calibration, else
     :data:`~harborwatch.detect.calibration.FALLBACK_SCORE_THRESHOLD`);
     ``nms_iou``: rotated NMS IoU threshold; ``min_area``: minimum instance mask area in image px (default:
@@ -225,7 +225,7 @@ class Detector:
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
                  low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None,
                  backend: str = "onnxruntime") -> None:
-        if backend not in BACKENDS:
+        if backend not in BACKENDS:            # before the file is read: a wrong name is the caller's error
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():

@@ -55,6 +55,7 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 import pandas as pd
 
+from harborwatch.detect.backends import BACKENDS
 from harborwatch.detect.calibration import tracker_params as calibrated_tracker_params
 
 PRESETS: tuple[str, ...] = ("static-1", "static-2", "occlusion", "moving-uav")
@@ -524,7 +525,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="--detector model: tile grid (default with --detector-scale: fewest with >= 32 px overlap)")
     ap.add_argument("--detector-fuse", action="store_true",
                     help="--detector model, tiled (a scale given or calibrated): also the halved map, max-fused")
-    ap.add_argument("--detector-backend", default=None, metavar="onnxruntime|openvino|openvino-bf16",
+    ap.add_argument("--detector-backend", default=None, choices=BACKENDS,
                     help="--detector model: inference backend (default onnxruntime; OpenVINO needs 'pip install "
                          "openvino')")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")

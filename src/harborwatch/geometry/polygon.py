@@ -28,6 +28,8 @@ def _next_vertex(a: np.ndarray, axis: int) -> np.ndarray:
     """``a`` with each vertex replaced by the next one, cyclically along ``axis``: a roll by -1 at a fraction
     of ``np.roll``'s fixed cost (these arrays are small and the clipper shifts several per edge)."""
     k = a.shape[axis]
+    if k == 0:
+        return a.copy()
     idx = np.arange(1, k + 1)
     idx[-1] = 0
     return np.take(a, idx, axis=axis)

@@ -217,7 +217,8 @@ def gating_distance(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: Kal
                     only_position: bool = False, threshold: float | None = None) -> np.ndarray:
     """Squared Mahalanobis distances ``(N, M)`` between N track states and M boxes ``(M, 5)``.
 
-    Compare with :data:`CHI2_95_5` (or :data:`CHI2_95_2` when ``only_position``).  With ``threshold`` (a gate),
+    Compare with :data:`CHI2_95_5` (or :data:`CHI2_95_2` when ``only_position``, which returns the centre's
+    distances for all pairs and ignores ``threshold``).  With ``threshold`` (a gate),
     only pairs that can pass it are computed exactly and the others are ``+inf``: a pair is skipped when its
     centre alone is farther than ``threshold`` (the squared distance of the centre's marginal never exceeds
     the full one), so ``d2 <= threshold`` is unchanged and tracks far from every box cost almost nothing.

@@ -6,7 +6,7 @@ it checks the file and holds its metadata (the calibration), whichever backend t
 
 - ``"onnxruntime"`` (default): ONNX Runtime's CPU provider, float32.
 - ``"openvino"``: OpenVINO's CPU plugin in float32 (``pip install openvino``); the same probabilities to
-  ~1e-6, somewhat faster on most x86 CPUs.
+  ~1e-6, 1.15-1.3x faster per network run on the development machine.
 - ``"openvino-bf16"``: OpenVINO with bfloat16 inference (on CPUs with AVX-512 BF16 or AMX; elsewhere
   OpenVINO runs float32).  2-2.5x ONNX Runtime's speed per network run on the development machine (AVX-512
   BF16, no AMX), with probabilities off by up to a few 0.01, so detections near the score threshold can

@@ -179,11 +179,12 @@ def _detector_scale(text: str) -> Any:
 
 def _detector_backend(text: str) -> str:
     """``--detector-backend``: one of :data:`harborwatch.detect.backends.BACKENDS` (imported only when given)."""
-    from .detect.backends import BACKENDS
+    from .detect.backends import check_backend
 
-    if text not in BACKENDS:
-        raise argparse.ArgumentTypeError(f"choose one of {', '.join(BACKENDS)}, not {text!r}")
-    return text
+    try:
+        return check_backend(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps: float | None,

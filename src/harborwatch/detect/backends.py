@@ -33,6 +33,13 @@ class BackendError(RuntimeError):
     """A backend that is not installed or cannot compile the model."""
 
 
+def check_backend(name: str) -> str:
+    """``name`` if it is one of :data:`BACKENDS`, else ``ValueError`` naming them."""
+    if name not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {name!r}")
+    return name
+
+
 def make_runner(backend: str, model_bytes: bytes, session, input_name: str, threads: int) -> Runner:
     """A function ``(1, H, W, 3) uint8 -> (1, 7, H, W) float32`` (a fresh array each call) running the model.
 
@@ -40,9 +47,7 @@ def make_runner(backend: str, model_bytes: bytes, session, input_name: str, thre
     ``model_bytes`` the ONNX file's bytes (compiled by OpenVINO).  Raises ``ValueError`` for an unknown
     backend and :class:`BackendError` when OpenVINO is missing or fails on the model.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if backend == "onnxruntime":
+    if check_backend(backend) == "onnxruntime":
         return lambda x: session.run(None, {input_name: x})[0]
     try:
         import openvino as ov
@@ -66,4 +71,4 @@ def make_runner(backend: str, model_bytes: bytes, session, input_name: str, thre
     return run
 
 
-__all__ = ["BACKENDS", "BackendError", "Runner", "make_runner"]
+__all__ = ["BACKENDS", "BackendError", "Runner", "check_backend", "make_runner"]

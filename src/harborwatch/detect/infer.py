@@ -53,7 +53,7 @@ from scipy import ndimage
 
 from ..geometry import box_from_mask, move_outline, normalize_boxes, rotated_nms
 from ..types import Detections
-from .backends import BACKENDS, BackendError, make_runner
+from .backends import BackendError, check_backend, make_runner
 from .calibration import FALLBACK_SCORE_THRESHOLD, box_factors, box_margins, read_calibration
 
 #: The shipped model.
@@ -225,8 +225,7 @@ class Detector:
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
                  low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None,
                  backend: str = "onnxruntime") -> None:
-        if backend not in BACKENDS:            # before the file is read: a wrong name is the caller's error
-            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        check_backend(backend)                 # before the file is read: a wrong name is the caller's error
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"detector model not found: {path}")

@@ -228,23 +228,20 @@ def gating_distance(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: Kal
     if n == 0 or m == 0:
         return np.zeros((n, m))
     z_pred, S = project(mean, cov, p)
-    if only_position or threshold is not None:
-        d2_pos = _centre_distance(z_pred, S, boxes)
-        if only_position:
-            return d2_pos
+    d2_pos = _centre_distance(z_pred, S, boxes)
+    if only_position:
+        return d2_pos
+    if threshold is None:
+        ti, bi = np.divmod(np.arange(n * m), m)                 # every pair
+        out = np.empty((n, m))
+    else:
         ti, bi = np.nonzero(d2_pos <= threshold)
         out = np.full((n, m), np.inf)
-        if len(ti):
-            std = np.sqrt(np.diagonal(S, axis1=1, axis2=2))
-            y = align(z_pred[ti], boxes[bi], std[ti]) - z_pred[ti]
-            S_inv = np.linalg.inv(S)[ti]
-            out[ti, bi] = np.einsum("pi,pij,pj->p", y, S_inv, y)
-        return out
-    std = np.sqrt(np.diagonal(S, axis1=1, axis2=2))  # (N, 5)
-    z = align(z_pred[:, None, :], boxes[None, :, :], std[:, None, :])  # (N, M, 5)
-    y = z - z_pred[:, None, :]
-    S_inv = np.linalg.inv(S)
-    return np.einsum("nmi,nij,nmj->nm", y, S_inv, y)
+    if len(ti):
+        std = np.sqrt(np.diagonal(S, axis1=1, axis2=2))      # (N, 5)
+        y = align(z_pred[ti], boxes[bi], std[ti]) - z_pred[ti]
+        out[ti, bi] = np.einsum("pi,pij,pj->p", y, np.linalg.inv(S)[ti], y)
+    return out
 
 
 def _centre_distance(z_pred: np.ndarray, S: np.ndarray, boxes: np.ndarray) -> np.ndarray:
@@ -285,9 +282,8 @@ def position_nis(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: Kalman
                  ) -> np.ndarray:
     """Normalised innovation squared of the centre ``(N,)`` for N states and their N matched boxes (2 dof,
     mean 2 when the filter's noise model is right)."""
-    pos_var = measurement_std(mean, p)[:, 0] ** 2
-    S = cov[:, :2, :2] + pos_var[:, None, None] * np.eye(2)
-    dx, dy = (np.asarray(boxes, np.float64).reshape(-1, NDIM)[:, :2] - mean[:, :2]).T
+    z_pred, S = project(mean, cov, p)
+    dx, dy = (np.asarray(boxes, np.float64).reshape(-1, NDIM)[:, :2] - z_pred[:, :2]).T
     return _quadratic_2x2(S, dx, dy)
 
 

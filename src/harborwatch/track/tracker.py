@@ -253,7 +253,7 @@ class Tracker:
 
         def cascade_cost(ti: np.ndarray, di: np.ndarray) -> np.ndarray:
             d2_sub = d2[np.ix_(ti, di)]
-            motion = np.where(d2_sub <= p.gate, d2_sub / p.gate, INFTY_COST)
+            motion = gate(d2_sub / p.gate, d2_sub, p.gate)      # (inf beyond the gate: INFTY_COST)
             if emb is None:
                 return motion
             app = cosine_distance([np.asarray(self.galleries[i]) if len(self.galleries[i]) else

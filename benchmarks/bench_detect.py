@@ -27,49 +27,40 @@ def run(quick: bool) -> list[dict]:
     det = Detector(threads=2, scale=None)               # the whole frame letterboxed (halved)
     n = len(det(img))
     probs, _ = det.probabilities(img)
-    rows = [row("network 640x384, 2 threads", median_ms(lambda: det.probabilities(img), repeat=repeat, number=1),
-                n=1, note="letterbox + ONNX Runtime"),
-            row("instance extraction", median_ms(lambda: extract_instances(probs[:3]), repeat=repeat, number=1),
-                note="components + nearest-seed growth, model scale"),
-            row("Detector letterboxed, 1280x720 frame", median_ms(lambda: det(img), repeat=repeat, number=1),
-                target=20.0, n=n, note=f"{n} vessels found; network + instances + masks + boxes + NMS")]
-    cal = Detector(threads=2)                           # the model's operating point (tiled when calibrated so)
-    if cal.scale is not None:
-        nc = len(cal(img))
-        ys, xs = cal.tile_grid(*(int(round(v * cal.scale)) for v in img.shape[:2]))
-        tiles = len(ys) * len(xs)
-        rows.append(row(f"Detector tiled at scale {cal.scale:g} (the calibrated input), 1280x720 frame",
-                        median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
-                        note=f"{tiles} network runs; {nc} vessels found"))
-    rows += openvino_rows(img, probs, repeat, cal.scale)
+    rows = backend_rows(img, probs, repeat, "onnxruntime")
+    rows[1:1] = [row("instance extraction", median_ms(lambda: extract_instances(probs[:3]), repeat=repeat, number=1),
+                     note="components + nearest-seed growth, model scale"),
+                 row("Detector letterboxed, 1280x720 frame", median_ms(lambda: det(img), repeat=repeat, number=1),
+                     target=20.0, n=n, note=f"{n} vessels found; network + instances + masks + boxes + NMS")]
+    for backend in ("openvino", "openvino-bf16"):
+        rows += backend_rows(img, probs, repeat, backend)
     if not quick:
         det1 = Detector(threads=1, scale=None)
         rows.append(row("Detector letterboxed, 1 thread", median_ms(lambda: det1(img), repeat=repeat, number=1), n=n))
     return rows
 
 
-def openvino_rows(img, probs_ref, repeat: int, scale) -> list[dict]:
-    """The optional OpenVINO backends (``Detector(backend=...)``) on the same frame: the network alone, and the
-    whole call at the calibrated input, with how far their probabilities are from ONNX Runtime's."""
+def backend_rows(img, probs_ref, repeat: int, backend: str) -> list[dict]:
+    """One backend (``Detector(backend=...)``) on the frame: the network alone (letterboxed; with how far its
+    probabilities are from ONNX Runtime's ``probs_ref``), and the whole call at the model's operating point
+    when that is tiled.  A backend that is not installed gets one row saying so."""
     import numpy as np
 
     from harborwatch.detect import ModelError
 
-    rows = []
-    for backend in ("openvino", "openvino-bf16"):
-        try:
-            det = Detector(threads=2, scale=None, backend=backend)
-        except ModelError as exc:
-            rows.append(row(f"network 640x384, {backend}", float("nan"), note=str(exc)))
-            continue
-        diff = float(np.abs(det.probabilities(img)[0] - probs_ref).max())
-        rows.append(row(f"network 640x384, {backend}, 2 threads",
-                        median_ms(lambda: det.probabilities(img), repeat=repeat, number=1), n=1,
-                        note=f"letterbox + OpenVINO; max |p - p_onnxruntime| = {diff:.2g}"))
-        if scale is not None:
-            cal = Detector(threads=2, backend=backend)
-            nc = len(cal(img))
-            rows.append(row(f"Detector tiled at scale {scale:g}, {backend}, 1280x720 frame",
-                            median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
-                            note=f"{nc} vessels found"))
+    try:
+        det = Detector(threads=2, scale=None, backend=backend)
+    except ModelError as exc:
+        return [row(f"network 640x384, {backend}", float("nan"), note=str(exc))]
+    diff = float(np.abs(det.probabilities(img)[0] - probs_ref).max())
+    rows = [row(f"network 640x384, {backend}, 2 threads",
+                median_ms(lambda: det.probabilities(img), repeat=repeat, number=1), n=1,
+                note=f"letterbox + {backend}; max |p - p_onnxruntime| = {diff:.2g}")]
+    cal = Detector(threads=2, backend=backend)           # the model's operating point (tiled when calibrated so)
+    if cal.scale is not None:
+        nc = len(cal(img))
+        ys, xs = cal.tile_grid(*(int(round(v * cal.scale)) for v in img.shape[:2]))
+        rows.append(row(f"Detector tiled at scale {cal.scale:g} (the calibrated input), {backend}, 1280x720 frame",
+                        median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
+                        note=f"{len(ys) * len(xs)} network runs; {nc} vessels found"))
     return rows

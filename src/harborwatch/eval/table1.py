@@ -169,7 +169,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     from harborwatch.io.tables import read_csv_checked
     from harborwatch.sim import build_scenario
     from harborwatch.track import Tracker
-    from harborwatch.track.noise import NoiseModel, detections_from_truth
+    from harborwatch.track.noise import TRACKER_PARAMS, NoiseModel, detections_from_truth
     from harborwatch.types import CLASSES
 
     min_score = resolve_min_score(detector, min_score)
@@ -194,7 +194,8 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         dets = detections_from_truth(truth, seed=noise_seed, model=NoiseModel(), occluders=occluders,
                                      image_size=(int(meta["width"]), int(meta["height"])), frames=frames)
         images = _video_frames(video) if cmc else iter(lambda: None, 0)
-    params = {"min_score": min_score, "camera_motion": cmc, **calibrated_tracker_params(det_fn), **(tracker_params or {})}
+    params = {"min_score": min_score, "camera_motion": cmc, **({} if det_fn is not None else TRACKER_PARAMS),
+              **calibrated_tracker_params(det_fn), **(tracker_params or {})}
     trk = Tracker(**params)
     rows: list[tuple] = []
     det_rows: list[tuple] = []

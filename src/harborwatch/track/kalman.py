@@ -55,6 +55,8 @@ CHI2_95_5 = float(chi2.ppf(0.95, NDIM))
 CHI2_95_2 = float(chi2.ppf(0.95, 2))
 
 _HALF_PI = np.pi / 2
+#: A ``std_scale`` for a measured component that carries no information (its std becomes ~1000x the model's).
+UNMEASURED = 1e3
 
 
 @dataclass(frozen=True)
@@ -179,10 +181,12 @@ def predict(mean: np.ndarray, cov: np.ndarray, dt, p: KalmanParams = KalmanParam
     return _fix_long_side(new_mean, 0.5 * (new_cov + new_cov.transpose(0, 2, 1)))
 
 
-def project(mean: np.ndarray, cov: np.ndarray, p: KalmanParams = KalmanParams()
+def project(mean: np.ndarray, cov: np.ndarray, p: KalmanParams = KalmanParams(), std_scale: np.ndarray | None = None
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted measurement ``(N, 5)`` and innovation covariance ``(N, 5, 5)`` (state + measurement noise)."""
-    r = measurement_std(mean, p) ** 2
+    """Predicted measurement ``(N, 5)`` and innovation covariance ``(N, 5, 5)`` (state + measurement noise).
+    ``std_scale`` ``(N, 5)`` multiplies the measurement std per component (None: 1)."""
+    std = measurement_std(mean, p)
+    r = (std if std_scale is None else std * np.asarray(std_scale, np.float64).reshape(std.shape)) ** 2
     S = cov[:, :NDIM, :NDIM].copy()
     i = np.arange(NDIM)
     S[:, i, i] += r
@@ -259,13 +263,18 @@ def _quadratic_2x2(S: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     return (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / (a * c - b * b)
 
 
-def update(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams = KalmanParams()
-           ) -> tuple[np.ndarray, np.ndarray]:
-    """Correct N states with their N matched boxes ``(N, 5)`` (row i with row i); returns new means, covs."""
+def update(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams = KalmanParams(),
+           std_scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Correct N states with their N matched boxes ``(N, 5)`` (row i with row i); returns new means, covs.
+
+    ``std_scale`` ``(N, 5)``: factors on each box's measurement std, in the state's reading (component 2 the
+    track's length, 3 its beam, whichever side the box calls long); a large factor (:data:`UNMEASURED`) makes
+    a component carry no information, as for the size of a box that the image border cut and the tracker
+    completed from the track (:mod:`.border`).  None: 1."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, NDIM)
     if len(mean) == 0:
         return mean.copy(), cov.copy()
-    z_pred, S = project(mean, cov, p)
+    z_pred, S = project(mean, cov, p, std_scale)
     std = np.sqrt(np.diagonal(S, axis1=1, axis2=2))
     z = align(z_pred, boxes, std)
     y = z - z_pred
@@ -314,6 +323,6 @@ def _fix_long_side(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.nd
     return mean, cov
 
 
-__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "wrap_angle", "measurement_std", "initiate",
+__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "wrap_angle", "measurement_std", "initiate",
            "process_noise", "transition", "predict", "project", "align", "gating_distance", "update",
            "position_nis", "adapt_noise_scale"]

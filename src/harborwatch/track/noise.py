@@ -58,6 +58,11 @@ class ClassNoise:
     angle_deg: float
 
 
+#: Tracker settings for these detections: they are whole truth boxes, reaching past the image border where
+#: the vessel does, which a border never cuts; the tracker's completion of boxes cut by the border
+#: (:mod:`.border`) is for detectors that see only the image.
+TRACKER_PARAMS: dict = {"border_px": None}
+
 #: Per-class jitter (the mask edge of a 200 m ship moves by a fraction of a percent of its length between
 #: frames; a yacht's outline, a few dozen px, is dominated by blur and its wake).
 CLASS_NOISE: dict[str, ClassNoise] = {
@@ -233,4 +238,4 @@ def detections_from_truth(truth: pd.DataFrame, seed: int = 0, model: NoiseModel 
     return out
 
 
-__all__ = ["ClassNoise", "CLASS_NOISE", "NoiseModel", "noisy_detections", "detections_from_truth"]
+__all__ = ["ClassNoise", "CLASS_NOISE", "NoiseModel", "noisy_detections", "detections_from_truth", "TRACKER_PARAMS"]

@@ -10,7 +10,7 @@ One call per frame::
     >>> tracks.ids.tolist(), tracks.status.tolist()
     ([1], ['confirmed'])
 
-Per frame (``update(detections, time_s, image_bgr=None)``):
+Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
 
 1. *Clock*: ``dt`` is the difference of timestamps in seconds.  A repeated timestamp (``dt == 0``) predicts
    nothing; a timestamp earlier than the last is counted in ``warnings["time_backwards"]`` and treated like a
@@ -40,6 +40,12 @@ Per frame (``update(detections, time_s, image_bgr=None)``):
    unmatched then take the detections scoring in ``[low_score, min_score)`` on ``1 - rotated IoU <=
    low_iou_distance``: a vessel whose score dips under the threshold for a few frames keeps its track and
    its updates, while such detections alone never start one.
+   *Vessels cut by the image border* (:mod:`.border`; when the image or ``image_size`` is known and
+   ``border_px`` is set): a detection whose end lies along or across the border within ``border_px`` sees
+   only the vessel's visible part, so in every stage it is compared with the part of each prediction inside
+   the image; once matched, it is lengthened to its track's size along the cut axis (its uncut end kept),
+   and that size counts as unmeasured in the correction.  A vessel leaving the frame then keeps its whole
+   hull, beyond the edge, instead of shrinking with what is left in view.
 6. *Life*: matched tracks are corrected (their process noise adapts to their innovations, see
    :func:`.kalman.adapt_noise_scale`); a tentative track is confirmed after ``n_init`` hits and deleted on
    its first miss, and is not confirmed while it moves faster than ``max_speed_lengths`` of its own lengths per
@@ -66,6 +72,7 @@ import numpy as np
 from harborwatch.geometry import normalize_boxes, rotated_nms
 from harborwatch.types import CLASSES, Detections, Tracks
 
+from . import border
 from . import kalman as kf
 from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching,
                      overlap_candidates)
@@ -105,6 +112,9 @@ class TrackerParams:
     adaptive_rate: float = 0.1
     adaptive_max: float = 100.0
     kalman: kf.KalmanParams = field(default_factory=kf.KalmanParams)
+    border_px: float | None = 6.0      # detections whose end lies on the image border within this many px are
+                                       # cut by it: matched by their visible part, completed from their track
+                                       # (border.py).  None: off
     uncompensated_accel_px: float = 1.0  # px/s^2: centre acceleration floor on frames whose camera motion is not
                                          # compensated (no image, compensation off or failed): the drone's own
                                          # drift and yaw are then unmodelled acceleration in image px
@@ -134,6 +144,9 @@ class Tracker:
         self.params = replace(params, **overrides)
         if self.params.n_init < 1 or self.params.max_age_s < 0:
             raise ValueError("n_init must be >= 1 and max_age_s >= 0")
+        bp = self.params.border_px
+        if bp is not None and not (np.isfinite(bp) and bp >= 0):
+            raise ValueError(f"border_px must be None or a finite px >= 0, got {bp!r}")
         lo = self.params.low_score
         if lo is not None and not (np.isfinite(lo) and lo <= self.params.min_score) or \
                 not 0.0 < self.params.low_iou_distance <= 1.0:
@@ -148,6 +161,8 @@ class Tracker:
         self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image
         self._cmc = CameraMotion(self.params.cmc)
         self._compensated = False
+        self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
+        self._visible: np.ndarray | None = None   # this frame: track means with their boxes' visible parts
         self.frame_count = 0
         self.history: dict[int, dict[str, list]] = {}
         self._alloc(0)
@@ -241,12 +256,15 @@ class Tracker:
         self._compensated = bool(ok) or self.frame_count == 0
 
     # ---------------------------------------------------------------- association
-    def _associate(self, det: Detections, boxes_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _associate(self, det: Detections, boxes_ref: np.ndarray, cut: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = self.params
         n_tracks, n_det = len(self), len(det)
         if n_tracks == 0 or n_det == 0:
             return np.zeros((0, 2), np.int64), np.arange(n_tracks), np.arange(n_det)
         d2 = kf.gating_distance(self.means, self.covs, boxes_ref, p.kalman, threshold=p.gate)  # (T, M), inf: out
+        if self._visible is not None and cut.any():   # cut detections against the predictions' visible parts
+            d2[:, cut] = kf.gating_distance(self._visible, self.covs, boxes_ref[cut], p.kalman, threshold=p.gate)
         emb = det.embeddings
         if emb is not None:
             emb = np.where(np.all(np.isfinite(emb), axis=1, keepdims=True), emb, 0.0).astype(np.float32)
@@ -274,7 +292,7 @@ class Tracker:
         unmatched_conf = unmatched_conf[~recent]
         matches_b = np.zeros((0, 2), np.int64)
         if len(iou_tracks) and len(remaining):
-            cost = iou_cost(self.means[iou_tracks, :5], boxes_ref[remaining])
+            cost = self._iou_cost(iou_tracks, boxes_ref[remaining], cut[remaining])
             m, ut, ud = min_cost_matching(cost, p.max_iou_distance)
             matches_b = np.stack([iou_tracks[m[:, 0]], remaining[m[:, 1]]], axis=1)
             unmatched_conf = np.concatenate([unmatched_conf, iou_tracks[ut]])
@@ -286,6 +304,14 @@ class Tracker:
         free[matches[:, 0]] = False
         return matches, np.flatnonzero(free), remaining
 
+    def _iou_cost(self, tracks: np.ndarray, boxes: np.ndarray, cut: np.ndarray) -> np.ndarray:
+        """``1 - rotated IoU`` of the ``tracks`` (rows) against ``boxes`` (reference frame); the columns of
+        boxes ``cut`` by the image border against the visible parts of the predictions."""
+        cost = iou_cost(self.means[tracks, :5], boxes)
+        if self._visible is not None and cut.any():
+            cost[:, cut] = iou_cost(self._visible[tracks, :5], boxes[cut])
+        return cost
+
     def _associate_low(self, matches: np.ndarray, unmatched_tracks: np.ndarray, low: np.ndarray,
                        boxes_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """ByteTrack's second stage: the confirmed ``unmatched_tracks`` against the low-score detections
@@ -294,7 +320,8 @@ class Tracker:
         cand = unmatched_tracks[self.confirmed[unmatched_tracks]]
         if len(cand) == 0 or len(low) == 0:
             return matches, unmatched_tracks
-        m, _, _ = min_cost_matching(iou_cost(self.means[cand, :5], boxes_ref[low]), self.params.low_iou_distance)
+        m, _, _ = min_cost_matching(self._iou_cost(cand, boxes_ref[low], self._cut[low]),
+                                    self.params.low_iou_distance)
         if len(m) == 0:
             return matches, unmatched_tracks
         extra = np.stack([cand[m[:, 0]], low[m[:, 1]]], axis=1)
@@ -302,8 +329,13 @@ class Tracker:
                 np.setdiff1d(unmatched_tracks, extra[:, 0], assume_unique=True))
 
     # ---------------------------------------------------------------- the frame
-    def update(self, detections: Detections | None, time_s: float, image_bgr: np.ndarray | None = None) -> Tracks:
-        """Advance to ``time_s`` (s), absorb ``detections`` (may be None or empty), return the tracks."""
+    def update(self, detections: Detections | None, time_s: float, image_bgr: np.ndarray | None = None,
+               image_size: tuple[int, int] | None = None) -> Tracks:
+        """Advance to ``time_s`` (s), absorb ``detections`` (may be None or empty), return the tracks.
+
+        ``image_bgr``: the frame (for camera-motion compensation; its size also bounds the image).
+        ``image_size``: ``(width, height)`` px of the frame when no image is passed; with neither, detections
+        are never treated as cut by the border."""
         p = self.params
         det = self._clean(detections if detections is not None else Detections.empty())
         dt = self._advance_clock(time_s)
@@ -316,22 +348,29 @@ class Tracker:
                 p.kalman, accel_px=max(p.kalman.accel_px, p.uncompensated_accel_px))
             self.means, self.covs = kf.predict(self.means, self.covs, dt, kp,
                                                self.q_scale if p.adaptive_noise else None)
+        size = (image_bgr.shape[1], image_bgr.shape[0]) if image_bgr is not None else image_size
+        self._border_frame(det, size)
 
         low = det.scores < p.min_score if len(det) else np.zeros(0, bool)   # only with low_score set
         if low.any():
             high = np.flatnonzero(~low)
-            matches, unmatched_tracks, unmatched_dets = self._associate(det.select(high), boxes_ref[high])
+            matches, unmatched_tracks, unmatched_dets = self._associate(det.select(high), boxes_ref[high],
+                                                                        self._cut[high])
             matches[:, 1], unmatched_dets = high[matches[:, 1]], high[unmatched_dets]
             matches, unmatched_tracks = self._associate_low(matches, unmatched_tracks, np.flatnonzero(low),
                                                             boxes_ref)
         else:
-            matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref)
+            matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref, self._cut)
         ti, di = matches[:, 0], matches[:, 1]
         if len(ti):
+            z, std_scale = self._complete_cut(ti, di, det, boxes_ref, size)
             if p.adaptive_noise:
-                nis = kf.position_nis(self.means[ti], self.covs[ti], boxes_ref[di], p.kalman)
+                nis = kf.position_nis(self.means[ti], self.covs[ti], z, p.kalman)
                 self.q_scale[ti] = kf.adapt_noise_scale(self.q_scale[ti], nis, p.adaptive_rate, p.adaptive_max)
-            self.means[ti], self.covs[ti] = kf.update(self.means[ti], self.covs[ti], boxes_ref[di], p.kalman)
+            self.means[ti], self.covs[ti] = kf.update(self.means[ti], self.covs[ti], z, p.kalman, std_scale)
+            if std_scale is not None:    # a size the border hid is held, not extrapolated by its rate
+                held = std_scale[:, 2:4] > 1.0
+                self.means[ti, 7:9] = np.where(held, 0.0, self.means[ti, 7:9])
             self.hits[ti] += 1
             self.misses[ti] = 0
             self.last_seen[ti] = self._clock
@@ -357,6 +396,46 @@ class Tracker:
         self.frame_count += 1
         self._record_history()
         return self._output()
+
+    # ---------------------------------------------------------------- the image border
+    def _border_frame(self, det: Detections, size: tuple[int, int] | None) -> None:
+        """This frame's detections cut by the border (``self._cut``) and, when there are any, the tracks'
+        means with their predicted boxes replaced by the parts inside the image (``self._visible``)."""
+        self._cut, self._visible = np.zeros(len(det), bool), None
+        if size is None or self.params.border_px is None or len(det) == 0:
+            return
+        self._cut = border.cut_ends(det.boxes, size, self.params.border_px).any(axis=(1, 2))
+        if not self._cut.any() or len(self) == 0:
+            return
+        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        parts, clipped = border.visible_part(transform_boxes(self.means[:, :5], cur_from_ref), size)
+        if clipped.any():
+            self._visible = self.means.copy()
+            self._visible[clipped, :5] = transform_boxes(parts[clipped], self._ref_from_cur)
+
+    def _complete_cut(self, ti: np.ndarray, di: np.ndarray, det: Detections, boxes_ref: np.ndarray,
+                      size: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """The matched boxes (reference frame) for the correction, those cut by the border lengthened to
+        their tracks' predicted sizes (:func:`.border.complete_cut`, in image px), and the measurement-std
+        factors that mark such a size as unmeasured (None when no box was completed).  The caller also
+        zeroes the rate of an unmeasured size: a vessel does not change size, and a rate learnt while its
+        box shrank into the border would otherwise shrink the held size frame after frame."""
+        z = boxes_ref[di]
+        sel = np.flatnonzero(self._cut[di])
+        if len(sel) == 0:
+            return z, None
+        p = self.params
+        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        pred = transform_boxes(self.means[ti[sel], :5], cur_from_ref)          # the whole hulls, image px
+        seen = kf.align(pred, det.boxes[di[sel]], kf.measurement_std(pred, p.kalman))   # the track's reading
+        done, filled = border.complete_cut(seen, pred[:, 2:4], border.cut_ends(seen, size, p.border_px))
+        if not filled.any():
+            return z, None
+        z = z.copy()
+        z[sel] = transform_boxes(done, self._ref_from_cur)
+        std_scale = np.ones((len(di), kf.NDIM))
+        std_scale[sel, 2:4] = np.where(filled, kf.UNMEASURED, 1.0)
+        return z, std_scale
 
     def _duplicates(self, alive: np.ndarray) -> np.ndarray:
         """(T,) bool: tracks to delete as duplicates.  A coasting track whose box overlaps a track matched this

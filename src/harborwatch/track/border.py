@@ -1,0 +1,154 @@
+"""Vessels cut by the image border: which ends of a box the border cut, the part of a box inside the image,
+and a cut box completed from its track's size.
+
+A detector sees only the part of a vessel inside the image.  Leaving the frame, a 126 px tug shrinks to a
+60 px box whose centre lies 33 px inside its true one; the track follows, and the box no longer overlaps the
+vessel enough to count (nor to warn about the hull beyond the edge).  The tracker uses these functions to:
+
+1. find the detections that the border cut (:func:`cut_ends`): an end of a box is cut when one corner of
+   its edge lies on the border (within ``margin`` px) and the other on it or beyond.  That is the box of a
+   mask clipped by the border: its end lies along the border, or (a vessel crossing it at an angle) passes
+   through the border point farthest out.  The edges of a box that reaches past the border (as the whole
+   hull does) cross it with no corner on it, and the sides of a box cut at its end have their other corner
+   inside: neither is cut;
+2. compare such a detection with the part of each prediction inside the image (:func:`visible_part`), so
+   that like is matched with like;
+3. complete a cut detection from the track it matched (:func:`complete_cut`): along an axis cut at one end
+   only, a box shorter than the track's size is lengthened to it, keeping its uncut end where it was seen.
+
+Pure functions on arrays of oriented boxes ``(N, 5) = (cx, cy, length, beam, angle)`` in image px;
+``image_size`` is ``(width, height)`` px, and the image covers ``[-0.5, width - 0.5] x [-0.5, height - 0.5]``:
+pixel centres lie at integer px, as for the boxes of :func:`harborwatch.geometry.box_from_mask`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harborwatch.geometry import box_corners
+from harborwatch.geometry.boxes import box_axes
+from harborwatch.geometry.polygon import clip_convex
+
+# Corners of :func:`harborwatch.geometry.box_corners`: A (+e, +n), B (+e, -n), C (-e, -n), D (-e, +n).
+# The edges, as [axis (length, beam)][end (+, -)] -> its two corners.
+_EDGES = np.array([[[0, 1], [2, 3]],      # length axis: the +e end (A, B), the -e end (C, D)
+                   [[0, 3], [1, 2]]])     # beam axis: the +n side (A, D), the -n side (B, C)
+
+
+#: Where the image's outer pixel edges lie, px from the first pixel's centre.
+_EDGE = 0.5
+
+
+def _image_size(image_size) -> tuple[float, float]:
+    w, h = (float(v) for v in image_size)
+    if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h > 0):
+        raise ValueError(f"image_size must be a positive (width, height), got {image_size!r}")
+    return w, h
+
+
+def _frame(image_size) -> np.ndarray:
+    """The image's outline (4, 2) px."""
+    w, h = _image_size(image_size)
+    lo, xr, yb = -_EDGE, w - _EDGE, h - _EDGE
+    return np.array([[lo, lo], [xr, lo], [xr, yb], [lo, yb]])
+
+
+def outside_distance(points, image_size) -> np.ndarray:
+    """How far points ``(..., 2)`` lie outside the image, px: positive outside (the largest of the distances
+    past each edge), minus the distance to the nearest edge inside.
+
+    >>> outside_distance(np.array([[10.0, 5.0], [-2.5, 50.0], [50.0, 50.0]]), (100, 80)).tolist()
+    [-5.5, 2.0, -29.5]
+    """
+    w, h = _image_size(image_size)
+    p = np.asarray(points, dtype=np.float64)
+    x, y = p[..., 0] + _EDGE, p[..., 1] + _EDGE
+    return np.maximum.reduce([-x, x - w, -y, y - h])
+
+
+def cut_ends(boxes, image_size, margin: float = 3.0) -> np.ndarray:
+    """Which ends of each box the image border cut: ``(N, 2, 2)`` bool, ``[i, axis, end]`` with axis 0 the
+    length (ends at ``+-length/2`` along the box angle) and 1 the beam, end 0 the ``+`` one.
+
+    An edge is cut when one of its corners lies within ``margin`` px of the border (inside or out) and the
+    other at most ``margin`` px inside the image (or outside it).  Non-finite boxes have no cut ends.
+
+    >>> cut_ends(np.array([[19.5, 40.0, 40.0, 10.0, 0.0]]), (100, 80))[0].tolist()   # left end on the edge
+    [[False, True], [False, False]]
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    if margin < 0 or not np.isfinite(margin):
+        raise ValueError(f"margin must be a finite px >= 0, got {margin!r}")
+    o = outside_distance(box_corners(b), image_size)[:, _EDGES]     # (N, 2, 2, 2): [axis, end, corner]
+    with np.errstate(invalid="ignore"):
+        on = np.abs(o) <= margin
+        cut = (on[..., 0] & (o[..., 1] >= -margin)) | (on[..., 1] & (o[..., 0] >= -margin))
+    return cut & np.isfinite(b).all(axis=1)[:, None, None]
+
+
+def visible_part(boxes, image_size) -> tuple[np.ndarray, np.ndarray]:
+    """The part of each box inside the image, as a box with the same angle (the extent, along the box's own
+    axes, of the box clipped to the image).  Returns ``(parts (N, 5), clipped (N,) bool)``: boxes wholly
+    inside, wholly outside or not finite are returned as they are, with ``clipped`` False.
+
+    >>> parts, clipped = visible_part(np.array([[9.5, 40.0, 40.0, 10.0, 0.0]]), (100, 80))   # 10 px outside
+    >>> parts.round(6).tolist(), clipped.tolist()
+    ([[14.5, 40.0, 30.0, 10.0, 0.0]], [True])
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    out = b.copy()
+    corners = box_corners(b)
+    finite = np.isfinite(corners).all(axis=(1, 2))
+    o = np.where(finite[:, None], outside_distance(np.where(finite[:, None, None], corners, 0.0), image_size), -1.0)
+    sel = np.flatnonzero(finite & (o.max(axis=1) > 0))              # reaches past the border somewhere
+    if len(sel) == 0:
+        return out, np.zeros(len(b), bool)
+    frame = np.broadcast_to(_frame(image_size), (len(sel), 4, 2))
+    poly, count = clip_convex(corners[sel], frame)
+    e, n = box_axes(b[sel, 4])
+    rel = poly - b[sel, None, :2]
+    se, sn = np.einsum("pkd,pd->pk", rel, e), np.einsum("pkd,pd->pk", rel, n)   # padding repeats a vertex
+    lo_e, hi_e, lo_n, hi_n = se.min(axis=1), se.max(axis=1), sn.min(axis=1), sn.max(axis=1)
+    ok = count >= 3
+    ce, cn = 0.5 * (lo_e + hi_e), 0.5 * (lo_n + hi_n)
+    part = np.column_stack([b[sel, 0] + ce * e[:, 0] + cn * n[:, 0], b[sel, 1] + ce * e[:, 1] + cn * n[:, 1],
+                            hi_e - lo_e, hi_n - lo_n, b[sel, 4]])
+    out[sel[ok]] = part[ok]
+    clipped = np.zeros(len(b), bool)
+    clipped[sel[ok]] = True
+    return out, clipped
+
+
+def complete_cut(boxes, sizes, cut) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes ``(N, 5)`` cut by the border, lengthened to their tracks' ``sizes`` ``(N, 2)`` (length, beam
+    along the same axes as the boxes: align each box with its track first, see
+    :func:`harborwatch.track.kalman.align`).
+
+    ``cut`` ``(N, 2, 2)`` from :func:`cut_ends` of these boxes.  Along an axis cut at exactly one end, a box
+    shorter than its size is given that size, its uncut end kept in place (the centre moves towards the cut
+    end by half the difference).  Returns ``(completed (N, 5), filled (N, 2) bool)``, ``filled[i, k]`` where
+    axis ``k`` of box ``i`` was lengthened (its size there is the track's, not a measurement).
+
+    >>> box = np.array([[14.5, 40.0, 30.0, 10.0, 0.0]])             # the visible 30 px of a 40 px vessel
+    >>> done, filled = complete_cut(box, np.array([[40.0, 10.0]]), cut_ends(box, (100, 80)))
+    >>> done.tolist(), filled.tolist()
+    ([[9.5, 40.0, 40.0, 10.0, 0.0]], [[True, False]])
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    s = np.asarray(sizes, dtype=np.float64).reshape(-1, 2)
+    c = np.asarray(cut, dtype=bool).reshape(-1, 2, 2)
+    if not (len(b) == len(s) == len(c)):
+        raise ValueError(f"complete_cut: {len(b)} boxes, {len(s)} sizes, {len(c)} cut flags")
+    one_end = c[:, :, 0] ^ c[:, :, 1]                               # (N, 2)
+    with np.errstate(invalid="ignore"):
+        grow = s - b[:, 2:4]
+        filled = one_end & np.isfinite(grow) & (grow > 0)
+    shift = np.where(filled, 0.5 * np.where(filled, grow, 0.0), 0.0) * np.where(c[:, :, 0], 1.0, -1.0)
+    e, n = box_axes(b[:, 4])
+    out = b.copy()
+    out[:, :2] += shift[:, 0:1] * e + shift[:, 1:2] * n
+    out[:, 2:4] = np.where(filled, s, b[:, 2:4])
+    return out, filled
+
+
+__all__ = ["outside_distance", "cut_ends", "visible_part", "complete_cut"]

@@ -29,7 +29,7 @@ STAGES = ("read", "detect", "track", "ttc", "draw", "write", "total")
 
 def _one(scenario: Path, out: Path, video: bool, hulls: bool) -> dict:
     det = TruthNoiseDetector(scenario, seed=0, hulls=hulls)
-    pipe = Pipeline(detector=det, tracker=Tracker(min_score=0.5), ttc_method="exact")
+    pipe = Pipeline(detector=det, tracker=Tracker(min_score=0.5, **det.tracker_params), ttc_method="exact")
     return run_folder(pipe, scenario, out, video=video, progress=False)
 
 
@@ -85,8 +85,8 @@ def ttc_table(seeds=(0, 1, 2, 3, 4), configs=None) -> dict:
             scenario = simulate("all-vs-all", Path(tmp) / f"sc{seed}", seed=seed, progress=False)
             for name, cfg in configs.items():
                 out = Path(tmp) / f"run{seed}_{len(acc.get(name, {}))}_{abs(hash(name))}"
-                pipe = Pipeline(detector=TruthNoiseDetector(scenario, seed=0, hulls=cfg["hulls"]),
-                                tracker=Tracker(min_score=0.5), ttc_method=cfg["method"],
+                det = TruthNoiseDetector(scenario, seed=0, hulls=cfg["hulls"])
+                pipe = Pipeline(detector=det, tracker=Tracker(min_score=0.5, **det.tracker_params), ttc_method=cfg["method"],
                                 min_track_age_s=cfg["min_track_age_s"])
                 run_folder(pipe, scenario, out, video=False, progress=False)
                 mapping = mot_metrics_dirs(out, scenario).mapping

@@ -182,10 +182,18 @@ class TruthNoiseDetector:
     hull (counted in ``hull_mismatches``).  When the world cannot be rebuilt (an older or edited
     ``scenario.json``) the detector falls back to boxes only and says so in :attr:`warnings`.  The boxes are
     identical with ``hulls=False``: the hulls use no random draws.
-    :attr:`has_hulls` says which one it is.
+    :attr:`has_hulls` says which one it is.  :attr:`tracker_params` are the tracker settings for these
+    whole truth boxes (no completion of boxes cut by the image border); :class:`Pipeline`'s default tracker
+    takes them.
     """
 
     label = TRUTH_NOISE_LABEL
+
+    @property
+    def tracker_params(self) -> dict:
+        from harborwatch.track.noise import TRACKER_PARAMS
+
+        return dict(TRACKER_PARAMS)
 
     def __init__(self, scenario_dir: Union[str, Path], seed: int = 0, model: Any = None, hulls: bool = False) -> None:
         import pandas as pd
@@ -292,7 +300,8 @@ class Pipeline:
 
     ``detector`` callable ``(image_bgr, frame) -> Detections`` (None: :meth:`run` raises
     :class:`NoDetectorError`); ``tracker`` an object with ``update(detections, time_s, image_bgr)`` (default
-    ``harborwatch.Tracker()``); ``gsd`` m/px or None; ``ttc_method`` ``"exact"`` or ``"corner"``;
+    ``harborwatch.Tracker(**detector.tracker_params)``, the detector's settings for the tracker where it has
+    them, else the defaults); ``gsd`` m/px or None; ``ttc_method`` ``"exact"`` or ``"corner"``;
     ``horizon_s`` s, the longest TTC reported; ``appearance`` encoder ``(image, boxes) -> (N, D)`` or None;
     ``interval_samples`` velocity samples per pair for ``ttc_low/high``; ``stationary_speed_px_s`` and
     ``stationary_sigmas`` the speed floor of the corner method; ``ttc_on_coasting`` include coasting tracks;
@@ -317,7 +326,7 @@ class Pipeline:
         if tracker is None:
             from harborwatch.track import Tracker
 
-            tracker = Tracker()
+            tracker = Tracker(**getattr(detector, "tracker_params", {}))   # e.g. TruthNoiseDetector's
         self.tracker = tracker
         self.gsd = None if gsd is None else float(gsd)
         self.ttc_method = ttc_method

@@ -49,7 +49,10 @@ def test_rotated_vessel_leaving_through_the_top():
 def test_beam_side_on_the_edge_is_cut():
     box = seen_box([320.0, 470.0, 100.0, 40.0, 0.0])       # half its beam below the bottom edge
     cut = cut_ends(box[None], (W, H))[0]
-    assert cut.tolist() == [[False, False], [True, False]] or cut.tolist() == [[False, False], [False, True]]
+    assert not cut[0].any() and cut[1].sum() == 1
+    side = 1.0 if cut[1, 0] else -1.0                        # the cut side's normal points down (image y)
+    n = np.array([-np.sin(box[4]), np.cos(box[4])])
+    assert side * n[1] > 0.9
 
 
 def test_boxes_inside_or_reaching_past_the_border_are_not_cut():
@@ -59,7 +62,7 @@ def test_boxes_inside_or_reaching_past_the_border_are_not_cut():
                       [np.nan, 240.0, 100.0, 20.0, 0.0]])
     cut = cut_ends(boxes, (W, H))
     assert not cut[[0, 2, 3]].any()
-    assert not cut[1, 0].any()                               # its ends lie outside and inside, not on the edge
+    assert not cut[1].any()                                  # its ends lie outside and inside, not on the edge
     # a box touching the edge with one corner only is not cut either
     corner = np.array([[40.0, 200.0, 60.0, 20.0, np.deg2rad(30)]])
     corner[0, 0] -= box_corners(corner[0])[:, 0].min() + 0.5
@@ -128,13 +131,15 @@ def test_unmeasured_length_is_not_pulled_by_the_cut_box():
     assert P1[0, 2, 2] > 0.99 * P[0, 2, 2]                    # no information about the length
 
 
-def _leave(border_px, speed=40.0, fps=10.0, steps=60):
-    """A 120 x 30 px vessel crossing the right edge at ``speed`` px/s, detected as its visible part."""
+def _leave(border_px, speed=40.0, fps=10.0, steps=60, heading_deg=0.0):
+    """A 120 x 30 px vessel crossing the right edge at ``speed`` px/s along ``heading_deg``, detected as its
+    visible part."""
     trk = Tracker(n_init=2, border_px=border_px)
     out = []
+    a = np.deg2rad(heading_deg)
     for k in range(steps):
         t = k / fps
-        truth = np.array([480.0 + speed * t, 240.0, 120.0, 30.0, 0.0])
+        truth = np.array([480.0 + speed * t * np.cos(a), 240.0 + speed * t * np.sin(a), 120.0, 30.0, a])
         seen = seen_box(truth)
         d = hw.Detections(boxes=seen[None] if seen is not None else np.zeros((0, 5)),
                           scores=np.full(0 if seen is None else 1, 0.9), classes=np.zeros(0 if seen is None else 1, int))
@@ -157,6 +162,20 @@ def test_tracker_keeps_the_whole_hull_of_a_vessel_leaving_the_frame():
     assert off and max(off) < 0.6
 
 
+@pytest.mark.parametrize("heading_deg", [-45.0, -30.0, -20.0, 30.0])
+def test_a_vessel_leaving_at_an_angle_keeps_one_track(heading_deg):
+    """The last triangle of a hull crossing the border at an angle gives a box lying along the border: it
+    must move the track, not turn or shrink it (nor start a second one)."""
+    ids, ious = set(), []
+    for truth, tracks in _leave(6.0, heading_deg=heading_deg, steps=70):
+        ids.update(tracks.ids.tolist())
+        vis = visible_part(truth[None], (W, H))[0][0, 2] / truth[2]
+        if 0.15 <= vis < 0.95 and len(tracks):
+            ious.append(rotated_iou(tracks.boxes[:1], truth[None])[0, 0])
+    assert ids == {1}
+    assert len(ious) > 15 and min(ious) > 0.6 and np.median(ious) > 0.85
+
+
 def test_a_vessel_entering_grows_with_what_is_seen():
     trk = Tracker(n_init=2)
     for k in range(50):
@@ -172,7 +191,7 @@ def test_a_vessel_entering_grows_with_what_is_seen():
 
 
 def _whole_hulls(border_px, truth_fn, steps=40):
-    trk = Tracker(n_init=2, border_px=border_px)
+    trk = Tracker(n_init=2) if border_px == "default" else Tracker(n_init=2, border_px=border_px)
     rng = np.random.default_rng(0)
     out = []
     for k in range(steps):
@@ -184,12 +203,12 @@ def _whole_hulls(border_px, truth_fn, steps=40):
 
 
 def test_whole_boxes_past_the_border_are_tracked_as_without_it():
-    """Detections of the whole hull (as the simulated detector gives) whose end lies beyond the edge are not
-    cut: the tracks are the same with the border handling on and off."""
-    def truth(k):
-        return np.array([[560.0 + 8.0 * k, 240.0, 120.0, 30.0, 0.0], [300.0 + 2.0 * k, 500.0, 80.0, 20.0, 1.5708]])
+    """Detections of the whole hull (as the simulated detector gives) whose end lies beyond the edge by more
+    than ``border_px`` are not cut: the tracks are the same with the border handling (default) on and off."""
+    def truth(k):     # ends 20 px or more past the right and the bottom edge, the other ends well inside
+        return np.array([[600.0 + 8.0 * k, 240.0, 120.0, 30.0, 0.0], [300.0 + 2.0 * k, 500.0, 80.0, 20.0, 1.5708]])
 
-    for a, b in zip(_whole_hulls(3.0, truth), _whole_hulls(None, truth)):
+    for a, b in zip(_whole_hulls("default", truth, steps=11), _whole_hulls(None, truth, steps=11)):
         np.testing.assert_array_equal(a, b)
 
 

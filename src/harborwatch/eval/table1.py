@@ -220,7 +220,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         if detections_csv is not None:
             det_rows.extend(_detections_rows(k, t, d))
         t0 = time.perf_counter()
-        o = trk.update(d, t, img if cmc else None)
+        o = trk.update(d, t, img if cmc else None, image_size=(int(meta["width"]), int(meta["height"])))
         tracker_s += time.perf_counter() - t0
         if cmc:
             cmc_err.append(cmc_drift(trk.ref_from_current, scenario.camera.homography(t) @ first_inv, grid))
@@ -365,7 +365,10 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         min_score = _own_threshold(det_fn)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tparams = {**calibrated_tracker_params(det_fn), **({} if n_init is None else {"n_init": int(n_init)})}
+    from harborwatch.track.noise import TRACKER_PARAMS
+
+    tparams = {**({} if det_fn is not None else TRACKER_PARAMS), **calibrated_tracker_params(det_fn),
+               **({} if n_init is None else {"n_init": int(n_init)})}
     settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
                 "tracker": tracker_label(tparams),

@@ -1,8 +1,8 @@
 """Tracking: Deep SORT for oriented vessel boxes.
 
-``Tracker(**params).update(detections, time_s, image_bgr=None) -> Tracks``; see :mod:`.tracker`.
+``Tracker(**params).update(detections, time_s, image_bgr=None, image_size=None) -> Tracks``; see :mod:`.tracker`.
 Submodules: :mod:`.kalman` (constant-velocity filter on boxes), :mod:`.assign` (costs, gating, cascade,
-Hungarian), :mod:`.motion` (camera-motion compensation), :mod:`.offline` (RTS smoother), :mod:`.noise`
+Hungarian), :mod:`.motion` (camera-motion compensation), :mod:`.offline` (RTS smoother), :mod:`.border` (boxes cut by the image border), :mod:`.noise`
 (truth-to-detections simulator).  The appearance descriptor (``AppearanceEncoder``) is imported lazily, so
 ``import harborwatch.track`` never loads onnxruntime.
 """

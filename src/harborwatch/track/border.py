@@ -9,8 +9,8 @@ vessel enough to count (nor to warn about the hull beyond the edge).  The tracke
    its edge lies on the border (within ``margin`` px) and the other on it or beyond.  That is the box of a
    mask clipped by the border: its end lies along the border, or (a vessel crossing it at an angle) passes
    through the border point farthest out.  The edges of a box that reaches past the border (as the whole
-   hull does) cross it with no corner on it, and the sides of a box cut at its end have their other corner
-   inside: neither is cut;
+   hull does) cross it with no corner on it, unless an end lies within ``margin`` px of the border, and the
+   sides of a box cut at its end have their other corner inside: neither is cut;
 2. compare such a detection with the part of each prediction inside the image (:func:`visible_part`), so
    that like is matched with like;
 3. complete a cut detection from the track it matched (:func:`complete_cut`): along an axis cut at one end

@@ -264,13 +264,15 @@ def _quadratic_2x2(S: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
 
 
 def update(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams = KalmanParams(),
-           std_scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+           std_scale: np.ndarray | None = None, hold_sizes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Correct N states with their N matched boxes ``(N, 5)`` (row i with row i); returns new means, covs.
 
     ``std_scale`` ``(N, 5)``: factors on each box's measurement std, in the state's reading (component 2 the
     track's length, 3 its beam, whichever side the box calls long); a large factor (:data:`UNMEASURED`) makes
     a component carry no information, as for the size of a box that the image border cut and the tracker
-    completed from the track (:mod:`.border`).  None: 1."""
+    completed from the track (:mod:`.border`).  None: 1.  ``hold_sizes`` ``(N, 2)`` bool: the rates of these
+    sizes (length, beam, in the state's reading before the update) are set to 0, so that an unmeasured size is
+    held rather than extrapolated."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, NDIM)
     if len(mean) == 0:
         return mean.copy(), cov.copy()
@@ -284,6 +286,8 @@ def update(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: KalmanParams
     new_cov = cov - K @ PHt.transpose(0, 2, 1)               # K S K^T = K PHt^T since K = PHt S^-1
     new_cov = 0.5 * (new_cov + new_cov.transpose(0, 2, 1))
     new_mean[:, 4] = wrap_angle(new_mean[:, 4])
+    if hold_sizes is not None:
+        new_mean[:, 7:9] = np.where(np.asarray(hold_sizes, bool).reshape(-1, 2), 0.0, new_mean[:, 7:9])
     return _fix_long_side(new_mean, new_cov)
 
 

@@ -78,6 +78,8 @@ from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_casca
                      overlap_candidates)
 from .motion import CameraMotion, CMCParams, jacobian, transform_boxes
 
+_HALF_PI = np.pi / 2
+
 
 @dataclass(frozen=True)
 class TrackerParams:
@@ -112,7 +114,7 @@ class TrackerParams:
     adaptive_rate: float = 0.1
     adaptive_max: float = 100.0
     kalman: kf.KalmanParams = field(default_factory=kf.KalmanParams)
-    border_px: float | None = 6.0      # detections whose end lies on the image border within this many px are
+    border_px: float | None = 3.0      # detections whose end lies on the image border within this many px are
                                        # cut by it: matched by their visible part, completed from their track
                                        # (border.py).  None: off
     uncompensated_accel_px: float = 1.0  # px/s^2: centre acceleration floor on frames whose camera motion is not
@@ -363,14 +365,11 @@ class Tracker:
             matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref, self._cut)
         ti, di = matches[:, 0], matches[:, 1]
         if len(ti):
-            z, std_scale = self._complete_cut(ti, di, det, boxes_ref, size)
+            z, std_scale, hold = self._complete_cut(ti, di, det, boxes_ref, size)
             if p.adaptive_noise:
                 nis = kf.position_nis(self.means[ti], self.covs[ti], z, p.kalman)
                 self.q_scale[ti] = kf.adapt_noise_scale(self.q_scale[ti], nis, p.adaptive_rate, p.adaptive_max)
-            self.means[ti], self.covs[ti] = kf.update(self.means[ti], self.covs[ti], z, p.kalman, std_scale)
-            if std_scale is not None:    # a size the border hid is held, not extrapolated by its rate
-                held = std_scale[:, 2:4] > 1.0
-                self.means[ti, 7:9] = np.where(held, 0.0, self.means[ti, 7:9])
+            self.means[ti], self.covs[ti] = kf.update(self.means[ti], self.covs[ti], z, p.kalman, std_scale, hold)
             self.hits[ti] += 1
             self.misses[ti] = 0
             self.last_seen[ti] = self._clock
@@ -408,34 +407,64 @@ class Tracker:
         if not self._cut.any() or len(self) == 0:
             return
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
-        parts, clipped = border.visible_part(transform_boxes(self.means[:, :5], cur_from_ref), size)
+        parts, clipped = border.visible_part(self._image_boxes(self.means, cur_from_ref), size)
         if clipped.any():
             self._visible = self.means.copy()
             self._visible[clipped, :5] = transform_boxes(parts[clipped], self._ref_from_cur)
 
+    def _image_boxes(self, means: np.ndarray, cur_from_ref: np.ndarray) -> np.ndarray:
+        """The states' boxes in the current image, in the states' own reading: column 2 is the state's length
+        even where the camera transform made it the shorter side (:func:`.motion.transform_boxes` would swap)."""
+        boxes = transform_boxes(means[:, :5], cur_from_ref)
+        e = np.einsum("nij,nj->ni", jacobian(cur_from_ref, means[:, :2]),
+                      np.stack([np.cos(means[:, 4]), np.sin(means[:, 4])], axis=1))
+        turned = np.abs(kf.wrap_angle(np.arctan2(e[:, 1], e[:, 0]) - boxes[:, 4])) > np.pi / 4
+        if turned.any():
+            boxes[turned] = boxes[turned][:, [0, 1, 3, 2, 4]]
+            boxes[turned, 4] = kf.wrap_angle(boxes[turned, 4] - _HALF_PI)
+        return boxes
+
     def _complete_cut(self, ti: np.ndarray, di: np.ndarray, det: Detections, boxes_ref: np.ndarray,
-                      size: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray | None]:
-        """The matched boxes (reference frame) for the correction, those cut by the border lengthened to
-        their tracks' predicted sizes (:func:`.border.complete_cut`, in image px), and the measurement-std
-        factors that mark such a size as unmeasured (None when no box was completed).  The caller also
-        zeroes the rate of an unmeasured size: a vessel does not change size, and a rate learnt while its
-        box shrank into the border would otherwise shrink the held size frame after frame."""
+                      size: tuple[int, int] | None
+                      ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """The matched boxes (reference frame) for the correction, with those cut by the border completed from
+        their tracks (in image px), the measurement-std factors that mark what the border hid as unmeasured,
+        and the sizes whose rates are held at 0 (a vessel does not change size; a rate learnt while its box
+        shrank into the border would shrink the held size frame after frame).  (None, None) when no box was
+        completed.
+
+        A cut box whose angle agrees with its track's (within 3 std of the innovation) is lengthened along the
+        cut axis to the track's size (:func:`.border.complete_cut`).  One that turned (the last triangle of a
+        hull crossing the border at an angle gives a box lying along the border) gives only its position:
+        the track's whole box, moved by the offset between the cut box and the prediction's visible part,
+        with length, beam and angle unmeasured."""
         z = boxes_ref[di]
         sel = np.flatnonzero(self._cut[di])
         if len(sel) == 0:
-            return z, None
+            return z, None, None
         p = self.params
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
-        pred = transform_boxes(self.means[ti[sel], :5], cur_from_ref)          # the whole hulls, image px
-        seen = kf.align(pred, det.boxes[di[sel]], kf.measurement_std(pred, p.kalman))   # the track's reading
+        rows = ti[sel]
+        pred = self._image_boxes(self.means[rows], cur_from_ref)               # whole hulls, state's reading
+        seen = kf.align(pred, det.boxes[di[sel]], kf.measurement_std(pred, p.kalman))
+        _, S = kf.project(self.means[rows], self.covs[rows], p.kalman)
+        turned = np.abs(seen[:, 4] - pred[:, 4]) > 3.0 * np.sqrt(S[:, 4, 4])
         done, filled = border.complete_cut(seen, pred[:, 2:4], border.cut_ends(seen, size, p.border_px))
+        if turned.any():
+            part, _ = border.visible_part(pred[turned], size)
+            done[turned] = pred[turned]
+            done[turned, :2] += seen[turned, :2] - part[:, :2]
+            filled[turned] = True
         if not filled.any():
-            return z, None
+            return z, None, None
         z = z.copy()
         z[sel] = transform_boxes(done, self._ref_from_cur)
         std_scale = np.ones((len(di), kf.NDIM))
         std_scale[sel, 2:4] = np.where(filled, kf.UNMEASURED, 1.0)
-        return z, std_scale
+        std_scale[sel, 4] = np.where(turned, kf.UNMEASURED, 1.0)
+        hold = np.zeros((len(di), 2), bool)
+        hold[sel] = filled
+        return z, std_scale, hold
 
     def _duplicates(self, alive: np.ndarray) -> np.ndarray:
         """(T,) bool: tracks to delete as duplicates.  A coasting track whose box overlaps a track matched this

@@ -176,6 +176,27 @@ def test_a_vessel_leaving_at_an_angle_keeps_one_track(heading_deg):
     assert len(ious) > 15 and min(ious) > 0.6 and np.median(ious) > 0.85
 
 
+@pytest.mark.parametrize("heading_deg", [-20.0, -30.0, -45.0, -60.0])
+def test_a_vessel_leaving_through_the_top_keeps_one_track(heading_deg):
+    """Its last corner in view overlaps the prediction's visible part too little for the IoU stage; it lies
+    inside the predicted whole hull, and joins that track rather than starting a new one."""
+    a = np.deg2rad(heading_deg)
+    trk = Tracker(n_init=2)
+    ids, last = set(), None
+    for k in range(150):
+        t = k / 10
+        truth = np.array([200.0 + 60 * t * np.cos(a), 100.0 + 60 * t * np.sin(a), 120.0, 30.0, a])
+        seen = seen_box(truth)
+        d = hw.Detections(boxes=np.zeros((0, 5)) if seen is None else seen[None],
+                          scores=np.full(0 if seen is None else 1, 0.9), classes=np.zeros(0 if seen is None else 1, int))
+        tracks = trk.update(d, t, image_size=(W, H))
+        ids.update(tracks.ids.tolist())
+        if seen is not None and len(tracks):
+            last = rotated_iou(tracks.boxes[:1], truth[None])[0, 0]
+    assert ids == {1}
+    assert last > 0.85                         # still on the whole hull when its last corner is seen
+
+
 def test_a_vessel_entering_grows_with_what_is_seen():
     trk = Tracker(n_init=2)
     for k in range(50):
@@ -229,3 +250,52 @@ def test_border_px_is_checked():
         Tracker(border_px=-1.0)
     with pytest.raises(ValueError, match="border_px"):
         Tracker(border_px=float("nan"))
+
+
+def test_held_size_rate_follows_a_long_side_swap():
+    """A held (unmeasured) size keeps a zero rate even when the update swaps length and beam."""
+    p = kf.KalmanParams()
+    m, P = kf.initiate(np.array([[100.0, 50.0, 44.0, 41.0, 0.0]]), p)
+    m[0, 7], m[0, 8] = -3.0, 1.4                             # the length shrinking, the beam growing
+    z = np.array([[100.0, 50.0, 44.0, 47.0, 0.0]])            # the beam measured wider than the length
+    scale = np.ones((1, 5))
+    scale[0, 2] = kf.UNMEASURED
+    m1, _ = kf.update(m, P, z, p, scale, hold_sizes=np.array([[True, False]]))
+    assert m1[0, 2] > m1[0, 3]                                # swapped back to length >= beam ...
+    assert abs(m1[0, 4]) == pytest.approx(np.pi / 2, abs=1e-6)
+    assert m1[0, 8] == 0.0 and m1[0, 7] != 0.0                # ... and the held size (now the beam) has rate 0
+
+
+def test_image_boxes_keep_the_state_reading_under_a_stretch():
+    """Under a camera transform that makes a near-square track's length the shorter side in the image, the
+    completion still works on the state's length (transform_boxes alone would swap the sides)."""
+    trk = Tracker()
+    means = np.zeros((1, 10))
+    means[0, :5] = [100.0, 100.0, 40.0, 34.0, 0.0]
+    stretch = np.diag([1.0, 1.3, 1.0])                        # reference -> image: y stretched
+    box = trk._image_boxes(means, stretch)[0]
+    assert box[2] == pytest.approx(40.0) and box[3] == pytest.approx(34.0 * 1.3)
+    assert abs(kf.wrap_angle(np.array([box[4]]))[0]) < 1e-9
+    plain = hw.track.transform_boxes(means[:, :5], stretch)[0]
+    assert plain[2] == pytest.approx(34.0 * 1.3)              # the plain transform reads the other side as long
+
+
+def test_low_score_cut_detections_complete_the_track():
+    """The second stage's detections (scores in [low_score, min_score)) are compared and completed like the
+    others: a vessel whose score dips while it leaves keeps its whole hull."""
+    trk = Tracker(n_init=2, min_score=0.85, low_score=0.7)
+    ious = []
+    for k in range(60):
+        t = k / 10
+        truth = np.array([480.0 + 40.0 * t, 240.0, 120.0, 30.0, 0.0])
+        seen = seen_box(truth)
+        if seen is None:
+            continue
+        cut = bool(cut_ends(seen[None], (W, H)).any())
+        d = hw.Detections(boxes=seen[None], scores=np.array([0.75 if cut else 0.9]), classes=np.zeros(1, int))
+        tracks = trk.update(d, t, image_size=(W, H))
+        vis = visible_part(truth[None], (W, H))[0][0, 2] / truth[2]
+        if cut and 0.2 <= vis < 0.95:
+            assert tracks.ids.tolist() == [1]
+            ious.append(rotated_iou(tracks.boxes[:1], truth[None])[0, 0])
+    assert len(ious) > 20 and min(ious) > 0.85

@@ -86,10 +86,12 @@ def cut_ends(boxes, image_size, margin: float = 3.0) -> np.ndarray:
     return cut & np.isfinite(b).all(axis=1)[:, None, None]
 
 
-def visible_part(boxes, image_size) -> tuple[np.ndarray, np.ndarray]:
-    """The part of each box inside the image, as a box with the same angle (the extent, along the box's own
-    axes, of the box clipped to the image).  Returns ``(parts (N, 5), clipped (N,) bool)``: boxes wholly
-    inside, wholly outside or not finite are returned as they are, with ``clipped`` False.
+def visible_part(boxes, image_size, angles=None) -> tuple[np.ndarray, np.ndarray]:
+    """The part of each box inside the image, as a box: the extent of the box clipped to the image along
+    the axes at ``angles`` ``(N,)`` rad (None: each box's own angle).  A detector's box of a hull's last
+    corner in view turns to lie along the border; measured at that box's angle, a prediction's visible part
+    compares with it like with like.  Returns ``(parts (N, 5), clipped (N,) bool)``: boxes wholly inside,
+    wholly outside or not finite are returned as they are, with ``clipped`` False.
 
     >>> parts, clipped = visible_part(np.array([[9.5, 40.0, 40.0, 10.0, 0.0]]), (100, 80))   # 10 px outside
     >>> parts.round(6).tolist(), clipped.tolist()
@@ -105,14 +107,15 @@ def visible_part(boxes, image_size) -> tuple[np.ndarray, np.ndarray]:
         return out, np.zeros(len(b), bool)
     frame = np.broadcast_to(_frame(image_size), (len(sel), 4, 2))
     poly, count = clip_convex(corners[sel], frame)
-    e, n = box_axes(b[sel, 4])
+    ang = b[sel, 4] if angles is None else np.asarray(angles, dtype=np.float64).reshape(len(b))[sel]
+    e, n = box_axes(ang)
     rel = poly - b[sel, None, :2]
     se, sn = np.einsum("pkd,pd->pk", rel, e), np.einsum("pkd,pd->pk", rel, n)   # padding repeats a vertex
     lo_e, hi_e, lo_n, hi_n = se.min(axis=1), se.max(axis=1), sn.min(axis=1), sn.max(axis=1)
-    ok = count >= 3
+    ok = (count >= 3) & np.isfinite(ang)
     ce, cn = 0.5 * (lo_e + hi_e), 0.5 * (lo_n + hi_n)
     part = np.column_stack([b[sel, 0] + ce * e[:, 0] + cn * n[:, 0], b[sel, 1] + ce * e[:, 1] + cn * n[:, 1],
-                            hi_e - lo_e, hi_n - lo_n, b[sel, 4]])
+                            hi_e - lo_e, hi_n - lo_n, ang])
     out[sel[ok]] = part[ok]
     clipped = np.zeros(len(b), bool)
     clipped[sel[ok]] = True

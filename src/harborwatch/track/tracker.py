@@ -363,6 +363,8 @@ class Tracker:
                                                             boxes_ref)
         else:
             matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref, self._cut)
+        matches, unmatched_tracks, unmatched_dets = self._associate_inside(matches, unmatched_tracks,
+                                                                           unmatched_dets, boxes_ref)
         ti, di = matches[:, 0], matches[:, 1]
         if len(ti):
             z, std_scale, hold = self._complete_cut(ti, di, det, boxes_ref, size)
@@ -395,6 +397,33 @@ class Tracker:
         self.frame_count += 1
         self._record_history()
         return self._output()
+
+    def _associate_inside(self, matches: np.ndarray, tracks: np.ndarray, dets: np.ndarray, boxes_ref: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The border's last stage: a cut detection still unmatched whose centre lies inside the whole
+        predicted box of a confirmed track that the border cuts too joins that track (the nearest visible
+        part first).  It is the last corner of a hull leaving the frame, which overlaps the prediction's
+        visible part too little for the IoU stage.  Returns the matches, tracks and detections left."""
+        if self._visible is None or len(tracks) == 0 or len(dets) == 0:
+            return matches, tracks, dets
+        cand_d = dets[self._cut[dets]]
+        clipped = np.any(self._visible[tracks, :5] != self.means[tracks, :5], axis=1)
+        cand_t = tracks[self.confirmed[tracks] & clipped]
+        if len(cand_d) == 0 or len(cand_t) == 0:
+            return matches, tracks, dets
+        m = self.means[cand_t]
+        rel = boxes_ref[None, cand_d, :2] - m[:, None, :2]                      # (T, D, 2)
+        c, s_ = np.cos(m[:, 4])[:, None], np.sin(m[:, 4])[:, None]
+        inside = (np.abs(rel[..., 0] * c + rel[..., 1] * s_) <= m[:, 2:3] / 2) & \
+                 (np.abs(-rel[..., 0] * s_ + rel[..., 1] * c) <= m[:, 3:4] / 2)
+        dist = np.hypot(*(boxes_ref[None, cand_d, :2] - self._visible[cand_t, None, :2]).transpose(2, 0, 1))
+        cost = np.where(inside, dist / m[:, 2:3], INFTY_COST)                   # inside: at most ~1 length
+        mm, _, _ = min_cost_matching(cost, 1.0)
+        if len(mm) == 0:
+            return matches, tracks, dets
+        extra = np.stack([cand_t[mm[:, 0]], cand_d[mm[:, 1]]], axis=1)
+        return (np.concatenate([matches, extra], axis=0), np.setdiff1d(tracks, extra[:, 0], assume_unique=True),
+                np.setdiff1d(dets, extra[:, 1], assume_unique=True))
 
     # ---------------------------------------------------------------- the image border
     def _border_frame(self, det: Detections, size: tuple[int, int] | None) -> None:
@@ -436,8 +465,8 @@ class Tracker:
         A cut box whose angle agrees with its track's (within 3 std of the innovation) is lengthened along the
         cut axis to the track's size (:func:`.border.complete_cut`).  One that turned (the last triangle of a
         hull crossing the border at an angle gives a box lying along the border) gives only its position:
-        the track's whole box, moved by the offset between the cut box and the prediction's visible part,
-        with length, beam and angle unmeasured."""
+        the track's whole box, moved by the offset between the cut box and the prediction's visible part
+        measured at the cut box's angle, with length, beam and angle unmeasured."""
         z = boxes_ref[di]
         sel = np.flatnonzero(self._cut[di])
         if len(sel) == 0:
@@ -451,7 +480,7 @@ class Tracker:
         turned = np.abs(seen[:, 4] - pred[:, 4]) > 3.0 * np.sqrt(S[:, 4, 4])
         done, filled = border.complete_cut(seen, pred[:, 2:4], border.cut_ends(seen, size, p.border_px))
         if turned.any():
-            part, _ = border.visible_part(pred[turned], size)
+            part, _ = border.visible_part(pred[turned], size, angles=seen[turned, 4])   # like with like
             done[turned] = pred[turned]
             done[turned, :2] += seen[turned, :2] - part[:, :2]
             filled[turned] = True

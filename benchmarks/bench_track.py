@@ -69,12 +69,12 @@ def aabb_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / np.maximum(area_a[:, None] + area_b[None] - inter, 1e-12)
 
 
-def run_ours(frames, **params) -> tuple[pd.DataFrame, np.ndarray]:
+def run_ours(frames, image_size=None, **params) -> tuple[pd.DataFrame, np.ndarray]:
     trk = Tracker(**params)
     rows, ms = [], []
     for f, t, d in frames:
         t0 = time.perf_counter()
-        o = trk.update(d, t)
+        o = trk.update(d, t, image_size=image_size)
         ms.append((time.perf_counter() - t0) * 1e3)
         for i in range(len(o)):
             rows.append((f, int(o.ids[i]), *o.boxes[i]))
@@ -126,7 +126,11 @@ def run(quick: bool) -> list[dict]:
                     f"axis-aligned: MOTA {s_ax['mota']:.2f} IDF1 {s_ax['idf1']:.2f} IDSW {s_ax['idsw']}")
         rows.append(row(f"ours update, {n} tracks", float(np.median(ms[warm:])), target=2.0 if n == 50 else None,
                         n=n, note=note or "no descriptor"))
-        if n == 50:
+        if n == 50:     # with the image size known, the border check runs on every detection (none is cut here)
+            size = (int(truth["cx"].max() + 400), int(truth["cy"].max() + 400))
+            _, ms_b = run_ours(frames, image_size=size)
+            rows.append(row(f"ours update, {n} tracks, image size given", float(np.median(ms_b[warm:])), n=n,
+                            note="the border check (track.border.cut_ends) on every detection; no box is cut"))
             try:
                 peer_tracks, peer_ms = run_peer(frames)
             except ImportError as exc:

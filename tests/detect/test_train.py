@@ -77,6 +77,8 @@ def test_a_scene_mix_reaches_the_scenes_and_the_card(tmp_path):
     add_arguments(ap)
     assert config_from_args(ap.parse_args([])).mix is None
     assert config_from_args(ap.parse_args(["--mix", "random=2,angle=1"])).mix == {"random": 2.0, "angle": 1.0}
+    assert config_from_args(ap.parse_args(["--init", "x.onnx", "--unfold-bn"])).unfold_bn is True
+    assert config_from_args(ap.parse_args([])).unfold_bn is False
 
 
 def test_shipped_detector_weights_load_back_into_the_network():
@@ -125,6 +127,40 @@ def test_load_exported_weights_refuses_another_architecture_and_damaged_files(tm
     bad.write_bytes(DEFAULT_MODEL.read_bytes()[:5000])
     with pytest.raises(ValueError, match="cannot read"):
         load_exported_weights(VesselNet(), bad)
+
+
+def test_unfolded_batch_norms_compute_the_same_and_carry_statistics():
+    """A net loaded from the folded ONNX file, its batch norms unfolded, computes what the file computes, and
+    its batch norms hold the measured statistics of their inputs (so training with batch statistics starts
+    from the same function)."""
+    import onnxruntime as ort
+    import torch
+
+    from harborwatch.detect.infer import DEFAULT_MODEL
+    from harborwatch.detect.model import ExportWrapper, VesselNet, normalise
+    from harborwatch.detect.train import load_exported_weights, unfold_batch_norms
+
+    rng = np.random.default_rng(3)
+    x = rng.integers(0, 255, (1, 384, 640, 3), dtype=np.uint8)
+    ref = ort.InferenceSession(str(DEFAULT_MODEL), providers=["CPUExecutionProvider"]).run(None, {"image": x})[0]
+    net = VesselNet()
+    load_exported_weights(net, DEFAULT_MODEL)
+    batches = [normalise(torch.from_numpy(rng.integers(0, 255, (2, 128, 128, 3), dtype=np.uint8)))
+               for _ in range(2)]
+    bn = next(m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d))
+    seen = []
+    h = bn.register_forward_hook(lambda _m, i, _o: seen.append(i[0].detach()))
+    n = unfold_batch_norms(net, batches)
+    h.remove()
+    assert n == sum(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())
+    inputs = torch.cat([t.transpose(0, 1).reshape(t.shape[1], -1) for t in seen], dim=1)
+    np.testing.assert_allclose(bn.running_mean.numpy(), inputs.mean(dim=1).numpy(), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(bn.running_var.numpy(), inputs.var(dim=1, unbiased=False).numpy(), rtol=1e-3, atol=1e-5)
+    assert not np.allclose(bn.running_var.numpy(), 1.0 - bn.eps)          # no longer the folded identity
+    with torch.no_grad():
+        got = ExportWrapper(net.eval())(torch.from_numpy(x)).numpy()
+    assert np.abs(got - ref).max() < 1e-4
+    assert net.training is False
 
 
 def test_frozen_batch_norms_keep_their_statistics():

@@ -41,7 +41,8 @@ import numpy as np
 from ..types import CLASSES
 from .data import PRESET_WEIGHTS, scene_shares
 
-__all__ = ["TrainConfig", "train", "load_exported_weights", "export_onnx", "evaluate_detector", "main"]
+__all__ = ["TrainConfig", "train", "load_exported_weights", "unfold_batch_norms", "export_onnx", "evaluate_detector",
+           "main"]
 
 #: Loss weights of background / interior / boundary (the boundary band is rare and decides the split).
 SEM_WEIGHTS = (1.0, 1.0, 2.5)
@@ -71,6 +72,9 @@ class TrainConfig:
     init: Optional[str] = None
     cache: Optional[str] = None
     freeze_bn: bool = False
+    #: with an ``.onnx`` init: re-estimate the folded batch norms' statistics on training crops
+    #: (:func:`unfold_batch_norms`, the same function) so that they train again, instead of freezing them
+    unfold_bn: bool = False
     #: (lo, hi) network px per frame px of the training crops, drawn log-uniformly; None = 0.5 (the halved
     #: frame, as the letterboxed detector sees it).  Any other zoom keeps the frames at full resolution.
     zoom: Optional[tuple[float, float]] = None
@@ -149,6 +153,58 @@ def load_exported_weights(net, onnx_path: str | Path) -> int:
     return len(convs)
 
 
+def unfold_batch_norms(net, batches) -> int:
+    """Give the batch norms of a net loaded by :func:`load_exported_weights` (identity plus the folded bias)
+    statistics again, without changing what the net computes, so that it can train with batch statistics.
+
+    ``batches``: input tensors ``(B, 3, H, W)`` (normalised training crops).  For every batch norm, the mean
+    ``m`` and variance ``v`` of its input over these batches (per channel) become its running statistics,
+    its scale ``sqrt(v + eps)`` and its shift the folded bias plus ``m``: in eval mode the output is exactly the
+    same (``scale * (x - m) / sqrt(v + eps) + shift = x + bias``), and in training mode, where a batch's own
+    statistics stand in for ``m`` and ``v``, it is the same up to how far a batch's statistics stray from
+    theirs.  Returns how many batch norms were unfolded."""
+    import torch
+    from torch import nn
+
+    bns = [m for m in net.modules() if isinstance(m, nn.BatchNorm2d)]
+    sums = {bn: [0.0, 0.0, 0] for bn in bns}
+
+    def hook(mod, inputs, _out):
+        x = inputs[0].detach().double()
+        acc = sums[mod]
+        acc[0] = acc[0] + x.sum(dim=(0, 2, 3))
+        acc[1] = acc[1] + (x * x).sum(dim=(0, 2, 3))
+        acc[2] += x.numel() // x.shape[1]
+
+    hooks = [bn.register_forward_hook(hook) for bn in bns]
+    was_training = net.training
+    net.eval()
+    try:
+        with torch.no_grad():
+            for x in batches:
+                net(x)
+    finally:
+        for h in hooks:
+            h.remove()
+    n_done = 0
+    with torch.no_grad():
+        for bn, (s1, s2, n) in sums.items():
+            if n == 0:
+                continue
+            mean = s1 / n
+            var = (s2 / n - mean * mean).clamp(min=0.0)
+            bias = bn.bias.double() - bn.weight.double() * bn.running_mean.double() / \
+                torch.sqrt(bn.running_var.double() + bn.eps)           # what the norm adds now (the folded bias)
+            scale = bn.weight.double() / torch.sqrt(bn.running_var.double() + bn.eps)
+            bn.running_mean.copy_(mean.float())
+            bn.running_var.copy_(var.float())
+            bn.weight.copy_((scale * torch.sqrt(var + bn.eps)).float())
+            bn.bias.copy_((bias + scale * mean).float())
+            n_done += 1
+    net.train(was_training)
+    return n_done
+
+
 def _freeze_batch_norms(net) -> None:
     """Batch norms use (and keep) their running statistics; their scale and shift still learn."""
     from torch import nn
@@ -156,6 +212,10 @@ def _freeze_batch_norms(net) -> None:
     for m in net.modules():
         if isinstance(m, nn.BatchNorm2d):
             m.eval()
+
+
+#: Training batches whose statistics the unfolded batch norms start from (:attr:`TrainConfig.unfold_bn`).
+UNFOLD_BATCHES = 16
 
 
 def one_cycle_lr(max_lr: float, progress: float, warmup: float = 0.1) -> float:
@@ -184,15 +244,20 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng([cfg.seed, 1234])
     net = VesselNet()
-    if cfg.init and str(cfg.init).endswith(".onnx"):
+    onnx_init = bool(cfg.init) and str(cfg.init).endswith(".onnx")
+    if onnx_init:
         load_exported_weights(net, cfg.init)
+        if cfg.unfold_bn:
+            unfold_batch_norms(net, [normalise(torch.from_numpy(random_crops(
+                samples, cfg.batch, cfg.crop, rng, p_vessel=cfg.p_vessel, zoom=cfg.zoom)[0]))
+                for _ in range(UNFOLD_BATCHES)])
     elif cfg.init:
         net.load_state_dict(torch.load(cfg.init, map_location="cpu"))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=1e-5)
     w = torch.tensor(SEM_WEIGHTS, dtype=torch.float32)
     cw = torch.tensor(CLASS_PIXEL_WEIGHTS, dtype=torch.float32)
     net.train()
-    if cfg.freeze_bn or str(cfg.init or "").endswith(".onnx"):     # folded batch norms: statistics would undo them
+    if cfg.freeze_bn or (onnx_init and not cfg.unfold_bn):   # folded batch norms: statistics would undo them
         _freeze_batch_norms(net)
     t0 = time.time()
     losses, steps_done = [], 0
@@ -479,7 +544,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--p-vessel", type=float, default=d.p_vessel, help="share of crops centred on a vessel")
     ap.add_argument("--checkpoint", default=None, help="save the torch state_dict here (to continue training)")
     ap.add_argument("--init", default=None, help="start from this torch state_dict (.pt) or shipped detector "
-                                                 "(.onnx, batch norms folded: implies --freeze-bn)")
+                                                 "(.onnx, batch norms folded: implies --freeze-bn unless --unfold-bn)")
+    ap.add_argument("--unfold-bn", action="store_true",
+                    help="with an .onnx --init: give the folded batch norms statistics from training crops (same "
+                         "function) so that they train again")
     ap.add_argument("--freeze-bn", action="store_true", help="keep batch-norm statistics fixed while training")
     ap.add_argument("--zoom", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                     help="scale augmentation: each crop at a zoom drawn log-uniformly in [LO, HI], network px per "
@@ -546,7 +614,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
                        threads=args.threads, card=not args.no_card, p_vessel=args.p_vessel,
                        checkpoint=args.checkpoint, init=args.init, cache=args.cache,
-                       freeze_bn=bool(args.freeze_bn), zoom=zoom, mix=mix)
+                       freeze_bn=bool(args.freeze_bn), unfold_bn=bool(args.unfold_bn), zoom=zoom, mix=mix)
 
 
 def main(argv: Optional[list[str]] = None, prog: str = "python -m harborwatch.detect.train") -> int:

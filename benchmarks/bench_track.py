@@ -126,11 +126,12 @@ def run(quick: bool) -> list[dict]:
                     f"axis-aligned: MOTA {s_ax['mota']:.2f} IDF1 {s_ax['idf1']:.2f} IDSW {s_ax['idsw']}")
         rows.append(row(f"ours update, {n} tracks", float(np.median(ms[warm:])), target=2.0 if n == 50 else None,
                         n=n, note=note or "no descriptor"))
-        if n == 50:     # with the image size known, the border check runs on every detection (none is cut here)
+        if n == 50:     # with the image size known, the border check runs on every detection (few are cut)
             size = (int(truth["cx"].max() + 400), int(truth["cy"].max() + 400))
             _, ms_b = run_ours(frames, image_size=size)
             rows.append(row(f"ours update, {n} tracks, image size given", float(np.median(ms_b[warm:])), n=n,
-                            note="the border check (track.border.cut_ends) on every detection; no box is cut"))
+                            note="the border check (track.border.cut_ends) on every detection; a few boxes "
+                                 "near the top and left edges are cut"))
             try:
                 peer_tracks, peer_ms = run_peer(frames)
             except ImportError as exc:

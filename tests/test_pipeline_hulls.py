@@ -196,3 +196,16 @@ def test_run_folder_summary_says_hulls_and_young_pairs(scenario, tmp_path):
     s = run_folder(pipe, frames, tmp_path / "run", video=False, progress=False)
     assert s["detector_hulls"] is True and s["min_track_age_s"] == 0.5
     assert s["young_pairs_held_back"] == pipe.young_suppressed > 0     # every track is young at the start
+
+
+def test_pipeline_default_tracker_takes_the_detectors_settings(scenario):
+    """Whole truth boxes are never cut by the image border: the truth-noise detector says so, and a Pipeline
+    built on it without a tracker turns the border completion off; other detectors get the tracker's own."""
+    from harborwatch import Pipeline
+
+    det = TruthNoiseDetector(scenario, seed=1)
+    assert det.tracker_params == {"border_px": None}
+    det.tracker_params["border_px"] = 1.0                     # a copy: the shared settings stay as they are
+    assert TruthNoiseDetector(scenario, seed=1).tracker_params == {"border_px": None}
+    assert Pipeline(detector=det).tracker.params.border_px is None
+    assert Pipeline(detector=lambda img, frame: None).tracker.params.border_px == Tracker().params.border_px == 3.0

@@ -53,7 +53,9 @@ def test_zoomed_training_keeps_full_resolution_frames_and_its_cache_says_so(tmp_
                                        (["--mix", "random=-1"], "number >= 0"), (["--mix", "random"], "KIND=W"),
                                        (["--mix", "random=nan"], "number >= 0"),
                                        (["--mix", "random=0,static-1=0"], "all zero"),
-                                       (["--mix", "random=1,random=2"], "twice")])
+                                       (["--mix", "random=1,random=2"], "twice"),
+                                       (["--unfold-bn"], "--unfold-bn needs --init"),
+                                       (["--init", "v.pt", "--unfold-bn"], "--unfold-bn needs --init")])
 def test_bad_arguments_are_one_line_errors(args, msg, capsys):
     with pytest.raises(SystemExit) as e:
         main(args)

@@ -73,7 +73,8 @@ class TrainConfig:
     cache: Optional[str] = None
     freeze_bn: bool = False
     #: with an ``.onnx`` init: re-estimate the folded batch norms' statistics on training crops
-    #: (:func:`unfold_batch_norms`, the same function) so that they train again, instead of freezing them
+    #: (:func:`unfold_batch_norms`, the same function) so that they train again, instead of freezing them;
+    #: the :data:`UNFOLD_BATCHES` crops are drawn from the training generator before the first step
     unfold_bn: bool = False
     #: (lo, hi) network px per frame px of the training crops, drawn log-uniformly; None = 0.5 (the halved
     #: frame, as the letterboxed detector sees it).  Any other zoom keeps the frames at full resolution.
@@ -186,11 +187,12 @@ def unfold_batch_norms(net, batches) -> int:
     finally:
         for h in hooks:
             h.remove()
+    unseen = [k for k, m in net.named_modules() if isinstance(m, nn.BatchNorm2d) and sums[m][2] == 0]
+    if unseen:     # left folded, batch statistics would undo them: refuse rather than train them half-wrong
+        raise ValueError(f"unfold_batch_norms: no input reached {', '.join(unseen)}")
     n_done = 0
     with torch.no_grad():
         for bn, (s1, s2, n) in sums.items():
-            if n == 0:
-                continue
             mean = s1 / n
             var = (s2 / n - mean * mean).clamp(min=0.0)
             bias = bn.bias.double() - bn.weight.double() * bn.running_mean.double() / \
@@ -609,6 +611,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         # a crop at zoom z covers crop / z frame px, which must fit the 720 px frame height (else it is clamped)
         raise ValueError(f"--zoom LO must be at least --crop / 720 = {args.crop / 720:.3f} (a crop must fit the frame)")
     mix = None if args.mix is None else parse_mix(args.mix)
+    if args.unfold_bn and not str(args.init or "").endswith(".onnx"):
+        raise ValueError("--unfold-bn needs --init FILE.onnx (a .pt checkpoint has its batch-norm statistics)")
     return TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
                        heldout_scenes=args.heldout_scenes, heldout_frames=args.heldout_frames, steps=args.steps,
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,

@@ -259,13 +259,16 @@ def pooled(df: pd.DataFrame) -> pd.DataFrame:
 def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
                   box_scale: Optional[Sequence[float]] = None, min_score: Optional[float] = None,
                   n_init: Optional[int] = None, presets: Sequence[str] = PRESETS,
-                  recorded_box_scale: Optional[Sequence[float]] = None) -> dict:
+                  recorded_box_scale: Optional[Sequence[float]] = None,
+                  tracker_params: Optional[dict] = None) -> dict:
     """Table 1 from the detections of an earlier ``table1 --detector model`` run (``run_dir/<preset>/
     detections.csv`` at its score threshold) with other post-processing (``box_scale``, a higher
     ``min_score``, ``n_init``), the scenarios from ``scenarios/<preset>/scenario``, the frames still feeding
     camera-motion compensation.  The box calibration acts after NMS and the tracker reads boxes, scores and
     classes only, so this equals running the detector with that post-processing.  Each of ``box_scale``,
     ``min_score`` and ``n_init`` left None is the run's own (its settings; ``n_init`` else the tracker's 3).
+    ``tracker_params`` override the tracker's settings further (e.g. ``{"border_px": None}``: the tracker without
+    the completion of boxes cut by the image border); they are recorded in the settings.
 
     ``box_scale`` is the calibration the replayed boxes end with, ``(fl, fb)`` or ``(fl, fb, ml, mb)`` with
     margins (:func:`box_calibration`): the recorded boxes already carry the run's own (``settings.box_scale``
@@ -300,7 +303,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         relative, add = (factors[0] / rec_factors[0], factors[1] / rec_factors[1]), margins
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init)}
+    tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init), **(tracker_params or {})}
     prior = {k: v for k, v in prior.items() if k != "detector_ms_median"}     # a replay times no detector
     settings = {**prior, "min_score": min_score, "box_scale": list(factors), "box_margin": list(margins),
                 "n_init": n_init, "tracker_params": tparams, "tracker": tracker_label(tparams),

@@ -44,8 +44,11 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    ``border_px`` is set): a detection whose end lies along or across the border within ``border_px`` sees
    only the vessel's visible part, so in every stage it is compared with the part of each prediction inside
    the image; once matched, it is lengthened to its track's size along the cut axis (its uncut end kept),
-   and that size counts as unmeasured in the correction.  A vessel leaving the frame then keeps its whole
-   hull, beyond the edge, instead of shrinking with what is left in view.
+   and that size counts as unmeasured in the correction.  A cut box whose angle turned (the last corner of a
+   hull crossing the border at an angle gives a box lying along the border) moves its track and measures
+   nothing else; a last stage lets a cut detection left over join a recently seen track whose predicted
+   hull, cut by the border too, holds its centre.  A vessel leaving the frame then keeps its whole hull,
+   beyond the edge, instead of shrinking with what is left in view.
 6. *Life*: matched tracks are corrected (their process noise adapts to their innovations, see
    :func:`.kalman.adapt_noise_scale`); a tentative track is confirmed after ``n_init`` hits and deleted on
    its first miss, and is not confirmed while it moves faster than ``max_speed_lengths`` of its own lengths per
@@ -79,6 +82,8 @@ from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_casca
 from .motion import CameraMotion, CMCParams, jacobian, transform_boxes
 
 _HALF_PI = np.pi / 2
+#: The border's last stage (``Tracker._associate_inside``) takes tracks missed at most this many updates.
+INSIDE_MAX_MISSES = 2
 
 
 @dataclass(frozen=True)
@@ -401,14 +406,14 @@ class Tracker:
     def _associate_inside(self, matches: np.ndarray, tracks: np.ndarray, dets: np.ndarray, boxes_ref: np.ndarray
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The border's last stage: a cut detection still unmatched whose centre lies inside the whole
-        predicted box of a confirmed track that the border cuts too joins that track (the nearest visible
-        part first).  It is the last corner of a hull leaving the frame, which overlaps the prediction's
+        predicted box of a confirmed track that the border cuts too, and that was seen in the last
+        :data:`INSIDE_MAX_MISSES` + 1 updates, joins that track (the nearest visible part first).  It is the last corner of a hull leaving the frame, which overlaps the prediction's
         visible part too little for the IoU stage.  Returns the matches, tracks and detections left."""
         if self._visible is None or len(tracks) == 0 or len(dets) == 0:
             return matches, tracks, dets
         cand_d = dets[self._cut[dets]]
         clipped = np.any(self._visible[tracks, :5] != self.means[tracks, :5], axis=1)
-        cand_t = tracks[self.confirmed[tracks] & clipped]
+        cand_t = tracks[self.confirmed[tracks] & clipped & (self.misses[tracks] <= INSIDE_MAX_MISSES)]
         if len(cand_d) == 0 or len(cand_t) == 0:
             return matches, tracks, dets
         m = self.means[cand_t]
@@ -459,8 +464,8 @@ class Tracker:
         """The matched boxes (reference frame) for the correction, with those cut by the border completed from
         their tracks (in image px), the measurement-std factors that mark what the border hid as unmeasured,
         and the sizes whose rates are held at 0 (a vessel does not change size; a rate learnt while its box
-        shrank into the border would shrink the held size frame after frame).  (None, None) when no box was
-        completed.
+        shrank into the border would shrink the held size frame after frame).  ``(z, None, None)`` when no box
+        was completed.
 
         A cut box whose angle agrees with its track's (within 3 std of the innovation) is lengthened along the
         cut axis to the track's size (:func:`.border.complete_cut`).  One that turned (the last triangle of a
@@ -480,10 +485,12 @@ class Tracker:
         turned = np.abs(seen[:, 4] - pred[:, 4]) > 3.0 * np.sqrt(S[:, 4, 4])
         done, filled = border.complete_cut(seen, pred[:, 2:4], border.cut_ends(seen, size, p.border_px))
         if turned.any():
-            part, _ = border.visible_part(pred[turned], size, angles=seen[turned, 4])   # like with like
-            done[turned] = pred[turned]
-            done[turned, :2] += seen[turned, :2] - part[:, :2]
-            filled[turned] = True
+            part, clipped = border.visible_part(pred[turned], size, angles=seen[turned, 4])   # like with like
+            t = np.flatnonzero(turned)[clipped]   # (a prediction wholly in view gives no offset to take)
+            done[t] = pred[t]
+            done[t, :2] += seen[t, :2] - part[clipped, :2]
+            filled[t] = True
+            turned[np.flatnonzero(turned)[~clipped]] = False
         if not filled.any():
             return z, None, None
         z = z.copy()

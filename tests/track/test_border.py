@@ -299,3 +299,21 @@ def test_low_score_cut_detections_complete_the_track():
             assert tracks.ids.tolist() == [1]
             ious.append(rotated_iou(tracks.boxes[:1], truth[None])[0, 0])
     assert len(ious) > 20 and min(ious) > 0.85
+
+
+def test_cut_ends_prefilter_changes_nothing():
+    """Only boxes whose circumcircle reaches within ``margin`` of the border are examined; the result equals
+    the edge rule applied to every box."""
+    rng = np.random.default_rng(7)
+    n = 400
+    boxes = np.column_stack([rng.uniform(-40, W + 40, n), rng.uniform(-40, H + 40, n), rng.uniform(5, 150, n),
+                             rng.uniform(3, 40, n), rng.uniform(-np.pi / 2, np.pi / 2, n)])
+    boxes[:5, 0] = -0.5 + boxes[:5, 2] / 2                    # some ends exactly on the left edge
+    boxes[:5, 4] = 0.0
+    for margin in (0.0, 3.0, 6.0):
+        o = outside_distance(box_corners(boxes), (W, H))[:, [[[0, 1], [2, 3]], [[0, 3], [1, 2]]]]
+        on = np.abs(o) <= margin
+        brute = (on[..., 0] & (o[..., 1] >= -margin)) | (on[..., 1] & (o[..., 0] >= -margin))
+        got = cut_ends(boxes, (W, H), margin)
+        np.testing.assert_array_equal(got, brute)
+        assert got.any(axis=(1, 2)).sum() >= 5

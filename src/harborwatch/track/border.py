@@ -79,11 +79,16 @@ def cut_ends(boxes, image_size, margin: float = 3.0) -> np.ndarray:
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
     if margin < 0 or not np.isfinite(margin):
         raise ValueError(f"margin must be a finite px >= 0, got {margin!r}")
-    o = outside_distance(box_corners(b), image_size)[:, _EDGES]     # (N, 2, 2, 2): [axis, end, corner]
-    with np.errstate(invalid="ignore"):
-        on = np.abs(o) <= margin
-        cut = (on[..., 0] & (o[..., 1] >= -margin)) | (on[..., 1] & (o[..., 0] >= -margin))
-    return cut & np.isfinite(b).all(axis=1)[:, None, None]
+    out = np.zeros((len(b), 2, 2), bool)
+    with np.errstate(invalid="ignore"):    # a box whose circumcircle stays margin px inside touches no border
+        reach = 0.5 * np.hypot(b[:, 2], b[:, 3]) + margin
+        near = np.flatnonzero(np.isfinite(b).all(axis=1) & (outside_distance(b[:, :2], image_size) >= -reach))
+    if len(near) == 0:
+        return out
+    o = outside_distance(box_corners(b[near]), image_size)[:, _EDGES]   # (K, 2, 2, 2): [axis, end, corner]
+    on = np.abs(o) <= margin
+    out[near] = (on[..., 0] & (o[..., 1] >= -margin)) | (on[..., 1] & (o[..., 0] >= -margin))
+    return out
 
 
 def visible_part(boxes, image_size, angles=None) -> tuple[np.ndarray, np.ndarray]:

@@ -41,7 +41,7 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    low_iou_distance``: a vessel whose score dips under the threshold for a few frames keeps its track and
    its updates, while such detections alone never start one.
    *Vessels cut by the image border* (:mod:`.border`; when the image or ``image_size`` is known and
-   ``border_px`` is set): a detection whose end lies along or across the border within ``border_px`` sees
+   ``border_px`` is set): a detection whose box end lies on the border (within ``border_px``) sees
    only the vessel's visible part, so in every stage it is compared with the part of each prediction inside
    the image; once matched, it is lengthened to its track's size along the cut axis (its uncut end kept),
    and that size counts as unmeasured in the correction.  A cut box whose angle turned (the last corner of a
@@ -170,6 +170,7 @@ class Tracker:
         self._compensated = False
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
         self._visible: np.ndarray | None = None   # this frame: track means with their boxes' visible parts
+        self._clipped = np.zeros(0, bool)  # this frame: tracks whose predicted box the border cuts
         self.frame_count = 0
         self.history: dict[int, dict[str, list]] = {}
         self._alloc(0)
@@ -407,13 +408,13 @@ class Tracker:
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The border's last stage: a cut detection still unmatched whose centre lies inside the whole
         predicted box of a confirmed track that the border cuts too, and that was seen in the last
-        :data:`INSIDE_MAX_MISSES` + 1 updates, joins that track (the nearest visible part first).  It is the last corner of a hull leaving the frame, which overlaps the prediction's
-        visible part too little for the IoU stage.  Returns the matches, tracks and detections left."""
+        :data:`INSIDE_MAX_MISSES` + 1 updates, joins that track (the nearest visible part first).  It is the
+        last corner of a hull leaving the frame, which overlaps the prediction's visible part too little for
+        the IoU stage.  Returns the matches, tracks and detections left."""
         if self._visible is None or len(tracks) == 0 or len(dets) == 0:
             return matches, tracks, dets
         cand_d = dets[self._cut[dets]]
-        clipped = np.any(self._visible[tracks, :5] != self.means[tracks, :5], axis=1)
-        cand_t = tracks[self.confirmed[tracks] & clipped & (self.misses[tracks] <= INSIDE_MAX_MISSES)]
+        cand_t = tracks[self.confirmed[tracks] & self._clipped[tracks] & (self.misses[tracks] <= INSIDE_MAX_MISSES)]
         if len(cand_d) == 0 or len(cand_t) == 0:
             return matches, tracks, dets
         m = self.means[cand_t]
@@ -433,8 +434,9 @@ class Tracker:
     # ---------------------------------------------------------------- the image border
     def _border_frame(self, det: Detections, size: tuple[int, int] | None) -> None:
         """This frame's detections cut by the border (``self._cut``) and, when there are any, the tracks'
-        means with their predicted boxes replaced by the parts inside the image (``self._visible``)."""
-        self._cut, self._visible = np.zeros(len(det), bool), None
+        means with their predicted boxes replaced by the parts inside the image (``self._visible``; the
+        tracks whose prediction the border cuts: ``self._clipped``)."""
+        self._cut, self._visible, self._clipped = np.zeros(len(det), bool), None, np.zeros(len(self), bool)
         if size is None or self.params.border_px is None or len(det) == 0:
             return
         self._cut = border.cut_ends(det.boxes, size, self.params.border_px).any(axis=(1, 2))
@@ -443,7 +445,7 @@ class Tracker:
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
         parts, clipped = border.visible_part(self._image_boxes(self.means, cur_from_ref), size)
         if clipped.any():
-            self._visible = self.means.copy()
+            self._visible, self._clipped = self.means.copy(), clipped
             self._visible[clipped, :5] = transform_boxes(parts[clipped], self._ref_from_cur)
 
     def _image_boxes(self, means: np.ndarray, cur_from_ref: np.ndarray) -> np.ndarray:

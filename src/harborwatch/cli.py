@@ -229,13 +229,12 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
         else:
             from .eval.table1 import DEFAULT_MIN_SCORE
-            from .track.noise import TRACKER_PARAMS
 
             # hulls: the true outline moved by the box noise, as a mask detector gives (TTC on hulls, not boxes);
             # min_score 0.5: the tracker evaluation's setting (eval.table1); drops most clutter false positives;
-            # whole truth boxes: no completion of boxes cut by the image border
-            min_score, tracker_params = DEFAULT_MIN_SCORE["noise"], dict(TRACKER_PARAMS)
+            # the detector's own tracker settings (whole truth boxes: no completion of boxes cut by the border)
             det = TruthNoiseDetector(source.name, seed=seed, hulls=hulls)
+            min_score, tracker_params = DEFAULT_MIN_SCORE["noise"], det.tracker_params
             label, hud_label = TRUTH_NOISE_LABEL, "truth-noise (simulated from ground truth, not a learned detector)"
         out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"
         _check_run_out(out)

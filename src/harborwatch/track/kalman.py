@@ -13,15 +13,18 @@ Noise model (:class:`KalmanParams`), tied to the box size like Deep SORT's, but 
   density ``q`` gets ``q * [[dt^3/3, dt^2/2], [dt^2/2, dt]]`` on its (value, rate) pair.  For the centre
   ``sqrt(q) = accel_rel * length + accel_px`` px/s^2 (per sqrt(s)).  Ships seen from above accelerate
   little: a 25 m tug at 5 m/s turning 10 deg/s peaks near 0.035 length/s^2, a ferry near 0.01, a 200 m ship
-  below 0.001.  The default is low, 0.001 length/s^2 plus a 0.1 px/s^2 floor: the filter then averages the
+  below 0.001.  The default is low, 0.0005 length/s^2 plus a 0.05 px/s^2 floor: the filter then averages the
   detector's jitter and the camera-motion compensation's frame-to-frame error over a few seconds, and the
   per-track adaptive scale (:func:`adapt_noise_scale`, up to 100x) opens it up when a vessel manoeuvres.
-  Measured on the simulator's Table 1 scenes (seed 0; ``python -m harborwatch.eval.table1``, constant-velocity
-  vessels, tracks >= 1 s old), median speed / heading error: static-1 2.14 % / 1.36 deg with the former
-  0.005 length/s^2 + 1 px/s^2, 0.68 % / 0.54 deg now; static-2 0.77 % / 0.44 deg now; with 0.002 + 0.2
-  in between (0.81 % / 0.70 deg on static-1).  Manoeuvring vessels (braking, turning) err more with either
-  setting, and no more with this one: static-2's, 6.07 % / 2.65 deg before, 5.57 % / 1.30 deg now.  Box
-  sizes change only with altitude: ``size_accel_rel * size``; the angle: ``angle_accel`` rad/s^2.
+  History, on the simulator's Table 1 scenes (seed 0; ``python -m harborwatch.eval.table1``, constant-velocity
+  vessels, tracks >= 1 s old), median speed / heading error: static-1 2.14 % / 1.36 deg with 0.005
+  length/s^2 + 1 px/s^2, 0.68 % / 0.54 deg with 0.001 + 0.1; with 0.002 + 0.2 in between (0.81 % / 0.70 deg).
+  The halving to 0.0005 + 0.05 was chosen on held-out scenes (the four presets at seeds 1 and 2, truth-noise
+  detections; mean over the 8 scenes): constant-velocity medians 2.49 % / 0.90 deg -> 2.31 % / 0.64 deg,
+  all moving vessels 2.52 % / 1.01 deg -> 2.35 % / 0.86 deg, their 90th-percentile heading error 2.81 ->
+  2.84 deg, MOTA unchanged.  Halving once more (0.00025 + 0.025) gave 2.18 % / 0.46 deg but a 90th
+  percentile of 3.29 deg: a manoeuvring vessel's velocity lags more.  Box sizes change only with altitude:
+  ``size_accel_rel * size``; the angle: ``angle_accel`` rad/s^2.
 * measurement noise: centre ``pos_rel * length + pos_px`` px, sizes ``size_rel * size + pos_px`` px, angle
   ``angle_std`` rad, inflated for nearly square boxes (whose axis is ill defined) by ``aspect / (aspect - 1)``.
 
@@ -63,8 +66,8 @@ UNMEASURED = 1e3
 class KalmanParams:
     """Noise of the filter; see the module docstring for the model.  Units: px, s, rad."""
 
-    accel_rel: float = 0.001     # centre acceleration std per px of length, 1/s^2 (per sqrt(s))
-    accel_px: float = 0.1        # centre acceleration floor, px/s^2
+    accel_rel: float = 0.0005    # centre acceleration std per px of length, 1/s^2 (per sqrt(s))
+    accel_px: float = 0.05       # centre acceleration floor, px/s^2
     size_accel_rel: float = 0.02  # length/beam acceleration per px of size, 1/s^2
     angle_accel: float = 0.05    # angular acceleration std, rad/s^2
     pos_rel: float = 0.01        # measured centre std per px of length

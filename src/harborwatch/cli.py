@@ -355,21 +355,30 @@ def ttc_error_grid(ttc: dict) -> str:
     return "\n".join(lines)
 
 
+def _pct(x) -> str:
+    """A fraction as a whole percentage, ``-`` when unknown."""
+    return "-" if x is None else f"{100 * float(x):.0f} %"
+
+
 def missed_table(ttc: dict, paper: dict = PAPER_TABLE3, box: dict | None = None) -> str:
-    """Paper Table 3 style: missed estimations / frames before contact per colliding pair, paper alongside;
-    with ``box`` (the section against true oriented boxes) its mean |error| as a last column."""
+    """Paper Table 3 style: missed estimations / frames before contact per colliding pair, paper alongside,
+    and how often the 5-95 % interval held the truth; with ``box`` (the section against true oriented boxes)
+    its mean |error| as a last column."""
     boxed = {(p["truth_a"], p["truth_b"]): p for p in (box or {}).get("pairs") or []}
-    lines = [f"{'pair':<8}{'missed/frames':>14}{'mean |err| s':>14}{'bias s':>9}{'paper':>9}"
+    lines = [f"{'pair':<8}{'missed/frames':>14}{'mean |err| s':>14}{'bias s':>9}{'paper':>9}{'in 5-95 %':>11}"
              + (f"{'vs true boxes':>15}" if box else "")]
     for p in ttc.get("pairs") or []:
         key = (p["truth_a"], p["truth_b"])
         ref = paper.get(key)
         lines.append(f"{p['truth_a']}\u2194{p['truth_b']:<6}{p['missed']:>7}/{p['frames']:<6}"
                      f"{_f(p['mean_abs_error']):>14}{_f(p.get('mean_error')):>9}"
-                     f"{(f'{ref[0]}/{ref[1]}' if ref else '-'):>9}"
+                     f"{(f'{ref[0]}/{ref[1]}' if ref else '-'):>9}{_pct(p.get('interval_coverage')):>11}"
                      + (f"{_f((boxed.get(key) or {}).get('mean_abs_error')):>15}" if box else ""))
     lines.append(f"total missed {ttc.get('total_missed')} of {ttc.get('total_frames')} frames; worst mean |error| "
                  f"{_f(ttc.get('worst_mean_abs_error'))} s (paper: {PAPER_WORST_TTC})")
+    if ttc.get("interval_coverage") is not None:
+        lines.append(f"the 5-95 % interval held the true TTC in {_pct(ttc['interval_coverage'])} of the estimates "
+                     f"(truth earlier than the interval: {_pct(ttc.get('truth_before_interval'))})")
     after = ttc.get("alarms_after_truth_end")
     lines.append(f"false alarms {ttc.get('false_alarms', 0)} (frame x pair)"
                  + ("" if after is None else f", {after} of them predict a contact after the truth ends "

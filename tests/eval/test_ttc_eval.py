@@ -127,7 +127,7 @@ def test_nothing_estimated_and_empty_inputs():
 
 def test_match_estimates_table():
     tab = match_estimates(collisions_table(), truth_table(), mapping_dict())
-    assert list(tab.columns) == ["frame", "time", "truth_a", "truth_b", "truth_ttc", "est_ttc"]
+    assert list(tab.columns) == ["frame", "time", "truth_a", "truth_b", "truth_ttc", "est_ttc", "est_low", "est_high"]
     t12 = tab[(tab.truth_a == 1) & (tab.truth_b == 2)]
     assert t12["frame"].tolist() == [0, 1, 2, 3]
     assert t12["est_ttc"].tolist()[:2] == [0.45, 0.20] and np.isnan(t12["est_ttc"].to_numpy()[2:]).all()
@@ -155,3 +155,23 @@ def test_garbage_values_do_not_crash():
     rep = ttc_errors(est, truth_table())
     assert pair(rep, 1, 2)["estimated"] == 1 and math.isclose(pair(rep, 1, 2)["mean_abs_error"], 0.1)
     assert rep["unmapped_estimates"] == 2
+
+
+def test_interval_coverage():
+    """Truth 1-2 is 0.4 / 0.3 / 0.2 / 0.1 s in frames 0-3; worked by hand: frame 0 holds it (the smaller TTC's
+    row counts, whose interval is [0.35, 0.5]), frame 1's truth 0.3 comes before [0.32, 0.4], frame 2's 0.2
+    lies in [0.1, inf), frame 3 has a TTC but no interval (NaN low: not counted)."""
+    df = pd.DataFrame({"frame": [0, 0, 1, 2, 3], "a": [10, 20, 10, 10, 10], "b": [20, 10, 20, 20, 20],
+                       "ttc": [0.45, 0.6, 0.35, 0.2, 0.1], "ttc_low": [0.35, 0.0, 0.32, 0.1, NAN],
+                       "ttc_high": [0.5, 0.1, 0.4, INF, NAN]})
+    m = {(f, t): g for f in range(4) for t, g in ((10, 1), (20, 2))}
+    rep = ttc_errors(df, truth_table(), m)
+    p = pair(rep, 1, 2)
+    assert p["estimated"] == 4
+    assert p["interval_coverage"] == pytest.approx(2 / 3) and p["truth_before_interval"] == pytest.approx(1 / 3)
+    assert pair(rep, 3, 4)["interval_coverage"] is None          # never estimated
+    assert rep["interval_coverage"] == pytest.approx(2 / 3) and rep["truth_before_interval"] == pytest.approx(1 / 3)
+    # without interval columns there is nothing to cover
+    rep2 = ttc_errors(df[["frame", "a", "b", "ttc"]], truth_table(), m)
+    assert rep2["interval_coverage"] is None and pair(rep2, 1, 2)["interval_coverage"] is None
+    assert pair(rep2, 1, 2)["mean_abs_error"] == pytest.approx(p["mean_abs_error"])

@@ -23,8 +23,14 @@ Definitions (one truth pair A < B, truth column ``ttc`` by default, ``ttc_box`` 
 * errors e = estimate - truth (s) over the estimated frames: ``mean_abs_error`` mean |e|, ``mean_error``
   mean e (bias), ``std_error`` population standard deviation of e, ``mse`` mean e², ``max_abs_error``;
   ``None`` (JSON null) when the pair has no estimate;
+* ``interval_coverage``: over the estimated frames whose estimate carries a finite-lower interval
+  (``ttc_low``/``ttc_high`` columns; ``ttc_high`` may be inf), the fraction whose truth lies inside it (a
+  5-95 % interval should hold about 0.90); ``truth_before_interval``: the fraction whose truth comes before
+  ``ttc_low`` (the contact earlier than the interval says: the dangerous side); both ``None`` without interval
+  columns or such frames;
 * ``worst_mean_abs_error``: the largest ``mean_abs_error`` over the pairs (None when none has estimates);
-  ``total_missed``, ``total_frames``, ``total_estimated``: sums over the pairs;
+  ``total_missed``, ``total_frames``, ``total_estimated``: sums over the pairs; ``interval_coverage`` and
+  ``truth_before_interval`` at the top level: the same over every pair's frames;
 * ``false_alarms``: estimates (frame and pair, after merging duplicates) for pairs of truth vessels that
   never collide (by the chosen truth column), listed per pair in ``false_alarm_pairs`` ``[{"truth_a", "truth_b", "frames"}]``;
 * ``unmapped_estimates``: estimate rows where a track maps to no truth vessel in that frame (or both tracks
@@ -109,15 +115,19 @@ def _truth_pairs(truth: pd.DataFrame, column: str) -> pd.DataFrame:
 
 
 def _estimates(collisions: pd.DataFrame, mapping: Optional[pd.DataFrame]) -> tuple[pd.DataFrame, dict]:
-    """Collision rows mapped to truth ids: ``frame, truth_a, truth_b, est_ttc`` (smallest per key), and the
-    counts of unmapped and invalid rows."""
+    """Collision rows mapped to truth ids: ``frame, truth_a, truth_b, est_ttc, est_low, est_high`` (the row of
+    the smallest TTC per key; the interval NaN without ``ttc_low``/``ttc_high`` columns), and the counts of
+    unmapped and invalid rows."""
     require_columns(collisions, _NEEDED_COLLISION, "collisions")
     frame, ta, tb = _ints(collisions["frame"]), _ints(collisions["a"]), _ints(collisions["b"])
     ttc = _floats(collisions["ttc"])
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(ttc) & (ttc >= 0)
     counts = {"invalid_estimates": int((~valid).sum())}
-    df = pd.DataFrame({"frame": frame, "a": ta, "b": tb, "est_ttc": ttc})[valid]
+    nan = np.full(len(ttc), np.nan)
+    low = _floats(collisions["ttc_low"]) if "ttc_low" in collisions else nan
+    high = _floats(collisions["ttc_high"]) if "ttc_high" in collisions else nan
+    df = pd.DataFrame({"frame": frame, "a": ta, "b": tb, "est_ttc": ttc, "est_low": low, "est_high": high})[valid]
     if mapping is None:
         ga, gb = df["a"].to_numpy(), df["b"].to_numpy()
     else:
@@ -129,15 +139,17 @@ def _estimates(collisions: pd.DataFrame, mapping: Optional[pd.DataFrame]) -> tup
     mapped = (ga > 0) & (gb > 0) & (ga != gb) & (df["frame"].to_numpy() >= 0)
     counts["unmapped_estimates"] = int((~mapped).sum())
     est = pd.DataFrame({"frame": df["frame"].to_numpy()[mapped], "truth_a": np.minimum(ga, gb)[mapped],
-                        "truth_b": np.maximum(ga, gb)[mapped], "est_ttc": df["est_ttc"].to_numpy()[mapped]})
-    est = est.groupby(["frame", "truth_a", "truth_b"], as_index=False, sort=True)["est_ttc"].min()
+                        "truth_b": np.maximum(ga, gb)[mapped], "est_ttc": df["est_ttc"].to_numpy()[mapped],
+                        "est_low": df["est_low"].to_numpy()[mapped], "est_high": df["est_high"].to_numpy()[mapped]})
+    est = est.sort_values(["frame", "truth_a", "truth_b", "est_ttc"], kind="stable")
+    est = est.drop_duplicates(["frame", "truth_a", "truth_b"], keep="first").reset_index(drop=True)
     return est, counts
 
 
 def match_estimates(collisions: pd.DataFrame, truth: pd.DataFrame, mapping: MappingLike = None,
                     truth_column: str = "ttc") -> pd.DataFrame:
-    """One row per truth frame before contact: ``frame, time, truth_a, truth_b, truth_ttc, est_ttc`` with
-    ``est_ttc`` NaN where missed (see the module docstring for the rules).  Sorted by pair, then frame; the
+    """One row per truth frame before contact: ``frame, time, truth_a, truth_b, truth_ttc, est_ttc, est_low,
+    est_high`` with the estimate NaN where missed (see the module docstring for the rules).  Sorted by pair, then frame; the
     table behind both :func:`ttc_errors` and :func:`harborwatch.viz.plots.plot_ttc_vs_truth`."""
     rows = _truth_pairs(truth, truth_column)
     est, _ = _estimates(collisions, mapping_frame(mapping))
@@ -149,11 +161,27 @@ def _none_if_nan(x: float) -> Optional[float]:
     return None if not np.isfinite(x) else float(x)
 
 
-def _pair_stats(est: np.ndarray, tru: np.ndarray) -> dict:
+def _interval_counts(tru: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[int, int, int]:
+    """Frames with an interval (finite ``low``, ``high`` not NaN), those holding the truth, those whose truth
+    comes before ``low``."""
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(low) & ~np.isnan(high) & np.isfinite(tru)
+        inside = ok & (tru >= low) & (tru <= high)
+        before = ok & (tru < low)
+    return int(ok.sum()), int(inside.sum()), int(before.sum())
+
+
+def _ratio(k: int, n: int) -> Optional[float]:
+    return float(k / n) if n else None
+
+
+def _pair_stats(est: np.ndarray, tru: np.ndarray, low: np.ndarray, high: np.ndarray) -> dict:
     have = ~np.isnan(est)
     e = est[have] - tru[have]
     n = int(have.sum())
-    stats = {"frames": int(len(est)), "estimated": n, "missed": int(len(est) - n)}
+    m, inside, before = _interval_counts(tru[have], low[have], high[have])
+    stats = {"frames": int(len(est)), "estimated": n, "missed": int(len(est) - n),
+             "interval_coverage": _ratio(inside, m), "truth_before_interval": _ratio(before, m)}
     if n:
         stats.update(mean_abs_error=float(np.mean(np.abs(e))), mean_error=float(np.mean(e)),
                      std_error=float(np.std(e)), mse=float(np.mean(e * e)), max_abs_error=float(np.max(np.abs(e))))
@@ -174,7 +202,11 @@ def ttc_errors(collisions: pd.DataFrame, truth: pd.DataFrame, mapping: MappingLi
     pairs = []
     for (a, b), g in merged.groupby(["truth_a", "truth_b"], sort=True):
         pairs.append({"truth_a": int(a), "truth_b": int(b),
-                      **_pair_stats(g["est_ttc"].to_numpy(np.float64), g["truth_ttc"].to_numpy(np.float64))})
+                      **_pair_stats(*(g[c].to_numpy(np.float64) for c in ("est_ttc", "truth_ttc", "est_low",
+                                                                            "est_high")))})
+    have = ~np.isnan(merged["est_ttc"].to_numpy(np.float64))
+    m, inside, before = _interval_counts(*(merged[c].to_numpy(np.float64)[have]
+                                           for c in ("truth_ttc", "est_low", "est_high")))
     colliding = set(zip(rows["truth_a"].tolist(), rows["truth_b"].tolist()))
     keyed = est.merge(rows[["frame", "truth_a", "truth_b"]], on=["frame", "truth_a", "truth_b"], how="left",
                       indicator=True)
@@ -190,6 +222,8 @@ def ttc_errors(collisions: pd.DataFrame, truth: pd.DataFrame, mapping: MappingLi
         "total_missed": int(sum(p["missed"] for p in pairs)),
         "total_frames": int(sum(p["frames"] for p in pairs)),
         "total_estimated": int(sum(p["estimated"] for p in pairs)),
+        "interval_coverage": _ratio(inside, m),
+        "truth_before_interval": _ratio(before, m),
         "false_alarms": int(len(alarms)),
         "false_alarm_pairs": false_pairs,
         "extra_estimates": int(is_pair.sum()),

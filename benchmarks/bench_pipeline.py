@@ -59,7 +59,8 @@ def run(quick: bool = False) -> list[dict]:
 # at each seed (1280 x 720, 30 fps, 300 frames), runs the pipeline (truth-noise detector seed 0, tracker
 # min_score 0.5 as the CLI, no video) in several configurations, and prints per colliding pair the mean
 # |error| (mean over seeds, +- the within-run std of the error averaged over seeds) and missed/total frames,
-# against the true hull contact (``ttc``) and the true box contact (``ttc_box``).
+# against the true hull contact (``ttc``) and the true box contact (``ttc_box``), then how often the 5-95 %
+# interval held the true hull contact (estimates pooled over seeds).
 
 TABLE_CONFIGS = {
     "exact, boxes, no age rule": dict(method="exact", hulls=False, min_track_age_s=0.0),
@@ -72,7 +73,8 @@ TABLE_CONFIGS = {
 
 
 def ttc_table(seeds=(0, 1, 2, 3, 4), configs=None) -> dict:
-    """{config: {column: {pair: (mean_abs, mean_std, missed, frames)}}} over ``seeds`` (see above)."""
+    """{config: {column: {pair: (mean_abs, mean_std, missed, frames, held, with_interval)}}} over ``seeds``
+    (see above; ``held`` of ``with_interval`` estimates had the truth inside their 5-95 % interval)."""
     import numpy as np
 
     from harborwatch.eval import mot_metrics_dirs
@@ -95,8 +97,10 @@ def ttc_table(seeds=(0, 1, 2, 3, 4), configs=None) -> dict:
                                        truth_column=column)
                     for p in rep["pairs"]:
                         key = f"{p['truth_a']}-{p['truth_b']}"
+                        cov = p.get("interval_coverage")
                         acc.setdefault(name, {}).setdefault(column, {}).setdefault(key, []).append(
-                            (p["mean_abs_error"], p["std_error"], p["missed"], p["frames"]))
+                            (p["mean_abs_error"], p["std_error"], p["missed"], p["frames"],
+                             0.0 if cov is None else cov * p["estimated"], 0 if cov is None else p["estimated"]))
     table: dict = {}
     for name, cols in acc.items():
         for column, pairs in cols.items():
@@ -105,7 +109,8 @@ def ttc_table(seeds=(0, 1, 2, 3, 4), configs=None) -> dict:
                 s = [r[1] for r in rows if r[1] is not None]
                 table.setdefault(name, {}).setdefault(column, {})[key] = (
                     float(np.mean(m)) if m else None, float(np.mean(s)) if s else None,
-                    int(sum(r[2] for r in rows)), int(sum(r[3] for r in rows)))
+                    int(sum(r[2] for r in rows)), int(sum(r[3] for r in rows)),
+                    float(sum(r[4] for r in rows)), int(sum(r[5] for r in rows)))
     return table
 
 
@@ -117,9 +122,17 @@ def _print_table(table: dict) -> None:
         for name, cols in table.items():
             cells = []
             for p in pairs:
-                m, s, missed, n = cols[column][p]
+                m, s, missed, n = cols[column][p][:4]
                 cells.append(f"{m:.3f} +- {s:.3f} {missed:>4}/{n:<5}" if m is not None else f"- {missed}/{n}")
             print(f"{name:<28}" + "".join(f"{c:>26}" for c in cells))
+    pairs = sorted({k for cols in table.values() for k in cols.get("ttc", {})})
+    print("\nthe 5-95 % interval holds the true hull contact: share of the estimates")
+    print(f"{'configuration':<28}" + "".join(f"{p:>10}" for p in pairs) + f"{'all':>10}")
+    for name, cols in table.items():
+        rows = [cols["ttc"][p] for p in pairs]
+        cells = [f"{100 * r[4] / r[5]:.0f} %" if r[5] else "-" for r in rows]
+        held, n = sum(r[4] for r in rows), sum(r[5] for r in rows)
+        print(f"{name:<28}" + "".join(f"{c:>10}" for c in cells) + f"{(f'{100 * held / n:.0f} %' if n else '-'):>10}")
 
 
 if __name__ == "__main__":

@@ -68,6 +68,11 @@ def run(quick: bool = False) -> list[dict]:
         pairs = np.column_stack([np.arange(100), np.arange(100, 200)])
         rows.append(row("uncertainty 100 pairs", median_ms(lambda: ttc_interval(boxes, vel, cov, pairs=pairs),
                                                            repeat=repeat), 5.0, 100, "64 antithetic samples per pair"))
+        state = np.zeros((200, 4, 4))
+        state[:, :2, :2], state[:, 2:, 2:] = 2.0 * np.eye(2), cov
+        rows.append(row("uncertainty 100 pairs, centres too",
+                        median_ms(lambda: ttc_interval(boxes, vel, None, pairs=pairs, state_covariances=state),
+                                  repeat=repeat), 5.0, 100, "4-D samples: what the pipeline runs"))
     except ImportError as exc:
         rows.append(row("uncertainty 100 pairs", float("nan"), 5.0, 100, f"MISSING: {exc}"))
 

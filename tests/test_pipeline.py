@@ -109,6 +109,28 @@ def test_collisions_skip_tentative_and_non_finite_tracks():
     assert len(Pipeline(detector=None, ttc_on_coasting=False).collisions(t)) == 0
 
 
+def test_interval_takes_the_centres_uncertainty():
+    """Exact velocities, uncertain centres: the velocity covariance alone gives an interval of no width,
+    ``Tracks.state_covariances`` a 5-95 % interval about gap std / closing speed wide (2 x 1.645 x sqrt(2)
+    px / 40 px/s here)."""
+    boxes = np.array(_head_on(0))
+    vel = np.array([[20.0, 0.0], [-20.0, 0.0]])
+    sc = np.zeros((2, 4, 4))
+    sc[:, 0, 0] = sc[:, 1, 1] = 1.0
+    pipe = Pipeline(detector=None, interval_samples=256)
+    base = hw.Tracks(ids=[1, 2], boxes=boxes, velocities=vel, covariances=np.zeros((2, 2, 2)))
+    c0 = pipe.collisions(base)
+    assert c0.ttc_low[0] == pytest.approx(c0.ttc[0]) and c0.ttc_high[0] == pytest.approx(c0.ttc[0])
+    c = pipe.collisions(hw.Tracks(ids=[1, 2], boxes=boxes, velocities=vel, covariances=np.zeros((2, 2, 2)),
+                                  state_covariances=sc))
+    assert c.ttc[0] == pytest.approx(c0.ttc[0])
+    assert c.ttc_low[0] < c.ttc[0] < c.ttc_high[0]
+    assert c.ttc_high[0] - c.ttc_low[0] == pytest.approx(2 * 1.645 * np.sqrt(2) / 40, rel=0.15)
+    sc[1] = np.nan                                     # a damaged covariance counts as none, never an error
+    c = pipe.collisions(hw.Tracks(ids=[1, 2], boxes=boxes, velocities=vel, state_covariances=sc))
+    assert np.isfinite(c.ttc_low[0]) and np.isfinite(c.ttc_high[0])
+
+
 def test_no_detector_is_a_clear_error():
     with pytest.raises(NoDetectorError) as info:
         Pipeline().run(_frames([0.0]))

@@ -13,7 +13,9 @@ timings)``.  Per frame:
    Kalman prediction for at most the tracker's ``report_lost_s``, unless ``ttc_on_coasting=False``), all
    pairs at once: :func:`harborwatch.ttc.ttc_matrix` (``return_details=True``: first contact point),
    :func:`harborwatch.ttc.ttc_interval` (5th-95th percentile TTC and probability of contact from the
-   velocity covariances; it is the exact method on the boxes under sampling, whichever ``ttc_method``), and
+   tracks' centre and velocity covariances, ``Tracks.state_covariances``, or the velocity covariances alone
+   when a tracker gives no more; it is the exact method on the boxes under sampling, whichever
+   ``ttc_method``), and
    :func:`harborwatch.ttc.cpa` (TCPA s, DCPA px, or m with ``gsd``); pairs with ``ttc <= horizon_s`` are
    reported, ``a < b`` track ids.
 
@@ -25,7 +27,7 @@ matched mask, is laid onto the track's CURRENT pose (:func:`harborwatch.geometry
 hull's minimum-area box onto the track's box: translation, the turn of the box angle since the mask -- the
 smallest one modulo pi, so the mask's bow stays the bow; a box cannot tell bow from stern -- and a stretch to
 the track's smoothed length and beam).  ``ttc_low``/``ttc_high``/``probability`` stay those of the boxes
-under velocity sampling, moved later by the hulls' TTC minus the boxes' (at the mean velocities), so the
+under centre and velocity sampling, moved later by the hulls' TTC minus the boxes' (at the mean velocities), so the
 interval holds the hull TTC.  :class:`TruthNoiseDetector` gives hulls with ``hulls=True`` (boxes only by default).
 
 **Young tracks.**  A track's first moments after confirmation have a velocity estimated from a few frames,
@@ -477,6 +479,9 @@ class Pipeline:
         cov = None if tracks.covariances is None else tracks.covariances[idx]
         if cov is not None and not np.isfinite(cov).all():
             cov = np.where(np.isfinite(cov).all(axis=(1, 2))[:, None, None], cov, 0.0)
+        state_cov = None if tracks.state_covariances is None else tracks.state_covariances[idx]
+        if state_cov is not None and not np.isfinite(state_cov).all():
+            state_cov = np.where(np.isfinite(state_cov).all(axis=(1, 2))[:, None, None], state_cov, 0.0)
         vel_ttc = vel
         if self.ttc_method == "corner":
             still = stationary_mask(vel, cov, self.stationary_speed_px_s, self.stationary_sigmas)
@@ -503,7 +508,7 @@ class Pipeline:
             return Collisions.empty(self.ttc_method)
         pairs_local = np.stack([ii, jj], axis=1)
         low, high, prob = ttc_interval(boxes, vel_ttc, cov, pairs=pairs_local, horizon_s=self.horizon_s,
-                                       n_samples=self.interval_samples)
+                                       n_samples=self.interval_samples, state_covariances=state_cov)
         if shapes is not None:  # the boxes' interval moved by the hulls' lag behind the boxes at the mean velocity
             box_ttc = ttc_matrix(boxes, vel_ttc, method="exact", horizon_s=self.horizon_s)  # only on frames with hits
             lag = t - box_ttc[ii, jj]

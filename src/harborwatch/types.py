@@ -135,7 +135,9 @@ class Tracks:
     box centre (in the stabilised frame when camera motion is compensated); ``covariances`` (N, 2, 2) px²/s²,
     the covariance of each velocity; ``classes`` (N,); ``status`` (N,) strings from :data:`TRACK_STATUS`;
     ``headings`` (N,) radians of the direction of motion (bow), NaN when unknown; ``scores`` (N,) the
-    matched detection's score (NaN when coasting); ``hulls`` N convex polygons (px) of the last matched mask.
+    matched detection's score (NaN when coasting); ``hulls`` N convex polygons (px) of the last matched mask;
+    ``state_covariances`` (N, 4, 4) the covariance of ``(cx, cy, vx, vy)`` (px², px²/s, px²/s²: the centre's
+    uncertainty, the velocity's, and their correlation), whose lower-right block is ``covariances``.
     """
 
     ids: np.ndarray
@@ -147,6 +149,7 @@ class Tracks:
     headings: Optional[np.ndarray] = None
     scores: Optional[np.ndarray] = None
     hulls: Optional[Sequence[np.ndarray]] = None
+    state_covariances: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         self.ids = _as_array(self.ids, np.int64, (), "ids")
@@ -154,6 +157,8 @@ class Tracks:
         self.velocities = _as_array(self.velocities, np.float64, (2,), "velocities")
         if self.covariances is not None:
             self.covariances = _as_array(self.covariances, np.float64, (2, 2), "covariances")
+        if self.state_covariances is not None:
+            self.state_covariances = _as_array(self.state_covariances, np.float64, (4, 4), "state_covariances")
         if self.classes is not None:
             self.classes = _as_array(self.classes, np.int64, (), "classes")
         if self.status is not None:
@@ -177,8 +182,8 @@ class Collisions:
     """Pairs of tracks on a collision course in one frame.
 
     ``pairs`` (M, 2) track ids ``(a, b)`` with ``a < b``; ``ttc`` (M,) seconds to first contact of the hulls
-    (0 when touching now); ``ttc_low``/``ttc_high`` (M,) the 5th-95th percentile interval from the velocity
-    uncertainty (NaN when unknown); ``tcpa`` (M,) s and ``dcpa`` (M,) px (or m when a ground sample distance is
+    (0 when touching now); ``ttc_low``/``ttc_high`` (M,) the 5th-95th percentile interval from the centre and
+    velocity uncertainty (NaN when unknown); ``tcpa`` (M,) s and ``dcpa`` (M,) px (or m when a ground sample distance is
     known) of the centres' closest point of approach; ``contact`` (M, 2) the predicted first contact point in
     px; ``method`` the TTC method's name; ``probability`` (M,) probability of contact within the horizon.
     """

@@ -150,6 +150,26 @@ def test_output_fields_shapes_units():
     assert o.classes.tolist() == [2, 3] or o.classes[moving] == 2
     assert np.all(np.linalg.eigvalsh(o.covariances) > 0)
     assert set(o.status) == {"confirmed"}
+    # centre and velocity together: symmetric, positive definite, the velocity block is ``covariances``
+    sc = o.state_covariances
+    assert sc.shape == (2, 4, 4) and np.allclose(sc, sc.transpose(0, 2, 1))
+    assert np.all(np.linalg.eigvalsh(sc) > 0)
+    np.testing.assert_array_equal(sc[:, 2:, 2:], o.covariances)
+    assert np.all(sc[:, 0, 0] > 0) and np.all(sc[:, 0, 2] > 0)     # a centre error comes with a velocity error
+
+
+def test_state_covariances_follow_the_camera_transform():
+    """In a reference frame at twice the image's scale (image = 0.5 x reference), centres, velocities and
+    their covariances all shrink with the map: stds by 0.5, variances by 0.25."""
+    trk = Tracker(n_init=1)
+    for k in range(20):
+        o = trk.update(det([[100 + 2.0 * k, 50, 80, 20, 0.1]]), k / 10)
+    trk._ref_from_cur = np.diag([2.0, 2.0, 1.0])
+    o2 = trk._output()
+    np.testing.assert_allclose(o2.state_covariances, 0.25 * o.state_covariances, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(o2.velocities, 0.5 * o.velocities, rtol=1e-9)
+    np.testing.assert_array_equal(o2.state_covariances[:, 2:, 2:], o2.covariances)
+    assert trk.update(None, 2.0).state_covariances.shape[1:] == (4, 4)
 
 
 def test_params_object_and_overrides():

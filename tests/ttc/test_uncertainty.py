@@ -92,3 +92,64 @@ def test_bad_input_and_shapes():
     assert np.isfinite(r).all() and r[1, 1] == 0
     z = standard_samples(63, seed=3)
     assert len(z) == 64 and np.allclose(z[:32], -z[32:])
+
+
+# ------------------------------------------------------------------ position uncertainty (state covariances)
+
+def _state_cov(pos_var: float, vel_cov: np.ndarray, n: int) -> np.ndarray:
+    s = np.zeros((n, 4, 4))
+    s[:, 0, 0] = s[:, 1, 1] = pos_var
+    s[:, 2:, 2:] = vel_cov
+    return s
+
+
+def test_position_uncertainty_alone_gives_gap_over_closing_speed():
+    """Head-on, 100 px of gap closing at 20 px/s (TTC 5 s), exact velocities, each centre 1 px std along the
+    line: the gap's std is sqrt(2) px, so the TTC's is sqrt(2) / 20 s and the 5-95 % interval 2 x 1.645 times
+    that wide (up to the 256 samples' quantile error)."""
+    boxes = np.array([[0, 0, 40, 10, 0], [140, 0, 40, 10, 0]], float)
+    vel = np.array([[10.0, 0], [-10.0, 0]])
+    s = _state_cov(1.0, np.zeros((2, 2)), 2)
+    lo, hi, p = ttc_interval(boxes, vel, None, pairs=[[0, 1]], n_samples=256, state_covariances=s)
+    assert lo[0] < 5.0 < hi[0] and p[0] == 1.0
+    assert hi[0] - lo[0] == pytest.approx(2 * 1.645 * np.sqrt(2) / 20, rel=0.15)
+    lo0, hi0, _ = ttc_interval(boxes, vel, np.zeros((2, 2, 2)), pairs=[[0, 1]])   # velocities alone: no width
+    assert lo0[0] == hi0[0] == pytest.approx(5.0)
+
+
+def test_state_interval_is_calibrated_against_draws_from_its_covariance():
+    """Truth drawn from the covariance the interval is given (centres and velocities, correlated): about 90 %
+    of the true TTCs fall inside the 5-95 % interval, and about 5 % below it."""
+    boxes = np.array([[0, 0, 40, 10, 0], [160, 30, 30, 8, 2.0]], float)
+    vel = np.array([[8.0, 0.0], [-10.0, -2.5]])
+    a = np.array([[4.0, 0.5, 0.6, 0.0], [0.5, 3.0, 0.0, 0.4], [0.6, 0.0, 0.25, 0.02], [0.0, 0.4, 0.02, 0.2]])
+    s = np.stack([a, 0.5 * a])
+    lo, hi, _ = ttc_interval(boxes, vel, None, pairs=[[0, 1]], n_samples=512, state_covariances=s)
+    assert np.isfinite(lo[0]) and np.isfinite(hi[0])
+    rng = np.random.default_rng(5)
+    m = 4000
+    xa, xb = rng.multivariate_normal(np.zeros(4), s[0], m), rng.multivariate_normal(np.zeros(4), s[1], m)
+    ba, bb = np.repeat(boxes[:1], m, 0), np.repeat(boxes[1:], m, 0)
+    ba[:, :2] += xa[:, :2]
+    bb[:, :2] += xb[:, :2]
+    t = ttc_pairs(ba, bb, vel[0] + xa[:, 2:], vel[1] + xb[:, 2:], 60.0)
+    inside = np.mean((t >= lo[0]) & (t <= hi[0]))
+    assert inside == pytest.approx(0.90, abs=0.03)
+    assert np.mean(t < lo[0]) == pytest.approx(0.05, abs=0.02)
+
+
+def test_state_covariances_shape_and_bad_rows():
+    boxes, vel = _scene()
+    s = _state_cov(1.0, np.eye(2), 4)
+    with pytest.raises(ValueError, match="state_covariances"):
+        ttc_interval(boxes, vel, None, state_covariances=s[:, :2, :2])
+    s[3, 0, 0] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lo, hi, p = ttc_interval(boxes, vel, None, pairs=[[0, 3], [0, 1]], state_covariances=s)
+    assert np.isnan([lo[0], hi[0], p[0]]).all() and np.isfinite(lo[1])
+    # a zero position block with the same velocity block: the velocities-only interval, up to the samples
+    v_only = ttc_interval(boxes, vel, np.tile(0.02 * np.eye(2), (4, 1, 1)), pairs=[[0, 1]], n_samples=2000)
+    s0 = _state_cov(0.0, 0.02 * np.eye(2), 4)
+    with_s = ttc_interval(boxes, vel, None, pairs=[[0, 1]], n_samples=2000, state_covariances=s0)
+    np.testing.assert_allclose(np.concatenate(with_s), np.concatenate(v_only), rtol=0.02)

@@ -59,7 +59,8 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
 Output (:class:`harborwatch.Tracks`): confirmed tracks matched now (status ``"confirmed"``), confirmed tracks
 coasting for at most ``report_lost_s`` seconds (``"lost"``), and tentative ones if ``report_tentative``;
 boxes in the current image's px; ``velocities`` (px/s) and their ``covariances`` (px^2/s^2) relative to the
-stabilised scene, expressed in the current image's axes; ``headings`` the direction of the velocity
+stabilised scene, expressed in the current image's axes, and ``state_covariances`` of the centre and velocity
+together (4 x 4, for the TTC interval); ``headings`` the direction of the velocity
 (``atan2(vy, vx)``, radians, image y down) or NaN while the speed is below ``heading_min_speed`` px/s or below
 ``heading_sigmas`` standard deviations of its own uncertainty.
 """
@@ -84,6 +85,8 @@ from .motion import CameraMotion, CMCParams, jacobian, transform_boxes
 _HALF_PI = np.pi / 2
 #: The border's last stage (``Tracker._associate_inside``) takes tracks missed at most this many updates.
 INSIDE_MAX_MISSES = 2
+#: State indices of the centre and its velocity: ``cx, cy, vx, vy``.
+_CENTRE_VEL = np.array([0, 1, 5, 6])
 
 
 @dataclass(frozen=True)
@@ -582,16 +585,22 @@ class Tracker:
         return det.boxes[~on_static]
 
     # ---------------------------------------------------------------- output
-    def _state_in_image(self, means: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Boxes (N, 5) in current image px, velocities (N, 2) px/s and their covariances (N, 2, 2)."""
+    def _state_in_image(self, means: np.ndarray, covs: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Boxes (N, 5) in current image px, velocities (N, 2) px/s, their covariances (N, 2, 2) and the
+        covariances of ``(cx, cy, vx, vy)`` (N, 4, 4), both mapped by the camera transform's local linear
+        map at each centre."""
+        sc = covs[:, _CENTRE_VEL[:, None], _CENTRE_VEL]             # (N, 4, 4) in the reference frame
         if np.array_equal(self._ref_from_cur, np.eye(3)):      # no camera motion known: ref = image
-            return means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy()
+            return means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(), sc
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
         J = jacobian(cur_from_ref, means[:, :2])                 # (N, 2, 2) local map ref -> image
         boxes = transform_boxes(means[:, :5], cur_from_ref)
         vel = np.einsum("nij,nj->ni", J, means[:, 5:7])
-        cv = J @ covs[:, 5:7, 5:7] @ J.transpose(0, 2, 1)
-        return boxes, vel, cv
+        T = np.zeros((len(J), 4, 4))
+        T[:, :2, :2] = T[:, 2:, 2:] = J
+        sc = T @ sc @ T.transpose(0, 2, 1)
+        return boxes, vel, sc[:, 2:, 2:].copy(), sc
 
     def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:
         p = self.params
@@ -613,15 +622,16 @@ class Tracker:
         if len(idx) == 0:
             return Tracks(ids=np.zeros(0, np.int64), boxes=np.zeros((0, 5)), velocities=np.zeros((0, 2)),
                           covariances=np.zeros((0, 2, 2)), classes=np.zeros(0, np.int64),
-                          status=np.zeros(0, object), headings=np.zeros(0), scores=np.zeros(0), hulls=[])
-        boxes, vel, cv = self._state_in_image(self.means[idx], self.covs[idx])
+                          status=np.zeros(0, object), headings=np.zeros(0), scores=np.zeros(0), hulls=[],
+                          state_covariances=np.zeros((0, 4, 4)))
+        boxes, vel, cv, sc = self._state_in_image(self.means[idx], self.covs[idx])
         status = np.full(len(idx), "confirmed", dtype=object)
         status[self.misses[idx] > 0] = "lost"
         status[~self.confirmed[idx]] = "tentative"
         return Tracks(ids=self.ids[idx].copy(), boxes=boxes, velocities=vel, covariances=cv,
                       classes=self.class_votes[idx].argmax(axis=1), status=status,
                       headings=self._headings(vel, cv), scores=self.last_score[idx].copy(),
-                      hulls=[self.hulls[i] for i in idx])
+                      hulls=[self.hulls[i] for i in idx], state_covariances=sc)
 
     def _record_history(self) -> None:
         if not self.params.offline:

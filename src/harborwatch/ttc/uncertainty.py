@@ -1,16 +1,26 @@
-"""TTC interval and probability of contact from the tracker's velocity covariances.
+"""TTC interval and probability of contact from the tracker's covariances.
 
-Only the relative velocity ``w = v_j - v_i`` matters for the exact TTC of two translating boxes, and with
-independent track errors its covariance is ``C_i + C_j``.  Each pair is evaluated at the same fixed set of
-``n_samples`` standard-normal points (antithetic: z and -z, drawn once from ``seed``), mapped through the
-symmetric square root of the pair's covariance: ``w_s = w + sqrt(C) z_s``.  The exact TTC of every sample of
-every pair is one vectorised separating-axis call (``n_pairs x n_samples`` rows).  From the samples:
+The exact TTC of two translating boxes depends on their relative position ``r = c_j - c_i`` and relative
+velocity ``w = v_j - v_i``; with independent track errors the covariance of ``(r, w)`` is ``S_i + S_j``,
+the sum of the tracks' centre-and-velocity covariances (``state_covariances``, 4 x 4), or of their velocity
+covariances alone (``velocity_covariances``, 2 x 2: the positions are then taken as exact).  Each pair is
+evaluated at the same fixed set of ``n_samples`` standard-normal points (antithetic: z and -z, drawn once
+from ``seed``), mapped through the symmetric square root of the pair's covariance: ``(r_s, w_s) = (r, w) +
+sqrt(S) z_s``.  The exact TTC of every sample of every pair is one vectorised separating-axis call
+(``n_pairs x n_samples`` rows).  From the samples:
 
 * ``low``/``high``: the 5th and 95th percentiles (nearest rank, so ``inf`` samples are handled exactly:
   ``high = inf`` when more than 5 % of the samples never touch within the horizon);
 * ``probability``: the fraction of samples with contact within ``horizon_s``.
 
 So a warning can say "9.4 s (8.8-10.1), p = 0.97".  Deterministic for a given seed.
+
+Why the positions count: near contact the TTC is the gap over the closing speed, so a centre error of
+sigma px is an error of sigma / closing speed seconds whatever the velocity's accuracy; with velocity
+uncertainty alone the interval narrows to nothing as the contact nears.  On all-vs-all seeds 0-4 (exact method on
+truth-noise hulls, tracks >= 0.5 s old; ``python benchmarks/bench_pipeline.py --ttc-table``) the 5-95 %
+interval held the true contact in 54 % of the estimates from the velocities alone, and in 84 % with the
+centres' uncertainty too.
 """
 
 from __future__ import annotations
@@ -24,24 +34,24 @@ __all__ = ["ttc_interval", "sqrtm_psd", "standard_samples"]
 _SAMPLE_CACHE: dict[tuple[int, int], np.ndarray] = {}
 
 
-def standard_samples(n_samples: int, seed: int = 0) -> np.ndarray:
-    """Fixed antithetic standard-normal points (n_samples, 2) (n_samples rounded up to even).
+def standard_samples(n_samples: int, seed: int = 0, dim: int = 2) -> np.ndarray:
+    """Fixed antithetic standard-normal points (n_samples, dim) (n_samples rounded up to even).
 
     >>> z = standard_samples(64); z.shape, bool(np.allclose(z.mean(axis=0), 0))
     ((64, 2), True)
     """
-    key = (int(n_samples), int(seed))
+    key = (int(n_samples), int(seed), int(dim))
     z = _SAMPLE_CACHE.get(key)
     if z is None:
         half = max(1, (int(n_samples) + 1) // 2)
-        g = np.random.default_rng(seed).standard_normal((half, 2))
+        g = np.random.default_rng(seed).standard_normal((half, int(dim)))
         z = np.concatenate([g, -g], axis=0)
         _SAMPLE_CACHE[key] = z
     return z
 
 
 def sqrtm_psd(cov: np.ndarray) -> np.ndarray:
-    """Symmetric square root of 2 x 2 covariances (..., 2, 2); negative eigenvalues clipped to 0, non-finite -> NaN.
+    """Symmetric square root of covariances (..., k, k); negative eigenvalues clipped to 0, non-finite -> NaN.
 
     >>> sqrtm_psd(np.diag([4.0, 9.0])).tolist()
     [[2.0, 0.0], [0.0, 3.0]]
@@ -64,11 +74,13 @@ def _nearest_rank(sorted_t: np.ndarray, q: float) -> np.ndarray:
 
 def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s: float = 60.0,
                  n_samples: int = 64, seed: int = 0, quantiles: tuple[float, float] = (0.05, 0.95),
-                 touch_tol_px: float = TOUCH_TOL_PX):
-    """TTC percentiles and probability of contact within the horizon under velocity uncertainty.
+                 touch_tol_px: float = TOUCH_TOL_PX, state_covariances=None):
+    """TTC percentiles and probability of contact within the horizon under position and velocity uncertainty.
 
     ``boxes`` (N, 5) px/rad, ``velocities`` (N, 2) px/s, ``velocity_covariances`` (N, 2, 2) px²/s² (None:
-    all zero); ``pairs`` (M, 2) vessel indices, or None for all pairs; ``horizon_s`` s (> 0; contacts later
+    all zero); ``state_covariances`` (N, 4, 4) the covariance of ``(cx, cy, vx, vy)`` (px, px/s), used
+    instead of ``velocity_covariances`` when given, so that the centres are uncertain too (the tracker's
+    ``Tracks.state_covariances``); ``pairs`` (M, 2) vessel indices, or None for all pairs; ``horizon_s`` s (> 0; contacts later
     count as no contact); ``n_samples`` per pair (antithetic, fixed).  Returns ``(low, high, probability)``:
     (M,) arrays for given pairs, (N, N) symmetric matrices otherwise (diagonal inf, inf, 0).  Pairs with a
     non-finite box, velocity or covariance give ``(NaN, NaN, NaN)``.  A zero covariance gives the exact TTC
@@ -84,9 +96,15 @@ def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s:
     n = len(b)
     if len(v) != n:
         raise ValueError(f"ttc_interval: {n} boxes but {len(v)} velocities")
-    cov = np.zeros((n, 2, 2)) if velocity_covariances is None else np.asarray(velocity_covariances, np.float64)
-    if cov.shape != (n, 2, 2):
-        raise ValueError(f"velocity_covariances must have shape ({n}, 2, 2), got {cov.shape}")
+    if state_covariances is not None:
+        cov = np.asarray(state_covariances, np.float64)
+        if cov.shape != (n, 4, 4):
+            raise ValueError(f"state_covariances must have shape ({n}, 4, 4), got {cov.shape}")
+    else:
+        cov = np.zeros((n, 2, 2)) if velocity_covariances is None else np.asarray(velocity_covariances, np.float64)
+        if cov.shape != (n, 2, 2):
+            raise ValueError(f"velocity_covariances must have shape ({n}, 2, 2), got {cov.shape}")
+    dim = cov.shape[1]
     as_matrix = pairs is None
     if as_matrix:
         i, j = np.triu_indices(n, 1)
@@ -94,17 +112,20 @@ def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s:
         pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         i, j = pr[:, 0], pr[:, 1]
     m = len(i)
-    z = standard_samples(n_samples, seed)
-    s = len(z)
+    z = standard_samples(n_samples, seed, dim)
     if m:
         with np.errstate(invalid="ignore", over="ignore"):
-            root = sqrtm_psd(cov[i] + cov[j])  # (M, 2, 2)
+            root = sqrtm_psd(cov[i] + cov[j])  # (M, dim, dim)
             w = v[j] - v[i]
-            ws = w[:, None, :] + z[None] @ np.swapaxes(root, 1, 2)  # (M, S, 2)
-            # The pair's axes and geometry are shared by its samples; only the axis speeds differ.
+            x = z[None] @ np.swapaxes(root, 1, 2)  # (M, S, dim): (r, w) offsets, or w offsets alone
+            ws = w[:, None, :] + x[..., -2:]  # (M, S, 2)
+            # The pair's axes and box sizes are shared by its samples; the axis speeds differ, and with
+            # position uncertainty the centre offsets on the axes too.
             axes, delta, radius = box_pair_axes(b[i], b[j], touch_tol_px)
-            speed = ws @ np.swapaxes(axes, 1, 2)  # (M, S, 4)
-            t_enter, t_leave, _ = _intervals(delta[:, None, :], speed, radius[:, None, :],
+            axes_t = np.swapaxes(axes, 1, 2)  # (M, 2, 4)
+            speed = ws @ axes_t  # (M, S, 4)
+            delta_s = delta[:, None, :] + (x[..., :2] @ axes_t if dim == 4 else 0.0)
+            t_enter, t_leave, _ = _intervals(delta_s, speed, radius[:, None, :],
                                              np.hypot(ws[..., 0], ws[..., 1]))
             t = _first_contact(t_enter, t_leave, horizon_s)
             t.sort(axis=1)

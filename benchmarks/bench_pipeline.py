@@ -97,10 +97,10 @@ def ttc_table(seeds=(0, 1, 2, 3, 4), configs=None) -> dict:
                                        truth_column=column)
                     for p in rep["pairs"]:
                         key = f"{p['truth_a']}-{p['truth_b']}"
-                        cov = p.get("interval_coverage")
+                        cov, k = p.get("interval_coverage"), p.get("interval_frames") or 0
                         acc.setdefault(name, {}).setdefault(column, {}).setdefault(key, []).append(
                             (p["mean_abs_error"], p["std_error"], p["missed"], p["frames"],
-                             0.0 if cov is None else cov * p["estimated"], 0 if cov is None else p["estimated"]))
+                             0.0 if cov is None else cov * k, k if cov is not None else 0))
     table: dict = {}
     for name, cols in acc.items():
         for column, pairs in cols.items():

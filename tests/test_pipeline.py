@@ -126,9 +126,15 @@ def test_interval_takes_the_centres_uncertainty():
     assert c.ttc[0] == pytest.approx(c0.ttc[0])
     assert c.ttc_low[0] < c.ttc[0] < c.ttc_high[0]
     assert c.ttc_high[0] - c.ttc_low[0] == pytest.approx(2 * 1.645 * np.sqrt(2) / 40, rel=0.15)
-    sc[1] = np.nan                                     # a damaged covariance counts as none, never an error
-    c = pipe.collisions(hw.Tracks(ids=[1, 2], boxes=boxes, velocities=vel, state_covariances=sc))
-    assert np.isfinite(c.ttc_low[0]) and np.isfinite(c.ttc_high[0])
+    sc[1] = np.nan      # a damaged row keeps its velocity covariance and an exact centre, never an error
+    vcov = np.stack([np.zeros((2, 2)), 0.04 * np.eye(2)])
+    c = pipe.collisions(hw.Tracks(ids=[1, 2], boxes=boxes, velocities=vel, covariances=vcov, state_covariances=sc))
+    want = sc.copy()
+    want[1] = 0.0
+    want[1, 2:, 2:] = vcov[1]
+    c2 = pipe.collisions(hw.Tracks(ids=[1, 2], boxes=boxes, velocities=vel, covariances=vcov, state_covariances=want))
+    np.testing.assert_array_equal([c.ttc_low, c.ttc_high], [c2.ttc_low, c2.ttc_high])
+    assert c.ttc_high[0] - c.ttc_low[0] > 2 * 1.645 * 1.0 / 40   # wider than the other centre's 1 px alone
 
 
 def test_no_detector_is_a_clear_error():

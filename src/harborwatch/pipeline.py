@@ -38,9 +38,11 @@ is at most that many times the TTC; optionally (``max_interval_ratio``, default 
 whose interval is wider than ``max_interval_ratio`` times the TTC (or unbounded: contact below 95 %) is held
 back too.  :attr:`Pipeline.young_suppressed` counts the pair-frames held back.  Measured on all-vs-all seeds
 0-4 (exact, truth-noise hulls; ``python benchmarks/bench_pipeline.py --ttc-table``): the worst pair's mean
-|error| against the true hull contact 0.50 s without the rule, 0.35 s with 0.5 s, for 14-15 more missed
-frames per pair (each track's first half second; 385 instead of 152 of 3449 frames); ``young_interval_ratio=1``
-gives back 42 of them at the same worst error.
+|error| against the true hull contact 0.361 s without the rule, 0.229 s with 0.5 s (2026-12-21), for 14-15
+more missed frames per pair (each track's first half second).  Measured with an earlier tracker (0.50 / 0.35
+s then: 385 instead of 152 of 3449 frames missed), ``young_interval_ratio=1`` gave back 42 of them at the same
+worst error; the intervals have been wider since they sample the centres too (2026-12-21), so that ratio
+would now give back fewer (not re-measured).
 
 **Stationary vessels and the corner method.**  ``corner`` takes a vessel's direction from its velocity, so a
 moored vessel's noisy near-zero velocity would turn its box at random.  For ``corner`` a track whose speed is
@@ -479,9 +481,13 @@ class Pipeline:
         cov = None if tracks.covariances is None else tracks.covariances[idx]
         if cov is not None and not np.isfinite(cov).all():
             cov = np.where(np.isfinite(cov).all(axis=(1, 2))[:, None, None], cov, 0.0)
-        state_cov = None if tracks.state_covariances is None else tracks.state_covariances[idx]
+        state_cov = None if tracks.state_covariances is None else tracks.state_covariances[idx].copy()
         if state_cov is not None and not np.isfinite(state_cov).all():
-            state_cov = np.where(np.isfinite(state_cov).all(axis=(1, 2))[:, None, None], state_cov, 0.0)
+            # a damaged row keeps what is known: its velocity covariance (or none), exact centre
+            bad = ~np.isfinite(state_cov).all(axis=(1, 2))
+            state_cov[bad] = 0.0
+            if cov is not None:
+                state_cov[bad, 2:, 2:] = cov[bad]
         vel_ttc = vel
         if self.ttc_method == "corner":
             still = stationary_mask(vel, cov, self.stationary_speed_px_s, self.stationary_sigmas)

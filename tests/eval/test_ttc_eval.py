@@ -167,7 +167,7 @@ def test_interval_coverage():
     m = {(f, t): g for f in range(4) for t, g in ((10, 1), (20, 2))}
     rep = ttc_errors(df, truth_table(), m)
     p = pair(rep, 1, 2)
-    assert p["estimated"] == 4
+    assert p["estimated"] == 4 and p["interval_frames"] == 3
     assert p["interval_coverage"] == pytest.approx(2 / 3) and p["truth_before_interval"] == pytest.approx(1 / 3)
     assert pair(rep, 3, 4)["interval_coverage"] is None          # never estimated
     assert rep["interval_coverage"] == pytest.approx(2 / 3) and rep["truth_before_interval"] == pytest.approx(1 / 3)
@@ -175,3 +175,7 @@ def test_interval_coverage():
     rep2 = ttc_errors(df[["frame", "a", "b", "ttc"]], truth_table(), m)
     assert rep2["interval_coverage"] is None and pair(rep2, 1, 2)["interval_coverage"] is None
     assert pair(rep2, 1, 2)["mean_abs_error"] == pytest.approx(p["mean_abs_error"])
+    # an infinite low end (under 5 % of the samples touch) is an interval whose truth comes before it
+    df.loc[4, ["ttc_low", "ttc_high"]] = [INF, INF]
+    p3 = pair(ttc_errors(df, truth_table(), m), 1, 2)
+    assert p3["interval_frames"] == 4 and p3["truth_before_interval"] == pytest.approx(2 / 4)

@@ -47,6 +47,16 @@ def test_rts_reduces_velocity_error_vs_truth(kalman, ratio):
     print(f"median velocity error online {np.median(err_on):.3f} px/s, smoothed {np.median(err_off):.3f} px/s")
     assert np.median(err_off) < ratio * np.median(err_on), (np.median(err_off), np.median(err_on))
     assert np.mean(err_off) < np.mean(err_on)
+    # the smoothed joint covariance (no camera motion here: the smoothed state's own blocks): symmetric,
+    # positive definite, and
+    # smoothing is no less certain than filtering (the last state, which both share, excepted)
+    s = smoothed[next(iter(online))]
+    sc = s["state_covariances"]
+    assert sc.shape == (len(s["time"]), 4, 4) and np.allclose(sc, sc.transpose(0, 2, 1))
+    assert np.all(np.linalg.eigvalsh(sc) > 0)
+    np.testing.assert_allclose(sc, s["covs"][:, [0, 1, 5, 6]][:, :, [0, 1, 5, 6]])
+    filt = np.asarray(trk.history[next(iter(online))]["cov"])[:, [0, 1, 5, 6]][:, :, [0, 1, 5, 6]]
+    assert np.all(np.trace(sc[:-1], axis1=1, axis2=2) <= np.trace(filt[:-1], axis1=1, axis2=2) + 1e-9)
 
 
 def test_rts_on_a_single_state_and_shapes():

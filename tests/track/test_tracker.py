@@ -154,21 +154,30 @@ def test_output_fields_shapes_units():
     sc = o.state_covariances
     assert sc.shape == (2, 4, 4) and np.allclose(sc, sc.transpose(0, 2, 1))
     assert np.all(np.linalg.eigvalsh(sc) > 0)
-    np.testing.assert_array_equal(sc[:, 2:, 2:], o.covariances)
+    rows = trk.covs[:, [0, 1, 5, 6]][:, :, [0, 1, 5, 6]]            # no camera motion: the filter's own blocks
+    order = [int(np.flatnonzero(trk.ids == i)[0]) for i in o.ids]
+    np.testing.assert_array_equal(sc, rows[order])
     assert np.all(sc[:, 0, 0] > 0) and np.all(sc[:, 0, 2] > 0)     # a centre error comes with a velocity error
 
 
 def test_state_covariances_follow_the_camera_transform():
-    """In a reference frame at twice the image's scale (image = 0.5 x reference), centres, velocities and
-    their covariances all shrink with the map: stds by 0.5, variances by 0.25."""
+    """With the image an anisotropic, rotated, sheared copy of the reference frame (an affine map A: image <-
+    reference), centres, velocities and their joint covariance map by A's linear part L: v -> L v,
+    S -> blockdiag(L, L) S blockdiag(L, L)^T (not L^T, not one block only)."""
     trk = Tracker(n_init=1)
     for k in range(20):
-        o = trk.update(det([[100 + 2.0 * k, 50, 80, 20, 0.1]]), k / 10)
-    trk._ref_from_cur = np.diag([2.0, 2.0, 1.0])
+        o = trk.update(det([[100 + 2.0 * k, 50 + 0.5 * k, 80, 20, 0.1]]), k / 10)
+    c, s = np.cos(0.4), np.sin(0.4)
+    L = np.array([[c, -s], [s, c]]) @ np.array([[1.3, 0.2], [0.0, 0.7]])
+    A = np.eye(3)
+    A[:2, :2], A[:2, 2] = L, [15.0, -4.0]
+    trk._ref_from_cur = np.linalg.inv(A)
     o2 = trk._output()
-    np.testing.assert_allclose(o2.state_covariances, 0.25 * o.state_covariances, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(o2.velocities, 0.5 * o.velocities, rtol=1e-9)
-    np.testing.assert_array_equal(o2.state_covariances[:, 2:, 2:], o2.covariances)
+    T = np.zeros((4, 4))
+    T[:2, :2] = T[2:, 2:] = L
+    np.testing.assert_allclose(o2.state_covariances[0], T @ o.state_covariances[0] @ T.T, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(o2.velocities[0], L @ o.velocities[0], rtol=1e-9)
+    np.testing.assert_allclose(o2.covariances[0], L @ o.covariances[0] @ L.T, rtol=1e-9, atol=1e-12)
     assert trk.update(None, 2.0).state_covariances.shape[1:] == (4, 4)
 
 

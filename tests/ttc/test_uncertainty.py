@@ -124,10 +124,10 @@ def test_state_interval_is_calibrated_against_draws_from_its_covariance():
     vel = np.array([[8.0, 0.0], [-10.0, -2.5]])
     a = np.array([[4.0, 0.5, 0.6, 0.0], [0.5, 3.0, 0.0, 0.4], [0.6, 0.0, 0.25, 0.02], [0.0, 0.4, 0.02, 0.2]])
     s = np.stack([a, 0.5 * a])
-    lo, hi, _ = ttc_interval(boxes, vel, None, pairs=[[0, 1]], n_samples=512, state_covariances=s)
+    lo, hi, _ = ttc_interval(boxes, vel, None, pairs=[[0, 1]], n_samples=4000, state_covariances=s)
     assert np.isfinite(lo[0]) and np.isfinite(hi[0])
     rng = np.random.default_rng(5)
-    m = 4000
+    m = 20000
     xa, xb = rng.multivariate_normal(np.zeros(4), s[0], m), rng.multivariate_normal(np.zeros(4), s[1], m)
     ba, bb = np.repeat(boxes[:1], m, 0), np.repeat(boxes[1:], m, 0)
     ba[:, :2] += xa[:, :2]

@@ -23,14 +23,14 @@ Definitions (one truth pair A < B, truth column ``ttc`` by default, ``ttc_box`` 
 * errors e = estimate - truth (s) over the estimated frames: ``mean_abs_error`` mean |e|, ``mean_error``
   mean e (bias), ``std_error`` population standard deviation of e, ``mse`` mean e², ``max_abs_error``;
   ``None`` (JSON null) when the pair has no estimate;
-* ``interval_coverage``: over the estimated frames whose estimate carries a finite-lower interval
-  (``ttc_low``/``ttc_high`` columns; ``ttc_high`` may be inf), the fraction whose truth lies inside it (a
-  5-95 % interval should hold about 0.90); ``truth_before_interval``: the fraction whose truth comes before
-  ``ttc_low`` (the contact earlier than the interval says: the dangerous side); both ``None`` without interval
-  columns or such frames;
+* ``interval_frames``: the estimated frames whose estimate carries an interval (``ttc_low``/``ttc_high``
+  columns, not NaN; either end may be inf); ``interval_coverage``: the fraction of them whose truth lies
+  inside it (a 5-95 % interval should hold about 0.90); ``truth_before_interval``: the fraction whose truth
+  comes before ``ttc_low`` (the contact earlier than the interval says: the dangerous side, an infinite
+  ``ttc_low`` included); both ``None`` without interval columns or such frames;
 * ``worst_mean_abs_error``: the largest ``mean_abs_error`` over the pairs (None when none has estimates);
-  ``total_missed``, ``total_frames``, ``total_estimated``: sums over the pairs; ``interval_coverage`` and
-  ``truth_before_interval`` at the top level: the same over every pair's frames;
+  ``total_missed``, ``total_frames``, ``total_estimated``: sums over the pairs; ``interval_frames``,
+  ``interval_coverage`` and ``truth_before_interval`` at the top level: the same over every pair's frames;
 * ``false_alarms``: estimates (frame and pair, after merging duplicates) for pairs of truth vessels that
   never collide (by the chosen truth column), listed per pair in ``false_alarm_pairs`` ``[{"truth_a", "truth_b", "frames"}]``;
 * ``unmapped_estimates``: estimate rows where a track maps to no truth vessel in that frame (or both tracks
@@ -162,10 +162,10 @@ def _none_if_nan(x: float) -> Optional[float]:
 
 
 def _interval_counts(tru: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[int, int, int]:
-    """Frames with an interval (finite ``low``, ``high`` not NaN), those holding the truth, those whose truth
-    comes before ``low``."""
+    """Frames with an interval (``low`` and ``high`` not NaN; ``low`` may be inf: fewer than 5 % of the samples
+    touch), those holding the truth, those whose truth comes before ``low``."""
     with np.errstate(invalid="ignore"):
-        ok = np.isfinite(low) & ~np.isnan(high) & np.isfinite(tru)
+        ok = ~np.isnan(low) & ~np.isnan(high) & np.isfinite(tru)
         inside = ok & (tru >= low) & (tru <= high)
         before = ok & (tru < low)
     return int(ok.sum()), int(inside.sum()), int(before.sum())
@@ -180,7 +180,7 @@ def _pair_stats(est: np.ndarray, tru: np.ndarray, low: np.ndarray, high: np.ndar
     e = est[have] - tru[have]
     n = int(have.sum())
     m, inside, before = _interval_counts(tru[have], low[have], high[have])
-    stats = {"frames": int(len(est)), "estimated": n, "missed": int(len(est) - n),
+    stats = {"frames": int(len(est)), "estimated": n, "missed": int(len(est) - n), "interval_frames": m,
              "interval_coverage": _ratio(inside, m), "truth_before_interval": _ratio(before, m)}
     if n:
         stats.update(mean_abs_error=float(np.mean(np.abs(e))), mean_error=float(np.mean(e)),
@@ -222,6 +222,7 @@ def ttc_errors(collisions: pd.DataFrame, truth: pd.DataFrame, mapping: MappingLi
         "total_missed": int(sum(p["missed"] for p in pairs)),
         "total_frames": int(sum(p["frames"] for p in pairs)),
         "total_estimated": int(sum(p["estimated"] for p in pairs)),
+        "interval_frames": m,
         "interval_coverage": _ratio(inside, m),
         "truth_before_interval": _ratio(before, m),
         "false_alarms": int(len(alarms)),

@@ -17,8 +17,10 @@ Noise model (:class:`KalmanParams`), tied to the box size like Deep SORT's, but 
   detector's jitter and the camera-motion compensation's frame-to-frame error over a few seconds, and the
   per-track adaptive scale (:func:`adapt_noise_scale`, up to 100x) opens it up when a vessel manoeuvres.
   History, on the simulator's Table 1 scenes (seed 0; ``python -m harborwatch.eval.table1``, constant-velocity
-  vessels, tracks >= 1 s old), median speed / heading error: static-1 2.14 % / 1.36 deg with 0.005
-  length/s^2 + 1 px/s^2, 0.68 % / 0.54 deg with 0.001 + 0.1; with 0.002 + 0.2 in between (0.81 % / 0.70 deg).
+  vessels, tracks >= 1 s old), median speed / heading error on static-1, each with the code of its day:
+  2.14 % / 1.36 deg with 0.005 length/s^2 + 1 px/s^2, 0.68 % / 0.54 deg with 0.001 + 0.1 (0.002 + 0.2 in
+  between: 0.81 % / 0.70 deg); with the camera-motion compensation of 2026-12-21, 0.69 % / 0.32 deg with
+  0.001 + 0.1 and 0.50 % / 0.22 deg with the default.
   The halving to 0.0005 + 0.05 was chosen on held-out scenes (the four presets at seeds 1 and 2, truth-noise
   detections; mean over the 8 scenes): constant-velocity medians 2.49 % / 0.90 deg -> 2.31 % / 0.64 deg,
   all moving vessels 2.52 % / 1.01 deg -> 2.35 % / 0.86 deg, their 90th-percentile heading error 2.81 ->

@@ -31,7 +31,7 @@ from .exact import TOUCH_TOL_PX, _first_contact, _intervals, box_pair_axes
 
 __all__ = ["ttc_interval", "sqrtm_psd", "standard_samples"]
 
-_SAMPLE_CACHE: dict[tuple[int, int], np.ndarray] = {}
+_SAMPLE_CACHE: dict[tuple[int, int, int], np.ndarray] = {}
 
 
 def standard_samples(n_samples: int, seed: int = 0, dim: int = 2) -> np.ndarray:
@@ -78,7 +78,7 @@ def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s:
     """TTC percentiles and probability of contact within the horizon under position and velocity uncertainty.
 
     ``boxes`` (N, 5) px/rad, ``velocities`` (N, 2) px/s, ``velocity_covariances`` (N, 2, 2) px²/s² (None:
-    all zero); ``state_covariances`` (N, 4, 4) the covariance of ``(cx, cy, vx, vy)`` (px, px/s), used
+    all zero); ``state_covariances`` (N, 4, 4) the covariance of ``(cx, cy, vx, vy)`` (px², px²/s, px²/s²), used
     instead of ``velocity_covariances`` when given, so that the centres are uncertain too (the tracker's
     ``Tracks.state_covariances``); ``pairs`` (M, 2) vessel indices, or None for all pairs; ``horizon_s`` s (> 0; contacts later
     count as no contact); ``n_samples`` per pair (antithetic, fixed).  Returns ``(low, high, probability)``:

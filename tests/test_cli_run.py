@@ -89,7 +89,7 @@ def test_ttc_and_mot_against_truth(mode, run_dir, run_boxes, scenario, cli):
     assert {(p["truth_a"], p["truth_b"]) for p in report["ttc"]["pairs"]} == COLLIDING
     assert (run_dir / "ttc_vs_truth.png").stat().st_size > 10_000
     assert "in 5-95 %" in out and "held the true TTC" in out
-    if mode == "hulls":   # the intervals sample centres and velocities: 0.77 / 0.08 here (velocities alone: 0.52 / 0.19)
+    if mode == "hulls":   # intervals sampling centres and velocities: 0.77 / 0.08 here (velocities alone: 0.52 / 0.19)
         assert report["ttc"]["interval_coverage"] > 0.7 and report["ttc"]["truth_before_interval"] < 0.12
 
     mapping = mot_metrics_dirs(run_dir, scenario).mapping

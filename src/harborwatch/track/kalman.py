@@ -60,6 +60,8 @@ CHI2_95_5 = float(chi2.ppf(0.95, NDIM))
 CHI2_95_2 = float(chi2.ppf(0.95, 2))
 
 _HALF_PI = np.pi / 2
+#: State indices of the box centre and its velocity, ``cx, cy, vcx, vcy`` (the TTC interval's 4 x 4 block).
+CENTRE_VELOCITY = np.array([0, 1, 5, 6])
 #: A ``std_scale`` for a measured component that carries no information (its std becomes ~1000x the model's).
 UNMEASURED = 1e3
 
@@ -332,6 +334,6 @@ def _fix_long_side(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.nd
     return mean, cov
 
 
-__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "wrap_angle", "measurement_std", "initiate",
+__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "CENTRE_VELOCITY", "wrap_angle", "measurement_std", "initiate",
            "process_noise", "transition", "predict", "project", "align", "gating_distance", "update",
            "position_nis", "adapt_noise_scale"]

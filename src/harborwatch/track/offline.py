@@ -70,16 +70,13 @@ def rts_smooth(times: np.ndarray, means: np.ndarray, covs: np.ndarray,
     return sm, sc
 
 
-#: State indices of the centre and its velocity: ``cx, cy, vx, vy``.
-_CENTRE_VEL = np.array([0, 1, 5, 6])
-
-
 def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()) -> dict[str, np.ndarray]:
     """Smooth one recorded track history (a value of ``Tracker.history``).
 
     Returns ``time`` ``(K,)`` s, ``boxes`` ``(K, 5)`` px in each frame's image, ``velocities`` ``(K, 2)`` px/s
     (relative to the stabilised scene, in each frame's image axes), ``covariances`` ``(K, 2, 2)`` px^2/s^2,
-    ``state_covariances`` ``(K, 4, 4)`` of ``(cx, cy, vx, vy)`` (as ``Tracks.state_covariances``), ``matched`` ``(K,)`` bool (frames where a detection was assigned), and ``means``/``covs`` in the
+    ``state_covariances`` ``(K, 4, 4)`` of ``(cx, cy, vx, vy)`` (as ``Tracks.state_covariances``), ``matched``
+    ``(K,)`` bool (frames where a detection was assigned), and ``means``/``covs`` in the
     stabilised reference frame.
     """
     t = np.asarray(history["time"], dtype=np.float64)
@@ -95,7 +92,7 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
         boxes[i] = transform_boxes(m[i, :5], A)[0]
         vel[i] = L @ m[i, 5:7]
         T[:2, :2] = T[2:, 2:] = L
-        scov[i] = T @ c[i][_CENTRE_VEL[:, None], _CENTRE_VEL] @ T.T
+        scov[i] = T @ c[i][kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY] @ T.T
     return {"time": t, "boxes": boxes, "velocities": vel, "covariances": scov[:, 2:, 2:].copy(),
             "state_covariances": scov,
             "matched": np.asarray(history.get("matched", np.ones(len(t), bool)), dtype=bool),

@@ -85,8 +85,6 @@ from .motion import CameraMotion, CMCParams, jacobian, transform_boxes
 _HALF_PI = np.pi / 2
 #: The border's last stage (``Tracker._associate_inside``) takes tracks missed at most this many updates.
 INSIDE_MAX_MISSES = 2
-#: State indices of the centre and its velocity: ``cx, cy, vx, vy``.
-_CENTRE_VEL = np.array([0, 1, 5, 6])
 
 
 @dataclass(frozen=True)
@@ -590,7 +588,7 @@ class Tracker:
         """Boxes (N, 5) in current image px, velocities (N, 2) px/s, their covariances (N, 2, 2) and the
         covariances of ``(cx, cy, vx, vy)`` (N, 4, 4), both mapped by the camera transform's local linear
         map at each centre."""
-        sc = covs[:, _CENTRE_VEL[:, None], _CENTRE_VEL]             # (N, 4, 4) in the reference frame
+        sc = covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY]   # (N, 4, 4) in the reference frame
         if np.array_equal(self._ref_from_cur, np.eye(3)):      # no camera motion known: ref = image
             return means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(), sc
         cur_from_ref = np.linalg.inv(self._ref_from_cur)

@@ -78,10 +78,10 @@ def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s:
     """TTC percentiles and probability of contact within the horizon under position and velocity uncertainty.
 
     ``boxes`` (N, 5) px/rad, ``velocities`` (N, 2) px/s, ``velocity_covariances`` (N, 2, 2) px²/s² (None:
-    all zero); ``state_covariances`` (N, 4, 4) the covariance of ``(cx, cy, vx, vy)`` (px², px²/s, px²/s²), used
-    instead of ``velocity_covariances`` when given, so that the centres are uncertain too (the tracker's
-    ``Tracks.state_covariances``); ``pairs`` (M, 2) vessel indices, or None for all pairs; ``horizon_s`` s (> 0; contacts later
-    count as no contact); ``n_samples`` per pair (antithetic, fixed).  Returns ``(low, high, probability)``:
+    all zero); ``state_covariances`` (N, 4, 4) the covariance of ``(cx, cy, vx, vy)`` (px², px²/s, px²/s²),
+    used instead of ``velocity_covariances`` when given, so that the centres are uncertain too (the tracker's
+    ``Tracks.state_covariances``); ``pairs`` (M, 2) vessel indices, or None for all pairs; ``horizon_s`` s (> 0;
+    contacts later count as no contact); ``n_samples`` per pair (antithetic, fixed).  Returns ``(low, high, probability)``:
     (M,) arrays for given pairs, (N, N) symmetric matrices otherwise (diagonal inf, inf, 0).  Pairs with a
     non-finite box, velocity or covariance give ``(NaN, NaN, NaN)``.  A zero covariance gives the exact TTC
     as both ends and probability 0 or 1.

@@ -39,10 +39,9 @@ whose interval is wider than ``max_interval_ratio`` times the TTC (or unbounded:
 back too.  :attr:`Pipeline.young_suppressed` counts the pair-frames held back.  Measured on all-vs-all seeds
 0-4 (exact, truth-noise hulls; ``python benchmarks/bench_pipeline.py --ttc-table``): the worst pair's mean
 |error| against the true hull contact 0.361 s without the rule, 0.229 s with 0.5 s (2026-12-21), for 14-15
-more missed frames per pair (each track's first half second).  Measured with an earlier tracker (0.50 / 0.35
-s then: 385 instead of 152 of 3449 frames missed), ``young_interval_ratio=1`` gave back 42 of them at the same
-worst error; the intervals have been wider since they sample the centres too (2026-12-21), so that ratio
-would now give back fewer (not re-measured).
+more missed frames per pair (each track's first half second: 385 of 3449 frames missed); with
+``young_interval_ratio=1`` 356, at the same worst error (a scratch run of the same pipeline; with an earlier
+tracker, whose intervals sampled only the velocities and were narrower, it gave back 42 frames instead of 29).
 
 **Stationary vessels and the corner method.**  ``corner`` takes a vessel's direction from its velocity, so a
 moored vessel's noisy near-zero velocity would turn its box at random.  For ``corner`` a track whose speed is

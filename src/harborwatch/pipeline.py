@@ -477,16 +477,11 @@ class Pipeline:
             return Collisions.empty(self.ttc_method)
         boxes = tracks.boxes[idx]
         vel = tracks.velocities[idx].copy()
-        cov = None if tracks.covariances is None else tracks.covariances[idx]
-        if cov is not None and not np.isfinite(cov).all():
-            cov = np.where(np.isfinite(cov).all(axis=(1, 2))[:, None, None], cov, 0.0)
-        state_cov = None if tracks.state_covariances is None else tracks.state_covariances[idx].copy()
-        if state_cov is not None and not np.isfinite(state_cov).all():
-            # a damaged row keeps what is known: its velocity covariance (or none), exact centre
-            bad = ~np.isfinite(state_cov).all(axis=(1, 2))
-            state_cov[bad] = 0.0
-            if cov is not None:
-                state_cov[bad, 2:, 2:] = cov[bad]
+        cov, bad = _finite_rows(tracks.covariances, idx)
+        state_cov, bad_state = _finite_rows(tracks.state_covariances, idx)
+        if state_cov is not None and cov is not None:
+            # a damaged 4 x 4 keeps what is known: its velocity covariance, an exact centre
+            state_cov[bad_state, 2:, 2:] = cov[bad_state]
         vel_ttc = vel
         if self.ttc_method == "corner":
             still = stationary_mask(vel, cov, self.stationary_speed_px_s, self.stationary_sigmas)
@@ -538,6 +533,17 @@ class Pipeline:
         return Collisions(pairs=pairs[order], ttc=t[order], ttc_low=low[order], ttc_high=high[order],
                           tcpa=tcpa[order], dcpa=d[order], contact=res.contact[ii, jj][order],
                           method=self.ttc_method, probability=prob[order])
+
+
+def _finite_rows(covs: Optional[np.ndarray], idx: np.ndarray) -> tuple[Optional[np.ndarray], np.ndarray]:
+    """Rows ``idx`` of per-track covariances (or None), those with a non-finite entry set to 0 (no
+    uncertainty known), and which rows those were."""
+    if covs is None:
+        return None, np.zeros(len(idx), bool)
+    c = np.array(covs[idx], dtype=np.float64)
+    bad = ~np.isfinite(c).all(axis=tuple(range(1, c.ndim)))
+    c[bad] = 0.0
+    return c, bad
 
 
 # ---------------------------------------------------------------------------------------------- run folder

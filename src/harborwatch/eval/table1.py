@@ -145,6 +145,16 @@ def _detections_rows(k: int, t: float, d) -> list[tuple]:
     return [(k, t, CLASSES[int(d.classes[i])], *map(float, d.boxes[i]), float(d.scores[i])) for i in range(len(d))]
 
 
+def detector_tracker_params(det_fn: Any) -> dict:
+    """The tracker settings that go with a detector: a learned model's calibrated ones
+    (:func:`calibrated_tracker_params`), or for the simulated truth-noise detections (``det_fn`` None)
+    :data:`harborwatch.track.noise.TRACKER_PARAMS` (whole truth boxes: no completion of boxes cut by the
+    border)."""
+    from harborwatch.track.noise import TRACKER_PARAMS
+
+    return {**({} if det_fn is not None else TRACKER_PARAMS), **calibrated_tracker_params(det_fn)}
+
+
 def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = True, min_score: float | None = None,
                    tracker_params: dict | None = None, noise_seed: int | None = None, detector: str = "noise",
                    model: Any = None, progress: bool = False, detections_csv: Path | None = None
@@ -169,7 +179,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     from harborwatch.io.tables import read_csv_checked
     from harborwatch.sim import build_scenario
     from harborwatch.track import Tracker
-    from harborwatch.track.noise import TRACKER_PARAMS, NoiseModel, detections_from_truth
+    from harborwatch.track.noise import NoiseModel, detections_from_truth
     from harborwatch.types import CLASSES
 
     min_score = resolve_min_score(detector, min_score)
@@ -194,8 +204,8 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         dets = detections_from_truth(truth, seed=noise_seed, model=NoiseModel(), occluders=occluders,
                                      image_size=(int(meta["width"]), int(meta["height"])), frames=frames)
         images = _video_frames(video) if cmc else iter(lambda: None, 0)
-    params = {"min_score": min_score, "camera_motion": cmc, **({} if det_fn is not None else TRACKER_PARAMS),
-              **calibrated_tracker_params(det_fn), **(tracker_params or {})}
+    params = {"min_score": min_score, "camera_motion": cmc, **detector_tracker_params(det_fn),
+              **(tracker_params or {})}
     trk = Tracker(**params)
     rows: list[tuple] = []
     det_rows: list[tuple] = []
@@ -365,10 +375,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         min_score = _own_threshold(det_fn)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    from harborwatch.track.noise import TRACKER_PARAMS
-
-    tparams = {**({} if det_fn is not None else TRACKER_PARAMS), **calibrated_tracker_params(det_fn),
-               **({} if n_init is None else {"n_init": int(n_init)})}
+    tparams = {**detector_tracker_params(det_fn), **({} if n_init is None else {"n_init": int(n_init)})}
     settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
                 "tracker": tracker_label(tparams),

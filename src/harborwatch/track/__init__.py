@@ -2,8 +2,8 @@
 
 ``Tracker(**params).update(detections, time_s, image_bgr=None, image_size=None) -> Tracks``; see :mod:`.tracker`.
 Submodules: :mod:`.kalman` (constant-velocity filter on boxes), :mod:`.assign` (costs, gating, cascade,
-Hungarian), :mod:`.motion` (camera-motion compensation), :mod:`.offline` (RTS smoother), :mod:`.border` (boxes cut by the image border), :mod:`.noise`
-(truth-to-detections simulator).  The appearance descriptor (``AppearanceEncoder``) is imported lazily, so
+Hungarian), :mod:`.motion` (camera-motion compensation), :mod:`.offline` (RTS smoother), :mod:`.border`
+(boxes cut by the image border), :mod:`.noise` (truth-to-detections simulator).  The appearance descriptor (``AppearanceEncoder``) is imported lazily, so
 ``import harborwatch.track`` never loads onnxruntime.
 """
 

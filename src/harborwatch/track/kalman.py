@@ -334,6 +334,6 @@ def _fix_long_side(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.nd
     return mean, cov
 
 
-__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "CENTRE_VELOCITY", "wrap_angle", "measurement_std", "initiate",
-           "process_noise", "transition", "predict", "project", "align", "gating_distance", "update",
+__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "CENTRE_VELOCITY", "wrap_angle",
+           "measurement_std", "initiate", "process_noise", "transition", "predict", "project", "align", "gating_distance", "update",
            "position_nis", "adapt_noise_scale"]

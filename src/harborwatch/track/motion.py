@@ -266,6 +266,23 @@ def transform_boxes(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     return out
 
 
+def states_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Kalman states (:mod:`.kalman`: means ``(N, 10)``, covariances ``(N, 10, 10)``, in a reference frame)
+    seen through ``H`` (image <- reference): boxes ``(N, 5)`` (:func:`transform_boxes`), centre velocities
+    ``(N, 2)``, their covariances ``(N, 2, 2)`` and the covariances of ``(cx, cy, vx, vy)`` ``(N, 4, 4)``, the
+    velocities and covariances mapped by ``H``'s local linear map at each centre."""
+    from .kalman import CENTRE_VELOCITY
+
+    sc = covs[:, CENTRE_VELOCITY[:, None], CENTRE_VELOCITY]
+    J = jacobian(H, means[:, :2])
+    T = np.zeros((len(J), 4, 4))
+    T[:, :2, :2] = T[:, 2:, 2:] = J
+    sc = T @ sc @ T.transpose(0, 2, 1)
+    return (transform_boxes(means[:, :5], H), np.einsum("nij,nj->ni", J, means[:, 5:7]), sc[:, 2:, 2:].copy(),
+            sc)
+
+
 def tilt_rectifier(width: int, height: int, fov_deg: float, pitch: float, roll: float) -> np.ndarray:
     """3 x 3: px of a camera tilted by ``pitch``, ``roll`` (rad) -> px of the nadir camera at the same place.
 
@@ -974,5 +991,5 @@ class CameraMotion:
 
 
 __all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "fit_tilt", "jacobian", "linear_part", "prefilter",
-           "similarity_lsq", "similarity_wls", "structure_tensors", "thin_bright_mask",
+           "similarity_lsq", "similarity_wls", "states_in_image", "structure_tensors", "thin_bright_mask",
            "tilt_rectifier", "transform_boxes", "wide_blur"]

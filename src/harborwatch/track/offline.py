@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from . import kalman as kf
-from .motion import jacobian, transform_boxes
+from .motion import states_in_image
 
 _SWAP = np.arange(10)
 _SWAP[[2, 3, 7, 8]] = [3, 2, 8, 7]
@@ -82,19 +82,12 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
     t = np.asarray(history["time"], dtype=np.float64)
     m, c = rts_smooth(t, np.asarray(history["mean"]), np.asarray(history["cov"]), params)
     cur_from_ref = history.get("cur_from_ref")
-    boxes = np.empty((len(t), 5))
-    vel = np.empty((len(t), 2))
-    scov = np.empty((len(t), 4, 4))
-    T = np.zeros((4, 4))
-    for i in range(len(t)):
-        A = np.eye(3) if cur_from_ref is None else np.asarray(cur_from_ref[i])
-        L = jacobian(A, m[i, :2])[0]
-        boxes[i] = transform_boxes(m[i, :5], A)[0]
-        vel[i] = L @ m[i, 5:7]
-        T[:2, :2] = T[2:, 2:] = L
-        scov[i] = T @ c[i][kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY] @ T.T
-    return {"time": t, "boxes": boxes, "velocities": vel, "covariances": scov[:, 2:, 2:].copy(),
-            "state_covariances": scov,
+    if cur_from_ref is None:
+        boxes, vel, vcov, scov = states_in_image(m, c, np.eye(3))
+    else:   # each frame through its own camera transform
+        boxes, vel, vcov, scov = (np.concatenate(a) for a in zip(*(
+            states_in_image(m[i:i + 1], c[i:i + 1], np.asarray(cur_from_ref[i])) for i in range(len(t)))))
+    return {"time": t, "boxes": boxes, "velocities": vel, "covariances": vcov, "state_covariances": scov,
             "matched": np.asarray(history.get("matched", np.ones(len(t), bool)), dtype=bool),
             "means": m, "covs": c}
 

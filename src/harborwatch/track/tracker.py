@@ -80,7 +80,7 @@ from . import border
 from . import kalman as kf
 from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching,
                      overlap_candidates)
-from .motion import CameraMotion, CMCParams, jacobian, transform_boxes
+from .motion import CameraMotion, CMCParams, jacobian, states_in_image, transform_boxes
 
 _HALF_PI = np.pi / 2
 #: The border's last stage (``Tracker._associate_inside``) takes tracks missed at most this many updates.
@@ -588,17 +588,10 @@ class Tracker:
         """Boxes (N, 5) in current image px, velocities (N, 2) px/s, their covariances (N, 2, 2) and the
         covariances of ``(cx, cy, vx, vy)`` (N, 4, 4), both mapped by the camera transform's local linear
         map at each centre."""
-        sc = covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY]   # (N, 4, 4) in the reference frame
         if np.array_equal(self._ref_from_cur, np.eye(3)):      # no camera motion known: ref = image
-            return means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(), sc
-        cur_from_ref = np.linalg.inv(self._ref_from_cur)
-        J = jacobian(cur_from_ref, means[:, :2])                 # (N, 2, 2) local map ref -> image
-        boxes = transform_boxes(means[:, :5], cur_from_ref)
-        vel = np.einsum("nij,nj->ni", J, means[:, 5:7])
-        T = np.zeros((len(J), 4, 4))
-        T[:, :2, :2] = T[:, 2:, 2:] = J
-        sc = T @ sc @ T.transpose(0, 2, 1)
-        return boxes, vel, sc[:, 2:, 2:].copy(), sc
+            return (means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(),
+                    covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY])
+        return states_in_image(means, covs, np.linalg.inv(self._ref_from_cur))
 
     def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:
         p = self.params

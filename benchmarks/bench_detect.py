@@ -1,6 +1,7 @@
 """Learned vessel detector speed per 1280 x 720 frame (ONNX Runtime, 2 threads; OpenVINO beside it when installed).
 
-Rows: the network alone (letterbox + ONNX Runtime), instance extraction on its output, and the whole
+Rows: the network alone (letterbox + ONNX Runtime), instance extraction on its output, the box-aspect filter
+(``vessel_shaped``, 50 boxes), and the whole
 ``Detector`` call (network + instances + full-resolution masks + boxes + NMS) on a simulated harbor frame,
 letterboxed and, when the model's calibration asks for it, tiled at its input scale.
 Target: real time at 30 fps would be 33 ms per frame for the whole pipeline; the detector's share ~ 20 ms.
@@ -11,6 +12,7 @@ from __future__ import annotations
 from harness import median_ms, row
 
 from harborwatch.detect import Detector, extract_instances
+from harborwatch.detect.infer import vessel_shaped
 
 
 def _frame():
@@ -32,6 +34,7 @@ def run(quick: bool) -> list[dict]:
                      note="components + nearest-seed growth, model scale"),
                  row("Detector letterboxed, 1280x720 frame", median_ms(lambda: det(img), repeat=repeat, number=1),
                      target=20.0, n=n, note=f"{n} vessels found; network + instances + masks + boxes + NMS")]
+    rows.insert(2, aspect_row(repeat))
     for backend in ("openvino", "openvino-bf16"):
         rows += backend_rows(img, probs, repeat, backend)
     if not quick:
@@ -64,3 +67,18 @@ def backend_rows(img, probs_ref, repeat: int, backend: str) -> list[dict]:
                         median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
                         note=f"{len(ys) * len(xs)} network runs; {nc} vessels found"))
     return rows
+
+
+def aspect_row(repeat: int, n: int = 50) -> dict:
+    """The box-aspect filter on ``n`` boxes of a 1280 x 720 frame, a third of them squat and a few of those on
+    the border (the border check runs on the squat ones only)."""
+    import numpy as np
+
+    rng = np.random.default_rng(7)
+    boxes = np.column_stack([rng.uniform(0, 1280, n), rng.uniform(0, 720, n), rng.uniform(12, 120, n),
+                             np.zeros(n), rng.uniform(-np.pi / 2, np.pi / 2, n)])
+    boxes[:, 3] = boxes[:, 2] / np.where(np.arange(n) % 3 == 0, rng.uniform(1.0, 1.9, n), rng.uniform(2.6, 7.0, n))
+    kept = int(vessel_shaped(boxes, 2.0, (1280, 720)).sum())
+    return row(f"box-aspect filter, {n} boxes", median_ms(lambda: vessel_shaped(boxes, 2.0, (1280, 720)),
+                                                          repeat=repeat, number=200),
+               n=n, note=f"vessel_shaped at min_aspect 2 (the shipped calibration's); {kept} kept")

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from harborwatch.detect import Detector
-from harborwatch.detect.infer import scale_boxes
+from harborwatch.detect.infer import scale_boxes, vessel_shaped
 
 
 def test_scale_boxes_keeps_centres_and_convention():
@@ -40,11 +40,11 @@ def test_detector_applies_the_calibration_after_nms():
 
     image = render_samples([("static-2", HELDOUT_SEED0 + 90_004, {})], frames_per_scene=1, seed=3,
                            progress=False, full=True)[0][0]
-    calibrated = Detector(scale=None)
+    calibrated = Detector(scale=None, min_aspect=1.0)          # the box calibration alone (no aspect filter)
     cal = calibrated.calibration                                                      # the shipped file's own
     assert (calibrated.box_scale, calibrated.box_margin) == (cal["box_scale"], cal.get("box_margin", (0.0, 0.0)))
     assert (calibrated.box_scale, calibrated.box_margin) != ((1.0, 1.0), (0.0, 0.0))
-    raw, cal = Detector(box_scale=(1.0, 1.0), scale=None)(image), calibrated(image)
+    raw, cal = Detector(box_scale=(1.0, 1.0), scale=None, min_aspect=1.0)(image), calibrated(image)
     assert len(raw) == len(cal) > 0
     assert np.array_equal(raw.scores, cal.scores) and np.array_equal(raw.classes, cal.classes)
     assert all(np.array_equal(a, b) for a, b in zip(raw.masks, cal.masks))
@@ -52,5 +52,37 @@ def test_detector_applies_the_calibration_after_nms():
     assert np.allclose(cal.boxes, expect)
     with pytest.raises(ValueError, match="box_scale"):
         Detector(box_scale=(1.0, 0.0))
-    margin = Detector(box_scale=(1.0, 1.0), box_margin=(3.0, 4.0), scale=None)(image)
+    margin = Detector(box_scale=(1.0, 1.0), box_margin=(3.0, 4.0), scale=None, min_aspect=1.0)(image)
     assert np.allclose(margin.boxes, scale_boxes(raw.boxes, None, (1.0, 1.0), (3.0, 4.0))[0])
+
+
+def test_vessel_shaped_keeps_long_boxes_and_those_the_border_cut():
+    size = (200, 100)
+    boxes = np.array([[100.0, 50, 30, 10, 0.4],     # 3 x its beam
+                      [100.0, 50, 20, 10, 1.0],     # exactly 2 x
+                      [100.0, 50, 19, 10, 1.0],     # just under
+                      [100.0, 50, 14, 12, 0.0],     # squat, in the middle
+                      [6.5, 50, 14, 12, 0.0],       # squat, its left end on the border (cut): kept
+                      [195.0, 95, 8, 7, 0.3],       # squat, in the bottom-right corner: kept
+                      [30.0, 50, 14, 12, 0.0],      # squat, near but not on the border
+                      [np.nan, 50, 30, 10, 0.0]])
+    assert vessel_shaped(boxes, 2.0, size).tolist() == [True, True, False, False, True, True, False, False]
+    assert vessel_shaped(boxes, 1.0, size)[:7].all()                      # 1: every box passes
+    assert vessel_shaped(np.zeros((0, 5)), 2.0, size).shape == (0,)
+
+
+def test_detector_min_aspect_drops_squat_boxes_after_the_calibration():
+    from harborwatch.detect.data import HELDOUT_SEED0, render_samples
+
+    image = render_samples([("static-2", HELDOUT_SEED0 + 90_004, {})], frames_per_scene=1, seed=3,
+                           progress=False, full=True)[0][0]
+    base = Detector(scale=None, min_aspect=1.0, score_threshold=0.3)(image)
+    assert len(base) > 2
+    aspect = base.boxes[:, 2] / base.boxes[:, 3]
+    cut = np.array([vessel_shaped(b[None], 99.0, image.shape[1::-1])[0] for b in base.boxes])
+    limit = float(np.median(aspect))                  # a limit that must drop some and keep some
+    filtered = Detector(scale=None, min_aspect=limit, score_threshold=0.3)(image)
+    keep = (aspect >= limit) | cut
+    assert 0 < len(filtered) == int(keep.sum()) < len(base)
+    assert np.allclose(filtered.boxes, base.boxes[keep]) and np.array_equal(filtered.scores, base.scores[keep])
+    assert len(filtered.masks) == len(filtered.hulls) == len(filtered)

@@ -19,7 +19,8 @@ from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_K
     ('{"min_area": -3}', "min_area"), ('{"min_area": "big"}', "min_area"),
     ('{"box_scale_tiled": [1, 1], "scale": 0}', "scale"), ('{"box_scale_tiled": [1, 1], "scale": "full"}', "scale"),
     ('{"scale": 1.0}', "box_scale_tiled"), ('{"box_margin": [1.0, -2]}', "box_margin"),
-    ('{"box_margin_tiled": [3]}', "box_margin_tiled"), ('{"box_margin": [1, "x"]}', "box_margin")])
+    ('{"box_margin_tiled": [3]}', "box_margin_tiled"), ('{"box_margin": [1, "x"]}', "box_margin"),
+    ('{"min_aspect": 0.5}', "min_aspect"), ('{"min_aspect": "long"}', "min_aspect"), ('{"min_aspect": true}', "min_aspect")])
 def test_bad_calibrations_name_their_key(text, msg):
     with pytest.raises(ValueError, match=msg):
         parse_calibration(text)
@@ -139,6 +140,13 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     # a second stage is written, and removed again by a best without one
     assert calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6))["low_score"] == 0.6
     assert "low_score" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None))
+    # a minimum aspect is written with the rest, read by the detector, and removed by a best without one (1)
+    asp = calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, 2.2))
+    assert asp["min_aspect"] == 2.2 and Detector(path).min_aspect == 2.2 and Detector(path, min_aspect=1).min_aspect == 1
+    assert "min_aspect" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, 1.0)) and Detector(path).min_aspect == 1
+    for bad in (0.9, 25, np.nan, "x"):
+        with pytest.raises(ValueError, match="min_aspect"):
+            Detector(path, min_aspect=bad)
 
 
 def test_low_score_second_stage_from_the_calibration(tmp_path):

@@ -204,6 +204,34 @@ def test_replay_with_box_margins(model_report, tmp_path):
     assert "box_margin (2.0, 3.0)" in added["settings"]["detections"]
 
 
+def test_replay_with_a_minimum_aspect(model_report, tmp_path):
+    """The run records the detector's aspect limit; a replay may raise it (dropping the squatter recorded boxes
+    not cut by the border, as the detector would) but not lower it."""
+    from harborwatch.detect.infer import vessel_shaped
+    from harborwatch.eval import table1_tune
+
+    out, rep = model_report
+    st = rep["settings"]
+    assert st["min_aspect"] == table1.load_detector(None, st["min_score"]).min_aspect
+    dets = pd.read_csv(out / "occlusion" / "detections.csv")
+    aspect = (dets["length"] / dets["beam"]).to_numpy()
+    limit = float(np.quantile(aspect, 0.3))           # drops some recorded boxes
+    assert limit > st["min_aspect"]
+    raised = table1_tune.replay_table1(out, out, tmp_path / "a", seed=0, min_aspect=limit, presets=("occlusion",))
+    assert raised["settings"]["min_aspect"] == limit and f"min_aspect {limit:g}" in raised["settings"]["detections"]
+    boxes = dets[["cx", "cy", "length", "beam", "angle"]].to_numpy(float)
+    kept = vessel_shaped(boxes, limit, (1280, 720))
+    assert 0 < kept.sum() < len(dets)
+    # fewer detections reach the tracker: no more true positives than the run had
+    assert raised["presets"]["occlusion"]["tp"] <= rep["presets"]["occlusion"]["tp"]
+    if st["min_aspect"] > 1.0:
+        with pytest.raises(ValueError, match="min_aspect"):
+            table1_tune.replay_table1(out, out, tmp_path / "b", seed=0, min_aspect=1.0, presets=("occlusion",))
+    lowered = _run_copy(out, tmp_path / "c", min_aspect=3.0)
+    with pytest.raises(ValueError, match="min_aspect"):
+        table1_tune.replay_table1(lowered, out, tmp_path / "d", seed=0, min_aspect=2.0, presets=("occlusion",))
+
+
 def test_replay_refuses_a_run_that_does_not_record_its_box_calibration(model_report, tmp_path):
     from harborwatch.eval import table1_tune
 

@@ -1,6 +1,7 @@
 """Held-out tuning helpers of the learned detector's Table 1 post-processing (no rendering here)."""
 
 import numpy as np
+import pytest
 import pandas as pd
 
 from harborwatch.eval import table1_tune
@@ -51,3 +52,14 @@ def test_replay_filters_and_scales():
     margin = table1_tune.Replay(dets, 3, min_score=0.8, box_scale=(1.0, 1.0, 4.0, 2.0))(None)
     assert np.allclose(margin.boxes[0, 2:4], [16.0, 8.0])
     assert table1_tune.box_label((1.0, 1.0, 4.0, 2.0)) == "1x1-4x2px" and table1_tune.box_label((0.9, 0.8)) == "0.9x0.8"
+    # a minimum aspect drops the squat boxes after the box calibration, but not those the image border cut
+    # (the third one's left end lies on the border)
+    squat = pd.DataFrame({"frame": [0, 0, 0], "time": [0.0] * 3, "class": ["small"] * 3, "cx": [50.0, 50, 8],
+                          "cy": [50.0, 20, 50], "length": [30.0, 16, 16], "beam": [10.0, 10, 10],
+                          "angle": [0.0, 0.0, 0.0], "score": [0.9] * 3, "area": [200] * 3})
+    kept = table1_tune.Replay(squat, 1, min_aspect=2.0, image_size=(100, 80))(None)
+    assert kept.boxes[:, 1].tolist() == [50.0, 50.0] and kept.boxes[:, 0].tolist() == [50.0, 8.0]
+    shrunk = table1_tune.Replay(squat, 1, box_scale=(1.0, 1.0, 0.0, 4.0), min_aspect=2.0, image_size=(100, 80))(None)
+    assert len(shrunk) == 3                          # 16 x 6 after the margin: elongated enough
+    with pytest.raises(ValueError, match="image_size"):
+        table1_tune.Replay(squat, 1, min_aspect=2.0)

@@ -11,7 +11,9 @@ Keys (all optional): ``box_scale`` (length, beam) factors for the letterboxed fr
 tiled inference (``Detector(scale=...)``); the other keys serve both ways of running the network, chosen at
 the input ``scale`` says (letterboxed when absent), so a detector run the other way takes them unless given
 its own; ``score_threshold``; ``min_area`` (instance mask px);
-``n_init`` (tracker confirmation hits); ``low_score`` (<= ``score_threshold``: the floor of the tracker's
+``n_init`` (tracker confirmation hits); ``min_aspect`` (the smallest length / beam of a box the detector
+returns, unless the image border cut it: vessels seen from above are elongated, and squat blobs are a
+learned model's persistent false positives); ``low_score`` (<= ``score_threshold``: the floor of the tracker's
 second association stage, ByteTrack's: detections scoring in ``[low_score, score_threshold)`` only extend
 confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`);
 ``scale`` (network px per frame px the operating point was chosen at: with it a ``Detector`` runs tiled at
@@ -111,6 +113,11 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         if not (isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 100_000):
             raise ValueError(f"calibration min_area must be an integer px count in 0..100000, got {a!r}")
         out["min_area"] = int(a)
+    if raw.get("min_aspect") is not None:
+        a = raw["min_aspect"]
+        if not (isinstance(a, (int, float)) and not isinstance(a, bool) and 1.0 <= float(a) <= 20.0):
+            raise ValueError(f"calibration min_aspect must be a length / beam ratio in [1, 20], got {a!r}")
+        out["min_aspect"] = float(a)
     if raw.get("low_score") is not None:
         s = raw["low_score"]
         if not (isinstance(s, (int, float)) and not isinstance(s, bool) and 0.0 <= float(s) <= 1.0):

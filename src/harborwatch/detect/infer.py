@@ -61,8 +61,12 @@ DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.on
 
 #: Minimum instance mask area, image px, of a model whose calibration does not set one.
 MIN_AREA = 12
+#: A box with an end within this many px of the image border is exempt from ``min_aspect`` (the border cut
+#: it short; the tracker completes it): the tracker's :class:`~harborwatch.track.TrackerParams` ``border_px``.
+ASPECT_BORDER_PX = 3.0
 
-__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes", "parse_scale"]
+__all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes", "parse_scale",
+           "vessel_shaped", "ASPECT_BORDER_PX"]
 
 
 class ModelError(RuntimeError):
@@ -126,6 +130,30 @@ def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px:
         return labels, np.zeros_like(labels)
     _, (jy, jx) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
     return labels, labels[jy, jx]
+
+
+def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
+                  border_px: float = ASPECT_BORDER_PX) -> np.ndarray:
+    """Which of the oriented boxes ``(N, 5)`` could be a vessel seen from above: (N,) bool, true where length
+    >= ``min_aspect`` x beam, or where the image border (``image_size`` (width, height) px) cut an end of the
+    box (:func:`harborwatch.track.border.cut_ends` with ``border_px``: a vessel half out of view is squat).
+    Hulls are long and narrow (the simulator's classes 2.6-7.8 x their beam, real ones alike), while the
+    persistent false positives of a learned model are squat blobs (a quay's bollard, a pontoon's end, a bird
+    flying over).  Non-finite boxes are not vessel-shaped.
+
+    >>> boxes = np.array([[50.0, 40, 30, 10, 0], [50, 40, 14, 12, 0], [7, 40, 14, 12, 0]])
+    >>> vessel_shaped(boxes, 2.0, (100, 80)).tolist()     # long; squat; squat but cut by the left border
+    [True, False, True]
+    """
+    from harborwatch.track.border import cut_ends
+
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    with np.errstate(invalid="ignore"):
+        long = np.isfinite(b).all(axis=1) & (b[:, 2] >= float(min_aspect) * b[:, 3])
+    squat = np.flatnonzero(~long & np.isfinite(b).all(axis=1))
+    if len(squat):
+        long[squat] = cut_ends(b[squat], image_size, border_px).any(axis=(1, 2))
+    return long
 
 
 def scale_boxes(boxes: np.ndarray, hulls, box_scale: tuple[float, float],
@@ -207,7 +235,9 @@ class Detector:
     letterboxes the whole frame into one network input (1280 x 720 is halved); a factor in [0.05, 4] runs the network on
     overlapping tiles of the frame resized by it (1.0 = full resolution, ~6x the network time for 1280 x 720); ``tiles``: (columns, rows) of that
     grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when there is no scale);
-    ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  ``low_score``
+    ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  ``min_aspect``:
+    the smallest length / beam of a returned box after the box calibration, except for boxes the image border
+    cut (:func:`vessel_shaped`); default the calibration's, else 1 (off).  ``low_score``
     (default None: off): also return the instances scoring in ``[low_score, score_threshold)``, for a
     tracker's second association stage (:class:`harborwatch.track.TrackerParams` ``low_score``; the
     calibrated one is set by :func:`harborwatch.detect.calibration.use_second_stage`); settable, and None
@@ -224,7 +254,7 @@ class Detector:
                  box_scale: Optional[tuple[float, float]] = None, scale: Union[float, None, str] = "calibrated",
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
                  low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None,
-                 backend: str = "onnxruntime") -> None:
+                 backend: str = "onnxruntime", min_aspect: Optional[float] = None) -> None:
         check_backend(backend)                 # before the file is read: a wrong name is the caller's error
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
@@ -269,6 +299,9 @@ class Detector:
         self._blend_cache: dict = {}     # tiled inference: blend weights per image size
         self.nms_iou = float(nms_iou)
         self.min_area = int(self.calibration.get("min_area", MIN_AREA) if min_area is None else min_area)
+        #: the smallest length / beam of a returned box not cut by the image border (1: no filter)
+        self.min_aspect = _bounded(self.calibration.get("min_aspect", 1.0) if min_aspect is None else min_aspect,
+                                   "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
         if isinstance(scale, str):
             if scale != "calibrated":
                 raise ValueError(f"scale must be 'calibrated', None or a number, got {scale!r}")
@@ -459,4 +492,6 @@ class Detector:
         det = det.select(keep)
         if (self.box_scale != (1.0, 1.0) or self.box_margin != (0.0, 0.0)) and len(det):
             det.boxes, det.hulls = scale_boxes(det.boxes, det.hulls, self.box_scale, self.box_margin)
+        if self.min_aspect > 1.0 and len(det):
+            det = det.select(np.flatnonzero(vessel_shaped(det.boxes, self.min_aspect, (W, H))))
         return det

@@ -387,6 +387,8 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
             settings["box_scale"] = [float(v) for v in det_fn.box_scale]
         if getattr(det_fn, "box_margin", None) is not None:
             settings["box_margin"] = [float(v) for v in det_fn.box_margin]
+        if getattr(det_fn, "min_aspect", None) is not None:
+            settings["min_aspect"] = float(det_fn.min_aspect)     # boxes squatter than it are not in detections.csv
         if hasattr(det_fn, "scale"):
             # None: the whole frame letterboxed (halved); a factor: tiled at it (the calibration's or the options')
             settings["detector_scale"] = det_fn.scale

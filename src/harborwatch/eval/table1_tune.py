@@ -13,15 +13,16 @@ pairs (:func:`fit_box_calibration`, ``DIR/box_scale_fit.json``), then a sweep (c
 passes repeated until one changes nothing, at most :data:`MAX_PASSES`, so that the threshold is chosen again
 once ``n_init`` and the second stage have moved: box calibration, score threshold, tracker ``n_init``, minimum mask area, the tracker's
 second-stage ``low_score`` (ByteTrack's association of the detections under the threshold to confirmed
-tracks; off or a floor below the threshold), starting from :data:`START`, the model card's 0.65 / 3 / 12 px
-with raw boxes and no second stage) replays them through the same tracker and
+tracks; off or a floor below the threshold), the boxes' minimum aspect ``min_aspect`` (length / beam, boxes cut by
+the image border exempt: :func:`harborwatch.detect.infer.vessel_shaped`), starting from :data:`START`, the
+model card's 0.65 / 3 / 12 px with raw boxes, no second stage and no aspect filter) replays them through the same tracker and
 MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the frames of the video still feed
 camera-motion compensation) without running the network again.
 Writes ``DIR/sweep.csv`` (one row per configuration and scene; its ``box_scale`` column is the box calibration,
 ``0.9x0.775`` for factors, ``1x1-3x4.5px`` with margins) and prints the pooled MOTA per configuration.
 ``--calibrate`` writes the best configuration into the model file as its operating point
 (:mod:`harborwatch.detect.calibration`: ``box_scale``, ``box_margin``, ``score_threshold``, ``n_init``,
-``min_area``, ``low_score``; with ``--detector-scale S`` the box calibration as ``box_scale_tiled`` and
+``min_area``, ``low_score``, ``min_aspect``; with ``--detector-scale S`` the box calibration as ``box_scale_tiled`` and
 ``box_margin_tiled`` and ``scale`` S, so that the
 detector runs tiled at S by default), which the detector, ``table1 --detector model`` and ``harborwatch run
 --detector model`` then use.  To choose between input scales, sweep each into its own ``--out`` and calibrate
@@ -50,15 +51,17 @@ CACHE_MIN_SCORE = 0.3
 CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
 #: Values tried per axis, in the order of the ascent: box calibration (length, beam factors, length, beam
 #: margins px; "fit" = :func:`fit_box_calibration` on these scenes), score threshold, tracker n_init, minimum mask area px, the tracker's
-#: second-stage floor (None: off; a floor not below the threshold means off, :func:`_valid`).
+#: second-stage floor (None: off; a floor not below the threshold means off, :func:`_valid`), the boxes' minimum
+#: length / beam (1: off; the simulator's hulls are 2.6-7.8).
 GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0, 0.0, 0.0), "fit"),
                                   "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.875, 0.9, 0.925, 0.95),
                                   "n_init": (3, 4, 5, 6, 8), "min_area": (12, 40, 100),
-                                  "low_score": (None, 0.5, 0.6, 0.7, 0.8)}
+                                  "low_score": (None, 0.5, 0.6, 0.7, 0.8),
+                                  "min_aspect": (1.0, 1.5, 1.8, 2.0, 2.2, 2.4)}
 #: Coordinate-ascent passes at most (a pass that changes nothing ends the sweep).
 MAX_PASSES = 3
-#: Where the coordinate ascent starts: the model card's settings, raw boxes, no second stage.
-START = ((1.0, 1.0, 0.0, 0.0), 0.65, 3, 12, None)
+#: Where the coordinate ascent starts: the model card's settings, raw boxes, no second stage, no aspect filter.
+START = ((1.0, 1.0, 0.0, 0.0), 0.65, 3, 12, None, 1.0)
 BOX = ["cx", "cy", "length", "beam", "angle"]
 
 
@@ -155,8 +158,11 @@ class Replay:
     """A detector that hands out cached detections frame by frame (the image is ignored)."""
 
     def __init__(self, dets: pd.DataFrame, n_frames: int, min_score: float = 0.0, min_area: int = 0,
-                 box_scale: Sequence[float] = (1.0, 1.0)) -> None:
-        from harborwatch.detect.infer import scale_boxes
+                 box_scale: Sequence[float] = (1.0, 1.0), min_aspect: float = 1.0,
+                 image_size: Optional[tuple[int, int]] = None) -> None:
+        """``min_aspect`` > 1 (:func:`harborwatch.detect.infer.vessel_shaped`, after the box calibration, as the
+        detector applies it) needs the frames' ``image_size`` (width, height)."""
+        from harborwatch.detect.infer import scale_boxes, vessel_shaped
         from harborwatch.types import CLASSES, Detections
 
         factors, margins = box_calibration(box_scale)
@@ -169,9 +175,14 @@ class Replay:
             if g is None:
                 self.frames.append(Detections.empty())
             else:
-                self.frames.append(Detections(boxes=scale_boxes(g[BOX].to_numpy(float), None, factors, margins)[0],
-                                              scores=g["score"].to_numpy(float),
-                                              classes=np.array([idx[c] for c in g["class"]], np.int64)))
+                d = Detections(boxes=scale_boxes(g[BOX].to_numpy(float), None, factors, margins)[0],
+                               scores=g["score"].to_numpy(float),
+                               classes=np.array([idx[c] for c in g["class"]], np.int64))
+                if min_aspect > 1.0:
+                    if image_size is None:
+                        raise ValueError("Replay: min_aspect needs the frames' image_size")
+                    d = d.select(np.flatnonzero(vessel_shaped(d.boxes, min_aspect, image_size)))
+                self.frames.append(d)
         self._k = 0
         self.path = "replay"
 
@@ -182,36 +193,40 @@ class Replay:
 
 
 def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: Sequence[float],
-                 min_score: float, n_init: int, min_area: int, low_score: Optional[float] = None) -> list[dict]:
+                 min_score: float, n_init: int, min_area: int, low_score: Optional[float] = None,
+                 min_aspect: float = 1.0) -> list[dict]:
     """One configuration on every held-out scene: MOT counts per scene.  ``low_score`` (below
-    ``min_score``): the tracker's second stage takes the detections down to it."""
+    ``min_score``): the tracker's second stage takes the detections down to it; ``min_aspect`` > 1: boxes
+    less elongated are dropped unless the image border cut them."""
     from harborwatch.eval.mot import mot_metrics, public_summary
     from harborwatch.eval.table1 import track_scenario
     from harborwatch.io.sources import read_scenario_meta
 
     out = []
     for preset, seed, sdir in scenes:
-        n = int(read_scenario_meta(sdir)["frames"])
-        rep = Replay(caches[(preset, seed)], n, score_floor(min_score, low_score), min_area, box_scale)
+        meta = read_scenario_meta(sdir)
+        n = int(meta["frames"])
+        rep = Replay(caches[(preset, seed)], n, score_floor(min_score, low_score), min_area, box_scale,
+                     min_aspect, (int(meta["width"]), int(meta["height"])))
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params={"n_init": n_init, "low_score": low_score})
         s = public_summary(mot_metrics(tracks, truth, name=preset, frames=range(n)).summary)
         out.append({"preset": preset, "seed": seed, "box_scale": box_label(box_scale),
                     "min_score": min_score, "n_init": n_init, "min_area": min_area, "low_score": _low_label(low_score),
-                    **{k: s[k] for k in ("mota", "motp", "idf1", "tp", "fn", "fp", "idsw", "gt")}})
+                    "min_aspect": float(min_aspect), **{k: s[k] for k in ("mota", "motp", "idf1", "tp", "fn", "fp", "idsw", "gt")}})
     return out
 
 
-KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score"]
+KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score", "min_aspect"]
 
 
 def _valid(cfg: tuple) -> tuple:
     """A sweep configuration whose second-stage floor is not below its threshold has no second stage.
 
-    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, 0.8)), _valid(((1.0, 1.0, 0.0, 0.0), 0.85, 3, 12, 0.8))[4]
-    (((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, None), 0.8)
+    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, 0.8, 1.0)), _valid(((1.0, 1.0, 0.0, 0.0), 0.85, 3, 12, 0.8, 1.0))[4]
+    (((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, None, 1.0), 0.8)
     """
-    return cfg if cfg[4] is None or cfg[4] < cfg[1] else (*cfg[:4], None)
+    return cfg if cfg[4] is None or cfg[4] < cfg[1] else (*cfg[:4], None, *cfg[5:])
 
 
 def _low_label(low_score: Optional[float]) -> str:
@@ -260,7 +275,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
                   box_scale: Optional[Sequence[float]] = None, min_score: Optional[float] = None,
                   n_init: Optional[int] = None, presets: Sequence[str] = PRESETS,
                   recorded_box_scale: Optional[Sequence[float]] = None,
-                  tracker_params: Optional[dict] = None) -> dict:
+                  tracker_params: Optional[dict] = None, min_aspect: Optional[float] = None) -> dict:
     """Table 1 from the detections of an earlier ``table1 --detector model`` run (``run_dir/<preset>/
     detections.csv`` at its score threshold) with other post-processing (``box_scale``, a higher
     ``min_score``, ``n_init``), the scenarios from ``scenarios/<preset>/scenario``, the frames still feeding
@@ -268,7 +283,10 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     classes only, so this equals running the detector with that post-processing.  Each of ``box_scale``,
     ``min_score`` and ``n_init`` left None is the run's own (its settings; ``n_init`` else the tracker's 3).
     ``tracker_params`` override the tracker's settings further (e.g. ``{"border_px": None}``: the tracker without
-    the completion of boxes cut by the image border); they are recorded in the settings.
+    the completion of boxes cut by the image border); they are recorded in the settings.  ``min_aspect``: drop
+    the recorded boxes less elongated than it that the border did not cut (as ``Detector(min_aspect=...)``,
+    after the box calibration; None: the run's own, which its boxes already passed; a run filtered so cannot
+    be replayed with a lower one, ``ValueError``).
 
     ``box_scale`` is the calibration the replayed boxes end with, ``(fl, fb)`` or ``(fl, fb, ml, mb)`` with
     margins (:func:`box_calibration`): the recorded boxes already carry the run's own (``settings.box_scale``
@@ -301,21 +319,28 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         relative, add = (1.0, 1.0), (0.0, 0.0)
     else:
         relative, add = (factors[0] / rec_factors[0], factors[1] / rec_factors[1]), margins
+    rec_aspect = float(prior.get("min_aspect", 1.0))
+    min_aspect = rec_aspect if min_aspect is None else float(min_aspect)
+    if min_aspect < rec_aspect:
+        raise ValueError(f"{run_dir}: its detections passed min_aspect {rec_aspect}; a replay cannot bring back "
+                         "the boxes it dropped")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init), **(tracker_params or {})}
     prior = {k: v for k, v in prior.items() if k != "detector_ms_median"}     # a replay times no detector
     settings = {**prior, "min_score": min_score, "box_scale": list(factors), "box_margin": list(margins),
                 "n_init": n_init, "tracker_params": tparams, "tracker": tracker_label(tparams),
-                "replayed_from": str(run_dir),
+                "min_aspect": min_aspect, "replayed_from": str(run_dir),
                 "detections": prior["detections"] + f", replayed with box_scale {factors}, box_margin {margins}, "
-                                                    f"n_init {n_init}"}
+                                                    f"n_init {n_init}, min_aspect {min_aspect:g}"}
 
     def track(preset: str) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
         sdir = Path(scenarios) / preset / "scenario"
-        n = int(read_scenario_meta(sdir)["frames"])
+        meta = read_scenario_meta(sdir)
+        n = int(meta["frames"])
         dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
-        rep = Replay(dets, n, score_floor(min_score, tparams.get("low_score")), 0, (*relative, *add))
+        rep = Replay(dets, n, score_floor(min_score, tparams.get("low_score")), 0, (*relative, *add), min_aspect,
+                     (int(meta["width"]), int(meta["height"])))
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params=tparams)
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)    # a replay times nothing
@@ -364,10 +389,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("table1_tune: seed 0 is the Table 1 evaluation seed; tune on other seeds", file=sys.stderr)
         return 2
     try:
-        # raw boxes, the smallest area of the grid: the cache must not carry an earlier calibration's filters
+        # raw boxes, the smallest area of the grid, no aspect filter: the cache must not carry an earlier
+        # calibration's filters
         det = Detector(args.model, threads=args.threads, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0),
                        min_area=min(GRID["min_area"]), scale=args.detector_scale, tiles=args.detector_tiles,
-                       fuse=args.detector_fuse)
+                       fuse=args.detector_fuse, min_aspect=1.0)
     except (ModelError, ValueError) as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1
@@ -474,8 +500,9 @@ def _with_box(cal: dict, box: Sequence[float], scale: Optional[float]) -> dict:
 
 
 def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "") -> dict:
-    """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score)`` into the
-    model file as its operating point (keeping its other keys; ``low_score`` None removes the key); ``box`` is
+    """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score[, min_aspect])``
+    into the model file as its operating point (keeping its other keys; ``low_score`` None and ``min_aspect``
+    1 or absent remove their keys); ``box`` is
     ``(fl, fb)`` or ``(fl, fb, ml, mb)`` (:func:`box_calibration`).  ``scale``: the input scale of tiled
     inference the sweep's detections were made at: stored as the calibration's ``scale`` (a ``Detector`` then
     runs tiled at it by default) with the box calibration as ``box_scale_tiled`` / ``box_margin_tiled``; None
@@ -484,7 +511,8 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
-    box, min_score, n_init, min_area, low_score = best
+    box, min_score, n_init, min_area, low_score = best[:5]
+    min_aspect = float(best[5]) if len(best) > 5 else 1.0
     cal = _with_box(read_calibration(model_path), box, scale)
     cal.update(score_threshold=float(min_score), n_init=int(n_init), min_area=int(min_area), chosen_on=chosen_on)
     cal.pop("scale", None)
@@ -493,6 +521,9 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     cal.pop("low_score", None)
     if low_score is not None:
         cal["low_score"] = float(low_score)
+    cal.pop("min_aspect", None)
+    if min_aspect > 1.0:
+        cal["min_aspect"] = min_aspect
     return write_calibration(model_path, cal)
 
 

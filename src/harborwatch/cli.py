@@ -177,6 +177,16 @@ def _detector_scale(text: str) -> Any:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+def _min_aspect(text: str) -> float:
+    """``--detector-min-aspect``: a length / beam ratio in [1, 20] (1: no box-aspect filter)."""
+    from .detect.infer import _bounded
+
+    try:
+        return _bounded(text, "--detector-min-aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def _detector_backend(text: str) -> str:
     """``--detector-backend``: one of :data:`harborwatch.detect.backends.BACKENDS` (imported only when given)."""
     from .detect.backends import check_backend
@@ -190,7 +200,7 @@ def _detector_backend(text: str) -> str:
 def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps: float | None,
                   detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0,
                   hulls: bool = True, detector_scale: Any = "calibrated",
-                  detector_backend: str | None = None) -> tuple[Path, dict]:
+                  detector_backend: str | None = None, detector_min_aspect: float | None = None) -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
@@ -208,6 +218,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             raise CliError("--detector-scale needs --detector model")
         if detector_backend is not None and name != "model":
             raise CliError("--detector-backend needs --detector model")
+        if detector_min_aspect is not None and name != "model":
+            raise CliError("--detector-min-aspect needs --detector model")
         if name == "truth-noise" and not scenario:
             raise CliError(f"--detector truth-noise needs a simulated scenario folder (scenario.json, video.mp4, "
                            f"truth/objects.csv), not {source.kind} {source.name}; use --detector model")
@@ -222,7 +234,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
 
             # the model's own operating point, chosen on held-out scenes (eval.table1_tune --calibrate)
             try:
-                det = use_second_stage(Detector(scale=detector_scale, backend=detector_backend or "onnxruntime"))
+                det = use_second_stage(Detector(scale=detector_scale, backend=detector_backend or "onnxruntime",
+                                                min_aspect=detector_min_aspect))
             except (ModelError, ValueError) as e:
                 raise CliError(str(e)) from None
             min_score, tracker_params = det.score_threshold, calibrated_tracker_params(det)
@@ -254,6 +267,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
         else:
             info["detector_scale"] = det.scale          # None: letterboxed (halved); a factor: tiled at it
             info["detector_backend"] = det.backend
+            info["detector_min_aspect"] = det.min_aspect  # 1: no box-aspect filter
         summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True)
     finally:
         source.close()
@@ -277,7 +291,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out, summary = _run_pipeline(args.source, Path(args.out) if args.out else None, gsd=args.gsd, fps=args.fps,
                                  detector=args.detector, method=args.method, video=not args.no_video,
                                  appearance=args.appearance, seed=args.seed, hulls=not args.boxes_only,
-                                 detector_scale=args.detector_scale, detector_backend=args.detector_backend)
+                                 detector_scale=args.detector_scale, detector_backend=args.detector_backend,
+                                 detector_min_aspect=args.detector_min_aspect)
     _print_run(out, summary)
     return 0
 
@@ -311,6 +326,9 @@ def add_run(sub) -> None:
                    help="--detector model: inference backend: onnxruntime (default), openvino (float32) or "
                         "openvino-bf16 (2-2.5x faster network runs on CPUs with bfloat16, probabilities within a few "
                         "0.01); the OpenVINO ones need 'pip install openvino'")
+    p.add_argument("--detector-min-aspect", type=_min_aspect, default=None, metavar="R",
+                   help="--detector model: drop boxes shorter than R x their beam unless the image border cut them "
+                        "(1 = off; default: the model file's, see detector.md)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",

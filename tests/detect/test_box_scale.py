@@ -69,6 +69,23 @@ def test_vessel_shaped_keeps_long_boxes_and_those_the_border_cut():
     assert vessel_shaped(boxes, 2.0, size).tolist() == [True, True, False, False, True, True, False, False]
     assert vessel_shaped(boxes, 1.0, size)[:7].all()                      # 1: every box passes
     assert vessel_shaped(np.zeros((0, 5)), 2.0, size).shape == (0,)
+    # the border test reads the boxes as seen: a margin that moved a cut end 3.5 px into the image keeps it cut
+    seen = np.array([[9.5, 50, 20, 18, 0.0], [100.0, 50, 20, 18, 0.0]])       # left end on the border
+    shrunk = seen - np.array([0, 0, 7.0, 7.0, 0])                             # 13 x 11, its end 3.5 px inside
+    assert vessel_shaped(shrunk, 2.0, size).tolist() == [False, False]
+    assert vessel_shaped(shrunk, 2.0, size, seen_boxes=seen).tolist() == [True, False]
+    for bad in (0.5, np.nan, 25.0, True):
+        with pytest.raises(ValueError, match="min_aspect"):
+            vessel_shaped(boxes, bad, size)
+    with pytest.raises(ValueError, match="seen_boxes"):
+        vessel_shaped(boxes, 2.0, size, seen_boxes=boxes[:2])
+
+
+def test_the_aspect_filters_border_distance_is_the_trackers():
+    from harborwatch.detect.infer import ASPECT_BORDER_PX
+    from harborwatch.track import TrackerParams
+
+    assert ASPECT_BORDER_PX == TrackerParams().border_px
 
 
 def test_detector_min_aspect_drops_squat_boxes_after_the_calibration():
@@ -79,10 +96,20 @@ def test_detector_min_aspect_drops_squat_boxes_after_the_calibration():
     base = Detector(scale=None, min_aspect=1.0, score_threshold=0.3)(image)
     assert len(base) > 2
     aspect = base.boxes[:, 2] / base.boxes[:, 3]
-    cut = np.array([vessel_shaped(b[None], 99.0, image.shape[1::-1])[0] for b in base.boxes])
-    limit = float(np.median(aspect))                  # a limit that must drop some and keep some
+    raw = Detector(scale=None, min_aspect=1.0, score_threshold=0.3, box_scale=(1.0, 1.0))(image)
+    assert len(raw) == len(base)                      # the same instances, boxes before the calibration
+    cut = np.array([vessel_shaped(b[None], 20.0, image.shape[1::-1])[0] for b in raw.boxes])
+    ordered = np.sort(aspect)
+    mid = len(ordered) // 2
+    limit = float(0.5 * (ordered[mid - 1] + ordered[mid]))    # between two boxes: drops some, keeps some
     filtered = Detector(scale=None, min_aspect=limit, score_threshold=0.3)(image)
     keep = (aspect >= limit) | cut
     assert 0 < len(filtered) == int(keep.sum()) < len(base)
     assert np.allclose(filtered.boxes, base.boxes[keep]) and np.array_equal(filtered.scores, base.scores[keep])
     assert len(filtered.masks) == len(filtered.hulls) == len(filtered)
+    det = Detector(scale=None)
+    det.min_aspect = 3                                 # settable, checked
+    assert det.min_aspect == 3.0
+    for bad in (0.5, True, np.nan):
+        with pytest.raises(ValueError, match="min_aspect"):
+            det.min_aspect = bad

@@ -144,6 +144,7 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     asp = calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, 2.2))
     assert asp["min_aspect"] == 2.2 and Detector(path).min_aspect == 2.2 and Detector(path, min_aspect=1).min_aspect == 1
     assert "min_aspect" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, 1.0)) and Detector(path).min_aspect == 1
+    assert "min_aspect" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, None))
     for bad in (0.9, 25, np.nan, "x"):
         with pytest.raises(ValueError, match="min_aspect"):
             Detector(path, min_aspect=bad)

@@ -99,6 +99,29 @@ def test_detector_scale_option_reaches_the_detector(tmp_path, cli):
     assert rc == 2 and "--detector-scale needs --detector model" in err
 
 
+def test_detector_min_aspect_option_reaches_the_detector(tmp_path, cli):
+    """--detector-min-aspect: the box-aspect filter of --detector model (1: off), recorded in summary.json; bad
+    values and other detectors are one-line errors."""
+    from harborwatch.detect import Detector
+
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a0.png"), np.full((120, 200, 3), 90, np.uint8))
+    base = ["run", str(folder), "--fps", "5", "--no-video", "--detector", "model", "--detector-scale", "letterbox"]
+    for opt, want in (([], Detector().min_aspect), (["--detector-min-aspect", "1"], 1.0),
+                      (["--detector-min-aspect", "3.5"], 3.5)):
+        out = tmp_path / f"r{len(opt)}{want}"
+        rc, _, err = cli(base + ["--out", str(out)] + opt)
+        assert rc == 0, err
+        assert json.loads((out / "summary.json").read_text())["detector_min_aspect"] == want
+    for bad in ("0.5", "long", "nan"):
+        rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), "--detector-min-aspect", bad])
+        assert rc == 2 and "--detector-min-aspect" in err and len(err.strip().splitlines()) <= 2
+    scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)
+    rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", "--detector-min-aspect", "2"])
+    assert rc == 2 and "--detector-min-aspect needs --detector model" in err
+
+
 def test_detector_backend_option_reaches_the_detector(tmp_path, cli):
     """--detector-backend: recorded in summary.json; an unknown name or another detector is a one-line error."""
     folder = tmp_path / "imgs"

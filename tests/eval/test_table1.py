@@ -111,7 +111,12 @@ def test_cli_option_checks(capsys):
     assert table1.main(["--model", "x.onnx"]) == 2                      # --model needs --detector model
     assert "--detector model" in capsys.readouterr().err
     assert table1.main(["--detector-backend", "openvino"]) == 2         # so does --detector-backend
-    assert "--detector-backend need --detector model" in capsys.readouterr().err
+    assert "--detector-min-aspect need --detector model" in capsys.readouterr().err
+    assert table1.main(["--detector-min-aspect", "2"]) == 2              # and --detector-min-aspect
+    assert "--detector-min-aspect need --detector model" in capsys.readouterr().err
+    assert table1.main(["--detector", "model", "--detector-min-aspect", "0.5", "--frames", "2", "--quiet",
+                        "--presets", "occlusion"]) == 1                  # the Detector refuses it, before rendering
+    assert "min_aspect" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         table1.main(["--detector", "model", "--detector-backend", "tensorrt"])   # argparse: exit 2 up front
     with pytest.raises(SystemExit):
@@ -197,7 +202,7 @@ def test_replay_with_box_margins(model_report, tmp_path):
                                      box_scale=(*st["box_scale"], 3.0, 4.0), presets=("occlusion",))
     for key in ("tp", "fn", "fp", "idsw"):
         assert same["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
-    nomargin = _run_copy(out, tmp_path / "n", box_margin=[0.0, 0.0])
+    nomargin = _run_copy(out, tmp_path / "n", box_margin=[0.0, 0.0], min_aspect=1.0)    # (no aspect filter either)
     added = table1_tune.replay_table1(nomargin, out, tmp_path / "r3", seed=0,
                                       box_scale=(*st["box_scale"], 2.0, 3.0), presets=("occlusion",))
     assert added["settings"]["box_margin"] == [2.0, 3.0] and added["settings"]["box_scale"] == st["box_scale"]
@@ -206,8 +211,8 @@ def test_replay_with_box_margins(model_report, tmp_path):
 
 def test_replay_with_a_minimum_aspect(model_report, tmp_path):
     """The run records the detector's aspect limit; a replay may raise it (dropping the squatter recorded boxes
-    not cut by the border, as the detector would) but not lower it."""
-    from harborwatch.detect.infer import vessel_shaped
+    not cut by the border, as the detector would) but not lower it, nor change the box calibration under it."""
+    from harborwatch.detect.infer import ASPECT_BORDER_PX, vessel_shaped
     from harborwatch.eval import table1_tune
 
     out, rep = model_report
@@ -219,17 +224,26 @@ def test_replay_with_a_minimum_aspect(model_report, tmp_path):
     assert limit > st["min_aspect"]
     raised = table1_tune.replay_table1(out, out, tmp_path / "a", seed=0, min_aspect=limit, presets=("occlusion",))
     assert raised["settings"]["min_aspect"] == limit and f"min_aspect {limit:g}" in raised["settings"]["detections"]
+    # the same as replaying a run whose detections.csv holds only the boxes the filter keeps
     boxes = dets[["cx", "cy", "length", "beam", "angle"]].to_numpy(float)
-    kept = vessel_shaped(boxes, limit, (1280, 720))
+    border = ASPECT_BORDER_PX + 0.5 * max(st.get("box_margin") or (0.0, 0.0))
+    kept = vessel_shaped(boxes, limit, (1280, 720), border)
     assert 0 < kept.sum() < len(dets)
-    # fewer detections reach the tracker: no more true positives than the run had
-    assert raised["presets"]["occlusion"]["tp"] <= rep["presets"]["occlusion"]["tp"]
-    if st["min_aspect"] > 1.0:
-        with pytest.raises(ValueError, match="min_aspect"):
-            table1_tune.replay_table1(out, out, tmp_path / "b", seed=0, min_aspect=1.0, presets=("occlusion",))
-    lowered = _run_copy(out, tmp_path / "c", min_aspect=3.0)
+    pre = _run_copy(out, tmp_path / "pre")
+    dets[kept].to_csv(pre / "occlusion" / "detections.csv", index=False)
+    same = table1_tune.replay_table1(pre, out, tmp_path / "b", seed=0, presets=("occlusion",))
+    for key in ("tp", "fn", "fp", "idsw"):
+        assert raised["presets"]["occlusion"][key] == same["presets"]["occlusion"][key], key
+    assert raised["presets"]["occlusion"]["tp"] < rep["presets"]["occlusion"]["tp"]
+    # a run filtered at 3: neither a lower limit nor another box calibration can bring its dropped boxes back
+    filtered = _run_copy(out, tmp_path / "c", min_aspect=3.0)
     with pytest.raises(ValueError, match="min_aspect"):
-        table1_tune.replay_table1(lowered, out, tmp_path / "d", seed=0, min_aspect=2.0, presets=("occlusion",))
+        table1_tune.replay_table1(filtered, out, tmp_path / "d", seed=0, min_aspect=2.0, presets=("occlusion",))
+    with pytest.raises(ValueError, match="box calibration"):
+        table1_tune.replay_table1(filtered, out, tmp_path / "e", seed=0, box_scale=(*st["box_scale"], 9.0, 9.0),
+                                  presets=("occlusion",))
+    with pytest.raises(ValueError, match="min_aspect"):
+        table1_tune.replay_table1(out, out, tmp_path / "f", seed=0, min_aspect=float("nan"), presets=("occlusion",))
 
 
 def test_replay_refuses_a_run_that_does_not_record_its_box_calibration(model_report, tmp_path):

@@ -132,14 +132,16 @@ def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px:
     return labels, labels[jy, jx]
 
 
-def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
-                  border_px: float = ASPECT_BORDER_PX) -> np.ndarray:
+def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int], border_px: float = ASPECT_BORDER_PX,
+                  seen_boxes=None) -> np.ndarray:
     """Which of the oriented boxes ``(N, 5)`` could be a vessel seen from above: (N,) bool, true where length
     >= ``min_aspect`` x beam, or where the image border (``image_size`` (width, height) px) cut an end of the
-    box (:func:`harborwatch.track.border.cut_ends` with ``border_px``: a vessel half out of view is squat).
-    Hulls are long and narrow (the simulator's classes 2.6-7.8 x their beam, real ones alike), while the
-    persistent false positives of a learned model are squat blobs (a quay's bollard, a pontoon's end, a bird
-    flying over).  Non-finite boxes are not vessel-shaped.
+    box as seen (:func:`harborwatch.track.border.cut_ends` with ``border_px``: a vessel half out of view is
+    squat).  ``seen_boxes`` (N, 5): the same boxes before a box calibration shrank them, for the border test
+    (a margin moves a cut end into the image; default ``boxes``).  Hulls are long and narrow (the simulator's
+    classes 2.6-7.8 x their beam, real ones alike), while the persistent false positives of a learned model
+    are squat blobs (a quay's bollard, a pontoon's end, a bird flying over).  Non-finite boxes are not
+    vessel-shaped; ``min_aspect`` outside [1, 20] is a ``ValueError``.
 
     >>> boxes = np.array([[50.0, 40, 30, 10, 0], [50, 40, 14, 12, 0], [7, 40, 14, 12, 0]])
     >>> vessel_shaped(boxes, 2.0, (100, 80)).tolist()     # long; squat; squat but cut by the left border
@@ -147,12 +149,17 @@ def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
     """
     from harborwatch.track.border import cut_ends
 
+    limit = _bounded(min_aspect, "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    seen = b if seen_boxes is None else np.asarray(seen_boxes, dtype=np.float64).reshape(-1, 5)
+    if seen.shape != b.shape:
+        raise ValueError(f"seen_boxes must match boxes {b.shape}, got {seen.shape}")
+    finite = np.isfinite(b).all(axis=1)
     with np.errstate(invalid="ignore"):
-        long = np.isfinite(b).all(axis=1) & (b[:, 2] >= float(min_aspect) * b[:, 3])
-    squat = np.flatnonzero(~long & np.isfinite(b).all(axis=1))
+        long = finite & (b[:, 2] >= limit * b[:, 3])
+    squat = np.flatnonzero(~long & finite)
     if len(squat):
-        long[squat] = cut_ends(b[squat], image_size, border_px).any(axis=(1, 2))
+        long[squat] = cut_ends(seen[squat], image_size, border_px).any(axis=(1, 2))
     return long
 
 
@@ -182,9 +189,10 @@ def scale_boxes(boxes: np.ndarray, hulls, box_scale: tuple[float, float],
 
 
 def _bounded(value: Any, name: str, lo: float, hi: float, what: str) -> float:
-    """``value`` as a finite float in ``[lo, hi]``, else ``ValueError`` ("``name`` must be ``what``")."""
+    """``value`` (a number or its text, not a bool) as a finite float in ``[lo, hi]``, else ``ValueError``
+    ("``name`` must be ``what``")."""
     try:
-        v = float(value)
+        v = float("nan") if isinstance(value, bool) else float(value)
     except (TypeError, ValueError):
         v = float("nan")
     if not (np.isfinite(v) and lo <= v <= hi):
@@ -299,9 +307,7 @@ class Detector:
         self._blend_cache: dict = {}     # tiled inference: blend weights per image size
         self.nms_iou = float(nms_iou)
         self.min_area = int(self.calibration.get("min_area", MIN_AREA) if min_area is None else min_area)
-        #: the smallest length / beam of a returned box not cut by the image border (1: no filter)
-        self.min_aspect = _bounded(self.calibration.get("min_aspect", 1.0) if min_aspect is None else min_aspect,
-                                   "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+        self.min_aspect = self.calibration.get("min_aspect", 1.0) if min_aspect is None else min_aspect
         if isinstance(scale, str):
             if scale != "calibrated":
                 raise ValueError(f"scale must be 'calibrated', None or a number, got {scale!r}")
@@ -421,6 +427,15 @@ class Detector:
         return cache[(h, w)]
 
     @property
+    def min_aspect(self) -> float:
+        """The smallest length / beam of a returned box not cut by the image border (1: no filter); settable."""
+        return self._min_aspect
+
+    @min_aspect.setter
+    def min_aspect(self, value: float) -> None:
+        self._min_aspect = _bounded(value, "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+
+    @property
     def low_score(self) -> Optional[float]:
         """The floor of the second-stage detections (None: only those at ``score_threshold`` or above)."""
         return self._low_score
@@ -490,8 +505,9 @@ class Detector:
                          mask_origins=np.array(origins, np.int64), hulls=hulls)
         keep = rotated_nms(det.boxes, det.scores, self.nms_iou, self._floor)
         det = det.select(keep)
+        seen = det.boxes
         if (self.box_scale != (1.0, 1.0) or self.box_margin != (0.0, 0.0)) and len(det):
             det.boxes, det.hulls = scale_boxes(det.boxes, det.hulls, self.box_scale, self.box_margin)
         if self.min_aspect > 1.0 and len(det):
-            det = det.select(np.flatnonzero(vessel_shaped(det.boxes, self.min_aspect, (W, H))))
+            det = det.select(np.flatnonzero(vessel_shaped(det.boxes, self.min_aspect, (W, H), seen_boxes=seen)))
         return det

@@ -364,7 +364,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     tracker default (:func:`harborwatch.detect.calibration.tracker_params`, else the tracker's).  ``scenarios``: a folder holding
     ``<preset>/scenario`` already rendered for this seed and frame count (checked), used instead of rendering.
     ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
-    ``tiles``, ``fuse``), recorded in ``settings.detector_options``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
+    ``tiles``, ``fuse``, ``backend``, ``min_aspect``), recorded in ``settings.detector_options``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
     loaded before anything is simulated, so a bad model file fails at once (``ModelError``).
     """
     import harborwatch as hw
@@ -541,6 +541,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--detector-backend", default=None, choices=BACKENDS,
                     help="--detector model: inference backend (default onnxruntime; OpenVINO needs 'pip install "
                          "openvino')")
+    ap.add_argument("--detector-min-aspect", type=float, default=None, metavar="R",
+                    help="--detector model: drop boxes shorter than R x their beam unless the image border cut them "
+                         "(1 = off; default: the model file's calibrated min_aspect)")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames <= 0:
@@ -567,9 +570,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         opts["fuse"] = True
     if args.detector_backend is not None:
         opts["backend"] = args.detector_backend
+    if args.detector_min_aspect is not None:
+        opts["min_aspect"] = args.detector_min_aspect       # checked by the Detector (ValueError: exit 1)
     if opts and args.detector != "model":
-        print("table1: --detector-scale/--detector-tiles/--detector-fuse/--detector-backend need --detector model",
-              file=sys.stderr)
+        print("table1: --detector-scale/--detector-tiles/--detector-fuse/--detector-backend/--detector-min-aspect "
+              "need --detector model", file=sys.stderr)
         return 2
     from harborwatch.detect.infer import ModelError
 

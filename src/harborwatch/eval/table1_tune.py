@@ -159,11 +159,18 @@ class Replay:
 
     def __init__(self, dets: pd.DataFrame, n_frames: int, min_score: float = 0.0, min_area: int = 0,
                  box_scale: Sequence[float] = (1.0, 1.0), min_aspect: float = 1.0,
-                 image_size: Optional[tuple[int, int]] = None) -> None:
-        """``min_aspect`` > 1 (:func:`harborwatch.detect.infer.vessel_shaped`, after the box calibration, as the
-        detector applies it) needs the frames' ``image_size`` (width, height)."""
-        from harborwatch.detect.infer import scale_boxes, vessel_shaped
+                 image_size: Optional[tuple[int, int]] = None, border_px: Optional[float] = None) -> None:
+        """``min_aspect`` > 1 (:func:`harborwatch.detect.infer.vessel_shaped` on the calibrated boxes, the border
+        test on the cached ones, as the detector applies it to its raw boxes) needs the frames' ``image_size``
+        (width, height); ``border_px`` its border distance (default
+        :data:`~harborwatch.detect.infer.ASPECT_BORDER_PX`)."""
+        from harborwatch.detect.infer import ASPECT_BORDER_PX, _bounded, scale_boxes, vessel_shaped
         from harborwatch.types import CLASSES, Detections
+
+        min_aspect = _bounded(min_aspect, "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+        if min_aspect > 1.0 and image_size is None:
+            raise ValueError("Replay: min_aspect needs the frames' image_size")
+        border = ASPECT_BORDER_PX if border_px is None else float(border_px)
 
         factors, margins = box_calibration(box_scale)
         keep = dets[(dets["score"] >= min_score) & (dets["area"] >= min_area)]
@@ -175,13 +182,12 @@ class Replay:
             if g is None:
                 self.frames.append(Detections.empty())
             else:
-                d = Detections(boxes=scale_boxes(g[BOX].to_numpy(float), None, factors, margins)[0],
+                seen = g[BOX].to_numpy(float)
+                d = Detections(boxes=scale_boxes(seen, None, factors, margins)[0],
                                scores=g["score"].to_numpy(float),
                                classes=np.array([idx[c] for c in g["class"]], np.int64))
                 if min_aspect > 1.0:
-                    if image_size is None:
-                        raise ValueError("Replay: min_aspect needs the frames' image_size")
-                    d = d.select(np.flatnonzero(vessel_shaped(d.boxes, min_aspect, image_size)))
+                    d = d.select(np.flatnonzero(vessel_shaped(d.boxes, min_aspect, image_size, border, seen)))
                 self.frames.append(d)
         self._k = 0
         self.path = "replay"
@@ -285,8 +291,10 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     ``tracker_params`` override the tracker's settings further (e.g. ``{"border_px": None}``: the tracker without
     the completion of boxes cut by the image border); they are recorded in the settings.  ``min_aspect``: drop
     the recorded boxes less elongated than it that the border did not cut (as ``Detector(min_aspect=...)``,
-    after the box calibration; None: the run's own, which its boxes already passed; a run filtered so cannot
-    be replayed with a lower one, ``ValueError``).
+    after the box calibration; None: the run's own, which its boxes already passed). The recorded boxes carry
+    the run's box calibration, so their border test is widened by half its larger margin (where the
+    detector tests the boxes as seen: an approximation). A run so filtered is replayed neither with a lower
+    ``min_aspect`` nor with another box calibration, which would bring back boxes it dropped (``ValueError``).
 
     ``box_scale`` is the calibration the replayed boxes end with, ``(fl, fb)`` or ``(fl, fb, ml, mb)`` with
     margins (:func:`box_calibration`): the recorded boxes already carry the run's own (``settings.box_scale``
@@ -319,11 +327,17 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         relative, add = (1.0, 1.0), (0.0, 0.0)
     else:
         relative, add = (factors[0] / rec_factors[0], factors[1] / rec_factors[1]), margins
-    rec_aspect = float(prior.get("min_aspect", 1.0))
-    min_aspect = rec_aspect if min_aspect is None else float(min_aspect)
+    from harborwatch.detect.infer import ASPECT_BORDER_PX, _bounded
+
+    rec_aspect = float(prior.get("min_aspect", 1.0))      # runs before the filter: none
+    min_aspect = rec_aspect if min_aspect is None else _bounded(min_aspect, "min_aspect", 1.0, 20.0,
+                                                                "a length / beam ratio in [1, 20] (1: off)")
     if min_aspect < rec_aspect:
         raise ValueError(f"{run_dir}: its detections passed min_aspect {rec_aspect}; a replay cannot bring back "
                          "the boxes it dropped")
+    if rec_aspect > 1.0 and (factors, margins) != (rec_factors, rec_margins):
+        raise ValueError(f"{run_dir}: its detections passed min_aspect {rec_aspect} with their own box "
+                         "calibration; another one would bring back boxes it dropped")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init), **(tracker_params or {})}
@@ -340,7 +354,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         n = int(meta["frames"])
         dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
         rep = Replay(dets, n, score_floor(min_score, tparams.get("low_score")), 0, (*relative, *add), min_aspect,
-                     (int(meta["width"]), int(meta["height"])))
+                     (int(meta["width"]), int(meta["height"])), ASPECT_BORDER_PX + 0.5 * max(rec_margins))
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params=tparams)
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)    # a replay times nothing
@@ -512,7 +526,7 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
     box, min_score, n_init, min_area, low_score = best[:5]
-    min_aspect = float(best[5]) if len(best) > 5 else 1.0
+    min_aspect = float(best[5]) if len(best) > 5 and best[5] is not None else 1.0
     cal = _with_box(read_calibration(model_path), box, scale)
     cal.update(score_threshold=float(min_score), n_init=int(n_init), min_area=int(min_area), chosen_on=chosen_on)
     cal.pop("scale", None)

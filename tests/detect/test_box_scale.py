@@ -96,9 +96,8 @@ def test_detector_min_aspect_drops_squat_boxes_after_the_calibration():
     base = Detector(scale=None, min_aspect=1.0, score_threshold=0.3)(image)
     assert len(base) > 2
     aspect = base.boxes[:, 2] / base.boxes[:, 3]
-    raw = Detector(scale=None, min_aspect=1.0, score_threshold=0.3, box_scale=(1.0, 1.0))(image)
-    assert len(raw) == len(base)                      # the same instances, boxes before the calibration
-    cut = np.array([vessel_shaped(b[None], 20.0, image.shape[1::-1])[0] for b in raw.boxes])
+    # the border test reads the calibrated boxes, as the tracker's completion of cut boxes does
+    cut = np.array([vessel_shaped(b[None], 20.0, image.shape[1::-1])[0] for b in base.boxes])
     ordered = np.sort(aspect)
     mid = len(ordered) // 2
     limit = float(0.5 * (ordered[mid - 1] + ordered[mid]))    # between two boxes: drops some, keeps some

@@ -226,8 +226,7 @@ def test_replay_with_a_minimum_aspect(model_report, tmp_path):
     assert raised["settings"]["min_aspect"] == limit and f"min_aspect {limit:g}" in raised["settings"]["detections"]
     # the same as replaying a run whose detections.csv holds only the boxes the filter keeps
     boxes = dets[["cx", "cy", "length", "beam", "angle"]].to_numpy(float)
-    border = ASPECT_BORDER_PX + 0.5 * max(st.get("box_margin") or (0.0, 0.0))
-    kept = vessel_shaped(boxes, limit, (1280, 720), border)
+    kept = vessel_shaped(boxes, limit, (1280, 720), ASPECT_BORDER_PX)
     assert 0 < kept.sum() < len(dets)
     pre = _run_copy(out, tmp_path / "pre")
     dets[kept].to_csv(pre / "occlusion" / "detections.csv", index=False)

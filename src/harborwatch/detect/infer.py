@@ -137,8 +137,9 @@ def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int], border_
     """Which of the oriented boxes ``(N, 5)`` could be a vessel seen from above: (N,) bool, true where length
     >= ``min_aspect`` x beam, or where the image border (``image_size`` (width, height) px) cut an end of the
     box as seen (:func:`harborwatch.track.border.cut_ends` with ``border_px``: a vessel half out of view is
-    squat).  ``seen_boxes`` (N, 5): the same boxes before a box calibration shrank them, for the border test
-    (a margin moves a cut end into the image; default ``boxes``).  Hulls are long and narrow (the simulator's
+    squat).  ``seen_boxes`` (N, 5): other boxes for the border test (default ``boxes``).  The detector tests
+    the calibrated boxes, as the tracker's completion of cut boxes does (:class:`~harborwatch.track.Tracker`,
+    ``border_px``), so that a squat box kept here is one the tracker completes.  Hulls are long and narrow (the simulator's
     classes 2.6-7.8 x their beam, real ones alike), while the persistent false positives of a learned model
     are squat blobs (a quay's bollard, a pontoon's end, a bird flying over).  Non-finite boxes are not
     vessel-shaped; ``min_aspect`` outside [1, 20] is a ``ValueError``.
@@ -505,9 +506,9 @@ class Detector:
                          mask_origins=np.array(origins, np.int64), hulls=hulls)
         keep = rotated_nms(det.boxes, det.scores, self.nms_iou, self._floor)
         det = det.select(keep)
-        seen = det.boxes
         if (self.box_scale != (1.0, 1.0) or self.box_margin != (0.0, 0.0)) and len(det):
             det.boxes, det.hulls = scale_boxes(det.boxes, det.hulls, self.box_scale, self.box_margin)
         if self.min_aspect > 1.0 and len(det):
-            det = det.select(np.flatnonzero(vessel_shaped(det.boxes, self.min_aspect, (W, H), seen_boxes=seen)))
+            # the border test on the boxes the tracker gets: a box exempt here is one the tracker completes
+            det = det.select(np.flatnonzero(vessel_shaped(det.boxes, self.min_aspect, (W, H))))
         return det

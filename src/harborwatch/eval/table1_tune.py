@@ -160,10 +160,9 @@ class Replay:
     def __init__(self, dets: pd.DataFrame, n_frames: int, min_score: float = 0.0, min_area: int = 0,
                  box_scale: Sequence[float] = (1.0, 1.0), min_aspect: float = 1.0,
                  image_size: Optional[tuple[int, int]] = None, border_px: Optional[float] = None) -> None:
-        """``min_aspect`` > 1 (:func:`harborwatch.detect.infer.vessel_shaped` on the calibrated boxes, the border
-        test on the cached ones, as the detector applies it to its raw boxes) needs the frames' ``image_size``
-        (width, height); ``border_px`` its border distance (default
-        :data:`~harborwatch.detect.infer.ASPECT_BORDER_PX`)."""
+        """``min_aspect`` > 1 (:func:`harborwatch.detect.infer.vessel_shaped` on the calibrated boxes, as the
+        detector applies it) needs the frames' ``image_size`` (width, height); ``border_px`` its border distance
+        (default :data:`~harborwatch.detect.infer.ASPECT_BORDER_PX`)."""
         from harborwatch.detect.infer import ASPECT_BORDER_PX, _bounded, scale_boxes, vessel_shaped
         from harborwatch.types import CLASSES, Detections
 
@@ -182,12 +181,11 @@ class Replay:
             if g is None:
                 self.frames.append(Detections.empty())
             else:
-                seen = g[BOX].to_numpy(float)
-                d = Detections(boxes=scale_boxes(seen, None, factors, margins)[0],
+                d = Detections(boxes=scale_boxes(g[BOX].to_numpy(float), None, factors, margins)[0],
                                scores=g["score"].to_numpy(float),
                                classes=np.array([idx[c] for c in g["class"]], np.int64))
                 if min_aspect > 1.0:
-                    d = d.select(np.flatnonzero(vessel_shaped(d.boxes, min_aspect, image_size, border, seen)))
+                    d = d.select(np.flatnonzero(vessel_shaped(d.boxes, min_aspect, image_size, border)))
                 self.frames.append(d)
         self._k = 0
         self.path = "replay"
@@ -291,9 +289,8 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     ``tracker_params`` override the tracker's settings further (e.g. ``{"border_px": None}``: the tracker without
     the completion of boxes cut by the image border); they are recorded in the settings.  ``min_aspect``: drop
     the recorded boxes less elongated than it that the border did not cut (as ``Detector(min_aspect=...)``,
-    after the box calibration; None: the run's own, which its boxes already passed). The recorded boxes carry
-    the run's box calibration, so their border test is widened by half its larger margin (where the
-    detector tests the boxes as seen: an approximation). A run so filtered is replayed neither with a lower
+    after the box calibration; None: the run's own, which its boxes already passed). A run so filtered is
+    replayed neither with a lower
     ``min_aspect`` nor with another box calibration, which would bring back boxes it dropped (``ValueError``).
 
     ``box_scale`` is the calibration the replayed boxes end with, ``(fl, fb)`` or ``(fl, fb, ml, mb)`` with
@@ -327,7 +324,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         relative, add = (1.0, 1.0), (0.0, 0.0)
     else:
         relative, add = (factors[0] / rec_factors[0], factors[1] / rec_factors[1]), margins
-    from harborwatch.detect.infer import ASPECT_BORDER_PX, _bounded
+    from harborwatch.detect.infer import _bounded
 
     rec_aspect = float(prior.get("min_aspect", 1.0))      # runs before the filter: none
     min_aspect = rec_aspect if min_aspect is None else _bounded(min_aspect, "min_aspect", 1.0, 20.0,
@@ -354,7 +351,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         n = int(meta["frames"])
         dets = pd.read_csv(Path(run_dir) / preset / "detections.csv").assign(area=np.inf)
         rep = Replay(dets, n, score_floor(min_score, tparams.get("low_score")), 0, (*relative, *add), min_aspect,
-                     (int(meta["width"]), int(meta["height"])), ASPECT_BORDER_PX + 0.5 * max(rec_margins))
+                     (int(meta["width"]), int(meta["height"])))
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                              tracker_params=tparams)
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)    # a replay times nothing

@@ -69,16 +69,12 @@ def test_vessel_shaped_keeps_long_boxes_and_those_the_border_cut():
     assert vessel_shaped(boxes, 2.0, size).tolist() == [True, True, False, False, True, True, False, False]
     assert vessel_shaped(boxes, 1.0, size)[:7].all()                      # 1: every box passes
     assert vessel_shaped(np.zeros((0, 5)), 2.0, size).shape == (0,)
-    # the border test reads the boxes as seen: a margin that moved a cut end 3.5 px into the image keeps it cut
-    seen = np.array([[9.5, 50, 20, 18, 0.0], [100.0, 50, 20, 18, 0.0]])       # left end on the border
-    shrunk = seen - np.array([0, 0, 7.0, 7.0, 0])                             # 13 x 11, its end 3.5 px inside
-    assert vessel_shaped(shrunk, 2.0, size).tolist() == [False, False]
-    assert vessel_shaped(shrunk, 2.0, size, seen_boxes=seen).tolist() == [True, False]
+    # the border test reads the boxes given, with the tracker's 3 px: an end 3.5 px inside is not cut
+    inside = np.array([[9.5, 50, 13, 11, 0.0], [8.5, 50, 13, 11, 0.0]])      # left ends 3.5 and 2.5 px in
+    assert vessel_shaped(inside, 2.0, size).tolist() == [False, True]
     for bad in (0.5, np.nan, 25.0, True):
         with pytest.raises(ValueError, match="min_aspect"):
             vessel_shaped(boxes, bad, size)
-    with pytest.raises(ValueError, match="seen_boxes"):
-        vessel_shaped(boxes, 2.0, size, seen_boxes=boxes[:2])
 
 
 def test_the_aspect_filters_border_distance_is_the_trackers():

@@ -132,17 +132,17 @@ def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px:
     return labels, labels[jy, jx]
 
 
-def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int], border_px: float = ASPECT_BORDER_PX,
-                  seen_boxes=None) -> np.ndarray:
+def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
+                  border_px: float = ASPECT_BORDER_PX) -> np.ndarray:
     """Which of the oriented boxes ``(N, 5)`` could be a vessel seen from above: (N,) bool, true where length
     >= ``min_aspect`` x beam, or where the image border (``image_size`` (width, height) px) cut an end of the
-    box as seen (:func:`harborwatch.track.border.cut_ends` with ``border_px``: a vessel half out of view is
-    squat).  ``seen_boxes`` (N, 5): other boxes for the border test (default ``boxes``).  The detector tests
-    the calibrated boxes, as the tracker's completion of cut boxes does (:class:`~harborwatch.track.Tracker`,
-    ``border_px``), so that a squat box kept here is one the tracker completes.  Hulls are long and narrow (the simulator's
-    classes 2.6-7.8 x their beam, real ones alike), while the persistent false positives of a learned model
-    are squat blobs (a quay's bollard, a pontoon's end, a bird flying over).  Non-finite boxes are not
-    vessel-shaped; ``min_aspect`` outside [1, 20] is a ``ValueError``.
+    box (:func:`harborwatch.track.border.cut_ends` with ``border_px``: a vessel half out of view is squat).
+    The detector tests its calibrated boxes, as the tracker's completion of cut boxes does
+    (:class:`~harborwatch.track.TrackerParams` ``border_px``), so that a squat box kept here is one the tracker
+    completes.  Hulls are long and narrow (the simulator's classes 2.6-7.8 x their beam, real ones alike),
+    while the persistent false positives of a learned model are squat blobs (a quay's bollard, a pontoon's
+    end, a bird flying over).  Non-finite boxes are not vessel-shaped; ``min_aspect`` outside [1, 20] is a
+    ``ValueError``.
 
     >>> boxes = np.array([[50.0, 40, 30, 10, 0], [50, 40, 14, 12, 0], [7, 40, 14, 12, 0]])
     >>> vessel_shaped(boxes, 2.0, (100, 80)).tolist()     # long; squat; squat but cut by the left border
@@ -152,15 +152,12 @@ def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int], border_
 
     limit = _bounded(min_aspect, "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-    seen = b if seen_boxes is None else np.asarray(seen_boxes, dtype=np.float64).reshape(-1, 5)
-    if seen.shape != b.shape:
-        raise ValueError(f"seen_boxes must match boxes {b.shape}, got {seen.shape}")
     finite = np.isfinite(b).all(axis=1)
     with np.errstate(invalid="ignore"):
         long = finite & (b[:, 2] >= limit * b[:, 3])
     squat = np.flatnonzero(~long & finite)
     if len(squat):
-        long[squat] = cut_ends(seen[squat], image_size, border_px).any(axis=(1, 2))
+        long[squat] = cut_ends(b[squat], image_size, border_px).any(axis=(1, 2))
     return long
 
 

@@ -159,17 +159,15 @@ class Replay:
 
     def __init__(self, dets: pd.DataFrame, n_frames: int, min_score: float = 0.0, min_area: int = 0,
                  box_scale: Sequence[float] = (1.0, 1.0), min_aspect: float = 1.0,
-                 image_size: Optional[tuple[int, int]] = None, border_px: Optional[float] = None) -> None:
+                 image_size: Optional[tuple[int, int]] = None) -> None:
         """``min_aspect`` > 1 (:func:`harborwatch.detect.infer.vessel_shaped` on the calibrated boxes, as the
-        detector applies it) needs the frames' ``image_size`` (width, height); ``border_px`` its border distance
-        (default :data:`~harborwatch.detect.infer.ASPECT_BORDER_PX`)."""
-        from harborwatch.detect.infer import ASPECT_BORDER_PX, _bounded, scale_boxes, vessel_shaped
+        detector applies it) needs the frames' ``image_size`` (width, height)."""
+        from harborwatch.detect.infer import _bounded, scale_boxes, vessel_shaped
         from harborwatch.types import CLASSES, Detections
 
         min_aspect = _bounded(min_aspect, "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
         if min_aspect > 1.0 and image_size is None:
             raise ValueError("Replay: min_aspect needs the frames' image_size")
-        border = ASPECT_BORDER_PX if border_px is None else float(border_px)
 
         factors, margins = box_calibration(box_scale)
         keep = dets[(dets["score"] >= min_score) & (dets["area"] >= min_area)]
@@ -185,7 +183,7 @@ class Replay:
                                scores=g["score"].to_numpy(float),
                                classes=np.array([idx[c] for c in g["class"]], np.int64))
                 if min_aspect > 1.0:
-                    d = d.select(np.flatnonzero(vessel_shaped(d.boxes, min_aspect, image_size, border)))
+                    d = d.select(np.flatnonzero(vessel_shaped(d.boxes, min_aspect, image_size)))
                 self.frames.append(d)
         self._k = 0
         self.path = "replay"

@@ -179,10 +179,10 @@ def _detector_scale(text: str) -> Any:
 
 def _min_aspect(text: str) -> float:
     """``--detector-min-aspect``: a length / beam ratio in [1, 20] (1: no box-aspect filter)."""
-    from .detect.infer import _bounded
+    from .detect.infer import check_min_aspect
 
     try:
-        return _bounded(text, "--detector-min-aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+        return check_min_aspect(text, "--detector-min-aspect")
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
 

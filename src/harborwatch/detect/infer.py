@@ -66,7 +66,7 @@ MIN_AREA = 12
 ASPECT_BORDER_PX = 3.0
 
 __all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes", "parse_scale",
-           "vessel_shaped", "ASPECT_BORDER_PX"]
+           "vessel_shaped", "check_min_aspect", "ASPECT_BORDER_PX"]
 
 
 class ModelError(RuntimeError):
@@ -132,6 +132,16 @@ def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px:
     return labels, labels[jy, jx]
 
 
+def check_min_aspect(value: Any, name: str = "min_aspect") -> float:
+    """``value`` as a box-aspect limit: a length / beam ratio in [1, 20] (1: no filter), else ``ValueError``
+    naming ``name``.
+
+    >>> check_min_aspect("2.5")
+    2.5
+    """
+    return _bounded(value, name, 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+
+
 def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
                   border_px: float = ASPECT_BORDER_PX) -> np.ndarray:
     """Which of the oriented boxes ``(N, 5)`` could be a vessel seen from above: (N,) bool, true where length
@@ -150,7 +160,7 @@ def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
     """
     from harborwatch.track.border import cut_ends
 
-    limit = _bounded(min_aspect, "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+    limit = check_min_aspect(min_aspect)
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
     finite = np.isfinite(b).all(axis=1)
     with np.errstate(invalid="ignore"):
@@ -431,7 +441,7 @@ class Detector:
 
     @min_aspect.setter
     def min_aspect(self, value: float) -> None:
-        self._min_aspect = _bounded(value, "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+        self._min_aspect = check_min_aspect(value)
 
     @property
     def low_score(self) -> Optional[float]:

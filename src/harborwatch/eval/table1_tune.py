@@ -162,29 +162,28 @@ class Replay:
                  image_size: Optional[tuple[int, int]] = None) -> None:
         """``min_aspect`` > 1 (:func:`harborwatch.detect.infer.vessel_shaped` on the calibrated boxes, as the
         detector applies it) needs the frames' ``image_size`` (width, height)."""
-        from harborwatch.detect.infer import _bounded, scale_boxes, vessel_shaped
+        from harborwatch.detect.infer import check_min_aspect, scale_boxes, vessel_shaped
         from harborwatch.types import CLASSES, Detections
 
-        min_aspect = _bounded(min_aspect, "min_aspect", 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+        min_aspect = check_min_aspect(min_aspect)
         if min_aspect > 1.0 and image_size is None:
             raise ValueError("Replay: min_aspect needs the frames' image_size")
 
         factors, margins = box_calibration(box_scale)
         keep = dets[(dets["score"] >= min_score) & (dets["area"] >= min_area)]
+        # the box calibration and the aspect filter on every cached row at once, then split by frame
+        boxes = scale_boxes(keep[BOX].to_numpy(float).reshape(-1, 5), None, factors, margins)[0]
+        if min_aspect > 1.0 and len(keep):
+            shaped = vessel_shaped(boxes, min_aspect, image_size)
+            keep, boxes = keep[shaped], boxes[shaped]
         idx = {c: i for i, c in enumerate(CLASSES)}
-        groups = {int(f): g for f, g in keep.groupby("frame")}
+        rows = {int(f): r for f, r in keep.groupby("frame").indices.items()}
+        scores, classes = keep["score"].to_numpy(float), np.array([idx[c] for c in keep["class"]], np.int64)
         self.frames = []
         for k in range(n_frames):
-            g = groups.get(k)
-            if g is None:
-                self.frames.append(Detections.empty())
-            else:
-                d = Detections(boxes=scale_boxes(g[BOX].to_numpy(float), None, factors, margins)[0],
-                               scores=g["score"].to_numpy(float),
-                               classes=np.array([idx[c] for c in g["class"]], np.int64))
-                if min_aspect > 1.0:
-                    d = d.select(np.flatnonzero(vessel_shaped(d.boxes, min_aspect, image_size)))
-                self.frames.append(d)
+            r = rows.get(k)
+            self.frames.append(Detections.empty() if r is None else
+                               Detections(boxes=boxes[r], scores=scores[r], classes=classes[r]))
         self._k = 0
         self.path = "replay"
 
@@ -322,11 +321,10 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         relative, add = (1.0, 1.0), (0.0, 0.0)
     else:
         relative, add = (factors[0] / rec_factors[0], factors[1] / rec_factors[1]), margins
-    from harborwatch.detect.infer import _bounded
+    from harborwatch.detect.infer import check_min_aspect
 
     rec_aspect = float(prior.get("min_aspect", 1.0))      # runs before the filter: none
-    min_aspect = rec_aspect if min_aspect is None else _bounded(min_aspect, "min_aspect", 1.0, 20.0,
-                                                                "a length / beam ratio in [1, 20] (1: off)")
+    min_aspect = rec_aspect if min_aspect is None else check_min_aspect(min_aspect)
     if min_aspect < rec_aspect:
         raise ValueError(f"{run_dir}: its detections passed min_aspect {rec_aspect}; a replay cannot bring back "
                          "the boxes it dropped")

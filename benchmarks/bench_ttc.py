@@ -72,7 +72,12 @@ def run(quick: bool = False) -> list[dict]:
         state[:, :2, :2], state[:, 2:, 2:] = 2.0 * np.eye(2), cov
         rows.append(row("uncertainty 100 pairs, centres too",
                         median_ms(lambda: ttc_interval(boxes, vel, None, pairs=pairs, state_covariances=state),
-                                  repeat=repeat), 5.0, 100, "4-D samples: what the pipeline runs"))
+                                  repeat=repeat), 5.0, 100, "4-D samples"))
+        shape = np.tile([1.0, 0.5, 0.01], (200, 1))
+        rows.append(row("uncertainty 100 pairs, centres and shapes",
+                        median_ms(lambda: ttc_interval(boxes, vel, None, pairs=pairs, state_covariances=state,
+                                                       shape_stds=shape), repeat=repeat), 5.0, 100,
+                        "4-D samples, boxes resized and turned per sample: what the pipeline runs"))
     except ImportError as exc:
         rows.append(row("uncertainty 100 pairs", float("nan"), 5.0, 100, f"MISSING: {exc}"))
 

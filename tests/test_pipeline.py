@@ -137,6 +137,21 @@ def test_interval_takes_the_centres_uncertainty():
     assert c.ttc_high[0] - c.ttc_low[0] > 2 * 1.645 * 1.0 / 40   # wider than the other centre's 1 px alone
 
 
+
+def test_interval_takes_the_boxes_shape_uncertainty():
+    """``Tracks.box_stds`` (length, beam, angle std) widen the interval: lengths with std 2 px move a head-on
+    contact's gap by std sqrt(2) px, +-1.645 x sqrt(2) / 40 s here; ``interval_shapes=False`` ignores them."""
+    boxes = np.array(_head_on(0))
+    vel = np.array([[20.0, 0.0], [-20.0, 0.0]])
+    stds = np.array([[2.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    tracks = hw.Tracks(ids=[1, 2], boxes=boxes, velocities=vel, covariances=np.zeros((2, 2, 2)), box_stds=stds)
+    c = Pipeline(detector=None, interval_samples=2000).collisions(tracks)
+    assert c.ttc_high[0] - c.ttc_low[0] == pytest.approx(2 * 1.645 * np.sqrt(2) / 40, rel=0.1)
+    c0 = Pipeline(detector=None, interval_samples=2000, interval_shapes=False).collisions(tracks)
+    assert c0.ttc_low[0] == pytest.approx(c0.ttc[0]) and c0.ttc_high[0] == pytest.approx(c0.ttc[0])
+    with pytest.raises(ValueError, match="box_stds"):
+        hw.Tracks(ids=[1, 2], boxes=boxes, velocities=vel, box_stds=np.zeros((2, 2)))
+
 def test_no_detector_is_a_clear_error():
     with pytest.raises(NoDetectorError) as info:
         Pipeline().run(_frames([0.0]))

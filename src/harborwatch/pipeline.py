@@ -14,7 +14,8 @@ timings)``.  Per frame:
    pairs at once: :func:`harborwatch.ttc.ttc_matrix` (``return_details=True``: first contact point),
    :func:`harborwatch.ttc.ttc_interval` (5th-95th percentile TTC and probability of contact from the
    tracks' centre and velocity covariances, ``Tracks.state_covariances``, or the velocity covariances alone
-   when a tracker gives no more; it is the exact method on the boxes under sampling, whichever
+   when a tracker gives no more, and the boxes' size and angle std, ``Tracks.box_stds``; it is the exact
+   method on the boxes under sampling, whichever
    ``ttc_method``), and
    :func:`harborwatch.ttc.cpa` (TCPA s, DCPA px, or m with ``gsd``); pairs with ``ttc <= horizon_s`` are
    reported, ``a < b`` track ids.
@@ -27,7 +28,8 @@ matched mask, is laid onto the track's CURRENT pose (:func:`harborwatch.geometry
 hull's minimum-area box onto the track's box: translation, the turn of the box angle since the mask -- the
 smallest one modulo pi, so the mask's bow stays the bow; a box cannot tell bow from stern -- and a stretch to
 the track's smoothed length and beam).  ``ttc_low``/``ttc_high``/``probability`` stay those of the boxes
-under centre and velocity sampling, moved later by the hulls' TTC minus the boxes' (at the mean velocities), so the
+under centre and velocity sampling (and, with ``interval_shapes``, the default, of their length, beam and
+angle from ``Tracks.box_stds``), moved later by the hulls' TTC minus the boxes' (at the mean velocities), so the
 interval holds the hull TTC.  :class:`TruthNoiseDetector` gives hulls with ``hulls=True`` (boxes only by default).
 
 **Young tracks.**  A track's first moments after confirmation have a velocity estimated from a few frames,
@@ -306,7 +308,8 @@ class Pipeline:
     ``harborwatch.Tracker(**detector.tracker_params)``, the detector's settings for the tracker where it has
     them, else the defaults); ``gsd`` m/px or None; ``ttc_method`` ``"exact"`` or ``"corner"``;
     ``horizon_s`` s, the longest TTC reported; ``appearance`` encoder ``(image, boxes) -> (N, D)`` or None;
-    ``interval_samples`` velocity samples per pair for ``ttc_low/high``; ``stationary_speed_px_s`` and
+    ``interval_samples`` velocity samples per pair for ``ttc_low/high``; ``interval_shapes`` sample the boxes'
+    length, beam and angle too, from the tracker's ``Tracks.box_stds`` where it gives them; ``stationary_speed_px_s`` and
     ``stationary_sigmas`` the speed floor of the corner method; ``ttc_on_coasting`` include coasting tracks;
     ``use_hulls`` exact TTC on the tracks' mask hulls when the detector gives them; ``min_track_age_s`` and
     ``max_interval_ratio``, ``young_interval_ratio`` the young-track rule (module docstring).
@@ -314,7 +317,8 @@ class Pipeline:
 
     def __init__(self, detector: Optional[Detector] = None, tracker: Any = None, gsd: Optional[float] = None,
                  ttc_method: str = "exact", horizon_s: float = 60.0, appearance: Any = None, *,
-                 interval_samples: int = 64, stationary_speed_px_s: float = 0.5, stationary_sigmas: float = 2.0,
+                 interval_samples: int = 64, interval_shapes: bool = True, stationary_speed_px_s: float = 0.5,
+                 stationary_sigmas: float = 2.0,
                  ttc_on_coasting: bool = True, use_hulls: bool = True, min_track_age_s: float = 0.5,
                  max_interval_ratio: Optional[float] = None, young_interval_ratio: Optional[float] = None) -> None:
         from harborwatch.ttc import METHODS
@@ -336,6 +340,7 @@ class Pipeline:
         self.horizon_s = float(horizon_s)
         self.appearance = appearance
         self.interval_samples = int(interval_samples)
+        self.interval_shapes = bool(interval_shapes)
         self.stationary_speed_px_s = float(stationary_speed_px_s)
         self.stationary_sigmas = float(stationary_sigmas)
         self.ttc_on_coasting = bool(ttc_on_coasting)
@@ -478,6 +483,7 @@ class Pipeline:
         boxes = tracks.boxes[idx]
         vel = tracks.velocities[idx].copy()
         cov, bad = _finite_rows(tracks.covariances, idx)
+        shape_std = tracks.box_stds[idx] if self.interval_shapes and tracks.box_stds is not None else None
         state_cov, bad_state = _finite_rows(tracks.state_covariances, idx)
         if state_cov is not None and cov is not None:
             # a damaged 4 x 4 keeps what is known: its velocity covariance, an exact centre
@@ -508,7 +514,8 @@ class Pipeline:
             return Collisions.empty(self.ttc_method)
         pairs_local = np.stack([ii, jj], axis=1)
         low, high, prob = ttc_interval(boxes, vel_ttc, cov, pairs=pairs_local, horizon_s=self.horizon_s,
-                                       n_samples=self.interval_samples, state_covariances=state_cov)
+                                       n_samples=self.interval_samples, state_covariances=state_cov,
+                                       shape_stds=shape_std)
         if shapes is not None:  # the boxes' interval moved by the hulls' lag behind the boxes at the mean velocity
             box_ttc = ttc_matrix(boxes, vel_ttc, method="exact", horizon_s=self.horizon_s)  # only on frames with hits
             lag = t - box_ttc[ii, jj]

@@ -137,7 +137,8 @@ class Tracks:
     ``headings`` (N,) radians of the direction of motion (bow), NaN when unknown; ``scores`` (N,) the
     matched detection's score (NaN when coasting); ``hulls`` N convex polygons (px) of the last matched mask;
     ``state_covariances`` (N, 4, 4) the covariance of ``(cx, cy, vx, vy)`` (px², px²/s, px²/s²: the centre's
-    uncertainty, the velocity's, and their correlation), whose lower-right block is ``covariances``.
+    uncertainty, the velocity's, and their correlation), whose lower-right block is ``covariances``;
+    ``box_stds`` (N, 3) the std of each box's length, beam (px) and angle (rad) (the filter's, in the image).
     """
 
     ids: np.ndarray
@@ -150,6 +151,7 @@ class Tracks:
     scores: Optional[np.ndarray] = None
     hulls: Optional[Sequence[np.ndarray]] = None
     state_covariances: Optional[np.ndarray] = None
+    box_stds: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         self.ids = _as_array(self.ids, np.int64, (), "ids")
@@ -159,6 +161,8 @@ class Tracks:
             self.covariances = _as_array(self.covariances, np.float64, (2, 2), "covariances")
         if self.state_covariances is not None:
             self.state_covariances = _as_array(self.state_covariances, np.float64, (4, 4), "state_covariances")
+        if self.box_stds is not None:
+            self.box_stds = _as_array(self.box_stds, np.float64, (3,), "box_stds")
         if self.classes is not None:
             self.classes = _as_array(self.classes, np.int64, (), "classes")
         if self.status is not None:

@@ -158,6 +158,10 @@ def test_output_fields_shapes_units():
     order = [int(np.flatnonzero(trk.ids == i)[0]) for i in o.ids]
     np.testing.assert_array_equal(sc, rows[order])
     assert np.all(sc[:, 0, 0] > 0) and np.all(sc[:, 0, 2] > 0)     # a centre error comes with a velocity error
+    # the boxes' length, beam and angle std: the filter's own, px, px, rad
+    std = np.sqrt(trk.covs[:, [2, 3, 4], [2, 3, 4]])[order]
+    assert o.box_stds.shape == (2, 3) and np.all(o.box_stds > 0)
+    np.testing.assert_array_equal(o.box_stds, std)
 
 
 def test_state_covariances_follow_the_camera_transform():
@@ -178,6 +182,9 @@ def test_state_covariances_follow_the_camera_transform():
     np.testing.assert_allclose(o2.state_covariances[0], T @ o.state_covariances[0] @ T.T, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(o2.velocities[0], L @ o.velocities[0], rtol=1e-9)
     np.testing.assert_allclose(o2.covariances[0], L @ o.covariances[0] @ L.T, rtol=1e-9, atol=1e-12)
+    # sizes' std scale with the map's area scale, the angle's does not
+    k = np.sqrt(abs(np.linalg.det(L)))
+    np.testing.assert_allclose(o2.box_stds[0], o.box_stds[0] * np.array([k, k, 1.0]), rtol=1e-9)
     assert trk.update(None, 2.0).state_covariances.shape[1:] == (4, 4)
 
 

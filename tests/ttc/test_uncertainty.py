@@ -153,3 +153,59 @@ def test_state_covariances_shape_and_bad_rows():
     s0 = _state_cov(0.0, 0.02 * np.eye(2), 4)
     with_s = ttc_interval(boxes, vel, None, pairs=[[0, 1]], n_samples=2000, state_covariances=s0)
     np.testing.assert_allclose(np.concatenate(with_s), np.concatenate(v_only), rtol=0.02)
+
+
+def _head_on_pair():
+    """Two 40 x 10 px boxes 100 px apart (centres), closing at 10 px/s: contact at 6 s less the touch tolerance."""
+    boxes = np.array([[0, 0, 40, 10, 0], [100, 0, 40, 10, np.pi]], float)
+    vel = np.array([[5.0, 0], [-5.0, 0]])
+    return boxes, vel, ttc_matrix(boxes, vel)[0, 1]
+
+
+def test_zero_shape_stds_change_nothing():
+    """Shape samples have their own draws: with zero stds the interval is the exact-shape one (also with
+    centre and velocity uncertainty, whose samples must not move)."""
+    boxes, vel = _scene()
+    s = np.tile(np.diag([0.5, 0.5, 0.2, 0.2]), (4, 1, 1))
+    a = ttc_interval(boxes, vel, None, horizon_s=60, state_covariances=s)
+    b = ttc_interval(boxes, vel, None, horizon_s=60, state_covariances=s, shape_stds=np.zeros((4, 3)))
+    for x, y in zip(a, b):
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
+
+
+def test_size_uncertainty_widens_a_head_on_interval_by_gap_std_over_closing_speed():
+    """Lengths with std 2 px each move the contact gap by (dL_i + dL_j) / 2, std sqrt(2) px: the 5-95 %
+    interval is +-1.645 x sqrt(2) / 10 s about the exact TTC.  The beam does not limit a head-on contact."""
+    boxes, vel, t = _head_on_pair()
+    zero = np.zeros((2, 2, 2))
+    lo0, hi0, _ = ttc_interval(boxes, vel, zero, pairs=[[0, 1]], n_samples=4000)
+    assert lo0[0] == pytest.approx(t) and hi0[0] == pytest.approx(t)
+    lo, hi, p = ttc_interval(boxes, vel, zero, pairs=[[0, 1]], n_samples=4000,
+                             shape_stds=np.array([[2.0, 0.0, 0.0], [2.0, 0.0, 0.0]]))
+    half = 1.645 * np.sqrt(2) / 10
+    assert t - lo[0] == pytest.approx(half, rel=0.05) and hi[0] - t == pytest.approx(half, rel=0.05)
+    assert p[0] == 1.0
+    lo_b, hi_b, _ = ttc_interval(boxes, vel, zero, pairs=[[0, 1]], n_samples=4000,
+                                 shape_stds=np.array([[2.0, 1.5, 0.0], [2.0, 1.5, 0.0]]))
+    np.testing.assert_allclose([lo_b[0], hi_b[0]], [lo[0], hi[0]], rtol=1e-9)
+
+
+def test_angle_uncertainty_turns_boxes_that_then_reach_further():
+    """A turned box reaches further along the approach (L/2 cos d + B/2 |sin d| > L/2 for small d), so angle
+    uncertainty alone moves the interval's low end earlier and never its high end later."""
+    boxes, vel, t = _head_on_pair()
+    lo, hi, _ = ttc_interval(boxes, vel, np.zeros((2, 2, 2)), pairs=[[0, 1]], n_samples=1000,
+                             shape_stds=np.array([[0.0, 0.0, 0.05], [0.0, 0.0, 0.05]]))
+    assert lo[0] < t - 0.01 and hi[0] <= t + 1e-9
+
+
+def test_shape_stds_shape_and_bad_values():
+    boxes, vel = _scene()
+    with pytest.raises(ValueError, match="shape_stds"):
+        ttc_interval(boxes, vel, None, shape_stds=np.zeros((4, 2)))
+    bad = np.full((4, 3), np.nan)      # unknown stds count as exact shapes, never an error
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a = ttc_interval(boxes, vel, np.tile(np.eye(2), (4, 1, 1)), pairs=[[0, 1]], shape_stds=bad)
+    b = ttc_interval(boxes, vel, np.tile(np.eye(2), (4, 1, 1)), pairs=[[0, 1]])
+    np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-12)

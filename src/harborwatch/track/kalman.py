@@ -62,6 +62,8 @@ CHI2_95_2 = float(chi2.ppf(0.95, 2))
 _HALF_PI = np.pi / 2
 #: State indices of the box centre and its velocity, ``cx, cy, vcx, vcy`` (the TTC interval's 4 x 4 block).
 CENTRE_VELOCITY = np.array([0, 1, 5, 6])
+#: State indices of the box's length, beam and angle.
+BOX_SHAPE = np.array([2, 3, 4])
 #: A ``std_scale`` for a measured component that carries no information (its std becomes ~1000x the model's).
 UNMEASURED = 1e3
 

@@ -267,20 +267,24 @@ def transform_boxes(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
 
 
 def states_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Kalman states (:mod:`.kalman`: means ``(N, 10)``, covariances ``(N, 10, 10)``, in a reference frame)
     seen through ``H`` (image <- reference): boxes ``(N, 5)`` (:func:`transform_boxes`), centre velocities
-    ``(N, 2)``, their covariances ``(N, 2, 2)`` and the covariances of ``(cx, cy, vx, vy)`` ``(N, 4, 4)``, the
-    velocities and covariances mapped by ``H``'s local linear map at each centre."""
-    from .kalman import CENTRE_VELOCITY
+    ``(N, 2)``, their covariances ``(N, 2, 2)``, the covariances of ``(cx, cy, vx, vy)`` ``(N, 4, 4)``, the
+    velocities and covariances mapped by ``H``'s local linear map at each centre, and the std of the boxes'
+    length, beam and angle ``(N, 3)`` (px, px, rad; the sizes' scaled by the local map's scale,
+    ``sqrt|det J|``)."""
+    from .kalman import BOX_SHAPE, CENTRE_VELOCITY
 
     sc = covs[:, CENTRE_VELOCITY[:, None], CENTRE_VELOCITY]
     J = jacobian(H, means[:, :2])
     T = np.zeros((len(J), 4, 4))
     T[:, :2, :2] = T[:, 2:, 2:] = J
     sc = T @ sc @ T.transpose(0, 2, 1)
+    shape = np.sqrt(np.clip(covs[:, BOX_SHAPE, BOX_SHAPE], 0.0, None))
+    shape[:, :2] *= np.sqrt(np.abs(np.linalg.det(J)))[:, None]
     return (transform_boxes(means[:, :5], H), np.einsum("nij,nj->ni", J, means[:, 5:7]), sc[:, 2:, 2:].copy(),
-            sc)
+            sc, shape)
 
 
 def tilt_rectifier(width: int, height: int, fov_deg: float, pitch: float, roll: float) -> np.ndarray:

@@ -83,11 +83,12 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
     m, c = rts_smooth(t, np.asarray(history["mean"]), np.asarray(history["cov"]), params)
     cur_from_ref = history.get("cur_from_ref")
     if cur_from_ref is None:
-        boxes, vel, vcov, scov = states_in_image(m, c, np.eye(3))
+        boxes, vel, vcov, scov, shape = states_in_image(m, c, np.eye(3))
     else:   # each frame through its own camera transform
-        boxes, vel, vcov, scov = (np.concatenate(a) for a in zip(*(
+        boxes, vel, vcov, scov, shape = (np.concatenate(a) for a in zip(*(
             states_in_image(m[i:i + 1], c[i:i + 1], np.asarray(cur_from_ref[i])) for i in range(len(t)))))
     return {"time": t, "boxes": boxes, "velocities": vel, "covariances": vcov, "state_covariances": scov,
+            "box_stds": shape,
             "matched": np.asarray(history.get("matched", np.ones(len(t), bool)), dtype=bool),
             "means": m, "covs": c}
 

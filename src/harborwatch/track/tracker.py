@@ -584,13 +584,14 @@ class Tracker:
 
     # ---------------------------------------------------------------- output
     def _state_in_image(self, means: np.ndarray, covs: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Boxes (N, 5) in current image px, velocities (N, 2) px/s, their covariances (N, 2, 2) and the
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Boxes (N, 5) in current image px, velocities (N, 2) px/s, their covariances (N, 2, 2), the
         covariances of ``(cx, cy, vx, vy)`` (N, 4, 4), both mapped by the camera transform's local linear
-        map at each centre."""
+        map at each centre, and the std of the boxes' length, beam (px) and angle (rad) (N, 3)."""
         if np.array_equal(self._ref_from_cur, np.eye(3)):      # no camera motion known: ref = image
             return (means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(),
-                    covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY])
+                    covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY],
+                    np.sqrt(np.clip(covs[:, kf.BOX_SHAPE, kf.BOX_SHAPE], 0.0, None)))
         return states_in_image(means, covs, np.linalg.inv(self._ref_from_cur))
 
     def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:
@@ -614,15 +615,15 @@ class Tracker:
             return Tracks(ids=np.zeros(0, np.int64), boxes=np.zeros((0, 5)), velocities=np.zeros((0, 2)),
                           covariances=np.zeros((0, 2, 2)), classes=np.zeros(0, np.int64),
                           status=np.zeros(0, object), headings=np.zeros(0), scores=np.zeros(0), hulls=[],
-                          state_covariances=np.zeros((0, 4, 4)))
-        boxes, vel, cv, sc = self._state_in_image(self.means[idx], self.covs[idx])
+                          state_covariances=np.zeros((0, 4, 4)), box_stds=np.zeros((0, 3)))
+        boxes, vel, cv, sc, shape = self._state_in_image(self.means[idx], self.covs[idx])
         status = np.full(len(idx), "confirmed", dtype=object)
         status[self.misses[idx] > 0] = "lost"
         status[~self.confirmed[idx]] = "tentative"
         return Tracks(ids=self.ids[idx].copy(), boxes=boxes, velocities=vel, covariances=cv,
                       classes=self.class_votes[idx].argmax(axis=1), status=status,
                       headings=self._headings(vel, cv), scores=self.last_score[idx].copy(),
-                      hulls=[self.hulls[i] for i in idx], state_covariances=sc)
+                      hulls=[self.hulls[i] for i in idx], state_covariances=sc, box_stds=shape)
 
     def _record_history(self) -> None:
         if not self.params.offline:

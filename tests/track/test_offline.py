@@ -57,6 +57,10 @@ def test_rts_reduces_velocity_error_vs_truth(kalman, ratio):
     np.testing.assert_allclose(sc, s["covs"][:, [0, 1, 5, 6]][:, :, [0, 1, 5, 6]])
     filt = np.asarray(trk.history[next(iter(online))]["cov"])[:, [0, 1, 5, 6]][:, :, [0, 1, 5, 6]]
     assert np.all(np.trace(sc[:-1], axis1=1, axis2=2) <= np.trace(filt[:-1], axis1=1, axis2=2) + 1e-9)
+    # the boxes' length, beam and angle std: the smoothed state's own, no larger than the filter's
+    filt_shape = np.sqrt(np.asarray(trk.history[next(iter(online))]["cov"])[:, [2, 3, 4], [2, 3, 4]])
+    np.testing.assert_allclose(s["box_stds"], np.sqrt(s["covs"][:, [2, 3, 4], [2, 3, 4]]))
+    assert np.all(s["box_stds"] <= filt_shape + 1e-9)
 
 
 def test_rts_on_a_single_state_and_shapes():

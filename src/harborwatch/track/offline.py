@@ -75,7 +75,8 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
 
     Returns ``time`` ``(K,)`` s, ``boxes`` ``(K, 5)`` px in each frame's image, ``velocities`` ``(K, 2)`` px/s
     (relative to the stabilised scene, in each frame's image axes), ``covariances`` ``(K, 2, 2)`` px^2/s^2,
-    ``state_covariances`` ``(K, 4, 4)`` of ``(cx, cy, vx, vy)`` (as ``Tracks.state_covariances``), ``matched``
+    ``state_covariances`` ``(K, 4, 4)`` of ``(cx, cy, vx, vy)`` (as ``Tracks.state_covariances``), ``box_stds``
+    ``(K, 3)`` the std of length, beam (px) and angle (rad) (as ``Tracks.box_stds``), ``matched``
     ``(K,)`` bool (frames where a detection was assigned), and ``means``/``covs`` in the
     stabilised reference frame.
     """

@@ -5,7 +5,7 @@
 * :func:`ttc_polygons` -- the exact method on convex hulls of any vertex count;
 * :func:`cpa` / :func:`encounter_type` -- closest point of approach and COLREGs encounter class;
 * :func:`ttc_interval` -- 5th-95th percentile TTC and probability of contact from the tracks' centre and
-  velocity covariances;
+  velocity covariances (and, optionally, their boxes' size and angle std);
 * :func:`ttc_turning` -- first contact under constant turn rates.
 
 Matrix conventions (all methods): symmetric, ``inf`` where no contact, ``0`` where overlapping or touching

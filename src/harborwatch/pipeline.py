@@ -309,10 +309,11 @@ class Pipeline:
     them, else the defaults); ``gsd`` m/px or None; ``ttc_method`` ``"exact"`` or ``"corner"``;
     ``horizon_s`` s, the longest TTC reported; ``appearance`` encoder ``(image, boxes) -> (N, D)`` or None;
     ``interval_samples`` velocity samples per pair for ``ttc_low/high``; ``interval_shapes`` sample the boxes'
-    length, beam and angle too, from the tracker's ``Tracks.box_stds`` where it gives them; ``stationary_speed_px_s`` and
-    ``stationary_sigmas`` the speed floor of the corner method; ``ttc_on_coasting`` include coasting tracks;
-    ``use_hulls`` exact TTC on the tracks' mask hulls when the detector gives them; ``min_track_age_s`` and
-    ``max_interval_ratio``, ``young_interval_ratio`` the young-track rule (module docstring).
+    length, beam and angle too, from the tracker's ``Tracks.box_stds`` where it gives them;
+    ``stationary_speed_px_s`` and ``stationary_sigmas`` the speed floor of the corner method;
+    ``ttc_on_coasting`` include coasting tracks; ``use_hulls`` exact TTC on the tracks' mask hulls when the
+    detector gives them; ``min_track_age_s`` and ``max_interval_ratio``, ``young_interval_ratio`` the
+    young-track rule (module docstring).
     """
 
     def __init__(self, detector: Optional[Detector] = None, tracker: Any = None, gsd: Optional[float] = None,

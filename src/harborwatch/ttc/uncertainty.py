@@ -118,7 +118,8 @@ def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s:
     ``Tracks.state_covariances``); ``shape_stds`` (N, 3) the std of each box's length, beam (px) and angle
     (rad) (the tracker's ``Tracks.box_stds``; None: exact shapes), sampled independently of the centre and
     velocity and of the other box, so that each sample's boxes are resized and turned and the pair's
-    separating axes follow them (a non-finite std counts as 0); ``pairs`` (M, 2) vessel indices, or None for all pairs; ``horizon_s`` s (> 0;
+    separating axes follow them (a non-finite std counts as 0); ``pairs`` (M, 2) vessel indices, or None for
+    all pairs; ``horizon_s`` s (> 0;
     contacts later count as no contact); ``n_samples`` per pair (antithetic, fixed).  Returns ``(low, high, probability)``:
     (M,) arrays for given pairs, (N, N) symmetric matrices otherwise (diagonal inf, inf, 0).  Pairs with a
     non-finite box, velocity or covariance give ``(NaN, NaN, NaN)``.  A zero covariance gives the exact TTC
@@ -126,7 +127,7 @@ def ttc_interval(boxes, velocities, velocity_covariances, pairs=None, horizon_s:
 
     >>> b = np.array([[0, 0, 10, 4, 0], [40, 0, 10, 4, 0]], float); v = np.array([[5.0, 0], [-5.0, 0]])
     >>> lo, hi, p = ttc_interval(b, v, np.tile(0.25 * np.eye(2), (2, 1, 1)), pairs=[[0, 1]])
-    >>> bool(lo[0] < 3.0 < hi[0]), round(float(p[0]), 2)  # 6 % drift > 4 px sideways and miss (0.939 by 2e5 draws)
+    >>> bool(lo[0] < 3.0 < hi[0]), round(float(p[0]), 2)  # 6 % pass > 4 px abeam (0.939 by 2e5 draws)
     (True, 0.94)
     """
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)

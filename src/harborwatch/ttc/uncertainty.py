@@ -21,7 +21,9 @@ sigma px is an error of sigma / closing speed seconds whatever the velocity's ac
 uncertainty alone the interval narrows to nothing as the contact nears.  On all-vs-all seeds 0-4 (exact method on
 truth-noise hulls, tracks >= 0.5 s old; ``python benchmarks/bench_pipeline.py --ttc-table``) the 5-95 %
 interval held the true contact in 54 % of the estimates from the velocities alone, and in 84 % with the
-centres' uncertainty too.
+centres' uncertainty too.  Then (``harborwatch run`` + ``harborwatch eval`` on the same scenes, 83.7 % before):
+the ends at the plotting positions instead of the nearest rank, 84.8 %; the boxes' length, beam and angle
+sampled too (``shape_stds``), 85.7 %; the fixed samples whitened (:func:`standard_samples`), 85.9 %.
 """
 
 from __future__ import annotations

@@ -92,6 +92,11 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a, dtype=np.float64) + _HALF_PI) % np.pi - _HALF_PI
 
 
+def box_stds(cov: np.ndarray) -> np.ndarray:
+    """The std ``(N, 3)`` of length, beam (px) and angle (rad) from covariances ``(N, 10, 10)``."""
+    return np.sqrt(np.clip(cov[:, BOX_SHAPE, BOX_SHAPE], 0.0, None))
+
+
 def _sizes(mean_or_box: np.ndarray, p: KalmanParams) -> tuple[np.ndarray, np.ndarray]:
     length = np.maximum(np.abs(mean_or_box[..., 2]), p.min_size)
     beam = np.maximum(np.abs(mean_or_box[..., 3]), p.min_size)
@@ -336,6 +341,6 @@ def _fix_long_side(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.nd
     return mean, cov
 
 
-__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "CENTRE_VELOCITY", "wrap_angle",
+__all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "CENTRE_VELOCITY", "BOX_SHAPE", "box_stds", "wrap_angle",
            "measurement_std", "initiate", "process_noise", "transition", "predict", "project", "align", "gating_distance", "update",
            "position_nis", "adapt_noise_scale"]

@@ -274,14 +274,14 @@ def states_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray
     velocities and covariances mapped by ``H``'s local linear map at each centre, and the std of the boxes'
     length, beam and angle ``(N, 3)`` (px, px, rad; the sizes' scaled by the local map's scale,
     ``sqrt|det J|``)."""
-    from .kalman import BOX_SHAPE, CENTRE_VELOCITY
+    from .kalman import CENTRE_VELOCITY, box_stds
 
     sc = covs[:, CENTRE_VELOCITY[:, None], CENTRE_VELOCITY]
     J = jacobian(H, means[:, :2])
     T = np.zeros((len(J), 4, 4))
     T[:, :2, :2] = T[:, 2:, 2:] = J
     sc = T @ sc @ T.transpose(0, 2, 1)
-    shape = np.sqrt(np.clip(covs[:, BOX_SHAPE, BOX_SHAPE], 0.0, None))
+    shape = box_stds(covs)
     shape[:, :2] *= np.sqrt(np.abs(np.linalg.det(J)))[:, None]
     return (transform_boxes(means[:, :5], H), np.einsum("nij,nj->ni", J, means[:, 5:7]), sc[:, 2:, 2:].copy(),
             sc, shape)

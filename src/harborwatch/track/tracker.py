@@ -591,7 +591,7 @@ class Tracker:
         if np.array_equal(self._ref_from_cur, np.eye(3)):      # no camera motion known: ref = image
             return (means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(),
                     covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY],
-                    np.sqrt(np.clip(covs[:, kf.BOX_SHAPE, kf.BOX_SHAPE], 0.0, None)))
+                    kf.box_stds(covs))
         return states_in_image(means, covs, np.linalg.inv(self._ref_from_cur))
 
     def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:

@@ -114,10 +114,12 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
             raise ValueError(f"calibration min_area must be an integer px count in 0..100000, got {a!r}")
         out["min_area"] = int(a)
     if raw.get("min_aspect") is not None:
+        from .infer import check_min_aspect     # the detector's own bounds (infer imports this module)
+
         a = raw["min_aspect"]
-        if not (isinstance(a, (int, float)) and not isinstance(a, bool) and 1.0 <= float(a) <= 20.0):
-            raise ValueError(f"calibration min_aspect must be a length / beam ratio in [1, 20], got {a!r}")
-        out["min_aspect"] = float(a)
+        if not isinstance(a, (int, float)):     # a number, not its text (bools: refused by the check)
+            raise ValueError(f"calibration min_aspect must be a length / beam ratio, got {a!r}")
+        out["min_aspect"] = check_min_aspect(a, "calibration min_aspect")
     if raw.get("low_score") is not None:
         s = raw["low_score"]
         if not (isinstance(s, (int, float)) and not isinstance(s, bool) and 0.0 <= float(s) <= 1.0):

@@ -20,7 +20,12 @@ from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_K
     ('{"box_scale_tiled": [1, 1], "scale": 0}', "scale"), ('{"box_scale_tiled": [1, 1], "scale": "full"}', "scale"),
     ('{"scale": 1.0}', "box_scale_tiled"), ('{"box_margin": [1.0, -2]}', "box_margin"),
     ('{"box_margin_tiled": [3]}', "box_margin_tiled"), ('{"box_margin": [1, "x"]}', "box_margin"),
-    ('{"min_aspect": 0.5}', "min_aspect"), ('{"min_aspect": "long"}', "min_aspect"), ('{"min_aspect": true}', "min_aspect")])
+    ('{"min_aspect": 0.5}', "min_aspect"), ('{"min_aspect": "long"}', "min_aspect"), ('{"min_aspect": true}', "min_aspect"),
+    ('{"score_threshold": 0.8, "low_score": 0.6, "low_n_init": 0}', "low_n_init"),
+    ('{"score_threshold": 0.8, "low_score": 0.6, "low_n_init": 7.5}', "low_n_init"),
+    ('{"score_threshold": 0.8, "low_score": 0.6, "low_n_init": true}', "low_n_init"),
+    ('{"n_init": 5, "score_threshold": 0.8, "low_score": 0.6, "low_n_init": 4}', "not below n_init"),
+    ('{"low_n_init": 10}', "needs the low_score")])
 def test_bad_calibrations_name_their_key(text, msg):
     with pytest.raises(ValueError, match=msg):
         parse_calibration(text)
@@ -145,6 +150,11 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     assert asp["min_aspect"] == 2.2 and Detector(path).min_aspect == 2.2 and Detector(path, min_aspect=1).min_aspect == 1
     assert "min_aspect" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, 1.0)) and Detector(path).min_aspect == 1
     assert "min_aspect" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, None))
+    # track births by the second stage: written with a floor, removed by a best without them or without a floor
+    assert calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2, 10))["low_n_init"] == 10
+    assert "low_n_init" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2, None))
+    assert "low_n_init" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, 2.2, 10))
+    assert "low_n_init" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2))
     for bad in (0.9, 25, np.nan, "x"):
         with pytest.raises(ValueError, match="min_aspect"):
             Detector(path, min_aspect=bad)
@@ -160,7 +170,8 @@ def test_low_score_second_stage_from_the_calibration(tmp_path):
 
     path = tmp_path / "m.onnx"
     shutil.copy(DEFAULT_MODEL, path)
-    write_calibration(path, {**read_calibration(path), "score_threshold": 0.85, "low_score": 0.5})
+    cal = {k: v for k, v in read_calibration(path).items() if k != "low_n_init"}
+    write_calibration(path, {**cal, "score_threshold": 0.85, "low_score": 0.5})
     image = render_samples([("static-2", HELDOUT_SEED0 + 7, {})], 1, seed=3, progress=False, full=True)[0][0]
     plain = Detector(path)
     assert plain.low_score is None and "low_score" not in tracker_params(plain)
@@ -170,6 +181,13 @@ def test_low_score_second_stage_from_the_calibration(tmp_path):
     assert np.allclose(np.sort(both.scores[both.scores >= 0.85]), np.sort(hi.scores))
     assert tracker_params(use_second_stage(Detector(path))) == {"n_init": read_calibration(path)["n_init"],
                                                                 "low_score": 0.5}
+    # track births by the second stage (low_n_init) travel with it, and only with it
+    write_calibration(path, {**read_calibration(path), "low_n_init": 12})
+    assert tracker_params(use_second_stage(Detector(path)))["low_n_init"] == 12
+    assert tracker_params(Detector(path)) == {"n_init": read_calibration(path)["n_init"]}
+    from harborwatch.track import Tracker
+
+    Tracker(**tracker_params(use_second_stage(Detector(path))), min_score=0.85)     # a valid tracker setting
     # a threshold given at or under the floor leaves no second stage; an explicit floor is kept
     assert use_second_stage(Detector(path, score_threshold=0.5)).low_score is None
     assert use_second_stage(Detector(path, low_score=0.6)).low_score == 0.6

@@ -305,3 +305,28 @@ def test_sweep_scores_a_second_stage_configuration(model_report):
         dipped = int(((tracks["score"] < 0.93) & (tracks["score"] >= 0.5)).sum())
         assert (dipped > 0) == (low is not None), low
     assert sorted(table1_tune.pooled(pd.DataFrame(off + on))["low_score"]) == ["0.5", "off"]   # two configurations
+
+
+def test_sweep_scores_a_configuration_the_same_in_parallel(model_report):
+    """``score_config`` (the held-out sweep's unit) gives the same rows serially and over a process pool, and
+    records the second stage's track births (``low_n_init``); those births change nothing when no recorded
+    detection lies under the threshold."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from harborwatch.eval import table1_tune
+
+    out, rep = model_report
+    st = rep["settings"]
+    dets = pd.read_csv(out / "occlusion" / "detections.csv").assign(area=np.inf)
+    scenes = [("occlusion", 0, out / "occlusion" / "scenario")] * 2
+    caches = {("occlusion", 0): dets}
+    thr = float(dets["score"].min())                  # every recorded detection at or above the threshold
+    cfg = ((1.0, 1.0), thr, 3, 0, thr - 0.1, 1.0)
+    serial = table1_tune.score_config(scenes, caches, *cfg, low_n_init=8)
+    with ProcessPoolExecutor(2) as pool:
+        parallel = table1_tune.score_config(scenes, caches, *cfg, low_n_init=8, pool=pool)
+    assert serial == parallel and serial[0] == serial[1]
+    assert serial[0]["low_n_init"] == "8" and serial[0]["low_score"] == f"{thr - 0.1:g}" and serial[0]["gt"] > 0
+    off = table1_tune.score_config(scenes[:1], caches, *cfg)
+    assert off[0]["low_n_init"] == "off"
+    assert {k: off[0][k] for k in ("tp", "fn", "fp", "idsw")} == {k: serial[0][k] for k in ("tp", "fn", "fp", "idsw")}

@@ -280,6 +280,53 @@ def test_low_score_stage_keeps_a_confirmed_track_but_starts_none():
     assert o.status.tolist() == ["lost"] and len(trk) == 1
 
 
+def test_low_n_init_lets_a_persistent_low_score_vessel_start_a_track():
+    """With ``low_n_init``, a vessel that scores under ``min_score`` in every frame (but above ``low_score``) is
+    tracked once it has been seen in ``low_n_init`` consecutive frames; a low-score detection that flickers
+    (every other frame) never is; a well-scored vessel is still confirmed after ``n_init`` hits; without
+    ``low_n_init`` the low-score vessel is never tracked."""
+    def run(**kw):
+        trk = Tracker(n_init=3, min_score=0.85, low_score=0.7, report_tentative=True, **kw)
+        outs = []
+        for k in range(16):
+            boxes = [[100 + 3 * k, 50, 80, 20, 0]]       # the low-score vessel, 0.78 in every frame
+            scores = [0.78]
+            if k % 2 == 0:                                # a flickering low-score false positive
+                boxes.append([600, 400, 30, 10, 1.0])
+                scores.append(0.8)
+            if k >= 4:                                    # a well-scored vessel from frame 4
+                boxes.append([400, 300 + 2 * k, 60, 15, 1.2])
+                scores.append(0.95)
+            outs.append(trk.update(det(boxes, scores=np.array(scores)), k / 30))
+        return trk, outs
+
+    trk, outs = run(low_n_init=8)
+    status = lambda o, i: dict(zip(o.ids.tolist(), o.status.tolist())).get(i)
+    assert [status(o, 1) for o in outs[:8]] == ["tentative"] * 7 + ["confirmed"]    # the 8th hit confirms
+    assert all(status(o, 1) == "confirmed" for o in outs[8:])
+    assert outs[-1].boxes[0, 0] == pytest.approx(100 + 3 * 15, abs=1.0)
+    well = [i for i in outs[-1].ids.tolist() if outs[-1].boxes[outs[-1].ids.tolist().index(i), 0] == pytest.approx(400, abs=2)]
+    assert len(well) == 1 and status(outs[6], well[0]) == "confirmed"          # 3 high hits: frames 4, 5, 6
+    assert status(outs[5], well[0]) == "tentative"
+    confirmed = {i for o in outs for i, s in zip(o.ids.tolist(), o.status.tolist()) if s == "confirmed"}
+    assert confirmed == {1, well[0]}                                            # the flicker never
+    _, off = run()
+    assert all(np.allclose(o.boxes[:, 0], 400, atol=2) for o in off)           # only the well-scored one
+    assert len(off[-1]) == 1
+    # a track mixing both: two high hits, then low ones, is confirmed at low_n_init hits in all
+    trk = Tracker(n_init=3, min_score=0.85, low_score=0.7, low_n_init=5, report_tentative=True)
+    sts = [trk.update(det([[100 + 3 * k, 50, 80, 20, 0]], scores=np.array([0.9 if k < 2 else 0.75])),
+                      k / 30).status.tolist() for k in range(6)]
+    assert sts == [["tentative"]] * 4 + [["confirmed"]] * 2
+
+
+@pytest.mark.parametrize("kw", [{"low_n_init": 5}, {"low_score": 0.5, "low_n_init": 2},
+                                {"low_score": 0.5, "low_n_init": True}, {"low_score": 0.5, "low_n_init": 6.5}])
+def test_bad_low_n_init_settings_are_value_errors(kw):
+    with pytest.raises(ValueError, match="low_n_init"):
+        Tracker(n_init=3, min_score=0.8, **kw)
+
+
 @pytest.mark.parametrize("kw", [{"low_score": 0.9, "min_score": 0.8}, {"low_score": float("nan")},
                                 {"low_score": 0.1, "min_score": 0.5, "low_iou_distance": 0.0}])
 def test_bad_low_score_settings_are_value_errors(kw):

@@ -15,7 +15,9 @@ its own; ``score_threshold``; ``min_area`` (instance mask px);
 returns, unless the image border cut it: vessels seen from above are elongated, and squat blobs are a
 learned model's persistent false positives); ``low_score`` (<= ``score_threshold``: the floor of the tracker's
 second association stage, ByteTrack's: detections scoring in ``[low_score, score_threshold)`` only extend
-confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`);
+confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`); ``low_n_init`` (with
+``low_score``, an integer >= ``n_init``: such detections may also start tracks, confirmed after that many
+consecutive hits, :class:`harborwatch.track.TrackerParams`);
 ``scale`` (network px per frame px the operating point was chosen at: with it a ``Detector`` runs tiled at
 that scale by default, and its box calibration is ``box_scale_tiled`` / ``box_margin_tiled``, margins in
 frame px at that scale); ``chosen_on`` (free text: which
@@ -127,6 +129,14 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         if float(s) > out.get("score_threshold", 1.0):
             raise ValueError(f"calibration low_score {s!r} is above its score_threshold {out['score_threshold']}")
         out["low_score"] = float(s)
+    if raw.get("low_n_init") is not None:
+        n = raw["low_n_init"]
+        if not (isinstance(n, int) and not isinstance(n, bool) and out.get("n_init", 1) <= n <= 1000):
+            raise ValueError(f"calibration low_n_init must be an integer in {out.get('n_init', 1)}..1000 "
+                             f"(not below n_init), got {n!r}")
+        if "low_score" not in out:
+            raise ValueError("calibration low_n_init needs the low_score it was chosen with")
+        out["low_n_init"] = int(n)
     if raw.get("scale") is not None:
         v = raw["scale"]
         if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0.05 <= float(v) <= 4.0):
@@ -143,17 +153,20 @@ def tracker_params(detector: Any) -> dict[str, Any]:
     """Tracker parameters a detector asks for on top of the tracker's defaults: its calibration's ``n_init``
     (a learned model's false positives flicker, so its tracks are confirmed after more hits), and
     ``low_score`` when the detector returns detections under its threshold for the second stage
-    (:func:`use_second_stage`); ``{}`` for a detector without either (any callable).
+    (:func:`use_second_stage`), with the calibration's ``low_n_init`` if it has one; ``{}`` for a detector
+    without either (any callable).
 
-    >>> class D: calibration = {"n_init": 5, "score_threshold": 0.8}; low_score = 0.6
+    >>> class D: calibration = {"n_init": 5, "score_threshold": 0.8, "low_n_init": 10}; low_score = 0.6
     >>> tracker_params(D()), tracker_params(print)
-    ({'n_init': 5, 'low_score': 0.6}, {})
+    ({'n_init': 5, 'low_score': 0.6, 'low_n_init': 10}, {})
     """
     cal = getattr(detector, "calibration", None) or {}
     out: dict[str, Any] = {"n_init": int(cal["n_init"])} if "n_init" in cal else {}
     low = getattr(detector, "low_score", None)
     if low is not None and low < getattr(detector, "score_threshold", 1.0):
         out["low_score"] = float(low)
+        if "low_n_init" in cal:
+            out["low_n_init"] = int(cal["low_n_init"])
     return out
 
 

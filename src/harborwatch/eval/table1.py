@@ -145,6 +145,21 @@ def _detections_rows(k: int, t: float, d) -> list[tuple]:
     return [(k, t, CLASSES[int(d.classes[i])], *map(float, d.boxes[i]), float(d.scores[i])) for i in range(len(d))]
 
 
+def with_n_init(tparams: dict, n_init: int | None) -> dict:
+    """Tracker parameters ``tparams`` with ``n_init`` replaced (None: unchanged), the second stage's track births
+    (``low_n_init``, if set) never confirmed after fewer hits than it.
+
+    >>> with_n_init({"n_init": 3, "low_score": 0.7, "low_n_init": 10}, 12)
+    {'n_init': 12, 'low_score': 0.7, 'low_n_init': 12}
+    """
+    if n_init is None:
+        return dict(tparams)
+    out = {**tparams, "n_init": int(n_init)}
+    if out.get("low_n_init") is not None:
+        out["low_n_init"] = max(int(out["low_n_init"]), int(n_init))
+    return out
+
+
 def detector_tracker_params(det_fn: Any) -> dict:
     """The tracker settings that go with a detector: a learned model's calibrated ones
     (:func:`calibrated_tracker_params`), or for the simulated truth-noise detections (``det_fn`` None)
@@ -375,7 +390,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         min_score = _own_threshold(det_fn)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tparams = {**detector_tracker_params(det_fn), **({} if n_init is None else {"n_init": int(n_init)})}
+    tparams = with_n_init(detector_tracker_params(det_fn), n_init)
     settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
                 "tracker": tracker_label(tparams),

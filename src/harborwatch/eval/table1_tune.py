@@ -14,7 +14,8 @@ passes repeated until one changes nothing, at most :data:`MAX_PASSES`, so that t
 once ``n_init`` and the second stage have moved: box calibration, score threshold, tracker ``n_init``, minimum mask area, the tracker's
 second-stage ``low_score`` (ByteTrack's association of the detections under the threshold to confirmed
 tracks; off or a floor below the threshold), the boxes' minimum aspect ``min_aspect`` (length / beam, boxes cut by
-the image border exempt: :func:`harborwatch.detect.infer.vessel_shaped`), starting from :data:`START`, the
+the image border exempt: :func:`harborwatch.detect.infer.vessel_shaped`), the hits ``low_n_init`` after which a
+track started by the second stage's detections is confirmed (off: they start none), starting from :data:`START`, the
 model card's 0.65 / 3 / 12 px with raw boxes, no second stage and no aspect filter) replays them through the same tracker and
 MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the frames of the video still feed
 camera-motion compensation) without running the network again.
@@ -22,7 +23,7 @@ Writes ``DIR/sweep.csv`` (one row per configuration and scene; its ``box_scale``
 ``0.9x0.775`` for factors, ``1x1-3x4.5px`` with margins) and prints the pooled MOTA per configuration.
 ``--calibrate`` writes the best configuration into the model file as its operating point
 (:mod:`harborwatch.detect.calibration`: ``box_scale``, ``box_margin``, ``score_threshold``, ``n_init``,
-``min_area``, ``low_score``, ``min_aspect``; with ``--detector-scale S`` the box calibration as ``box_scale_tiled`` and
+``min_area``, ``low_score``, ``min_aspect``, ``low_n_init``; with ``--detector-scale S`` the box calibration as ``box_scale_tiled`` and
 ``box_margin_tiled`` and ``scale`` S, so that the
 detector runs tiled at S by default), which the detector, ``table1 --detector model`` and ``harborwatch run
 --detector model`` then use.  To choose between input scales, sweep each into its own ``--out`` and calibrate
@@ -52,16 +53,18 @@ CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
 #: Values tried per axis, in the order of the ascent: box calibration (length, beam factors, length, beam
 #: margins px; "fit" = :func:`fit_box_calibration` on these scenes), score threshold, tracker n_init, minimum mask area px, the tracker's
 #: second-stage floor (None: off; a floor not below the threshold means off, :func:`_valid`), the boxes' minimum
-#: length / beam (1: off; the simulator's hulls are 2.6-7.8).
+#: length / beam (1: off; the simulator's hulls are 2.6-7.8), the second stage's track births (None: off; else the
+#: consecutive hits that confirm such a track, never below the n_init values above).
 GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0, 0.0, 0.0), "fit"),
                                   "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.875, 0.9, 0.925, 0.95),
                                   "n_init": (3, 4, 5, 6, 8), "min_area": (12, 40, 100),
                                   "low_score": (None, 0.5, 0.6, 0.7, 0.8),
-                                  "min_aspect": (1.0, 1.5, 1.8, 2.0, 2.2, 2.4)}
+                                  "min_aspect": (1.0, 1.5, 1.8, 2.0, 2.2, 2.4),
+                                  "low_n_init": (None, 8, 10, 15, 20, 30)}
 #: Coordinate-ascent passes at most (a pass that changes nothing ends the sweep).
 MAX_PASSES = 3
 #: Where the coordinate ascent starts: the model card's settings, raw boxes, no second stage, no aspect filter.
-START = ((1.0, 1.0, 0.0, 0.0), 0.65, 3, 12, None, 1.0)
+START = ((1.0, 1.0, 0.0, 0.0), 0.65, 3, 12, None, 1.0, None)
 BOX = ["cx", "cy", "length", "beam", "angle"]
 
 
@@ -195,44 +198,64 @@ class Replay:
 
 def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: Sequence[float],
                  min_score: float, n_init: int, min_area: int, low_score: Optional[float] = None,
-                 min_aspect: float = 1.0) -> list[dict]:
+                 min_aspect: float = 1.0, low_n_init: Optional[int] = None, pool: Any = None) -> list[dict]:
     """One configuration on every held-out scene: MOT counts per scene.  ``low_score`` (below
     ``min_score``): the tracker's second stage takes the detections down to it; ``min_aspect`` > 1: boxes
-    less elongated are dropped unless the image border cut them."""
+    less elongated are dropped unless the image border cut them; ``low_n_init`` (with ``low_score``): the
+    second stage's detections start tracks too, confirmed after that many hits.  ``pool``: an executor
+    (``concurrent.futures``) to score the scenes in parallel; the rows come back in the order of ``scenes``
+    either way."""
+    cfg = (tuple(box_scale), min_score, n_init, min_area, low_score, min_aspect, low_n_init)
+    jobs = [(scene, caches[scene[:2]], cfg) for scene in scenes]
+    return list(pool.map(_score_scene, jobs) if pool is not None else map(_score_scene, jobs))
+
+
+def _score_scene(job: tuple) -> dict:
+    """One scene of :func:`score_config`: ``((preset, seed, scenario_dir), cached detections, configuration)``."""
     from harborwatch.eval.mot import mot_metrics, public_summary
     from harborwatch.eval.table1 import track_scenario
     from harborwatch.io.sources import read_scenario_meta
 
-    out = []
-    for preset, seed, sdir in scenes:
-        meta = read_scenario_meta(sdir)
-        n = int(meta["frames"])
-        rep = Replay(caches[(preset, seed)], n, score_floor(min_score, low_score), min_area, box_scale,
-                     min_aspect, (int(meta["width"]), int(meta["height"])))
-        tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
-                                             tracker_params={"n_init": n_init, "low_score": low_score})
-        s = public_summary(mot_metrics(tracks, truth, name=preset, frames=range(n)).summary)
-        out.append({"preset": preset, "seed": seed, "box_scale": box_label(box_scale),
-                    "min_score": min_score, "n_init": n_init, "min_area": min_area, "low_score": _low_label(low_score),
-                    "min_aspect": float(min_aspect), **{k: s[k] for k in ("mota", "motp", "idf1", "tp", "fn", "fp", "idsw", "gt")}})
-    return out
+    (preset, seed, sdir), cache, (box_scale, min_score, n_init, min_area, low_score, min_aspect, low_n_init) = job
+    meta = read_scenario_meta(sdir)
+    n = int(meta["frames"])
+    rep = Replay(cache, n, score_floor(min_score, low_score), min_area, box_scale,
+                 min_aspect, (int(meta["width"]), int(meta["height"])))
+    tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
+                                         tracker_params={"n_init": n_init, "low_score": low_score,
+                                                         "low_n_init": low_n_init})
+    s = public_summary(mot_metrics(tracks, truth, name=preset, frames=range(n)).summary)
+    return {"preset": preset, "seed": seed, "box_scale": box_label(box_scale), "min_score": min_score,
+            "n_init": n_init, "min_area": min_area, "low_score": _low_label(low_score),
+            "min_aspect": float(min_aspect), "low_n_init": _off_label(low_n_init),
+            **{k: s[k] for k in ("mota", "motp", "idf1", "tp", "fn", "fp", "idsw", "gt")}}
 
 
-KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score", "min_aspect"]
+KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score", "min_aspect", "low_n_init"]
 
 
 def _valid(cfg: tuple) -> tuple:
-    """A sweep configuration whose second-stage floor is not below its threshold has no second stage.
+    """A sweep configuration whose second-stage floor is not below its threshold has no second stage, and then
+    no track births by it (``low_n_init``).
 
-    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, 0.8, 1.0)), _valid(((1.0, 1.0, 0.0, 0.0), 0.85, 3, 12, 0.8, 1.0))[4]
-    (((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, None, 1.0), 0.8)
+    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, 0.8, 1.0, 10))
+    ((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, None, 1.0, None)
+    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.85, 3, 12, 0.8, 1.0, 10))[4:]
+    (0.8, 1.0, 10)
     """
-    return cfg if cfg[4] is None or cfg[4] < cfg[1] else (*cfg[:4], None, *cfg[5:])
+    if cfg[4] is not None and cfg[4] < cfg[1]:
+        return cfg
+    return (*cfg[:4], None, *cfg[5:6], *((None,) if len(cfg) > 6 else ()))
 
 
 def _low_label(low_score: Optional[float]) -> str:
     """The sweep table's ``low_score`` column: ``off`` or the floor."""
     return "off" if low_score is None else f"{float(low_score):g}"
+
+
+def _off_label(n: Optional[int]) -> str:
+    """The sweep table's ``low_n_init`` column: ``off`` or the hits."""
+    return "off" if n is None else str(int(n))
 
 
 def model_fingerprint(det) -> str:
@@ -297,7 +320,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     the length factor, so that no box turns its long side), then shortened by the margins.  A margin cannot
     be undone: a run whose boxes carry one replays only with its own box calibration (``ValueError`` else).  Writes ``out/table1.json`` and ``table1.md`` like
     :func:`harborwatch.eval.table1.run_table1`."""
-    from harborwatch.eval.table1 import score_presets, track_scenario, tracker_label
+    from harborwatch.eval.table1 import score_presets, track_scenario, tracker_label, with_n_init
     from harborwatch.io.sources import read_scenario_meta
 
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
@@ -333,7 +356,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
                          "calibration; another one would bring back boxes it dropped")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tparams = {**prior.get("tracker_params", {}), "n_init": int(n_init), **(tracker_params or {})}
+    tparams = {**with_n_init(prior.get("tracker_params", {}), n_init), **(tracker_params or {})}
     prior = {k: v for k, v in prior.items() if k != "detector_ms_median"}     # a replay times no detector
     settings = {**prior, "min_score": min_score, "box_scale": list(factors), "box_margin": list(margins),
                 "n_init": n_init, "tracker_params": tparams, "tracker": tracker_label(tparams),
@@ -374,6 +397,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="Detector(tiles=...): tile grid for --detector-scale (default: fewest with >= 32 px overlap)")
     ap.add_argument("--detector-fuse", action="store_true", help="Detector(fuse=True): also the halved map, max-fused")
     ap.add_argument("--threads", type=int, default=2, help="ONNX Runtime threads (default 2)")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="processes scoring the scenes of each configuration in parallel (default 1)")
     ap.add_argument("--calibrate", action="store_true",
                     help="write the best configuration into the model file as its operating point (needs onnx)")
     ap.add_argument("--calibrate-box", action="store_true",
@@ -391,6 +416,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if (args.calibrate or args.calibrate_box) and (args.detector_tiles is not None or args.detector_fuse):
         print("table1_tune: a calibration stores an input scale (--detector-scale), not a tile grid or fusion",
               file=sys.stderr)
+        return 2
+    if args.jobs < 1:
+        print("table1_tune: --jobs must be >= 1", file=sys.stderr)
         return 2
     if 0 in args.seeds:
         print("table1_tune: seed 0 is the Table 1 evaluation seed; tune on other seeds", file=sys.stderr)
@@ -447,10 +475,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     rows: list[dict] = []
     scores: dict[tuple, float] = {}           # pooled MOTA per configuration, each scored once
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(args.jobs) if args.jobs > 1 else None
 
     def run(cfg: tuple) -> float:
         if cfg not in scores:
-            new = score_config(scenes, caches, *cfg)
+            new = score_config(scenes, caches, *cfg, pool=pool)
             rows.extend(new)
             pd.DataFrame(rows).to_csv(args.out / "sweep.csv", index=False)
             best_row = pooled(pd.DataFrame(new)).iloc[0]
@@ -471,6 +502,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     best = cfg
         if best == start:
             break
+    if pool is not None:
+        pool.shutdown()
     print("best:", best, file=sys.stderr)
     df = pd.DataFrame(rows)
     df.to_csv(args.out / "sweep.csv", index=False)
@@ -507,9 +540,9 @@ def _with_box(cal: dict, box: Sequence[float], scale: Optional[float]) -> dict:
 
 
 def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "") -> dict:
-    """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score[, min_aspect])``
-    into the model file as its operating point (keeping its other keys; ``low_score`` None and ``min_aspect``
-    1 or absent remove their keys); ``box`` is
+    """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score[, min_aspect[,
+    low_n_init]])`` into the model file as its operating point (keeping its other keys; ``low_score`` None,
+    ``min_aspect`` 1 and ``low_n_init`` None or absent remove their keys); ``box`` is
     ``(fl, fb)`` or ``(fl, fb, ml, mb)`` (:func:`box_calibration`).  ``scale``: the input scale of tiled
     inference the sweep's detections were made at: stored as the calibration's ``scale`` (a ``Detector`` then
     runs tiled at it by default) with the box calibration as ``box_scale_tiled`` / ``box_margin_tiled``; None
@@ -531,6 +564,10 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     cal.pop("min_aspect", None)
     if min_aspect > 1.0:
         cal["min_aspect"] = min_aspect
+    cal.pop("low_n_init", None)
+    low_n_init = best[6] if len(best) > 6 else None
+    if low_n_init is not None and low_score is not None:
+        cal["low_n_init"] = int(low_n_init)
     return write_calibration(model_path, cal)
 
 

@@ -39,7 +39,11 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    With ``low_score`` set (ByteTrack's second association, Zhang et al. 2022), the confirmed tracks still
    unmatched then take the detections scoring in ``[low_score, min_score)`` on ``1 - rotated IoU <=
    low_iou_distance``: a vessel whose score dips under the threshold for a few frames keeps its track and
-   its updates, while such detections alone never start one.
+   its updates, while such detections alone never start one.  With ``low_n_init`` set too, they may: a
+   low-score detection left unmatched starts a tentative track, tentative tracks join the second stage, and
+   a track is confirmed after ``n_init`` hits at ``min_score`` or above, or after ``low_n_init`` hits in all
+   (consecutive frames: a vessel that scores just under the threshold in every frame is tracked once it has
+   persisted that long, a flickering false positive is not).
    *Vessels cut by the image border* (:mod:`.border`; when the image or ``image_size`` is known and
    ``border_px`` is set): a detection whose box end lies on the border (within ``border_px``) sees
    only the vessel's visible part, so in every stage it is compared with the part of each prediction inside
@@ -108,6 +112,10 @@ class TrackerParams:
                                        # only extend confirmed tracks the other stages left unmatched (rotated IoU
                                        # >= 1 - low_iou_distance); they start no track.  None: off
     low_iou_distance: float = 0.5      # the second stage's gate on 1 - rotated IoU
+    low_n_init: int | None = None      # with low_score: low-score detections left unmatched start tentative tracks
+                                       # too, tentative tracks join the second stage, and a track is confirmed after
+                                       # n_init hits scoring >= min_score or low_n_init hits in all (consecutive:
+                                       # a tentative track dies at its first miss).  None: off
     dedup_iou: float = 0.8             # duplicate detections above this rotated IoU are dropped
     report_lost_s: float = 1.0         # coasting confirmed tracks are reported this long, s
     report_tentative: bool = False
@@ -152,6 +160,11 @@ class Tracker:
         self.params = replace(params, **overrides)
         if self.params.n_init < 1 or self.params.max_age_s < 0:
             raise ValueError("n_init must be >= 1 and max_age_s >= 0")
+        ln = self.params.low_n_init
+        if ln is not None and (isinstance(ln, bool) or not isinstance(ln, (int, np.integer))
+                               or ln < self.params.n_init or self.params.low_score is None):
+            raise ValueError(f"low_n_init must be None or an integer >= n_init ({self.params.n_init}) with "
+                             f"low_score set, got {ln!r} (low_score {self.params.low_score!r})")
         bp = self.params.border_px
         if bp is not None and not (np.isfinite(bp) and bp >= 0):
             raise ValueError(f"border_px must be None or a finite px >= 0, got {bp!r}")
@@ -182,6 +195,7 @@ class Tracker:
         self.covs = np.zeros((n, 10, 10))
         self.ids = np.zeros(n, np.int64)
         self.hits = np.zeros(n, np.int64)
+        self.high_hits = np.zeros(n, np.int64)   # hits by detections scoring >= min_score
         self.misses = np.zeros(n, np.int64)
         self.confirmed = np.zeros(n, bool)
         self.last_seen = np.zeros(n)
@@ -194,7 +208,7 @@ class Tracker:
 
     def _keep(self, keep: np.ndarray) -> None:
         idx = np.flatnonzero(keep)
-        for name in ("means", "covs", "ids", "hits", "misses", "confirmed", "last_seen", "born",
+        for name in ("means", "covs", "ids", "hits", "high_hits", "misses", "confirmed", "last_seen", "born",
                      "class_votes", "last_score", "q_scale"):
             setattr(self, name, getattr(self, name)[idx])
         self.galleries = [self.galleries[i] for i in idx]
@@ -322,20 +336,23 @@ class Tracker:
         return cost
 
     def _associate_low(self, matches: np.ndarray, unmatched_tracks: np.ndarray, low: np.ndarray,
-                       boxes_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """ByteTrack's second stage: the confirmed ``unmatched_tracks`` against the low-score detections
-        ``low`` (rows of ``boxes_ref``) on ``1 - rotated IoU <= low_iou_distance``; returns the matches with
-        these added and the tracks still unmatched.  Unmatched low-score detections are dropped."""
-        cand = unmatched_tracks[self.confirmed[unmatched_tracks]]
+                       boxes_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """ByteTrack's second stage: the confirmed ``unmatched_tracks`` (all of them with ``low_n_init`` set)
+        against the low-score detections ``low`` (rows of ``boxes_ref``) on ``1 - rotated IoU <=
+        low_iou_distance``; returns the matches with these added, the tracks still unmatched and the low-score
+        detections left unmatched."""
+        cand = unmatched_tracks if self.params.low_n_init is not None else \
+            unmatched_tracks[self.confirmed[unmatched_tracks]]
         if len(cand) == 0 or len(low) == 0:
-            return matches, unmatched_tracks
+            return matches, unmatched_tracks, low
         m, _, _ = min_cost_matching(self._iou_cost(cand, boxes_ref[low], self._cut[low]),
                                     self.params.low_iou_distance)
         if len(m) == 0:
-            return matches, unmatched_tracks
+            return matches, unmatched_tracks, low
         extra = np.stack([cand[m[:, 0]], low[m[:, 1]]], axis=1)
         return (np.concatenate([matches, extra], axis=0),
-                np.setdiff1d(unmatched_tracks, extra[:, 0], assume_unique=True))
+                np.setdiff1d(unmatched_tracks, extra[:, 0], assume_unique=True),
+                np.setdiff1d(low, extra[:, 1], assume_unique=True))
 
     # ---------------------------------------------------------------- the frame
     def update(self, detections: Detections | None, time_s: float, image_bgr: np.ndarray | None = None,
@@ -366,8 +383,10 @@ class Tracker:
             matches, unmatched_tracks, unmatched_dets = self._associate(det.select(high), boxes_ref[high],
                                                                         self._cut[high])
             matches[:, 1], unmatched_dets = high[matches[:, 1]], high[unmatched_dets]
-            matches, unmatched_tracks = self._associate_low(matches, unmatched_tracks, np.flatnonzero(low),
-                                                            boxes_ref)
+            matches, unmatched_tracks, unmatched_low = self._associate_low(matches, unmatched_tracks,
+                                                                           np.flatnonzero(low), boxes_ref)
+            if p.low_n_init is not None:   # they may start tracks too (after the high ones, in row order)
+                unmatched_dets = np.concatenate([unmatched_dets, unmatched_low])
         else:
             matches, unmatched_tracks, unmatched_dets = self._associate(det, boxes_ref, self._cut)
         matches, unmatched_tracks, unmatched_dets = self._associate_inside(matches, unmatched_tracks,
@@ -380,16 +399,20 @@ class Tracker:
                 self.q_scale[ti] = kf.adapt_noise_scale(self.q_scale[ti], nis, p.adaptive_rate, p.adaptive_max)
             self.means[ti], self.covs[ti] = kf.update(self.means[ti], self.covs[ti], z, p.kalman, std_scale, hold)
             self.hits[ti] += 1
+            self.high_hits[ti] += det.scores[di] >= p.min_score
             self.misses[ti] = 0
             self.last_seen[ti] = self._clock
             self.class_votes[ti, np.clip(det.classes[di], 0, len(CLASSES) - 1)] += 1
             self.last_score[ti] = det.scores[di]
-            ripe = (self.hits[ti] >= p.n_init) & ~self.confirmed[ti]
+            ripe = self.high_hits[ti] >= p.n_init
+            if p.low_n_init is not None:
+                ripe |= self.hits[ti] >= p.low_n_init
+            ripe &= ~self.confirmed[ti]
             if ripe.any():   # confirmation: only at a speed a vessel can have (not a bird crossing the lens)
                 r = ti[ripe]
                 fast = np.hypot(self.means[r, 5], self.means[r, 6]) > p.max_speed_lengths * self.means[r, 2]
                 self.confirmed[r[~fast]] = True
-                self.hits[r[fast]] = 0          # stays tentative, deleted at its next miss
+                self.hits[r[fast]] = self.high_hits[r[fast]] = 0   # stays tentative, deleted at its next miss
                 self.warnings["implausible_speed"] += int(fast.sum())
             self._add_appearance(ti, det, di)
         self.misses[unmatched_tracks] += 1
@@ -524,6 +547,7 @@ class Tracker:
                 for name in ("means", "covs", "misses", "last_seen", "last_score", "q_scale"):
                     getattr(self, name)[a] = getattr(self, name)[b]
                 self.hits[a] += self.hits[b]
+                self.high_hits[a] += self.high_hits[b]
                 self.class_votes[a] += self.class_votes[b]
                 self.galleries[a].extend(self.galleries[b])
                 self.hulls[a] = self.hulls[b]
@@ -549,13 +573,15 @@ class Tracker:
             return
         p = self.params
         n = len(rows)
+        high = (det.scores[rows] >= p.min_score).astype(np.int64)
         mean, cov = kf.initiate(boxes_ref[rows], p.kalman)
         votes = np.zeros((n, len(CLASSES)))
         votes[np.arange(n), np.clip(det.classes[rows], 0, len(CLASSES) - 1)] = 1
         new = {
             "means": mean, "covs": cov, "ids": np.arange(self._next_id, self._next_id + n),
-            "hits": np.ones(n, np.int64), "misses": np.zeros(n, np.int64),
-            "confirmed": np.full(n, p.n_init <= 1), "last_seen": np.full(n, self._clock),
+            "hits": np.ones(n, np.int64), "high_hits": high, "misses": np.zeros(n, np.int64),
+            "confirmed": (high >= p.n_init) | (p.low_n_init is not None and p.low_n_init <= 1),
+            "last_seen": np.full(n, self._clock),
             "born": np.full(n, self._clock), "class_votes": votes, "last_score": det.scores[rows].copy(),
             "q_scale": np.ones(n),
         }

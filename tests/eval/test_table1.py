@@ -330,3 +330,34 @@ def test_sweep_scores_a_configuration_the_same_in_parallel(model_report):
     off = table1_tune.score_config(scenes[:1], caches, *cfg)
     assert off[0]["low_n_init"] == "off"
     assert {k: off[0][k] for k in ("tp", "fn", "fp", "idsw")} == {k: serial[0][k] for k in ("tp", "fn", "fp", "idsw")}
+
+
+def test_tuner_scores_only_the_listed_configurations(model_report, tmp_path, capsys):
+    """``table1_tune --configs``: the listed configurations are scored on the cached scenes (no ascent), written
+    to sweep.csv, and the same counts as ``score_config`` gives them."""
+    import shutil
+
+    from harborwatch.eval import table1_tune
+
+    out, _ = model_report
+    d = tmp_path / "tune" / "occlusion-s1"
+    d.mkdir(parents=True)
+    shutil.copytree(out / "occlusion" / "scenario", d / "scenario")
+    dets = pd.read_csv(out / "occlusion" / "detections.csv").assign(area=1000)
+    from harborwatch.detect import Detector      # the cache is recorded as the tuner's own (as main builds it)
+
+    table1_tune.check_cache_model(tmp_path / "tune", Detector(score_threshold=table1_tune.CACHE_MIN_SCORE,
+                                                              box_scale=(1.0, 1.0), min_area=12, scale=None,
+                                                              min_aspect=1.0))
+    dets.to_csv(d / "detections.csv", index=False)
+    cfgs = [[[1, 1], 0.85, 3, 100, None, 1, None], [[1, 1], 0.85, 3, 100, 0.7, 2.0, 10]]
+    rc = table1_tune.main(["--out", str(tmp_path / "tune"), "--seeds", "1", "--presets", "occlusion",
+                           "--configs", json.dumps(cfgs)])
+    assert rc == 0
+    sweep = pd.read_csv(tmp_path / "tune" / "sweep.csv")
+    assert len(sweep) == 2 and sweep["low_n_init"].astype(str).tolist() == ["off", "10"]
+    direct = table1_tune.score_config([("occlusion", 1, d / "scenario")], {("occlusion", 1): dets},
+                                      (1.0, 1.0), 0.85, 3, 100, 0.7, 2.0, 10)[0]
+    row = sweep.iloc[1]
+    assert [int(row[k]) for k in ("tp", "fn", "fp", "idsw")] == [direct[k] for k in ("tp", "fn", "fp", "idsw")]
+    assert "best:" in capsys.readouterr().err

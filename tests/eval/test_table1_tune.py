@@ -63,3 +63,18 @@ def test_replay_filters_and_scales():
     assert len(shrunk) == 3                          # 16 x 6 after the margin: elongated enough
     with pytest.raises(ValueError, match="image_size"):
         table1_tune.Replay(squat, 1, min_aspect=2.0)
+
+
+@pytest.mark.parametrize("text, msg", [
+    ("{}", "non-empty list"), ("[]", "non-empty list"), ("[[1, 2]]", "list of 7"), ("nope", "Expecting value"),
+    ('[[[1, 1], 0.85, 0, 100, null, 1, null]]', "n_init"), ('[[[1, 1], 0.85, 3, 100, null, 1, 2.5]]', "integers"),
+    ('[[[1, 1], 1.5, 3, 100, null, 1, null]]', "scores"), ('[[[1, 1], 0.85, 3, 100, null, 1, 10]]', "needs a low_score"),
+    ('[[[1, 1], 0.85, 5, 100, 0.7, 1, 4]]', "not below n_init"), ('[[[1], 0.85, 3, 100, null, 1, null]]', "box"),
+    ('[[[1, 1], 0.85, 3, 100, null, 0.5, null]]', "min_aspect")])
+def test_configs_option_names_what_is_wrong(text, msg):
+    import argparse
+
+    with pytest.raises(argparse.ArgumentTypeError, match=msg):
+        table1_tune.parse_configs(text)
+    with pytest.raises(SystemExit):
+        table1_tune.main(["--out", "unused", "--configs", text])

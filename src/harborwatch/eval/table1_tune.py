@@ -1,6 +1,7 @@
 """Post-processing of the learned detector for Table 1, chosen on held-out scenes (never the Table 1 ones).
 
-    python -m harborwatch.eval.table1_tune --out DIR [--seeds 1 2] [--frames 150] [--presets ...]
+    python -m harborwatch.eval.table1_tune --out DIR [--seeds 1 2] [--frames 150] [--presets ...] [--jobs 2]
+                                           [--configs JSON]
 
 The Table 1 scenes are the four presets at seed 0 (:mod:`harborwatch.eval.table1`); this renders the same
 presets at other seeds (default 1 and 2, ``--frames`` each), runs :class:`harborwatch.detect.Detector` once per
@@ -19,7 +20,9 @@ track started by the second stage's detections is confirmed (off: they start non
 model card's 0.65 / 3 / 12 px with raw boxes, no second stage and no aspect filter) replays them through the same tracker and
 MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the frames of the video still feed
 camera-motion compensation) without running the network again.
-Writes ``DIR/sweep.csv`` (one row per configuration and scene; its ``box_scale`` column is the box calibration,
+``--configs`` scores only the configurations it lists (e.g. a few operating points on longer held-out scenes,
+``--frames 600``, where the full ascent would take hours); ``--jobs N`` scores each configuration's scenes in N
+processes.  Writes ``DIR/sweep.csv`` (one row per configuration and scene; its ``box_scale`` column is the box calibration,
 ``0.9x0.775`` for factors, ``1x1-3x4.5px`` with margins) and prints the pooled MOTA per configuration.
 ``--calibrate`` writes the best configuration into the model file as its operating point
 (:mod:`harborwatch.detect.calibration`: ``box_scale``, ``box_margin``, ``score_threshold``, ``n_init``,
@@ -288,6 +291,41 @@ def check_cache_model(out: Path, det) -> None:
         path.write_text(json.dumps(mine, indent=1) + "\n")
 
 
+def parse_configs(text: str) -> list[tuple]:
+    """``--configs``: a JSON list of sweep configurations ``[box, min_score, n_init, min_area, low_score,
+    min_aspect, low_n_init]`` as tuples; ``argparse.ArgumentTypeError`` naming what is wrong.
+
+    >>> parse_configs('[[[1, 1, 2.5, 4], 0.85, 3, 100, 0.7, 2.4, 10], ["fit", 0.8, 3, 100, null, 1, null]]')
+    [((1.0, 1.0, 2.5, 4.0), 0.85, 3, 100, 0.7, 2.4, 10), ('fit', 0.8, 3, 100, None, 1.0, None)]
+    """
+    from harborwatch.detect.infer import check_min_aspect
+
+    try:
+        raw = json.loads(text)
+        if not isinstance(raw, list) or not raw:
+            raise ValueError("not a non-empty list")
+        out = []
+        for c in raw:
+            if not isinstance(c, list) or len(c) != 7:
+                raise ValueError(f"{c!r} is not a list of 7")
+            box, thr, n_init, area, low, aspect, lni = c
+            if box != "fit":
+                box = tuple(float(v) for v in box)
+                box_calibration(box)
+            ints = [v for v in (n_init, area, lni) if v is not None]
+            if any(isinstance(v, bool) or not isinstance(v, int) for v in ints) or n_init < 1 or area < 0:
+                raise ValueError(f"{c!r}: n_init, min_area and low_n_init are integers (n_init >= 1, min_area >= 0)")
+            if not 0.0 <= float(thr) <= 1.0 or (low is not None and not 0.0 <= float(low) <= 1.0):
+                raise ValueError(f"{c!r}: scores are in [0, 1]")
+            if lni is not None and (low is None or lni < n_init):
+                raise ValueError(f"{c!r}: low_n_init needs a low_score and is not below n_init")
+            out.append((box, float(thr), n_init, area, None if low is None else float(low),
+                        check_min_aspect(aspect, "min_aspect"), lni))
+        return out
+    except (ValueError, TypeError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def pooled(df: pd.DataFrame) -> pd.DataFrame:
     """Counts added over scenes per configuration, MOTA from the pooled counts."""
     g = df.groupby(KEYS)[["tp", "fn", "fp", "idsw", "gt"]].sum().reset_index()
@@ -401,6 +439,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="processes scoring the scenes of each configuration in parallel (default 1)")
     ap.add_argument("--calibrate", action="store_true",
                     help="write the best configuration into the model file as its operating point (needs onnx)")
+    ap.add_argument("--configs", type=parse_configs, default=None, metavar="JSON",
+                    help="score these configurations instead of the coordinate ascent: a JSON list of "
+                         "[box, min_score, n_init, min_area, low_score, min_aspect, low_n_init], box [fl, fb], "
+                         "[fl, fb, ml, mb] or \"fit\", low_score and low_n_init null for off (with --calibrate: "
+                         "the best of them is written)")
     ap.add_argument("--calibrate-box", action="store_true",
                     help="write only the fitted box calibration for this input (the other one than the file's "
                          "operating point was chosen at, e.g. the letterboxed frame of a model calibrated tiled) "
@@ -492,7 +535,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     # coordinate ascent over GRID from START (the model card's settings, raw boxes), one axis at a time, until a
     # pass changes nothing (axes interact: a sharper model's best threshold depends on n_init and the second stage)
     best = _valid(START)
-    for _ in range(MAX_PASSES):
+    if args.configs is not None:        # or only the configurations asked for
+        cfgs = [_valid((fitted if c[0] == "fit" else c[0], *c[1:])) for c in args.configs]
+        best = max(cfgs, key=run)       # (ties: the first listed)
+    for _ in range(MAX_PASSES if args.configs is None else 0):
         start = best
         for axis, values in enumerate(GRID.values()):
             for v in values:

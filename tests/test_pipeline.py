@@ -321,3 +321,23 @@ def test_young_interval_ratio_lets_confident_young_pairs_through():
 def test_young_track_settings_are_checked(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         Pipeline(detector=BoxDetector(_head_on), **kw)
+
+
+def test_a_learned_detector_brings_its_operating_point_to_the_default_tracker():
+    from harborwatch.detect import Detector
+    from harborwatch.detect.calibration import tracker_params
+
+    det = Detector()
+    cal = det.calibration
+    pipe = Pipeline(detector=det)
+    p = pipe.tracker.params
+    assert p.min_score == det.score_threshold == cal["score_threshold"]
+    assert p.n_init == cal["n_init"]
+    # the second stage and its births, as `harborwatch run --detector model` sets them
+    assert det.low_score == cal.get("low_score")
+    assert p.low_score == cal.get("low_score") and p.low_n_init == cal.get("low_n_init")
+    assert tracker_params(det) == {k: getattr(p, k) for k in tracker_params(det)}
+    # a tracker given is kept, and the detector left as it was
+    other = Detector()
+    mine = Tracker()
+    assert Pipeline(detector=other, tracker=mine).tracker is mine and other.low_score is None

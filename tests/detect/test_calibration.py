@@ -25,7 +25,8 @@ from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_K
     ('{"score_threshold": 0.8, "low_score": 0.6, "low_n_init": 7.5}', "low_n_init"),
     ('{"score_threshold": 0.8, "low_score": 0.6, "low_n_init": true}', "low_n_init"),
     ('{"n_init": 5, "score_threshold": 0.8, "low_score": 0.6, "low_n_init": 4}', "not below n_init"),
-    ('{"low_n_init": 10}', "needs the low_score")])
+    ('{"low_n_init": 10}', "needs the low_score"), ('{"merge_px": -1}', "merge_px"), ('{"merge_px": 2.5}', "merge_px"),
+    ('{"merge_px": true}', "merge_px")])
 def test_bad_calibrations_name_their_key(text, msg):
     with pytest.raises(ValueError, match=msg):
         parse_calibration(text)
@@ -118,6 +119,14 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     with pytest.raises(ValueError, match="scale"):
         Detector(path, scale="auto")
     assert "scale" not in calibrate(path, ((1.05, 0.65), 0.75, 4, 40, None))       # a letterboxed sweep: off
+    # the sweep's detections were cached merging small parts: the setting goes with the operating point
+    assert calibrate(path, ((1.05, 0.65), 0.75, 4, 40, None), merge_px=120)["merge_px"] == 120
+    assert Detector(path).merge_px == 120 and Detector(path, merge_px=0).merge_px == 0
+    assert "merge_px" not in calibrate(path, ((1.05, 0.65), 0.75, 4, 40, None))
+    assert Detector(path).merge_px == 0
+    for bad in (-1, 2.5, True, "100"):
+        with pytest.raises(ValueError, match="merge_px"):
+            Detector(path, merge_px=bad)
     assert Detector(path).scale is None
     # a box calibration with margins stores them beside the factors, for the input it was chosen at; one
     # without margins removes them again
@@ -216,6 +225,9 @@ def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):
     assert Detector(bare).scale is None
     with pytest.raises(ValueError, match="another model"):
         check_cache_model(tmp_path, Detector(score_threshold=0.3, scale=1.0))
+    with pytest.raises(ValueError, match="another model"):        # merging small parts changes the detections
+        check_cache_model(tmp_path, Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12,
+                                             merge_px=100))
     stale = tmp_path / "old"
     (stale / "static-1-s1").mkdir(parents=True)
     (stale / "static-1-s1" / "detections.csv").write_text("frame\n")

@@ -110,3 +110,21 @@ def test_missing_damaged_and_foreign_model_files(tmp_path):
         Detector(foreign)
     with pytest.raises(ModelError):
         Detector(tmp_path)                                   # a folder
+
+
+@pytest.mark.parametrize("scale, merge_px, part", [(None, 100, 25), (1.0, 100, 100), (None, 0, 0), (1.0, 7, 7)])
+def test_merge_px_is_given_to_the_instance_step_in_network_px(monkeypatch, scale, merge_px, part):
+    import harborwatch.detect.infer as infer
+
+    seen = []
+    real = infer.extract_instances
+
+    def spy(probs, *a, **kw):
+        seen.append(kw.get("min_part_px", 0))
+        return real(probs, *a, **kw)
+
+    monkeypatch.setattr(infer, "extract_instances", spy)
+    d = Detector(scale=scale, merge_px=merge_px)
+    img = np.random.default_rng(0).integers(0, 255, (720, 1280, 3), dtype=np.uint8)
+    d(img)
+    assert seen == [part]          # 1280 x 720 letterboxed is halved: a quarter of the px

@@ -70,3 +70,52 @@ def test_targets_boundary_between_touching_vessels_and_classes():
     assert (sem[:, 4:6][lab[:, 4:6] > 0] == 2).all()      # the seam is boundary on both sides
     assert sem[2, 2] == 1 and sem[2, 7] == 1 and sem[0, 0] == 0
     assert cls[2, 2] == 1 and cls[2, 7] == 2 and cls[0, 0] == 255
+
+
+def test_small_parts_of_one_foreground_join_their_neighbour():
+    # a small craft the network paints mostly as boundary, with two specks of interior: two seeds
+    sem = np.zeros((20, 40), np.uint8)
+    sem[5:12, 5:30] = 2
+    sem[7:10, 8:11] = 1
+    sem[7:10, 24:27] = 1
+    labels, _ = extract_instances(_probs(sem))
+    assert labels.max() == 2                              # cut in two, each under 100 px
+    parts = np.bincount(labels.ravel())[1:]
+    assert parts.max() < 100
+    labels, nearest = extract_instances(_probs(sem), min_part_px=100)
+    assert labels.max() == 1 and (labels[5:12, 5:30] == 1).all() and (labels[sem == 0] == 0).all()
+    assert (nearest == 1).all()
+    # a part as large as min_part_px is kept apart (so are the other instances' numbers)
+    labels, _ = extract_instances(_probs(sem), min_part_px=int(parts.min()))
+    assert labels.max() == 2
+
+
+def test_merging_never_changes_an_instance_of_min_part_px_and_picks_the_longest_contact():
+    lab = np.zeros((40, 70), np.uint16)
+    lab[10:30, 5:30] = 1        # two moored hulls side by side, 500 px each
+    lab[10:30, 30:55] = 2
+    sem, _ = targets_from_labels(lab, {1: 0, 2: 3})
+    # a small fragment with its own interior seed against vessel 2's side: it is not merged into the hull
+    sem[6:10, 33:38] = 2
+    sem[7, 35:37] = 1
+    before, _ = extract_instances(_probs(sem))
+    after, _ = extract_instances(_probs(sem), min_part_px=100)
+    assert before.max() == 3 and (after == before).all()
+    # three parts in a row, 18, 14 and 40 px: the middle one, the smallest, touches the left along 3 px and
+    # the right along 5 -> joins the right, which reaches 54 px; under 50 px the left one can join nothing
+    # now and stays an instance; a lone speck in a foreground component of its own stays one too
+    sem = np.zeros((20, 40), np.uint8)
+    sem[5:8, 2:9] = 2
+    sem[6, 4:7] = 1                    # left part
+    sem[5:8, 9:11] = 2
+    sem[6, 9:11] = 1                   # middle part
+    sem[4:9, 11:20] = 2
+    sem[5:8, 13:18] = 1                # right part, the tallest
+    sem[15:17, 30:32] = 2
+    labels, _ = extract_instances(_probs(sem))
+    assert labels.max() == 4
+    assert np.bincount(labels.ravel())[[labels[6, 4], labels[6, 9], labels[6, 15]]].tolist() == [18, 14, 40]
+    labels, _ = extract_instances(_probs(sem), min_part_px=50)
+    assert labels.max() == 3
+    assert labels[6, 9] == labels[6, 15] != labels[6, 4] and labels[15, 30] not in (labels[6, 15], labels[6, 4])
+    assert extract_instances(_probs(sem), min_part_px=100)[0].max() == 2    # 54 + 18 px: all three are one

@@ -17,7 +17,9 @@ learned model's persistent false positives); ``low_score`` (<= ``score_threshold
 second association stage, ByteTrack's: detections scoring in ``[low_score, score_threshold)`` only extend
 confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`); ``low_n_init`` (with
 ``low_score``, an integer >= ``n_init``: such detections may also start tracks, confirmed after that many
-consecutive hits, :class:`harborwatch.track.TrackerParams`);
+consecutive hits, :class:`harborwatch.track.TrackerParams`); ``merge_px`` (frame px: an instance
+smaller than that which touches another one smaller than that joins it instead of both being dropped,
+:func:`harborwatch.detect.extract_instances` ``min_part_px``; absent: off);
 ``scale`` (network px per frame px the operating point was chosen at: with it a ``Detector`` runs tiled at
 that scale by default, and its box calibration is ``box_scale_tiled`` / ``box_margin_tiled``, margins in
 frame px at that scale); ``chosen_on`` (free text: which
@@ -115,6 +117,11 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         if not (isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 100_000):
             raise ValueError(f"calibration min_area must be an integer px count in 0..100000, got {a!r}")
         out["min_area"] = int(a)
+    if raw.get("merge_px") is not None:
+        a = raw["merge_px"]
+        if not (isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 100_000):
+            raise ValueError(f"calibration merge_px must be an integer px count in 0..100000, got {a!r}")
+        out["merge_px"] = int(a)
     if raw.get("min_aspect") is not None:
         from .infer import check_min_aspect     # the detector's own bounds (infer imports this module)
 

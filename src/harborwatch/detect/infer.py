@@ -73,7 +73,8 @@ class ModelError(RuntimeError):
     """The detector's model file is missing, unreadable or not a vessel-segmentation model."""
 
 
-def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px: int = 2) -> tuple[np.ndarray, np.ndarray]:
+def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px: int = 2,
+                      min_part_px: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Instance label maps from semantic probabilities ``probs`` (3, h, w): background, interior, boundary.
 
     Returns ``(labels, nearest)``, both (h, w) int32: ``labels`` the instance id (1..K) of each foreground
@@ -81,6 +82,11 @@ def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px:
     there is no instance), used to give full-resolution pixels a label.  Seeds are the 4-connected
     components of the interior (argmax) with at least ``min_seed_px`` pixels; each foreground pixel takes the
     nearest seed within its own 8-connected foreground component; a component without a seed is one instance.
+    ``min_part_px`` (default 0: off): an instance with fewer pixels joins the neighbour under that size it
+    touches along the most pixels (smallest first, a merged part counting with its new size), so that a
+    small vessel whose interior the network breaks into two specks is not cut into parts too small to be
+    reported; an instance of ``min_part_px`` or more is never changed (a small craft beside a ship stays
+    apart from it).
 
     >>> p = np.zeros((3, 5, 9)); p[0] = 1
     >>> p[:, 1:4, 1:8] = np.array([0, 0, 1.0])[:, None, None]     # one blob, boundary everywhere ...
@@ -128,8 +134,48 @@ def extract_instances(probs: np.ndarray, fg_threshold: float = 0.5, min_seed_px:
     labels = lut[labels]
     if len(ids) == 0:
         return labels, np.zeros_like(labels)
+    if min_part_px > 0 and len(ids) > 1:
+        labels = _merge_small_parts(labels, int(min_part_px))
     _, (jy, jx) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
     return labels, labels[jy, jx]
+
+
+def _merge_small_parts(labels: np.ndarray, min_part_px: int) -> np.ndarray:
+    """``labels`` (1..K) with every instance under ``min_part_px`` pixels that touches another one under that
+    size (8-neighbours, so within one foreground component) merged into the one it shares the most contacts
+    with, smallest first (a merged instance counts with its new area); renumbered 1..K'."""
+    k = int(labels.max())
+    area = np.bincount(labels.ravel(), minlength=k + 1)
+    small = np.flatnonzero(area[1:] < min_part_px) + 1
+    if len(small) == 0:
+        return labels
+    slices = ndimage.find_objects(labels)
+    root = np.arange(k + 1)
+    h, w = labels.shape
+    box = {i: [sl[0].start, sl[0].stop, sl[1].start, sl[1].stop] for i, sl in enumerate(slices, start=1) if sl is not None}
+    for i in small[np.argsort(area[small], kind="stable")]:
+        if root[i] != i or area[i] >= min_part_px:
+            continue
+        y0, y1, x0, x1 = box[i]
+        y0, x0, y1, x1 = max(0, y0 - 1), max(0, x0 - 1), min(h, y1 + 1), min(w, x1 + 1)
+        win = root[labels[y0:y1, x0:x1]]
+        own = win == i
+        ring = cv2.dilate(own.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~own & (win > 0)
+        if not ring.any():
+            continue
+        touch = np.bincount(win[ring], minlength=k + 1)
+        touch[area >= min_part_px] = 0                 # a reportable instance is never enlarged
+        if not touch.any():
+            continue
+        j = int(np.argmax(touch))
+        root[root == i] = j
+        area[j] += area[i]
+        bj = box[j]
+        box[j] = [min(bj[0], box[i][0]), max(bj[1], box[i][1]), min(bj[2], box[i][2]), max(bj[3], box[i][3])]
+    ids = np.unique(root[1:])
+    lut = np.zeros(k + 1, np.int32)
+    lut[ids] = np.arange(1, len(ids) + 1, dtype=np.int32)
+    return lut[root][labels]
 
 
 def check_min_aspect(value: Any, name: str = "min_aspect") -> float:
@@ -253,7 +299,10 @@ class Detector:
     grid (default: the fewest tiles with >= 32 px overlap; implies ``scale=1`` when there is no scale);
     ``fuse``: with ``scale``, also the halved map, max-fused by foreground probability.  ``min_aspect``:
     the smallest length / beam of a returned box after the box calibration, except for boxes the image border
-    cut (:func:`vessel_shaped`); default the calibration's, else 1 (off).  ``low_score``
+    cut (:func:`vessel_shaped`); default the calibration's, else 1 (off).  ``merge_px``: an instance under
+    that many frame px that touches another one under it joins it instead of both being dropped by
+    ``min_area`` (a small craft the network cuts in two; :func:`extract_instances` ``min_part_px``); default
+    the calibration's, else 0 (off; measured in ``models/detector.md``).  ``low_score``
     (default None: off): also return the instances scoring in ``[low_score, score_threshold)``, for a
     tracker's second association stage (:class:`harborwatch.track.TrackerParams` ``low_score``; the
     calibrated one is set by :func:`harborwatch.detect.calibration.use_second_stage`); settable, and None
@@ -270,7 +319,8 @@ class Detector:
                  box_scale: Optional[tuple[float, float]] = None, scale: Union[float, None, str] = "calibrated",
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
                  low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None,
-                 backend: str = "onnxruntime", min_aspect: Optional[float] = None) -> None:
+                 backend: str = "onnxruntime", min_aspect: Optional[float] = None,
+                 merge_px: Optional[int] = None) -> None:
         check_backend(backend)                 # before the file is read: a wrong name is the caller's error
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
@@ -316,6 +366,12 @@ class Detector:
         self.nms_iou = float(nms_iou)
         self.min_area = int(self.calibration.get("min_area", MIN_AREA) if min_area is None else min_area)
         self.min_aspect = self.calibration.get("min_aspect", 1.0) if min_aspect is None else min_aspect
+        merge_px = self.calibration.get("merge_px", 0) if merge_px is None else merge_px
+        if isinstance(merge_px, bool) or not isinstance(merge_px, (int, np.integer)) or not 0 <= merge_px <= 100000:
+            raise ValueError(f"merge_px must be an integer px count in 0..100000, got {merge_px!r}")
+        #: instances under this many frame px that touch another one under it join the one they touch most
+        #: instead of being dropped by ``min_area`` (:func:`extract_instances` ``min_part_px``; 0: off)
+        self.merge_px = int(merge_px)
         if isinstance(scale, str):
             if scale != "calibrated":
                 raise ValueError(f"scale must be 'calibrated', None or a number, got {scale!r}")
@@ -471,12 +527,13 @@ class Detector:
         if img.size == 0 or int(img.max()) == int(img.min()):
             return Detections.empty()      # a uniform (e.g. black) frame shows nothing
         probs, _ = self._probabilities(img)                 # checked above
-        labels, nearest = extract_instances(probs[:3])
+        H, W = img.shape[:2]
+        h, w = probs.shape[1:]
+        part = int(np.ceil(self.merge_px * (h * w) / (H * W)))      # frame px -> network px
+        labels, nearest = extract_instances(probs[:3], min_part_px=part)
         n = int(labels.max())
         if n == 0:
             return Detections.empty()
-        H, W = img.shape[:2]
-        h, w = labels.shape
         fg_small = probs[1] + probs[2]
         flat = labels.ravel()
         counts = np.bincount(flat, minlength=n + 1)

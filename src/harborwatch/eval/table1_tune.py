@@ -270,7 +270,10 @@ def model_fingerprint(det) -> str:
     img[100:130, 200:320] = 230                              # something vessel-like
     probs, _ = det.probabilities(img)
     h = hashlib.sha256(np.round(probs.astype(np.float64), 3).tobytes())
-    h.update(json.dumps([det.scale, det.tiles, det.fuse, det.score_threshold, det.min_area]).encode())
+    settings = [det.scale, det.tiles, det.fuse, det.score_threshold, det.min_area]
+    if getattr(det, "merge_px", 0):
+        settings.append(det.merge_px)        # (absent when off: caches made before the setting stay valid)
+    h.update(json.dumps(settings).encode())
     return h.hexdigest()[:16]
 
 
@@ -435,6 +438,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="Detector(tiles=...): tile grid for --detector-scale (default: fewest with >= 32 px overlap)")
     ap.add_argument("--detector-fuse", action="store_true", help="Detector(fuse=True): also the halved map, max-fused")
     ap.add_argument("--threads", type=int, default=2, help="ONNX Runtime threads (default 2)")
+    ap.add_argument("--merge-px", type=int, default=None, metavar="PX",
+                    help="Detector(merge_px=...): instances under PX frame px that touch another one under PX join "
+                         "it (0: off; default: the model file's); --calibrate stores it")
     ap.add_argument("--jobs", type=int, default=1,
                     help="processes scoring the scenes of each configuration in parallel (default 1)")
     ap.add_argument("--calibrate", action="store_true",
@@ -471,7 +477,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # calibration's filters
         det = Detector(args.model, threads=args.threads, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0),
                        min_area=min(GRID["min_area"]), scale=args.detector_scale, tiles=args.detector_tiles,
-                       fuse=args.detector_fuse, min_aspect=1.0)
+                       fuse=args.detector_fuse, min_aspect=1.0, merge_px=args.merge_px)
     except (ModelError, ValueError) as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1
@@ -555,7 +561,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     df.to_csv(args.out / "sweep.csv", index=False)
     print(pooled(df).to_string(index=False))
     if args.calibrate:
-        stored = calibrate(det.path, best, scale=det.scale,
+        stored = calibrate(det.path, best, scale=det.scale, merge_px=det.merge_px,
                            chosen_on=f"{', '.join(args.presets)} at seeds {', '.join(map(str, args.seeds))} "
                                      f"({args.frames} frames each), best pooled MOTA {run(best):.2f}: "
                                      "python -m harborwatch.eval.table1_tune "
@@ -585,7 +591,8 @@ def _with_box(cal: dict, box: Sequence[float], scale: Optional[float]) -> dict:
     return cal
 
 
-def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "") -> dict:
+def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "",
+              merge_px: int = 0) -> dict:
     """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score[, min_aspect[,
     low_n_init]])`` into the model file as its operating point (keeping its other keys; ``low_score`` None,
     ``min_aspect`` 1 and ``low_n_init`` None or absent remove their keys); ``box`` is
@@ -593,7 +600,8 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     inference the sweep's detections were made at: stored as the calibration's ``scale`` (a ``Detector`` then
     runs tiled at it by default) with the box calibration as ``box_scale_tiled`` / ``box_margin_tiled``; None
     (letterboxed detections): it goes to ``box_scale`` / ``box_margin`` and any stored ``scale`` is removed.
-    A box calibration without margins removes the stored margin of that input.  Returns the stored
+    A box calibration without margins removes the stored margin of that input.  ``merge_px``: the
+    detector setting the sweep's detections were cached with (0 removes the key).  Returns the stored
     calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
@@ -610,6 +618,9 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     cal.pop("min_aspect", None)
     if min_aspect > 1.0:
         cal["min_aspect"] = min_aspect
+    cal.pop("merge_px", None)
+    if merge_px:
+        cal["merge_px"] = int(merge_px)
     cal.pop("low_n_init", None)
     low_n_init = best[6] if len(best) > 6 else None
     if low_n_init is not None and low_score is not None:

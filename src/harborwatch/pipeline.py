@@ -308,8 +308,9 @@ class Pipeline:
     for a learned :class:`harborwatch.detect.Detector`, a ``harborwatch.Tracker`` at the model file's
     operating point, as ``harborwatch run --detector model`` builds it — its threshold as ``min_score``,
     :func:`harborwatch.detect.calibration.tracker_params`, and the detector's ``low_score`` set by
-    :func:`~harborwatch.detect.calibration.use_second_stage`; else ``harborwatch.Tracker(**detector.tracker_params)``,
-    the detector's settings for the tracker where it has them, else the defaults); ``gsd`` m/px or None; ``ttc_method`` ``"exact"`` or ``"corner"``;
+    :func:`~harborwatch.detect.calibration.use_second_stage`; else
+    ``harborwatch.Tracker(**detector.tracker_params)``, the detector's settings for the tracker where it has
+    them, else the defaults); ``gsd`` m/px or None; ``ttc_method`` ``"exact"`` or ``"corner"``;
     ``horizon_s`` s, the longest TTC reported; ``appearance`` encoder ``(image, boxes) -> (N, D)`` or None;
     ``interval_samples`` velocity samples per pair for ``ttc_low/high``; ``interval_shapes`` sample the boxes'
     length, beam and angle too, from the tracker's ``Tracks.box_stds`` where it gives them;

@@ -152,7 +152,8 @@ def _merge_small_parts(labels: np.ndarray, min_part_px: int) -> np.ndarray:
     slices = ndimage.find_objects(labels)
     root = np.arange(k + 1)
     h, w = labels.shape
-    box = {i: [sl[0].start, sl[0].stop, sl[1].start, sl[1].stop] for i, sl in enumerate(slices, start=1) if sl is not None}
+    box = {i: [sl[0].start, sl[0].stop, sl[1].start, sl[1].stop]          # (y0, y1, x0, x1) per instance
+           for i, sl in enumerate(slices, start=1) if sl is not None}
     for i in small[np.argsort(area[small], kind="stable")]:
         if root[i] != i or area[i] >= min_part_px:
             continue

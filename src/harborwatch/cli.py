@@ -229,16 +229,16 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
         if name == "model":
             from .detect import Detector, ModelError
 
-            from .detect.calibration import tracker_params as calibrated_tracker_params
-            from .detect.calibration import use_second_stage
+            from .detect.calibration import tracking_settings
 
             # the model's own operating point, chosen on held-out scenes (eval.table1_tune --calibrate)
             try:
-                det = use_second_stage(Detector(scale=detector_scale, backend=detector_backend or "onnxruntime",
-                                                min_aspect=detector_min_aspect))
+                det = Detector(scale=detector_scale, backend=detector_backend or "onnxruntime",
+                               min_aspect=detector_min_aspect)
             except (ModelError, ValueError) as e:
                 raise CliError(str(e)) from None
-            min_score, tracker_params = det.score_threshold, calibrated_tracker_params(det)
+            tracker_params = tracking_settings(det)
+            min_score = tracker_params.pop("min_score")
             label, hud_label = MODEL_LABEL, "learned model (detector.onnx)"
         else:
             from .eval.table1 import DEFAULT_MIN_SCORE

@@ -306,9 +306,9 @@ class Pipeline:
     ``detector`` callable ``(image_bgr, frame) -> Detections`` (None: :meth:`run` raises
     :class:`NoDetectorError`); ``tracker`` an object with ``update(detections, time_s, image_bgr)`` (default:
     for a learned :class:`harborwatch.detect.Detector`, a ``harborwatch.Tracker`` at the model file's
-    operating point, as ``harborwatch run --detector model`` builds it — its threshold as ``min_score``,
-    :func:`harborwatch.detect.calibration.tracker_params`, and the detector's ``low_score`` set by
-    :func:`~harborwatch.detect.calibration.use_second_stage`; else
+    operating point, as ``harborwatch run --detector model`` builds it
+    (:func:`harborwatch.detect.calibration.tracking_settings`: its threshold as ``min_score``, the second stage
+    and its births; the detector's ``low_score`` is set); else
     ``harborwatch.Tracker(**detector.tracker_params)``, the detector's settings for the tracker where it has
     them, else the defaults); ``gsd`` m/px or None; ``ttc_method`` ``"exact"`` or ``"corner"``;
     ``horizon_s`` s, the longest TTC reported; ``appearance`` encoder ``(image, boxes) -> (N, D)`` or None;
@@ -340,12 +340,9 @@ class Pipeline:
 
             if hasattr(detector, "calibration") and hasattr(detector, "score_threshold"):
                 # a learned Detector: its file's operating point for the tracker, as `harborwatch run` takes it
-                # (the second stage's floor, its births, n_init), and the detector set to return the
-                # detections under its threshold that the second stage takes
-                from harborwatch.detect.calibration import tracker_params, use_second_stage
+                from harborwatch.detect.calibration import tracking_settings
 
-                use_second_stage(detector)
-                tracker = Tracker(min_score=float(detector.score_threshold), **tracker_params(detector))
+                tracker = Tracker(**tracking_settings(detector))
             else:
                 tracker = Tracker(**getattr(detector, "tracker_params", {}))   # e.g. TruthNoiseDetector's
         self.tracker = tracker

@@ -233,3 +233,18 @@ def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):
     (stale / "static-1-s1" / "detections.csv").write_text("frame\n")
     with pytest.raises(ValueError, match="unrecorded"):
         check_cache_model(stale, shipped)
+
+
+def test_tracking_settings_ready_a_detector_for_the_tracker():
+    from harborwatch.detect.calibration import tracking_settings
+
+    det = Detector()
+    cal = det.calibration
+    assert det.low_score is None                        # detections alone: no second stage
+    got = tracking_settings(det)
+    want = {"min_score": cal["score_threshold"], "n_init": cal["n_init"]}
+    if "low_score" in cal:
+        want["low_score"] = cal["low_score"]
+        if "low_n_init" in cal:
+            want["low_n_init"] = cal["low_n_init"]
+    assert got == want and det.low_score == cal.get("low_score")

@@ -49,7 +49,8 @@ METADATA_KEY = "harborwatch.calibration"
 FALLBACK_SCORE_THRESHOLD = 0.65
 
 __all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "read_calibration",
-           "write_calibration", "tracker_params", "use_second_stage", "box_factors", "box_margins"]
+           "write_calibration", "tracker_params", "use_second_stage", "tracking_settings", "box_factors",
+           "box_margins"]
 
 
 def _length_beam(value: Any, name: str, ok, what: str) -> tuple[float, float]:
@@ -186,6 +187,15 @@ def use_second_stage(detector: Any) -> Any:
     if low is not None and hasattr(detector, "low_score") and detector.low_score is None:   # explicit one stays
         detector.low_score = low
     return detector
+
+
+def tracking_settings(detector: Any) -> dict[str, Any]:
+    """A learned :class:`~harborwatch.detect.Detector` made ready for tracking at its file's operating point:
+    :func:`use_second_stage` on it, then the :class:`harborwatch.Tracker` keywords that go with it, its score
+    threshold as ``min_score`` and :func:`tracker_params` (what ``harborwatch run --detector model`` and a
+    ``Pipeline`` built without a tracker use)."""
+    use_second_stage(detector)
+    return {"min_score": float(detector.score_threshold), **tracker_params(detector)}
 
 
 def read_calibration(session_or_path: Any) -> dict[str, Any]:

@@ -119,10 +119,9 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
             raise ValueError(f"calibration min_area must be an integer px count in 0..100000, got {a!r}")
         out["min_area"] = int(a)
     if raw.get("merge_px") is not None:
-        a = raw["merge_px"]
-        if not (isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 100_000):
-            raise ValueError(f"calibration merge_px must be an integer px count in 0..100000, got {a!r}")
-        out["merge_px"] = int(a)
+        from .infer import check_merge_px       # the detector's own bounds (infer imports this module)
+
+        out["merge_px"] = check_merge_px(raw["merge_px"], "calibration merge_px")
     if raw.get("min_aspect") is not None:
         from .infer import check_min_aspect     # the detector's own bounds (infer imports this module)
 

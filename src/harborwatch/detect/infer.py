@@ -66,7 +66,7 @@ MIN_AREA = 12
 ASPECT_BORDER_PX = 3.0
 
 __all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes", "parse_scale",
-           "vessel_shaped", "check_min_aspect", "ASPECT_BORDER_PX"]
+           "vessel_shaped", "check_min_aspect", "check_merge_px", "ASPECT_BORDER_PX"]
 
 
 class ModelError(RuntimeError):
@@ -187,6 +187,14 @@ def check_min_aspect(value: Any, name: str = "min_aspect") -> float:
     2.5
     """
     return _bounded(value, name, 1.0, 20.0, "a length / beam ratio in [1, 20] (1: off)")
+
+
+def check_merge_px(value: Any, name: str = "merge_px") -> int:
+    """``value`` as a ``merge_px`` setting: an integer px count in 0..100000 (0: off; bools and text refused),
+    else ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= 100_000:
+        raise ValueError(f"{name} must be an integer px count in 0..100000, got {value!r}")
+    return int(value)
 
 
 def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
@@ -367,12 +375,9 @@ class Detector:
         self.nms_iou = float(nms_iou)
         self.min_area = int(self.calibration.get("min_area", MIN_AREA) if min_area is None else min_area)
         self.min_aspect = self.calibration.get("min_aspect", 1.0) if min_aspect is None else min_aspect
-        merge_px = self.calibration.get("merge_px", 0) if merge_px is None else merge_px
-        if isinstance(merge_px, bool) or not isinstance(merge_px, (int, np.integer)) or not 0 <= merge_px <= 100000:
-            raise ValueError(f"merge_px must be an integer px count in 0..100000, got {merge_px!r}")
         #: instances under this many frame px that touch another one under it join the one they touch most
         #: instead of being dropped by ``min_area`` (:func:`extract_instances` ``min_part_px``; 0: off)
-        self.merge_px = int(merge_px)
+        self.merge_px = check_merge_px(self.calibration.get("merge_px", 0) if merge_px is None else merge_px)
         if isinstance(scale, str):
             if scale != "calibrated":
                 raise ValueError(f"scale must be 'calibrated', None or a number, got {scale!r}")

@@ -95,3 +95,30 @@ def test_zoomed_random_crops_and_their_limits(both_scales):
     with pytest.raises(ValueError, match="label maps"):
         random_crops(small, 1, 128, rng, zoom=(0.25, 0.5))
     random_crops(small, 1, 128, rng, zoom=(0.5, 0.5))             # no resize: fine without label maps
+
+
+def test_random_crops_centred_where_asked_and_their_label_crops(both_scales):
+    """``centres`` puts the asked pixel's vessel in that crop (at any zoom, turned and flipped); ``with_labels``
+    returns the crops' vessel ids, aligned with their targets, and each crop's sample; without either the draws
+    are those of before (same generator state, same crops)."""
+    from harborwatch.detect.data import random_crops
+
+    _, full = both_scales
+    ids, counts = np.unique(full.labels[0], return_counts=True)
+    vid = int(ids[1:][np.argmin(counts[1:])])                     # the smallest vessel of the frame
+    ys, xs = np.nonzero(full.labels[0] == vid)
+    centres = [(0, int(ys[k]), int(xs[k])) for k in range(0, len(ys), max(1, len(ys) // 6))][:6]
+    im, se, cl, lab, frames = random_crops(full, len(centres), 128, np.random.default_rng(1), zoom=(0.5, 1.0),
+                                           centres=centres, with_labels=True)
+    assert lab.dtype == np.uint16 and lab.shape == se.shape and (frames == 0).all()
+    assert all((lab[j] == vid).any() for j in range(len(centres)))
+    assert ((lab > 0) == (se > 0)).all()
+    mixed = [None, centres[0]]
+    _, _, _, lab2, _ = random_crops(full, 2, 128, np.random.default_rng(2), zoom=(0.5, 1.0), centres=mixed,
+                                    with_labels=True)
+    assert (lab2[1] == vid).any()
+    a = random_crops(full, 3, 128, np.random.default_rng(5), zoom=(0.5, 1.0))
+    b = random_crops(full, 3, 128, np.random.default_rng(5), zoom=(0.5, 1.0), centres=[None] * 3)
+    assert len(a) == 3 and all((x == y).all() for x, y in zip(a, b))
+    with pytest.raises(ValueError, match="one entry per crop"):
+        random_crops(full, 2, 128, np.random.default_rng(0), zoom=(0.5, 1.0), centres=[None])

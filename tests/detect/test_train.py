@@ -194,3 +194,82 @@ def test_a_sample_cache_of_other_scenes_is_refused(tmp_path):
     with pytest.raises(ValueError, match="other scenes"):
         run(cfg, "test", progress=False)
     assert not (tmp_path / "m.onnx").exists()
+
+
+def _two_frames_of_vessels():
+    labels = np.zeros((2, 40, 60), np.uint16)
+    labels[0, 2:12, 2:30] = 1          # 280 px
+    labels[0, 20:30, 10:40] = 2        # 300 px
+    labels[0, 35:38, 50:52] = 3        # 6 px: too small to count
+    labels[1, 5:15, 5:45] = 1          # 400 px (another vessel: its own sample)
+    return labels
+
+
+def test_instance_hardness_counts_vessels_and_draws_their_pixels():
+    from harborwatch.detect.train import InstanceHardness
+
+    labels = _two_frames_of_vessels()
+    h = InstanceHardness(labels, prior=1.0, min_px=40)
+    assert len(h) == 3 and sorted(zip(h.sample.tolist(), h.vessel.tolist())) == [(0, 1), (0, 2), (1, 1)]
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        i, y, x = h.draw(rng)
+        assert labels[i, y, x] > 0 and labels[i, y, x] != 3
+    assert h.summary()["seen"] == 0
+    with pytest.raises(ValueError, match="label maps"):
+        InstanceHardness(None)
+    with pytest.raises(ValueError, match="no vessel"):
+        InstanceHardness(np.zeros((1, 10, 10), np.uint16))
+    with pytest.raises(ValueError, match="decay"):
+        InstanceHardness(labels, decay=1.0)
+
+
+def test_instance_hardness_follows_the_loss_and_draws_the_hard_vessels_more():
+    """The running loss is the crop's mean per-pixel loss the first time, then moves by 1 - decay; a vessel
+    with too few px in the crop, or an unknown one, is not updated; draws follow the losses."""
+    from harborwatch.detect.train import InstanceHardness
+
+    labels = _two_frames_of_vessels()
+    h = InstanceHardness(labels, prior=1.0, decay=0.5, min_px=40, min_crop_px=20)
+    crop = labels[:1, :, :].copy()
+    loss = np.where(crop == 1, 4.0, np.where(crop == 2, 0.1, 9.0))      # background's loss is not a vessel's
+    assert h.update(np.array([0]), crop, loss) == 2
+    k01 = h._index[(0, 1)]
+    k02 = h._index[(0, 2)]
+    k11 = h._index[(1, 1)]
+    assert h.loss[k01] == pytest.approx(4.0) and h.loss[k02] == pytest.approx(0.1) and h.loss[k11] == 1.0
+    assert h.update(np.array([0]), crop, np.where(crop > 0, 2.0, 0.0)) == 2
+    assert h.loss[k01] == pytest.approx(3.0) and h.loss[k02] == pytest.approx(1.05)
+    few = np.zeros((1, 40, 60), np.uint16)
+    few[0, 0, :10] = 1                                                  # 10 px of sample 1's vessel: too few
+    assert h.update(np.array([1]), few, np.ones((1, 40, 60))) == 0 and h.loss[k11] == 1.0
+    s = h.summary()
+    assert s["vessels"] == 3 and s["seen"] == pytest.approx(2 / 3, abs=1e-3)
+    rng = np.random.default_rng(0)
+    draws = [h.draw(rng) for _ in range(3000)]
+    share01 = np.mean([(i, labels[i, y, x]) == (0, 1) for i, y, x in draws])
+    assert share01 == pytest.approx(3.0 / (3.0 + 1.05 + 1.0), abs=0.03)
+
+
+def test_hard_crops_reach_the_training_and_the_card(tmp_path, capsys):
+    import argparse
+
+    from harborwatch.detect.train import add_arguments, config_from_args
+
+    ap = argparse.ArgumentParser()
+    add_arguments(ap)
+    assert config_from_args(ap.parse_args([])).hard_crops == 0
+    assert config_from_args(ap.parse_args(["--hard-crops", "0.5", "--zoom", "0.5", "1"])).hard_crops == 0.5
+    for bad, msg in ((["--hard-crops", "1.5"], "in [0, 1]"), (["--hard-crops", "nan"], "in [0, 1]"),
+                     (["--hard-crops", "0.5"], "needs --zoom")):
+        with pytest.raises(SystemExit):
+            main(bad)
+        assert msg in capsys.readouterr().err
+    out = tmp_path / "hard.onnx"
+    cfg = TrainConfig(out=str(out), seed=3, scenes=2, frames_per_scene=1, steps=3, batch=2, crop=64,
+                      heldout_scenes=1, heldout_frames=1, zoom=(0.5, 1.0), hard_crops=0.5)
+    info = run(cfg, "test", progress=False)
+    assert info["steps"] == 3 and np.isfinite(info["final_loss"])
+    assert info["hardness"]["vessels"] > 0 and 0 < info["hardness"]["seen"] <= 1
+    assert "50% of the crops centred on a vessel drawn in proportion to its running loss" in \
+        out.with_suffix(".md").read_text()

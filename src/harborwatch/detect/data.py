@@ -227,29 +227,38 @@ def render_samples(scenes: Iterable[tuple[str, int, dict]], frames_per_scene: in
                    np.stack(labs) if keep_labels else None)
 
 
-def crop_resized(samples: Samples, i: int, y0: int, x0: int, region: int, out: int
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def crop_resized(samples: Samples, i: int, y0: int, x0: int, region: int, out: int, with_labels: bool = False
+                 ) -> tuple[np.ndarray, ...]:
     """Sample ``i``'s square ``region`` (stored px, top-left ``y0, x0``) resized to ``out`` px: image by area
     averaging, class map by nearest, ``sem`` recomputed from the nearest-resized label map (so its boundary
-    band is one output px wide); the stored arrays themselves when ``region == out``."""
+    band is one output px wide); the stored arrays themselves when ``region == out``.  ``with_labels``: the
+    (nearest-resized) label map as a fourth array (needs ``samples.labels``)."""
     sl = (i, slice(y0, y0 + region), slice(x0, x0 + region))
     im, cl = samples.images[sl], samples.cls[sl]
+    if with_labels and samples.labels is None:
+        raise ValueError("label crops need samples rendered with their label maps (image_scale > 0.5)")
     if region == out:
-        return im, samples.sem[sl], cl
+        return (im, samples.sem[sl], cl) + ((samples.labels[sl],) if with_labels else ())
     if samples.labels is None:
         raise ValueError("resized crops need samples rendered with their label maps (image_scale > 0.5)")
     im = cv2.resize(im, (out, out), interpolation=cv2.INTER_AREA)
     cl = cv2.resize(cl, (out, out), interpolation=cv2.INTER_NEAREST)
     lab = cv2.resize(samples.labels[sl], (out, out), interpolation=cv2.INTER_NEAREST)
-    return im, targets_from_labels(lab, {})[0], cl
+    return (im, targets_from_labels(lab, {})[0], cl) + ((lab,) if with_labels else ())
 
 
 def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
                  p_vessel: float = 0.8, augment: bool = True,
-                 zoom: Optional[tuple[float, float]] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 zoom: Optional[tuple[float, float]] = None,
+                 centres: Optional[list[Optional[tuple[int, int, int]]]] = None,
+                 with_labels: bool = False) -> tuple[np.ndarray, ...]:
     """``n`` square crops ``size`` px (``(n, size, size, 3)`` uint8, ``(n, size, size)`` sem, cls), each centred
-    near a vessel pixel with probability ``p_vessel`` (of a class drawn uniformly among the frame's); with ``augment``: flips, 90 degree turns,
-    brightness/contrast, blur and noise.
+    near a vessel pixel with probability ``p_vessel`` (of a class drawn uniformly among the frame's); with
+    ``augment``: flips, 90 degree turns, brightness/contrast, blur and noise.
+
+    ``centres``: ``n`` entries, each None (drawn as above) or ``(sample, y, x)``, a stored px that crop must
+    hold (placed as a drawn vessel pixel is).  ``with_labels``: two more arrays, the crops' vessel ids ``(n,
+    size, size)`` uint16 (turned and flipped with them) and the sample index of each crop ``(n,)``.
 
     ``zoom``: ``(lo, hi)`` network px per frame px, each crop's drawn log-uniformly (None: the samples' own
     ``image_scale``, no resizing).  A crop at zoom ``z`` covers ``size * image_scale / z`` stored px, resized
@@ -266,13 +275,18 @@ def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
     imgs = np.empty((n, min(size, H, W), min(size, H, W), 3), np.uint8)
     sems = np.empty(imgs.shape[:3], np.uint8)
     clss = np.empty(imgs.shape[:3], np.uint8)
+    if centres is not None and len(centres) != n:
+        raise ValueError(f"centres must have one entry per crop ({n}), got {len(centres)}")
+    labs = np.empty(imgs.shape[:3], np.uint16) if with_labels else None
+    frames = np.empty(n, np.int64)
     for j in range(n):
-        i = int(rng.integers(N))
+        given = None if centres is None else centres[j]
+        i = int(rng.integers(N)) if given is None else int(given[0])
         # this crop's extent in stored px: `size` network px at zoom z
         f = 1.0 if zoom is None else float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) / samples.image_scale
         region = min(int(round(size / f)), H, W)
-        fg = None
-        if rng.random() < p_vessel:
+        fg = None if given is None else (int(given[1]), int(given[2]))
+        if given is None and rng.random() < p_vessel:
             # a class drawn uniformly among those in the frame, then one of its pixels: small craft (few
             # pixels each) are centred as often as large ships
             present = np.unique(samples.cls[i])
@@ -286,12 +300,12 @@ def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
         else:
             y0 = int(np.clip(fg[0] - rng.integers(region // 8, region - region // 8), 0, H - region))
             x0 = int(np.clip(fg[1] - rng.integers(region // 8, region - region // 8), 0, W - region))
-        im, se, cl = crop_resized(samples, i, y0, x0, region, imgs.shape[1])
+        im, se, cl, *lab = crop_resized(samples, i, y0, x0, region, imgs.shape[1], with_labels=with_labels)
         if augment:
             k = int(rng.integers(4))
-            im, se, cl = (np.rot90(a, k) for a in (im, se, cl))
+            im, se, cl, *lab = (np.rot90(a, k) for a in (im, se, cl, *lab))
             if rng.random() < 0.5:
-                im, se, cl = im[:, ::-1], se[:, ::-1], cl[:, ::-1]
+                im, se, cl, *lab = (a[:, ::-1] for a in (im, se, cl, *lab))
             im = im.astype(np.float32)
             im = (im - 128.0) * rng.uniform(0.75, 1.3) + 128.0 + rng.uniform(-30, 30)
             im *= rng.uniform(0.9, 1.1, size=3).astype(np.float32)  # colour cast
@@ -300,5 +314,7 @@ def random_crops(samples: Samples, n: int, size: int, rng: np.random.Generator,
             if rng.random() < 0.3:
                 im += rng.normal(0.0, rng.uniform(2, 8), im.shape).astype(np.float32)
             im = np.clip(im, 0, 255).astype(np.uint8)
-        imgs[j], sems[j], clss[j] = im, se, cl
-    return imgs, sems, clss
+        imgs[j], sems[j], clss[j], frames[j] = im, se, cl, i
+        if with_labels:
+            labs[j] = lab[0]
+    return (imgs, sems, clss) + ((labs, frames) if with_labels else ())

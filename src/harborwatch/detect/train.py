@@ -2,7 +2,7 @@
 
     python -m harborwatch.detect.train --out src/harborwatch/models/detector.onnx --seed 0 \
         [--scenes N] [--frames-per-scene K] [--steps S] [--batch B] [--crop PX] [--heldout-scenes M] \
-        [--zoom LO HI] [--mix KIND=W,...] [--init FILE] [--cache FILE]
+        [--zoom LO HI] [--mix KIND=W,...] [--hard-crops F] [--init FILE] [--cache FILE]
 
 1. Data (:mod:`harborwatch.detect.data`): ``--scenes`` simulated scenes (mostly ``random`` traffic with varied
    gsd, harbor, weather, camera, moored vessels, occluders and designed collisions, plus the paper's
@@ -10,8 +10,9 @@
    interior / boundary and the vessel class.
 2. Training: ``--steps`` Adam steps (one-cycle learning rate) on random ``--crop`` px square crops (mostly
    centred on vessels; flips, 90 degree turns, brightness/contrast, colour cast, blur, noise); loss = class-
-   weighted cross entropy of the 3 semantic channels (vessel pixels also weighted by class) + 0.5 x cross entropy of the vessel class on vessel
-   pixels.  ``--zoom LO HI`` (scale augmentation) keeps the frames at full resolution and takes each crop at a
+   weighted cross entropy of the 3 semantic channels (vessel pixels also weighted by class) + 0.5 x cross
+   entropy of the vessel class on vessel pixels.  ``--hard-crops F`` centres the share F of the crops on
+   vessels drawn in proportion to their running loss (:class:`InstanceHardness`).  ``--zoom LO HI`` (scale augmentation) keeps the frames at full resolution and takes each crop at a
    zoom drawn log-uniformly in [LO, HI] network px per frame px (0.5: the halved frame; 1: full resolution, as
    tiled inference sees it).  ``--max-minutes`` stops the optimisation early (recorded in the card) on a slow machine; the learning-rate schedule
    follows whichever of steps or time runs out first, so it still anneals.
@@ -41,7 +42,7 @@ import numpy as np
 from ..types import CLASSES
 from .data import PRESET_WEIGHTS, scene_shares
 
-__all__ = ["TrainConfig", "train", "load_exported_weights", "unfold_batch_norms", "export_onnx", "evaluate_detector",
+__all__ = ["TrainConfig", "InstanceHardness", "train", "load_exported_weights", "unfold_batch_norms", "export_onnx", "evaluate_detector",
            "main"]
 
 #: Loss weights of background / interior / boundary (the boundary band is rare and decides the split).
@@ -82,6 +83,9 @@ class TrainConfig:
     #: relative share of each scene kind (keys of :data:`harborwatch.detect.data.PRESET_WEIGHTS`); None = those
     #: default weights.
     mix: Optional[dict[str, float]] = None
+    #: share of the crops centred on a training vessel drawn in proportion to its running loss
+    #: (:class:`InstanceHardness`; needs ``zoom``, whose samples keep their label maps); 0 = none
+    hard_crops: float = 0.0
 
     @property
     def image_scale(self) -> float:
@@ -233,6 +237,77 @@ def one_cycle_lr(max_lr: float, progress: float, warmup: float = 0.1) -> float:
     return float(max_lr * 0.5 * (1.0 + np.cos(np.pi * (p - warmup) / (1.0 - warmup))))
 
 
+class InstanceHardness:
+    """The running loss of every vessel of the training samples, to centre crops on those the network still
+    gets wrong (hard-example mining at the level of vessels, not pixels).
+
+    A vessel is ``(sample, id)`` of ``labels`` (N, H, W) uint16, counted if it has ``min_px`` stored px.  Its
+    loss starts at ``prior`` (so that every vessel is visited) and, each time a crop shows it with at least
+    ``min_crop_px`` px, becomes the mean per-pixel loss there (the first time) or moves towards it by
+    ``1 - decay``.  :meth:`draw` picks a vessel with probability proportional to its loss, then one of its
+    pixels.
+
+    Measured on v12 (2026-12-24, full-resolution training frames): the worst 5 % of vessels held 56 % of the
+    vessels' loss, and 12 % of the ferries had most of their interior called background."""
+
+    def __init__(self, labels: np.ndarray, prior: float = 1.0, decay: float = 0.5, min_px: int = 40,
+                 min_crop_px: int = 20):
+        if labels is None or np.ndim(labels) != 3:
+            raise ValueError("InstanceHardness needs the samples' label maps (N, H, W): train with --zoom")
+        if not (prior > 0 and 0 <= decay < 1):
+            raise ValueError("prior must be > 0 and decay in [0, 1)")
+        self.labels, self.decay, self.min_crop_px = labels, float(decay), int(min_crop_px)
+        frames, ids = [], []
+        for i in range(len(labels)):
+            v, c = np.unique(labels[i], return_counts=True)
+            keep = (v > 0) & (c >= min_px)
+            frames.append(np.full(int(keep.sum()), i)), ids.append(v[keep])
+        self.sample = np.concatenate(frames).astype(np.int64) if frames else np.zeros(0, np.int64)
+        self.vessel = np.concatenate(ids).astype(np.int64) if ids else np.zeros(0, np.int64)
+        if not len(self.sample):
+            raise ValueError(f"no vessel of {min_px} px or more in the samples")
+        self.loss = np.full(len(self.sample), float(prior))
+        self.seen = np.zeros(len(self.sample), bool)
+        self._index = {(int(f), int(v)): k for k, (f, v) in enumerate(zip(self.sample, self.vessel))}
+
+    def __len__(self) -> int:
+        return len(self.sample)
+
+    def draw(self, rng: np.random.Generator) -> tuple[int, int, int]:
+        """``(sample, y, x)``: a pixel of a vessel drawn in proportion to its running loss."""
+        k = int(rng.choice(len(self.loss), p=self.loss / self.loss.sum()))
+        ys, xs = np.nonzero(self.labels[self.sample[k]] == self.vessel[k])
+        q = int(rng.integers(len(ys)))
+        return int(self.sample[k]), int(ys[q]), int(xs[q])
+
+    def update(self, frames: np.ndarray, label_crops: np.ndarray, pixel_loss: np.ndarray) -> int:
+        """Fold in one batch: ``frames`` (n,) sample index of each crop, ``label_crops`` (n, h, w) their vessel
+        ids, ``pixel_loss`` (n, h, w) the per-pixel loss; returns how many vessels were updated."""
+        n = len(frames)
+        lab = label_crops.reshape(n, -1).astype(np.int64)
+        key = (np.arange(n)[:, None] * 65536 + lab).ravel()
+        fg = lab.ravel() > 0
+        keys, inv, cnt = np.unique(key[fg], return_inverse=True, return_counts=True)
+        means = np.bincount(inv, weights=np.asarray(pixel_loss, np.float64).ravel()[fg]) / cnt
+        done = 0
+        for kk, m, c in zip(keys, means, cnt):
+            k = self._index.get((int(frames[kk // 65536]), int(kk % 65536)))
+            if k is None or c < self.min_crop_px or not np.isfinite(m):
+                continue
+            self.loss[k] = m if not self.seen[k] else self.decay * self.loss[k] + (1 - self.decay) * m
+            self.seen[k] = True
+            done += 1
+        np.maximum(self.loss, 1e-6, out=self.loss)        # a vessel learnt perfectly is still drawn, rarely
+        return done
+
+    def summary(self) -> dict:
+        """Vessels, the share seen in a crop, and the quantiles of the running loss of those seen."""
+        seen = self.loss[self.seen]
+        q = np.quantile(seen, [0.5, 0.9, 0.99]).round(4).tolist() if len(seen) else [None] * 3
+        return {"vessels": len(self), "seen": round(float(self.seen.mean()), 4), "loss_median": q[0],
+                "loss_p90": q[1], "loss_p99": q[2]}
+
+
 def train(cfg: TrainConfig, samples, progress: bool = True):
     """Train a :class:`~harborwatch.detect.model.VesselNet` on ``samples``; returns ``(net, info dict)``."""
     import torch
@@ -261,6 +336,7 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
     net.train()
     if cfg.freeze_bn or (onnx_init and not cfg.unfold_bn):   # folded batch norms: statistics would undo them
         _freeze_batch_norms(net)
+    hardness = InstanceHardness(samples.labels) if cfg.hard_crops > 0 else None
     t0 = time.time()
     losses, steps_done = [], 0
     bar = tqdm(range(cfg.steps), desc="train", disable=not progress)
@@ -270,8 +346,12 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
         progress_fraction = max(step / max(cfg.steps, 1), (time.time() - t0) / budget)
         if progress_fraction >= 1.0:
             break
-        imgs, sem, cls = random_crops(samples, cfg.batch, cfg.crop, rng, p_vessel=cfg.p_vessel,
-                                       zoom=cfg.zoom)
+        if hardness is None:
+            imgs, sem, cls = random_crops(samples, cfg.batch, cfg.crop, rng, p_vessel=cfg.p_vessel, zoom=cfg.zoom)
+        else:
+            centres = [hardness.draw(rng) if rng.random() < cfg.hard_crops else None for _ in range(cfg.batch)]
+            imgs, sem, cls, lab, frames = random_crops(samples, cfg.batch, cfg.crop, rng, p_vessel=cfg.p_vessel,
+                                                       zoom=cfg.zoom, centres=centres, with_labels=True)
         x = normalise(torch.from_numpy(imgs))
         out = net(x)
         sem_t = torch.from_numpy(sem.astype(np.int64))
@@ -279,7 +359,10 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
         cls_t[cls_t == 255] = -100
         # per-pixel weight: the semantic channel's weight, times the vessel class's (small craft are few px)
         pw = w[sem_t] * torch.where(cls_t >= 0, cw[cls_t.clamp(min=0)], torch.ones(()))
-        loss = (F.cross_entropy(out[:, :3], sem_t, reduction="none") * pw).sum() / pw.sum()
+        pixel_loss = F.cross_entropy(out[:, :3], sem_t, reduction="none")
+        loss = (pixel_loss * pw).sum() / pw.sum()
+        if hardness is not None:
+            hardness.update(frames, lab, pixel_loss.detach().numpy())
         if (cls_t >= 0).any():
             loss = loss + 0.5 * F.cross_entropy(out[:, 3:], cls_t, ignore_index=-100)
         opt.zero_grad()
@@ -293,8 +376,11 @@ def train(cfg: TrainConfig, samples, progress: bool = True):
     net.eval()
     if cfg.checkpoint:
         torch.save(net.state_dict(), cfg.checkpoint)
-    return net, {"steps": steps_done, "train_seconds": round(time.time() - t0, 1),
-                 "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None}
+    info = {"steps": steps_done, "train_seconds": round(time.time() - t0, 1),
+            "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None}
+    if hardness is not None:
+        info["hardness"] = hardness.summary()
+    return net, info
 
 
 def _model_input(image: np.ndarray, image_scale: float) -> np.ndarray:
@@ -425,6 +511,13 @@ def _mix_text(mix: dict[str, float]) -> str:
     return f"scene kinds drawn in the shares {kinds} (`--mix`; `random` is varied traffic, the others presets)"
 
 
+def _hardness_text(h: Optional[dict]) -> str:
+    if not h:
+        return "no summary"
+    return (f"{h['vessels']} vessels, {h['seen']:.0%} seen in a crop, running loss median {h['loss_median']}, "
+            f"90th percentile {h['loss_p90']}, 99th {h['loss_p99']}")
+
+
 def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
     from .calibration import FALLBACK_SCORE_THRESHOLD
     from .data import TRAIN_SEED0
@@ -451,7 +544,11 @@ def write_card(path: Path, cfg: TrainConfig, command: str, info: dict) -> Path:
            "all-vs-all, angle-DEG") + ")",
         f"- {info['steps']} Adam steps, batch {cfg.batch}, {cfg.crop} px crops"
         f"{'' if cfg.zoom is None else f' at zooms {cfg.zoom[0]}-{cfg.zoom[1]} network px per frame px'}, "
-        f"one-cycle lr {cfg.lr}; "
+        f"one-cycle lr {cfg.lr}"
+        + ("" if not cfg.hard_crops else
+           f", {cfg.hard_crops:.0%} of the crops centred on a vessel drawn in proportion to its running loss "
+           f"(`--hard-crops`; {_hardness_text(info.get('hardness'))})")
+        + "; "
         f"data {info['data_seconds']:.0f} s + training {info['train_seconds']:.0f} s on {cfg.threads} CPU threads "
         f"(total {info['total_seconds'] / 60:.1f} min); final loss {info['final_loss']}", "",
         "## Held-out accuracy", "",
@@ -560,6 +657,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="relative share of each training scene kind, e.g. random=0.4,static-1=0.2 (kinds: "
                          + ", ".join(PRESET_WEIGHTS) + "; kinds left out are not drawn; default: "
                          + ",".join(f"{k}={v}" for k, v in PRESET_WEIGHTS.items()) + ")")
+    ap.add_argument("--hard-crops", type=float, default=d.hard_crops, metavar="F",
+                    help="share F in [0, 1] of the crops centred on a training vessel drawn in proportion to its "
+                         "running loss (hard-example mining per vessel; needs --zoom; default 0)")
     ap.add_argument("--cache", default=None, help="npz of the rendered training samples: read if present, "
                                                   "else written (same --scenes/--seed/--frames-per-scene/--zoom/--mix)")
 
@@ -611,6 +711,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         # a crop at zoom z covers crop / z frame px, which must fit the 720 px frame height (else it is clamped)
         raise ValueError(f"--zoom LO must be at least --crop / 720 = {args.crop / 720:.3f} (a crop must fit the frame)")
     mix = None if args.mix is None else parse_mix(args.mix)
+    if not 0 <= args.hard_crops <= 1:
+        raise ValueError("--hard-crops must be in [0, 1]")
+    if args.hard_crops > 0 and zoom is None:
+        raise ValueError("--hard-crops needs --zoom (the samples must keep their label maps)")
     if args.unfold_bn and not str(args.init or "").endswith(".onnx"):
         raise ValueError("--unfold-bn needs --init FILE.onnx (a .pt checkpoint has its batch-norm statistics)")
     return TrainConfig(out=args.out, seed=args.seed, scenes=args.scenes, frames_per_scene=args.frames_per_scene,
@@ -618,7 +722,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                        batch=args.batch, crop=args.crop, lr=args.lr, max_minutes=args.max_minutes,
                        threads=args.threads, card=not args.no_card, p_vessel=args.p_vessel,
                        checkpoint=args.checkpoint, init=args.init, cache=args.cache,
-                       freeze_bn=bool(args.freeze_bn), unfold_bn=bool(args.unfold_bn), zoom=zoom, mix=mix)
+                       freeze_bn=bool(args.freeze_bn), unfold_bn=bool(args.unfold_bn), zoom=zoom, mix=mix,
+                       hard_crops=float(args.hard_crops))
 
 
 def main(argv: Optional[list[str]] = None, prog: str = "python -m harborwatch.detect.train") -> int:

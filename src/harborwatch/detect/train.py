@@ -261,7 +261,8 @@ class InstanceHardness:
         for i in range(len(labels)):
             v, c = np.unique(labels[i], return_counts=True)
             keep = (v > 0) & (c >= min_px)
-            frames.append(np.full(int(keep.sum()), i)), ids.append(v[keep])
+            frames.append(np.full(int(keep.sum()), i))
+            ids.append(v[keep])
         self.sample = np.concatenate(frames).astype(np.int64) if frames else np.zeros(0, np.int64)
         self.vessel = np.concatenate(ids).astype(np.int64) if ids else np.zeros(0, np.int64)
         if not len(self.sample):

@@ -12,10 +12,11 @@
    centred on vessels; flips, 90 degree turns, brightness/contrast, colour cast, blur, noise); loss = class-
    weighted cross entropy of the 3 semantic channels (vessel pixels also weighted by class) + 0.5 x cross
    entropy of the vessel class on vessel pixels.  ``--hard-crops F`` centres the share F of the crops on
-   vessels drawn in proportion to their running loss (:class:`InstanceHardness`).  ``--zoom LO HI`` (scale augmentation) keeps the frames at full resolution and takes each crop at a
-   zoom drawn log-uniformly in [LO, HI] network px per frame px (0.5: the halved frame; 1: full resolution, as
-   tiled inference sees it).  ``--max-minutes`` stops the optimisation early (recorded in the card) on a slow machine; the learning-rate schedule
-   follows whichever of steps or time runs out first, so it still anneals.
+   vessels drawn in proportion to their running loss (:class:`InstanceHardness`).  ``--zoom LO HI`` (scale
+   augmentation) keeps the frames at full resolution and takes each crop at a zoom drawn log-uniformly in
+   [LO, HI] network px per frame px (0.5: the halved frame; 1: full resolution, as tiled inference sees it).
+   ``--max-minutes`` stops the optimisation early (recorded in the card) on a slow machine; the learning-rate
+   schedule follows whichever of steps or time runs out first, so it still anneals.
 3. Export to ONNX (opset 17): input ``image`` (1, 384, 640, 3) uint8 BGR, output ``probs`` (1, 7, 384, 640)
    (softmax of both heads); ONNX Runtime is checked against torch (max abs difference).
 4. Held-out evaluation (scene seeds never trained on) of the exported model through the run-time
@@ -42,8 +43,8 @@ import numpy as np
 from ..types import CLASSES
 from .data import PRESET_WEIGHTS, scene_shares
 
-__all__ = ["TrainConfig", "InstanceHardness", "train", "load_exported_weights", "unfold_batch_norms", "export_onnx", "evaluate_detector",
-           "main"]
+__all__ = ["TrainConfig", "InstanceHardness", "train", "load_exported_weights", "unfold_batch_norms", "export_onnx",
+           "evaluate_detector", "main"]
 
 #: Loss weights of background / interior / boundary (the boundary band is rare and decides the split).
 SEM_WEIGHTS = (1.0, 1.0, 2.5)

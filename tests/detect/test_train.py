@@ -216,6 +216,8 @@ def test_instance_hardness_counts_vessels_and_draws_their_pixels():
         i, y, x = h.draw(rng)
         assert labels[i, y, x] > 0 and labels[i, y, x] != 3
     assert h.summary()["seen"] == 0
+    with pytest.raises(KeyError):
+        h.index(0, 3)                                                  # too small to count
     with pytest.raises(ValueError, match="label maps"):
         InstanceHardness(None)
     with pytest.raises(ValueError, match="no vessel"):
@@ -234,9 +236,9 @@ def test_instance_hardness_follows_the_loss_and_draws_the_hard_vessels_more():
     crop = labels[:1, :, :].copy()
     loss = np.where(crop == 1, 4.0, np.where(crop == 2, 0.1, 9.0))      # background's loss is not a vessel's
     assert h.update(np.array([0]), crop, loss) == 2
-    k01 = h._index[(0, 1)]
-    k02 = h._index[(0, 2)]
-    k11 = h._index[(1, 1)]
+    k01 = h.index(0, 1)
+    k02 = h.index(0, 2)
+    k11 = h.index(1, 1)
     assert h.loss[k01] == pytest.approx(4.0) and h.loss[k02] == pytest.approx(0.1) and h.loss[k11] == 1.0
     assert h.update(np.array([0]), crop, np.where(crop > 0, 2.0, 0.0)) == 2
     assert h.loss[k01] == pytest.approx(3.0) and h.loss[k02] == pytest.approx(1.05)

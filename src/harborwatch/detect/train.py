@@ -270,10 +270,17 @@ class InstanceHardness:
             raise ValueError(f"no vessel of {min_px} px or more in the samples")
         self.loss = np.full(len(self.sample), float(prior))
         self.seen = np.zeros(len(self.sample), bool)
-        self._index = {(int(f), int(v)): k for k, (f, v) in enumerate(zip(self.sample, self.vessel))}
+        self._key = self.sample * 65536 + self.vessel       # ascending: samples in order, ids sorted per sample
 
     def __len__(self) -> int:
         return len(self.sample)
+
+    def index(self, sample: int, vessel: int) -> int:
+        """Position of vessel ``vessel`` of sample ``sample`` in :attr:`loss`; ``KeyError`` if not counted."""
+        k = int(np.searchsorted(self._key, sample * 65536 + vessel))
+        if k >= len(self._key) or self._key[k] != sample * 65536 + vessel:
+            raise KeyError((sample, vessel))
+        return k
 
     def draw(self, rng: np.random.Generator) -> tuple[int, int, int]:
         """``(sample, y, x)``: a pixel of a vessel drawn in proportion to its running loss."""
@@ -287,18 +294,18 @@ class InstanceHardness:
         ids, ``pixel_loss`` (n, h, w) the per-pixel loss; returns how many vessels were updated."""
         n = len(frames)
         lab = label_crops.reshape(n, -1).astype(np.int64)
-        key = (np.arange(n)[:, None] * 65536 + lab).ravel()
-        fg = lab.ravel() > 0
-        keys, inv, cnt = np.unique(key[fg], return_inverse=True, return_counts=True)
-        means = np.bincount(inv, weights=np.asarray(pixel_loss, np.float64).ravel()[fg]) / cnt
-        done = 0
-        for kk, m, c in zip(keys, means, cnt):
-            k = self._index.get((int(frames[kk // 65536]), int(kk % 65536)))
-            if k is None or c < self.min_crop_px or not np.isfinite(m):
-                continue
-            self.loss[k] = m if not self.seen[k] else self.decay * self.loss[k] + (1 - self.decay) * m
-            self.seen[k] = True
-            done += 1
+        fg = lab > 0
+        crop_vessel = (np.arange(n)[:, None] * 65536 + lab)[fg]        # (crop, vessel) of each vessel pixel
+        keys, inv, cnt = np.unique(crop_vessel, return_inverse=True, return_counts=True)
+        means = np.bincount(inv, weights=np.asarray(pixel_loss, np.float64).reshape(n, -1)[fg]) / cnt
+        wanted = np.asarray(frames, np.int64)[keys // 65536] * 65536 + keys % 65536
+        k = np.searchsorted(self._key, wanted).clip(max=len(self._key) - 1)
+        ok = (self._key[k] == wanted) & (cnt >= self.min_crop_px) & np.isfinite(means)
+        k, means = k[ok], means[ok]
+        # (a vessel shown by two crops of one batch takes the later crop's value)
+        self.loss[k] = np.where(self.seen[k], self.decay * self.loss[k] + (1 - self.decay) * means, means)
+        self.seen[k] = True
+        done = len(k)
         np.maximum(self.loss, 1e-6, out=self.loss)        # a vessel learnt perfectly is still drawn, rarely
         return done
 

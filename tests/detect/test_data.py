@@ -35,6 +35,19 @@ def test_scene_weights_choose_the_kinds_drawn():
             scene_list(3, 0, weights=bad)
 
 
+def test_quay_scenes_are_ports_that_moor_grey_patrol_boats():
+    from harborwatch.detect.data import QUAY_MOORED_KINDS
+    from harborwatch.sim.scenarios import build_scenario
+
+    scenes = scene_list(12, 3, weights={"quay": 1})
+    assert all(p == "random" and o["harbor"] == "port" and o["moored_kinds"] == QUAY_MOORED_KINDS
+               and 3 <= o["moored"] <= 6 and o["camera"] in ("still", "hover") for p, _, o in scenes)
+    moored = [v.kind for p, s, o in scenes[:6] for v in build_scenario(p, seed=s, **o).world.vessels if v.moored]
+    assert moored.count("patrol") >= 3
+    # a kind of no weight by default: adding it left every earlier scene list as it was
+    assert all("moored_kinds" not in o for _, _, o in scene_list(300, 0))
+
+
 def test_a_scene_that_cannot_be_laid_out_is_skipped_with_a_warning():
     ok = ("static-2", TRAIN_SEED0 + 4, {})
     with pytest.warns(UserWarning, match="1 of 2 scenes could not be laid out.*seed 1013"):

@@ -81,7 +81,26 @@ def test_random_options():
     assert all(v.motion.speed0 == 0 for v in still.world.vessels)
 
 
+def test_random_moored_kinds_choose_the_moored_vessels_only():
+    from collections import Counter
+
+    moored, under_way = Counter(), Counter()
+    for seed in range(6):
+        sc = build_scenario("random", seed=seed, harbor="port", vessels=4, moored=5, moored_kinds="patrol=1")
+        for v in sc.world.vessels:
+            (moored if v.moored else under_way)[v.kind] += 1
+    assert set(moored) == {"patrol"} and moored["patrol"] >= 6
+    assert len(under_way) > 1                                       # the traffic under way keeps its kinds
+    both = build_scenario("random", seed=3, harbor="port", moored=4, moored_kinds={"tug": 1, "small": 0})
+    assert {v.kind for v in both.world.vessels if v.moored} == {"tug"}
+    plain = build_scenario("random", seed=3, harbor="port", moored=4)
+    assert plain.options["moored_kinds"] is None                    # default: the traffic's weights
+
+
 @pytest.mark.parametrize("preset,opts", [
+    ("random", {"moored_kinds": "patrol"}), ("random", {"moored_kinds": "barge=1"}),
+    ("random", {"moored_kinds": "patrol=-1"}), ("random", {"moored_kinds": "patrol=0,tug=0"}),
+    ("random", {"moored_kinds": "patrol=nan"}), ("random", {"moored_kinds": {}}), ("random", {"moored_kinds": 3}),
     ("nope", {}), ("angle-0", {}), ("angle-180", {}), ("angle-x", {}), ("random", {"speed": -1}),
     ("angle-30", {"speed": -3}), ("angle-30", {"speed": 0}), ("random", {"max_length": 1e4}),
     ("angle-30", {"length": 800}), ("random", {"vessels": 0, "moored": 0}), ("random", {"vessels": 2.5}),

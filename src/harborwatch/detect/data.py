@@ -43,11 +43,19 @@ HELDOUT_SEED0 = 100_000
 #: detector tuning at seeds 1-2, TTC at seeds 0-4, ...), which training must never see.
 TRAIN_SEED0 = 1_000
 #: Scene kind -> its default relative share of the training scenes (``scene_list(weights=...)`` replaces it).
+#: ``quay`` (none by default): a random port under a hovering or still drone with 3-6 vessels moored at
+#: its quays, grey patrol boats eight times as likely among them as among the traffic under way
+#: (:data:`QUAY_MOORED_KINDS`).
 PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion": 0.05, "moving-uav": 0.05,
-                  "all-vs-all": 0.04, "angle": 0.04}
+                  "all-vs-all": 0.04, "angle": 0.04, "quay": 0.0}
+#: The moored kinds of a ``quay`` scene (the ``random`` preset's ``moored_kinds``): the traffic's weights
+#: with patrol boats at 4 instead of 0.5.  Grey patrol boats moored along a grey quay were the ferries the
+#: detector missed in every held-out frame (``models/detector.md``); the other scene kinds moor one in ~20
+#: scenes.
+QUAY_MOORED_KINDS = "container=1,tanker=0.6,bulk=0.4,ferry=1,patrol=4,tug=1.5,yacht=1.2,small=1.5"
 
 __all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "TRAIN_SEED0", "Samples", "scene_list", "render_samples",
-           "targets_from_labels", "letterbox", "PRESET_WEIGHTS", "random_crops", "crop_resized", "scene_shares"]
+           "targets_from_labels", "letterbox", "PRESET_WEIGHTS", "QUAY_MOORED_KINDS", "random_crops", "crop_resized", "scene_shares"]
 
 
 @dataclass
@@ -121,6 +129,14 @@ def scene_list(n: int, seed: int = 0, heldout: bool = False,
                     "occluders": bool(rng.random() < 0.3), "collisions": int(rng.integers(0, 3))}
             if harbor != "open":
                 opts["moored"] = int(rng.integers(0, 10 if harbor == "marina" else 5))
+        elif preset == "quay":
+            preset = "random"
+            opts = {"harbor": "port", "gsd": float(np.round(rng.uniform(0.25, 0.45), 3)),
+                    "weather": str(rng.choice(["clear", "haze", "dusk", "random"])),
+                    "camera": str(rng.choice(["still", "hover"], p=[0.3, 0.7])),
+                    "vessels": int(rng.integers(1, 7)), "moored": int(rng.integers(3, 7)),
+                    "occluders": bool(rng.random() < 0.2), "collisions": int(rng.integers(0, 2)),
+                    "moored_kinds": QUAY_MOORED_KINDS}
         elif preset == "angle":
             preset = f"angle-{int(rng.integers(10, 171))}"
         out.append((preset, base + k, opts))

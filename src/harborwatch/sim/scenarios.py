@@ -338,8 +338,9 @@ def _clear_of(v: VesselSpec, others: list[VesselSpec], t1: float, clearance: flo
 def _traffic(rng: np.random.Generator, camera: Camera, harbor: Harbor, duration: float, n_moving: int,
              n_moored: int, kind_weights: dict[str, float], speed_scale: float = 1.0,
              max_length: float | None = None, turning: float = 0.3, clearance: float = 4.0,
-             n_collisions: int = 0) -> list[VesselSpec]:
-    """Harbor traffic: ``n_moored`` vessels at the harbor's berths (zero speed), ``n_collisions`` designed
+             n_collisions: int = 0, moored_weights: dict[str, float] | None = None) -> list[VesselSpec]:
+    """Harbor traffic: ``n_moored`` vessels at the harbor's berths (zero speed; their kinds drawn by
+    ``moored_weights``, default ``kind_weights``), ``n_collisions`` designed
     colliding pairs (constant velocity, first contact between 25 % and 80 % of ``duration``), ``n_moving``
     more under way (some turning or braking), all fully in view at t = 0, on water all along, and no two
     closer than ``clearance`` m during ``duration`` s except the designed pairs.  Placement by rejection
@@ -352,11 +353,11 @@ def _traffic(rng: np.random.Generator, camera: Camera, harbor: Harbor, duration:
     times = np.linspace(0.0, duration, 81)
     placed: list[VesselSpec] = []
 
-    def draw_kind(max_len: float) -> str | None:
-        ok = [k for k in kinds if SHAPES[k].length[0] <= max_len]
+    def draw_kind(max_len: float, weights: dict[str, float] = kind_weights) -> str | None:
+        ok = [k for k in weights if SHAPES[k].length[0] <= max_len and weights[k] > 0]
         if not ok:
             return None
-        q = np.array([kind_weights[k] for k in ok], float)
+        q = np.array([weights[k] for k in ok], float)
         return ok[int(rng.choice(len(ok), p=q / q.sum()))]
 
     def dims(kind: str, max_len: float) -> tuple[float, float]:
@@ -376,7 +377,7 @@ def _traffic(rng: np.random.Generator, camera: Camera, harbor: Harbor, duration:
         for _ in range(12):  # several vessels per long berth, each slid along it to a place in view
             if sum(v.moored for v in placed) >= n_moored:
                 break
-            kind = draw_kind(min(b.max_length, cap))
+            kind = draw_kind(min(b.max_length, cap), moored_weights or kind_weights)
             if kind is None:
                 break
             length, beam = dims(kind, min(b.max_length, cap))
@@ -488,7 +489,8 @@ _TRAFFIC_WEIGHTS = {"container": 1.0, "tanker": 0.6, "bulk": 0.4, "ferry": 1.0, 
 def _traffic_scenario(name: str, seed: int, opts: dict, *, gsd: float, style: str, camera_kind: str,
                       n_moving: int, n_moored: int, weights: dict, occluders: bool, description: str,
                       default_duration: float, weather: str | None = None, speed_scale: float = 1.0,
-                      max_length: float | None = None, n_collisions: int = 0) -> Scenario:
+                      max_length: float | None = None, n_collisions: int = 0,
+                      moored_weights: dict[str, float] | None = None) -> Scenario:
     rng = np.random.default_rng([seed, _stable_hash(name)])
     duration = opts["duration"] or default_duration
     w, h, fps = opts["width"], opts["height"], opts["fps"]
@@ -498,7 +500,7 @@ def _traffic_scenario(name: str, seed: int, opts: dict, *, gsd: float, style: st
     harbor = make_harbor(rng, _footprint_extent(camera, duration), style)
     env = _environment(rng, weather)
     vessels = _traffic(rng, camera, harbor, duration, n_moving, n_moored, weights, speed_scale=speed_scale,
-                       max_length=max_length, n_collisions=n_collisions)
+                       max_length=max_length, n_collisions=n_collisions, moored_weights=moored_weights)
     if not vessels:
         raise ScenarioError(f"{name}: no vessel fits in this scene (seed {seed}); try another seed or options")
     occ = make_occluders(rng, duration, w, h, rate_per_s=0.3, kinds=("bird", "drone")) if occluders else []
@@ -563,14 +565,36 @@ def _moving_uav(seed: int, **options) -> Scenario:
 
 _RANDOM_DEFAULTS = {"vessels": None, "density": None, "moored": None, "gsd": None, "camera": "hover",
                     "weather": "random", "harbor": None, "speed": 1.0, "max_length": None, "occluders": False,
-                    "collisions": 0}
+                    "collisions": 0, "moored_kinds": None}
+
+
+def _kind_weights(name: str, value) -> dict[str, float]:
+    """Kind weights from a dict or a ``"kind=weight,kind=weight"`` string: known kinds (:data:`SHAPES`),
+    finite weights >= 0, not all zero."""
+    if isinstance(value, str):
+        pairs = [p.partition("=") for p in value.split(",") if p.strip()]
+        if any(not sep for _, sep, _ in pairs):
+            raise ScenarioError(f"option {name}={value!r} must be kind=weight pairs separated by commas")
+        value = {k.strip(): w for k, _, w in pairs}
+    if not isinstance(value, dict) or not value:
+        raise ScenarioError(f"option {name}={value!r} must be kind=weight pairs (e.g. 'patrol=2,tug=1')")
+    unknown = sorted(set(value) - set(SHAPES))
+    if unknown:
+        raise ScenarioError(f"option {name}: unknown kind(s) {', '.join(unknown)}; expected among "
+                            f"{', '.join(SHAPES)}")
+    out = {k: float(_number(f"{name}[{k}]", w, 0)) for k, w in value.items()}
+    if not any(out.values()):
+        raise ScenarioError(f"option {name}={value!r}: the weights are all zero")
+    return out
 
 
 def _random(seed: int, **options) -> Scenario:
     """Random harbor traffic. Options: ``vessels`` (moving count) or ``density`` (moving vessels per km² of
     view), ``moored`` count, ``gsd`` m/px, ``camera`` still|hover|flying, ``weather``
     random|clear|haze|fog|dusk, ``harbor`` port|marina|open, ``speed`` (speed scale >= 0), ``max_length`` m,
-    ``occluders`` (bool), ``collisions`` (number of designed colliding pairs, in addition to the vessels)."""
+    ``occluders`` (bool), ``collisions`` (number of designed colliding pairs, in addition to the vessels),
+    ``moored_kinds`` (kind weights of the moored vessels, ``"kind=weight,..."`` or a dict; default those of
+    the traffic under way)."""
     opts = _options("random", options, _RANDOM_DEFAULTS)
     rng = np.random.default_rng([seed, 7])
     gsd = _number("gsd", opts["gsd"], 0, 20, strict_lo=True) if opts["gsd"] is not None else float(rng.uniform(0.2, 0.5))
@@ -594,11 +618,13 @@ def _random(seed: int, **options) -> Scenario:
         raise ScenarioError("random: zero vessels requested")
     max_length = _number("max_length", opts["max_length"], 0, strict_lo=True) if opts["max_length"] else None
     occluders = str(opts["occluders"]).lower() in ("1", "true", "yes", "on")
+    moored_weights = (_kind_weights("moored_kinds", opts["moored_kinds"]) if opts["moored_kinds"] is not None
+                      else None)
     return _traffic_scenario("random", seed, opts, gsd=gsd, style=style, camera_kind=str(opts["camera"]),
                              n_moving=n_moving, n_moored=n_moored, weights=_TRAFFIC_WEIGHTS,
                              occluders=occluders, default_duration=15.0, weather=str(opts["weather"]),
                              speed_scale=speed, max_length=max_length, n_collisions=n_collisions,
-                             description=f"random {style} traffic ({n_moving} under way, {n_moored} moored, "
+                             moored_weights=moored_weights, description=f"random {style} traffic ({n_moving} under way, {n_moored} moored, "
                                          f"{n_collisions} colliding pairs), "
                                          f"{opts['camera']} camera, {opts['weather']} weather")
 

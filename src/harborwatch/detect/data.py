@@ -44,7 +44,7 @@ HELDOUT_SEED0 = 100_000
 TRAIN_SEED0 = 1_000
 #: Scene kind -> its default relative share of the training scenes (``scene_list(weights=...)`` replaces it).
 #: ``quay`` (none by default): a random port under a hovering or still drone with 3-6 vessels moored at
-#: its quays, grey patrol boats eight times as likely among them as among the traffic under way
+#: its quays, grey patrol boats at eight times their weight in the traffic under way
 #: (:data:`QUAY_MOORED_KINDS`).
 PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion": 0.05, "moving-uav": 0.05,
                   "all-vs-all": 0.04, "angle": 0.04, "quay": 0.0}
@@ -55,7 +55,8 @@ PRESET_WEIGHTS = {"random": 0.72, "static-1": 0.05, "static-2": 0.05, "occlusion
 QUAY_MOORED_KINDS = "container=1,tanker=0.6,bulk=0.4,ferry=1,patrol=4,tug=1.5,yacht=1.2,small=1.5"
 
 __all__ = ["MODEL_W", "MODEL_H", "HELDOUT_SEED0", "TRAIN_SEED0", "Samples", "scene_list", "render_samples",
-           "targets_from_labels", "letterbox", "PRESET_WEIGHTS", "QUAY_MOORED_KINDS", "random_crops", "crop_resized", "scene_shares"]
+           "targets_from_labels", "letterbox", "PRESET_WEIGHTS", "QUAY_MOORED_KINDS", "random_crops", "crop_resized",
+           "scene_shares"]
 
 
 @dataclass

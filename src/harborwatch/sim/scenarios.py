@@ -345,9 +345,6 @@ def _traffic(rng: np.random.Generator, camera: Camera, harbor: Harbor, duration:
     more under way (some turning or braking), all fully in view at t = 0, on water all along, and no two
     closer than ``clearance`` m during ``duration`` s except the designed pairs.  Placement by rejection
     sampling; fewer vessels if a dense scene leaves no room (fewer collisions raise ``ScenarioError``)."""
-    kinds = list(kind_weights)
-    p = np.array([kind_weights[k] for k in kinds], float)
-    p /= p.sum()
     view_max = _view_size_m(camera) * 0.8
     cap = min(view_max, max_length) if max_length else view_max
     times = np.linspace(0.0, duration, 81)
@@ -624,7 +621,8 @@ def _random(seed: int, **options) -> Scenario:
                              n_moving=n_moving, n_moored=n_moored, weights=_TRAFFIC_WEIGHTS,
                              occluders=occluders, default_duration=15.0, weather=str(opts["weather"]),
                              speed_scale=speed, max_length=max_length, n_collisions=n_collisions,
-                             moored_weights=moored_weights, description=f"random {style} traffic ({n_moving} under way, {n_moored} moored, "
+                             moored_weights=moored_weights,
+                             description=f"random {style} traffic ({n_moving} under way, {n_moored} moored, "
                                          f"{n_collisions} colliding pairs), "
                                          f"{opts['camera']} camera, {opts['weather']} weather")
 

@@ -85,7 +85,7 @@ def scene_shares(weights: dict[str, float]) -> np.ndarray:
     numbers >= 0, or all zero.
 
     >>> scene_shares({"static-1": 2, "random": 4}).tolist()
-    [1.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
+    [1.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     """
     unknown = sorted(set(weights) - set(PRESET_WEIGHTS))
     if unknown:

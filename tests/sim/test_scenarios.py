@@ -101,6 +101,7 @@ def test_random_moored_kinds_choose_the_moored_vessels_only():
     ("random", {"moored_kinds": "patrol"}), ("random", {"moored_kinds": "barge=1"}),
     ("random", {"moored_kinds": "patrol=-1"}), ("random", {"moored_kinds": "patrol=0,tug=0"}),
     ("random", {"moored_kinds": "patrol=nan"}), ("random", {"moored_kinds": {}}), ("random", {"moored_kinds": 3}),
+    ("random", {"moored_kinds": "patrol=1,patrol=2"}), ("random", {"moored_kinds": ","}),
     ("nope", {}), ("angle-0", {}), ("angle-180", {}), ("angle-x", {}), ("random", {"speed": -1}),
     ("angle-30", {"speed": -3}), ("angle-30", {"speed": 0}), ("random", {"max_length": 1e4}),
     ("angle-30", {"length": 800}), ("random", {"vessels": 0, "moored": 0}), ("random", {"vessels": 2.5}),

@@ -40,6 +40,7 @@ from typing import Optional
 
 import numpy as np
 
+from .._weights import parse_weights
 from ..types import CLASSES
 from .data import PRESET_WEIGHTS, scene_shares
 
@@ -680,19 +681,10 @@ def parse_mix(text: str) -> dict[str, float]:
     >>> parse_mix("random=0.5, static-2=0.5")
     {'random': 0.5, 'static-2': 0.5}
     """
-    out: dict[str, float] = {}
-    for part in (p.strip() for p in text.split(",")):
-        name, sep, value = part.partition("=")
-        name = name.strip()
-        try:
-            w = float(value) if sep else float("nan")
-        except ValueError:
-            w = float("nan")
-        if not sep or not name or not (w >= 0 and np.isfinite(w)):
-            raise ValueError(f"--mix takes KIND=W,... with W a number >= 0; got {part!r}")
-        if name in out:
-            raise ValueError(f"--mix names {name} twice")
-        out[name] = w
+    try:
+        out = parse_weights(text)
+    except ValueError as e:
+        raise ValueError(f"--mix takes KIND=W,...: {e}") from None
     try:
         scene_shares(out)
     except ValueError as e:

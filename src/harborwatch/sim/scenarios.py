@@ -23,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 import shapely
 
+from .._weights import parse_weights
 from .camera import Camera, CameraPath
 from .hulls import KIND_CLASS, SHAPES, hull_outline, random_dimensions
 from .truth import Contact, first_contact, pair_contacts
@@ -569,10 +570,10 @@ def _kind_weights(name: str, value) -> dict[str, float]:
     """Kind weights from a dict or a ``"kind=weight,kind=weight"`` string: known kinds (:data:`SHAPES`),
     finite weights >= 0, not all zero."""
     if isinstance(value, str):
-        pairs = [p.partition("=") for p in value.split(",") if p.strip()]
-        if any(not sep for _, sep, _ in pairs):
-            raise ScenarioError(f"option {name}={value!r} must be kind=weight pairs separated by commas")
-        value = {k.strip(): w for k, _, w in pairs}
+        try:
+            value = parse_weights(value)
+        except ValueError as e:
+            raise ScenarioError(f"option {name}: {e}") from None
     if not isinstance(value, dict) or not value:
         raise ScenarioError(f"option {name}={value!r} must be kind=weight pairs (e.g. 'patrol=2,tug=1')")
     unknown = sorted(set(value) - set(SHAPES))

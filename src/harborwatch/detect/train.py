@@ -239,6 +239,14 @@ def one_cycle_lr(max_lr: float, progress: float, warmup: float = 0.1) -> float:
     return float(max_lr * 0.5 * (1.0 + np.cos(np.pi * (p - warmup) / (1.0 - warmup))))
 
 
+#: vessel ids are uint16, so ``sample * _ID_SPAN + id`` is one sortable int64 key per (sample, vessel)
+_ID_SPAN = 65536
+
+
+def _pair_key(sample, vessel):
+    return np.asarray(sample, np.int64) * _ID_SPAN + np.asarray(vessel, np.int64)
+
+
 class InstanceHardness:
     """The running loss of every vessel of the training samples, to centre crops on those the network still
     gets wrong (hard-example mining at the level of vessels, not pixels).
@@ -271,15 +279,16 @@ class InstanceHardness:
             raise ValueError(f"no vessel of {min_px} px or more in the samples")
         self.loss = np.full(len(self.sample), float(prior))
         self.seen = np.zeros(len(self.sample), bool)
-        self._key = self.sample * 65536 + self.vessel       # ascending: samples in order, ids sorted per sample
+        self._key = _pair_key(self.sample, self.vessel)     # ascending: samples in order, ids sorted per sample
 
     def __len__(self) -> int:
         return len(self.sample)
 
     def index(self, sample: int, vessel: int) -> int:
         """Position of vessel ``vessel`` of sample ``sample`` in :attr:`loss`; ``KeyError`` if not counted."""
-        k = int(np.searchsorted(self._key, sample * 65536 + vessel))
-        if k >= len(self._key) or self._key[k] != sample * 65536 + vessel:
+        key = _pair_key(sample, vessel)
+        k = int(np.searchsorted(self._key, key))
+        if k >= len(self._key) or self._key[k] != key:
             raise KeyError((sample, vessel))
         return k
 
@@ -296,10 +305,11 @@ class InstanceHardness:
         n = len(frames)
         lab = label_crops.reshape(n, -1).astype(np.int64)
         fg = lab > 0
-        crop_vessel = (np.arange(n)[:, None] * 65536 + lab)[fg]        # (crop, vessel) of each vessel pixel
+        crop_vessel = _pair_key(np.arange(n)[:, None], lab)[fg]        # (crop, vessel) of each vessel pixel
         keys, inv, cnt = np.unique(crop_vessel, return_inverse=True, return_counts=True)
         means = np.bincount(inv, weights=np.asarray(pixel_loss, np.float64).reshape(n, -1)[fg]) / cnt
-        wanted = np.asarray(frames, np.int64)[keys // 65536] * 65536 + keys % 65536
+        crop, vessel = np.divmod(keys, _ID_SPAN)
+        wanted = _pair_key(np.asarray(frames, np.int64)[crop], vessel)
         k = np.searchsorted(self._key, wanted).clip(max=len(self._key) - 1)
         ok = (self._key[k] == wanted) & (cnt >= self.min_crop_px) & np.isfinite(means)
         k, means = k[ok], means[ok]

@@ -223,6 +223,31 @@ def test_duplicate_track_is_merged_into_the_older_identity():
     assert o.boxes[0, 1] == pytest.approx(50.0, abs=1.0)
 
 
+def test_long_coasting_track_that_reaches_a_moored_vessel_gives_it_no_velocity():
+    """A moored boat (track 1) and clutter on a pier (track 2, confirmed, then gone and coasting with a wide
+    gate).  One frame the boat's box turns a little too far for its own tight gate but not for the clutter's:
+    the clutter's track takes the detection and track 1 coasts on top of it.  The merge keeps id 1 and its
+    velocity (about 0); taking the clutter track's state would give the moored boat its jump across
+    (hundreds of px/s, a false collision course)."""
+    trk = Tracker(n_init=3, max_age_s=5.0, adaptive_noise=False)
+    boat = [300.0, 300.0, 34.0, 10.0, 1.2]
+    for k in range(60):
+        boxes = [boat] + ([[420.0, 230.0, 34.0, 10.0, 1.25]] if 10 <= k < 20 else [])
+        trk.update(det(boxes), k / 30)
+    assert sorted(trk.ids.tolist()) == [1, 2]
+    two = int(np.flatnonzero(trk.ids == 2)[0])
+    for i, v in ((0, 5), (1, 6)):                  # as after 1.5 s of coasting at a 30 px/s velocity std
+        trk.covs[two, [i, i, v, v], [i, v, i, v]] = [45.0 ** 2, 30.0 * 45.0, 30.0 * 45.0, 30.0 ** 2]
+    turned = [300.3, 300.4, 34.0, 10.0, 1.2 + 0.12]                # outside track 1's gate, inside track 2's
+    o = trk.update(det([turned]), 60 / 30)
+    assert trk.warnings["merged"] == 1
+    for k in range(61, 75):
+        o = trk.update(det([boat]), k / 30)
+    assert o.ids.tolist() == [1]
+    assert np.hypot(*o.velocities[0]) < 3.0                          # px/s: still moored
+    assert o.boxes[0, :2] == pytest.approx(boat[:2], abs=0.5)
+
+
 def test_implausibly_fast_object_is_never_confirmed():
     # a bird crossing close to the lens: 90 px long, 900 px/s = 10 lengths/s; a vessel beside it is fine
     trk = Tracker(n_init=3)

@@ -57,8 +57,10 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    :func:`.kalman.adapt_noise_scale`); a tentative track is confirmed after ``n_init`` hits and deleted on
    its first miss, and is not confirmed while it moves faster than ``max_speed_lengths`` of its own lengths per
    second (no vessel does; a bird or drone crossing close to the lens does); a confirmed one is deleted ``max_age_s`` seconds after its last match, or at once when it
-   coasts on top of a matched track (rotated IoU above ``merge_iou``: the same vessel followed twice);
-   unmatched detections start tentative tracks.
+   coasts on top of a matched track (rotated IoU above ``merge_iou``: the same vessel followed twice; the
+   older identity survives, taking the state of a fresh track, or only this frame's detection from an older
+   one that reached across from something else, see ``_duplicates``); unmatched detections start tentative
+   tracks.
 
 Output (:class:`harborwatch.Tracks`): confirmed tracks matched now (status ``"confirmed"``), confirmed tracks
 coasting for at most ``report_lost_s`` seconds (``"lost"``), and tentative ones if ``report_tentative``;
@@ -392,6 +394,7 @@ class Tracker:
         matches, unmatched_tracks, unmatched_dets = self._associate_inside(matches, unmatched_tracks,
                                                                            unmatched_dets, boxes_ref)
         ti, di = matches[:, 0], matches[:, 1]
+        z, std_scale, hold = np.zeros((0, kf.NDIM)), None, None
         if len(ti):
             z, std_scale, hold = self._complete_cut(ti, di, det, boxes_ref, size)
             if p.adaptive_noise:
@@ -420,7 +423,7 @@ class Tracker:
         dead = np.zeros(len(self), bool)
         dead[unmatched_tracks] = ~self.confirmed[unmatched_tracks]
         dead |= self.confirmed & (self._clock - self.last_seen > p.max_age_s)
-        dead |= self._duplicates(~dead)
+        dead |= self._duplicates(~dead, ti, z, std_scale)
         if dead.any():
             self._keep(~dead)
         self._spawn(det, boxes_ref, unmatched_dets)
@@ -528,32 +531,54 @@ class Tracker:
         hold[sel] = filled
         return z, std_scale, hold
 
-    def _duplicates(self, alive: np.ndarray) -> np.ndarray:
+    def _duplicates(self, alive: np.ndarray, ti: np.ndarray, z: np.ndarray, std_scale: np.ndarray | None
+                    ) -> np.ndarray:
         """(T,) bool: tracks to delete as duplicates.  A coasting track whose box overlaps a track matched this
-        frame by more than ``merge_iou`` follows the same vessel (a fresh track took over after a missed
-        association).  The older identity survives: if the coasting track is the older one it takes over the
-        matched track's state and the younger is deleted; otherwise the coasting one is deleted."""
+        frame by more than ``merge_iou`` follows the same vessel.  The older identity survives.  If the coasting
+        track is the younger one it is deleted.  If it is the older one, how it takes over depends on the
+        matched track's age:
+
+        * born after the coasting track's last match, the matched track is a fresh track that took over after a
+          missed association; its state is the vessel's now, and the original takes it (and its hits, votes and
+          descriptors);
+        * born before it, the matched track was following something else until this frame's detection (a long
+          coasting track whose wide gate reached another vessel's detection that fell just outside that
+          vessel's own gate).  Its state mixes the two, and its velocity is the jump between them: the original
+          is corrected with this frame's detection alone (its own velocity kept) and the other is deleted.
+
+        ``ti`` ``(K,)``: the tracks matched this frame; ``z`` ``(K, 5)`` their boxes in the reference frame (as
+        corrected with), ``std_scale`` ``(K, 5)`` or None their measurement-std factors."""
         out = np.zeros(len(self), bool)
         matched = np.flatnonzero(alive & (self.misses == 0) & self.confirmed)
         coasting = np.flatnonzero(alive & (self.misses > 0) & self.confirmed)
         if len(matched) == 0 or len(coasting) == 0 or self.params.merge_iou >= 1.0:
             return out
+        row_of = {int(t): k for k, t in enumerate(np.asarray(ti).tolist())}
         iou = 1.0 - iou_cost(self.means[coasting, :5], self.means[matched, :5])
         for a, row in zip(coasting, iou):
             b = matched[int(np.argmax(row))]
             if row.max() <= self.params.merge_iou or out[b] or out[a]:
                 continue
-            if self.born[a] < self.born[b]:       # the coasting track is the original: it inherits the state
+            if self.born[a] >= self.born[b]:
+                out[a] = True
+                continue
+            if self.born[b] > self.last_seen[a] or int(b) not in row_of:   # a fresh track: its state is taken
                 for name in ("means", "covs", "misses", "last_seen", "last_score", "q_scale"):
                     getattr(self, name)[a] = getattr(self, name)[b]
                 self.hits[a] += self.hits[b]
                 self.high_hits[a] += self.high_hits[b]
                 self.class_votes[a] += self.class_votes[b]
                 self.galleries[a].extend(self.galleries[b])
-                self.hulls[a] = self.hulls[b]
-                out[b] = True
-            else:
-                out[a] = True
+            else:                                   # an older track that reached across: its detection only
+                k = row_of[int(b)]
+                scale = None if std_scale is None else std_scale[k:k + 1]
+                m, c = kf.update(self.means[a:a + 1], self.covs[a:a + 1], z[k:k + 1], self.params.kalman, scale)
+                self.means[a], self.covs[a] = m[0], c[0]
+                self.misses[a], self.last_seen[a], self.last_score[a] = 0, self.last_seen[b], self.last_score[b]
+                self.hits[a] += 1
+                self.high_hits[a] += self.last_score[b] >= self.params.min_score
+            self.hulls[a] = self.hulls[b]
+            out[b] = True
         self.warnings["merged"] += int(out.sum())
         return out
 

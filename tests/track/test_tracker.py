@@ -248,6 +248,30 @@ def test_long_coasting_track_that_reaches_a_moored_vessel_gives_it_no_velocity()
     assert o.boxes[0, :2] == pytest.approx(boat[:2], abs=0.5)
 
 
+def test_track_that_left_the_view_is_not_reported_as_lost():
+    """A vessel sails out at the right edge (image 200 x 100 px): while its coasting box still overlaps the
+    image it is reported as lost; once the box lies wholly beyond the edge it is not (the vessel left the
+    view), but the track lives on for ``max_age_s``.  ``report_out_of_view=True`` reports it all the
+    ``report_lost_s``."""
+    def run(**kw):
+        trk = Tracker(n_init=2, max_age_s=5.0, report_lost_s=2.0, border_px=None, **kw)
+        seen = []
+        for k in range(40):
+            cx = 120 + 4.0 * k                   # 120 px/s at 30 fps; the 40 px hull leaves after frame 25
+            boxes = [[cx, 50, 40, 10, 0.0]] if cx < 200 else []
+            o = trk.update(det(boxes), k / 30, image_size=(200, 100))
+            seen.append((cx, o.status.tolist()))
+        return trk, seen
+
+    trk, seen = run()
+    lost = [cx for cx, st in seen if st == ["lost"]]
+    assert lost and min(lost) >= 200 and max(lost) < 220 + 1e-9      # reported while part of it is in view
+    assert all(st == [] for cx, st in seen if cx > 224)              # not once wholly beyond (cx - 20 > 199.5)
+    assert trk.ids.tolist() == [1]                                   # still kept
+    _, seen = run(report_out_of_view=True)
+    assert [st for cx, st in seen if cx > 224] and all(st == ["lost"] for cx, st in seen if cx > 224)
+
+
 def test_implausibly_fast_object_is_never_confirmed():
     # a bird crossing close to the lens: 90 px long, 900 px/s = 10 lengths/s; a vessel beside it is fine
     trk = Tracker(n_init=3)

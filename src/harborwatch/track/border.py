@@ -127,6 +127,27 @@ def visible_part(boxes, image_size, angles=None) -> tuple[np.ndarray, np.ndarray
     return out, clipped
 
 
+def out_of_view(boxes, image_size) -> np.ndarray:
+    """``(N,)`` bool: the boxes that lie wholly outside the image (no part of them inside its pixel area).
+    Boxes that are not finite are not out of view (they are nowhere).
+
+    >>> out_of_view(np.array([[-30.0, 40.0, 40.0, 10.0, 0.0], [-10.0, 40.0, 40.0, 10.0, 0.0]]), (100, 80)).tolist()
+    [True, False]
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    corners = box_corners(b)
+    finite = np.isfinite(corners).all(axis=(1, 2))
+    out = np.zeros(len(b), bool)
+    sel = np.flatnonzero(finite)
+    if len(sel) == 0:
+        return out
+    poly, count = clip_convex(corners[sel], np.broadcast_to(_frame(image_size), (len(sel), 4, 2)))
+    x, y = poly[..., 0], poly[..., 1]
+    area = 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1))
+    out[sel] = (count < 3) | (area <= 1e-9)
+    return out
+
+
 def complete_cut(boxes, sizes, cut) -> tuple[np.ndarray, np.ndarray]:
     """Boxes ``(N, 5)`` cut by the border, lengthened to their tracks' ``sizes`` ``(N, 2)`` (length, beam
     along the same axes as the boxes: align each box with its track first, see

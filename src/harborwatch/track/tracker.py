@@ -63,7 +63,8 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    tracks.
 
 Output (:class:`harborwatch.Tracks`): confirmed tracks matched now (status ``"confirmed"``), confirmed tracks
-coasting for at most ``report_lost_s`` seconds (``"lost"``), and tentative ones if ``report_tentative``;
+coasting for at most ``report_lost_s`` seconds (``"lost"``) unless their box lies wholly outside the image
+(``report_out_of_view``: the vessel left the view), and tentative ones if ``report_tentative``;
 boxes in the current image's px; ``velocities`` (px/s) and their ``covariances`` (px^2/s^2) relative to the
 stabilised scene, expressed in the current image's axes, and ``state_covariances`` of the centre and velocity
 together (4 x 4, for the TTC interval); ``headings`` the direction of the velocity
@@ -120,6 +121,8 @@ class TrackerParams:
                                        # a tentative track dies at its first miss).  None: off
     dedup_iou: float = 0.8             # duplicate detections above this rotated IoU are dropped
     report_lost_s: float = 1.0         # coasting confirmed tracks are reported this long, s
+    report_out_of_view: bool = False   # report coasting tracks whose box lies wholly outside the image too (they
+                                       # left the view; kept for max_age_s all the same, to take up a return)
     report_tentative: bool = False
     camera_motion: bool = True         # compensate camera motion when an image is given
     static_speed: float = 3.0          # px/s: tracks slower than this count as static scene for CMC
@@ -186,6 +189,7 @@ class Tracker:
         self._compensated = False
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
         self._visible: np.ndarray | None = None   # this frame: track means with their boxes' visible parts
+        self._size: tuple[int, int] | None = None   # this frame's (width, height) px, when known
         self._clipped = np.zeros(0, bool)  # this frame: tracks whose predicted box the border cuts
         self.frame_count = 0
         self.history: dict[int, dict[str, list]] = {}
@@ -377,6 +381,7 @@ class Tracker:
             self.means, self.covs = kf.predict(self.means, self.covs, dt, kp,
                                                self.q_scale if p.adaptive_noise else None)
         size = (image_bgr.shape[1], image_bgr.shape[0]) if image_bgr is not None else image_size
+        self._size = size
         self._border_frame(det, size)
 
         low = det.scores < p.min_score if len(det) else np.zeros(0, bool)   # only with low_score set
@@ -662,12 +667,16 @@ class Tracker:
         if p.report_tentative:
             show |= ~self.confirmed
         idx = np.flatnonzero(show)
+        if len(idx):
+            boxes, vel, cv, sc, shape = self._state_in_image(self.means[idx], self.covs[idx])
+            if not p.report_out_of_view and self._size is not None:   # coasting beyond the image: left the view
+                keep = (self.misses[idx] == 0) | ~border.out_of_view(boxes, self._size)
+                idx, boxes, vel, cv, sc, shape = (a[keep] for a in (idx, boxes, vel, cv, sc, shape))
         if len(idx) == 0:
             return Tracks(ids=np.zeros(0, np.int64), boxes=np.zeros((0, 5)), velocities=np.zeros((0, 2)),
                           covariances=np.zeros((0, 2, 2)), classes=np.zeros(0, np.int64),
                           status=np.zeros(0, object), headings=np.zeros(0), scores=np.zeros(0), hulls=[],
                           state_covariances=np.zeros((0, 4, 4)), box_stds=np.zeros((0, 3)))
-        boxes, vel, cv, sc, shape = self._state_in_image(self.means[idx], self.covs[idx])
         status = np.full(len(idx), "confirmed", dtype=object)
         status[self.misses[idx] > 0] = "lost"
         status[~self.confirmed[idx]] = "tentative"

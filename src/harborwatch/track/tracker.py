@@ -428,7 +428,7 @@ class Tracker:
         dead = np.zeros(len(self), bool)
         dead[unmatched_tracks] = ~self.confirmed[unmatched_tracks]
         dead |= self.confirmed & (self._clock - self.last_seen > p.max_age_s)
-        dead |= self._duplicates(~dead, ti, z, std_scale)
+        dead |= self._duplicates(~dead, ti, z, std_scale, hold)
         if dead.any():
             self._keep(~dead)
         self._spawn(det, boxes_ref, unmatched_dets)
@@ -536,8 +536,8 @@ class Tracker:
         hold[sel] = filled
         return z, std_scale, hold
 
-    def _duplicates(self, alive: np.ndarray, ti: np.ndarray, z: np.ndarray, std_scale: np.ndarray | None
-                    ) -> np.ndarray:
+    def _duplicates(self, alive: np.ndarray, ti: np.ndarray, z: np.ndarray, std_scale: np.ndarray | None,
+                    hold: np.ndarray | None) -> np.ndarray:
         """(T,) bool: tracks to delete as duplicates.  A coasting track whose box overlaps a track matched this
         frame by more than ``merge_iou`` follows the same vessel.  The older identity survives.  If the coasting
         track is the younger one it is deleted.  If it is the older one, how it takes over depends on the
@@ -552,7 +552,8 @@ class Tracker:
           is corrected with this frame's detection alone (its own velocity kept) and the other is deleted.
 
         ``ti`` ``(K,)``: the tracks matched this frame; ``z`` ``(K, 5)`` their boxes in the reference frame (as
-        corrected with), ``std_scale`` ``(K, 5)`` or None their measurement-std factors."""
+        corrected with), ``std_scale`` ``(K, 5)`` and ``hold`` ``(K, 2)`` or None their measurement-std factors
+        and held sizes (:meth:`_complete_cut`)."""
         out = np.zeros(len(self), bool)
         matched = np.flatnonzero(alive & (self.misses == 0) & self.confirmed)
         coasting = np.flatnonzero(alive & (self.misses > 0) & self.confirmed)
@@ -577,7 +578,9 @@ class Tracker:
             else:                                   # an older track that reached across: its detection only
                 k = row_of[int(b)]
                 scale = None if std_scale is None else std_scale[k:k + 1]
-                m, c = kf.update(self.means[a:a + 1], self.covs[a:a + 1], z[k:k + 1], self.params.kalman, scale)
+                held = None if hold is None else hold[k:k + 1]
+                m, c = kf.update(self.means[a:a + 1], self.covs[a:a + 1], z[k:k + 1], self.params.kalman, scale,
+                                 held)
                 self.means[a], self.covs[a] = m[0], c[0]
                 self.misses[a], self.last_seen[a], self.last_score[a] = 0, self.last_seen[b], self.last_score[b]
                 self.hits[a] += 1

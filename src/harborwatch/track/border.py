@@ -27,7 +27,7 @@ import numpy as np
 
 from harborwatch.geometry import box_corners
 from harborwatch.geometry.boxes import box_axes
-from harborwatch.geometry.polygon import clip_convex
+from harborwatch.geometry.polygon import clip_convex, convex_intersection_area
 
 # Corners of :func:`harborwatch.geometry.box_corners`: A (+e, +n), B (+e, -n), C (-e, -n), D (-e, +n).
 # The edges, as [axis (length, beam)][end (+, -)] -> its two corners.
@@ -141,10 +141,7 @@ def out_of_view(boxes, image_size) -> np.ndarray:
     sel = np.flatnonzero(finite)
     if len(sel) == 0:
         return out
-    poly, count = clip_convex(corners[sel], np.broadcast_to(_frame(image_size), (len(sel), 4, 2)))
-    x, y = poly[..., 0], poly[..., 1]
-    area = 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1))
-    out[sel] = (count < 3) | (area <= 1e-9)
+    out[sel] = convex_intersection_area(corners[sel], np.broadcast_to(_frame(image_size), (len(sel), 4, 2))) <= 1e-9
     return out
 
 

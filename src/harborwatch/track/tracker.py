@@ -672,8 +672,10 @@ class Tracker:
         idx = np.flatnonzero(show)
         if len(idx):
             boxes, vel, cv, sc, shape = self._state_in_image(self.means[idx], self.covs[idx])
-            if not p.report_out_of_view and self._size is not None:   # coasting beyond the image: left the view
-                keep = (self.misses[idx] == 0) | ~border.out_of_view(boxes, self._size)
+            lost = self.misses[idx] > 0
+            if not p.report_out_of_view and self._size is not None and lost.any():   # coasting beyond the image
+                keep = ~lost
+                keep[lost] = ~border.out_of_view(boxes[lost], self._size)      # left the view
                 idx, boxes, vel, cv, sc, shape = (a[keep] for a in (idx, boxes, vel, cv, sc, shape))
         if len(idx) == 0:
             return Tracks(ids=np.zeros(0, np.int64), boxes=np.zeros((0, 5)), velocities=np.zeros((0, 2)),

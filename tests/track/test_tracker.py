@@ -227,8 +227,8 @@ def test_long_coasting_track_that_reaches_a_moored_vessel_gives_it_no_velocity()
     """A moored boat (track 1) and clutter on a pier (track 2, confirmed, then gone and coasting with a wide
     gate).  One frame the boat's box turns a little too far for its own tight gate but not for the clutter's:
     the clutter's track takes the detection and track 1 coasts on top of it.  The merge keeps id 1 and its
-    velocity (about 0); taking the clutter track's state would give the moored boat its jump across
-    (hundreds of px/s, a false collision course)."""
+    velocity (about 0); taking the clutter track's state would give the moored boat its jump across as a
+    velocity (a false course)."""
     trk = Tracker(n_init=3, max_age_s=5.0, adaptive_noise=False)
     boat = [300.0, 300.0, 34.0, 10.0, 1.2]
     for k in range(60):
@@ -257,7 +257,7 @@ def test_track_that_left_the_view_is_not_reported_as_lost():
         trk = Tracker(n_init=2, max_age_s=5.0, report_lost_s=2.0, border_px=None, **kw)
         seen = []
         for k in range(40):
-            cx = 120 + 4.0 * k                   # 120 px/s at 30 fps; the 40 px hull leaves after frame 25
+            cx = 120 + 4.0 * k                   # 120 px/s at 30 fps: seen up to frame 19, wholly out from 25
             boxes = [[cx, 50, 40, 10, 0.0]] if cx < 200 else []
             o = trk.update(det(boxes), k / 30, image_size=(200, 100))
             seen.append((cx, o.status.tolist()))

@@ -559,7 +559,6 @@ class Tracker:
         coasting = np.flatnonzero(alive & (self.misses > 0) & self.confirmed)
         if len(matched) == 0 or len(coasting) == 0 or self.params.merge_iou >= 1.0:
             return out
-        row_of = {int(t): k for k, t in enumerate(np.asarray(ti).tolist())}
         iou = 1.0 - iou_cost(self.means[coasting, :5], self.means[matched, :5])
         for a, row in zip(coasting, iou):
             b = matched[int(np.argmax(row))]
@@ -568,7 +567,7 @@ class Tracker:
             if self.born[a] >= self.born[b]:
                 out[a] = True
                 continue
-            if self.born[b] > self.last_seen[a] or int(b) not in row_of:   # a fresh track: its state is taken
+            if self.born[b] > self.last_seen[a]:     # a fresh track: its state is taken
                 for name in ("means", "covs", "misses", "last_seen", "last_score", "q_scale"):
                     getattr(self, name)[a] = getattr(self, name)[b]
                 self.hits[a] += self.hits[b]
@@ -576,7 +575,7 @@ class Tracker:
                 self.class_votes[a] += self.class_votes[b]
                 self.galleries[a].extend(self.galleries[b])
             else:                                   # an older track that reached across: its detection only
-                k = row_of[int(b)]
+                k = int(np.flatnonzero(ti == b)[0])  # matched this frame, so it is one of ti
                 scale = None if std_scale is None else std_scale[k:k + 1]
                 held = None if hold is None else hold[k:k + 1]
                 m, c = kf.update(self.means[a:a + 1], self.covs[a:a + 1], z[k:k + 1], self.params.kalman, scale,

@@ -2,8 +2,9 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
-TSTAMP  := $(VENV)/.installed-test-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
+# The installed set is pinned by constraints.txt (the versions the README's figures were measured with).
+STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml constraints.txt | cksum | cut -d' ' -f1)
+TSTAMP  := $(VENV)/.installed-test-$(shell cat pyproject.toml constraints.txt | cksum | cut -d' ' -f1)
 OUT     ?= runs/demo
 
 .PHONY: demo test bench setup setup-test clean
@@ -12,12 +13,12 @@ $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-$(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/pip install -q -e .
+$(STAMP): $(BIN)/python pyproject.toml constraints.txt
+	$(BIN)/pip install -q -c constraints.txt -e .
 	touch $@
 
-$(TSTAMP): $(BIN)/python pyproject.toml
-	$(BIN)/pip install -q -e '.[test,train]'
+$(TSTAMP): $(BIN)/python pyproject.toml constraints.txt
+	$(BIN)/pip install -q -c constraints.txt -e '.[test,train]'
 	touch $@
 
 setup: $(STAMP)

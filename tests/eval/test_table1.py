@@ -111,10 +111,12 @@ def test_cli_option_checks(capsys):
     assert table1.main(["--model", "x.onnx"]) == 2                      # --model needs --detector model
     assert "--detector model" in capsys.readouterr().err
     assert table1.main(["--detector-backend", "openvino"]) == 2         # so does --detector-backend
-    assert "--detector-merge-px need --detector model" in capsys.readouterr().err
+    assert "--detector-flip need --detector model" in capsys.readouterr().err
     assert table1.main(["--detector-min-aspect", "2"]) == 2              # and --detector-min-aspect
-    assert "--detector-merge-px need --detector model" in capsys.readouterr().err
+    assert "--detector-flip need --detector model" in capsys.readouterr().err
     assert table1.main(["--detector-merge-px", "100"]) == 2              # and --detector-merge-px
+    assert "need --detector model" in capsys.readouterr().err
+    assert table1.main(["--detector-flip", "on"]) == 2                   # and --detector-flip
     assert "need --detector model" in capsys.readouterr().err
     assert table1.main(["--detector", "model", "--detector-merge-px", "-5", "--frames", "2", "--quiet",
                         "--presets", "occlusion"]) == 1

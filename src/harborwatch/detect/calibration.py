@@ -19,7 +19,9 @@ confirmed tracks; a detector runs down to it only when asked, :func:`use_second_
 ``low_score``, an integer >= ``n_init``: such detections may also start tracks, confirmed after that many
 consecutive hits, :class:`harborwatch.track.TrackerParams`); ``merge_px`` (frame px: an instance
 smaller than that which touches another one smaller than that joins it instead of both being dropped,
-:func:`harborwatch.detect.extract_instances` ``min_part_px``; absent: off);
+:func:`harborwatch.detect.extract_instances` ``min_part_px``; absent: off); ``flip`` (true: the operating
+point was chosen with the test-time flip, ``Detector(flip=True)``, which a ``Detector`` then runs by default;
+absent: off);
 ``scale`` (network px per frame px the operating point was chosen at: with it a ``Detector`` runs tiled at
 that scale by default, and its box calibration is ``box_scale_tiled`` / ``box_margin_tiled``, margins in
 frame px at that scale); ``chosen_on`` (free text: which
@@ -144,6 +146,11 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         if "low_score" not in out:
             raise ValueError("calibration low_n_init needs the low_score it was chosen with")
         out["low_n_init"] = int(n)
+    if raw.get("flip") is not None:
+        if not isinstance(raw["flip"], bool):
+            raise ValueError(f"calibration flip must be true or false, got {raw['flip']!r}")
+        if raw["flip"]:
+            out["flip"] = True
     if raw.get("scale") is not None:
         v = raw["scale"]
         if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0.05 <= float(v) <= 4.0):

@@ -317,6 +317,10 @@ class Detector:
     calibrated one is set by :func:`harborwatch.detect.calibration.use_second_stage`); settable, and None
     when not below the threshold.  ``backend``: ``"onnxruntime"`` (default), ``"openvino"`` or
     ``"openvino-bf16"`` (optional, ``pip install openvino``; see :mod:`harborwatch.detect.backends`).
+    ``flip``: test-time flip, the network also run on the left-right mirrored frame and the two probability
+    maps averaged (twice the network time; the network was trained with flips, so each is as good an
+    estimate and their mean is steadier: see ``models/detector.md``); default the calibration's ``flip``,
+    else False.
     Bad values raise ``ValueError``.
     ``detector(image_bgr, frame=None)`` -> :class:`harborwatch.Detections` with masks (cropped, with
     ``mask_origins``) and convex hulls; ``embeddings`` None.  Raises :class:`ModelError` for a missing or
@@ -329,7 +333,7 @@ class Detector:
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
                  low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None,
                  backend: str = "onnxruntime", min_aspect: Optional[float] = None,
-                 merge_px: Optional[int] = None) -> None:
+                 merge_px: Optional[int] = None, flip: Optional[bool] = None) -> None:
         check_backend(backend)                 # before the file is read: a wrong name is the caller's error
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
@@ -378,6 +382,10 @@ class Detector:
         #: instances under this many frame px that touch another one under it join the one they touch most
         #: instead of being dropped by ``min_area`` (:func:`extract_instances` ``min_part_px``; 0: off)
         self.merge_px = check_merge_px(self.calibration.get("merge_px", 0) if merge_px is None else merge_px)
+        if flip is not None and not isinstance(flip, (bool, np.bool_)):
+            raise ValueError(f"flip must be True, False or None (the calibration's), got {flip!r}")
+        #: test-time flip: the mean of the probabilities of the frame and of its mirror image
+        self.flip = bool(self.calibration.get("flip", False) if flip is None else flip)
         if isinstance(scale, str):
             if scale != "calibrated":
                 raise ValueError(f"scale must be 'calibrated', None or a number, got {scale!r}")
@@ -526,7 +534,12 @@ class Detector:
         return self._probabilities(_check_image(image_bgr))
 
     def _probabilities(self, img: np.ndarray) -> tuple[np.ndarray, float]:
-        return self._letterboxed(img) if self.scale is None else self._tiled(img)
+        one = self._letterboxed if self.scale is None else self._tiled
+        probs, scale = one(img)
+        if self.flip:      # the mirrored frame's map, mirrored back, averaged in
+            mirrored, _ = one(np.ascontiguousarray(img[:, ::-1]))
+            probs = np.ascontiguousarray((probs + mirrored[:, :, ::-1]) * np.float32(0.5))
+        return probs, scale
 
     def __call__(self, image_bgr: np.ndarray, frame=None) -> Detections:
         img = _check_image(image_bgr)

@@ -1,0 +1,70 @@
+"""The test-time flip, ``Detector(flip=True)``: the mean of the frame's and its mirror image's probabilities."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from harborwatch.detect import DEFAULT_MODEL, Detector
+from harborwatch.detect.calibration import parse_calibration, read_calibration, write_calibration
+from harborwatch.detect.data import HELDOUT_SEED0, render_samples
+
+
+@pytest.fixture(scope="module")
+def frame():
+    scene = ("random", HELDOUT_SEED0 + 90_011, {"harbor": "marina", "vessels": 5})
+    return render_samples([scene], frames_per_scene=1, seed=3, progress=False, full=True)[0][0]
+
+
+@pytest.mark.parametrize("scale", [None, 1.0])
+def test_flip_is_the_mean_of_the_frame_and_its_mirror(frame, scale):
+    plain, flipped = Detector(scale=scale, flip=False), Detector(scale=scale, flip=True)
+    p, s = plain.probabilities(frame)
+    m, _ = plain.probabilities(np.ascontiguousarray(frame[:, ::-1]))
+    f, s_f = flipped.probabilities(frame)
+    assert s_f == s and f.shape == p.shape and f.dtype == np.float32
+    np.testing.assert_allclose(f, (p + m[:, :, ::-1]) / 2, atol=1e-6)
+    assert not np.allclose(f, p, atol=1e-3)         # the mirror image's map is not the same map mirrored
+
+
+def test_flipped_detector_is_mirror_equivariant(frame):
+    det = Detector(flip=True)
+    f, _ = det.probabilities(frame)
+    g, _ = det.probabilities(np.ascontiguousarray(frame[:, ::-1]))
+    np.testing.assert_allclose(g[:, :, ::-1], f, atol=1e-6)
+    a, b = det(frame), det(np.ascontiguousarray(frame[:, ::-1]))
+    assert len(a) == len(b) > 0
+    mirrored = b.boxes.copy()
+    mirrored[:, 0] = frame.shape[1] - 1 - mirrored[:, 0]
+    mirrored[:, 4] = -mirrored[:, 4]
+    order_a, order_b = np.argsort(a.boxes[:, 0]), np.argsort(mirrored[:, 0])
+    np.testing.assert_allclose(mirrored[order_b, :4], a.boxes[order_a, :4], atol=0.05)
+
+
+def test_flip_comes_from_the_calibration_and_is_checked(tmp_path):
+    assert Detector().flip is bool(read_calibration(DEFAULT_MODEL).get("flip", False))
+    path = tmp_path / "m.onnx"
+    shutil.copy(DEFAULT_MODEL, path)
+    write_calibration(path, {**read_calibration(path), "flip": True})
+    assert Detector(path).flip is True and Detector(path, flip=False).flip is False
+    write_calibration(path, {k: v for k, v in read_calibration(path).items() if k != "flip"})
+    assert Detector(path).flip is False and Detector(path, flip=True).flip is True
+    for bad in ("yes", 1, 0.0):
+        with pytest.raises(ValueError, match="flip"):
+            Detector(path, flip=bad)
+    assert parse_calibration('{"flip": true}') == {"flip": True} and parse_calibration('{"flip": false}') == {}
+    for text in ('{"flip": "on"}', '{"flip": 1}'):
+        with pytest.raises(ValueError, match="flip"):
+            parse_calibration(text)
+
+
+def test_a_sweep_cached_with_the_flip_stores_it_with_its_operating_point(tmp_path):
+    from harborwatch.eval.table1_tune import calibrate, model_fingerprint
+
+    path = tmp_path / "m.onnx"
+    shutil.copy(DEFAULT_MODEL, path)
+    best = ((1.0, 1.0, 2.5, 4.0), 0.8, 3, 100, 0.7, 2.4, 20)
+    assert calibrate(path, best, scale=1.0, flip=True)["flip"] is True and Detector(path).flip is True
+    assert "flip" not in calibrate(path, best, scale=1.0) and Detector(path).flip is False
+    # a cache made with the flip is not one made without it
+    assert model_fingerprint(Detector(path, flip=True)) != model_fingerprint(Detector(path, flip=False))

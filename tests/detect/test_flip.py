@@ -68,3 +68,12 @@ def test_a_sweep_cached_with_the_flip_stores_it_with_its_operating_point(tmp_pat
     assert "flip" not in calibrate(path, best, scale=1.0) and Detector(path).flip is False
     # a cache made with the flip is not one made without it
     assert model_fingerprint(Detector(path, flip=True)) != model_fingerprint(Detector(path, flip=False))
+
+
+def test_a_box_calibration_for_the_other_input_must_match_the_operating_points_flip(tmp_path, capsys):
+    from harborwatch.eval import table1_tune
+
+    assert "flip" not in read_calibration(DEFAULT_MODEL)            # the shipped point was chosen without it
+    assert table1_tune.main(["--out", str(tmp_path / "o"), "--calibrate-box", "--detector-flip"]) == 2
+    assert "chosen without --detector-flip" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()                           # refused before anything is rendered

@@ -238,7 +238,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             try:
                 det = Detector(scale=detector_scale, backend=detector_backend or "onnxruntime",
                                min_aspect=detector_min_aspect,
-                               flip=None if detector_flip is None else detector_flip == "on")
+                               flip={"on": True, "off": False}.get(detector_flip, detector_flip))
             except (ModelError, ValueError) as e:
                 raise CliError(str(e)) from None
             tracker_params = tracking_settings(det)
@@ -334,9 +334,10 @@ def add_run(sub) -> None:
     p.add_argument("--detector-min-aspect", type=_min_aspect, default=None, metavar="R",
                    help="--detector model: drop boxes shorter than R x their beam unless the image border cut them "
                         "(1 = off; default: the model file's, see detector.md)")
-    p.add_argument("--detector-flip", choices=("on", "off"), default=None,
+    p.add_argument("--detector-flip", choices=("on", "boxes", "off"), default=None,
                    help="--detector model: the test-time flip: the mirrored frame's probabilities averaged in (twice the "
-                        "network time, steadier boxes; default: the model file's, see detector.md)")
+                        "network time, steadier boxes; boxes: for the masks only; default: the model file's, see "
+                        "detector.md)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",

@@ -41,6 +41,27 @@ def test_flipped_detector_is_mirror_equivariant(frame):
     np.testing.assert_allclose(mirrored[order_b, :4], a.boxes[order_a, :4], atol=0.05)
 
 
+def test_flip_boxes_finds_the_same_instances_with_the_mean_maps_masks(frame):
+    """flip="boxes": the instances, scores and classes of the frame's own map; masks from the mean map."""
+    kw = dict(min_area=0, nms_iou=1.0, min_aspect=1.0, box_scale=(1.0, 1.0), score_threshold=0.5)
+    plain, boxes, mean = Detector(flip=False, **kw), Detector(flip="boxes", **kw), Detector(flip=True, **kw)
+    a, b = plain(frame), boxes(frame)
+    # the same instances, in the same order, with the same scores and classes; one whose pixels all fall
+    # below 0.5 in the mean map has no mask there and is dropped (a speck)
+    j = np.searchsorted(-a.scores, -b.scores)
+    assert len(a) - 2 <= len(b) <= len(a) and len(b) > 3
+    np.testing.assert_array_equal(a.scores[j], b.scores)
+    np.testing.assert_array_equal(a.classes[j], b.classes)
+    lost = np.setdiff1d(np.arange(len(a)), j)
+    assert all(a.masks[i].sum() < 60 for i in lost)
+    assert not np.allclose(b.boxes, a.boxes[j], atol=0.05)
+    fg_mean = mean.probabilities(frame)[0][1:3].sum(0) > 0.5
+    for m, (x, y) in zip(b.masks, b.mask_origins):           # every mask pixel is foreground in the mean map
+        ys, xs = np.nonzero(m)
+        assert fg_mean[ys + y, xs + x].all()
+    np.testing.assert_array_equal(boxes.probabilities(frame)[0], mean.probabilities(frame)[0])
+
+
 def test_flip_comes_from_the_calibration_and_is_checked(tmp_path):
     assert Detector().flip is bool(read_calibration(DEFAULT_MODEL).get("flip", False))
     path = tmp_path / "m.onnx"
@@ -49,10 +70,12 @@ def test_flip_comes_from_the_calibration_and_is_checked(tmp_path):
     assert Detector(path).flip is True and Detector(path, flip=False).flip is False
     write_calibration(path, {k: v for k, v in read_calibration(path).items() if k != "flip"})
     assert Detector(path).flip is False and Detector(path, flip=True).flip is True
+    assert Detector(path, flip="boxes").flip == "boxes"
     for bad in ("yes", 1, 0.0):
         with pytest.raises(ValueError, match="flip"):
             Detector(path, flip=bad)
     assert parse_calibration('{"flip": true}') == {"flip": True} and parse_calibration('{"flip": false}') == {}
+    assert parse_calibration('{"flip": "boxes"}') == {"flip": "boxes"}
     for text in ('{"flip": "on"}', '{"flip": 1}'):
         with pytest.raises(ValueError, match="flip"):
             parse_calibration(text)
@@ -65,9 +88,11 @@ def test_a_sweep_cached_with_the_flip_stores_it_with_its_operating_point(tmp_pat
     shutil.copy(DEFAULT_MODEL, path)
     best = ((1.0, 1.0, 2.5, 4.0), 0.8, 3, 100, 0.7, 2.4, 20)
     assert calibrate(path, best, scale=1.0, flip=True)["flip"] is True and Detector(path).flip is True
+    assert calibrate(path, best, scale=1.0, flip="boxes")["flip"] == "boxes" and Detector(path).flip == "boxes"
     assert "flip" not in calibrate(path, best, scale=1.0) and Detector(path).flip is False
-    # a cache made with the flip is not one made without it
-    assert model_fingerprint(Detector(path, flip=True)) != model_fingerprint(Detector(path, flip=False))
+    # a cache made with a flip is not one made without it, nor with the other flip
+    prints = {model_fingerprint(Detector(path, flip=f)) for f in (False, True, "boxes")}
+    assert len(prints) == 3
 
 
 def test_a_box_calibration_for_the_other_input_must_match_the_operating_points_flip(tmp_path, capsys):

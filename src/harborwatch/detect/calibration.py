@@ -19,8 +19,8 @@ confirmed tracks; a detector runs down to it only when asked, :func:`use_second_
 ``low_score``, an integer >= ``n_init``: such detections may also start tracks, confirmed after that many
 consecutive hits, :class:`harborwatch.track.TrackerParams`); ``merge_px`` (frame px: an instance
 smaller than that which touches another one smaller than that joins it instead of both being dropped,
-:func:`harborwatch.detect.extract_instances` ``min_part_px``; absent: off); ``flip`` (true: the operating
-point was chosen with the test-time flip, ``Detector(flip=True)``, which a ``Detector`` then runs by default;
+:func:`harborwatch.detect.extract_instances` ``min_part_px``; absent: off); ``flip`` (true or ``"boxes"``: the operating
+point was chosen with that test-time flip, ``Detector(flip=...)``, which a ``Detector`` then runs by default;
 absent: off);
 ``scale`` (network px per frame px the operating point was chosen at: with it a ``Detector`` runs tiled at
 that scale by default, and its box calibration is ``box_scale_tiled`` / ``box_margin_tiled``, margins in
@@ -147,10 +147,11 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
             raise ValueError("calibration low_n_init needs the low_score it was chosen with")
         out["low_n_init"] = int(n)
     if raw.get("flip") is not None:
-        if not isinstance(raw["flip"], bool):
-            raise ValueError(f"calibration flip must be true or false, got {raw['flip']!r}")
-        if raw["flip"]:
-            out["flip"] = True
+        from .infer import check_flip           # the detector's own values (infer imports this module)
+
+        f = check_flip(raw["flip"], "calibration flip")
+        if f:
+            out["flip"] = f
     if raw.get("scale") is not None:
         v = raw["scale"]
         if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0.05 <= float(v) <= 4.0):

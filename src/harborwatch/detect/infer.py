@@ -66,7 +66,7 @@ MIN_AREA = 12
 ASPECT_BORDER_PX = 3.0
 
 __all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes", "parse_scale",
-           "vessel_shaped", "check_min_aspect", "check_merge_px", "ASPECT_BORDER_PX"]
+           "vessel_shaped", "check_min_aspect", "check_merge_px", "check_flip", "ASPECT_BORDER_PX"]
 
 
 class ModelError(RuntimeError):
@@ -197,6 +197,15 @@ def check_merge_px(value: Any, name: str = "merge_px") -> int:
     return int(value)
 
 
+def check_flip(value: Any, name: str = "flip") -> Union[bool, str]:
+    """``value`` as a test-time flip mode: False, True or ``"boxes"`` (:class:`Detector`), else ``ValueError``."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if value == "boxes":
+        return "boxes"
+    raise ValueError(f"{name} must be true, false or 'boxes', got {value!r}")
+
+
 def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
                   border_px: float = ASPECT_BORDER_PX) -> np.ndarray:
     """Which of the oriented boxes ``(N, 5)`` could be a vessel seen from above: (N,) bool, true where length
@@ -319,8 +328,10 @@ class Detector:
     ``"openvino-bf16"`` (optional, ``pip install openvino``; see :mod:`harborwatch.detect.backends`).
     ``flip``: test-time flip, the network also run on the left-right mirrored frame and the two probability
     maps averaged (twice the network time; the network was trained with flips, so each is as good an
-    estimate and their mean is steadier: see ``models/detector.md``); default the calibration's ``flip``,
-    else False.
+    estimate and their mean is steadier: see ``models/detector.md``): True uses the mean for everything,
+    ``"boxes"`` only for the masks the boxes are fitted to (the instances, their scores and classes come
+    from the frame's own map, so the same vessels are found as without the flip, with steadier boxes);
+    default the calibration's ``flip``, else False.
     Bad values raise ``ValueError``.
     ``detector(image_bgr, frame=None)`` -> :class:`harborwatch.Detections` with masks (cropped, with
     ``mask_origins``) and convex hulls; ``embeddings`` None.  Raises :class:`ModelError` for a missing or
@@ -333,7 +344,7 @@ class Detector:
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
                  low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None,
                  backend: str = "onnxruntime", min_aspect: Optional[float] = None,
-                 merge_px: Optional[int] = None, flip: Optional[bool] = None) -> None:
+                 merge_px: Optional[int] = None, flip: Union[bool, str, None] = None) -> None:
         check_backend(backend)                 # before the file is read: a wrong name is the caller's error
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
@@ -382,10 +393,9 @@ class Detector:
         #: instances under this many frame px that touch another one under it join the one they touch most
         #: instead of being dropped by ``min_area`` (:func:`extract_instances` ``min_part_px``; 0: off)
         self.merge_px = check_merge_px(self.calibration.get("merge_px", 0) if merge_px is None else merge_px)
-        if flip is not None and not isinstance(flip, (bool, np.bool_)):
-            raise ValueError(f"flip must be True, False or None (the calibration's), got {flip!r}")
-        #: test-time flip: the mean of the probabilities of the frame and of its mirror image
-        self.flip = bool(self.calibration.get("flip", False) if flip is None else flip)
+        #: test-time flip (False, True: the mean of the frame's and its mirror image's probabilities for
+        #: everything, "boxes": for the masks only)
+        self.flip = check_flip(self.calibration.get("flip", False) if flip is None else flip)
         if isinstance(scale, str):
             if scale != "calibrated":
                 raise ValueError(f"scale must be 'calibrated', None or a number, got {scale!r}")
@@ -534,18 +544,24 @@ class Detector:
         return self._probabilities(_check_image(image_bgr))
 
     def _probabilities(self, img: np.ndarray) -> tuple[np.ndarray, float]:
+        return self._maps(img)[1:]
+
+    def _maps(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(instances, masks, scale)``: the probabilities the instances, scores and classes are taken from,
+        those the masks are cut from (the same array unless ``flip == "boxes"``), and the scale."""
         one = self._letterboxed if self.scale is None else self._tiled
         probs, scale = one(img)
-        if self.flip:      # the mirrored frame's map, mirrored back, averaged in
-            mirrored, _ = one(np.ascontiguousarray(img[:, ::-1]))
-            probs = np.ascontiguousarray((probs + mirrored[:, :, ::-1]) * np.float32(0.5))
-        return probs, scale
+        if not self.flip:
+            return probs, probs, scale
+        mirrored, _ = one(np.ascontiguousarray(img[:, ::-1]))       # mirrored back, averaged in
+        mean = np.ascontiguousarray((probs + mirrored[:, :, ::-1]) * np.float32(0.5))
+        return (probs if self.flip == "boxes" else mean), mean, scale
 
     def __call__(self, image_bgr: np.ndarray, frame=None) -> Detections:
         img = _check_image(image_bgr)
         if img.size == 0 or int(img.max()) == int(img.min()):
             return Detections.empty()      # a uniform (e.g. black) frame shows nothing
-        probs, _ = self._probabilities(img)                 # checked above
+        probs, mask_probs, _ = self._maps(img)              # checked above
         H, W = img.shape[:2]
         h, w = probs.shape[1:]
         part = int(np.ceil(self.merge_px * (h * w) / (H * W)))      # frame px -> network px
@@ -560,7 +576,8 @@ class Detector:
         cls_sum = np.stack([np.bincount(flat, weights=probs[3 + c].ravel(), minlength=n + 1) for c in range(4)], 1)
         # full-resolution masks: upsampled foreground probability, each pixel labelled by the nearest instance
         same = (h, w) == (H, W)
-        fg_full = (fg_small if same else cv2.resize(fg_small, (W, H), interpolation=cv2.INTER_LINEAR)) > 0.5
+        fg_mask = fg_small if mask_probs is probs else mask_probs[1] + mask_probs[2]
+        fg_full = (fg_mask if same else cv2.resize(fg_mask, (W, H), interpolation=cv2.INTER_LINEAR)) > 0.5
         near_full = nearest if same else cv2.resize(nearest, (W, H), interpolation=cv2.INTER_NEAREST)
         near_ok = cv2.dilate((labels > 0).astype(np.uint8), np.ones((3, 3), np.uint8))
         near_ok = (near_ok if same else cv2.resize(near_ok, (W, H), interpolation=cv2.INTER_NEAREST)) > 0
@@ -573,7 +590,7 @@ class Detector:
             y0, y1 = max(0, int(sl[0].start * sy) - my), min(H, int(np.ceil(sl[0].stop * sy)) + my)
             x0, x1 = max(0, int(sl[1].start * sx) - mx), min(W, int(np.ceil(sl[1].stop * sx)) + mx)
             m = fg_full[y0:y1, x0:x1] & near_ok[y0:y1, x0:x1] & (near_full[y0:y1, x0:x1] == k)
-            if int(m.sum()) < self.min_area:
+            if int(m.sum()) < max(self.min_area, 1):       # (an instance may keep no full-resolution pixel)
                 continue
             ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
             m = m[ys[0]:ys[-1] + 1, xs[0]:xs[-1] + 1]

@@ -407,7 +407,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
         if getattr(det_fn, "merge_px", None):
             settings["merge_px"] = int(det_fn.merge_px)           # small parts joined before NMS (no replay undoes it)
         if getattr(det_fn, "flip", False):
-            settings["flip"] = True                               # the test-time flip (no replay undoes it)
+            settings["flip"] = det_fn.flip                        # the test-time flip (no replay undoes it)
         if hasattr(det_fn, "scale"):
             # None: the whole frame letterboxed (halved); a factor: tiled at it (the calibration's or the options')
             settings["detector_scale"] = det_fn.scale
@@ -566,9 +566,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--detector-merge-px", type=int, default=None, metavar="PX",
                     help="--detector model: instances under PX frame px that touch another one under PX join it "
                          "instead of being dropped (0 = off; default: the model file's calibrated merge_px, else 0)")
-    ap.add_argument("--detector-flip", choices=("on", "off"), default=None,
+    ap.add_argument("--detector-flip", choices=("on", "boxes", "off"), default=None,
                     help="--detector model: the test-time flip (the mirrored frame's map averaged in, twice the "
-                         "network time); default: the model file's calibrated flip, else off")
+                         "network time; boxes: for the masks only); default: the model file's calibrated flip, else off")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames <= 0:
@@ -600,7 +600,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.detector_merge_px is not None:
         opts["merge_px"] = args.detector_merge_px           # checked by the Detector (ValueError: exit 1)
     if args.detector_flip is not None:
-        opts["flip"] = args.detector_flip == "on"
+        opts["flip"] = {"on": True, "off": False}.get(args.detector_flip, args.detector_flip)
     if opts and args.detector != "model":
         print("table1: --detector-scale/--detector-tiles/--detector-fuse/--detector-backend/--detector-min-aspect/"
               "--detector-merge-px/--detector-flip need --detector model", file=sys.stderr)

@@ -274,7 +274,7 @@ def model_fingerprint(det) -> str:
     if getattr(det, "merge_px", 0):
         settings.append(det.merge_px)        # (absent when off: caches made before the setting stay valid)
     if getattr(det, "flip", False):
-        settings.append("flip")              # (the same)
+        settings.append("flip" if det.flip is True else f"flip={det.flip}")     # (the same)
     h.update(json.dumps(settings).encode())
     return h.hexdigest()[:16]
 
@@ -439,9 +439,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--detector-tiles", type=int, nargs=2, default=None, metavar=("COLS", "ROWS"),
                     help="Detector(tiles=...): tile grid for --detector-scale (default: fewest with >= 32 px overlap)")
     ap.add_argument("--detector-fuse", action="store_true", help="Detector(fuse=True): also the halved map, max-fused")
-    ap.add_argument("--detector-flip", action="store_true",
-                    help="Detector(flip=True): the test-time flip (with the mirrored frame's map averaged in); "
-                         "--calibrate stores it")
+    ap.add_argument("--detector-flip", nargs="?", const="on", default=None, choices=("on", "boxes"),
+                    help="Detector(flip=True), or 'boxes': flip='boxes': the test-time flip (the mirrored frame's map "
+                         "averaged in; 'boxes': for the masks only); --calibrate stores it")
     ap.add_argument("--threads", type=int, default=2, help="ONNX Runtime threads (default 2)")
     ap.add_argument("--merge-px", type=int, default=None, metavar="PX",
                     help="Detector(merge_px=...): instances under PX frame px that touch another one under PX join "
@@ -482,7 +482,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # calibration's filters
         det = Detector(args.model, threads=args.threads, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0),
                        min_area=min(GRID["min_area"]), scale=args.detector_scale, tiles=args.detector_tiles,
-                       fuse=args.detector_fuse, min_aspect=1.0, merge_px=args.merge_px, flip=args.detector_flip)
+                       fuse=args.detector_fuse, min_aspect=1.0, merge_px=args.merge_px,
+                       flip={None: False, "on": True}.get(args.detector_flip, args.detector_flip))
     except (ModelError, ValueError) as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1
@@ -601,7 +602,7 @@ def _with_box(cal: dict, box: Sequence[float], scale: Optional[float]) -> dict:
 
 
 def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "",
-              merge_px: int = 0, flip: bool = False) -> dict:
+              merge_px: int = 0, flip: bool | str = False) -> dict:
     """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score[, min_aspect[,
     low_n_init]])`` into the model file as its operating point (keeping its other keys; ``low_score`` None,
     ``min_aspect`` 1 and ``low_n_init`` None or absent remove their keys); ``box`` is
@@ -611,7 +612,7 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     (letterboxed detections): it goes to ``box_scale`` / ``box_margin`` and any stored ``scale`` is removed.
     A box calibration without margins removes the stored margin of that input.  ``merge_px``: the
     detector setting the sweep's detections were cached with (0 removes the key); ``flip`` likewise (the
-    test-time flip; False removes the key).  Returns the stored calibration."""
+    test-time flip, True or ``"boxes"``; False removes the key).  Returns the stored calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
     box, min_score, n_init, min_area, low_score = best[:5]
@@ -632,7 +633,7 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
         cal["merge_px"] = int(merge_px)
     cal.pop("flip", None)
     if flip:
-        cal["flip"] = True
+        cal["flip"] = flip
     cal.pop("low_n_init", None)
     low_n_init = best[6] if len(best) > 6 else None
     if low_n_init is not None and low_score is not None:

@@ -96,9 +96,30 @@ def test_a_sweep_cached_with_the_flip_stores_it_with_its_operating_point(tmp_pat
 
 
 def test_a_box_calibration_for_the_other_input_must_match_the_operating_points_flip(tmp_path, capsys):
+    """``--calibrate-box`` fits the other input's box margins; the detections it fits them on must be made
+    with the flip the operating point was chosen with (none, ``on`` or ``boxes``), else it refuses before
+    rendering anything."""
     from harborwatch.eval import table1_tune
 
-    assert "flip" not in read_calibration(DEFAULT_MODEL)            # the shipped point was chosen without it
-    assert table1_tune.main(["--out", str(tmp_path / "o"), "--calibrate-box", "--detector-flip"]) == 2
-    assert "chosen without --detector-flip" in capsys.readouterr().err
-    assert not (tmp_path / "o").exists()                           # refused before anything is rendered
+    path = tmp_path / "m.onnx"
+    shutil.copy(DEFAULT_MODEL, path)
+    cal = {k: v for k, v in read_calibration(path).items() if k != "flip"}
+    for chosen, asked, said in ((False, ["--detector-flip"], "chosen without --detector-flip"),
+                                (False, ["--detector-flip", "boxes"], "chosen without --detector-flip"),
+                                (True, [], "chosen with --detector-flip on"),
+                                (True, ["--detector-flip", "boxes"], "chosen with --detector-flip on"),
+                                ("boxes", [], "chosen with --detector-flip boxes"),
+                                ("boxes", ["--detector-flip"], "chosen with --detector-flip boxes")):
+        write_calibration(path, {**cal, "flip": chosen} if chosen else cal)
+        out = tmp_path / f"o-{chosen}-{len(asked)}"
+        assert table1_tune.main(["--out", str(out), "--model", str(path), "--calibrate-box"] + asked) == 2
+        assert said in capsys.readouterr().err
+        assert not out.exists()                                    # refused before anything is rendered
+    # the same flip passes that check (and here stops at the folder's cache of another model)
+    for chosen, asked in ((False, []), (True, ["--detector-flip"]), ("boxes", ["--detector-flip", "boxes"])):
+        write_calibration(path, {**cal, "flip": chosen} if chosen else cal)
+        out = tmp_path / f"ok-{chosen}"
+        out.mkdir()
+        (out / "cache_model.json").write_text('{"fingerprint": "another", "model": "x.onnx"}')
+        assert table1_tune.main(["--out", str(out), "--model", str(path), "--calibrate-box"] + asked) == 1
+        assert "another model" in capsys.readouterr().err

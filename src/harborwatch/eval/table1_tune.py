@@ -491,9 +491,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"table1_tune: the operating point of {det.path} was chosen at this input; its box calibration "
               "comes with it (--calibrate)", file=sys.stderr)
         return 2
-    if args.calibrate_box and det.flip != bool(det.calibration.get("flip", False)):
-        print(f"table1_tune: the operating point of {det.path} was chosen with{'out' if det.flip else ''} "
-              "--detector-flip; its other input's box calibration must be fitted the same way", file=sys.stderr)
+    chosen_flip = det.calibration.get("flip", False)
+    if args.calibrate_box and det.flip != chosen_flip:
+        how = {False: "without --detector-flip", True: "with --detector-flip on"}.get(chosen_flip,
+                                                                                      f"with --detector-flip {chosen_flip}")
+        print(f"table1_tune: the operating point of {det.path} was chosen {how}; its other input's box "
+              "calibration must be fitted the same way", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     try:

@@ -33,7 +33,8 @@ def run(quick: bool) -> list[dict]:
     rows[1:1] = [row("instance extraction", median_ms(lambda: extract_instances(probs[:3]), repeat=repeat, number=1),
                      note="components + nearest-seed growth, model scale"),
                  row("Detector letterboxed, 1280x720 frame", median_ms(lambda: det(img), repeat=repeat, number=1),
-                     target=20.0, n=n, note=f"{n} vessels found; network + instances + masks + boxes + NMS")]
+                     target=20.0, n=n, note=f"{n} vessels found; network + instances + masks + boxes + NMS"
+                                           + (f"; test-time flip {det.flip!r} (the calibration's)" if det.flip else ""))]
     rows.insert(2, aspect_row(repeat))
     for backend in ("openvino", "openvino-bf16"):
         rows += backend_rows(img, probs, repeat, backend)
@@ -63,9 +64,16 @@ def backend_rows(img, probs_ref, repeat: int, backend: str) -> list[dict]:
     if cal.scale is not None:
         nc = len(cal(img))
         ys, xs = cal.tile_grid(*(int(round(v * cal.scale)) for v in img.shape[:2]))
-        rows.append(row(f"Detector tiled at scale {cal.scale:g} (the calibrated input), {backend}, 1280x720 frame",
-                        median_ms(lambda: cal(img), repeat=repeat, number=1), target=20.0, n=nc,
-                        note=f"{len(ys) * len(xs)} network runs; {nc} vessels found"))
+        flip = f", flip={cal.flip}" if cal.flip else ""
+        ms = median_ms(lambda: cal(img), repeat=repeat, number=1)
+        runs = len(ys) * len(xs) * (2 if cal.flip else 1)
+        rows.append(row(f"Detector tiled at scale {cal.scale:g} (the calibrated input{flip}), {backend}, 1280x720 frame",
+                        ms, target=20.0, n=nc, note=f"{runs} network runs; {nc} vessels found"))
+        if cal.flip:        # what the calibrated test-time flip costs: the same call without it
+            plain = Detector(threads=2, backend=backend, flip=False)
+            ms0 = median_ms(lambda: plain(img), repeat=repeat, number=1)
+            rows.append(row(f"the same without the flip, {backend}", ms0, target=20.0, n=len(plain(img)),
+                            note=f"{runs // 2} network runs; the flip costs {ms / ms0:.2f}x"))
     return rows
 
 

@@ -85,7 +85,7 @@ def test_write_calibration_replaces_the_old_one_and_keeps_the_graph(tmp_path):
     assert read_calibration(path) == stored                    # replaced, not merged with the shipped one
     image = np.random.default_rng(0).integers(0, 255, (360, 640, 3), dtype=np.uint8)
     a, _ = Detector(path).probabilities(image)
-    b, _ = Detector().probabilities(image)
+    b, _ = Detector(flip=False).probabilities(image)         # (the copy's calibration has no flip)
     assert np.array_equal(a, b)
     with pytest.raises(ValueError, match="n_init"):
         write_calibration(path, {"n_init": -1})
@@ -213,7 +213,8 @@ def test_low_score_second_stage_from_the_calibration(tmp_path):
 def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):
     from harborwatch.eval.table1_tune import check_cache_model, model_fingerprint
 
-    shipped = Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12)   # as the tuner caches
+    # as the tuner caches (no --detector-flip: no flip, whatever the file's calibration says)
+    shipped = Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12, flip=False)
     check_cache_model(tmp_path, shipped)                     # first use: recorded
     check_cache_model(tmp_path, shipped)                     # same network: fine
     # the calibration written into the file does not change the fingerprint, other weights or settings do
@@ -224,10 +225,13 @@ def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):
     # (the bare copy letterboxes: it has no calibrated scale; a calibrated tiled scale is a setting of its own)
     assert Detector(bare).scale is None
     with pytest.raises(ValueError, match="another model"):
-        check_cache_model(tmp_path, Detector(score_threshold=0.3, scale=1.0))
+        check_cache_model(tmp_path, Detector(score_threshold=0.3, scale=1.0, flip=False))
+    with pytest.raises(ValueError, match="another model"):        # the flip changes the detections too
+        check_cache_model(tmp_path, Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12,
+                                             flip="boxes"))
     with pytest.raises(ValueError, match="another model"):        # merging small parts changes the detections
         check_cache_model(tmp_path, Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12,
-                                             merge_px=100))
+                                             merge_px=100, flip=False))
     stale = tmp_path / "old"
     (stale / "static-1-s1").mkdir(parents=True)
     (stale / "static-1-s1" / "detections.csv").write_text("frame\n")

@@ -123,7 +123,7 @@ def test_detector_min_aspect_option_reaches_the_detector(tmp_path, cli):
 
 
 def test_detector_flip_option_reaches_the_detector(tmp_path, cli):
-    """--detector-flip on|off: the test-time flip of --detector model (default: the model file's), recorded in
+    """--detector-flip on|boxes|off: the test-time flip of --detector model (default: the model file's), recorded in
     summary.json; other detectors are a one-line error."""
     from harborwatch.detect import Detector
 
@@ -131,11 +131,13 @@ def test_detector_flip_option_reaches_the_detector(tmp_path, cli):
     folder.mkdir()
     cv2.imwrite(str(folder / "a0.png"), np.full((120, 200, 3), 90, np.uint8))
     base = ["run", str(folder), "--fps", "5", "--no-video", "--detector", "model", "--detector-scale", "letterbox"]
-    for opt, want in (([], Detector().flip), (["--detector-flip", "on"], True), (["--detector-flip", "off"], False)):
+    for opt, want in (([], Detector().flip), (["--detector-flip", "on"], True), (["--detector-flip", "off"], False),
+                      (["--detector-flip", "boxes"], "boxes")):
         out = tmp_path / f"r{len(opt)}{want}"
         rc, _, err = cli(base + ["--out", str(out)] + opt)
         assert rc == 0, err
-        assert json.loads((out / "summary.json").read_text())["detector_flip"] is want
+        got = json.loads((out / "summary.json").read_text())["detector_flip"]
+        assert got == want and type(got) is type(want)
     rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), "--detector-flip", "yes"])
     assert rc == 2 and "--detector-flip" in err
     scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)

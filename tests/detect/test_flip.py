@@ -63,7 +63,8 @@ def test_flip_boxes_finds_the_same_instances_with_the_mean_maps_masks(frame):
 
 
 def test_flip_comes_from_the_calibration_and_is_checked(tmp_path):
-    assert Detector().flip is bool(read_calibration(DEFAULT_MODEL).get("flip", False))
+    assert Detector().flip == read_calibration(DEFAULT_MODEL).get("flip", False)
+    assert Detector(flip=False).flip is False
     path = tmp_path / "m.onnx"
     shutil.copy(DEFAULT_MODEL, path)
     write_calibration(path, {**read_calibration(path), "flip": True})

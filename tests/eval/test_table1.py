@@ -355,7 +355,7 @@ def test_tuner_scores_only_the_listed_configurations(model_report, tmp_path, cap
 
     table1_tune.check_cache_model(tmp_path / "tune", Detector(score_threshold=table1_tune.CACHE_MIN_SCORE,
                                                               box_scale=(1.0, 1.0), min_area=12, scale=None,
-                                                              min_aspect=1.0))
+                                                              min_aspect=1.0, flip=False))
     dets.to_csv(d / "detections.csv", index=False)
     cfgs = [[[1, 1], 0.85, 3, 100, None, 1, None], [[1, 1], 0.85, 3, 100, 0.7, 2.0, 10]]
     rc = table1_tune.main(["--out", str(tmp_path / "tune"), "--seeds", "1", "--presets", "occlusion",

@@ -11,7 +11,7 @@ import sys
 import cv2, numpy as np, pandas as pd
 from harborwatch.detect import Detector
 from harborwatch.geometry import box_corners
-det = Detector()
+det = Detector(flip=False)        # the figure is of v14b without its test-time flip
 def frame(path, f):
     cap = cv2.VideoCapture(path)
     for _ in range(f + 1): ok, img = cap.read()

@@ -231,6 +231,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             gsd = float(meta["gsd"])
         if name == "model":
             from .detect import Detector, ModelError
+            from .detect.infer import flip_option
 
             from .detect.calibration import tracking_settings
 
@@ -238,7 +239,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             try:
                 det = Detector(scale=detector_scale, backend=detector_backend or "onnxruntime",
                                min_aspect=detector_min_aspect,
-                               flip={"on": True, "off": False}.get(detector_flip, detector_flip))
+                               flip=flip_option(detector_flip))
             except (ModelError, ValueError) as e:
                 raise CliError(str(e)) from None
             tracker_params = tracking_settings(det)

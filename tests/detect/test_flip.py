@@ -124,3 +124,11 @@ def test_a_box_calibration_for_the_other_input_must_match_the_operating_points_f
         (out / "cache_model.json").write_text('{"fingerprint": "another", "model": "x.onnx"}')
         assert table1_tune.main(["--out", str(out), "--model", str(path), "--calibrate-box"] + asked) == 1
         assert "another model" in capsys.readouterr().err
+
+
+def test_the_command_lines_flip_option_maps_to_the_detectors_flip():
+    from harborwatch.detect.infer import flip_option
+
+    assert [flip_option(t) for t in ("on", "boxes", "off", None)] == [True, "boxes", False, None]
+    with pytest.raises(ValueError, match="--detector-flip"):
+        flip_option("yes")

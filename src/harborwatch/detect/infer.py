@@ -66,7 +66,7 @@ MIN_AREA = 12
 ASPECT_BORDER_PX = 3.0
 
 __all__ = ["Detector", "ModelError", "extract_instances", "DEFAULT_MODEL", "MIN_AREA", "scale_boxes", "parse_scale",
-           "vessel_shaped", "check_min_aspect", "check_merge_px", "check_flip", "ASPECT_BORDER_PX"]
+           "vessel_shaped", "check_min_aspect", "check_merge_px", "check_flip", "flip_option", "ASPECT_BORDER_PX"]
 
 
 class ModelError(RuntimeError):
@@ -204,6 +204,21 @@ def check_flip(value: Any, name: str = "flip") -> Union[bool, str]:
     if value == "boxes":
         return "boxes"
     raise ValueError(f"{name} must be true, false or 'boxes', got {value!r}")
+
+
+def flip_option(text: Optional[str]) -> Union[bool, str, None]:
+    """A command line's ``--detector-flip`` (``on``, ``boxes``, ``off``, or None when not given) as
+    :class:`Detector`'s ``flip`` (True, ``"boxes"``, False; None: the calibration's).
+
+    >>> [flip_option(t) for t in ("on", "boxes", "off", None)]
+    [True, 'boxes', False, None]
+    """
+    if text is None:
+        return None
+    try:
+        return {"on": True, "boxes": "boxes", "off": False}[text]
+    except KeyError:
+        raise ValueError(f"--detector-flip must be on, boxes or off, got {text!r}") from None
 
 
 def vessel_shaped(boxes, min_aspect: float, image_size: tuple[int, int],
@@ -540,7 +555,8 @@ class Detector:
 
     def probabilities(self, image_bgr: np.ndarray) -> tuple[np.ndarray, float]:
         """(7, h, w) float32 network-scale probabilities of the image and the scale (network px per image
-        px): the letterboxed frame (``scale`` None), or the stitched tiles of the frame resized by ``scale``."""
+        px): the letterboxed frame (``scale`` None), or the stitched tiles of the frame resized by ``scale``;
+        with a ``flip``, the mean of the frame's and its mirror image's (the map the masks are cut from)."""
         return self._probabilities(_check_image(image_bgr))
 
     def _probabilities(self, img: np.ndarray) -> tuple[np.ndarray, float]:

@@ -600,7 +600,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.detector_merge_px is not None:
         opts["merge_px"] = args.detector_merge_px           # checked by the Detector (ValueError: exit 1)
     if args.detector_flip is not None:
-        opts["flip"] = {"on": True, "off": False}.get(args.detector_flip, args.detector_flip)
+        from harborwatch.detect.infer import flip_option
+
+        opts["flip"] = flip_option(args.detector_flip)
     if opts and args.detector != "model":
         print("table1: --detector-scale/--detector-tiles/--detector-fuse/--detector-backend/--detector-min-aspect/"
               "--detector-merge-px/--detector-flip need --detector model", file=sys.stderr)

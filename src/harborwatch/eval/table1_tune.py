@@ -425,6 +425,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
 def main(argv: Sequence[str] | None = None) -> int:
     import harborwatch as hw
     from harborwatch.detect import Detector, ModelError
+    from harborwatch.detect.infer import flip_option
 
     ap = argparse.ArgumentParser(prog="python -m harborwatch.eval.table1_tune", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, required=True)
@@ -483,7 +484,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         det = Detector(args.model, threads=args.threads, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0),
                        min_area=min(GRID["min_area"]), scale=args.detector_scale, tiles=args.detector_tiles,
                        fuse=args.detector_fuse, min_aspect=1.0, merge_px=args.merge_px,
-                       flip={None: False, "on": True}.get(args.detector_flip, args.detector_flip))
+                       flip=flip_option(args.detector_flip or "off"))
     except (ModelError, ValueError) as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1

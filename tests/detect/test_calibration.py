@@ -26,7 +26,10 @@ from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_K
     ('{"score_threshold": 0.8, "low_score": 0.6, "low_n_init": true}', "low_n_init"),
     ('{"n_init": 5, "score_threshold": 0.8, "low_score": 0.6, "low_n_init": 4}', "not below n_init"),
     ('{"low_n_init": 10}', "needs the low_score"), ('{"merge_px": -1}', "merge_px"), ('{"merge_px": 2.5}', "merge_px"),
-    ('{"merge_px": true}', "merge_px")])
+    ('{"merge_px": true}', "merge_px"), ('{"tentative_max_age_s": -0.1}', "tentative_max_age_s"),
+    ('{"tentative_max_age_s": 3.5}', "tentative_max_age_s"), ('{"tentative_max_age_s": "0.2"}', "tentative_max_age_s"),
+    ('{"tentative_max_age_s": true}', "tentative_max_age_s"), ('{"tentative_max_age_s": NaN}', "tentative_max_age_s"),
+    ('{"confirm_first_frame": 1}', "confirm_first_frame"), ('{"confirm_first_frame": "yes"}', "confirm_first_frame")])
 def test_bad_calibrations_name_their_key(text, msg):
     with pytest.raises(ValueError, match=msg):
         parse_calibration(text)
@@ -164,6 +167,15 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     assert "low_n_init" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2, None))
     assert "low_n_init" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, None, 2.2, 10))
     assert "low_n_init" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2))
+    # a tentative track's gap tolerance: written when above 0, read back for the tracker, removed by 0 or absence
+    aged = calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2, 10, 0.2))
+    assert aged["tentative_max_age_s"] == 0.2 and Detector(path).calibration["tentative_max_age_s"] == 0.2
+    assert "tentative_max_age_s" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2, 10, 0.0))
+    calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2, 10, 0.3))
+    assert "tentative_max_age_s" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6, 2.2, 10))
+    # the tracker's first-frame rule the sweep scored with: stored when on, removed when off
+    assert calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6), confirm_first_frame=True)["confirm_first_frame"] is True
+    assert "confirm_first_frame" not in calibrate(path, ((1.0, 0.8), 0.8, 5, 12, 0.6))
     for bad in (0.9, 25, np.nan, "x"):
         with pytest.raises(ValueError, match="min_aspect"):
             Detector(path, min_aspect=bad)
@@ -251,4 +263,25 @@ def test_tracking_settings_ready_a_detector_for_the_tracker():
         want["low_score"] = cal["low_score"]
         if "low_n_init" in cal:
             want["low_n_init"] = cal["low_n_init"]
+    for key in ("tentative_max_age_s", "confirm_first_frame"):
+        if key in cal:
+            want[key] = cal[key]
     assert got == want and det.low_score == cal.get("low_score")
+
+
+def test_tentative_max_age_from_the_calibration_reaches_the_tracker():
+    from harborwatch.detect.calibration import tracker_params
+    from harborwatch.track import Tracker
+
+    class D:
+        calibration = parse_calibration('{"n_init": 3, "score_threshold": 0.85, "low_score": 0.7, '
+                                        '"low_n_init": 20, "tentative_max_age_s": 0.2, "confirm_first_frame": true}')
+        low_score, score_threshold = 0.7, 0.85
+
+    got = tracker_params(D())
+    assert got == {"n_init": 3, "low_score": 0.7, "low_n_init": 20, "tentative_max_age_s": 0.2,
+                   "confirm_first_frame": True}
+    trk = Tracker(min_score=0.85, **got)
+    assert trk.params.tentative_max_age_s == 0.2 and trk.params.confirm_first_frame is True
+    assert "confirm_first_frame" not in parse_calibration('{"confirm_first_frame": false}')
+    assert "tentative_max_age_s" not in parse_calibration('{"tentative_max_age_s": 0}')   # 0: the default

@@ -339,6 +339,24 @@ def test_sweep_scores_a_configuration_the_same_in_parallel(model_report):
     assert {k: off[0][k] for k in ("tp", "fn", "fp", "idsw")} == {k: serial[0][k] for k in ("tp", "fn", "fp", "idsw")}
 
 
+def test_sweep_passes_the_tentative_gap_tolerance_to_the_tracker(model_report):
+    """``score_config(..., tentative_max_age_s=S)``: with the detections of every other frame dropped, no
+    track is ever confirmed when a tentative track dies at its first miss (n_init 3 needs 3 hits in a row),
+    and vessels are tracked when it outlives a one-frame gap; the row records the setting."""
+    from harborwatch.eval import table1_tune
+
+    out, _ = model_report
+    dets = pd.read_csv(out / "occlusion" / "detections.csv").assign(area=np.inf)
+    dets = dets[dets["frame"] % 2 == 0]
+    scenes = [("occlusion", 0, out / "occlusion" / "scenario")]
+    caches = {("occlusion", 0): dets}
+    cfg = ((1.0, 1.0), float(dets["score"].min()), 3, 0)
+    dies = table1_tune.score_config(scenes, caches, *cfg)
+    outlives = table1_tune.score_config(scenes, caches, *cfg, tentative_max_age_s=0.1)
+    assert dies[0]["tentative_max_age_s"] == 0.0 and outlives[0]["tentative_max_age_s"] == 0.1
+    assert dies[0]["tp"] == 0 and outlives[0]["tp"] > 0 and dies[0]["gt"] == outlives[0]["gt"] > 0
+
+
 def test_tuner_scores_only_the_listed_configurations(model_report, tmp_path, capsys):
     """``table1_tune --configs``: the listed configurations are scored on the cached scenes (no ascent), written
     to sweep.csv, and the same counts as ``score_config`` gives them."""

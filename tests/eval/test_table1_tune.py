@@ -66,7 +66,11 @@ def test_replay_filters_and_scales():
 
 
 @pytest.mark.parametrize("text, msg", [
-    ("{}", "non-empty list"), ("[]", "non-empty list"), ("[[1, 2]]", "list of 7"), ("nope", "Expecting value"),
+    ("{}", "non-empty list"), ("[]", "non-empty list"), ("[[1, 2]]", "list of 7 or 8"), ("nope", "Expecting value"),
+    ('[[[1, 1], 0.85, 3, 100, null, 1, null, -0.1]]', "tentative_max_age_s"),
+    ('[[[1, 1], 0.85, 3, 100, null, 1, null, 4]]', "tentative_max_age_s"),
+    ('[[[1, 1], 0.85, 3, 100, null, 1, null, true]]', "tentative_max_age_s"),
+    ('[[[1, 1], 0.85, 3, 100, null, 1, null, 0.2, 1]]', "list of 7 or 8"),
     ('[[[1, 1], 0.85, 0, 100, null, 1, null]]', "n_init"), ('[[[1, 1], 0.85, 3, 100, null, 1, 2.5]]', "integers"),
     ('[[[1, 1], 1.5, 3, 100, null, 1, null]]', "scores"), ('[[[1, 1], 0.85, 3, 100, null, 1, 10]]', "needs a low_score"),
     ('[[[1, 1], 0.85, 5, 100, 0.7, 1, 4]]', "not below n_init"), ('[[[1], 0.85, 3, 100, null, 1, null]]', "box"),

@@ -44,6 +44,62 @@ def test_tentative_track_deleted_on_first_miss():
     assert trk.ids.tolist() == [2]
 
 
+def test_tentative_max_age_lets_a_tentative_track_outlive_short_gaps():
+    """With ``tentative_max_age_s`` a tentative track survives gaps up to that long (in seconds, not frames),
+    is confirmed after ``n_init`` hits with gaps between them, and dies once unseen longer; at 0 (the default)
+    it dies at its first miss, as before."""
+    def run(times, seen, **kw):
+        trk = Tracker(n_init=3, report_tentative=True, **kw)
+        outs = [trk.update(det([[100 + 10 * t, 50, 80, 20, 0]]) if s else hw.Detections.empty(), t)
+                for t, s in zip(times, seen)]
+        return trk, outs
+
+    times = [k / 30 for k in range(8)]
+    seen = [1, 0, 0, 1, 0, 1, 1, 1]                       # hits at frames 0, 3, 5: gaps of 2 and 1 frames
+    trk, outs = run(times, seen, tentative_max_age_s=0.1)
+    assert [o.status.tolist() for o in outs[:5]] == [["tentative"]] * 5
+    assert outs[5].status.tolist() == ["confirmed"] and outs[5].ids.tolist() == [1]
+    assert outs[5].boxes[0, 0] == pytest.approx(100 + 10 * times[5], abs=0.5)
+    _, outs = run(times, seen)                            # default: a new tentative track at every gap
+    assert [o.ids.tolist() for o in outs] == [[1], [], [], [2], [], [3], [3], [3]]
+    assert outs[7].status.tolist() == ["confirmed"]
+    # the same frames at 10 fps: the 2-frame gap is 0.3 s, longer than 0.1 s, so the first track dies
+    trk, outs = run([k / 10 for k in range(8)], seen, tentative_max_age_s=0.1)
+    assert outs[1].ids.tolist() == [1] and outs[2].ids.tolist() == [] and len(outs[3]) == 1
+    assert outs[3].ids.tolist() == [2] and outs[7].status.tolist() == ["confirmed"]
+    # repeated timestamps (a duplicated frame) do not age it
+    trk, outs = run([0.0, 0.0, 0.0, 0.2, 0.2], [1, 0, 0, 0, 0], tentative_max_age_s=0.1)
+    assert [o.ids.tolist() for o in outs] == [[1], [1], [1], [], []]
+
+
+@pytest.mark.parametrize("value", [-0.1, float("nan"), float("inf"), 5.0, True, "0.2"])
+def test_bad_tentative_max_age_is_a_value_error(value):
+    with pytest.raises(ValueError, match="tentative_max_age_s"):
+        Tracker(tentative_max_age_s=value, max_age_s=3.0)
+
+
+def test_confirm_first_frame_confirms_only_the_first_frames_detections_at_min_score():
+    """``confirm_first_frame``: the detections of the first update at ``min_score`` or above start confirmed
+    tracks (ByteTrack's rule); those under it, and every later birth, still need ``n_init`` hits; off (the
+    default), the first frame's tracks are tentative like any other."""
+    first = det([[100, 50, 80, 20, 0], [300, 50, 80, 20, 0], [500, 50, 80, 20, 0]],
+                scores=np.array([0.9, 0.75, 0.9]))
+    later = det([[101, 50, 80, 20, 0], [301, 50, 80, 20, 0], [501, 50, 80, 20, 0], [700, 300, 60, 15, 1.0]],
+                scores=np.array([0.9, 0.9, 0.9, 0.9]))
+    trk = Tracker(n_init=3, min_score=0.8, low_score=0.7, low_n_init=5, confirm_first_frame=True,
+                  report_tentative=True)
+    o0, o1 = trk.update(first, 0.0), trk.update(later, 1 / 30)
+    by_x = lambda o: {int(round(x / 100)): st for x, st in zip(o.boxes[:, 0], o.status.tolist())}
+    assert by_x(o0) == {1: "confirmed", 3: "tentative", 5: "confirmed"}
+    assert by_x(o1) == {1: "confirmed", 3: "tentative", 5: "confirmed", 7: "tentative"}
+    assert sorted(o1.ids.tolist()) == [1, 2, 3, 4]
+    off = Tracker(n_init=3, min_score=0.8).update(first, 0.0)
+    assert len(off) == 0
+    empty_first = Tracker(n_init=3, confirm_first_frame=True)
+    empty_first.update(hw.Detections.empty(), 0.0)
+    assert len(empty_first.update(first, 1 / 30)) == 0        # the first frame had nothing: no exemption later
+
+
 def test_coasting_and_deletion_after_max_age_seconds():
     trk = Tracker(n_init=1, max_age_s=1.0, report_lost_s=0.5)
     for k in range(10):

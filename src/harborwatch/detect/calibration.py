@@ -17,7 +17,10 @@ learned model's persistent false positives); ``low_score`` (<= ``score_threshold
 second association stage, ByteTrack's: detections scoring in ``[low_score, score_threshold)`` only extend
 confirmed tracks; a detector runs down to it only when asked, :func:`use_second_stage`); ``low_n_init`` (with
 ``low_score``, an integer >= ``n_init``: such detections may also start tracks, confirmed after that many
-consecutive hits, :class:`harborwatch.track.TrackerParams`); ``merge_px`` (frame px: an instance
+consecutive hits, :class:`harborwatch.track.TrackerParams`); ``tentative_max_age_s`` (seconds in [0, 3]: a
+tentative track of the detector's outlives gaps up to that long, so its ``n_init`` or ``low_n_init`` hits
+need not be consecutive; absent: 0, at its first miss); ``confirm_first_frame`` (true: the tracker confirms
+the first frame's detections at the threshold at once, ByteTrack's rule; absent: off); ``merge_px`` (frame px: an instance
 smaller than that which touches another one smaller than that joins it instead of both being dropped,
 :func:`harborwatch.detect.extract_instances` ``min_part_px``; absent: off); ``flip`` (true or ``"boxes"``: the operating
 point was chosen with that test-time flip, ``Detector(flip=...)``, which a ``Detector`` then runs by default;
@@ -49,6 +52,8 @@ from typing import Any, Mapping, Optional, Union
 METADATA_KEY = "harborwatch.calibration"
 #: Instance score threshold of a model that carries no calibration (a detection-F1 choice of the first model).
 FALLBACK_SCORE_THRESHOLD = 0.65
+#: Longest ``tentative_max_age_s`` a calibration may carry, s (the tracker's default ``max_age_s``).
+MAX_TENTATIVE_AGE_S = 3.0
 
 __all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "read_calibration",
            "write_calibration", "tracker_params", "use_second_stage", "tracking_settings", "box_factors",
@@ -146,6 +151,19 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         if "low_score" not in out:
             raise ValueError("calibration low_n_init needs the low_score it was chosen with")
         out["low_n_init"] = int(n)
+    if raw.get("tentative_max_age_s") is not None:
+        a = raw["tentative_max_age_s"]
+        if not (isinstance(a, (int, float)) and not isinstance(a, bool) and 0.0 <= float(a) <= MAX_TENTATIVE_AGE_S):
+            raise ValueError(f"calibration tentative_max_age_s must be seconds in [0, {MAX_TENTATIVE_AGE_S:g}], "
+                             f"got {a!r}")
+        if float(a) > 0:
+            out["tentative_max_age_s"] = float(a)
+    if raw.get("confirm_first_frame") is not None:
+        c = raw["confirm_first_frame"]
+        if not isinstance(c, bool):
+            raise ValueError(f"calibration confirm_first_frame must be true or false, got {c!r}")
+        if c:
+            out["confirm_first_frame"] = True
     if raw.get("flip") is not None:
         from .infer import check_flip           # the detector's own values (infer imports this module)
 
@@ -168,8 +186,8 @@ def tracker_params(detector: Any) -> dict[str, Any]:
     """Tracker parameters a detector asks for on top of the tracker's defaults: its calibration's ``n_init``
     (a learned model's false positives flicker, so its tracks are confirmed after more hits), and
     ``low_score`` when the detector returns detections under its threshold for the second stage
-    (:func:`use_second_stage`), with the calibration's ``low_n_init`` if it has one; ``{}`` for a detector
-    without either (any callable).
+    (:func:`use_second_stage`), with the calibration's ``low_n_init`` if it has one, and its
+    ``tentative_max_age_s`` and ``confirm_first_frame``; ``{}`` for a detector without any (any callable).
 
     >>> class D: calibration = {"n_init": 5, "score_threshold": 0.8, "low_n_init": 10}; low_score = 0.6
     >>> tracker_params(D()), tracker_params(print)
@@ -177,6 +195,10 @@ def tracker_params(detector: Any) -> dict[str, Any]:
     """
     cal = getattr(detector, "calibration", None) or {}
     out: dict[str, Any] = {"n_init": int(cal["n_init"])} if "n_init" in cal else {}
+    if "tentative_max_age_s" in cal:
+        out["tentative_max_age_s"] = float(cal["tentative_max_age_s"])
+    if cal.get("confirm_first_frame"):
+        out["confirm_first_frame"] = True
     low = getattr(detector, "low_score", None)
     if low is not None and low < getattr(detector, "score_threshold", 1.0):
         out["low_score"] = float(low)

@@ -16,8 +16,9 @@ once ``n_init`` and the second stage have moved: box calibration, score threshol
 second-stage ``low_score`` (ByteTrack's association of the detections under the threshold to confirmed
 tracks; off or a floor below the threshold), the boxes' minimum aspect ``min_aspect`` (length / beam, boxes cut by
 the image border exempt: :func:`harborwatch.detect.infer.vessel_shaped`), the hits ``low_n_init`` after which a
-track started by the second stage's detections is confirmed (off: they start none), starting from :data:`START`, the
-model card's 0.65 / 3 / 12 px with raw boxes, no second stage and no aspect filter) replays them through the same tracker and
+track started by the second stage's detections is confirmed (off: they start none), how long a tentative track
+outlives a gap in its detections (``tentative_max_age_s``; 0: none), starting from :data:`START`, the
+model card's 0.65 / 3 / 12 px with raw boxes, no second stage, no aspect filter and no gaps) replays them through the same tracker and
 MOT scoring as Table 1 (:func:`harborwatch.eval.table1.track_scenario`, the frames of the video still feed
 camera-motion compensation) without running the network again.
 ``--configs`` scores only the configurations it lists (e.g. a few operating points on longer held-out scenes,
@@ -26,7 +27,7 @@ processes.  Writes ``DIR/sweep.csv`` (one row per configuration and scene; its `
 ``0.9x0.775`` for factors, ``1x1-3x4.5px`` with margins) and prints the pooled MOTA per configuration.
 ``--calibrate`` writes the best configuration into the model file as its operating point
 (:mod:`harborwatch.detect.calibration`: ``box_scale``, ``box_margin``, ``score_threshold``, ``n_init``,
-``min_area``, ``low_score``, ``min_aspect``, ``low_n_init``; with ``--detector-scale S`` the box calibration as ``box_scale_tiled`` and
+``min_area``, ``low_score``, ``min_aspect``, ``low_n_init``, ``tentative_max_age_s``; with ``--detector-scale S`` the box calibration as ``box_scale_tiled`` and
 ``box_margin_tiled`` and ``scale`` S, so that the
 detector runs tiled at S by default), which the detector, ``table1 --detector model`` and ``harborwatch run
 --detector model`` then use.  To choose between input scales, sweep each into its own ``--out`` and calibrate
@@ -57,17 +58,19 @@ CACHE_COLUMNS = (*DETECTION_CSV_COLUMNS, "area")
 #: margins px; "fit" = :func:`fit_box_calibration` on these scenes), score threshold, tracker n_init, minimum mask area px, the tracker's
 #: second-stage floor (None: off; a floor not below the threshold means off, :func:`_valid`), the boxes' minimum
 #: length / beam (1: off; the simulator's hulls are 2.6-7.8), the second stage's track births (None: off; else the
-#: consecutive hits that confirm such a track, never below the n_init values above).
+#: consecutive hits that confirm such a track, never below the n_init values above), and how long a tentative track
+#: outlives a gap in its detections, s (0: it dies at its first miss; :class:`harborwatch.track.TrackerParams`).
 GRID: dict[str, Sequence[Any]] = {"box_scale": ((1.0, 1.0, 0.0, 0.0), "fit"),
                                   "min_score": (0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.875, 0.9, 0.925, 0.95),
                                   "n_init": (3, 4, 5, 6, 8), "min_area": (12, 40, 100),
                                   "low_score": (None, 0.5, 0.6, 0.7, 0.8),
                                   "min_aspect": (1.0, 1.5, 1.8, 2.0, 2.2, 2.4),
-                                  "low_n_init": (None, 8, 10, 15, 20, 30)}
+                                  "low_n_init": (None, 8, 10, 15, 20, 30),
+                                  "tentative_max_age_s": (0.0, 0.1, 0.2, 0.3, 0.5)}
 #: Coordinate-ascent passes at most (a pass that changes nothing ends the sweep).
 MAX_PASSES = 3
 #: Where the coordinate ascent starts: the model card's settings, raw boxes, no second stage, no aspect filter.
-START = ((1.0, 1.0, 0.0, 0.0), 0.65, 3, 12, None, 1.0, None)
+START = ((1.0, 1.0, 0.0, 0.0), 0.65, 3, 12, None, 1.0, None, 0.0)
 BOX = ["cx", "cy", "length", "beam", "angle"]
 
 
@@ -201,40 +204,49 @@ class Replay:
 
 def score_config(scenes: list[tuple[str, int, Path]], caches: dict, box_scale: Sequence[float],
                  min_score: float, n_init: int, min_area: int, low_score: Optional[float] = None,
-                 min_aspect: float = 1.0, low_n_init: Optional[int] = None, pool: Any = None) -> list[dict]:
+                 min_aspect: float = 1.0, low_n_init: Optional[int] = None, tentative_max_age_s: float = 0.0,
+                 pool: Any = None, confirm_first_frame: bool = False) -> list[dict]:
     """One configuration on every held-out scene: MOT counts per scene.  ``low_score`` (below
     ``min_score``): the tracker's second stage takes the detections down to it; ``min_aspect`` > 1: boxes
     less elongated are dropped unless the image border cut them; ``low_n_init`` (with ``low_score``): the
-    second stage's detections start tracks too, confirmed after that many hits.  ``pool``: an executor
+    second stage's detections start tracks too, confirmed after that many hits; ``tentative_max_age_s``: a
+    tentative track outlives gaps up to that long (s; 0: it dies at its first miss); ``confirm_first_frame``:
+    the tracker's rule of that name (the same for every configuration of a sweep).  ``pool``: an executor
     (``concurrent.futures``) to score the scenes in parallel; the rows come back in the order of ``scenes``
     either way."""
-    cfg = (tuple(box_scale), min_score, n_init, min_area, low_score, min_aspect, low_n_init)
-    jobs = [(scene, caches[scene[:2]], cfg) for scene in scenes]
+    cfg = (tuple(box_scale), min_score, n_init, min_area, low_score, min_aspect, low_n_init,
+           float(tentative_max_age_s))
+    jobs = [(scene, caches[scene[:2]], cfg, bool(confirm_first_frame)) for scene in scenes]
     return list(pool.map(_score_scene, jobs) if pool is not None else map(_score_scene, jobs))
 
 
 def _score_scene(job: tuple) -> dict:
-    """One scene of :func:`score_config`: ``((preset, seed, scenario_dir), cached detections, configuration)``."""
+    """One scene of :func:`score_config`: ``((preset, seed, scenario_dir), cached detections, configuration,
+    confirm_first_frame)``."""
     from harborwatch.eval.mot import mot_metrics, public_summary
     from harborwatch.eval.table1 import track_scenario
     from harborwatch.io.sources import read_scenario_meta
 
-    (preset, seed, sdir), cache, (box_scale, min_score, n_init, min_area, low_score, min_aspect, low_n_init) = job
+    (preset, seed, sdir), cache, cfg, first = job
+    box_scale, min_score, n_init, min_area, low_score, min_aspect, low_n_init, tentative_age = cfg
     meta = read_scenario_meta(sdir)
     n = int(meta["frames"])
     rep = Replay(cache, n, score_floor(min_score, low_score), min_area, box_scale,
                  min_aspect, (int(meta["width"]), int(meta["height"])))
     tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
                                          tracker_params={"n_init": n_init, "low_score": low_score,
-                                                         "low_n_init": low_n_init})
+                                                         "low_n_init": low_n_init,
+                                                         "tentative_max_age_s": tentative_age,
+                                                         "confirm_first_frame": first})
     s = public_summary(mot_metrics(tracks, truth, name=preset, frames=range(n)).summary)
     return {"preset": preset, "seed": seed, "box_scale": box_label(box_scale), "min_score": min_score,
             "n_init": n_init, "min_area": min_area, "low_score": _low_label(low_score),
             "min_aspect": float(min_aspect), "low_n_init": _off_label(low_n_init),
+            "tentative_max_age_s": float(tentative_age), "confirm_first_frame": bool(first),
             **{k: s[k] for k in ("mota", "motp", "idf1", "tp", "fn", "fp", "idsw", "gt")}}
 
 
-KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score", "min_aspect", "low_n_init"]
+KEYS = ["box_scale", "min_score", "n_init", "min_area", "low_score", "min_aspect", "low_n_init", "tentative_max_age_s"]
 
 
 def _valid(cfg: tuple) -> tuple:
@@ -245,10 +257,12 @@ def _valid(cfg: tuple) -> tuple:
     ((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, None, 1.0, None)
     >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.85, 3, 12, 0.8, 1.0, 10))[4:]
     (0.8, 1.0, 10)
+    >>> _valid(((1.0, 1.0, 0.0, 0.0), 0.8, 3, 12, 0.8, 1.0, 10, 0.2))[4:]
+    (None, 1.0, None, 0.2)
     """
     if cfg[4] is not None and cfg[4] < cfg[1]:
         return cfg
-    return (*cfg[:4], None, *cfg[5:6], *((None,) if len(cfg) > 6 else ()))
+    return (*cfg[:4], None, *cfg[5:6], *((None,) if len(cfg) > 6 else ()), *cfg[7:])
 
 
 def _low_label(low_score: Optional[float]) -> str:
@@ -298,11 +312,13 @@ def check_cache_model(out: Path, det) -> None:
 
 def parse_configs(text: str) -> list[tuple]:
     """``--configs``: a JSON list of sweep configurations ``[box, min_score, n_init, min_area, low_score,
-    min_aspect, low_n_init]`` as tuples; ``argparse.ArgumentTypeError`` naming what is wrong.
+    min_aspect, low_n_init[, tentative_max_age_s]]`` (the last 0 s when left out) as tuples;
+    ``argparse.ArgumentTypeError`` naming what is wrong.
 
-    >>> parse_configs('[[[1, 1, 2.5, 4], 0.85, 3, 100, 0.7, 2.4, 10], ["fit", 0.8, 3, 100, null, 1, null]]')
-    [((1.0, 1.0, 2.5, 4.0), 0.85, 3, 100, 0.7, 2.4, 10), ('fit', 0.8, 3, 100, None, 1.0, None)]
+    >>> parse_configs('[[[1, 1, 2.5, 4], 0.85, 3, 100, 0.7, 2.4, 10], ["fit", 0.8, 3, 100, null, 1, null, 0.2]]')
+    [((1.0, 1.0, 2.5, 4.0), 0.85, 3, 100, 0.7, 2.4, 10, 0.0), ('fit', 0.8, 3, 100, None, 1.0, None, 0.2)]
     """
+    from harborwatch.detect.calibration import MAX_TENTATIVE_AGE_S
     from harborwatch.detect.infer import check_min_aspect
 
     try:
@@ -311,9 +327,12 @@ def parse_configs(text: str) -> list[tuple]:
             raise ValueError("not a non-empty list")
         out = []
         for c in raw:
-            if not isinstance(c, list) or len(c) != 7:
-                raise ValueError(f"{c!r} is not a list of 7")
-            box, thr, n_init, area, low, aspect, lni = c
+            if not isinstance(c, list) or len(c) not in (7, 8):
+                raise ValueError(f"{c!r} is not a list of 7 or 8")
+            box, thr, n_init, area, low, aspect, lni, tage = (*c, 0.0) if len(c) == 7 else c
+            if isinstance(tage, bool) or not isinstance(tage, (int, float)) or \
+                    not 0.0 <= float(tage) <= MAX_TENTATIVE_AGE_S:
+                raise ValueError(f"{c!r}: tentative_max_age_s is seconds in [0, {MAX_TENTATIVE_AGE_S:g}]")
             if box != "fit":
                 box = tuple(float(v) for v in box)
                 box_calibration(box)
@@ -325,7 +344,7 @@ def parse_configs(text: str) -> list[tuple]:
             if lni is not None and (low is None or lni < n_init):
                 raise ValueError(f"{c!r}: low_n_init needs a low_score and is not below n_init")
             out.append((box, float(thr), n_init, area, None if low is None else float(low),
-                        check_min_aspect(aspect, "min_aspect"), lni))
+                        check_min_aspect(aspect, "min_aspect"), lni, float(tage)))
         return out
     except (ValueError, TypeError) as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
@@ -447,13 +466,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--merge-px", type=int, default=None, metavar="PX",
                     help="Detector(merge_px=...): instances under PX frame px that touch another one under PX join "
                          "it (0: off; default: the model file's); --calibrate stores it")
+    ap.add_argument("--confirm-first-frame", action="store_true",
+                    help="score every configuration with the tracker's confirm_first_frame (ByteTrack's rule: the "
+                         "first frame's detections at the threshold start confirmed tracks); --calibrate stores it")
     ap.add_argument("--jobs", type=int, default=1,
                     help="processes scoring the scenes of each configuration in parallel (default 1)")
     ap.add_argument("--calibrate", action="store_true",
                     help="write the best configuration into the model file as its operating point (needs onnx)")
     ap.add_argument("--configs", type=parse_configs, default=None, metavar="JSON",
                     help="score these configurations instead of the coordinate ascent: a JSON list of "
-                         "[box, min_score, n_init, min_area, low_score, min_aspect, low_n_init], box [fl, fb], "
+                         "[box, min_score, n_init, min_area, low_score, min_aspect, low_n_init] (and optionally "
+                         "tentative_max_age_s, s; else 0), box [fl, fb], "
                          "[fl, fb, ml, mb] or \"fit\", low_score and low_n_init null for off (with --calibrate: "
                          "the best of them is written)")
     ap.add_argument("--calibrate-box", action="store_true",
@@ -544,7 +567,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def run(cfg: tuple) -> float:
         if cfg not in scores:
-            new = score_config(scenes, caches, *cfg, pool=pool)
+            new = score_config(scenes, caches, *cfg, pool=pool, confirm_first_frame=args.confirm_first_frame)
             rows.extend(new)
             pd.DataFrame(rows).to_csv(args.out / "sweep.csv", index=False)
             best_row = pooled(pd.DataFrame(new)).iloc[0]
@@ -576,6 +599,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(pooled(df).to_string(index=False))
     if args.calibrate:
         stored = calibrate(det.path, best, scale=det.scale, merge_px=det.merge_px, flip=det.flip,
+                           confirm_first_frame=args.confirm_first_frame,
                            chosen_on=f"{', '.join(args.presets)} at seeds {', '.join(map(str, args.seeds))} "
                                      f"({args.frames} frames each), best pooled MOTA {run(best):.2f}: "
                                      "python -m harborwatch.eval.table1_tune "
@@ -606,17 +630,19 @@ def _with_box(cal: dict, box: Sequence[float], scale: Optional[float]) -> dict:
 
 
 def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "",
-              merge_px: int = 0, flip: bool | str = False) -> dict:
+              merge_px: int = 0, flip: bool | str = False, confirm_first_frame: bool = False) -> dict:
     """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score[, min_aspect[,
-    low_n_init]])`` into the model file as its operating point (keeping its other keys; ``low_score`` None,
-    ``min_aspect`` 1 and ``low_n_init`` None or absent remove their keys); ``box`` is
+    low_n_init[, tentative_max_age_s]]])`` into the model file as its operating point (keeping its other keys;
+    ``low_score`` None, ``min_aspect`` 1, ``low_n_init`` None and ``tentative_max_age_s`` 0, or any of them
+    absent, remove their keys); ``box`` is
     ``(fl, fb)`` or ``(fl, fb, ml, mb)`` (:func:`box_calibration`).  ``scale``: the input scale of tiled
     inference the sweep's detections were made at: stored as the calibration's ``scale`` (a ``Detector`` then
     runs tiled at it by default) with the box calibration as ``box_scale_tiled`` / ``box_margin_tiled``; None
     (letterboxed detections): it goes to ``box_scale`` / ``box_margin`` and any stored ``scale`` is removed.
     A box calibration without margins removes the stored margin of that input.  ``merge_px``: the
     detector setting the sweep's detections were cached with (0 removes the key); ``flip`` likewise (the
-    test-time flip, True or ``"boxes"``; False removes the key).  Returns the stored calibration."""
+    test-time flip, True or ``"boxes"``; False removes the key); ``confirm_first_frame`` likewise (the tracker
+    setting the sweep scored with).  Returns the stored calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
     box, min_score, n_init, min_area, low_score = best[:5]
@@ -642,6 +668,12 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     low_n_init = best[6] if len(best) > 6 else None
     if low_n_init is not None and low_score is not None:
         cal["low_n_init"] = int(low_n_init)
+    cal.pop("tentative_max_age_s", None)
+    if len(best) > 7 and best[7]:
+        cal["tentative_max_age_s"] = float(best[7])
+    cal.pop("confirm_first_frame", None)
+    if confirm_first_frame:
+        cal["confirm_first_frame"] = True
     return write_calibration(model_path, cal)
 
 

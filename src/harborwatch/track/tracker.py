@@ -42,8 +42,9 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    its updates, while such detections alone never start one.  With ``low_n_init`` set too, they may: a
    low-score detection left unmatched starts a tentative track, tentative tracks join the second stage, and
    a track is confirmed after ``n_init`` hits at ``min_score`` or above, or after ``low_n_init`` hits in all
-   (consecutive frames: a vessel that scores just under the threshold in every frame is tracked once it has
-   persisted that long, a flickering false positive is not).
+   (consecutive frames, unless ``tentative_max_age_s`` lets a tentative track outlive short gaps: a vessel
+   that scores just under the threshold in every frame is tracked once it has persisted that long, a
+   flickering false positive is not).
    *Vessels cut by the image border* (:mod:`.border`; when the image or ``image_size`` is known and
    ``border_px`` is set): a detection whose box end lies on the border (within ``border_px``) sees
    only the vessel's visible part, so in every stage it is compared with the part of each prediction inside
@@ -55,7 +56,10 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    beyond the edge, instead of shrinking with what is left in view.
 6. *Life*: matched tracks are corrected (their process noise adapts to their innovations, see
    :func:`.kalman.adapt_noise_scale`); a tentative track is confirmed after ``n_init`` hits and deleted on
-   its first miss, and is not confirmed while it moves faster than ``max_speed_lengths`` of its own lengths per
+   its first miss (or, with ``tentative_max_age_s`` > 0, once unseen for longer than that: a vessel whose
+   detections come and go is then confirmed after ``n_init`` hits with gaps between them; with
+   ``confirm_first_frame``, the first frame's detections at ``min_score`` or above start confirmed, as in
+   ByteTrack, since no history can be asked of them), and is not confirmed while it moves faster than ``max_speed_lengths`` of its own lengths per
    second (no vessel does; a bird or drone crossing close to the lens does); a confirmed one is deleted ``max_age_s`` seconds after its last match, or at once when it
    coasts on top of a matched track (rotated IoU above ``merge_iou``: the same vessel followed twice; the
    older identity survives, taking the state of a fresh track, or only this frame's detection from an older
@@ -100,6 +104,10 @@ class TrackerParams:
 
     n_init: int = 3                    # hits to confirm a track
     max_age_s: float = 3.0             # a confirmed track unseen this long is deleted, s
+    tentative_max_age_s: float = 0.0   # a tentative track unseen longer than this is deleted, s (0: at its first
+                                       # miss, as in Deep SORT: its n_init hits are then consecutive)
+    confirm_first_frame: bool = False  # the first frame's detections at min_score or above start confirmed tracks
+                                       # (ByteTrack's rule: with no history yet, no hits can be asked of them)
     gate: float = kf.CHI2_95_5         # squared Mahalanobis gate (chi-square 95 %, 5 dof)
     max_cosine_distance: float = 0.3   # appearance gate
     lambda_motion: float = 0.0         # weight of the Mahalanobis term in the cascade cost (0: appearance only)
@@ -118,7 +126,8 @@ class TrackerParams:
     low_n_init: int | None = None      # with low_score: low-score detections left unmatched start tentative tracks
                                        # too, tentative tracks join the second stage, and a track is confirmed after
                                        # n_init hits scoring >= min_score or low_n_init hits in all (consecutive:
-                                       # a tentative track dies at its first miss).  None: off
+                                       # a tentative track dies at its first miss, unless
+                                       # tentative_max_age_s).  None: off
     dedup_iou: float = 0.8             # duplicate detections above this rotated IoU are dropped
     report_lost_s: float = 1.0         # coasting confirmed tracks are reported this long, s
     report_out_of_view: bool = False   # report coasting tracks whose box lies wholly outside the image too (they
@@ -165,6 +174,11 @@ class Tracker:
         self.params = replace(params, **overrides)
         if self.params.n_init < 1 or self.params.max_age_s < 0:
             raise ValueError("n_init must be >= 1 and max_age_s >= 0")
+        tma = self.params.tentative_max_age_s
+        if isinstance(tma, bool) or not isinstance(tma, (int, float, np.integer, np.floating)) or \
+                not (np.isfinite(tma) and 0.0 <= tma <= self.params.max_age_s):
+            raise ValueError(f"tentative_max_age_s must be seconds in [0, max_age_s ({self.params.max_age_s})], "
+                             f"got {tma!r}")
         ln = self.params.low_n_init
         if ln is not None and (isinstance(ln, bool) or not isinstance(ln, (int, np.integer))
                                or ln < self.params.n_init or self.params.low_score is None):
@@ -420,13 +434,15 @@ class Tracker:
                 r = ti[ripe]
                 fast = np.hypot(self.means[r, 5], self.means[r, 6]) > p.max_speed_lengths * self.means[r, 2]
                 self.confirmed[r[~fast]] = True
-                self.hits[r[fast]] = self.high_hits[r[fast]] = 0   # stays tentative, deleted at its next miss
+                self.hits[r[fast]] = self.high_hits[r[fast]] = 0   # stays tentative (deleted when it misses, as above)
                 self.warnings["implausible_speed"] += int(fast.sum())
             self._add_appearance(ti, det, di)
         self.misses[unmatched_tracks] += 1
         self.last_score[unmatched_tracks] = np.nan
         dead = np.zeros(len(self), bool)
-        dead[unmatched_tracks] = ~self.confirmed[unmatched_tracks]
+        tentative = unmatched_tracks[~self.confirmed[unmatched_tracks]]
+        dead[tentative] = (True if p.tentative_max_age_s <= 0 else
+                           self._clock - self.last_seen[tentative] > p.tentative_max_age_s)
         dead |= self.confirmed & (self._clock - self.last_seen > p.max_age_s)
         dead |= self._duplicates(~dead, ti, z, std_scale, hold)
         if dead.any():
@@ -612,7 +628,8 @@ class Tracker:
         new = {
             "means": mean, "covs": cov, "ids": np.arange(self._next_id, self._next_id + n),
             "hits": np.ones(n, np.int64), "high_hits": high, "misses": np.zeros(n, np.int64),
-            "confirmed": (high >= p.n_init) | (p.low_n_init is not None and p.low_n_init <= 1),
+            "confirmed": (high >= p.n_init) | (p.low_n_init is not None and p.low_n_init <= 1) |
+                         ((high > 0) & (p.confirm_first_frame and self.frame_count == 0)),
             "last_seen": np.full(n, self._clock),
             "born": np.full(n, self._clock), "class_votes": votes, "last_score": det.scores[rows].copy(),
             "q_scale": np.ones(n),

@@ -69,7 +69,10 @@ def test_a_model_without_calibration_runs_raw(tmp_path):
     assert det.score_threshold == FALLBACK_SCORE_THRESHOLD and Detector(det.path, scale=1.0).box_scale == (1.0, 1.0)
     from harborwatch.detect.calibration import tracker_params
 
-    assert tracker_params(det) == {} and tracker_params(Detector()) == {"n_init": Detector().calibration["n_init"]}
+    shipped = Detector().calibration
+    assert tracker_params(det) == {} and tracker_params(Detector()) == {
+        "n_init": shipped["n_init"], **{k: shipped[k] for k in ("tentative_max_age_s", "confirm_first_frame")
+                                        if k in shipped}}
 
 
 def test_a_damaged_calibration_is_a_model_error(tmp_path):
@@ -191,7 +194,8 @@ def test_low_score_second_stage_from_the_calibration(tmp_path):
 
     path = tmp_path / "m.onnx"
     shutil.copy(DEFAULT_MODEL, path)
-    cal = {k: v for k, v in read_calibration(path).items() if k != "low_n_init"}
+    cal = {k: v for k, v in read_calibration(path).items()          # the second stage's keys alone
+           if k not in ("low_n_init", "tentative_max_age_s", "confirm_first_frame")}
     write_calibration(path, {**cal, "score_threshold": 0.85, "low_score": 0.5})
     image = render_samples([("static-2", HELDOUT_SEED0 + 7, {})], 1, seed=3, progress=False, full=True)[0][0]
     plain = Detector(path)

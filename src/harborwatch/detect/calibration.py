@@ -52,8 +52,6 @@ from typing import Any, Mapping, Optional, Union
 METADATA_KEY = "harborwatch.calibration"
 #: Instance score threshold of a model that carries no calibration (a detection-F1 choice of the first model).
 FALLBACK_SCORE_THRESHOLD = 0.65
-#: Longest ``tentative_max_age_s`` a calibration may carry, s (the tracker's default ``max_age_s``).
-MAX_TENTATIVE_AGE_S = 3.0
 
 __all__ = ["METADATA_KEY", "FALLBACK_SCORE_THRESHOLD", "parse_calibration", "read_calibration",
            "write_calibration", "tracker_params", "use_second_stage", "tracking_settings", "box_factors",
@@ -152,12 +150,11 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
             raise ValueError("calibration low_n_init needs the low_score it was chosen with")
         out["low_n_init"] = int(n)
     if raw.get("tentative_max_age_s") is not None:
-        a = raw["tentative_max_age_s"]
-        if not (isinstance(a, (int, float)) and not isinstance(a, bool) and 0.0 <= float(a) <= MAX_TENTATIVE_AGE_S):
-            raise ValueError(f"calibration tentative_max_age_s must be seconds in [0, {MAX_TENTATIVE_AGE_S:g}], "
-                             f"got {a!r}")
-        if float(a) > 0:
-            out["tentative_max_age_s"] = float(a)
+        from harborwatch.track.tracker import check_tentative_max_age     # the tracker's own bounds
+
+        a = check_tentative_max_age(raw["tentative_max_age_s"], name="calibration tentative_max_age_s")
+        if a > 0:
+            out["tentative_max_age_s"] = a
     if raw.get("confirm_first_frame") is not None:
         c = raw["confirm_first_frame"]
         if not isinstance(c, bool):

@@ -318,8 +318,8 @@ def parse_configs(text: str) -> list[tuple]:
     >>> parse_configs('[[[1, 1, 2.5, 4], 0.85, 3, 100, 0.7, 2.4, 10], ["fit", 0.8, 3, 100, null, 1, null, 0.2]]')
     [((1.0, 1.0, 2.5, 4.0), 0.85, 3, 100, 0.7, 2.4, 10, 0.0), ('fit', 0.8, 3, 100, None, 1.0, None, 0.2)]
     """
-    from harborwatch.detect.calibration import MAX_TENTATIVE_AGE_S
     from harborwatch.detect.infer import check_min_aspect
+    from harborwatch.track.tracker import check_tentative_max_age
 
     try:
         raw = json.loads(text)
@@ -330,9 +330,7 @@ def parse_configs(text: str) -> list[tuple]:
             if not isinstance(c, list) or len(c) not in (7, 8):
                 raise ValueError(f"{c!r} is not a list of 7 or 8")
             box, thr, n_init, area, low, aspect, lni, tage = (*c, 0.0) if len(c) == 7 else c
-            if isinstance(tage, bool) or not isinstance(tage, (int, float)) or \
-                    not 0.0 <= float(tage) <= MAX_TENTATIVE_AGE_S:
-                raise ValueError(f"{c!r}: tentative_max_age_s is seconds in [0, {MAX_TENTATIVE_AGE_S:g}]")
+            tage = check_tentative_max_age(tage, name=f"{c!r}: tentative_max_age_s")
             if box != "fit":
                 box = tuple(float(v) for v in box)
                 box_calibration(box)
@@ -344,7 +342,7 @@ def parse_configs(text: str) -> list[tuple]:
             if lni is not None and (low is None or lni < n_init):
                 raise ValueError(f"{c!r}: low_n_init needs a low_score and is not below n_init")
             out.append((box, float(thr), n_init, area, None if low is None else float(low),
-                        check_min_aspect(aspect, "min_aspect"), lni, float(tage)))
+                        check_min_aspect(aspect, "min_aspect"), lni, tage))
         return out
     except (ValueError, TypeError) as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None

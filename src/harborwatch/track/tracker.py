@@ -151,6 +151,21 @@ class TrackerParams:
     cmc: CMCParams = field(default_factory=CMCParams)
 
 
+def check_tentative_max_age(value: Any, upper: float | None = None, name: str = "tentative_max_age_s") -> float:
+    """``value`` as the seconds a tentative track may go unseen (``TrackerParams.tentative_max_age_s``): a
+    finite number (not a bool, not text) in ``[0, upper]``, ``upper`` by default the tracker's default
+    ``max_age_s``; ``ValueError`` naming ``name`` else.
+
+    >>> check_tentative_max_age(0.2), check_tentative_max_age(1, upper=2.0)
+    (0.2, 1.0)
+    """
+    upper = TrackerParams.max_age_s if upper is None else float(upper)
+    ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+    if not (ok and np.isfinite(value) and 0.0 <= value <= upper):
+        raise ValueError(f"{name} must be seconds in [0, {upper:g}], got {value!r}")
+    return float(value)
+
+
 def score_floor(min_score: float, low_score: float | None = None) -> float:
     """The lowest detection score a tracker with these settings takes: ``min_score``, or the second stage's
     ``low_score`` below it.
@@ -174,11 +189,7 @@ class Tracker:
         self.params = replace(params, **overrides)
         if self.params.n_init < 1 or self.params.max_age_s < 0:
             raise ValueError("n_init must be >= 1 and max_age_s >= 0")
-        tma = self.params.tentative_max_age_s
-        if isinstance(tma, bool) or not isinstance(tma, (int, float, np.integer, np.floating)) or \
-                not (np.isfinite(tma) and 0.0 <= tma <= self.params.max_age_s):
-            raise ValueError(f"tentative_max_age_s must be seconds in [0, max_age_s ({self.params.max_age_s})], "
-                             f"got {tma!r}")
+        check_tentative_max_age(self.params.tentative_max_age_s, upper=self.params.max_age_s)
         ln = self.params.low_n_init
         if ln is not None and (isinstance(ln, bool) or not isinstance(ln, (int, np.integer))
                                or ln < self.params.n_init or self.params.low_score is None):
@@ -441,6 +452,7 @@ class Tracker:
         self.last_score[unmatched_tracks] = np.nan
         dead = np.zeros(len(self), bool)
         tentative = unmatched_tracks[~self.confirmed[unmatched_tracks]]
+        # 0: Deep SORT's first-miss rule, also on a repeated timestamp (where the clock, and so the age, stands)
         dead[tentative] = (True if p.tentative_max_age_s <= 0 else
                            self._clock - self.last_seen[tentative] > p.tentative_max_age_s)
         dead |= self.confirmed & (self._clock - self.last_seen > p.max_age_s)

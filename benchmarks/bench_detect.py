@@ -1,7 +1,7 @@
 """Learned vessel detector speed per 1280 x 720 frame (ONNX Runtime, 2 threads; OpenVINO beside it when installed).
 
 Rows: the network alone (letterbox + ONNX Runtime), instance extraction on its output, the box-aspect filter
-(``vessel_shaped``, 50 boxes), and the whole
+(``vessel_shaped``, 50 boxes), the box refiner (``BoxRefiner``, 20 boxes), and the whole
 ``Detector`` call (network + instances + full-resolution masks + boxes + NMS) on a simulated harbor frame,
 letterboxed and, when the model's calibration asks for it, tiled at its input scale.
 Target: real time at 30 fps would be 33 ms per frame for the whole pipeline; the detector's share ~ 20 ms.
@@ -36,6 +36,7 @@ def run(quick: bool) -> list[dict]:
                      target=20.0, n=n, note=f"{n} vessels found; network + instances + masks + boxes + NMS"
                                            + (f"; test-time flip {det.flip!r} (the calibration's)" if det.flip else ""))]
     rows.insert(2, aspect_row(repeat))
+    rows.insert(3, refine_row(img, det(img).boxes, repeat))
     for backend in ("openvino", "openvino-bf16"):
         rows += backend_rows(img, probs, repeat, backend)
     if not quick:
@@ -75,6 +76,20 @@ def backend_rows(img, probs_ref, repeat: int, backend: str) -> list[dict]:
             rows.append(row(f"the same without the flip, {backend}", ms0, target=20.0, n=len(plain(img)),
                             note=f"{runs // 2} network runs; the flip costs {ms / ms0:.2f}x"))
     return rows
+
+
+def refine_row(img, boxes, repeat: int) -> dict:
+    """The box refiner (``harborwatch.detect.refine``, two passes) on a frame's detected boxes, and on 20."""
+    import numpy as np
+
+    from harborwatch.detect.refine import BoxRefiner, refinable
+
+    ref = BoxRefiner(threads=2)
+    twenty = np.resize(boxes, (20, 5)) if len(boxes) else np.tile([[640.0, 360, 40, 10, 0.3]], (20, 1))
+    ms = median_ms(lambda: ref(img, twenty), repeat=repeat, number=3)
+    n_ok = int(refinable(twenty, (img.shape[1], img.shape[0])).sum())
+    return row("box refiner, 20 boxes, 2 passes", ms, n=20,
+               note=f"{n_ok} of them refinable (the frame's {len(boxes)} detections repeated); patches + ONNX Runtime")
 
 
 def aspect_row(repeat: int, n: int = 50) -> dict:

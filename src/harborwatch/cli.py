@@ -201,7 +201,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                   detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0,
                   hulls: bool = True, detector_scale: Any = "calibrated",
                   detector_backend: str | None = None, detector_min_aspect: float | None = None,
-                  detector_flip: str | None = None) -> tuple[Path, dict]:
+                  detector_flip: str | None = None, detector_refine: str | None = None) -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
@@ -223,6 +223,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             raise CliError("--detector-min-aspect needs --detector model")
         if detector_flip is not None and name != "model":
             raise CliError("--detector-flip needs --detector model")
+        if detector_refine is not None and name != "model":
+            raise CliError("--detector-refine needs --detector model")
         if name == "truth-noise" and not scenario:
             raise CliError(f"--detector truth-noise needs a simulated scenario folder (scenario.json, video.mp4, "
                            f"truth/objects.csv), not {source.kind} {source.name}; use --detector model")
@@ -239,7 +241,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             try:
                 det = Detector(scale=detector_scale, backend=detector_backend or "onnxruntime",
                                min_aspect=detector_min_aspect,
-                               flip=flip_option(detector_flip))
+                               flip=flip_option(detector_flip),
+                               refine=None if detector_refine is None else detector_refine == "on")
             except (ModelError, ValueError) as e:
                 raise CliError(str(e)) from None
             tracker_params = tracking_settings(det)
@@ -274,6 +277,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             info["detector_backend"] = det.backend
             info["detector_min_aspect"] = det.min_aspect  # 1: no box-aspect filter
             info["detector_flip"] = det.flip              # the test-time flip
+            info["detector_refine"] = det.refiner is not None   # the box refiner (detect/refine.py)
         summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True)
     finally:
         source.close()
@@ -298,7 +302,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                  detector=args.detector, method=args.method, video=not args.no_video,
                                  appearance=args.appearance, seed=args.seed, hulls=not args.boxes_only,
                                  detector_scale=args.detector_scale, detector_backend=args.detector_backend,
-                                 detector_min_aspect=args.detector_min_aspect, detector_flip=args.detector_flip)
+                                 detector_min_aspect=args.detector_min_aspect, detector_flip=args.detector_flip,
+                                 detector_refine=args.detector_refine)
     _print_run(out, summary)
     return 0
 
@@ -339,6 +344,9 @@ def add_run(sub) -> None:
                    help="--detector model: the test-time flip: the mirrored frame's probabilities averaged in (twice the "
                         "network time, steadier boxes; boxes: for the masks only; default: the model file's, see "
                         "detector.md)")
+    p.add_argument("--detector-refine", choices=("on", "off"), default=None,
+                   help="--detector model: the box refiner (models/box_refiner.onnx) re-measures each box from the "
+                        "frame around it (default: the model file's, see detector.md)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",

@@ -29,7 +29,8 @@ from harborwatch.detect.calibration import (FALLBACK_SCORE_THRESHOLD, METADATA_K
     ('{"merge_px": true}', "merge_px"), ('{"tentative_max_age_s": -0.1}', "tentative_max_age_s"),
     ('{"tentative_max_age_s": 3.5}', "tentative_max_age_s"), ('{"tentative_max_age_s": "0.2"}', "tentative_max_age_s"),
     ('{"tentative_max_age_s": true}', "tentative_max_age_s"), ('{"tentative_max_age_s": NaN}', "tentative_max_age_s"),
-    ('{"confirm_first_frame": 1}', "confirm_first_frame"), ('{"confirm_first_frame": "yes"}', "confirm_first_frame")])
+    ('{"confirm_first_frame": 1}', "confirm_first_frame"), ('{"confirm_first_frame": "yes"}', "confirm_first_frame"),
+    ('{"refine": 1}', "refine"), ('{"refine": "on"}', "refine")])
 def test_bad_calibrations_name_their_key(text, msg):
     with pytest.raises(ValueError, match=msg):
         parse_calibration(text)
@@ -182,6 +183,17 @@ def test_table1_tune_calibrate_writes_the_sweeps_best_into_the_model(tmp_path):
     for bad in (0.9, 25, np.nan, "x"):
         with pytest.raises(ValueError, match="min_aspect"):
             Detector(path, min_aspect=bad)
+    # a sweep of the refined boxes (--refine): the file's box calibration and aspect limit are kept (the sweep's
+    # configurations hold (1, 1) and 1), refine is stored and a Detector runs the refiner by default
+    calibrate(path, ((1.0, 1.0, 2.5, 4.0), 0.85, 3, 100, 0.8, 2.4, 10), scale=1.0)
+    ref = calibrate(path, ((1.0, 1.0), 0.8, 4, 100, 0.75, 1.0, 12), scale=1.0, refine=True)
+    assert ref["refine"] is True and ref["box_margin_tiled"] == (2.5, 4.0) and ref["min_aspect"] == 2.4
+    assert (ref["score_threshold"], ref["n_init"], ref["low_score"], ref["low_n_init"]) == (0.8, 4, 0.75, 12)
+    det = Detector(path)
+    assert det.refiner is not None and det.box_margin == (2.5, 4.0) and det.min_aspect == 2.4
+    assert Detector(path, refine=False).refiner is None
+    assert "refine" not in calibrate(path, ((1.0, 1.0, 2.5, 4.0), 0.85, 3, 100, 0.8, 2.4, 10), scale=1.0)
+    assert Detector(path).refiner is None
 
 
 def test_low_score_second_stage_from_the_calibration(tmp_path):

@@ -145,6 +145,28 @@ def test_detector_flip_option_reaches_the_detector(tmp_path, cli):
     assert rc == 2 and "--detector-flip needs --detector model" in err
 
 
+def test_detector_refine_option_reaches_the_detector(tmp_path, cli):
+    """--detector-refine on|off: the box refiner of --detector model (default: the model file's), recorded in
+    summary.json; other detectors are a one-line error."""
+    from harborwatch.detect import Detector
+
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a0.png"), np.full((120, 200, 3), 90, np.uint8))
+    base = ["run", str(folder), "--fps", "5", "--no-video", "--detector", "model", "--detector-scale", "letterbox"]
+    for opt, want in (([], Detector().refiner is not None), (["--detector-refine", "on"], True),
+                      (["--detector-refine", "off"], False)):
+        out = tmp_path / f"r{len(opt)}{want}"
+        rc, _, err = cli(base + ["--out", str(out)] + opt)
+        assert rc == 0, err
+        assert json.loads((out / "summary.json").read_text())["detector_refine"] is want
+    rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), "--detector-refine", "yes"])
+    assert rc == 2 and "--detector-refine" in err
+    scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)
+    rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", "--detector-refine", "on"])
+    assert rc == 2 and "--detector-refine needs --detector model" in err
+
+
 def test_detector_backend_option_reaches_the_detector(tmp_path, cli):
     """--detector-backend: recorded in summary.json; an unknown name or another detector is a one-line error."""
     folder = tmp_path / "imgs"

@@ -82,3 +82,17 @@ def test_configs_option_names_what_is_wrong(text, msg):
         table1_tune.parse_configs(text)
     with pytest.raises(SystemExit):
         table1_tune.main(["--out", "unused", "--configs", text])
+
+
+@pytest.mark.parametrize("extra", [
+    [],                                                                         # no --configs
+    ["--configs", '[[[1, 1, 2.5, 4], 0.85, 3, 100, 0.8, 1, 10]]'],              # a box calibration on refined boxes
+    ["--configs", '[[[1, 1], 0.85, 3, 100, 0.8, 2.4, 10]]'],                    # an aspect filter on refined boxes
+    ["--configs", '[["fit", 0.85, 3, 100, 0.8, 1, 10]]'],
+    ["--configs", '[[[1, 1], 0.85, 3, 100, 0.8, 1, 10]]', "--calibrate-box"]])
+def test_refine_needs_configurations_of_the_cached_boxes(tmp_path, extra, capsys):
+    """--refine caches the file's calibrated, filtered and refined boxes: a configuration that would calibrate or
+    filter them again is refused before anything is rendered."""
+    rc = table1_tune.main(["--out", str(tmp_path / "o"), "--refine", *extra])
+    assert rc == 2 and "--refine" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -24,7 +24,8 @@ the first frame's detections at the threshold at once, ByteTrack's rule; absent:
 smaller than that which touches another one smaller than that joins it instead of both being dropped,
 :func:`harborwatch.detect.extract_instances` ``min_part_px``; absent: off); ``flip`` (true or ``"boxes"``: the operating
 point was chosen with that test-time flip, ``Detector(flip=...)``, which a ``Detector`` then runs by default;
-absent: off);
+absent: off); ``refine`` (true: the operating point was chosen with the box refiner,
+:mod:`harborwatch.detect.refine`, which a ``Detector`` then runs on its boxes by default; absent: off);
 ``scale`` (network px per frame px the operating point was chosen at: with it a ``Detector`` runs tiled at
 that scale by default, and its box calibration is ``box_scale_tiled`` / ``box_margin_tiled``, margins in
 frame px at that scale); ``chosen_on`` (free text: which
@@ -167,6 +168,12 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         f = check_flip(raw["flip"], "calibration flip")
         if f:
             out["flip"] = f
+    if raw.get("refine") is not None:
+        r = raw["refine"]
+        if not isinstance(r, bool):
+            raise ValueError(f"calibration refine must be true or false, got {r!r}")
+        if r:
+            out["refine"] = True
     if raw.get("scale") is not None:
         v = raw["scale"]
         if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0.05 <= float(v) <= 4.0):

@@ -30,7 +30,11 @@ Steps per frame (H x W x 3 uint8 BGR, any size):
    on every side, so each kept box's length and beam are multiplied by fixed factors and then shortened by
    fixed margins in image px (about its centre, never below half the scaled size; the hull is moved with
    it, the mask is left as segmented).  A bleed of so many px a side is a margin: it fits a small craft and
-   a large ship alike, where one factor fits only one size.
+   a large ship alike, where one factor fits only one size;
+7. (``refine``, or a calibration with ``"refine": true``) the boxes the aspect filter (``min_aspect``) kept are
+   re-measured from the frame by the box refiner (:mod:`harborwatch.detect.refine`: a small CNN on a patch
+   aligned with each box, two passes; boxes over 200 px long or touching the image border are left as they
+   are), their hulls moved with them.
 
 The box factors and margins, the score threshold and the tracker's ``n_init`` for this model's detections are the model's
 own operating point, chosen on held-out scenes (seeds other than the Table 1 ones; ``python -m
@@ -45,7 +49,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Optional, Union
+from typing import TYPE_CHECKING, Any, Optional, Union
 
 import cv2
 import numpy as np
@@ -55,6 +59,9 @@ from ..geometry import box_from_mask, move_outline, normalize_boxes, rotated_nms
 from ..types import Detections
 from .backends import BackendError, check_backend, make_runner
 from .calibration import FALLBACK_SCORE_THRESHOLD, box_factors, box_margins, read_calibration
+
+if TYPE_CHECKING:
+    from .refine import BoxRefiner
 
 #: The shipped model.
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "detector.onnx"
@@ -195,6 +202,23 @@ def check_merge_px(value: Any, name: str = "merge_px") -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= 100_000:
         raise ValueError(f"{name} must be an integer px count in 0..100000, got {value!r}")
     return int(value)
+
+
+def _refiner(value: Any, threads: int):
+    """``Detector(refine=...)``: False / None -> None; True -> the shipped :class:`BoxRefiner`; a path -> that
+    model; a :class:`BoxRefiner` as it is.  A missing or damaged refiner model is a :class:`ModelError`."""
+    from .refine import BoxRefiner, RefinerError
+
+    if value is None or value is False:
+        return None
+    if isinstance(value, BoxRefiner):
+        return value
+    if value is True or isinstance(value, (str, os.PathLike)):
+        try:
+            return BoxRefiner(None if value is True else value, threads=threads)
+        except RefinerError as e:
+            raise ModelError(str(e)) from None
+    raise ValueError(f"refine must be True, False, a model path or a BoxRefiner, got {value!r}")
 
 
 def check_flip(value: Any, name: str = "flip") -> Union[bool, str]:
@@ -346,7 +370,9 @@ class Detector:
     estimate and their mean is steadier: see ``models/detector.md``): True uses the mean for everything,
     ``"boxes"`` only for the masks the boxes are fitted to (the instances, their scores and classes come
     from the frame's own map, so the same vessels are found as without the flip, with steadier boxes);
-    default the calibration's ``flip``, else False.
+    default the calibration's ``flip``, else False.  ``refine``: the box refiner (step 7 above): True runs
+    the shipped :class:`~harborwatch.detect.refine.BoxRefiner`, a path another refiner model, a
+    ``BoxRefiner`` itself; default the calibration's ``refine``, else off.  ``refiner``: the one in use, or None.
     Bad values raise ``ValueError``.
     ``detector(image_bgr, frame=None)`` -> :class:`harborwatch.Detections` with masks (cropped, with
     ``mask_origins``) and convex hulls; ``embeddings`` None.  Raises :class:`ModelError` for a missing or
@@ -359,7 +385,8 @@ class Detector:
                  tiles: Optional[tuple[int, int]] = None, fuse: bool = False,
                  low_score: Optional[float] = None, box_margin: Optional[tuple[float, float]] = None,
                  backend: str = "onnxruntime", min_aspect: Optional[float] = None,
-                 merge_px: Optional[int] = None, flip: Union[bool, str, None] = None) -> None:
+                 merge_px: Optional[int] = None, flip: Union[bool, str, None] = None,
+                 refine: Union[bool, str, os.PathLike, "BoxRefiner", None] = None) -> None:
         check_backend(backend)                 # before the file is read: a wrong name is the caller's error
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
@@ -446,6 +473,8 @@ class Detector:
                 box_margin = tuple(float(v) * self.calibration["scale"] / scale for v in box_margin)
         #: (length, beam) image px the box calibration takes off after the factors
         self.box_margin = box_margins(box_margin)
+        #: the box refiner run on the calibrated boxes the aspect filter kept (None: off)
+        self.refiner = _refiner(self.calibration.get("refine", False) if refine is None else refine, threads)
 
     def tile_grid(self, h: int, w: int) -> tuple[list[int], list[int]]:
         """Top-left corners (ys, xs) of the network-sized tiles that cover an h x w (already scaled) image:
@@ -627,4 +656,11 @@ class Detector:
         if self.min_aspect > 1.0 and len(det):
             # the border test on the boxes the tracker gets: a box exempt here is one the tracker completes
             det = det.select(np.flatnonzero(vessel_shaped(det.boxes, self.min_aspect, (W, H))))
+        if self.refiner is not None and len(det):
+            # after the aspect filter: the refiner was trained on vessels, and a squat blob it elongated would
+            # pass the filter (held-out occlusion scenes: 226 false positives on birds and drones)
+            old = det.boxes
+            det.boxes = self.refiner(img, old)
+            if det.hulls is not None:
+                det.hulls = [move_outline(h, o, n) for h, o, n in zip(det.hulls, old, det.boxes)]
         return det

@@ -379,7 +379,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     tracker default (:func:`harborwatch.detect.calibration.tracker_params`, else the tracker's).  ``scenarios``: a folder holding
     ``<preset>/scenario`` already rendered for this seed and frame count (checked), used instead of rendering.
     ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
-    ``tiles``, ``fuse``, ``backend``, ``min_aspect``, ``merge_px``, ``flip``), recorded in ``settings.detector_options``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
+    ``tiles``, ``fuse``, ``backend``, ``min_aspect``, ``merge_px``, ``flip``, ``refine``), recorded in ``settings.detector_options``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
     loaded before anything is simulated, so a bad model file fails at once (``ModelError``).
     """
     import harborwatch as hw
@@ -408,6 +408,10 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
             settings["merge_px"] = int(det_fn.merge_px)           # small parts joined before NMS (no replay undoes it)
         if getattr(det_fn, "flip", False):
             settings["flip"] = det_fn.flip                        # the test-time flip (no replay undoes it)
+        if getattr(det_fn, "refiner", None) is not None:
+            # the box refiner's boxes are in detections.csv (no replay undoes it)
+            settings["refine"] = {"model": det_fn.refiner.path.name, "fingerprint": det_fn.refiner.fingerprint,
+                                  "iters": det_fn.refiner.iters, "max_length_px": det_fn.refiner.max_length_px}
         if hasattr(det_fn, "scale"):
             # None: the whole frame letterboxed (halved); a factor: tiled at it (the calibration's or the options')
             settings["detector_scale"] = det_fn.scale
@@ -569,6 +573,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--detector-flip", choices=("on", "boxes", "off"), default=None,
                     help="--detector model: the test-time flip (the mirrored frame's map averaged in, twice the "
                          "network time; boxes: for the masks only); default: the model file's calibrated flip, else off")
+    ap.add_argument("--detector-refine", choices=("on", "off"), default=None,
+                    help="--detector model: the box refiner (models/box_refiner.onnx) on the detector's boxes; "
+                         "default: the model file's calibrated refine, else off")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames <= 0:
@@ -603,9 +610,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         from harborwatch.detect.infer import flip_option
 
         opts["flip"] = flip_option(args.detector_flip)
+    if args.detector_refine is not None:
+        opts["refine"] = args.detector_refine == "on"
     if opts and args.detector != "model":
         print("table1: --detector-scale/--detector-tiles/--detector-fuse/--detector-backend/--detector-min-aspect/"
-              "--detector-merge-px/--detector-flip need --detector model", file=sys.stderr)
+              "--detector-merge-px/--detector-flip/--detector-refine need --detector model", file=sys.stderr)
         return 2
     from harborwatch.detect.infer import ModelError
 

@@ -289,6 +289,9 @@ def model_fingerprint(det) -> str:
         settings.append(det.merge_px)        # (absent when off: caches made before the setting stay valid)
     if getattr(det, "flip", False):
         settings.append("flip" if det.flip is True else f"flip={det.flip}")     # (the same)
+    if getattr(det, "refiner", None) is not None:
+        # the refined boxes of the file's box calibration and aspect filter (the same)
+        settings.append(f"refine={det.refiner.fingerprint},{det.box_scale},{det.box_margin},{det.min_aspect}")
     h.update(json.dumps(settings).encode())
     return h.hexdigest()[:16]
 
@@ -467,6 +470,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--confirm-first-frame", action="store_true",
                     help="score every configuration with the tracker's confirm_first_frame (ByteTrack's rule: the "
                          "first frame's detections at the threshold start confirmed tracks); --calibrate stores it")
+    ap.add_argument("--refine", action="store_true",
+                    help="cache the detector's final boxes: the model file's box calibration and aspect filter, then "
+                         "the box refiner (models/box_refiner.onnx); needs --configs, each with box [1, 1] and "
+                         "min_aspect 1 (the cache holds both already); --calibrate then keeps the file's box "
+                         "calibration and aspect limit and stores refine")
     ap.add_argument("--jobs", type=int, default=1,
                     help="processes scoring the scenes of each configuration in parallel (default 1)")
     ap.add_argument("--calibrate", action="store_true",
@@ -496,16 +504,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.jobs < 1:
         print("table1_tune: --jobs must be >= 1", file=sys.stderr)
         return 2
+    if args.refine:
+        bad = [c for c in (args.configs or []) if c[0] == "fit" or box_calibration(c[0]) != ((1.0, 1.0), (0.0, 0.0))
+               or (len(c) > 5 and c[5] is not None and float(c[5]) != 1.0)]
+        if args.configs is None or bad or args.calibrate_box:
+            print("table1_tune: --refine caches the calibrated, filtered and refined boxes: it needs --configs whose "
+                  "box is [1, 1] and min_aspect 1 (and no --calibrate-box)", file=sys.stderr)
+            return 2
     if 0 in args.seeds:
         print("table1_tune: seed 0 is the Table 1 evaluation seed; tune on other seeds", file=sys.stderr)
         return 2
     try:
         # raw boxes, the smallest area of the grid, no aspect filter: the cache must not carry an earlier
         # calibration's filters
-        det = Detector(args.model, threads=args.threads, score_threshold=CACHE_MIN_SCORE, box_scale=(1.0, 1.0),
+        # (with --refine: the file's box calibration and aspect filter, then the refiner)
+        det = Detector(args.model, threads=args.threads, score_threshold=CACHE_MIN_SCORE,
+                       box_scale=None if args.refine else (1.0, 1.0),
                        min_area=min(GRID["min_area"]), scale=args.detector_scale, tiles=args.detector_tiles,
-                       fuse=args.detector_fuse, min_aspect=1.0, merge_px=args.merge_px,
-                       flip=flip_option(args.detector_flip or "off"))
+                       fuse=args.detector_fuse, min_aspect=None if args.refine else 1.0, merge_px=args.merge_px,
+                       flip=flip_option(args.detector_flip or "off"), refine=args.refine)
     except (ModelError, ValueError) as exc:
         print(f"table1_tune: {exc}", file=sys.stderr)
         return 1
@@ -597,7 +614,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(pooled(df).to_string(index=False))
     if args.calibrate:
         stored = calibrate(det.path, best, scale=det.scale, merge_px=det.merge_px, flip=det.flip,
-                           confirm_first_frame=args.confirm_first_frame,
+                           confirm_first_frame=args.confirm_first_frame, refine=args.refine,
                            chosen_on=f"{', '.join(args.presets)} at seeds {', '.join(map(str, args.seeds))} "
                                      f"({args.frames} frames each), best pooled MOTA {run(best):.2f}: "
                                      "python -m harborwatch.eval.table1_tune "
@@ -628,7 +645,8 @@ def _with_box(cal: dict, box: Sequence[float], scale: Optional[float]) -> dict:
 
 
 def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chosen_on: str = "",
-              merge_px: int = 0, flip: bool | str = False, confirm_first_frame: bool = False) -> dict:
+              merge_px: int = 0, flip: bool | str = False, confirm_first_frame: bool = False,
+              refine: bool = False) -> dict:
     """Write a sweep's ``best`` configuration ``(box, min_score, n_init, min_area, low_score[, min_aspect[,
     low_n_init[, tentative_max_age_s]]])`` into the model file as its operating point (keeping its other keys;
     ``low_score`` None, ``min_aspect`` 1, ``low_n_init`` None and ``tentative_max_age_s`` 0, or any of them
@@ -640,12 +658,19 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     A box calibration without margins removes the stored margin of that input.  ``merge_px``: the
     detector setting the sweep's detections were cached with (0 removes the key); ``flip`` likewise (the
     test-time flip, True or ``"boxes"``; False removes the key); ``confirm_first_frame`` likewise (the tracker
-    setting the sweep scored with).  Returns the stored calibration."""
+    setting the sweep scored with).  ``refine``: the sweep's detections were the file's calibrated boxes, its
+    aspect filter and the box refiner (``--refine``): the file's box calibration and ``min_aspect`` are kept
+    (``best``'s are ``(1, 1)`` and 1 then) and ``refine`` is stored; False removes the key.  Returns the stored
+    calibration."""
     from harborwatch.detect.calibration import read_calibration, write_calibration
 
     box, min_score, n_init, min_area, low_score = best[:5]
     min_aspect = float(best[5]) if len(best) > 5 and best[5] is not None else 1.0
-    cal = _with_box(read_calibration(model_path), box, scale)
+    cal = read_calibration(model_path)
+    if refine:
+        min_aspect = float(cal.get("min_aspect", 1.0))
+    else:
+        cal = _with_box(cal, box, scale)
     cal.update(score_threshold=float(min_score), n_init=int(n_init), min_area=int(min_area), chosen_on=chosen_on)
     cal.pop("scale", None)
     if scale is not None:
@@ -672,6 +697,9 @@ def calibrate(model_path: Path, best: tuple, scale: Optional[float] = None, chos
     cal.pop("confirm_first_frame", None)
     if confirm_first_frame:
         cal["confirm_first_frame"] = True
+    cal.pop("refine", None)
+    if refine:
+        cal["refine"] = True
     return write_calibration(model_path, cal)
 
 

@@ -40,11 +40,12 @@ def test_detector_applies_the_calibration_after_nms():
 
     image = render_samples([("static-2", HELDOUT_SEED0 + 90_004, {})], frames_per_scene=1, seed=3,
                            progress=False, full=True)[0][0]
-    calibrated = Detector(scale=None, min_aspect=1.0)          # the box calibration alone (no aspect filter)
+    calibrated = Detector(scale=None, min_aspect=1.0, refine=False)   # the box calibration alone (no aspect filter,
+                                                                      # no refiner)
     cal = calibrated.calibration                                                      # the shipped file's own
     assert (calibrated.box_scale, calibrated.box_margin) == (cal["box_scale"], cal.get("box_margin", (0.0, 0.0)))
     assert (calibrated.box_scale, calibrated.box_margin) != ((1.0, 1.0), (0.0, 0.0))
-    raw, cal = Detector(box_scale=(1.0, 1.0), scale=None, min_aspect=1.0)(image), calibrated(image)
+    raw, cal = Detector(box_scale=(1.0, 1.0), scale=None, min_aspect=1.0, refine=False)(image), calibrated(image)
     assert len(raw) == len(cal) > 0
     assert np.array_equal(raw.scores, cal.scores) and np.array_equal(raw.classes, cal.classes)
     assert all(np.array_equal(a, b) for a, b in zip(raw.masks, cal.masks))
@@ -52,7 +53,7 @@ def test_detector_applies_the_calibration_after_nms():
     assert np.allclose(cal.boxes, expect)
     with pytest.raises(ValueError, match="box_scale"):
         Detector(box_scale=(1.0, 0.0))
-    margin = Detector(box_scale=(1.0, 1.0), box_margin=(3.0, 4.0), scale=None, min_aspect=1.0)(image)
+    margin = Detector(box_scale=(1.0, 1.0), box_margin=(3.0, 4.0), scale=None, min_aspect=1.0, refine=False)(image)
     assert np.allclose(margin.boxes, scale_boxes(raw.boxes, None, (1.0, 1.0), (3.0, 4.0))[0])
 
 
@@ -89,7 +90,7 @@ def test_detector_min_aspect_drops_squat_boxes_after_the_calibration():
 
     image = render_samples([("static-2", HELDOUT_SEED0 + 90_004, {})], frames_per_scene=1, seed=3,
                            progress=False, full=True)[0][0]
-    base = Detector(scale=None, min_aspect=1.0, score_threshold=0.3)(image)
+    base = Detector(scale=None, min_aspect=1.0, score_threshold=0.3, refine=False)(image)
     assert len(base) > 2
     aspect = base.boxes[:, 2] / base.boxes[:, 3]
     # the border test reads the calibrated boxes, as the tracker's completion of cut boxes does
@@ -97,11 +98,15 @@ def test_detector_min_aspect_drops_squat_boxes_after_the_calibration():
     ordered = np.sort(aspect)
     mid = len(ordered) // 2
     limit = float(0.5 * (ordered[mid - 1] + ordered[mid]))    # between two boxes: drops some, keeps some
-    filtered = Detector(scale=None, min_aspect=limit, score_threshold=0.3)(image)
+    filtered = Detector(scale=None, min_aspect=limit, score_threshold=0.3, refine=False)(image)
     keep = (aspect >= limit) | cut
     assert 0 < len(filtered) == int(keep.sum()) < len(base)
     assert np.allclose(filtered.boxes, base.boxes[keep]) and np.array_equal(filtered.scores, base.scores[keep])
     assert len(filtered.masks) == len(filtered.hulls) == len(filtered)
+    # with the box refiner the filter still decides on the calibrated boxes: the same detections, refined after
+    refined = Detector(scale=None, min_aspect=limit, score_threshold=0.3, refine=True)(image)
+    assert np.array_equal(refined.scores, filtered.scores)
+    assert np.allclose(refined.boxes, Detector(refine=True).refiner(image, filtered.boxes))
     det = Detector(scale=None)
     det.min_aspect = 3                                 # settable, checked
     assert det.min_aspect == 3.0

@@ -241,8 +241,8 @@ def test_low_score_second_stage_from_the_calibration(tmp_path):
 def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):
     from harborwatch.eval.table1_tune import check_cache_model, model_fingerprint
 
-    # as the tuner caches (no --detector-flip: no flip, whatever the file's calibration says)
-    shipped = Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12, flip=False)
+    # as the tuner caches (no --detector-flip, no --refine: neither, whatever the file's calibration says)
+    shipped = Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12, flip=False, refine=False)
     check_cache_model(tmp_path, shipped)                     # first use: recorded
     check_cache_model(tmp_path, shipped)                     # same network: fine
     # the calibration written into the file does not change the fingerprint, other weights or settings do
@@ -253,13 +253,16 @@ def test_a_tuning_folder_cached_by_another_model_is_refused(tmp_path):
     # (the bare copy letterboxes: it has no calibrated scale; a calibrated tiled scale is a setting of its own)
     assert Detector(bare).scale is None
     with pytest.raises(ValueError, match="another model"):
-        check_cache_model(tmp_path, Detector(score_threshold=0.3, scale=1.0, flip=False))
+        check_cache_model(tmp_path, Detector(score_threshold=0.3, scale=1.0, flip=False, refine=False))
     with pytest.raises(ValueError, match="another model"):        # the flip changes the detections too
         check_cache_model(tmp_path, Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12,
                                              flip="boxes"))
     with pytest.raises(ValueError, match="another model"):        # merging small parts changes the detections
         check_cache_model(tmp_path, Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12,
-                                             merge_px=100, flip=False))
+                                             merge_px=100, flip=False, refine=False))
+    with pytest.raises(ValueError, match="another model"):        # so do refined boxes (table1_tune --refine)
+        check_cache_model(tmp_path, Detector(score_threshold=0.3, box_scale=(1, 1), scale=None, min_area=12,
+                                             flip=False, refine=True))
     stale = tmp_path / "old"
     (stale / "static-1-s1").mkdir(parents=True)
     (stale / "static-1-s1" / "detections.csv").write_text("frame\n")

@@ -28,7 +28,7 @@ def test_flip_is_the_mean_of_the_frame_and_its_mirror(frame, scale):
 
 
 def test_flipped_detector_is_mirror_equivariant(frame):
-    det = Detector(flip=True)
+    det = Detector(flip=True, refine=False)         # (the box refiner is a network of its own, not mirror-symmetric)
     f, _ = det.probabilities(frame)
     g, _ = det.probabilities(np.ascontiguousarray(frame[:, ::-1]))
     np.testing.assert_allclose(g[:, :, ::-1], f, atol=1e-6)

@@ -111,12 +111,14 @@ def test_cli_option_checks(capsys):
     assert table1.main(["--model", "x.onnx"]) == 2                      # --model needs --detector model
     assert "--detector model" in capsys.readouterr().err
     assert table1.main(["--detector-backend", "openvino"]) == 2         # so does --detector-backend
-    assert "--detector-flip need --detector model" in capsys.readouterr().err
+    assert "--detector-refine need --detector model" in capsys.readouterr().err
     assert table1.main(["--detector-min-aspect", "2"]) == 2              # and --detector-min-aspect
-    assert "--detector-flip need --detector model" in capsys.readouterr().err
+    assert "--detector-refine need --detector model" in capsys.readouterr().err
     assert table1.main(["--detector-merge-px", "100"]) == 2              # and --detector-merge-px
     assert "need --detector model" in capsys.readouterr().err
     assert table1.main(["--detector-flip", "on"]) == 2                   # and --detector-flip
+    assert "need --detector model" in capsys.readouterr().err
+    assert table1.main(["--detector-refine", "on"]) == 2                 # and --detector-refine
     assert "need --detector model" in capsys.readouterr().err
     assert table1.main(["--detector", "model", "--detector-merge-px", "-5", "--frames", "2", "--quiet",
                         "--presets", "occlusion"]) == 1
@@ -373,7 +375,7 @@ def test_tuner_scores_only_the_listed_configurations(model_report, tmp_path, cap
 
     table1_tune.check_cache_model(tmp_path / "tune", Detector(score_threshold=table1_tune.CACHE_MIN_SCORE,
                                                               box_scale=(1.0, 1.0), min_area=12, scale=None,
-                                                              min_aspect=1.0, flip=False))
+                                                              min_aspect=1.0, flip=False, refine=False))
     dets.to_csv(d / "detections.csv", index=False)
     cfgs = [[[1, 1], 0.85, 3, 100, None, 1, None], [[1, 1], 0.85, 3, 100, 0.7, 2.0, 10]]
     rc = table1_tune.main(["--out", str(tmp_path / "tune"), "--seeds", "1", "--presets", "occlusion",

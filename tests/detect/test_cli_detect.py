@@ -122,49 +122,32 @@ def test_detector_min_aspect_option_reaches_the_detector(tmp_path, cli):
     assert rc == 2 and "--detector-min-aspect needs --detector model" in err
 
 
-def test_detector_flip_option_reaches_the_detector(tmp_path, cli):
-    """--detector-flip on|boxes|off: the test-time flip of --detector model (default: the model file's), recorded in
-    summary.json; other detectors are a one-line error."""
+@pytest.mark.parametrize("option, key, cases", [
+    ("--detector-flip", "detector_flip", [("on", True), ("off", False), ("boxes", "boxes")]),
+    ("--detector-refine", "detector_refine", [("on", True), ("off", False)])])
+def test_detector_flip_and_refine_options_reach_the_detector(tmp_path, cli, option, key, cases):
+    """--detector-flip on|boxes|off (the test-time flip) and --detector-refine on|off (the box refiner) of
+    --detector model, default the model file's: recorded in summary.json; a bad value or another detector is
+    a one-line error."""
     from harborwatch.detect import Detector
 
     folder = tmp_path / "imgs"
     folder.mkdir()
     cv2.imwrite(str(folder / "a0.png"), np.full((120, 200, 3), 90, np.uint8))
     base = ["run", str(folder), "--fps", "5", "--no-video", "--detector", "model", "--detector-scale", "letterbox"]
-    for opt, want in (([], Detector().flip), (["--detector-flip", "on"], True), (["--detector-flip", "off"], False),
-                      (["--detector-flip", "boxes"], "boxes")):
+    shipped = Detector()
+    default = shipped.flip if key == "detector_flip" else shipped.refiner is not None
+    for opt, want in [([], default)] + [([option, v], w) for v, w in cases]:
         out = tmp_path / f"r{len(opt)}{want}"
         rc, _, err = cli(base + ["--out", str(out)] + opt)
         assert rc == 0, err
-        got = json.loads((out / "summary.json").read_text())["detector_flip"]
+        got = json.loads((out / "summary.json").read_text())[key]
         assert got == want and type(got) is type(want)
-    rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), "--detector-flip", "yes"])
-    assert rc == 2 and "--detector-flip" in err
+    rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), option, "yes"])
+    assert rc == 2 and option in err
     scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)
-    rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", "--detector-flip", "on"])
-    assert rc == 2 and "--detector-flip needs --detector model" in err
-
-
-def test_detector_refine_option_reaches_the_detector(tmp_path, cli):
-    """--detector-refine on|off: the box refiner of --detector model (default: the model file's), recorded in
-    summary.json; other detectors are a one-line error."""
-    from harborwatch.detect import Detector
-
-    folder = tmp_path / "imgs"
-    folder.mkdir()
-    cv2.imwrite(str(folder / "a0.png"), np.full((120, 200, 3), 90, np.uint8))
-    base = ["run", str(folder), "--fps", "5", "--no-video", "--detector", "model", "--detector-scale", "letterbox"]
-    for opt, want in (([], Detector().refiner is not None), (["--detector-refine", "on"], True),
-                      (["--detector-refine", "off"], False)):
-        out = tmp_path / f"r{len(opt)}{want}"
-        rc, _, err = cli(base + ["--out", str(out)] + opt)
-        assert rc == 0, err
-        assert json.loads((out / "summary.json").read_text())["detector_refine"] is want
-    rc, _, err = cli(base + ["--out", str(tmp_path / "bad"), "--detector-refine", "yes"])
-    assert rc == 2 and "--detector-refine" in err
-    scen = simulate("all-vs-all", tmp_path / "s", seed=0, frames=2, fps=15, width=320, height=180, progress=False)
-    rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", "--detector-refine", "on"])
-    assert rc == 2 and "--detector-refine needs --detector model" in err
+    rc, _, err = cli(["run", str(scen), "--out", str(tmp_path / "tn"), "--no-video", option, "on"])
+    assert rc == 2 and f"{option} needs --detector model" in err
 
 
 def test_detector_backend_option_reaches_the_detector(tmp_path, cli):

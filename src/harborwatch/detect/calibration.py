@@ -91,6 +91,17 @@ def box_margins(value: Any, name: str = "box_margin") -> tuple[float, float]:
     return _length_beam(value, name, lambda v: 0 <= v <= 1000, "two px counts in [0, 1000]")
 
 
+def _flag(raw: dict, key: str, out: dict) -> None:
+    """A true / false key of ``raw``: ``out[key] = True`` when true, nothing when false or absent, else
+    ``ValueError`` naming it."""
+    if raw.get(key) is None:
+        return
+    if not isinstance(raw[key], bool):
+        raise ValueError(f"calibration {key} must be true or false, got {raw[key]!r}")
+    if raw[key]:
+        out[key] = True
+
+
 def parse_calibration(text: Optional[str]) -> dict[str, Any]:
     """The operating point from its JSON ``text`` (None or empty: ``{}``), checked; ``ValueError`` names the
     bad key."""
@@ -156,24 +167,14 @@ def parse_calibration(text: Optional[str]) -> dict[str, Any]:
         a = check_tentative_max_age(raw["tentative_max_age_s"], name="calibration tentative_max_age_s")
         if a > 0:
             out["tentative_max_age_s"] = a
-    if raw.get("confirm_first_frame") is not None:
-        c = raw["confirm_first_frame"]
-        if not isinstance(c, bool):
-            raise ValueError(f"calibration confirm_first_frame must be true or false, got {c!r}")
-        if c:
-            out["confirm_first_frame"] = True
+    _flag(raw, "confirm_first_frame", out)
     if raw.get("flip") is not None:
         from .infer import check_flip           # the detector's own values (infer imports this module)
 
         f = check_flip(raw["flip"], "calibration flip")
         if f:
             out["flip"] = f
-    if raw.get("refine") is not None:
-        r = raw["refine"]
-        if not isinstance(r, bool):
-            raise ValueError(f"calibration refine must be true or false, got {r!r}")
-        if r:
-            out["refine"] = True
+    _flag(raw, "refine", out)
     if raw.get("scale") is not None:
         v = raw["scale"]
         if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0.05 <= float(v) <= 4.0):

@@ -36,8 +36,8 @@ def test_offset_and_px_errors():
 
 def test_a_small_run_writes_a_loadable_model_and_card(tmp_path):
     out = tmp_path / "r.onnx"
-    res = run(TrainConfig(out=str(out), scenes=3, frames_per_scene=1, test_scenes=2, steps=15, batch=16, jobs=1, seed=23),
-              command="test", progress=False)
+    cfg = TrainConfig(out=str(out), scenes=3, frames_per_scene=1, test_scenes=2, steps=15, batch=16, jobs=1, seed=23)
+    res = run(cfg, command="test", progress=False)
     assert res["hist"]["steps"] == 15 and res["max_diff"] < 1e-4
     ref = BoxRefiner(out)
     assert ref.info["kind"] == "box_refiner"

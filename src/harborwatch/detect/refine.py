@@ -34,7 +34,7 @@ from typing import Optional, Union
 import cv2
 import numpy as np
 
-from ..geometry import box_corners, normalize_boxes
+from ..geometry import box_axes, box_corners, box_patch_transforms, normalize_boxes
 
 #: The shipped model.
 DEFAULT_MODEL: Path = Path(__file__).resolve().parent.parent / "models" / "box_refiner.onnx"
@@ -73,28 +73,16 @@ def patch_spans(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def patch_transforms(boxes: np.ndarray, size: tuple[int, int] = PATCH_SIZE) -> np.ndarray:
-    """(N, 2, 3) affine maps from patch pixel (u, v) to image pixel (x, y), for boxes (N, 5).
-
-    Column u runs along the box's long axis ``e = (cos a, sin a)``, row v along ``n = (-sin a, cos a)``; patch
-    pixel (u, v) samples the image at ``c + ((u + 0.5) / W - 0.5) * span_along * e + ((v + 0.5) / H - 0.5) *
-    span_across * n``, so the box centre lies at the patch's centre.
+    """(N, 2, 3) affine maps from patch pixel (u, v) to image pixel (x, y), for boxes (N, 5): the patches of
+    :func:`patch_spans` (:func:`harborwatch.geometry.box_patch_transforms`; column u along the box's long
+    axis), so the box centre lies at the patch's centre.
 
     >>> m = patch_transforms(np.array([[100.0, 50.0, 20.0, 4.0, 0.0]]))
     >>> (m[0] @ [31.5, 15.5, 1.0]).round(6).tolist()                 # the patch centre
     [100.0, 50.0]
     """
-    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-    h, w = size
-    along, across = patch_spans(b)
-    ca, sa = np.cos(b[:, 4]), np.sin(b[:, 4])
-    su, sv = along / w, across / h
-    m = np.empty((len(b), 2, 3))
-    m[:, 0, 0], m[:, 0, 1] = su * ca, -sv * sa
-    m[:, 1, 0], m[:, 1, 1] = su * sa, sv * ca
-    u0, v0 = 0.5 - 0.5 * w, 0.5 - 0.5 * h
-    m[:, 0, 2] = b[:, 0] + su * ca * u0 - sv * sa * v0
-    m[:, 1, 2] = b[:, 1] + su * sa * u0 + sv * ca * v0
-    return m
+    along, across = patch_spans(boxes)
+    return box_patch_transforms(boxes, size, along, across)
 
 
 def extract_patches(image_bgr: np.ndarray, boxes: np.ndarray, size: tuple[int, int] = PATCH_SIZE) -> np.ndarray:
@@ -107,11 +95,6 @@ def extract_patches(image_bgr: np.ndarray, boxes: np.ndarray, size: tuple[int, i
         out[i] = cv2.warpAffine(image_bgr, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                 borderMode=cv2.BORDER_REPLICATE)
     return out
-
-
-def _axes(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    a = boxes[:, 4]
-    return np.stack([np.cos(a), np.sin(a)], 1), np.stack([-np.sin(a), np.cos(a)], 1)
 
 
 def encode(ref: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -127,7 +110,7 @@ def encode(ref: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """
     r, t = np.asarray(ref, np.float64).reshape(-1, 5), np.asarray(truth, np.float64).reshape(-1, 5)
     along, across = patch_spans(r)
-    e, n = _axes(r)
+    e, n = box_axes(r[:, 4])
     d = t[:, :2] - r[:, :2]
     turn = _wrap_half(t[:, 4] - r[:, 4])
     swap = np.abs(turn) > np.pi / 4
@@ -142,7 +125,7 @@ def decode(ref: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     angle in [-pi/2, pi/2))."""
     r, o = np.asarray(ref, np.float64).reshape(-1, 5), np.asarray(offsets, np.float64).reshape(-1, 5)
     along, across = patch_spans(r)
-    e, n = _axes(r)
+    e, n = box_axes(r[:, 4])
     c = r[:, :2] + (o[:, 0] * along)[:, None] * e + (o[:, 1] * across)[:, None] * n
     out = np.column_stack([c, r[:, 2] * np.exp(o[:, 2]), r[:, 3] * np.exp(o[:, 3]), r[:, 4] + o[:, 4]])
     return normalize_boxes(out)

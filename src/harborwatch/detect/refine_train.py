@@ -32,6 +32,8 @@ from typing import Optional
 
 import numpy as np
 
+from harborwatch.geometry import box_axes
+
 from .refine import PATCH_SIZE, encode, extract_patches
 
 #: Scene mix (the detector v14b's training mix, ``models/detector.md``).
@@ -50,8 +52,7 @@ def perturb(truth: np.ndarray, rng: np.random.Generator, scale: float = 1.0) -> 
     t = np.asarray(truth, np.float64).reshape(-1, 5)
     n = len(t)
     k = scale * np.where(rng.random(n) < 0.2, 2.5, 1.0)
-    e = np.stack([np.cos(t[:, 4]), np.sin(t[:, 4])], 1)
-    nrm = np.stack([-np.sin(t[:, 4]), np.cos(t[:, 4])], 1)
+    e, nrm = box_axes(t[:, 4])
     da = rng.normal(0, 1, n) * k * (0.6 + 0.03 * t[:, 2])
     dc = rng.normal(0, 1, n) * k * (0.4 + 0.05 * t[:, 3])
     c = t[:, :2] + da[:, None] * e + dc[:, None] * nrm

@@ -26,6 +26,7 @@ __all__ = [
     "CORNER_NAMES",
     "SIDE_NAMES",
     "move_outline",
+    "box_patch_transforms",
 ]
 
 #: Corner order of :func:`box_corners`: front-left, front-right, rear-right, rear-left.
@@ -91,6 +92,30 @@ def box_axes(angle) -> tuple[np.ndarray, np.ndarray]:
     with np.errstate(invalid="ignore"):
         c, s = np.cos(a), np.sin(a)
     return np.stack([c, s], axis=-1), np.stack([-s, c], axis=-1)
+
+
+def box_patch_transforms(boxes, size: tuple[int, int], along_px, across_px) -> np.ndarray:
+    """(N, 2, 3) affine maps from patch pixel (u, v) to image pixel (x, y): patches of ``size`` (H, W) px
+    aligned with oriented ``boxes`` (N, 5), each spanning ``along_px`` image px along its box's long axis
+    ``e`` and ``across_px`` along its normal ``n`` (scalars or (N,)), centred on the box.  Pixel centres:
+    patch pixel (u, v) samples ``c + ((u + 0.5) / W - 0.5) * along * e + ((v + 0.5) / H - 0.5) * across * n``
+    (``cv2.warpAffine`` with ``WARP_INVERSE_MAP`` takes these maps as they are).
+
+    >>> m = box_patch_transforms(np.array([[100.0, 50.0, 20.0, 4.0, 0.0]]), (32, 64), 42.0, 22.0)
+    >>> (m[0] @ [31.5, 15.5, 1.0]).round(6).tolist(), (m[0] @ [-0.5, -0.5, 1.0]).round(6).tolist()
+    ([100.0, 50.0], [79.0, 39.0])
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    h, w = size
+    e, n = box_axes(b[:, 4])
+    su = np.broadcast_to(np.asarray(along_px, dtype=np.float64), (len(b),)) / w
+    sv = np.broadcast_to(np.asarray(across_px, dtype=np.float64), (len(b),)) / h
+    m = np.empty((len(b), 2, 3))
+    m[:, :, 0] = su[:, None] * e
+    m[:, :, 1] = sv[:, None] * n
+    # image position of patch pixel (0, 0)'s centre minus half a pixel step, so that (u + 0.5) lands right
+    m[:, :, 2] = b[:, :2] + (0.5 - 0.5 * w) * m[:, :, 0] + (0.5 - 0.5 * h) * m[:, :, 1]
+    return m
 
 
 def box_corners(boxes) -> np.ndarray:

@@ -23,6 +23,8 @@ from typing import Optional, Union
 import cv2
 import numpy as np
 
+from harborwatch.geometry import box_patch_transforms
+
 #: Default crop size (height, width) in px: the box's long axis runs along the width.
 CROP_SIZE: tuple[int, int] = (24, 72)
 #: Fraction of the box added around it on every side (a little water gives the outline).
@@ -40,20 +42,9 @@ def crop_transforms(boxes: np.ndarray, size: tuple[int, int] = CROP_SIZE, margin
     ``c + ((u + 0.5) / W - 0.5) * L * e + ((v + 0.5) / H - 0.5) * B * n``.
     """
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-    h, w = size
-    cx, cy, a = b[:, 0], b[:, 1], b[:, 4]
     length = np.maximum(np.abs(b[:, 2]), 1.0) * (1 + 2 * margin)
     beam = np.maximum(np.abs(b[:, 3]), 1.0) * (1 + 2 * margin)
-    ca, sa = np.cos(a), np.sin(a)
-    su, sv = length / w, beam / h
-    m = np.empty((len(b), 2, 3))
-    m[:, 0, 0], m[:, 0, 1] = su * ca, -sv * sa
-    m[:, 1, 0], m[:, 1, 1] = su * sa, sv * ca
-    # image position of crop pixel (0, 0)'s centre minus half a pixel step, so that (u + 0.5) lands right
-    u0, v0 = 0.5 - 0.5 * w, 0.5 - 0.5 * h
-    m[:, 0, 2] = cx + su * ca * u0 - sv * sa * v0
-    m[:, 1, 2] = cy + su * sa * u0 + sv * ca * v0
-    return m
+    return box_patch_transforms(b, size, length, beam)
 
 
 def extract_crops(image_bgr: np.ndarray, boxes: np.ndarray, size: tuple[int, int] = CROP_SIZE,

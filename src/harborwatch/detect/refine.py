@@ -11,9 +11,9 @@ lies in that patch: :func:`encode` and :func:`decode` give the offsets' meaning.
 pass re-cuts the patch around the last estimate).  All boxes of a frame go through one batch.
 
 Only boxes the refiner was trained for are changed: finite, at least ``MIN_SIZE_PX`` long and wide, at most
-``max_length_px`` long (a large ship's patch is shrunk so much that its edges blur; measured: worse above
-300 px, neutral at 100-200), and with every corner at least ``border_px`` inside the image (a box the image
-border cut is completed by the tracker from its track, ``harborwatch.track.border``).  Each pass's change is
+``max_length_px`` long (a large ship's patch is shrunk so much that its edges blur; measured with a first
+model: worse above 300 px, neutral at 100-200), and with every corner at least ``border_px`` inside the
+image (a box the image border cut is completed by the tracker from its track, ``harborwatch.track.border``).  Each pass's change is
 clipped to the range the network was trained on (:data:`MAX_STEP`), and a non-finite output leaves the box
 as it was.
 
@@ -49,7 +49,7 @@ MIN_SIZE_PX = 2.0
 #: Largest change of one pass: centre along / across (fractions of the patch's span), log length and log
 #: beam ratios, angle (rad).  The training perturbations lie well inside (``refine_train``).
 MAX_STEP = np.array([0.25, 0.25, 0.5, 0.7, 0.2])
-#: Defaults of :class:`BoxRefiner` (measured on the held-out scenes, ``models/box_refiner.md``).
+#: Defaults of :class:`BoxRefiner` (measured on the held-out scenes: ``models/detector.md``, *Box refiner*).
 ITERS = 2
 MAX_LENGTH_PX = 200.0
 BORDER_PX = 3.0

@@ -34,7 +34,7 @@ from typing import Optional, Union
 import cv2
 import numpy as np
 
-from ..geometry import box_axes, box_corners, box_patch_transforms, normalize_boxes
+from ..geometry import box_axes, box_corners, box_patch_transforms, normalize_boxes, wrap_angle
 
 #: The shipped model.
 DEFAULT_MODEL: Path = Path(__file__).resolve().parent.parent / "models" / "box_refiner.onnx"
@@ -52,7 +52,9 @@ MAX_STEP = np.array([0.25, 0.25, 0.5, 0.7, 0.2])
 #: Defaults of :class:`BoxRefiner` (measured on the held-out scenes: ``models/detector.md``, *Box refiner*).
 ITERS = 2
 MAX_LENGTH_PX = 200.0
-BORDER_PX = 3.0
+#: Corners closer than this to the image edge (``track.border``'s outline, half a pixel outside the outermost
+#: pixel centres) leave a box as it is: 3 px from the outermost pixel centres.
+BORDER_PX = 3.5
 
 __all__ = ["BoxRefiner", "RefinerError", "patch_spans", "patch_transforms", "extract_patches", "encode",
            "decode", "refinable", "DEFAULT_MODEL", "PATCH_SIZE"]
@@ -60,10 +62,6 @@ __all__ = ["BoxRefiner", "RefinerError", "patch_spans", "patch_transforms", "ext
 
 class RefinerError(RuntimeError):
     """The box refiner's model file is missing, unreadable or not a box-refinement model."""
-
-
-def _wrap_half(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi / 2) % np.pi - np.pi / 2
 
 
 def patch_spans(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -112,9 +110,9 @@ def encode(ref: np.ndarray, truth: np.ndarray) -> np.ndarray:
     along, across = patch_spans(r)
     e, n = box_axes(r[:, 4])
     d = t[:, :2] - r[:, :2]
-    turn = _wrap_half(t[:, 4] - r[:, 4])
+    turn = wrap_angle(t[:, 4] - r[:, 4])
     swap = np.abs(turn) > np.pi / 4
-    turn = np.where(swap, _wrap_half(turn - np.pi / 2), turn)
+    turn = np.where(swap, wrap_angle(turn - np.pi / 2), turn)
     length, beam = np.where(swap, t[:, 3], t[:, 2]), np.where(swap, t[:, 2], t[:, 3])
     return np.stack([(d * e).sum(1) / along, (d * n).sum(1) / across, np.log(length / r[:, 2]),
                      np.log(beam / r[:, 3]), turn], 1)
@@ -135,19 +133,19 @@ def refinable(boxes: np.ndarray, image_size: tuple[int, int], max_length_px: flo
               border_px: float = BORDER_PX) -> np.ndarray:
     """(N,) bool: which boxes :class:`BoxRefiner` changes: finite, at least :data:`MIN_SIZE_PX` long and
     wide, at most ``max_length_px`` long, every corner at least ``border_px`` inside the image
-    (``image_size`` (width, height) px).
+    (``image_size`` (width, height) px; :func:`harborwatch.track.border.outside_distance`, the border the
+    tracker's completion of cut boxes measures against).
 
     >>> refinable(np.array([[50.0, 40, 30, 8, 0], [2.0, 40, 30, 8, 0], [50, 40, 300, 8, 0], [50, 40, np.nan, 8, 0]]),
     ...           (100, 80)).tolist()
     [True, False, False, False]
     """
+    from harborwatch.track.border import outside_distance      # the tracker's own image-border geometry
+
     b = np.asarray(boxes, np.float64).reshape(-1, 5)
     finite = np.isfinite(b).all(1)
     safe = np.where(finite[:, None], b, 0.0)
-    w, h = image_size
-    c = box_corners(safe)
-    inside = ((c[..., 0] >= border_px) & (c[..., 0] <= w - 1 - border_px) & (c[..., 1] >= border_px)
-              & (c[..., 1] <= h - 1 - border_px)).all(1)
+    inside = outside_distance(box_corners(safe), image_size).max(axis=1) <= -border_px
     return finite & inside & (safe[:, 3] >= MIN_SIZE_PX) & (safe[:, 2] >= MIN_SIZE_PX) & (safe[:, 2] <= max_length_px)
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from harborwatch.geometry import box_axes
 
-from .refine import PATCH_SIZE, encode, extract_patches
+from .refine import PATCH_SIZE, encode, extract_patches, refinable
 
 #: Scene mix (the detector v14b's training mix, ``models/detector.md``).
 MIX = {"random": 0.2, "quay": 0.2, "static-1": 0.3, "static-2": 0.15, "occlusion": 0.07, "moving-uav": 0.07,
@@ -65,7 +65,6 @@ def perturb(truth: np.ndarray, rng: np.random.Generator, scale: float = 1.0) -> 
 def _scene_samples(job: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Patches, targets, classes and truth (length, beam) of one chunk of scenes: ``(scenes,
     frames_per_scene, seed)``."""
-    from harborwatch.geometry import box_corners
     from harborwatch.sim import build_scenario
     from harborwatch.sim.export import frame_truth
 
@@ -80,10 +79,8 @@ def _scene_samples(job: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
         if (preset, s) not in built:
             built = {(preset, s): build_scenario(preset, seed=s, **opts)}
         tr = frame_truth(built[(preset, s)], t, labels)
-        h, w = labels.shape
-        c = box_corners(tr.boxes)
-        inside = ((c[..., 0] >= 3) & (c[..., 0] <= w - 4) & (c[..., 1] >= 3) & (c[..., 1] <= h - 4)).all(1)
-        ok = inside & (tr.visibility >= 0.95) & (tr.boxes[:, 3] >= 2)
+        # what the refiner is used on: wholly in view, away from the border, any length
+        ok = refinable(tr.boxes, labels.shape[::-1], max_length_px=np.inf) & (tr.visibility >= 0.95)
         if not ok.any():
             continue
         truth = np.repeat(tr.boxes[ok], PERTURBATIONS, 0)

@@ -26,6 +26,7 @@ import argparse
 import json
 import sys
 import time
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Optional
@@ -112,14 +113,9 @@ def build_samples(n_scenes: int, seed: int, frames_per_scene: int = 5, heldout: 
     chunks = [(scenes[i::n_chunks], frames_per_scene, seed * 1000 + i) for i in range(n_chunks)]
     bar = tqdm(total=len(chunks), desc="render refiner samples", disable=not progress, leave=False)
     parts = []
-    if jobs > 1:
-        with ProcessPoolExecutor(jobs) as pool:
-            for part in pool.map(_scene_samples, chunks):
-                parts.append(part)
-                bar.update()
-    else:
-        for c in chunks:
-            parts.append(_scene_samples(c))
+    with ProcessPoolExecutor(jobs) if jobs > 1 else nullcontext() as pool:
+        for part in (pool.map if pool is not None else map)(_scene_samples, chunks):
+            parts.append(part)
             bar.update()
     bar.close()
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))   # type: ignore[return-value]

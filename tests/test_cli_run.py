@@ -240,3 +240,39 @@ def test_nan_truth_everywhere_runs_to_a_defined_empty_result(scenario, tmp_path,
     report = json.loads((out / "report.json").read_text())
     assert rc == 0 and report["ttc"]["total_missed"] == report["ttc"]["total_frames"] > 0  # every one missed
     assert report["ttc"]["worst_mean_abs_error"] is None and "Traceback" not in err
+
+
+def test_camera_tilt_given_is_recorded(scenario, run_dir, tmp_path, cli):
+    rc, _, err = cli(["run", str(scenario), "--out", str(tmp_path / "t"), "--no-video", "--camera-tilt", "4,-2.5",
+                      "--camera-fov", "65"])
+    assert rc == 0, err
+    summary = json.loads((tmp_path / "t" / "summary.json").read_text())
+    assert summary["camera_tilt_deg"] == [4.0, -2.5] and summary["camera_fov_deg"] == 65.0
+    summary = json.loads((run_dir / "summary.json").read_text())                  # the default
+    assert summary["camera_tilt_deg"] == "estimated" and summary["camera_fov_deg"] == 70.0   # the scenario's
+
+
+def test_camera_tilt_from_a_scenario_and_bad_values(scenario, tmp_path, cli):
+    from harborwatch.cli import CliError, _cmc_params
+    from harborwatch.io.sources import read_scenario_meta
+    from harborwatch.sim import build_scenario
+
+    tilted = build_scenario("moving-uav", seed=0).camera.path.pose0
+    meta = {"camera": {"fov_deg": 62.0, "path": {"pose0": list(tilted)}}}
+    params, info = _cmc_params("scenario", None, meta, True)
+    assert params.tilt == tuple(tilted[4:6]) and params.fov_deg == 62.0
+    assert info["camera_tilt_deg"] == [round(float(np.degrees(v)), 4) for v in tilted[4:6]]
+    params, _ = _cmc_params("estimate", None, read_scenario_meta(scenario), True)
+    assert params.tilt == () and params.fov_deg == read_scenario_meta(scenario)["camera"]["fov_deg"]
+    with pytest.raises(CliError, match="scenario folder"):
+        _cmc_params("scenario", None, {}, False)
+    with pytest.raises(CliError, match="camera tilt"):
+        _cmc_params("scenario", None, {"camera": {}}, True)
+    for argv in (["--camera-tilt", "100,0"], ["--camera-tilt", "nan,0"], ["--camera-tilt", "5"],
+                 ["--camera-tilt", "up"], ["--camera-fov", "180"], ["--camera-fov", "-3"]):
+        rc, _, err = cli(["run", str(scenario), "--out", str(tmp_path / "bad"), "--no-video", *argv])
+        assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, (argv, err)
+    rc, _, err = cli(["run", str(scenario / "video.mp4"), "--fps", "15", "--detector", "model", "--camera-tilt",
+                      "scenario", "--out", str(tmp_path / "bad2"), "--no-video"])
+    assert rc == 2 and "--camera-tilt scenario needs a simulated scenario folder" in err
+    assert not (tmp_path / "bad").exists() and not (tmp_path / "bad2").exists()

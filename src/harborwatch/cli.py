@@ -19,6 +19,7 @@ unexpected failure exits 1 with a one-line ``internal error`` (``HARBORWATCH_DEB
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -157,6 +158,72 @@ def _positive_float(text: str) -> float:
     return v
 
 
+#: ``--camera-tilt`` limit, degrees: a downward-looking camera tilted further sees the horizon soon.
+MAX_CAMERA_TILT_DEG = 60.0
+
+
+def _camera_tilt(text: str) -> Any:
+    """``--camera-tilt``: 'estimate', 'scenario', or 'PITCH,ROLL' in degrees (each within
+    :data:`MAX_CAMERA_TILT_DEG`), returned as ``(pitch, roll)`` rad."""
+    t = text.strip().lower()
+    if t in ("estimate", "scenario"):
+        return t
+    parts = t.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        vals = [float(v) for v in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected estimate, scenario or PITCH,ROLL in degrees, got {text!r}") from None
+    if not all(abs(v) <= MAX_CAMERA_TILT_DEG for v in vals):      # also refuses NaN
+        raise argparse.ArgumentTypeError(f"pitch and roll must be finite and within +-{MAX_CAMERA_TILT_DEG:g} "
+                                         f"degrees, got {text!r}")
+    return tuple(math.radians(v) for v in vals)
+
+
+def _camera_fov(text: str) -> float:
+    """``--camera-fov``: the horizontal field of view, degrees in (0, 180)."""
+    v = _positive_float(text)
+    if not v < 180.0:
+        raise argparse.ArgumentTypeError(f"the field of view must be under 180 degrees, got {text!r}")
+    return v
+
+
+def _cmc_params(camera_tilt: Any, camera_fov: float | None, meta: dict, scenario: bool) -> tuple[Any, dict]:
+    """The tracker's camera-motion compensation settings for ``--camera-tilt`` / ``--camera-fov``:
+    ``(CMCParams, what summary.json records)``.  ``scenario`` takes the tilt (and, unless given, the field of
+    view) from the scenario's description, the drone's telemetry; with the tilt estimated the field of view is
+    ``--camera-fov``, else the scenario's, else the compensation's default."""
+    from .io.sources import SourceError, scenario_camera_tilt
+    from .track.motion import CMCParams
+
+    kw: dict = {}
+    fov = camera_fov
+    if camera_tilt == "scenario":
+        if not scenario:
+            raise CliError("--camera-tilt scenario needs a simulated scenario folder; give PITCH,ROLL in degrees "
+                           "from the drone's gimbal telemetry instead")
+        try:
+            pitch, roll, scen_fov = scenario_camera_tilt(meta)
+        except SourceError as e:
+            raise CliError(str(e)) from None
+        kw["tilt"] = (pitch, roll)
+        fov = scen_fov if fov is None else fov
+    elif isinstance(camera_tilt, tuple):
+        kw["tilt"] = camera_tilt
+    if fov is None and scenario:
+        try:
+            fov = scenario_camera_tilt(meta)[2]
+        except SourceError:
+            fov = None
+    if fov is not None:
+        kw["fov_deg"] = float(fov)
+    params = CMCParams(**kw)
+    info = {"camera_tilt_deg": ([round(math.degrees(v), 4) for v in params.tilt] if params.tilt else
+                                "estimated"), "camera_fov_deg": params.fov_deg}
+    return params, info
+
+
 def _check_run_out(out: Path) -> None:
     """Refuse to write into an existing folder that is neither empty nor an earlier run's."""
     if out.exists() and not out.is_dir():
@@ -201,7 +268,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                   detector: str | None, method: str, video: bool, appearance: bool, seed: int = 0,
                   hulls: bool = True, detector_scale: Any = "calibrated",
                   detector_backend: str | None = None, detector_min_aspect: float | None = None,
-                  detector_flip: str | None = None, detector_refine: str | None = None) -> tuple[Path, dict]:
+                  detector_flip: str | None = None, detector_refine: str | None = None,
+                  camera_tilt: Any = "estimate", camera_fov: float | None = None) -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
@@ -229,6 +297,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             raise CliError(f"--detector truth-noise needs a simulated scenario folder (scenario.json, video.mp4, "
                            f"truth/objects.csv), not {source.kind} {source.name}; use --detector model")
         meta = getattr(source, "scenario", {})
+        cmc_params, cmc_info = _cmc_params(camera_tilt, camera_fov, meta, scenario)
         if gsd is None and isinstance(meta.get("gsd"), (int, float)) and meta["gsd"] > 0:
             gsd = float(meta["gsd"])
         if name == "model":
@@ -264,12 +333,12 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             from .track.appearance import AppearanceEncoder
 
             enc = AppearanceEncoder()
-        pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, **tracker_params), gsd=gsd,
+        pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, cmc=cmc_params, **tracker_params), gsd=gsd,
                         ttc_method=method, appearance=enc)
         print(f"detector: {label}")
         hud = {"detector": hud_label, "TTC method": method}
         info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score,
-                **{f"tracker_{k}": v for k, v in tracker_params.items()}}
+                **{f"tracker_{k}": v for k, v in tracker_params.items()}, **cmc_info}
         if name == "truth-noise":
             info["detector_seed"] = seed
         else:
@@ -303,7 +372,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                  appearance=args.appearance, seed=args.seed, hulls=not args.boxes_only,
                                  detector_scale=args.detector_scale, detector_backend=args.detector_backend,
                                  detector_min_aspect=args.detector_min_aspect, detector_flip=args.detector_flip,
-                                 detector_refine=args.detector_refine)
+                                 detector_refine=args.detector_refine, camera_tilt=args.camera_tilt,
+                                 camera_fov=args.camera_fov)
     _print_run(out, summary)
     return 0
 
@@ -347,6 +417,13 @@ def add_run(sub) -> None:
     p.add_argument("--detector-refine", choices=("on", "off"), default=None,
                    help="--detector model: the box refiner (models/box_refiner.onnx) re-measures each box from the "
                         "frame around it (default: the model file's, see detector.md)")
+    p.add_argument("--camera-tilt", type=_camera_tilt, default="estimate", metavar="estimate|scenario|PITCH,ROLL",
+                   help="the camera's fixed tilt for the camera-motion compensation: estimate (fitted on the way, "
+                        "default), scenario (a simulated scenario's, as telemetry) or the gimbal's pitch and roll in "
+                        "degrees (camera-to-world Rz(yaw) Rx(pitch) Ry(roll), as harborwatch.sim.camera)")
+    p.add_argument("--camera-fov", type=_camera_fov, default=None, metavar="DEG",
+                   help="the camera's horizontal field of view the tilt's rectification assumes (default: the "
+                        "scenario's, else 70)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",

@@ -163,6 +163,13 @@ def test_replay_of_a_model_run_reproduces_it(model_report, tmp_path):
         assert again["presets"]["occlusion"][key] == rep["presets"]["occlusion"][key], key
     saved = json.loads((tmp_path / "replay" / "table1.json").read_text())
     assert saved["settings"]["complete"] and saved["settings"]["presets_done"] == ["occlusion"]
+    assert saved["settings"]["cmc_tilt"] == "estimate"
+    # the hovering drone's telemetry: a nadir camera (tilt 0, 0) given instead of estimated
+    tel = table1_tune.replay_table1(out, out, tmp_path / "tel", seed=0, presets=("occlusion",), cmc_tilt="telemetry")
+    assert tel["settings"]["cmc_tilt"] == "telemetry"
+    assert tel["presets"]["occlusion"]["run"]["cmc_tilt_deg"] == [0.0, 0.0]
+    with pytest.raises(ValueError, match="cmc_tilt"):
+        table1_tune.replay_table1(out, out, tmp_path / "x", seed=0, presets=("occlusion",), cmc_tilt="imu")
     # raw boxes asked of calibrated detections: they are un-scaled, so the counts change (a copy of the run that
     # records no margin, so that the factors' arithmetic is tested whatever margin the shipped model has)
     nomargin = _run_copy(out, tmp_path / "nomargin", box_margin=[0.0, 0.0])
@@ -388,3 +395,39 @@ def test_tuner_scores_only_the_listed_configurations(model_report, tmp_path, cap
     row = sweep.iloc[1]
     assert [int(row[k]) for k in ("tp", "fn", "fp", "idsw")] == [direct[k] for k in ("tp", "fn", "fp", "idsw")]
     assert "best:" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ --cmc-tilt telemetry
+def test_cmc_settings_give_the_scenario_tilt_or_leave_the_estimate(tmp_path):
+    from harborwatch.track.motion import CMCParams
+
+    meta = {"camera": {"fov_deg": 66.0, "path": {"pose0": [0, 0, 300, 0.1, 0.12, -0.05]}}}
+    params: dict = {}
+    assert table1.cmc_settings(meta, "estimate", params) == {"cmc_tilt": "estimate"} and params == {}
+    rec = table1.cmc_settings(meta, "telemetry", params)
+    assert params["cmc"] == CMCParams(tilt=(0.12, -0.05), fov_deg=66.0)
+    assert rec == {"cmc_tilt": "telemetry", "cmc_tilt_deg": [round(float(np.degrees(0.12)), 4),
+                                                               round(float(np.degrees(-0.05)), 4)]}
+    with pytest.raises(ValueError, match="cmc_tilt"):
+        table1.cmc_settings(meta, "gyro", {})
+    with pytest.raises(ValueError, match="cmc_tilt"):
+        table1.run_table1(tmp_path / "never", cmc_tilt="gyro")
+    assert not (tmp_path / "never").exists()
+
+
+def test_telemetry_tilt_steadies_the_flying_drone_s_compensation(tmp_path):
+    """moving-uav, 90 frames (3 s) at seed 0: the tilt is not yet estimated this early, so given as telemetry
+    the compensation follows the water plane better.  Measured: the grid's median drift 3.16 px estimated,
+    1.99 px with the telemetry (worst frame 6.18 / 4.07 px); asserted: at least 20 % lower, and recorded."""
+    import harborwatch as hw
+    from harborwatch.sim import build_scenario
+
+    sdir = hw.simulate("moving-uav", tmp_path / "s", seed=0, frames=90, progress=False)
+    _, _, est = table1.track_scenario(sdir, "moving-uav", 0)
+    _, _, tel = table1.track_scenario(sdir, "moving-uav", 0, cmc_tilt="telemetry")
+    pose = build_scenario("moving-uav", seed=0).camera.path.pose0
+    assert est["cmc_tilt"] == "estimate" and "cmc_tilt_deg" not in est
+    assert tel["cmc_tilt_deg"] == [round(float(np.degrees(v)), 4) for v in pose[4:6]]
+    assert tel["cmc"]["median_px"] < 0.8 * est["cmc"]["median_px"]
+    assert tel["cmc"]["max_px"] < est["cmc"]["max_px"]
+    json.dumps(tel)                                        # the run info stays JSON (no CMCParams in it)

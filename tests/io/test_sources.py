@@ -177,3 +177,18 @@ def test_insane_container_timestamps_fall_back_to_index_over_fps(tmp_path):
     times = [f.time for f in src]
     np.testing.assert_allclose(times, np.arange(8) / 10.0, atol=1e-9)
     assert src.warnings["bad_timestamps"] == 5
+
+
+def test_scenario_camera_tilt_reads_the_gimbal_tilt_and_refuses_a_description_without_it():
+    from harborwatch.io.sources import scenario_camera_tilt
+    from harborwatch.sim import build_scenario
+
+    sc = build_scenario("moving-uav", seed=0)
+    meta = {"camera": {"fov_deg": 70.0, "path": {"pose0": list(sc.camera.path.pose0)}}}
+    pitch, roll, fov = scenario_camera_tilt(meta)
+    assert (pitch, roll) == tuple(sc.camera.path.pose0[4:6]) and fov == 70.0 and abs(pitch) > 0.05
+    for bad in ({}, {"camera": {"fov_deg": 70.0}}, {"camera": {"path": {"pose0": [0, 0, 100]}, "fov_deg": 70}},
+                {"camera": {"path": {"pose0": [0, 0, 100, 0, float("nan"), 0]}, "fov_deg": 70}},
+                {"camera": {"path": {"pose0": [0, 0, 100, 0, 0.1, 0]}, "fov_deg": 0}}):
+        with pytest.raises(SourceError):
+            scenario_camera_tilt(bad)

@@ -1,6 +1,7 @@
 """The paper's Table 1, reproduced: MOT accuracy of our tracker on the four tracking scenarios.
 
-    python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S] [--no-cmc] [--min-score P]
+    python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S] [--no-cmc] [--cmc-tilt estimate|telemetry]
+                                      [--min-score P]
                                       [--detector noise|model] [--model ONNX] [--n-init K] [--scenarios DIR]
 
 For each preset (static-1, static-2, occlusion, moving-uav) the simulator renders the scene
@@ -172,8 +173,8 @@ def detector_tracker_params(det_fn: Any) -> dict:
 
 def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = True, min_score: float | None = None,
                    tracker_params: dict | None = None, noise_seed: int | None = None, detector: str = "noise",
-                   model: Any = None, progress: bool = False, detections_csv: Path | None = None
-                   ) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
+                   model: Any = None, progress: bool = False, detections_csv: Path | None = None,
+                   cmc_tilt: str = "estimate") -> tuple[pd.DataFrame, pd.DataFrame, dict]:
     """Detections of one simulated scenario through the tracker.
 
     ``detector``: ``"noise"`` (noisy truth, :mod:`harborwatch.track.noise`) or ``"model"`` (the learned
@@ -181,7 +182,9 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     ``min_score`` None: the detector's default (:func:`resolve_min_score`; the model's: its calibrated
     threshold).  ``tracker_params`` override the tracker's defaults and the detector's (:func:`harborwatch.detect.calibration.tracker_params`).  ``progress``: a tqdm bar over
     frames.  ``detections_csv``: where to write the detections fed to the tracker
-    (:data:`DETECTION_CSV_COLUMNS`).
+    (:data:`DETECTION_CSV_COLUMNS`).  ``cmc_tilt``: ``"estimate"`` (the compensation fits the camera's tilt
+    on the way, :mod:`harborwatch.track.motion`) or ``"telemetry"`` (the scenario's gimbal tilt and field of
+    view given to it, :func:`harborwatch.io.sources.scenario_camera_tilt`, as a drone's telemetry would).
 
     Returns ``(tracks, truth, info)``: tracks with :data:`TRACK_CSV_COLUMNS`, the truth table, and run info
     (frames, seconds, tracker warnings; with the model, ``detector_ms_median`` / ``detector_ms_p90`` per frame).
@@ -221,6 +224,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         images = _video_frames(video) if cmc else iter(lambda: None, 0)
     params = {"min_score": min_score, "camera_motion": cmc, **detector_tracker_params(det_fn),
               **(tracker_params or {})}
+    tilt_info = cmc_settings(meta, cmc_tilt, params)
     trk = Tracker(**params)
     rows: list[tuple] = []
     det_rows: list[tuple] = []
@@ -257,7 +261,8 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     info = {"frames": n_frames, "fps": fps, "tracker_seconds": tracker_s,
             "seconds": time.perf_counter() - t_start, "warnings": dict(trk.warnings), "detections": int(n_dets),
             "detector": detector, "min_score": min_score,
-            "tracker_params": {k: v for k, v in params.items() if k not in ("min_score", "camera_motion")}}
+            "tracker_params": {k: v for k, v in params.items() if k not in ("min_score", "camera_motion", "cmc")},
+            **tilt_info}
     if det_ms:
         info.update(detector_ms_median=float(np.median(det_ms)), detector_ms_p90=float(np.percentile(det_ms, 90)),
                     detector_model=str(getattr(det_fn, "path", type(det_fn).__name__)))
@@ -267,6 +272,28 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         pd.DataFrame(det_rows, columns=list(DETECTION_CSV_COLUMNS)).to_csv(detections_csv, index=False,
                                                                             float_format="%.6f")
     return tracks, truth, info
+
+
+CMC_TILTS: tuple[str, ...] = ("estimate", "telemetry")
+
+
+def cmc_settings(meta: dict, cmc_tilt: str, params: dict) -> dict[str, Any]:
+    """Puts the camera-motion compensation's tilt into the tracker ``params`` (``cmc``, a
+    :class:`~harborwatch.track.motion.CMCParams`) for ``cmc_tilt`` (:data:`CMC_TILTS`): ``"estimate"`` leaves
+    the default (the tilt fitted on the way), ``"telemetry"`` gives the scenario's gimbal tilt and field of view
+    (``meta``: its ``scenario.json``).  Returns what to record: ``cmc_tilt`` and, with telemetry,
+    ``cmc_tilt_deg`` (pitch, roll).  ``ValueError`` for another mode."""
+    if cmc_tilt not in CMC_TILTS:
+        raise ValueError(f"cmc_tilt must be one of {', '.join(CMC_TILTS)}, got {cmc_tilt!r}")
+    if cmc_tilt == "estimate":
+        return {"cmc_tilt": cmc_tilt}
+    from harborwatch.io.sources import scenario_camera_tilt
+    from harborwatch.track.motion import CMCParams
+
+    pitch, roll, fov = scenario_camera_tilt(meta)
+    params["cmc"] = CMCParams(tilt=(pitch, roll), fov_deg=fov)
+    return {"cmc_tilt": cmc_tilt, "cmc_tilt_deg": [round(float(np.degrees(pitch)), 4),
+                                                    round(float(np.degrees(roll)), 4)]}
 
 
 def cmc_grid(width: int, height: int) -> np.ndarray:
@@ -371,7 +398,7 @@ def _reused_scenario(scenarios: Path, preset: str, seed: int, frames: int | None
 def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = True, min_score: float | None = None,
                presets: Sequence[str] = PRESETS, progress: bool = True, detector: str = "noise",
                model: Any = None, scenarios: Path | None = None, n_init: int | None = None,
-               detector_options: dict | None = None) -> dict[str, Any]:
+               detector_options: dict | None = None, cmc_tilt: str = "estimate") -> dict[str, Any]:
     """Simulate, track and score every preset; writes ``table1.json`` / ``table1.md`` into ``out``.
 
     ``detector`` ``"noise"`` / ``"model"`` and ``model`` (path or ready detector) as in :func:`track_scenario`;
@@ -379,11 +406,15 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     tracker default (:func:`harborwatch.detect.calibration.tracker_params`, else the tracker's).  ``scenarios``: a folder holding
     ``<preset>/scenario`` already rendered for this seed and frame count (checked), used instead of rendering.
     ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
-    ``tiles``, ``fuse``, ``backend``, ``min_aspect``, ``merge_px``, ``flip``, ``refine``), recorded in ``settings.detector_options``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
+    ``tiles``, ``fuse``, ``backend``, ``min_aspect``, ``merge_px``, ``flip``, ``refine``), recorded in ``settings.detector_options``.
+    ``cmc_tilt``: the compensation's camera tilt, estimated or the scenario's telemetry (:func:`cmc_settings`),
+    recorded in ``settings.cmc_tilt``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
     loaded before anything is simulated, so a bad model file fails at once (``ModelError``).
     """
     import harborwatch as hw
 
+    if cmc_tilt not in CMC_TILTS:
+        raise ValueError(f"cmc_tilt must be one of {', '.join(CMC_TILTS)}, got {cmc_tilt!r}")
     min_score = resolve_min_score(detector, min_score)
     det_fn = load_detector(model, min_score, detector_options) if detector == "model" else None
     if det_fn is not None and min_score is None:
@@ -391,7 +422,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tparams = with_n_init(detector_tracker_params(det_fn), n_init)
-    settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "min_score": min_score,
+    settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "cmc_tilt": cmc_tilt, "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
                 "tracker": tracker_label(tparams),
                 "tracker_params": tparams}
@@ -429,7 +460,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
             sdir = hw.simulate(preset, out / preset / "scenario", seed=seed, frames=frames, progress=progress)
         return track_scenario(Path(sdir), preset, seed, cmc=cmc, min_score=min_score, detector=detector,
                               model=det_fn, progress=progress, tracker_params=tparams,
-                              detections_csv=out / preset / "detections.csv")
+                              detections_csv=out / preset / "detections.csv", cmc_tilt=cmc_tilt)
 
     return score_presets(out, presets, seed, settings, track, progress)
 
@@ -520,7 +551,10 @@ def markdown(report: dict) -> str:
     st = report["settings"]
     lines.append("")
     lines.append(f"seed {st['seed']}, frames {st['frames'] or 'preset default'}, camera-motion compensation "
-                 f"{'on' if st['camera_motion'] else 'off'}, min score {st['min_score']}; detections: "
+                 f"{'on' if st['camera_motion'] else 'off'}"
+                 + (" (camera tilt from the scenario's telemetry)" if st.get("cmc_tilt") == "telemetry" and
+                    st["camera_motion"] else "")
+                 + f", min score {st['min_score']}; detections: "
                  f"{st['detections']}.")
     if st.get("tracker_params"):
         lines.append("Tracker parameters: " + ", ".join(f"{k}={v}" for k, v in st["tracker_params"].items()) + ".")
@@ -541,6 +575,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs/table1"), help="output folder (default runs/table1)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-cmc", action="store_true", help="no camera-motion compensation")
+    ap.add_argument("--cmc-tilt", choices=list(CMC_TILTS), default="estimate",
+                    help="the camera's tilt for the compensation: estimate (fitted on the way, default) or telemetry "
+                         "(the scenario's gimbal pitch and roll, as a drone's flight log gives them)")
     ap.add_argument("--min-score", type=float, default=None,
                     help="detection score threshold (default: 0.5 for noise, the tracker's; for model the model "
                          "file's calibrated threshold, the detector's and the tracker's)")
@@ -622,7 +659,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = run_table1(args.out, frames=args.frames, seed=args.seed, cmc=not args.no_cmc,
                             min_score=args.min_score, presets=args.presets, detector=args.detector,
                             model=args.model, scenarios=args.scenarios, progress=not args.quiet,
-                            n_init=args.n_init, detector_options=opts or None)
+                            n_init=args.n_init, detector_options=opts or None, cmc_tilt=args.cmc_tilt)
     except (OSError, ValueError, ModelError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"table1: {msg}", file=sys.stderr)

@@ -362,7 +362,8 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
                   box_scale: Optional[Sequence[float]] = None, min_score: Optional[float] = None,
                   n_init: Optional[int] = None, presets: Sequence[str] = PRESETS,
                   recorded_box_scale: Optional[Sequence[float]] = None,
-                  tracker_params: Optional[dict] = None, min_aspect: Optional[float] = None) -> dict:
+                  tracker_params: Optional[dict] = None, min_aspect: Optional[float] = None,
+                  cmc_tilt: str = "estimate") -> dict:
     """Table 1 from the detections of an earlier ``table1 --detector model`` run (``run_dir/<preset>/
     detections.csv`` at its score threshold) with other post-processing (``box_scale``, a higher
     ``min_score``, ``n_init``), the scenarios from ``scenarios/<preset>/scenario``, the frames still feeding
@@ -382,10 +383,13 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     neither says), so they are scaled by the ratio of the factors (exact while the beam factor does not exceed
     the length factor, so that no box turns its long side), then shortened by the margins.  A margin cannot
     be undone: a run whose boxes carry one replays only with its own box calibration (``ValueError`` else).  Writes ``out/table1.json`` and ``table1.md`` like
-    :func:`harborwatch.eval.table1.run_table1`."""
-    from harborwatch.eval.table1 import score_presets, track_scenario, tracker_label, with_n_init
+    :func:`harborwatch.eval.table1.run_table1`.  ``cmc_tilt``: the camera-motion compensation's tilt, estimated
+    or the scenario's telemetry (:func:`harborwatch.eval.table1.cmc_settings`), recorded in the settings."""
+    from harborwatch.eval.table1 import CMC_TILTS, score_presets, track_scenario, tracker_label, with_n_init
     from harborwatch.io.sources import read_scenario_meta
 
+    if cmc_tilt not in CMC_TILTS:
+        raise ValueError(f"cmc_tilt must be one of {', '.join(CMC_TILTS)}, got {cmc_tilt!r}")
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
     min_score = float(prior["min_score"]) if min_score is None else float(min_score)
     n_init = int(prior.get("tracker_params", {}).get("n_init", 3)) if n_init is None else int(n_init)
@@ -423,7 +427,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     prior = {k: v for k, v in prior.items() if k != "detector_ms_median"}     # a replay times no detector
     settings = {**prior, "min_score": min_score, "box_scale": list(factors), "box_margin": list(margins),
                 "n_init": n_init, "tracker_params": tparams, "tracker": tracker_label(tparams),
-                "min_aspect": min_aspect, "replayed_from": str(run_dir),
+                "min_aspect": min_aspect, "replayed_from": str(run_dir), "cmc_tilt": cmc_tilt,
                 "detections": prior["detections"] + f", replayed with box_scale {factors}, box_margin {margins}, "
                                                     f"n_init {n_init}, min_aspect {min_aspect:g}"}
 
@@ -435,7 +439,7 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
         rep = Replay(dets, n, score_floor(min_score, tparams.get("low_score")), 0, (*relative, *add), min_aspect,
                      (int(meta["width"]), int(meta["height"])))
         tracks, truth, info = track_scenario(sdir, preset, seed, min_score=min_score, detector="model", model=rep,
-                                             tracker_params=tparams)
+                                             tracker_params=tparams, cmc_tilt=cmc_tilt)
         info.pop("detector_ms_median", None), info.pop("detector_ms_p90", None)    # a replay times nothing
         return tracks, truth, info
 

@@ -39,7 +39,7 @@ import numpy as np
 from harborwatch.types import Frame
 
 __all__ = ["SourceError", "FrameSource", "VideoSource", "ImageFolderSource", "FrameListSource", "open_source",
-           "IMAGE_SUFFIXES", "read_scenario_meta"]
+           "IMAGE_SUFFIXES", "read_scenario_meta", "scenario_camera_tilt"]
 
 IMAGE_SUFFIXES: tuple[str, ...] = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 _URL = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*://")
@@ -281,6 +281,25 @@ def read_scenario_meta(folder: Union[str, Path]) -> dict:
     if not isinstance(meta, dict):
         raise SourceError(f"{path} is not a scenario description")
     return meta
+
+
+def scenario_camera_tilt(meta: dict) -> tuple[float, float, float]:
+    """``(pitch, roll, fov_deg)`` of a simulated scenario's camera from its ``scenario.json`` (``meta``): the
+    gimbal's fixed tilt (rad; the convention of :mod:`harborwatch.sim.camera`, camera-to-world
+    ``Rz(yaw) Rx(pitch) Ry(roll)``) and the horizontal field of view, as a drone's telemetry gives them.  The
+    pose's per-frame jitter (a tenth of a degree) is not in it, as it is not in a gimbal's set angles.
+    ``SourceError`` when the description has no such camera."""
+    try:
+        cam = meta["camera"]
+        pitch, roll = (float(v) for v in cam["path"]["pose0"][4:6])
+        fov = float(cam["fov_deg"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SourceError(f"the scenario description gives no camera tilt (camera.path.pose0, camera.fov_deg): "
+                          f"{type(exc).__name__} {exc}") from None
+    if not all(np.isfinite([pitch, roll, fov])) or not 0.0 < fov < 180.0:
+        raise SourceError(f"the scenario's camera tilt is not finite or its field of view not in (0, 180): "
+                          f"pitch {pitch}, roll {roll}, fov {fov}")
+    return pitch, roll, fov
 
 
 def _scenario_source(folder: Path, fps: Optional[float]) -> VideoSource:

@@ -418,7 +418,8 @@ def test_cmc_settings_give_the_scenario_tilt_or_leave_the_estimate(tmp_path):
 def test_telemetry_tilt_steadies_the_flying_drone_s_compensation(tmp_path):
     """moving-uav, 90 frames (3 s) at seed 0: the tilt is not yet estimated this early, so given as telemetry
     the compensation follows the water plane better.  Measured: the grid's median drift 3.16 px estimated,
-    1.99 px with the telemetry (worst frame 6.18 / 4.07 px); asserted: at least 20 % lower, and recorded."""
+    1.99 px with the telemetry (worst frame 6.18 / 4.07 px; with OpenCV's optimised paths off 3.00 / 2.06 px,
+    worst 5.60 / 4.06 px); asserted: at least 20 % lower, a lower worst frame, and recorded."""
     import harborwatch as hw
     from harborwatch.sim import build_scenario
 

@@ -174,7 +174,8 @@ def _camera_tilt(text: str) -> Any:
             raise ValueError
         vals = [float(v) for v in parts]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected estimate, scenario or PITCH,ROLL in degrees, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected estimate, scenario or PITCH,ROLL in degrees, got {text!r}"
+                                         ) from None
     if not all(abs(v) <= MAX_CAMERA_TILT_DEG for v in vals):      # also refuses NaN
         raise argparse.ArgumentTypeError(f"pitch and roll must be finite and within +-{MAX_CAMERA_TILT_DEG:g} "
                                          f"degrees, got {text!r}")
@@ -333,8 +334,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             from .track.appearance import AppearanceEncoder
 
             enc = AppearanceEncoder()
-        pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, cmc=cmc_params, **tracker_params), gsd=gsd,
-                        ttc_method=method, appearance=enc)
+        pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, cmc=cmc_params, **tracker_params),
+                        gsd=gsd, ttc_method=method, appearance=enc)
         print(f"detector: {label}")
         hud = {"detector": hud_label, "TTC method": method}
         info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score,

@@ -277,15 +277,20 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
 CMC_TILTS: tuple[str, ...] = ("estimate", "telemetry")
 
 
+def check_cmc_tilt(cmc_tilt: Any) -> str:
+    """``cmc_tilt`` when it is one of :data:`CMC_TILTS`, else ``ValueError``."""
+    if cmc_tilt not in CMC_TILTS:
+        raise ValueError(f"cmc_tilt must be one of {', '.join(CMC_TILTS)}, got {cmc_tilt!r}")
+    return cmc_tilt
+
+
 def cmc_settings(meta: dict, cmc_tilt: str, params: dict) -> dict[str, Any]:
     """Puts the camera-motion compensation's tilt into the tracker ``params`` (``cmc``, a
     :class:`~harborwatch.track.motion.CMCParams`) for ``cmc_tilt`` (:data:`CMC_TILTS`): ``"estimate"`` leaves
     the default (the tilt fitted on the way), ``"telemetry"`` gives the scenario's gimbal tilt and field of view
     (``meta``: its ``scenario.json``).  Returns what to record: ``cmc_tilt`` and, with telemetry,
     ``cmc_tilt_deg`` (pitch, roll).  ``ValueError`` for another mode."""
-    if cmc_tilt not in CMC_TILTS:
-        raise ValueError(f"cmc_tilt must be one of {', '.join(CMC_TILTS)}, got {cmc_tilt!r}")
-    if cmc_tilt == "estimate":
+    if check_cmc_tilt(cmc_tilt) == "estimate":
         return {"cmc_tilt": cmc_tilt}
     from harborwatch.io.sources import scenario_camera_tilt
     from harborwatch.track.motion import CMCParams
@@ -408,13 +413,13 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
     ``tiles``, ``fuse``, ``backend``, ``min_aspect``, ``merge_px``, ``flip``, ``refine``), recorded in ``settings.detector_options``.
     ``cmc_tilt``: the compensation's camera tilt, estimated or the scenario's telemetry (:func:`cmc_settings`),
-    recorded in ``settings.cmc_tilt``.  The report is rewritten after every preset (``settings.complete`` false until the last).  The model is
-    loaded before anything is simulated, so a bad model file fails at once (``ModelError``).
+    recorded in ``settings.cmc_tilt``.  The report is rewritten after every preset (``settings.complete`` false
+    until the last).  The model is loaded before anything is simulated, so a bad model file fails at once
+    (``ModelError``).
     """
     import harborwatch as hw
 
-    if cmc_tilt not in CMC_TILTS:
-        raise ValueError(f"cmc_tilt must be one of {', '.join(CMC_TILTS)}, got {cmc_tilt!r}")
+    check_cmc_tilt(cmc_tilt)
     min_score = resolve_min_score(detector, min_score)
     det_fn = load_detector(model, min_score, detector_options) if detector == "model" else None
     if det_fn is not None and min_score is None:

@@ -385,11 +385,10 @@ def replay_table1(run_dir: Path, scenarios: Path, out: Path, seed: int = 0,
     be undone: a run whose boxes carry one replays only with its own box calibration (``ValueError`` else).  Writes ``out/table1.json`` and ``table1.md`` like
     :func:`harborwatch.eval.table1.run_table1`.  ``cmc_tilt``: the camera-motion compensation's tilt, estimated
     or the scenario's telemetry (:func:`harborwatch.eval.table1.cmc_settings`), recorded in the settings."""
-    from harborwatch.eval.table1 import CMC_TILTS, score_presets, track_scenario, tracker_label, with_n_init
+    from harborwatch.eval.table1 import check_cmc_tilt, score_presets, track_scenario, tracker_label, with_n_init
     from harborwatch.io.sources import read_scenario_meta
 
-    if cmc_tilt not in CMC_TILTS:
-        raise ValueError(f"cmc_tilt must be one of {', '.join(CMC_TILTS)}, got {cmc_tilt!r}")
+    check_cmc_tilt(cmc_tilt)
     prior = json.loads((Path(run_dir) / "table1.json").read_text())["settings"]
     min_score = float(prior["min_score"]) if min_score is None else float(min_score)
     n_init = int(prior.get("tracker_params", {}).get("n_init", 3)) if n_init is None else int(n_init)

@@ -391,17 +391,13 @@ class Detector:
         path = Path(model) if model is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"detector model not found: {path}")
-        try:
-            import onnxruntime as ort
+        from .._onnx import cpu_session, first_line
 
-            opts = ort.SessionOptions()
-            opts.intra_op_num_threads = int(threads)
-            opts.inter_op_num_threads = 1
-            opts.log_severity_level = 3
+        try:
             model_bytes = path.read_bytes()
-            self.session = ort.InferenceSession(model_bytes, opts, providers=["CPUExecutionProvider"])
+            self.session = cpu_session(model_bytes, threads)
         except Exception as e:  # onnxruntime raises several types for damaged files
-            raise ModelError(f"detector model {path} could not be loaded: {str(e).splitlines()[0][:200]}") from None
+            raise ModelError(f"detector model {path} could not be loaded: {first_line(e)}") from None
         inp = self.session.get_inputs()
         out = self.session.get_outputs()
         shape = inp[0].shape if len(inp) == 1 else None

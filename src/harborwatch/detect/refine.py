@@ -158,7 +158,7 @@ class BoxRefiner:
 
     def __init__(self, model: Union[str, Path, None] = None, threads: int = 2, iters: int = ITERS,
                  max_length_px: float = MAX_LENGTH_PX, border_px: float = BORDER_PX) -> None:
-        import onnxruntime as ort
+        from .._onnx import cpu_session, first_line
 
         path = Path(model) if model is not None else DEFAULT_MODEL
         if isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or not 1 <= iters <= 5:
@@ -169,13 +169,10 @@ class BoxRefiner:
             data = path.read_bytes()
         except OSError as e:
             raise RefinerError(f"box refiner model {path} cannot be read: {e}") from None
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = int(threads)
-        opts.inter_op_num_threads = 1
         try:
-            self.session = ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
+            self.session = cpu_session(data, threads)
         except Exception as e:  # onnxruntime raises its own exception types for a damaged file
-            raise RefinerError(f"box refiner model {path} is not a readable ONNX model: {e}") from None
+            raise RefinerError(f"box refiner model {path} is not a readable ONNX model: {first_line(e)}") from None
         inp, out = self.session.get_inputs(), self.session.get_outputs()
         h, w = PATCH_SIZE
         if (len(inp) != 1 or len(out) != 1 or list(inp[0].shape[1:]) != [h, w, 3] or inp[0].type != "tensor(uint8)"

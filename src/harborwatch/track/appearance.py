@@ -96,23 +96,16 @@ class AppearanceEncoder:
     """
 
     def __init__(self, model_path: Optional[Union[str, Path]] = None, threads: int = 2, spin: bool = False) -> None:
-        import onnxruntime as ort
+        from harborwatch._onnx import cpu_session, first_line
 
         path = Path(model_path) if model_path is not None else DEFAULT_MODEL
         if not path.is_file():
             raise ModelError(f"appearance model not found: {path} (train one with "
                              f"python -m harborwatch.track.appearance_train --out {path})")
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = max(1, int(threads))
-        opts.inter_op_num_threads = 1
-        opts.log_severity_level = 3
-        if not spin:  # idle worker threads sleep instead of spinning: they share the cores with the other stages
-            opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        try:
-            self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+        try:  # spin False: idle worker threads sleep, they share the cores with the other stages
+            self.session = cpu_session(path, max(1, int(threads)), spin=spin)
         except Exception as exc:  # onnxruntime raises its own exception types for damaged files
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ModelError(f"appearance model {path} cannot be loaded: {first[:200]}") from None
+            raise ModelError(f"appearance model {path} cannot be loaded: {first_line(exc)}") from None
         inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
         if len(inputs) != 1 or len(inputs[0].shape) != 4 or inputs[0].type != "tensor(uint8)":
             raise ModelError(f"appearance model {path} must take one (N, H, W, 3) uint8 input")

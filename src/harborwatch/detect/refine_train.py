@@ -263,10 +263,11 @@ def px_errors(pred: np.ndarray, target: np.ndarray, sizes: np.ndarray) -> list[t
     """Per offset (mean abs error, mean abs perturbation) in px (along, across, length, beam) and degrees
     (angle), for targets of boxes moved from truth boxes of ``sizes`` (N, 2) (length, beam): the moved box's
     length is ``L / exp(target)``, which sets its patch's spans."""
-    from .refine import ACROSS_GROW, ACROSS_PAD, ALONG_GROW, ALONG_PAD
+    from .refine import patch_spans
 
-    moved = sizes / np.exp(target[:, 2:4])
-    spans = np.column_stack([ALONG_GROW * moved[:, 0] + ALONG_PAD, ACROSS_GROW * moved[:, 1] + ACROSS_PAD])
+    moved = np.zeros((len(sizes), 5))
+    moved[:, 2:4] = sizes / np.exp(target[:, 2:4])
+    spans = np.column_stack(patch_spans(moved))
     out = []
     for j in range(2):
         out.append((float((np.abs(pred[:, j] - target[:, j]) * spans[:, j]).mean()),

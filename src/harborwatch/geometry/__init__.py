@@ -37,11 +37,11 @@ from .polygon import (
 )
 
 __all__ = [
-    "box_patch_transforms",
     "CORNER_NAMES",
     "SIDE_NAMES",
     "box_axes",
     "box_corners",
+    "box_patch_transforms",
     "boxes_from_corners",
     "boxes_from_cv_rects",
     "boxes_to_cv_rects",

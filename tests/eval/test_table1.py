@@ -432,3 +432,39 @@ def test_telemetry_tilt_steadies_the_flying_drone_s_compensation(tmp_path):
     assert tel["cmc"]["median_px"] < 0.8 * est["cmc"]["median_px"]
     assert tel["cmc"]["max_px"] < est["cmc"]["max_px"]
     json.dumps(tel)                                        # the run info stays JSON (no CMCParams in it)
+
+
+def _one_ship(seed: int, seconds: float):
+    """Truth rows (truth/objects.csv columns) of moving-uav's vessel 4 (a 566 px ship at constant velocity
+    under the flying drone's tilted camera at seed 1), every 5th frame, from the simulator's own geometry."""
+    from harborwatch.sim import build_scenario
+    from harborwatch.sim.truth import box_velocities, projected_boxes, projected_outlines, water_velocities_at
+
+    sc = build_scenario("moving-uav", seed=seed)
+    i = list(sc.world.ids).index(4)
+    rows, body = [], []
+    for k in range(0, int(seconds * sc.fps), 5):
+        t = k / sc.fps
+        outl = projected_outlines(sc.world, sc.camera, t)
+        b = projected_boxes(sc.world, sc.camera, t)[i]
+        v = box_velocities(sc.world, sc.camera, t, outlines=outl)[i]
+        rows.append((k, t, 4, "large", *b, *v, 1.0))
+        body.append(water_velocities_at(sc.world, sc.camera, t, [4], b[None, :2])[0])
+    truth = pd.DataFrame(rows, columns=["frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx",
+                                        "vy", "visibility"])
+    return truth, np.array(body)
+
+
+def test_velocity_reference_is_the_vessel_s_own_motion():
+    truth, body = _one_ship(seed=1, seconds=12.0)
+    mapping = pd.DataFrame({"frame": truth.frame, "track_id": 1, "truth_id": 4, "iou": 1.0, "required": True})
+    perfect = truth[["frame", "time", "cx", "cy", "length", "beam", "angle"]].assign(id=1, **{"class": "large"})
+    perfect["vx"], perfect["vy"] = body[:, 0], body[:, 1]
+    v = table1.velocity_errors(perfect, truth, mapping, "moving-uav", 1)
+    assert v["cv_n"] == int((truth.time >= 1.0).sum())        # the first second is left out (track age)
+    assert v["cv_median_speed_error_pct"] < 1e-6 and v["cv_median_heading_error_deg"] < 1e-6
+    # against the box centre's derivative the same perfect tracker is off: the box centre slides on the hull
+    box = table1.velocity_errors(perfect, truth, mapping, "moving-uav", 1, reference="box")
+    assert box["cv_median_speed_error_pct"] > 2.0
+    with pytest.raises(ValueError, match="reference"):
+        table1.velocity_errors(perfect, truth, mapping, "moving-uav", 1, reference="centre")

@@ -13,8 +13,9 @@ frames) follows them, and :func:`harborwatch.eval.mot.mot_metrics` scores the tr
 (rotated IoU >= 0.5; vessels less than half visible neither required nor penalised).  Detections under
 ``--min-score`` (0.5 by default) are dropped first, as the paper filters low-confidence detections.
 
-Also: speed and heading errors of the tracks against the truth's water-relative velocities
-(:func:`velocity_errors`, tracks at least 1 s old), and the camera-motion compensation against the
+Also: speed and heading errors of the tracks against the vessels' own water-relative velocities
+(:func:`velocity_errors`, tracks at least 1 s old; also against the truth box centres' derivative, the former
+reference), and the camera-motion compensation against the
 scenario's exact water-plane homography (:func:`cmc_summary`: how far the tracker's stabilised frame moves
 the water, px, and the fake water velocity that implies, px/s; ``run.cmc`` in the JSON).  Writes ``DIR/table1.json`` and ``DIR/table1.md`` and, per preset, ``DIR/<preset>/scenario/`` (the simulated
 scenario), ``DIR/<preset>/tracks.csv`` and ``DIR/<preset>/detections.csv`` (what the tracker was fed);
@@ -219,8 +220,16 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         occluders = scenario.world.occluders
         if noise_seed is None:
             noise_seed = seed * 1000 + (PRESETS.index(preset) if preset in PRESETS else 99)
+        from harborwatch.sim.truth import projected_outlines
+
+        index = {int(i): k for k, i in enumerate(scenario.world.ids)}
+
+        def outlines(frame: int, t: float, rows: pd.DataFrame) -> list:  # the mask hulls a segmenter would give
+            o = projected_outlines(scenario.world, scenario.camera, t)
+            return [o[index[int(i)]] if int(i) in index else None for i in rows["id"]]
+
         dets = detections_from_truth(truth, seed=noise_seed, model=NoiseModel(), occluders=occluders,
-                                     image_size=(int(meta["width"]), int(meta["height"])), frames=frames)
+                                     image_size=(int(meta["width"]), int(meta["height"])), frames=frames, outlines=outlines)
         images = _video_frames(video) if cmc else iter(lambda: None, 0)
     params = {"min_score": min_score, "camera_motion": cmc, **detector_tracker_params(det_fn),
               **(tracker_params or {})}
@@ -330,14 +339,23 @@ def cmc_summary(drift: np.ndarray, fps: float) -> dict[str, float]:
 
 
 def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataFrame, preset: str, seed: int,
-                    min_age_s: float = 1.0, min_speed: float = 5.0) -> dict[str, Any]:
+                    min_age_s: float = 1.0, min_speed: float = 5.0, reference: str = "body") -> dict[str, Any]:
     """Speed and heading errors of matched tracks against the truth, relative to the water.
 
-    The truth's ``vx, vy`` is the image velocity of the box centre, the drone's motion included; the tracker
-    reports velocities relative to the (stabilised) scene.  So the camera-induced image velocity at each
-    truth centre, from the scenario's camera (``project(unproject(c, t), t +- 5 ms)``), is taken off the
-    truth first.  Pairs from the MOT mapping (required truth, IoU >= 0.5), tracks at least ``min_age_s`` old,
-    truth at least ``min_speed`` px/s relative to the water.
+    ``reference`` says what the truth velocity is:
+
+    * ``"body"`` (default): the water-relative image velocity of the vessel's body point under the truth box's
+      centre (:func:`harborwatch.sim.truth.water_velocities_at`: the camera's local map times the vessel's
+      own velocity and turn), what the vessel does;
+    * ``"box"`` (the former reference): the truth's ``vx, vy`` (the time derivative of the box centre, the
+      drone's motion included) less the camera-induced image velocity at that centre
+      (``project(unproject(c, t), t +- 5 ms)``).  Under a tilted camera the box centre is no fixed body
+      point (the middle of a ship's image is not the image of its middle), so this one carries the
+      perspective's sway: on moving-uav at seed 1, ±8 % on a constant-velocity 560 px ship, and an
+      exactly compensated, noiseless tracker scored 2.6 % against it.
+
+    Both are the same on a nadir camera.  Pairs from the MOT mapping (required truth, IoU >= 0.5), tracks at
+    least ``min_age_s`` old, truth at least ``min_speed`` px/s relative to the water.
 
     Returns medians and 90th percentiles (percent, degrees) and counts over all such pairs, and the same with a
     ``cv_`` prefix over the constant-velocity vessels only (the scenario's :class:`~harborwatch.sim.world.Motion`
@@ -345,7 +363,10 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
     ``cv_median_speed_error_pct``, ...
     """
     from harborwatch.sim import build_scenario
+    from harborwatch.sim.truth import water_velocities_at
 
+    if reference not in ("body", "box"):
+        raise ValueError(f"velocity reference must be 'body' or 'box', got {reference!r}")
     scenario = build_scenario(preset, seed=seed)
     cam = scenario.camera
     constant = {int(v.id): v.motion.accel == 0.0 and v.motion.turn_rate == 0.0 for v in scenario.world.vessels}
@@ -361,16 +382,23 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
         return empty
     tv = tr.loc[keys_t, ["time", "vx", "vy"]].to_numpy(float)
     g = gt.loc[keys_g, ["time", "cx", "cy", "vx", "vy"]].to_numpy(float)
-    dt = 0.005
-    v_cam = np.empty((len(g), 2))
-    for i, (t, cx, cy) in enumerate(g[:, :3]):
-        w = cam.unproject(np.array([[cx, cy]]), t)
-        v_cam[i] = (cam.project(w, t + dt)[0] - cam.project(w, t - dt)[0]) / (2 * dt)
-    v_true = g[:, 3:5] - v_cam
+    truth_ids = m["truth_id"].to_numpy()
+    v_true = np.empty((len(g), 2))
+    if reference == "body":
+        times = g[:, 0]
+        for t in np.unique(times):
+            rows = np.flatnonzero(times == t)
+            v_true[rows] = water_velocities_at(scenario.world, cam, float(t), truth_ids[rows], g[rows, 1:3])
+    else:
+        dt = 0.005
+        for i, (t, cx, cy) in enumerate(g[:, :3]):
+            w = cam.unproject(np.array([[cx, cy]]), t)
+            v_true[i] = g[i, 3:5] - (cam.project(w, t + dt)[0] - cam.project(w, t - dt)[0]) / (2 * dt)
     age = tv[:, 0] - born.loc[m["track_id"].to_numpy()].to_numpy(float)
     sp_true = np.hypot(v_true[:, 0], v_true[:, 1])
-    ok = (age >= min_age_s) & (sp_true >= min_speed) & np.isfinite(tv[:, 1:]).all(axis=1)
-    is_cv = np.array([constant.get(int(i), False) for i in m["truth_id"]], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        ok = (age >= min_age_s) & (sp_true >= min_speed) & np.isfinite(tv[:, 1:]).all(axis=1)
+    is_cv = np.array([constant.get(int(i), False) for i in truth_ids], dtype=bool)
     speed_err = np.abs(np.hypot(tv[:, 1], tv[:, 2]) / np.maximum(sp_true, 1e-12) - 1.0)
     dh = np.arctan2(tv[:, 2], tv[:, 1]) - np.arctan2(v_true[:, 1], v_true[:, 0])
     head_err = np.degrees(np.abs((dh + np.pi) % (2 * np.pi) - np.pi))
@@ -497,14 +525,16 @@ def score_presets(out: Path, presets: Sequence[str], seed: int, settings: dict,
 def score_preset(out: Path, preset: str, seed: int, tracks: pd.DataFrame, truth: pd.DataFrame,
                  info: dict) -> tuple[Any, dict]:
     """Writes ``out/<preset>/tracks.csv`` and scores it: ``(MotResult, the preset's report entry)`` (the
-    public MOT summary, ``run`` = ``info``, ``velocity`` = :func:`velocity_errors`)."""
+    public MOT summary, ``run`` = ``info``, ``velocity`` = :func:`velocity_errors` against the vessels' own
+    motion, ``velocity_box_centre`` the same against the box centres' time derivative, the former reference)."""
     from harborwatch.eval.mot import mot_metrics, public_summary
 
     (out / preset).mkdir(parents=True, exist_ok=True)
     tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
     res = mot_metrics(tracks, truth, name=preset, frames=range(info["frames"]))
     return res, {**public_summary(res.summary), "run": info,
-                 "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed)}
+                 "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed),
+                 "velocity_box_centre": velocity_errors(tracks, truth, res.mapping, preset, seed, reference="box")}
 
 
 def write_report(out: Path, per: dict, results: list, settings: dict) -> dict:
@@ -535,15 +565,22 @@ def markdown(report: dict) -> str:
                      + f" | {p.get('mota', 'n/a')} | {p.get('motp', 'n/a')} |")
     lines.append("")
     lines.append("| scenario | velocity pairs | median speed error % | median heading error deg | p90 speed % | "
-                 "p90 heading deg | constant-velocity pairs | CV median speed % | CV median heading deg |")
-    lines.append("|---|---|---|---|---|---|---|---|---|")
+                 "p90 heading deg | constant-velocity pairs | CV median speed % | CV median heading deg | "
+                 "CV against the box centres' derivative, % / deg |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
     for name, s in report["presets"].items():
         v = s.get("velocity", {})
+        b = s.get("velocity_box_centre", {})
         f = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
         lines.append(f"| {name} | {v.get('n', 0)} | {f(v.get('median_speed_error_pct'))} | "
                      f"{f(v.get('median_heading_error_deg'))} | {f(v.get('p90_speed_error_pct'))} | "
                      f"{f(v.get('p90_heading_error_deg'))} | {v.get('cv_n', 0)} | "
-                     f"{f(v.get('cv_median_speed_error_pct'))} | {f(v.get('cv_median_heading_error_deg'))} |")
+                     f"{f(v.get('cv_median_speed_error_pct'))} | {f(v.get('cv_median_heading_error_deg'))} | "
+                     f"{f(b.get('cv_median_speed_error_pct'))} / {f(b.get('cv_median_heading_error_deg'))} |")
+    lines.append("")
+    lines.append("Velocity relative to the water against the vessels' own motion (the body point under each truth "
+                 "box centre); the last column against the former reference, the truth box centres' time "
+                 "derivative, which under a tilted camera slides on the hull.")
     cmc_rows = [(name, s["run"]["cmc"]) for name, s in report["presets"].items() if s.get("run", {}).get("cmc")]
     if cmc_rows:
         lines.append("")

@@ -35,7 +35,7 @@ from .render.labels import fill_label
 from .world import Motion, VesselSpec, World, body_to_world
 
 __all__ = ["Contact", "first_contact", "pair_contacts", "ttc_table", "projected_outlines", "projected_boxes",
-           "box_velocities", "outline_boxes", "full_pixel_counts", "visible_boxes", "CONTACT_TOLERANCE_M",
+           "box_velocities", "water_velocities_at", "outline_boxes", "full_pixel_counts", "visible_boxes", "CONTACT_TOLERANCE_M",
            "VELOCITY_DT"]
 
 #: Polygon distance (m) below which two outlines count as touching.
@@ -200,6 +200,53 @@ def box_velocities(world: World, camera: Camera, t: float, dt: float = VELOCITY_
         out[i] = (_centre_along_edge(plus[i], k) - _centre_along_edge(minus[i], k)) / (2 * dt)
     return out
 
+
+
+def water_velocities_at(world: World, camera: Camera, t: float, ids, px) -> np.ndarray:
+    """(M, 2) px/s: the image velocity, relative to the water, of the body point of vessel ``ids[i]`` that lies
+    under the image point ``px[i]`` at ``t`` s (``ids`` (M,), ``px`` (M, 2) px).
+
+    The camera's local linear map at that water point times the point's water velocity, ``v + w x r`` (the
+    vessel's velocity, its turn rate ``w`` and ``r`` from its reference point): what a tracker of the vessel
+    itself, in a frame fixed to the water, would see there.  It differs from the truth's ``vx, vy`` (the time
+    derivative of the box centre, :func:`box_velocities`) less the camera's own image velocity in that,
+    under a tilted camera, the box centre is not a fixed body point: the middle of a ship's image is not the
+    image of its middle, and which body point it is moves with the camera's sway and the vessel's place in
+    the frame (on the flying drone's scene, ±8 % on a 560 px ship at constant velocity).  An unknown id or a
+    point beyond the horizon gives NaN.
+
+    >>> from .camera import Camera
+    >>> from .world import Motion, VesselSpec, World
+    >>> cam = Camera.nadir(640, 480, (0.0, 0.0), gsd=0.1)
+    >>> box = np.array([[-10.0, -3.0], [10.0, -3.0], [10.0, 3.0], [-10.0, 3.0]])
+    >>> w = World([VesselSpec(7, "tug", "tug", 20.0, 6.0, box, (0, 0, 255), 0, Motion(0.0, 0.0, 0.0, speed0=2.0))])
+    >>> bow = cam.project(np.array([[10.0, 0.0]]), 0.0)          # 2 m/s east at 0.1 m/px: 20 px/s
+    >>> water_velocities_at(w, cam, 0.0, [7, 8], np.vstack([bow, bow])).round(6).tolist()
+    [[20.0, 0.0], [nan, nan]]
+    """
+    ids = np.asarray(ids).reshape(-1)
+    px = np.asarray(px, dtype=np.float64).reshape(-1, 2)
+    out = np.full((len(ids), 2), np.nan)
+    index = {int(v.id): i for i, v in enumerate(world.vessels)}
+    if not len(ids):
+        return out
+    h = camera.homography(t)
+    w = camera.unproject(px, t)                                    # (M, 2) water points, m
+    poses, vel = world.poses(t), world.velocities(t)
+    turn = np.array([float(v.motion.angular_velocity(t)) for v in world.vessels])
+    rows = np.array([index.get(int(i), -1) for i in ids])
+    ok = (rows >= 0) & np.isfinite(w).all(axis=1)
+    r = w[ok] - poses[rows[ok], :2]
+    vw = vel[rows[ok]] + turn[rows[ok], None] * np.stack([-r[:, 1], r[:, 0]], axis=1)
+    q = w[ok] @ h[:2, :2].T + h[:2, 2]
+    den = w[ok] @ h[2, :2] + h[2, 2]                               # d(project)/d(water point): the Jacobian
+    img = q / den[:, None]
+    J = (h[None, :2, :2] - img[:, :, None] * h[None, 2:3, :2]) / den[:, None, None]
+    good = den > 1e-9
+    res = np.einsum("mij,mj->mi", J, vw)
+    res[~good] = np.nan
+    out[ok] = res
+    return out
 
 #: Largest canvas (px) rasterised for a full-outline pixel count; beyond it the polygon area is used.
 _MAX_CANVAS_PX = 6_000_000

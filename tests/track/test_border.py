@@ -273,7 +273,8 @@ def test_image_boxes_keep_the_state_reading_under_a_stretch():
     means = np.zeros((1, 10))
     means[0, :5] = [100.0, 100.0, 40.0, 34.0, 0.0]
     stretch = np.diag([1.0, 1.3, 1.0])                        # reference -> image: y stretched
-    box = trk._image_boxes(means, stretch)[0]
+    trk.means, trk.shapes = means, [None]
+    box = trk._image_boxes(np.arange(1), stretch)[0]
     assert box[2] == pytest.approx(40.0) and box[3] == pytest.approx(34.0 * 1.3)
     assert abs(kf.wrap_angle(np.array([box[4]]))[0]) < 1e-9
     plain = hw.track.transform_boxes(means[:, :5], stretch)[0]

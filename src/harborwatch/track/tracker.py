@@ -84,19 +84,41 @@ from typing import Any
 
 import numpy as np
 
-from harborwatch.geometry import normalize_boxes, rotated_nms
+from harborwatch.geometry import box_corners, normalize_boxes, rotated_nms
 from harborwatch.types import CLASSES, Detections, Tracks
 
 from . import border
 from . import kalman as kf
 from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching,
                      overlap_candidates)
-from .motion import CameraMotion, CMCParams, jacobian, states_in_image, transform_boxes
+from .motion import (CameraMotion, CMCParams, jacobian, outline_shifts, pad_outlines, states_in_image,
+                     transform_box_outlines, transform_boxes)
 
 _HALF_PI = np.pi / 2
 #: The border's last stage (``Tracker._associate_inside``) takes tracks missed at most this many updates.
 INSIDE_MAX_MISSES = 2
 
+
+
+def _to_box_units(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Points ``(M, K, 2)`` px in the axes of ``boxes`` ``(M, 5)``, as fractions of each one's length and beam."""
+    c, s_ = np.cos(boxes[:, 4])[:, None], np.sin(boxes[:, 4])[:, None]
+    d = points - boxes[:, None, :2]
+    return np.stack([(d[..., 0] * c + d[..., 1] * s_) / np.maximum(boxes[:, 2:3], 1e-9),
+                     (-d[..., 0] * s_ + d[..., 1] * c) / np.maximum(boxes[:, 3:4], 1e-9)], axis=-1)
+
+
+def _from_box_units(units: np.ndarray, angles0: np.ndarray, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`_to_box_units`: points ``(M, K, 2)`` in box units, taken at ``angles0`` ``(M,)``,
+    placed on ``boxes`` ``(M, 5)``, turned by π where a box's angle reads the other way round (boxes are
+    π-periodic).  Also returns ``(M,)`` bool: False where a box's long side turned against its shape's (a
+    nearly square box whose length and beam swapped), whose points are then not to be used."""
+    d = (boxes[:, 4] - angles0 + np.pi) % (2 * np.pi) - np.pi            # in [-π, π)
+    ok = ~((np.abs(d) > np.pi / 4) & (np.abs(d) < 3 * np.pi / 4))
+    a = boxes[:, 4] + np.where(np.abs(d) >= 3 * np.pi / 4, np.pi, 0.0)
+    c, s_ = np.cos(a)[:, None], np.sin(a)[:, None]
+    u, v = units[..., 0] * boxes[:, 2:3], units[..., 1] * boxes[:, 3:4]
+    return np.stack([boxes[:, 0:1] + u * c - v * s_, boxes[:, 1:2] + u * s_ + v * c], axis=-1), ok
 
 @dataclass(frozen=True)
 class TrackerParams:
@@ -134,6 +156,10 @@ class TrackerParams:
                                        # left the view; kept for max_age_s all the same, to take up a return)
     report_tentative: bool = False
     camera_motion: bool = True         # compensate camera motion when an image is given
+    outline_centres: bool = True       # boxes go into the stabilised frame with their centres from their outlines
+                                       # (mask hulls, else box corners) mapped point by point, exact under the
+                                       # camera's perspective (motion.transform_boxes_with_outlines); False: the
+                                       # centre mapped as a point
     static_speed: float = 3.0          # px/s: tracks slower than this count as static scene for CMC
     heading_min_speed: float = 2.0     # px/s
     heading_sigmas: float = 3.0
@@ -236,6 +262,9 @@ class Tracker:
         self.q_scale = np.ones(n)
         self.galleries: list[deque] = []
         self.hulls: list = []
+        self.shapes: list = []             # per track: its last mask hull in the reference frame, in box units
+                                           # (:func:`_to_box_units`), or None
+        self._det_shapes: list = []        # the same for this frame's detections
 
     def _keep(self, keep: np.ndarray) -> None:
         idx = np.flatnonzero(keep)
@@ -244,6 +273,7 @@ class Tracker:
             setattr(self, name, getattr(self, name)[idx])
         self.galleries = [self.galleries[i] for i in idx]
         self.hulls = [self.hulls[i] for i in idx]
+        self.shapes = [self.shapes[i] for i in idx]
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -308,6 +338,70 @@ class Tracker:
             self.warnings["camera_motion_failed"] += 1
         self._ref_from_cur = np.linalg.inv(A)
         self._compensated = bool(ok) or self.frame_count == 0
+
+    def _boxes_in_reference(self, det: Detections) -> np.ndarray:
+        """The detections' boxes in the stabilised reference frame, ``(M, 5)``.
+
+        With ``outline_centres``, each box's centre comes from its outline mapped point by point (its mask
+        hull, or, without one, its own corners): under a tilted camera the middle of a ship's image is not
+        the image of its middle, and mapping the box centre as a point let the measured body point slide with
+        the perspective (on moving-uav at seed 1, with the exact camera motion and noiseless boxes, the
+        constant-velocity ships' speed error against their own motion was 6.1 %; 0.44 % with the hulls, 0.61 %
+        with the corners).  Each mapped hull is also kept in its box's units (``_det_shapes``), for the way
+        back (:meth:`_states_to_image`)."""
+        self._det_shapes = [None] * len(det)
+        if not len(det):
+            return np.zeros((0, 5))
+        H = self._ref_from_cur
+        boxes = transform_boxes(det.boxes, H)
+        if not self.params.outline_centres or np.array_equal(H, np.eye(3)):
+            return boxes
+        hulls = det.hulls if det.hulls is not None else [None] * len(det)
+        pts, rows = pad_outlines(hulls)                        # the usable hulls
+        corners = np.ones(len(det), bool)
+        corners[rows] = False
+        corners &= np.isfinite(det.boxes).all(axis=1)
+        if len(rows):
+            shift, mapped = outline_shifts(pts, H)
+            boxes[rows, :2] += shift
+            units = _to_box_units(mapped, boxes[rows])
+            sizes = [len(hulls[r]) for r in rows.tolist()]
+            for j, (r, k) in enumerate(zip(rows.tolist(), sizes)):
+                if np.isfinite(units[j]).all():
+                    self._det_shapes[r] = (units[j, :k], float(boxes[r, 4]))
+        if corners.any():
+            shift, _ = outline_shifts(box_corners(det.boxes[corners]), H)
+            boxes[corners, :2] += shift
+        return boxes
+
+    def _states_to_image(self, rows: np.ndarray, cur_from_ref: np.ndarray) -> np.ndarray:
+        """The boxes ``(len(rows), 5)`` of tracks ``rows`` in the current image: with ``outline_centres`` each
+        centre from the track's last mask hull (kept in box units, placed on the state's box) mapped point by
+        point, else from the box's corners, the inverse of :meth:`_boxes_in_reference`."""
+        rows = np.asarray(rows, dtype=np.int64)
+        means = self.means[rows, :5]
+        boxes = transform_boxes(means, cur_from_ref)
+        if not self.params.outline_centres or not len(rows):
+            return boxes
+        shapes = [self.shapes[r] for r in rows.tolist()]
+        k = max([4] + [len(sh[0]) for sh in shapes if sh is not None])
+        corners = box_corners(means)
+        pts = np.concatenate([corners, np.repeat(corners[:, -1:], k - 4, axis=1)], axis=1)   # (N, k, 2)
+        have = np.array([sh is not None for sh in shapes])
+        if have.any():
+            units = np.empty((int(have.sum()), k, 2))
+            for j, sh in enumerate(sh for sh in shapes if sh is not None):
+                units[j, :len(sh[0])] = sh[0]
+                units[j, len(sh[0]):] = sh[0][-1]
+            angles0 = np.array([sh[1] for sh in shapes if sh is not None])
+            placed, ok = _from_box_units(units, angles0, means[have])
+            idx = np.flatnonzero(have)[ok]
+            pts[idx] = placed[ok]
+        good = np.isfinite(pts).all(axis=(1, 2))
+        if good.any():
+            shift, _ = outline_shifts(pts[good], cur_from_ref)
+            boxes[good, :2] += shift
+        return boxes
 
     # ---------------------------------------------------------------- association
     def _associate(self, det: Detections, boxes_ref: np.ndarray, cut: np.ndarray
@@ -398,7 +492,7 @@ class Tracker:
         dt = self._advance_clock(time_s)
         self._compensated = False
         self._compensate(image_bgr, det)
-        boxes_ref = transform_boxes(det.boxes, self._ref_from_cur) if len(det) else np.zeros((0, 5))
+        boxes_ref = self._boxes_in_reference(det)
 
         if len(self) and dt > 0:
             kp = p.kalman if self._compensated else replace(
@@ -503,15 +597,22 @@ class Tracker:
         if not self._cut.any() or len(self) == 0:
             return
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
-        parts, clipped = border.visible_part(self._image_boxes(self.means, cur_from_ref), size)
+        parts, clipped = border.visible_part(self._image_boxes(np.arange(len(self)), cur_from_ref), size)
         if clipped.any():
             self._visible, self._clipped = self.means.copy(), clipped
-            self._visible[clipped, :5] = transform_boxes(parts[clipped], self._ref_from_cur)
+            self._visible[clipped, :5] = self._map_boxes(parts[clipped], self._ref_from_cur)
 
-    def _image_boxes(self, means: np.ndarray, cur_from_ref: np.ndarray) -> np.ndarray:
-        """The states' boxes in the current image, in the states' own reading: column 2 is the state's length
-        even where the camera transform made it the shorter side (:func:`.motion.transform_boxes` would swap)."""
-        boxes = transform_boxes(means[:, :5], cur_from_ref)
+    def _map_boxes(self, boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """Boxes through ``H`` as the detections go into the reference frame (``outline_centres``: the box of
+        the mapped rectangle, :func:`.motion.transform_box_outlines`)."""
+        return transform_box_outlines(boxes, H) if self.params.outline_centres else transform_boxes(boxes, H)
+
+    def _image_boxes(self, rows: np.ndarray, cur_from_ref: np.ndarray) -> np.ndarray:
+        """The boxes of tracks ``rows`` in the current image, in the states' own reading: column 2 is the state's
+        length even where the camera transform made it the shorter side (:func:`.motion.transform_boxes` would
+        swap)."""
+        means = self.means[rows]
+        boxes = self._states_to_image(rows, cur_from_ref)
         e = np.einsum("nij,nj->ni", jacobian(cur_from_ref, means[:, :2]),
                       np.stack([np.cos(means[:, 4]), np.sin(means[:, 4])], axis=1))
         turned = np.abs(kf.wrap_angle(np.arctan2(e[:, 1], e[:, 0]) - boxes[:, 4])) > np.pi / 4
@@ -541,7 +642,7 @@ class Tracker:
         p = self.params
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
         rows = ti[sel]
-        pred = self._image_boxes(self.means[rows], cur_from_ref)               # whole hulls, state's reading
+        pred = self._image_boxes(rows, cur_from_ref)                           # whole hulls, state's reading
         seen = kf.align(pred, det.boxes[di[sel]], kf.measurement_std(pred, p.kalman))
         _, S = kf.project(self.means[rows], self.covs[rows], p.kalman)
         turned = np.abs(seen[:, 4] - pred[:, 4]) > 3.0 * np.sqrt(S[:, 4, 4])
@@ -556,7 +657,7 @@ class Tracker:
         if not filled.any():
             return z, None, None
         z = z.copy()
-        z[sel] = transform_boxes(done, self._ref_from_cur)
+        z[sel] = self._map_boxes(done, self._ref_from_cur)
         std_scale = np.ones((len(di), kf.NDIM))
         std_scale[sel, 2:4] = np.where(filled, kf.UNMEASURED, 1.0)
         std_scale[sel, 4] = np.where(turned, kf.UNMEASURED, 1.0)
@@ -613,6 +714,7 @@ class Tracker:
                 self.hits[a] += 1
                 self.high_hits[a] += self.last_score[b] >= self.params.min_score
             self.hulls[a] = self.hulls[b]
+            self.shapes[a] = self.shapes[b]
             out[b] = True
         self.warnings["merged"] += int(out.sum())
         return out
@@ -627,6 +729,7 @@ class Tracker:
         if det.hulls is not None:
             for t, d in zip(tracks.tolist(), rows.tolist()):
                 self.hulls[t] = det.hulls[d]
+                self.shapes[t] = self._det_shapes[d] if d < len(self._det_shapes) else None
 
     def _spawn(self, det: Detections, boxes_ref: np.ndarray, rows: np.ndarray) -> None:
         if len(rows) == 0:
@@ -652,6 +755,7 @@ class Tracker:
         first = len(self.galleries)
         self.galleries.extend(deque(maxlen=max(p.gallery_budget, 1)) for _ in range(n))
         self.hulls.extend([None] * n)
+        self.shapes.extend([None] * n)
         self._add_appearance(np.arange(first, first + n), det, np.asarray(rows))
 
     def _moving_boxes(self, det: Detections) -> np.ndarray:
@@ -670,16 +774,18 @@ class Tracker:
         return det.boxes[~on_static]
 
     # ---------------------------------------------------------------- output
-    def _state_in_image(self, means: np.ndarray, covs: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Boxes (N, 5) in current image px, velocities (N, 2) px/s, their covariances (N, 2, 2), the
-        covariances of ``(cx, cy, vx, vy)`` (N, 4, 4), both mapped by the camera transform's local linear
+    def _state_in_image(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Tracks ``idx``: boxes (N, 5) in current image px, velocities (N, 2) px/s, their covariances (N, 2, 2),
+        the covariances of ``(cx, cy, vx, vy)`` (N, 4, 4), both mapped by the camera transform's local linear
         map at each centre, and the std of the boxes' length, beam (px) and angle (rad) (N, 3)."""
+        means, covs = self.means[idx], self.covs[idx]
         if np.array_equal(self._ref_from_cur, np.eye(3)):      # no camera motion known: ref = image
             return (means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(),
                     covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY],
                     kf.box_stds(covs))
-        return states_in_image(means, covs, np.linalg.inv(self._ref_from_cur))
+        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        _, vel, cv, sc, shape = states_in_image(means, covs, cur_from_ref, outlines=None)
+        return self._states_to_image(idx, cur_from_ref), vel, cv, sc, shape
 
     def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:
         p = self.params
@@ -699,7 +805,7 @@ class Tracker:
             show |= ~self.confirmed
         idx = np.flatnonzero(show)
         if len(idx):
-            boxes, vel, cv, sc, shape = self._state_in_image(self.means[idx], self.covs[idx])
+            boxes, vel, cv, sc, shape = self._state_in_image(idx)
             lost = self.misses[idx] > 0
             if not p.report_out_of_view and self._size is not None and lost.any():   # coasting beyond the image
                 keep = ~lost

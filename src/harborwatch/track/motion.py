@@ -61,7 +61,9 @@ homography refit on the similarity's inliers).  Steps:
 Measured (seed 0 scenarios saved by ``table1``, 600 frames; the tracker with
 ``KalmanParams(accel_px=0.1, accel_rel=0.001)``; median over matched constant-velocity vessels >= 1 s old of
 the speed / heading error relative to the water; "CMC" the median over frames of the mean drift of a 9 x 6
-grid of the first image against the exact water-plane homography, as ``table1.cmc_summary``):
+grid of the first image against the exact water-plane homography, as ``table1.cmc_summary``; the velocity
+errors here are against the truth box centres' derivative, ``table1.velocity_errors``' reference before
+2026-12-24, night, and from the tracker of their day, which mapped box centres as points):
 
 ==========  ======================  ======================  ======================  ======================
 preset      similarity (former)     tilted (47dd6a1)        tilted (default)        tilt given (telemetry)

@@ -61,32 +61,34 @@ def test_outline_centre_identity_similarity_and_bad_outlines():
         transform_boxes_with_outlines(box, outlines[:2], P)
 
 
+def _finite_difference_water_velocity(sc, vessel, r: np.ndarray, t: float, dt: float = 1e-4):
+    """The image velocity of the body point ``r`` (m, body frame) of ``vessel`` less the camera's image velocity
+    of the water point under it, by central differences; and that point's image position."""
+
+    def at(tt):
+        x, y, h = (float(q) for q in vessel.motion.pose(tt))
+        return np.array([[x, y]]) + r[None] @ np.array([[np.cos(h), np.sin(h)], [-np.sin(h), np.cos(h)]])
+
+    w = at(t)
+    img_v = (sc.camera.project(at(t + dt), t + dt) - sc.camera.project(at(t - dt), t - dt))[0] / (2 * dt)
+    cam_v = (sc.camera.project(w, t + dt) - sc.camera.project(w, t - dt))[0] / (2 * dt)
+    return img_v - cam_v, sc.camera.project(w, t)
+
+
 def test_body_velocity_differs_from_the_box_centre_derivative_under_tilt():
     sc = _tilted()
     v = next(x for x in sc.world.vessels if x.id == 4)                       # a 566 px ship at constant velocity
     idx = list(sc.world.ids).index(4)
-    t = np.arange(0.0, 12.0, 0.25)
     vel = []
-    for ti in t:
-        o = projected_outlines(sc.world, sc.camera, ti)[idx]
-        c = min_area_box(o)[None, :2]
+    for ti in np.arange(0.0, 12.0, 0.25):
+        c = min_area_box(projected_outlines(sc.world, sc.camera, ti)[idx])[None, :2]
         vel.append(water_velocities_at(sc.world, sc.camera, ti, [4], c)[0])
     speed = np.hypot(*np.array(vel).T)
     # the body's image speed changes only with the slow zoom and tilt sway
     assert np.abs(np.diff(speed)).max() < 0.02 * speed.mean()
     # a finite difference of a fixed body point's image position agrees with it
-    ti, dt = 5.0, 1e-4
-    body = np.array([[0.0, 0.0]])
-
-    def at(tt):
-        x, y, h = (float(q) for q in v.motion.pose(tt))
-        return np.array([[x, y]]) + body @ np.array([[np.cos(h), np.sin(h)], [-np.sin(h), np.cos(h)]])
-
-    w = at(ti)
-    img_v = (sc.camera.project(at(ti + dt), ti + dt) - sc.camera.project(at(ti - dt), ti - dt))[0] / (2 * dt)
-    cam_v = (sc.camera.project(w, ti + dt) - sc.camera.project(w, ti - dt))[0] / (2 * dt)
-    got = water_velocities_at(sc.world, sc.camera, ti, [4], sc.camera.project(w, ti))[0]
-    np.testing.assert_allclose(got, img_v - cam_v, rtol=1e-5)
+    want, px = _finite_difference_water_velocity(sc, v, np.zeros(2), 5.0)
+    np.testing.assert_allclose(water_velocities_at(sc.world, sc.camera, 5.0, [4], px)[0], want, rtol=1e-5)
 
 
 def test_water_velocity_of_a_turning_vessel_includes_the_turn():
@@ -94,18 +96,9 @@ def test_water_velocity_of_a_turning_vessel_includes_the_turn():
     turning = [x for x in sc.world.vessels if x.motion.turn_rate != 0.0 and x.motion.speed0 > 0]
     assert turning
     v = turning[0]
-    ti, dt = 3.0, 1e-4
-    r = np.array([[8.0, 1.5]])                                               # a point off the reference point, body frame
-
-    def at(tt):
-        x, y, h = (float(q) for q in v.motion.pose(tt))
-        return np.array([[x, y]]) + r @ np.array([[np.cos(h), np.sin(h)], [-np.sin(h), np.cos(h)]])
-
-    w = at(ti)
-    img_v = (sc.camera.project(at(ti + dt), ti + dt) - sc.camera.project(at(ti - dt), ti - dt))[0] / (2 * dt)
-    cam_v = (sc.camera.project(w, ti + dt) - sc.camera.project(w, ti - dt))[0] / (2 * dt)
-    got = water_velocities_at(sc.world, sc.camera, ti, [v.id], sc.camera.project(w, ti))[0]
-    np.testing.assert_allclose(got, img_v - cam_v, rtol=1e-5, atol=1e-6)
+    want, px = _finite_difference_water_velocity(sc, v, np.array([8.0, 1.5]), 3.0)   # a point off the reference
+    np.testing.assert_allclose(water_velocities_at(sc.world, sc.camera, 3.0, [v.id], px)[0], want, rtol=1e-5,
+                               atol=1e-6)
 
 
 class _ExactMotion:

@@ -102,3 +102,42 @@ def test_nan_embeddings_do_not_poison_gallery():
                                      embeddings=emb), k * 0.1)
     assert o.ids.tolist() == [1]
     assert all(np.all(np.isfinite(g)) for g in trk.galleries[0])
+
+
+class _TiltedDrift:
+    """Camera motion for the tracker: a drifting camera seen in perspective (current <- first image)."""
+
+    def __init__(self):
+        self.k = 0
+
+    def step(self, image, boxes=None):
+        self.k += 1
+        return np.array([[1.0, 0.0, 0.5 * self.k], [0.0, 1.0, -0.3 * self.k], [2e-5, 1e-5, 1.0]]), True
+
+
+def _degenerate_hull_run(outline_centres: bool):
+    trk = Tracker(border_px=None, outline_centres=outline_centres)
+    trk._cmc = _TiltedDrift()
+    image = np.zeros((720, 1280, 3), np.uint8)
+    hulls = [np.array([[80.0, 150.0], [100.0, 150.0], [120.0, 150.0]]),        # collinear
+             np.array([[300.0, 200.0]] * 4),                                   # one point
+             np.array([[500.0, 300.0], [np.nan, 310.0], [520.0, 320.0]]),      # NaN
+             np.array([[700.0, 400.0], [740.0, 400.0]]),                       # too short
+             None]
+    for k in range(30):
+        boxes = np.array([[100.0 + k, 150.0, 40.0, 8.0, 0.0], [300.0, 200.0, 20.0, 6.0, 0.3],
+                          [510.0 - k, 310.0, 30.0, 10.0, 1.0], [720.0, 400.0 + k, 40.0, 12.0, 0.0],
+                          [900.0, 600.0, 60.0, 15.0, -0.5]])
+        d = hw.Detections(boxes=boxes, scores=np.full(5, 0.9), classes=np.zeros(5, int), hulls=hulls)
+        o = trk.update(d, k / 10.0, image_bgr=image)
+    return o
+
+
+def test_degenerate_hulls_under_a_moving_perspective_camera():
+    """Hulls that are a line, one repeated point, NaN, too short or missing: boxes still go into the
+    stabilised frame (the corners stand in, or nothing moves) and the tracks stay finite and where they
+    are without the outlines."""
+    o, plain = _degenerate_hull_run(True), _degenerate_hull_run(False)
+    assert len(o) == len(plain) == 5
+    assert np.isfinite(o.boxes).all() and np.isfinite(o.velocities).all()
+    np.testing.assert_allclose(o.boxes[:, :2], plain.boxes[:, :2], atol=2.0)

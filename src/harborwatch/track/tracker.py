@@ -102,7 +102,6 @@ _HALF_PI = np.pi / 2
 INSIDE_MAX_MISSES = 2
 
 
-
 def _to_box_units(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Points ``(M, K, 2)`` px in the axes of ``boxes`` ``(M, 5)``, as fractions of each one's length and beam."""
     c, s_ = np.cos(boxes[:, 4])[:, None], np.sin(boxes[:, 4])[:, None]
@@ -122,6 +121,7 @@ def _from_box_units(units: np.ndarray, angles0: np.ndarray, boxes: np.ndarray) -
     c, s_ = np.cos(a)[:, None], np.sin(a)[:, None]
     u, v = units[..., 0] * boxes[:, 2:3], units[..., 1] * boxes[:, 3:4]
     return np.stack([boxes[:, 0:1] + u * c - v * s_, boxes[:, 1:2] + u * s_ + v * c], axis=-1), ok
+
 
 @dataclass(frozen=True)
 class TrackerParams:
@@ -348,10 +348,11 @@ class Tracker:
         With ``outline_centres``, each box's centre comes from its outline mapped point by point (its mask
         hull, or, without one, its own corners): under a tilted camera the middle of a ship's image is not
         the image of its middle, and mapping the box centre as a point let the measured body point slide with
-        the perspective (on moving-uav at seed 1, with the exact camera motion and noiseless boxes, the
-        constant-velocity ships' speed error against their own motion was 6.1 %; 0.44 % with the hulls, 0.61 %
-        with the corners).  Each mapped hull is also kept in its box's units (``_det_shapes``), for the way
-        back (:meth:`_states_to_image`)."""
+        the perspective (a 566 px ship on moving-uav at seed 1, exact camera motion, noiseless boxes: speed
+        error against its own motion 9.2 %; 0.58 % with the hulls, 1.27 % with the corners;
+        ``tests/track/test_perspective.py``).  Each mapped hull is also kept in its box's units
+        (``_det_shapes``), for the way back (:meth:`_states_to_image`).  A shift that is not finite (a point
+        mapped to infinity) is not applied."""
         self._det_shapes = [None] * len(det)
         if not len(det):
             return np.zeros((0, 5))
@@ -366,7 +367,7 @@ class Tracker:
         corners &= np.isfinite(det.boxes).all(axis=1)
         if len(rows):
             shift, mapped = outline_shifts(pts, H)
-            boxes[rows, :2] += shift
+            boxes[rows, :2] += np.where(np.isfinite(shift), shift, 0.0)
             units = _to_box_units(mapped, boxes[rows])
             sizes = [len(hulls[r]) for r in rows.tolist()]
             for j, (r, k) in enumerate(zip(rows.tolist(), sizes)):
@@ -374,7 +375,7 @@ class Tracker:
                     self._det_shapes[r] = (units[j, :k], float(boxes[r, 4]))
         if corners.any():
             shift, _ = outline_shifts(box_corners(det.boxes[corners]), H)
-            boxes[corners, :2] += shift
+            boxes[corners, :2] += np.where(np.isfinite(shift), shift, 0.0)
         return boxes
 
     def _states_to_image(self, rows: np.ndarray, cur_from_ref: np.ndarray) -> np.ndarray:
@@ -403,7 +404,7 @@ class Tracker:
         good = np.isfinite(pts).all(axis=(1, 2))
         if good.any():
             shift, _ = outline_shifts(pts[good], cur_from_ref)
-            boxes[good, :2] += shift
+            boxes[good, :2] += np.where(np.isfinite(shift), shift, 0.0)
         return boxes
 
     # ---------------------------------------------------------------- association

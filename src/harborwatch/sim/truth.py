@@ -31,12 +31,13 @@ import numpy as np
 import shapely
 
 from .camera import Camera
+from ..geometry.homography import jacobian
 from .render.labels import fill_label
 from .world import Motion, VesselSpec, World, body_to_world
 
 __all__ = ["Contact", "first_contact", "pair_contacts", "ttc_table", "projected_outlines", "projected_boxes",
-           "box_velocities", "water_velocities_at", "outline_boxes", "full_pixel_counts", "visible_boxes", "CONTACT_TOLERANCE_M",
-           "VELOCITY_DT"]
+           "box_velocities", "water_velocities_at", "outline_boxes", "full_pixel_counts", "visible_boxes",
+           "CONTACT_TOLERANCE_M", "VELOCITY_DT"]
 
 #: Polygon distance (m) below which two outlines count as touching.
 CONTACT_TOLERANCE_M = 1e-10
@@ -201,7 +202,6 @@ def box_velocities(world: World, camera: Camera, t: float, dt: float = VELOCITY_
     return out
 
 
-
 def water_velocities_at(world: World, camera: Camera, t: float, ids, px) -> np.ndarray:
     """(M, 2) px/s: the image velocity, relative to the water, of the body point of vessel ``ids[i]`` that lies
     under the image point ``px[i]`` at ``t`` s (``ids`` (M,), ``px`` (M, 2) px).
@@ -236,17 +236,12 @@ def water_velocities_at(world: World, camera: Camera, t: float, ids, px) -> np.n
     turn = np.array([float(v.motion.angular_velocity(t)) for v in world.vessels])
     rows = np.array([index.get(int(i), -1) for i in ids])
     ok = (rows >= 0) & np.isfinite(w).all(axis=1)
+    ok[ok] &= w[ok] @ h[2, :2] + h[2, 2] > 1e-9                    # in front of the camera
     r = w[ok] - poses[rows[ok], :2]
     vw = vel[rows[ok]] + turn[rows[ok], None] * np.stack([-r[:, 1], r[:, 0]], axis=1)
-    q = w[ok] @ h[:2, :2].T + h[:2, 2]
-    den = w[ok] @ h[2, :2] + h[2, 2]                               # d(project)/d(water point): the Jacobian
-    img = q / den[:, None]
-    J = (h[None, :2, :2] - img[:, :, None] * h[None, 2:3, :2]) / den[:, None, None]
-    good = den > 1e-9
-    res = np.einsum("mij,mj->mi", J, vw)
-    res[~good] = np.nan
-    out[ok] = res
+    out[ok] = np.einsum("mij,mj->mi", jacobian(h, w[ok]), vw)
     return out
+
 
 #: Largest canvas (px) rasterised for a full-outline pixel count; beyond it the polygon area is used.
 _MAX_CANVAS_PX = 6_000_000

@@ -135,6 +135,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from harborwatch.geometry.homography import apply, as_3x3, jacobian
+
 from .kalman import wrap_angle
 
 
@@ -203,34 +205,6 @@ class CMCParams:
 
 
 _EYE = np.eye(3)
-
-
-def as_3x3(A: np.ndarray) -> np.ndarray:
-    """A 2 x 3 affine matrix as a 3 x 3 homogeneous one (3 x 3 returned as a float copy)."""
-    A = np.asarray(A, dtype=np.float64)
-    if A.shape == (3, 3):
-        return A.copy()
-    out = np.eye(3)
-    out[:2] = A
-    return out
-
-
-def apply(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Points ``(N, 2)`` through the homography (or affine) ``H`` (3 x 3 or 2 x 3)."""
-    H = as_3x3(H)
-    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
-    q = pts @ H[:2, :2].T + H[:2, 2]
-    w = pts @ H[2, :2] + H[2, 2]
-    return q / w[:, None]
-
-
-def jacobian(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Local linear maps ``(N, 2, 2)`` of the homography ``H`` at points ``(N, 2)`` (d out / d in)."""
-    H = as_3x3(H)
-    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
-    w = pts @ H[2, :2] + H[2, 2]                                  # (N,)
-    q = apply(H, pts)                                             # (N, 2)
-    return (H[None, :2, :2] - q[:, :, None] * H[None, 2:3, :2]) / w[:, None, None]
 
 
 def linear_part(A: np.ndarray, at: np.ndarray | None = None) -> np.ndarray:

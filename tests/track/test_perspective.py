@@ -141,3 +141,18 @@ def test_tracker_measures_the_ship_not_the_perspective():
     assert plain > 3.0                      # the centre mapped as a point: the body point slides with the sway
     assert hulls < 1.0
     assert corners < 0.5 * plain
+
+
+def test_outline_shift_is_small_on_a_tie():
+    """A triangle has three minimum-area rectangles of equal area; the shift takes the mapped outline's on the
+    same edge, so it stays at the perspective's size and vanishes with it.  Each outline boxed on its own
+    minimum, the mapped triangle picked another rectangle for most of these directions: 105-147 px off."""
+    tri = np.array([[0.0, 0.0], [500.0, 100.0], [200.0, 600.0]])
+    box = min_area_box(tri)[None]
+    for gx, gy in [(2e-5, -1e-5), (-2e-5, 1e-5), (1e-5, 2e-5), (-1e-5, -2e-5), (2e-5, 0.0), (-2e-5, 0.0)]:
+        shifts = []
+        for f in (1.0, 0.01):
+            P = np.array([[1.0, 0.0, 3.0], [0.0, 1.0, -2.0], [f * gx, f * gy, 1.0]])
+            shifts.append(transform_boxes_with_outlines(box, [tri], P)[0, :2] - transform_boxes(box, P)[0, :2])
+        assert np.hypot(*shifts[0]) < 3.0                                    # the perspective's size
+        np.testing.assert_allclose(shifts[1] * 100, shifts[0], rtol=0.05)   # and it scales with it

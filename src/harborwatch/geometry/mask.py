@@ -17,7 +17,7 @@ import shapely
 from .boxes import normalize_boxes
 from .polygon import polygon_signed_area
 
-__all__ = ["box_from_mask", "box_from_points", "convex_hull", "min_area_box", "box_at_angle"]
+__all__ = ["box_from_mask", "box_from_points", "convex_hull", "min_area_box", "min_area_centres", "box_at_angle"]
 
 
 
@@ -86,6 +86,38 @@ def min_area_box(hull) -> np.ndarray:
     angle = np.arctan2(u[k, 1], u[k, 0])
     return normalize_boxes([centre[0], centre[1], wu[k], wv[k], angle])[0]
 
+
+
+def min_area_centres(points: np.ndarray, edges: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Batched rotating calipers: for convex polygons ``(M, K, 2)`` (each padded to K by repeating a vertex),
+    the centre ``(M, 2)`` of each one's minimum-area enclosing rectangle and the index ``(M,)`` of the edge
+    (vertex k to k+1) that rectangle lies on.  ``edges`` given: the rectangle on that edge of each polygon
+    instead, so that a polygon and its image under a homography (same vertex order) are boxed on
+    corresponding edges, whatever the ties (a triangle has three rectangles of equal area).
+
+    :func:`min_area_box` does one polygon at a time and breaks near-ties towards the first edge; the area
+    found here is the same, and the edge too away from ties.
+
+    >>> sq = np.array([[[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]]])
+    >>> c, k = min_area_centres(sq); c.tolist()
+    [[2.0, 1.0]]
+    """
+    ref = points.mean(axis=1, keepdims=True)
+    q = points - ref                                                       # (M, K, 2)
+    e = np.roll(q, -1, axis=1) - q
+    lens = np.hypot(e[..., 0], e[..., 1])                                  # (M, K)
+    u = e / np.maximum(lens, 1e-300)[..., None]
+    v = np.stack([-u[..., 1], u[..., 0]], axis=-1)
+    pu = q @ u.transpose(0, 2, 1)                                          # (M, K points, K edges)
+    pv = q @ v.transpose(0, 2, 1)
+    lo_u, hi_u, lo_v, hi_v = pu.min(axis=1), pu.max(axis=1), pv.min(axis=1), pv.max(axis=1)
+    m = np.arange(len(points))
+    if edges is None:
+        real = lens > 1e-12 * (1.0 + np.abs(q).max(axis=(1, 2)))[:, None]
+        edges = np.argmin(np.where(real, (hi_u - lo_u) * (hi_v - lo_v), np.inf), axis=1)
+    k = np.asarray(edges, dtype=np.int64)
+    mu, mv = 0.5 * (lo_u[m, k] + hi_u[m, k]), 0.5 * (lo_v[m, k] + hi_v[m, k])
+    return ref[:, 0] + mu[:, None] * u[m, k] + mv[:, None] * v[m, k], k
 
 def box_at_angle(hull, angle: float) -> np.ndarray:
     """Smallest box (5,) at a fixed angle (rad) that encloses a polygon (K, 2): the hull's extents.

@@ -135,6 +135,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from harborwatch.geometry import box_corners, min_area_centres
 from harborwatch.geometry.homography import apply, as_3x3, jacobian
 
 from .kalman import wrap_angle
@@ -243,26 +244,6 @@ def transform_boxes(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
 
 
 
-def _min_area_centres(points: np.ndarray) -> np.ndarray:
-    """``(M, 2)``: the centre of each convex polygon's minimum-area enclosing rectangle, for polygons
-    ``(M, K, 2)`` (padded by repeating a vertex), by rotating calipers over all of them at once (the rectangle
-    has a side on a polygon edge: every edge direction is tried)."""
-    ref = points.mean(axis=1, keepdims=True)
-    q = points - ref                                                       # (M, K, 2)
-    e = np.roll(q, -1, axis=1) - q
-    lens = np.hypot(e[..., 0], e[..., 1])                                  # (M, K)
-    u = e / np.maximum(lens, 1e-300)[..., None]
-    v = np.stack([-u[..., 1], u[..., 0]], axis=-1)
-    pu = q @ u.transpose(0, 2, 1)                                          # (M, K points, K edges)
-    pv = q @ v.transpose(0, 2, 1)
-    lo_u, hi_u, lo_v, hi_v = pu.min(axis=1), pu.max(axis=1), pv.min(axis=1), pv.max(axis=1)
-    area = np.where(lens > 1e-9 * (1.0 + np.abs(q).max(axis=(1, 2)))[:, None], (hi_u - lo_u) * (hi_v - lo_v), np.inf)
-    k = np.argmin(area, axis=1)
-    m = np.arange(len(points))
-    mu, mv = 0.5 * (lo_u[m, k] + hi_u[m, k]), 0.5 * (lo_v[m, k] + hi_v[m, k])
-    return ref[:, 0] + mu[:, None] * u[m, k] + mv[:, None] * v[m, k]
-
-
 def transform_boxes_with_outlines(boxes: np.ndarray, outlines, H: np.ndarray) -> np.ndarray:
     """Oriented boxes ``(N, 5)`` through ``H`` like :func:`transform_boxes`, each centre corrected by its
     outline (``outlines``: N polygons ``(K_i, 2)`` px, the detector's mask hulls, or None entries).
@@ -278,11 +259,12 @@ def transform_boxes_with_outlines(boxes: np.ndarray, outlines, H: np.ndarray) ->
 
     >>> sq = np.array([[-2.0, -1.0], [2.0, -1.0], [2.0, 1.0], [-2.0, 1.0]])
     >>> H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.02, 0.0, 1.0]])   # perspective along x
-    >>> # x = -2 goes to -2 / 0.96 = -2.0833, x = 2 to 2 / 1.04 = 1.9231: the mapped square's middle is -0.0801
+    >>> # x = -2 goes to -2 / 0.96 = -2.0833, x = 2 to 2 / 1.04 = 1.9231: the mapped trapezoid's box, on the
+    >>> # image of the square's first edge (slightly turned), is centred near their middle, -0.0801
     >>> float(transform_boxes(np.array([[0.0, 0.0, 4.0, 2.0, 0.0]]), H)[0, 0])   # the centre's image
     0.0
     >>> float(transform_boxes_with_outlines(np.array([[0.0, 0.0, 4.0, 2.0, 0.0]]), [sq], H)[0, 0].round(4))
-    -0.0801
+    -0.0817
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
     out = transform_boxes(boxes, H)
@@ -321,35 +303,31 @@ def pad_outlines(outlines) -> tuple[np.ndarray, np.ndarray]:
 
 def outline_shifts(points: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For padded outlines ``(M, K, 2)`` (:func:`pad_outlines`): the shift ``(M, 2)`` from the mapped centre of
-    each one's minimum-area rectangle to the centre of its mapped version's (zero for a similarity ``H``), and
-    the mapped outlines ``(M, K, 2)``."""
+    each one's minimum-area rectangle to the centre of its mapped version's rectangle on the same edge (zero
+    for a similarity ``H``; the same edge, so that a tie between rectangles cannot make it jump), and the
+    mapped outlines ``(M, K, 2)``."""
     mapped = apply(H, points.reshape(-1, 2)).reshape(points.shape)
-    centres = _min_area_centres(np.concatenate([points, mapped]))
-    return centres[len(points):] - apply(H, centres[:len(points)]), mapped
+    centres, edges = min_area_centres(points)
+    return min_area_centres(mapped, edges)[0] - apply(H, centres), mapped
 
 
 def transform_box_outlines(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     """Oriented boxes ``(N, 5)`` through ``H`` with each centre from its own four corners mapped
     (:func:`transform_boxes_with_outlines` with the corners as the outlines): the box of the mapped rectangle,
     not the mapped centre."""
-    from harborwatch.geometry import box_corners
-
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
     if len(boxes) == 0 or np.array_equal(as_3x3(H), _EYE):
         return transform_boxes(boxes, H)
     return transform_boxes_with_outlines(boxes, list(box_corners(boxes)), H)
 
-def states_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray, outlines="corners"
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+
+def state_motion_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Kalman states (:mod:`.kalman`: means ``(N, 10)``, covariances ``(N, 10, 10)``, in a reference frame)
-    seen through ``H`` (image <- reference): boxes ``(N, 5)``, centre velocities
-    ``(N, 2)``, their covariances ``(N, 2, 2)``, the covariances of ``(cx, cy, vx, vy)`` ``(N, 4, 4)``, the
-    velocities and covariances mapped by ``H``'s local linear map at each centre, and the std of the boxes'
-    length, beam and angle ``(N, 3)`` (px, px, rad; the sizes' scaled by the local map's scale,
-    ``sqrt|det J|``).  The boxes: ``outlines`` ``"corners"`` (default) through :func:`transform_box_outlines`
-    (the box of the mapped rectangle, the way back of a box that went into the frame by its outline), a list
-    of N outlines in the reference frame (None entries: the corners) through
-    :func:`transform_boxes_with_outlines`, or None through :func:`transform_boxes` (the centre as a point)."""
+    seen through ``H`` (image <- reference), all but the boxes: centre velocities ``(N, 2)``, their covariances
+    ``(N, 2, 2)``, the covariances of ``(cx, cy, vx, vy)`` ``(N, 4, 4)`` (velocities and covariances mapped by
+    ``H``'s local linear map at each centre), and the std of the boxes' length, beam and angle ``(N, 3)`` (px,
+    px, rad; the sizes' scaled by the local map's scale, ``sqrt|det J|``)."""
     from .kalman import CENTRE_VELOCITY, box_stds
 
     sc = covs[:, CENTRE_VELOCITY[:, None], CENTRE_VELOCITY]
@@ -359,19 +337,17 @@ def states_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray, outlines
     sc = T @ sc @ T.transpose(0, 2, 1)
     shape = box_stds(covs)
     shape[:, :2] *= np.sqrt(np.abs(np.linalg.det(J)))[:, None]
-    if outlines is None:
-        boxes = transform_boxes(means[:, :5], H)
-    elif isinstance(outlines, str):
-        if outlines != "corners":
-            raise ValueError(f"outlines must be 'corners', None or a list, got {outlines!r}")
-        boxes = transform_box_outlines(means[:, :5], H)
-    else:
-        from harborwatch.geometry import box_corners
+    return np.einsum("nij,nj->ni", J, means[:, 5:7]), sc[:, 2:, 2:].copy(), sc, shape
 
-        corners = box_corners(means[:, :5])
-        boxes = transform_boxes_with_outlines(means[:, :5], [c if o is None else o for o, c in zip(outlines, corners)], H)
-    return (boxes, np.einsum("nij,nj->ni", J, means[:, 5:7]), sc[:, 2:, 2:].copy(),
-            sc, shape)
+
+def states_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray, outline_centres: bool = True
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The states' boxes ``(N, 5)`` seen through ``H`` (image <- reference), then what
+    :func:`state_motion_in_image` gives.  The boxes go through :func:`transform_box_outlines` (the box of the
+    mapped rectangle, the way back of a box that went into the frame by its outline) with
+    ``outline_centres``, else through :func:`transform_boxes` (the centre mapped as a point)."""
+    boxes = transform_box_outlines(means[:, :5], H) if outline_centres else transform_boxes(means[:, :5], H)
+    return (boxes, *state_motion_in_image(means, covs, H))
 
 
 def tilt_rectifier(width: int, height: int, fov_deg: float, pitch: float, roll: float) -> np.ndarray:
@@ -1081,6 +1057,8 @@ class CameraMotion:
         return cur_from_first, ok, refused
 
 
-__all__ = ["CMCParams", "CameraMotion", "as_3x3", "apply", "fit_tilt", "jacobian", "linear_part", "prefilter",
-           "similarity_lsq", "similarity_wls", "states_in_image", "transform_box_outlines", "transform_boxes_with_outlines", "pad_outlines", "outline_shifts", "structure_tensors", "thin_bright_mask",
-           "tilt_rectifier", "transform_boxes", "wide_blur"]
+__all__ = ["CameraMotion", "CMCParams", "apply", "as_3x3", "fit_tilt", "jacobian", "linear_part",
+           "outline_shifts", "pad_outlines", "prefilter", "similarity_lsq", "similarity_wls",
+           "state_motion_in_image", "states_in_image", "structure_tensors", "thin_bright_mask",
+           "tilt_rectifier", "transform_box_outlines", "transform_boxes", "transform_boxes_with_outlines",
+           "wide_blur"]

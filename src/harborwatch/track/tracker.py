@@ -94,7 +94,7 @@ from . import border
 from . import kalman as kf
 from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching,
                      overlap_candidates)
-from .motion import (CameraMotion, CMCParams, jacobian, outline_shifts, pad_outlines, states_in_image,
+from .motion import (CameraMotion, CMCParams, jacobian, outline_shifts, pad_outlines, state_motion_in_image,
                      transform_box_outlines, transform_boxes)
 
 _HALF_PI = np.pi / 2
@@ -788,8 +788,7 @@ class Tracker:
                     covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY],
                     kf.box_stds(covs))
         cur_from_ref = np.linalg.inv(self._ref_from_cur)
-        _, vel, cv, sc, shape = states_in_image(means, covs, cur_from_ref, outlines=None)
-        return self._states_to_image(idx, cur_from_ref), vel, cv, sc, shape
+        return (self._states_to_image(idx, cur_from_ref), *state_motion_in_image(means, covs, cur_from_ref))
 
     def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:
         p = self.params

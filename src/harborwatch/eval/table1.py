@@ -338,11 +338,14 @@ def cmc_summary(drift: np.ndarray, fps: float) -> dict[str, float]:
     return out
 
 
+VELOCITY_REFERENCES: tuple[str, ...] = ("body", "box")
+
+
 def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataFrame, preset: str, seed: int,
                     min_age_s: float = 1.0, min_speed: float = 5.0, reference: str = "body") -> dict[str, Any]:
     """Speed and heading errors of matched tracks against the truth, relative to the water.
 
-    ``reference`` says what the truth velocity is:
+    ``reference`` says what the truth velocity is (:data:`VELOCITY_REFERENCES`):
 
     * ``"body"`` (default): the water-relative image velocity of the vessel's body point under the truth box's
       centre (:func:`harborwatch.sim.truth.water_velocities_at`: the camera's local map times the vessel's
@@ -351,8 +354,8 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
       drone's motion included) less the camera-induced image velocity at that centre
       (``project(unproject(c, t), t +- 5 ms)``).  Under a tilted camera the box centre is no fixed body
       point (the middle of a ship's image is not the image of its middle), so this one carries the
-      perspective's sway: on moving-uav at seed 1, ±8 % on a constant-velocity 560 px ship, and an
-      exactly compensated, noiseless tracker scored 2.6 % against it.
+      perspective's sway: on moving-uav at seed 1, ±8 % on a constant-velocity 566 px ship, against which a
+      perfect tracker of the ship scores 9.0 % (``tests/eval/test_table1.py``).
 
     Both are the same on a nadir camera.  Pairs from the MOT mapping (required truth, IoU >= 0.5), tracks at
     least ``min_age_s`` old, truth at least ``min_speed`` px/s relative to the water.
@@ -362,45 +365,64 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
     has no acceleration and no turn; issue 4's target is stated for these): ``cv_n``,
     ``cv_median_speed_error_pct``, ...
     """
+    return velocity_errors_by_reference(tracks, truth, mapping, preset, seed, min_age_s, min_speed,
+                                        (reference,))[reference]
+
+
+def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataFrame, preset: str,
+                                 seed: int, min_age_s: float = 1.0, min_speed: float = 5.0,
+                                 references: tuple[str, ...] = VELOCITY_REFERENCES) -> dict[str, dict[str, Any]]:
+    """:func:`velocity_errors` against each of ``references``, ``{reference: errors}``, from one pass over the
+    matched pairs (the scenario is built and the pairs looked up once)."""
     from harborwatch.sim import build_scenario
     from harborwatch.sim.truth import water_velocities_at
 
-    if reference not in ("body", "box"):
-        raise ValueError(f"velocity reference must be 'body' or 'box', got {reference!r}")
-    scenario = build_scenario(preset, seed=seed)
-    cam = scenario.camera
-    constant = {int(v.id): v.motion.accel == 0.0 and v.motion.turn_rate == 0.0 for v in scenario.world.vessels}
+    for reference in references:
+        if reference not in VELOCITY_REFERENCES:
+            raise ValueError(f"velocity reference must be 'body' or 'box', got {reference!r}")
     empty = {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None,
              "cv_n": 0, "cv_median_speed_error_pct": None, "cv_median_heading_error_deg": None}
     m = mapping[mapping["required"].to_numpy(bool)]
+    if not len(m):
+        return {reference: dict(empty) for reference in references}
+    scenario = build_scenario(preset, seed=seed)
+    cam = scenario.camera
+    constant = {int(v.id): v.motion.accel == 0.0 and v.motion.turn_rate == 0.0 for v in scenario.world.vessels}
     born = tracks.groupby("id")["time"].min()
-    tr = tracks.set_index(["frame", "id"])
-    gt = truth.set_index(["frame", "id"])
-    keys_t = list(zip(m["frame"], m["track_id"]))
-    keys_g = list(zip(m["frame"], m["truth_id"]))
-    if not keys_t:
-        return empty
-    tv = tr.loc[keys_t, ["time", "vx", "vy"]].to_numpy(float)
-    g = gt.loc[keys_g, ["time", "cx", "cy", "vx", "vy"]].to_numpy(float)
+    tv = tracks.set_index(["frame", "id"]).loc[list(zip(m["frame"], m["track_id"])), ["time", "vx", "vy"]]
+    tv = tv.to_numpy(float)
+    g = truth.set_index(["frame", "id"]).loc[list(zip(m["frame"], m["truth_id"])), ["time", "cx", "cy", "vx", "vy"]]
+    g = g.to_numpy(float)
     truth_ids = m["truth_id"].to_numpy()
-    v_true = np.empty((len(g), 2))
-    if reference == "body":
-        times = g[:, 0]
-        for t in np.unique(times):
-            rows = np.flatnonzero(times == t)
-            v_true[rows] = water_velocities_at(scenario.world, cam, float(t), truth_ids[rows], g[rows, 1:3])
-    else:
-        dt = 0.005
-        for i, (t, cx, cy) in enumerate(g[:, :3]):
-            w = cam.unproject(np.array([[cx, cy]]), t)
-            v_true[i] = g[i, 3:5] - (cam.project(w, t + dt)[0] - cam.project(w, t - dt)[0]) / (2 * dt)
     age = tv[:, 0] - born.loc[m["track_id"].to_numpy()].to_numpy(float)
+    is_cv = np.array([constant.get(int(i), False) for i in truth_ids], dtype=bool)
+    out = {}
+    for reference in references:
+        v_true = np.empty((len(g), 2))
+        if reference == "body":
+            times = g[:, 0]
+            for t in np.unique(times):
+                rows = np.flatnonzero(times == t)
+                v_true[rows] = water_velocities_at(scenario.world, cam, float(t), truth_ids[rows], g[rows, 1:3])
+        else:
+            dt = 0.005
+            for i, (t, cx, cy) in enumerate(g[:, :3]):
+                w = cam.unproject(np.array([[cx, cy]]), t)
+                v_true[i] = g[i, 3:5] - (cam.project(w, t + dt)[0] - cam.project(w, t - dt)[0]) / (2 * dt)
+        out[reference] = _velocity_summary(tv[:, 1:], v_true, age, is_cv, min_age_s, min_speed, empty)
+    return out
+
+
+def _velocity_summary(v: np.ndarray, v_true: np.ndarray, age: np.ndarray, is_cv: np.ndarray, min_age_s: float,
+                      min_speed: float, empty: dict) -> dict[str, Any]:
+    """Medians and 90th percentiles of the speed (%) and heading (deg) errors of ``v`` against ``v_true``
+    (both ``(P, 2)``), over the pairs at least ``min_age_s`` old and ``min_speed`` fast, and over the
+    constant-velocity ones (``is_cv``) with a ``cv_`` prefix."""
     sp_true = np.hypot(v_true[:, 0], v_true[:, 1])
     with np.errstate(invalid="ignore"):
-        ok = (age >= min_age_s) & (sp_true >= min_speed) & np.isfinite(tv[:, 1:]).all(axis=1)
-    is_cv = np.array([constant.get(int(i), False) for i in truth_ids], dtype=bool)
-    speed_err = np.abs(np.hypot(tv[:, 1], tv[:, 2]) / np.maximum(sp_true, 1e-12) - 1.0)
-    dh = np.arctan2(tv[:, 2], tv[:, 1]) - np.arctan2(v_true[:, 1], v_true[:, 0])
+        ok = (age >= min_age_s) & (sp_true >= min_speed) & np.isfinite(v).all(axis=1)
+    speed_err = np.abs(np.hypot(v[:, 0], v[:, 1]) / np.maximum(sp_true, 1e-12) - 1.0)
+    dh = np.arctan2(v[:, 1], v[:, 0]) - np.arctan2(v_true[:, 1], v_true[:, 0])
     head_err = np.degrees(np.abs((dh + np.pi) % (2 * np.pi) - np.pi))
     out = dict(empty)
     for prefix, sel in (("", ok), ("cv_", ok & is_cv)):
@@ -532,9 +554,8 @@ def score_preset(out: Path, preset: str, seed: int, tracks: pd.DataFrame, truth:
     (out / preset).mkdir(parents=True, exist_ok=True)
     tracks.to_csv(out / preset / "tracks.csv", index=False, float_format="%.6f")
     res = mot_metrics(tracks, truth, name=preset, frames=range(info["frames"]))
-    return res, {**public_summary(res.summary), "run": info,
-                 "velocity": velocity_errors(tracks, truth, res.mapping, preset, seed),
-                 "velocity_box_centre": velocity_errors(tracks, truth, res.mapping, preset, seed, reference="box")}
+    v = velocity_errors_by_reference(tracks, truth, res.mapping, preset, seed)
+    return res, {**public_summary(res.summary), "run": info, "velocity": v["body"], "velocity_box_centre": v["box"]}
 
 
 def write_report(out: Path, per: dict, results: list, settings: dict) -> dict:

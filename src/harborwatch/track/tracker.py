@@ -733,7 +733,7 @@ class Tracker:
         if det.hulls is not None:
             for t, d in zip(tracks.tolist(), rows.tolist()):
                 self.hulls[t] = det.hulls[d]
-                self.shapes[t] = self._det_shapes[d] if d < len(self._det_shapes) else None
+                self.shapes[t] = self._det_shapes[d]
 
     def _spawn(self, det: Detections, boxes_ref: np.ndarray, rows: np.ndarray) -> None:
         if len(rows) == 0:

@@ -138,3 +138,7 @@ def test_min_area_centres_batch_matches_min_area_box():
     assert same >= 0.95 * len(hulls)                     # triangles and near-square hulls tie
     sq = np.array([[[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]]])
     np.testing.assert_allclose(min_area_centres(sq, np.array([1]))[0], [[2.0, 1.0]])
+    tri = np.array([[[0.0, 0.0], [500.0, 100.0], [200.0, 600.0]]])       # three rectangles of equal area
+    for k in range(3):
+        axis = tri[0, (k + 1) % 3] - tri[0, k]
+        assert min_area_centres(tri, axes=axis[None])[1][0] == k             # the one along the given side

@@ -88,12 +88,15 @@ def min_area_box(hull) -> np.ndarray:
 
 
 
-def min_area_centres(points: np.ndarray, edges: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def min_area_centres(points: np.ndarray, edges: np.ndarray | None = None, axes: np.ndarray | None = None,
+                     tol: float = np.radians(10.0)) -> tuple[np.ndarray, np.ndarray]:
     """Batched rotating calipers: for convex polygons ``(M, K, 2)`` (each padded to K by repeating a vertex),
     the centre ``(M, 2)`` of each one's minimum-area enclosing rectangle and the index ``(M,)`` of the edge
     (vertex k to k+1) that rectangle lies on.  ``edges`` given: the rectangle on that edge of each polygon
-    instead, so that a polygon and its image under a homography (same vertex order) are boxed on
-    corresponding edges, whatever the ties (a triangle has three rectangles of equal area).
+    instead.  ``axes`` given (``(M, 2)`` directions): the smallest rectangle among the edges within ``tol``
+    rad of each one's axis (or of its perpendicular; all edges where none is), so that a polygon and its image
+    under a homography are boxed the same way round whatever the ties (a triangle has three rectangles of
+    equal area, a square two) while the image still gets its own best fit along that side.
 
     :func:`min_area_box` does one polygon at a time and breaks near-ties towards the first edge; the area
     found here is the same, and the edge too away from ties.
@@ -113,8 +116,17 @@ def min_area_centres(points: np.ndarray, edges: np.ndarray | None = None) -> tup
     lo_u, hi_u, lo_v, hi_v = pu.min(axis=1), pu.max(axis=1), pv.min(axis=1), pv.max(axis=1)
     m = np.arange(len(points))
     if edges is None:
-        real = lens > 1e-12 * (1.0 + np.abs(q).max(axis=(1, 2)))[:, None]
-        edges = np.argmin(np.where(real, (hi_u - lo_u) * (hi_v - lo_v), np.inf), axis=1)
+        area = np.where(lens > 1e-12 * (1.0 + np.abs(q).max(axis=(1, 2)))[:, None], (hi_u - lo_u) * (hi_v - lo_v),
+                        np.inf)
+        if axes is not None:
+            a = np.asarray(axes, dtype=np.float64).reshape(-1, 2)
+            a = a / np.maximum(np.hypot(a[:, 0], a[:, 1]), 1e-300)[:, None]
+            turn = np.abs(np.arctan2(u[..., 1] * a[:, None, 0] - u[..., 0] * a[:, None, 1],
+                                     u[..., 0] * a[:, None, 0] + u[..., 1] * a[:, None, 1]))    # [0, pi]
+            near = np.minimum(turn % (np.pi / 2), np.pi / 2 - turn % (np.pi / 2)) <= tol
+            near &= np.isfinite(area)
+            area = np.where(near.any(axis=1, keepdims=True) & ~near, np.inf, area)
+        edges = np.argmin(area, axis=1)
     k = np.asarray(edges, dtype=np.int64)
     mu, mv = 0.5 * (lo_u[m, k] + hi_u[m, k]), 0.5 * (lo_v[m, k] + hi_v[m, k])
     return ref[:, 0] + mu[:, None] * u[m, k] + mv[:, None] * v[m, k], k

@@ -259,12 +259,11 @@ def transform_boxes_with_outlines(boxes: np.ndarray, outlines, H: np.ndarray) ->
 
     >>> sq = np.array([[-2.0, -1.0], [2.0, -1.0], [2.0, 1.0], [-2.0, 1.0]])
     >>> H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.02, 0.0, 1.0]])   # perspective along x
-    >>> # x = -2 goes to -2 / 0.96 = -2.0833, x = 2 to 2 / 1.04 = 1.9231: the mapped trapezoid's box, on the
-    >>> # image of the square's first edge (slightly turned), is centred near their middle, -0.0801
+    >>> # x = -2 goes to -2 / 0.96 = -2.0833, x = 2 to 2 / 1.04 = 1.9231: the mapped square's middle is -0.0801
     >>> float(transform_boxes(np.array([[0.0, 0.0, 4.0, 2.0, 0.0]]), H)[0, 0])   # the centre's image
     0.0
     >>> float(transform_boxes_with_outlines(np.array([[0.0, 0.0, 4.0, 2.0, 0.0]]), [sq], H)[0, 0].round(4))
-    -0.0817
+    -0.0801
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
     out = transform_boxes(boxes, H)
@@ -303,12 +302,17 @@ def pad_outlines(outlines) -> tuple[np.ndarray, np.ndarray]:
 
 def outline_shifts(points: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For padded outlines ``(M, K, 2)`` (:func:`pad_outlines`): the shift ``(M, 2)`` from the mapped centre of
-    each one's minimum-area rectangle to the centre of its mapped version's rectangle on the same edge (zero
-    for a similarity ``H``; the same edge, so that a tie between rectangles cannot make it jump), and the
-    mapped outlines ``(M, K, 2)``."""
+    each one's minimum-area rectangle to the centre of its mapped version's (zero for a similarity ``H``), and
+    the mapped outlines ``(M, K, 2)``.  The mapped version's rectangle is its smallest along the image of the
+    first one's side (within 10 degrees, :func:`harborwatch.geometry.min_area_centres`): a tie between
+    rectangles of other orientations (a triangle has three) cannot make the shift jump, and a hull's long side,
+    many nearly collinear edges, still gets the mapped outline's own best fit (on the image of the very same
+    edge instead, moving-uav's heading error was 1.94 degrees against 1.62)."""
     mapped = apply(H, points.reshape(-1, 2)).reshape(points.shape)
     centres, edges = min_area_centres(points)
-    return min_area_centres(mapped, edges)[0] - apply(H, centres), mapped
+    m = np.arange(len(points))
+    axes = mapped[m, (edges + 1) % points.shape[1]] - mapped[m, edges]
+    return min_area_centres(mapped, axes=axes)[0] - apply(H, centres), mapped
 
 
 def transform_box_outlines(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ import pandas as pd
 from harness import row
 from harborwatch.geometry import box_corners
 from harborwatch.track import Tracker
-from harborwatch.track.motion import transform_boxes
+from harborwatch.track.motion import apply, tilt_rectifier, transform_boxes
 from harborwatch.track.noise import NoiseModel, detections_from_truth
 
 SIZES = {"large": (300, 600), "ferry": (150, 300), "tug": (60, 120), "small": (25, 60)}
@@ -87,8 +87,6 @@ class _GivenMotion:
     """Stands in for the camera-motion compensation (timing only): a drifting, yawing camera tilted 8 deg."""
 
     def __init__(self, fps: float):
-        from harborwatch.track.motion import tilt_rectifier
-
         self.fps, self.k = fps, 0
         self.R = tilt_rectifier(1280, 720, 70.0, np.radians(8.0), np.radians(-4.0))
 
@@ -107,18 +105,16 @@ def run_moving(frames, fps: float, **params) -> np.ndarray:
     """Per-frame ms of ``update`` with a given camera motion (:class:`_GivenMotion`) and each detection's
     hull (its box with a pointed bow, 5 points): the boxes go into the stabilised frame by their outlines
     (``outline_centres``) or as points."""
-    from harborwatch.track.motion import apply
-
     trk = Tracker(border_px=None, **params)
     trk._cmc = motion = _GivenMotion(fps)
     image = np.broadcast_to(np.zeros((1, 1, 1), np.uint8), (720, 1280, 3))   # only its size is read
     ms = []
     for k, (f, t, d) in enumerate(frames):
         c = box_corners(d.boxes) if len(d) else np.zeros((0, 4, 2))
-        bow = 0.5 * (c[:, 1] + c[:, 2]) + 0.1 * (c[:, 1] - c[:, 0])
+        bow = 0.5 * (c[:, 0] + c[:, 1]) + 0.1 * (c[:, 0] - c[:, 3])          # beyond the front side
         A = motion.at(k / fps)                 # the scene seen through the moving camera
         d = replace(d, boxes=transform_boxes(d.boxes, A),
-                    hulls=[apply(A, np.vstack([c[i, :2], bow[i:i + 1], c[i, 2:]])) for i in range(len(d))])
+                    hulls=[apply(A, np.vstack([c[i, :1], bow[i:i + 1], c[i, 1:]])) for i in range(len(d))])
         t0 = time.perf_counter()
         trk.update(d, t, image_bgr=image)
         ms.append((time.perf_counter() - t0) * 1e3)

@@ -1,6 +1,7 @@
 """The paper's Table 1, reproduced: MOT accuracy of our tracker on the four tracking scenarios.
 
-    python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S] [--no-cmc] [--cmc-tilt estimate|telemetry]
+    python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S | --seeds 0-4] [--no-cmc]
+                                      [--cmc-tilt estimate|telemetry]
                                       [--min-score P]
                                       [--detector noise|model] [--model ONNX] [--n-init K] [--scenarios DIR]
 
@@ -43,6 +44,11 @@ Detectors (``--detector``):
 
 ``--scenarios DIR`` takes ``DIR/<preset>/scenario`` (e.g. an earlier run's ``--out``) instead of rendering,
 after checking that its preset, seed and frame count are the ones asked for.
+
+``--seeds 0-4`` runs the whole table once per seed (``DIR/seed-S/``) and writes ``DIR/seeds.md`` /
+``seeds.json``: each figure seed by seed, with its median, mean and worst (:func:`run_seeds`,
+:mod:`harborwatch.eval.seed_spread`).  One seed is one draw of the scene; on the flying drone the velocity
+figures move by several times their size between draws.
 """
 
 from __future__ import annotations
@@ -520,6 +526,35 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     return score_presets(out, presets, seed, settings, track, progress)
 
 
+def run_seeds(out: Path, seeds: Sequence[int], scenarios: Path | None = None, **kwargs: Any) -> dict[str, Any]:
+    """:func:`run_table1` once per seed into ``out/seed-S/`` (``scenarios``: ``scenarios/seed-S`` for each,
+    e.g. an earlier run's ``out``), and after each seed ``out/seeds.json`` / ``out/seeds.md``: the figures
+    seed by seed and their median, mean and worst (:func:`harborwatch.eval.seed_spread.summarise_seeds`), so
+    a run that fails midway keeps the seeds done (``settings.complete`` false until the last).  ``kwargs``
+    go to :func:`run_table1`.  Returns ``{"seeds": summary, "settings": ...}``."""
+    from harborwatch.eval.seed_spread import seeds_markdown, summarise_seeds
+
+    seeds = [int(s) for s in seeds]
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"seeds must be distinct whole numbers >= 0, got {seeds}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    reports: dict[int, dict] = {}
+    result: dict[str, Any] = {}
+    for i, seed in enumerate(seeds):
+        sub = None if scenarios is None else Path(scenarios) / f"seed-{seed}"
+        reports[seed] = run_table1(out / f"seed-{seed}", seed=seed, scenarios=sub, **kwargs)
+        st = {k: v for k, v in reports[seed]["settings"].items()
+              if k not in ("seed", "complete", "presets_done", "scenarios")}
+        st.update(seeds=seeds, seeds_done=list(reports), complete=i + 1 == len(seeds))
+        if scenarios is not None:
+            st["scenarios"] = str(scenarios)
+        result = {"seeds": summarise_seeds(reports), "settings": st}
+        (out / "seeds.json").write_text(json.dumps(result, indent=1) + "\n")
+        (out / "seeds.md").write_text(seeds_markdown(result["seeds"], st) + "\n")
+    return result
+
+
 def score_presets(out: Path, presets: Sequence[str], seed: int, settings: dict,
                   track: Callable[[str], tuple[pd.DataFrame, pd.DataFrame, dict]], progress: bool = False) -> dict:
     """Each preset in turn: ``track(preset)`` -> ``(tracks, truth, info)`` (:func:`track_scenario`), scored
@@ -636,7 +671,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m harborwatch.eval.table1", description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=None, help="frames per scenario (default: the preset's)")
     ap.add_argument("--out", type=Path, default=Path("runs/table1"), help="output folder (default runs/table1)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=None, help="the scenes' seed (default 0)")
+    ap.add_argument("--seeds", default=None, metavar="LIST",
+                    help="run every seed of LIST (e.g. 0-4 or 0,2,5) into OUT/seed-S/ and write OUT/seeds.md / "
+                         "seeds.json: each figure seed by seed, its median, mean and worst (with --scenarios: "
+                         "DIR/seed-S/<preset>/scenario)")
     ap.add_argument("--no-cmc", action="store_true", help="no camera-motion compensation")
     ap.add_argument("--cmc-tilt", choices=list(CMC_TILTS), default="estimate",
                     help="the camera's tilt for the compensation: estimate (fitted on the way, default) or telemetry "
@@ -716,17 +755,36 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("table1: --detector-scale/--detector-tiles/--detector-fuse/--detector-backend/--detector-min-aspect/"
               "--detector-merge-px/--detector-flip/--detector-refine need --detector model", file=sys.stderr)
         return 2
+    seeds = None
+    if args.seeds is not None:
+        if args.seed is not None:
+            print("table1: give --seed or --seeds, not both", file=sys.stderr)
+            return 2
+        from harborwatch.eval.seed_spread import parse_seeds, seeds_markdown
+
+        try:
+            seeds = parse_seeds(args.seeds)
+        except ValueError as exc:
+            print(f"table1: --seeds: {exc}", file=sys.stderr)
+            return 2
     from harborwatch.detect.infer import ModelError
 
+    kwargs = dict(frames=args.frames, cmc=not args.no_cmc, min_score=args.min_score, presets=args.presets,
+                  detector=args.detector, model=args.model, scenarios=args.scenarios, progress=not args.quiet,
+                  n_init=args.n_init, detector_options=opts or None, cmc_tilt=args.cmc_tilt)
     try:
-        report = run_table1(args.out, frames=args.frames, seed=args.seed, cmc=not args.no_cmc,
-                            min_score=args.min_score, presets=args.presets, detector=args.detector,
-                            model=args.model, scenarios=args.scenarios, progress=not args.quiet,
-                            n_init=args.n_init, detector_options=opts or None, cmc_tilt=args.cmc_tilt)
+        if seeds is not None:
+            result = run_seeds(args.out, seeds, **kwargs)
+        else:
+            report = run_table1(args.out, seed=0 if args.seed is None else args.seed, **kwargs)
     except (OSError, ValueError, ModelError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"table1: {msg}", file=sys.stderr)
         return 1
+    if seeds is not None:
+        print(seeds_markdown(result["seeds"], result["settings"]))
+        print(f"\nwritten: {args.out / 'seeds.json'}, {args.out / 'seeds.md'} and {args.out}/seed-S/table1.*")
+        return 0
     print(markdown(report))
     print(f"\nwritten: {args.out / 'table1.json'}, {args.out / 'table1.md'}")
     return 0

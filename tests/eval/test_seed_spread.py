@@ -75,12 +75,13 @@ def test_combined_is_table1_s_pooled_figure():
 def test_reusing_the_renders_gives_the_same_figures_and_a_failure_keeps_the_seeds_done(seeds_run, tmp_path):
     out, result = seeds_run
     again = table1.run_seeds(tmp_path / "again", [0, 1], scenarios=out, frames=45, presets=["moving-uav"],
-                             progress=False)
+                             progress=False, jobs=2)          # two worker processes: the same figures
     assert again["seeds"] == json.loads(json.dumps(result["seeds"]))
+    assert again["settings"]["seeds_done"] == [0, 1]
     # seed 5 was never rendered into `out`: the run stops there, seeds.json keeps seed 0
     with pytest.raises(OSError):
-        table1.run_seeds(tmp_path / "part", [0, 5], scenarios=out, frames=45, presets=["moving-uav"],
-                         progress=False)
+        table1.run_seeds(tmp_path / "part", [5, 0], scenarios=out, frames=45, presets=["moving-uav"],
+                         progress=False, jobs=2)
     saved = json.loads((tmp_path / "part" / "seeds.json").read_text())
     assert saved["settings"]["complete"] is False and saved["settings"]["seeds_done"] == [0]
     assert "INCOMPLETE" in (tmp_path / "part" / "seeds.md").read_text()
@@ -91,5 +92,9 @@ def test_cli_seed_options(tmp_path, capsys):
     assert "not both" in capsys.readouterr().err
     assert table1.main(["--seeds", "2-1", "--out", str(tmp_path)]) == 2
     assert "backwards" in capsys.readouterr().err
+    assert table1.main(["--jobs", "2", "--out", str(tmp_path)]) == 2          # --jobs is for --seeds
+    assert "--jobs" in capsys.readouterr().err
+    assert table1.main(["--seeds", "0", "1", "--jobs", "0", "--out", str(tmp_path)]) == 2
+    capsys.readouterr()
     with pytest.raises(ValueError):
         table1.run_seeds(tmp_path, [1, 1])

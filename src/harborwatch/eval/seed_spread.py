@@ -16,8 +16,8 @@ Pure functions here (reports in, summary out); the running and the files are tab
 
 Example::
 
-    >>> r = {"presets": {"p": {"mota": 99.0, "velocity": {"cv_median_speed_error_pct": 1.0}}}}
-    >>> s = summarise_seeds({0: r, 1: {"presets": {"p": {"mota": 97.0, "velocity": {"cv_median_speed_error_pct": 3.0}}}}})
+    >>> rep = lambda mota, speed: {"presets": {"p": {"mota": mota, "velocity": {"cv_median_speed_error_pct": speed}}}}
+    >>> s = summarise_seeds({0: rep(99.0, 1.0), 1: rep(97.0, 3.0)})
     >>> s["p"]["mota"]["worst"], s["p"]["cv_speed_pct"]["median"], s["p"]["cv_speed_pct"]["seeds"]
     (97.0, 2.0, [0, 1])
 """

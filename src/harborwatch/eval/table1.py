@@ -1,6 +1,6 @@
 """The paper's Table 1, reproduced: MOT accuracy of our tracker on the four tracking scenarios.
 
-    python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S | --seeds 0-4] [--no-cmc]
+    python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S | --seeds 0-4 [--jobs 2]] [--no-cmc]
                                       [--cmc-tilt estimate|telemetry]
                                       [--min-score P]
                                       [--detector noise|model] [--model ONNX] [--n-init K] [--scenarios DIR]
@@ -45,10 +45,10 @@ Detectors (``--detector``):
 ``--scenarios DIR`` takes ``DIR/<preset>/scenario`` (e.g. an earlier run's ``--out``) instead of rendering,
 after checking that its preset, seed and frame count are the ones asked for.
 
-``--seeds 0-4`` runs the whole table once per seed (``DIR/seed-S/``) and writes ``DIR/seeds.md`` /
-``seeds.json``: each figure seed by seed, with its median, mean and worst (:func:`run_seeds`,
-:mod:`harborwatch.eval.seed_spread`).  One seed is one draw of the scene; on the flying drone the velocity
-figures move by several times their size between draws.
+``--seeds 0-4`` (or ``0,1,2`` or ``1 2``; ``--jobs N``: N seeds at once) runs the whole table once per
+seed (``DIR/seed-S/``) and writes ``DIR/seeds.md`` / ``seeds.json``: each figure seed by seed, with its
+median, mean and worst (:func:`run_seeds`, :mod:`harborwatch.eval.seed_spread`).  One seed is one draw of
+the scene; on the flying drone the velocity figures move by several times their size between draws.
 """
 
 from __future__ import annotations
@@ -526,32 +526,62 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     return score_presets(out, presets, seed, settings, track, progress)
 
 
-def run_seeds(out: Path, seeds: Sequence[int], scenarios: Path | None = None, **kwargs: Any) -> dict[str, Any]:
+def _seed_run(args: tuple) -> dict[str, Any]:
+    """One seed of :func:`run_seeds` (a top-level function: it runs in a worker process with ``jobs`` > 1)."""
+    out, seed, scenarios, kwargs = args
+    sub = None if scenarios is None else Path(scenarios) / f"seed-{seed}"
+    return run_table1(Path(out) / f"seed-{seed}", seed=seed, scenarios=sub, **kwargs)
+
+
+def run_seeds(out: Path, seeds: Sequence[int], scenarios: Path | None = None, jobs: int = 1,
+              **kwargs: Any) -> dict[str, Any]:
     """:func:`run_table1` once per seed into ``out/seed-S/`` (``scenarios``: ``scenarios/seed-S`` for each,
-    e.g. an earlier run's ``out``), and after each seed ``out/seeds.json`` / ``out/seeds.md``: the figures
-    seed by seed and their median, mean and worst (:func:`harborwatch.eval.seed_spread.summarise_seeds`), so
-    a run that fails midway keeps the seeds done (``settings.complete`` false until the last).  ``kwargs``
-    go to :func:`run_table1`.  Returns ``{"seeds": summary, "settings": ...}``."""
+    e.g. an earlier run's ``out``; ``jobs`` > 1: that many seeds at once, each in its own process, without
+    progress bars), and after each seed ``out/seeds.json`` / ``out/seeds.md``: the figures seed by seed and
+    their median, mean and worst (:func:`harborwatch.eval.seed_spread.summarise_seeds`), so a run that fails
+    midway keeps the seeds done (``settings.complete`` false until the last; with ``jobs`` > 1 the seeds
+    already running are finished first).  ``kwargs`` go to :func:`run_table1`.  Returns ``{"seeds":
+    summary, "settings": ...}``."""
     from harborwatch.eval.seed_spread import seeds_markdown, summarise_seeds
 
     seeds = [int(s) for s in seeds]
     if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
         raise ValueError(f"seeds must be distinct whole numbers >= 0, got {seeds}")
+    if int(jobs) < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     reports: dict[int, dict] = {}
     result: dict[str, Any] = {}
-    for i, seed in enumerate(seeds):
-        sub = None if scenarios is None else Path(scenarios) / f"seed-{seed}"
-        reports[seed] = run_table1(out / f"seed-{seed}", seed=seed, scenarios=sub, **kwargs)
-        st = {k: v for k, v in reports[seed]["settings"].items()
-              if k not in ("seed", "complete", "presets_done", "scenarios")}
-        st.update(seeds=seeds, seeds_done=list(reports), complete=i + 1 == len(seeds))
+
+    def done(seed: int, report: dict) -> None:
+        nonlocal result
+        reports[seed] = report
+        st = {k: v for k, v in report["settings"].items() if k not in ("seed", "complete", "presets_done", "scenarios")}
+        st.update(seeds=seeds, seeds_done=[s for s in seeds if s in reports], complete=len(reports) == len(seeds))
         if scenarios is not None:
             st["scenarios"] = str(scenarios)
         result = {"seeds": summarise_seeds(reports), "settings": st}
         (out / "seeds.json").write_text(json.dumps(result, indent=1) + "\n")
         (out / "seeds.md").write_text(seeds_markdown(result["seeds"], st) + "\n")
+
+    if int(jobs) == 1 or len(seeds) == 1:
+        for seed in seeds:
+            done(seed, _seed_run((out, seed, scenarios, kwargs)))
+        return result
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    kwargs = {**kwargs, "progress": False}
+    failure: BaseException | None = None
+    with ProcessPoolExecutor(min(int(jobs), len(seeds))) as pool:
+        futures = {pool.submit(_seed_run, (out, seed, scenarios, kwargs)): seed for seed in seeds}
+        for fut in as_completed(futures):
+            try:
+                done(futures[fut], fut.result())
+            except Exception as exc:  # noqa: BLE001 - the other seeds finish and are kept; the first failure is raised
+                failure = failure or exc
+    if failure is not None:
+        raise failure
     return result
 
 
@@ -672,10 +702,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=None, help="frames per scenario (default: the preset's)")
     ap.add_argument("--out", type=Path, default=Path("runs/table1"), help="output folder (default runs/table1)")
     ap.add_argument("--seed", type=int, default=None, help="the scenes' seed (default 0)")
-    ap.add_argument("--seeds", default=None, metavar="LIST",
-                    help="run every seed of LIST (e.g. 0-4 or 0,2,5) into OUT/seed-S/ and write OUT/seeds.md / "
+    ap.add_argument("--seeds", nargs="+", default=None, metavar="S",
+                    help="run every seed (e.g. 0-4, 0,2,5 or 1 2) into OUT/seed-S/ and write OUT/seeds.md / "
                          "seeds.json: each figure seed by seed, its median, mean and worst (with --scenarios: "
                          "DIR/seed-S/<preset>/scenario)")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="--seeds: run this many seeds at once, each in its own process (default 1)")
     ap.add_argument("--no-cmc", action="store_true", help="no camera-motion compensation")
     ap.add_argument("--cmc-tilt", choices=list(CMC_TILTS), default="estimate",
                     help="the camera's tilt for the compensation: estimate (fitted on the way, default) or telemetry "
@@ -763,10 +795,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         from harborwatch.eval.seed_spread import parse_seeds, seeds_markdown
 
         try:
-            seeds = parse_seeds(args.seeds)
+            seeds = parse_seeds(",".join(args.seeds))
         except ValueError as exc:
             print(f"table1: --seeds: {exc}", file=sys.stderr)
             return 2
+    if args.jobs < 1 or (args.jobs > 1 and seeds is None):
+        print("table1: --jobs must be >= 1, and more than 1 only with --seeds", file=sys.stderr)
+        return 2
     from harborwatch.detect.infer import ModelError
 
     kwargs = dict(frames=args.frames, cmc=not args.no_cmc, min_score=args.min_score, presets=args.presets,
@@ -774,7 +809,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   n_init=args.n_init, detector_options=opts or None, cmc_tilt=args.cmc_tilt)
     try:
         if seeds is not None:
-            result = run_seeds(args.out, seeds, **kwargs)
+            result = run_seeds(args.out, seeds, jobs=args.jobs, **kwargs)
         else:
             report = run_table1(args.out, seed=0 if args.seed is None else args.seed, **kwargs)
     except (OSError, ValueError, ModelError) as exc:

@@ -81,8 +81,8 @@ def summarise_seeds(reports: Mapping[int, Mapping[str, Any]]) -> dict[str, dict[
     """Per preset and figure (:data:`FIGURES`) over the seeds' table1 ``reports`` (seed -> report):
     ``{"seeds": [...], "values": [...], "median", "mean", "worst", "best"}`` (the worst is the lowest MOTA or
     MOTP, the highest error); ``"combined"``, the presets pooled as table1 pools them (counts added), when
-    the reports have it and more than one preset.  A seed whose report lacks a figure (no camera-motion compensation, no
-    constant-velocity vessel) is left out of that figure; a figure no seed has is left out."""
+    the reports have it and more than one preset.  A seed whose report lacks a figure (no camera-motion
+    compensation, no constant-velocity vessel) is left out of that figure; a figure no seed has is left out."""
     presets: list[str] = []
     for rep in reports.values():
         presets.extend(p for p in rep.get("presets", {}) if p not in presets)

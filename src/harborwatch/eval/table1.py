@@ -557,7 +557,8 @@ def run_seeds(out: Path, seeds: Sequence[int], scenarios: Path | None = None, jo
     def done(seed: int, report: dict) -> None:
         nonlocal result
         reports[seed] = report
-        st = {k: v for k, v in report["settings"].items() if k not in ("seed", "complete", "presets_done", "scenarios")}
+        st = {k: v for k, v in report["settings"].items()
+              if k not in ("seed", "complete", "presets_done", "scenarios")}
         st.update(seeds=seeds, seeds_done=[s for s in seeds if s in reports], complete=len(reports) == len(seeds))
         if scenarios is not None:
             st["scenarios"] = str(scenarios)
@@ -578,7 +579,7 @@ def run_seeds(out: Path, seeds: Sequence[int], scenarios: Path | None = None, jo
         for fut in as_completed(futures):
             try:
                 done(futures[fut], fut.result())
-            except Exception as exc:  # noqa: BLE001 - the other seeds finish and are kept; the first failure is raised
+            except Exception as exc:  # noqa: BLE001 - the other seeds finish and are kept; the first is raised
                 failure = failure or exc
     if failure is not None:
         raise failure

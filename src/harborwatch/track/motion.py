@@ -26,17 +26,18 @@ homography refit on the similarity's inliers).  Steps:
    weighed by its structure tensor (:func:`structure_tensors`, :func:`similarity_wls`): the water's swell
    has long, mostly parallel crests, and a track on them knows the motion across the crests, not along
    (RANSAC kept 12-30 of ~250 tracks at 0.5 px; on moving-uav with the true tilt the refit took the grid's
-   frame-to-frame jitter from 2.0 to 0.5 px).  The RANSAC threshold is 1 px (``ransac_px``; 0.5 px until
-   2026-12-24, late): the inliers it counts decide when a keyframe is worn out, and at 0.5 px the calm,
-   nearly featureless water of moving-uav at seed 3 kept 12-23 a frame and took 38 keyframes in 600 frames
-   (14 at 1 px; its compensation error with the tilt given, table1's median, 9.67 -> 3.65 px).  Over moving-uav seeds
-   0-4 (``python -m harborwatch.eval.table1 --seeds 0-4 --presets moving-uav``, constant-velocity vessels,
-   mean over the seeds): tilt from telemetry 2.38 % / 1.52 deg -> 1.86 % / 1.05 deg (worst seed 4.07 % /
-   4.14 deg -> 2.79 % / 1.48 deg, compensation error 4.65 -> 2.62 px); tilt estimated 3.29 % / 1.44 deg ->
-   3.49 % / 1.17 deg (median 2.59 % / 1.33 deg -> 2.56 % / 1.13 deg; worst heading 3.03 -> 1.98 deg, worst
-   speed 5.31 -> 6.70 %).  0.75 px: estimated 2.99 % / 1.15 deg, telemetry 2.23 % / 1.07 deg; 1.5 px:
-   3.64 % / 1.32 deg and 1.71 % / 0.87 deg.  The hovering presets move by <= 0.2 % / 0.07 deg, MOTP by
-   <= 0.36, MOTA by <= 0.04 (seeds 0-4).  Registering
+   frame-to-frame jitter from 2.0 to 0.5 px).  The RANSAC threshold is 0.75 px (``ransac_px``; 0.5 px until
+   2026-12-24, late): at 0.5 px the calm, nearly featureless water of moving-uav at seed 3 kept 12-23
+   inliers a frame, the count that decides when a keyframe is worn out, and took 38 keyframes in 600 frames
+   (14 at 1 px; its compensation error with the tilt given, table1's median, 9.67 -> 3.65 px at 1 px).
+   Moving-uav seeds 0-4 (``python -m harborwatch.eval.table1 --seeds 0-4 --presets moving-uav``, means over
+   the seeds of the constant-velocity vessels' median errors, then the mean MOTP with the tilt estimated),
+   tilt estimated / tilt from telemetry: 0.5 px 3.29 % / 1.44 deg, 2.38 % / 1.52 deg, MOTP 95.68; 0.75 px
+   2.99 % / 1.15 deg, 2.23 % / 1.07 deg, MOTP 95.11; 1 px 3.49 % / 1.17 deg, 1.86 % / 1.05 deg, MOTP 94.80;
+   1.5 px 3.64 % / 1.32 deg, 1.71 % / 0.87 deg, MOTP 94.65.  A looser threshold trades drift (fewer keyframes) for jitter
+   (the boxes, mapped through each frame's estimate, fit the image less well); 0.75 px is the one that
+   lowers both means with the tilt estimated.  Counting the inliers at 1 px with RANSAC at 0.5 px gained
+   nothing (3.15 % / 1.52 deg, 2.61 % / 1.87 deg): the fit itself is what gains.  Registering
    against a keyframe instead of chaining frame-to-frame motions keeps the error of each frame from
    accumulating as a random walk; a new keyframe is taken when too few corners still agree;
 4. (``background``) the keyframe's template is not one frame but the mean of its first 60 registered
@@ -164,8 +165,8 @@ class CMCParams:
     texture_window: int = 9      # px of the work image
     box_dilate: float = 1.4      # masked boxes grow by this factor (wakes, blur)
     max_fb_error: float = 1.0    # forward-backward flow consistency, px of the work image
-    ransac_px: float = 1.0       # RANSAC reprojection threshold, px of the full image (0.5 before 2026-12-24, late:
-                                 # on faint water too few inliers, a keyframe every 16 frames, see the module doc)
+    ransac_px: float = 0.75      # RANSAC reprojection threshold, px of the full image (0.5 before 2026-12-24, late:
+                                 # on faint water too few inliers, a keyframe every 16 frames; see the module doc)
     min_inliers: int = 12
     rekey_fraction: float = 0.3  # new keyframe when fewer corners agree than this part of its first fit's
     model: str = "tilted"        # "tilted" (a similarity in the frame rectified for a fixed camera tilt, the tilt

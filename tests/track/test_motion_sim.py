@@ -44,8 +44,14 @@ def _moving_boxes(sc, t: float) -> np.ndarray:
 
 def _errors(preset: str, frames: int = 31, params: CMCParams = CMCParams()) -> tuple[np.ndarray, float]:
     """Per-frame mean reprojection error (px) of the estimate, and the uncompensated error at the end."""
-    sc = build_scenario(preset, seed=0)
-    r = Renderer(sc.world, sc.camera, seed=0)
+    errs, none, _ = _run(preset, frames, params)
+    return errs, none
+
+
+def _run(preset: str, frames: int, params: CMCParams, seed: int = 0) -> tuple[np.ndarray, float, CameraMotion]:
+    """:func:`_errors` for a given scene seed, with the compensation object (its keyframe count)."""
+    sc = build_scenario(preset, seed=seed)
+    r = Renderer(sc.world, sc.camera, seed=sc.seed)
     cm = CameraMotion(params)
     gx, gy = np.meshgrid(np.linspace(0, sc.width - 1, 9), np.linspace(0, sc.height - 1, 6))
     grid = np.stack([gx.ravel(), gy.ravel()], axis=1)
@@ -57,7 +63,7 @@ def _errors(preset: str, frames: int = 31, params: CMCParams = CMCParams()) -> t
         assert ok
         true = apply(sc.camera.homography(t) @ H0inv, grid)
         errs.append(float(np.linalg.norm(apply(A, grid) - true, axis=1).mean()))
-    return np.array(errs), float(np.linalg.norm(true - grid, axis=1).mean())
+    return np.array(errs), float(np.linalg.norm(true - grid, axis=1).mean()), cm
 
 
 def test_moving_uav_follows_the_water_plane():
@@ -72,6 +78,20 @@ def test_moving_uav_with_a_known_tilt_follows_the_water_plane_for_2_s():
     errs, none = _errors("moving-uav", 61, CMCParams(tilt=(pitch, roll)))
     assert none > 40.0
     assert errs.max() < 3.5 and errs.mean() < 1.8
+
+
+def test_faint_water_keeps_its_keyframes():
+    """moving-uav at seed 3 (calm, nearly featureless water), tilt given, 5 s: at the former RANSAC threshold
+    (0.5 px) too few of the tracked corners count as inliers, the keyframes wear out early and each hand-off
+    freezes an error (measured: 6 keyframes, mean 1.9 px, 5.3 px at the end); at the default 0.75 px, 3
+    keyframes, mean 1.3 px, 1.4 px at the end."""
+    pitch, roll = build_scenario("moving-uav", seed=3).camera.path.pose0[4:6]
+    errs, _, cm = _run("moving-uav", 150, CMCParams(tilt=(pitch, roll)), seed=3)
+    errs_05, _, cm_05 = _run("moving-uav", 150, CMCParams(tilt=(pitch, roll), ransac_px=0.5), seed=3)
+    assert CMCParams().ransac_px == 0.75
+    assert cm.keyframes < cm_05.keyframes
+    assert errs.mean() < 1.6 < errs_05.mean()
+    assert errs[-1] < 2.5 < errs_05[-1]
 
 
 @pytest.mark.parametrize("preset", ["static-1"])

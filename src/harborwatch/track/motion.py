@@ -34,9 +34,10 @@ homography refit on the similarity's inliers).  Steps:
    the seeds of the constant-velocity vessels' median errors, then the mean MOTP with the tilt estimated),
    tilt estimated / tilt from telemetry: 0.5 px 3.29 % / 1.44 deg, 2.38 % / 1.52 deg, MOTP 95.68; 0.75 px
    2.99 % / 1.15 deg, 2.23 % / 1.07 deg, MOTP 95.11; 1 px 3.49 % / 1.17 deg, 1.86 % / 1.05 deg, MOTP 94.80;
-   1.5 px 3.64 % / 1.32 deg, 1.71 % / 0.87 deg, MOTP 94.65.  A looser threshold trades drift (fewer keyframes) for jitter
-   (the boxes, mapped through each frame's estimate, fit the image less well); 0.75 px is the one that
-   lowers both means with the tilt estimated.  Counting the inliers at 1 px with RANSAC at 0.5 px gained
+   1.5 px 3.64 % / 1.32 deg, 1.71 % / 0.87 deg, MOTP 94.65.  A looser threshold trades drift (fewer
+   keyframes) for jitter (the boxes, mapped through each frame's estimate, fit the image less well); 0.75 px
+   is the one that lowers both means with the tilt estimated (``tests/track/test_motion_sim.py``: seed 3's
+   first 5 s, 6 keyframes at 0.5 px, 3 at 0.75 px).  Counting the inliers at 1 px with RANSAC at 0.5 px gained
    nothing (3.15 % / 1.52 deg, 2.61 % / 1.87 deg): the fit itself is what gains.  Registering
    against a keyframe instead of chaining frame-to-frame motions keeps the error of each frame from
    accumulating as a random walk; a new keyframe is taken when too few corners still agree;

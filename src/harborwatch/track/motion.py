@@ -333,9 +333,14 @@ def transform_box_outlines(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     (:func:`transform_boxes_with_outlines` with the corners as the outlines): the box of the mapped rectangle,
     not the mapped centre."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-    if len(boxes) == 0 or np.array_equal(as_3x3(H), _EYE):
-        return transform_boxes(boxes, H)
-    return transform_boxes_with_outlines(boxes, list(box_corners(boxes)), H)
+    out = transform_boxes(boxes, H)
+    ok = np.isfinite(boxes).all(axis=1)
+    if not ok.any() or np.array_equal(as_3x3(H), _EYE):
+        return out
+    shift, _ = outline_shifts(box_corners(boxes[ok]), as_3x3(H))      # the corners: already one padded array
+    good = np.isfinite(shift).all(axis=1)
+    out[np.flatnonzero(ok)[good], :2] += shift[good]
+    return out
 
 
 def state_motion_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray

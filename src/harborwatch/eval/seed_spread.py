@@ -30,15 +30,15 @@ from typing import Any, Mapping
 
 import numpy as np
 
-#: (name, where in a preset's table1 report entry, higher is better, unit, label).
-FIGURES: tuple[tuple[str, tuple[str, ...], bool, str, str], ...] = (
-    ("mota", ("mota",), True, "", "MOTA"),
-    ("motp", ("motp",), True, "", "MOTP"),
-    ("idsw", ("idsw",), False, "", "IDSW"),
-    ("cv_speed_pct", ("velocity", "cv_median_speed_error_pct"), False, "%", "CV speed error %"),
-    ("cv_heading_deg", ("velocity", "cv_median_heading_error_deg"), False, "deg", "CV heading error deg"),
-    ("cmc_px", ("run", "cmc", "median_px"), False, "px", "CMC error median px"),
-    ("fake_velocity_px_s", ("run", "cmc", "median_velocity_px_s"), False, "px/s", "fake water velocity px/s"),
+#: (name, where in a preset's table1 report entry, higher is better, label).
+FIGURES: tuple[tuple[str, tuple[str, ...], bool, str], ...] = (
+    ("mota", ("mota",), True, "MOTA"),
+    ("motp", ("motp",), True, "MOTP"),
+    ("idsw", ("idsw",), False, "IDSW"),
+    ("cv_speed_pct", ("velocity", "cv_median_speed_error_pct"), False, "CV speed error %"),
+    ("cv_heading_deg", ("velocity", "cv_median_heading_error_deg"), False, "CV heading error deg"),
+    ("cmc_px", ("run", "cmc", "median_px"), False, "CMC error median px"),
+    ("fake_velocity_px_s", ("run", "cmc", "median_velocity_px_s"), False, "fake water velocity px/s"),
 )
 
 
@@ -95,7 +95,7 @@ def summarise_seeds(reports: Mapping[int, Mapping[str, Any]]) -> dict[str, dict[
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for preset in presets:
         figs: dict[str, dict[str, Any]] = {}
-        for name, path, higher_better, _, _ in FIGURES:
+        for name, path, higher_better, _ in FIGURES:
             seeds, vals = [], []
             for seed in sorted(reports):
                 entry = entry_of(reports[seed], preset)
@@ -129,7 +129,7 @@ def seeds_markdown(summary: Mapping[str, Mapping[str, Mapping[str, Any]]], setti
         lines += ["", f"**{preset}**", "",
                   "| figure | " + " | ".join(f"seed {s}" for s in seeds) + " | median | mean | worst |",
                   "|---|" + "---|" * (len(seeds) + 3)]
-        for name, _, _, _, label in FIGURES:
+        for name, _, _, label in FIGURES:
             f = figs.get(name)
             if f is None:
                 continue

@@ -526,9 +526,8 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     return score_presets(out, presets, seed, settings, track, progress)
 
 
-def _seed_run(args: tuple) -> dict[str, Any]:
+def _seed_run(out: Path, seed: int, scenarios: Path | None, kwargs: dict) -> dict[str, Any]:
     """One seed of :func:`run_seeds` (a top-level function: it runs in a worker process with ``jobs`` > 1)."""
-    out, seed, scenarios, kwargs = args
     sub = None if scenarios is None else Path(scenarios) / f"seed-{seed}"
     return run_table1(Path(out) / f"seed-{seed}", seed=seed, scenarios=sub, **kwargs)
 
@@ -568,14 +567,14 @@ def run_seeds(out: Path, seeds: Sequence[int], scenarios: Path | None = None, jo
 
     if int(jobs) == 1 or len(seeds) == 1:
         for seed in seeds:
-            done(seed, _seed_run((out, seed, scenarios, kwargs)))
+            done(seed, _seed_run(out, seed, scenarios, kwargs))
         return result
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     kwargs = {**kwargs, "progress": False}
     failure: BaseException | None = None
     with ProcessPoolExecutor(min(int(jobs), len(seeds))) as pool:
-        futures = {pool.submit(_seed_run, (out, seed, scenarios, kwargs)): seed for seed in seeds}
+        futures = {pool.submit(_seed_run, out, seed, scenarios, kwargs): seed for seed in seeds}
         for fut in as_completed(futures):
             try:
                 done(futures[fut], fut.result())

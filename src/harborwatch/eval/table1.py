@@ -405,16 +405,16 @@ def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapp
     out = {}
     for reference in references:
         v_true = np.empty((len(g), 2))
-        if reference == "body":
-            times = g[:, 0]
-            for t in np.unique(times):
-                rows = np.flatnonzero(times == t)
-                v_true[rows] = water_velocities_at(scenario.world, cam, float(t), truth_ids[rows], g[rows, 1:3])
-        else:
-            dt = 0.005
-            for i, (t, cx, cy) in enumerate(g[:, :3]):
-                w = cam.unproject(np.array([[cx, cy]]), t)
-                v_true[i] = g[i, 3:5] - (cam.project(w, t + dt)[0] - cam.project(w, t - dt)[0]) / (2 * dt)
+        times = g[:, 0]
+        for t in np.unique(times):                       # one frame's pairs at a time
+            rows = np.flatnonzero(times == t)
+            t = float(t)
+            if reference == "body":
+                v_true[rows] = water_velocities_at(scenario.world, cam, t, truth_ids[rows], g[rows, 1:3])
+            else:
+                dt = 0.005
+                w = cam.unproject(g[rows, 1:3], t)
+                v_true[rows] = g[rows, 3:5] - (cam.project(w, t + dt) - cam.project(w, t - dt)) / (2 * dt)
         out[reference] = _velocity_summary(tv[:, 1:], v_true, age, is_cv, min_age_s, min_speed, empty)
     return out
 

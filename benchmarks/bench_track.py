@@ -101,20 +101,37 @@ class _GivenMotion:
         return self.at((self.k - 1) / self.fps), True
 
 
-def run_moving(frames, fps: float, **params) -> np.ndarray:
+def ship_hulls(boxes: np.ndarray, n: int) -> np.ndarray:
+    """Convex ship outlines ``(N, n, 2)`` on oriented boxes ``(N, 5)``, counter-clockwise: ``n`` = 5, the box
+    with a pointed bow beyond its front side; more, the box's stern two thirds and a parabolic bow filling the
+    rest, ``n - 2`` points round it (a mask hull of a 50-500 px ship has some 15-40 vertices)."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    if n == 5:
+        c = box_corners(b)
+        bow = 0.5 * (c[:, 0] + c[:, 1]) + 0.1 * (c[:, 0] - c[:, 3])          # beyond the front side
+        return np.concatenate([c[:, :1], bow[:, None], c[:, 1:]], axis=1)
+    y = np.linspace(-1.0, 1.0, n - 2)                                      # across the beam, starboard to port
+    x = 1.0 / 3.0 + (2.0 / 3.0) * (1.0 - y ** 2)                           # bow: from 1/3 of the half-length to 1
+    ux = np.r_[-1.0, x, -1.0]                                              # stern corners, then the bow
+    uy = np.r_[-1.0, y, 1.0]
+    lx, ly = 0.5 * b[:, 2:3] * ux, 0.5 * b[:, 3:4] * uy                     # (N, n) in the box's own axes
+    ca, sa = np.cos(b[:, 4:5]), np.sin(b[:, 4:5])
+    return np.stack([b[:, 0:1] + ca * lx - sa * ly, b[:, 1:2] + sa * lx + ca * ly], axis=-1)
+
+
+def run_moving(frames, fps: float, hull_points: int = 5, **params) -> np.ndarray:
     """Per-frame ms of ``update`` with a given camera motion (:class:`_GivenMotion`) and each detection's
-    hull (its box with a pointed bow, 5 points): the boxes go into the stabilised frame by their outlines
-    (``outline_centres``) or as points."""
+    hull (:func:`ship_hulls` of ``hull_points`` points): the boxes go into the stabilised frame by their
+    outlines (``outline_centres``) or as points."""
     trk = Tracker(border_px=None, **params)
     trk._cmc = motion = _GivenMotion(fps)
     image = np.broadcast_to(np.zeros((1, 1, 1), np.uint8), (720, 1280, 3))   # only its size is read
     ms = []
     for k, (f, t, d) in enumerate(frames):
-        c = box_corners(d.boxes) if len(d) else np.zeros((0, 4, 2))
-        bow = 0.5 * (c[:, 0] + c[:, 1]) + 0.1 * (c[:, 0] - c[:, 3])          # beyond the front side
+        hulls = ship_hulls(d.boxes, hull_points) if len(d) else np.zeros((0, hull_points, 2))
         A = motion.at(k / fps)                 # the scene seen through the moving camera
         d = replace(d, boxes=transform_boxes(d.boxes, A),
-                    hulls=[apply(A, np.vstack([c[i, :1], bow[i:i + 1], c[i, 1:]])) for i in range(len(d))])
+                    hulls=list(apply(A, hulls.reshape(-1, 2)).reshape(hulls.shape)))
         t0 = time.perf_counter()
         trk.update(d, t, image_bgr=image)
         ms.append((time.perf_counter() - t0) * 1e3)
@@ -173,12 +190,13 @@ def run(quick: bool) -> list[dict]:
                             note="the border check (track.border.cut_ends) on every detection; a few boxes "
                                  "near the top and left edges are cut"))
             ms_plain = run_moving(frames, fps, outline_centres=False)
-            ms_outl = run_moving(frames, fps)
-            rows.append(row(f"ours update, {n} tracks, moving tilted camera, boxes by their hulls",
-                            float(np.median(ms_outl[warm:])), n=n,
-                            note=f"centres mapped as points: {np.median(ms_plain[warm:]):.2f} ms (ratio "
-                                 f"{np.median(ms_outl[warm:]) / np.median(ms_plain[warm:]):.2f}); camera motion "
-                                 "given (no image work), 5-point hulls"))
+            for k in (5, 32):
+                ms_outl = run_moving(frames, fps, hull_points=k)
+                rows.append(row(f"ours update, {n} tracks, moving tilted camera, boxes by their {k}-point hulls",
+                                float(np.median(ms_outl[warm:])), n=n,
+                                note=f"centres mapped as points: {np.median(ms_plain[warm:]):.2f} ms (ratio "
+                                     f"{np.median(ms_outl[warm:]) / np.median(ms_plain[warm:]):.2f}); camera "
+                                     "motion given (no image work)"))
             try:
                 peer_tracks, peer_ms = run_peer(frames)
             except ImportError as exc:

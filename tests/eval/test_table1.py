@@ -468,3 +468,20 @@ def test_velocity_reference_is_the_vessel_s_own_motion():
     assert box["cv_median_speed_error_pct"] > 2.0
     with pytest.raises(ValueError, match="reference"):
         table1.velocity_errors(perfect, truth, mapping, "moving-uav", 1, reference="centre")
+
+
+def test_velocity_error_in_px_s_beside_the_percentage():
+    """The CV velocity error is also given as a length in px/s with the true speed, so that a slow vessel's
+    large percentage can be read as the small absolute error it is: a constant 0.3 px/s offset reads 0.3."""
+    truth, body = _one_ship(seed=1, seconds=6.0)
+    mapping = pd.DataFrame({"frame": truth.frame, "track_id": 1, "truth_id": 4, "iou": 1.0, "required": True})
+    off = truth[["frame", "time", "cx", "cy", "length", "beam", "angle"]].assign(id=1, **{"class": "large"})
+    off["vx"], off["vy"] = body[:, 0] + 0.18, body[:, 1] - 0.24      # |(0.18, -0.24)| = 0.3 px/s
+    v = table1.velocity_errors(off, truth, mapping, "moving-uav", 1)
+    later = (truth.time >= 1.0).to_numpy()
+    assert v["cv_median_velocity_error_px_s"] == pytest.approx(0.3, abs=1e-9)
+    assert v["cv_median_true_speed_px_s"] == pytest.approx(float(np.median(np.hypot(*body[later].T))), rel=1e-9)
+    assert v["cv_median_speed_error_pct"] > 0.0
+    st = {"seed": 1, "frames": None, "camera_motion": False, "min_score": 0.0, "detections": "given"}
+    md = table1.markdown({"presets": {"moving-uav": {"velocity": v}}, "combined": {}, "paper": {}, "settings": st})
+    assert "0.30 (" in md

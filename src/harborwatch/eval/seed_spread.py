@@ -37,6 +37,7 @@ FIGURES: tuple[tuple[str, tuple[str, ...], bool, str], ...] = (
     ("idsw", ("idsw",), False, "IDSW"),
     ("cv_speed_pct", ("velocity", "cv_median_speed_error_pct"), False, "CV speed error %"),
     ("cv_heading_deg", ("velocity", "cv_median_heading_error_deg"), False, "CV heading error deg"),
+    ("cv_velocity_px_s", ("velocity", "cv_median_velocity_error_px_s"), False, "CV velocity error px/s"),
     ("cmc_px", ("run", "cmc", "median_px"), False, "CMC error median px"),
     ("fake_velocity_px_s", ("run", "cmc", "median_velocity_px_s"), False, "fake water velocity px/s"),
 )

@@ -387,7 +387,8 @@ def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapp
         if reference not in VELOCITY_REFERENCES:
             raise ValueError(f"velocity reference must be 'body' or 'box', got {reference!r}")
     empty = {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None,
-             "cv_n": 0, "cv_median_speed_error_pct": None, "cv_median_heading_error_deg": None}
+             "cv_n": 0, "cv_median_speed_error_pct": None, "cv_median_heading_error_deg": None,
+             "cv_median_velocity_error_px_s": None}
     m = mapping[mapping["required"].to_numpy(bool)]
     if not len(m):
         return {reference: dict(empty) for reference in references}
@@ -422,14 +423,17 @@ def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapp
 def _velocity_summary(v: np.ndarray, v_true: np.ndarray, age: np.ndarray, is_cv: np.ndarray, min_age_s: float,
                       min_speed: float, empty: dict) -> dict[str, Any]:
     """Medians and 90th percentiles of the speed (%) and heading (deg) errors of ``v`` against ``v_true``
-    (both ``(P, 2)``), over the pairs at least ``min_age_s`` old and ``min_speed`` fast, and over the
-    constant-velocity ones (``is_cv``) with a ``cv_`` prefix."""
+    (both ``(P, 2)``), the median length of the velocity error ``|v - v_true|`` (px/s) and the median true
+    speed (px/s), over the pairs at least ``min_age_s`` old and ``min_speed`` fast, and over the
+    constant-velocity ones (``is_cv``) with a ``cv_`` prefix.  The same error in px/s is a larger percentage
+    of a slower vessel's speed: the absolute figure says which it is."""
     sp_true = np.hypot(v_true[:, 0], v_true[:, 1])
     with np.errstate(invalid="ignore"):
         ok = (age >= min_age_s) & (sp_true >= min_speed) & np.isfinite(v).all(axis=1)
     speed_err = np.abs(np.hypot(v[:, 0], v[:, 1]) / np.maximum(sp_true, 1e-12) - 1.0)
     dh = np.arctan2(v[:, 1], v[:, 0]) - np.arctan2(v_true[:, 1], v_true[:, 0])
     head_err = np.degrees(np.abs((dh + np.pi) % (2 * np.pi) - np.pi))
+    vel_err = np.hypot(v[:, 0] - v_true[:, 0], v[:, 1] - v_true[:, 1])      # px/s: what a slow vessel's % hides
     out = dict(empty)
     for prefix, sel in (("", ok), ("cv_", ok & is_cv)):
         if not sel.any():
@@ -438,7 +442,9 @@ def _velocity_summary(v: np.ndarray, v_true: np.ndarray, age: np.ndarray, is_cv:
                     f"{prefix}median_speed_error_pct": float(100 * np.median(speed_err[sel])),
                     f"{prefix}median_heading_error_deg": float(np.median(head_err[sel])),
                     f"{prefix}p90_speed_error_pct": float(100 * np.percentile(speed_err[sel], 90)),
-                    f"{prefix}p90_heading_error_deg": float(np.percentile(head_err[sel], 90))})
+                    f"{prefix}p90_heading_error_deg": float(np.percentile(head_err[sel], 90)),
+                    f"{prefix}median_velocity_error_px_s": float(np.median(vel_err[sel])),
+                    f"{prefix}median_true_speed_px_s": float(np.median(sp_true[sel]))})
     return out
 
 
@@ -652,8 +658,9 @@ def markdown(report: dict) -> str:
     lines.append("")
     lines.append("| scenario | velocity pairs | median speed error % | median heading error deg | p90 speed % | "
                  "p90 heading deg | constant-velocity pairs | CV median speed % | CV median heading deg | "
+                 "CV median velocity error px/s (CV median speed px/s) | "
                  "CV against the box centres' derivative, % / deg |")
-    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, s in report["presets"].items():
         v = s.get("velocity", {})
         b = s.get("velocity_box_centre", {})
@@ -662,6 +669,7 @@ def markdown(report: dict) -> str:
                      f"{f(v.get('median_heading_error_deg'))} | {f(v.get('p90_speed_error_pct'))} | "
                      f"{f(v.get('p90_heading_error_deg'))} | {v.get('cv_n', 0)} | "
                      f"{f(v.get('cv_median_speed_error_pct'))} | {f(v.get('cv_median_heading_error_deg'))} | "
+                     f"{f(v.get('cv_median_velocity_error_px_s'))} ({f(v.get('cv_median_true_speed_px_s'))}) | "
                      f"{f(b.get('cv_median_speed_error_pct'))} / {f(b.get('cv_median_heading_error_deg'))} |")
     lines.append("")
     lines.append("Velocity relative to the water against the vessels' own motion (the body point under each truth "

@@ -112,9 +112,11 @@ def min_area_centres(points: np.ndarray, edges: np.ndarray | None = None, axes: 
     u = e / np.maximum(lens, 1e-300)[..., None]
     v = np.stack([-u[..., 1], u[..., 0]], axis=-1)
     K = points.shape[1]
+    # one product and two reductions, not two and four: 2-3x quicker for 50 polygons of 32 vertices, the
+    # whole function 1.3-1.5x for 50 of 16-60 (the same results)
     p = q @ np.concatenate([u, v], axis=1).transpose(0, 2, 1)             # (M, K points, K edges then K normals)
-    lo, hi = p.min(axis=1), p.max(axis=1)                                  # one product, two reductions: 2-3x
-    lo_u, hi_u, lo_v, hi_v = lo[:, :K], hi[:, :K], lo[:, K:], hi[:, K:]    # quicker than four (50 x 32 points)
+    lo, hi = p.min(axis=1), p.max(axis=1)
+    lo_u, hi_u, lo_v, hi_v = lo[:, :K], hi[:, :K], lo[:, K:], hi[:, K:]
     m = np.arange(len(points))
     if edges is None:
         area = np.where(lens > 1e-12 * (1.0 + np.abs(q).max(axis=(1, 2)))[:, None], (hi_u - lo_u) * (hi_v - lo_v),

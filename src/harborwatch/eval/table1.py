@@ -388,7 +388,7 @@ def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapp
             raise ValueError(f"velocity reference must be 'body' or 'box', got {reference!r}")
     empty = {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None,
              "cv_n": 0, "cv_median_speed_error_pct": None, "cv_median_heading_error_deg": None,
-             "cv_median_velocity_error_px_s": None}
+             "cv_median_velocity_error_px_s": None, "cv_median_true_speed_px_s": None}
     m = mapping[mapping["required"].to_numpy(bool)]
     if not len(m):
         return {reference: dict(empty) for reference in references}
@@ -404,16 +404,16 @@ def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapp
     age = tv[:, 0] - born.loc[m["track_id"].to_numpy()].to_numpy(float)
     is_cv = np.array([constant.get(int(i), False) for i in truth_ids], dtype=bool)
     out = {}
+    times = g[:, 0]
+    dt = 0.005                                           # s: the camera's image velocity by central difference
     for reference in references:
         v_true = np.empty((len(g), 2))
-        times = g[:, 0]
         for t in np.unique(times):                       # one frame's pairs at a time
             rows = np.flatnonzero(times == t)
             t = float(t)
             if reference == "body":
                 v_true[rows] = water_velocities_at(scenario.world, cam, t, truth_ids[rows], g[rows, 1:3])
             else:
-                dt = 0.005
                 w = cam.unproject(g[rows, 1:3], t)
                 v_true[rows] = g[rows, 3:5] - (cam.project(w, t + dt) - cam.project(w, t - dt)) / (2 * dt)
         out[reference] = _velocity_summary(tv[:, 1:], v_true, age, is_cv, min_age_s, min_speed, empty)

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import shapely
 
-from harborwatch.geometry import (box_corners, box_from_mask, box_from_points, convex_hull, min_area_box,
-                                  min_area_centres, polygon_signed_area)
+from harborwatch.geometry import (box_corners, box_from_mask, box_from_points, convex_hull, extent_centres,
+                                  min_area_box, min_area_centres, polygon_signed_area)
+from harborwatch.geometry.mask import box_at_angle
 
 
 def _render(box, shape=(600, 700)):
@@ -142,3 +143,21 @@ def test_min_area_centres_batch_matches_min_area_box():
     for k in range(3):
         axis = tri[0, (k + 1) % 3] - tri[0, k]
         assert min_area_centres(tri, axes=axis[None])[1][0] == k             # the one along the given side
+
+
+def test_extent_centres_batch_matches_box_at_angle():
+    """The batched rectangle along given directions: the centre of box_at_angle's, for any polygon (padded
+    by repeating its last vertex), any direction length; a zero or NaN direction gives NaN, not a warning."""
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(40, 9, 2)) * rng.uniform(1, 300, (40, 1, 1)) + rng.uniform(-500, 500, (40, 1, 2))
+    pts[::3, 6:] = pts[::3, 5:6]                                           # padded ones
+    a = rng.uniform(-np.pi, np.pi, 40)
+    axes = np.stack([np.cos(a), np.sin(a)], axis=1) * rng.uniform(0.01, 50, (40, 1))
+    want = np.array([box_at_angle(p, t)[:2] for p, t in zip(pts, a)])
+    np.testing.assert_allclose(extent_centres(pts, axes), want, atol=1e-9)
+    sq = np.array([[[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]]] * 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = extent_centres(sq, np.array([[0.0, 1.0], [0.0, 0.0], [np.nan, 1.0]]))
+    np.testing.assert_allclose(got[0], [2.0, 1.0])                         # along y: the same rectangle
+    assert np.isnan(got[1:]).all()

@@ -8,7 +8,7 @@ import harborwatch as hw
 from harborwatch.geometry import box_corners, box_from_mask, rotated_iou
 from harborwatch.track import Tracker
 from harborwatch.track import kalman as kf
-from harborwatch.track.border import complete_cut, cut_ends, outside_distance, visible_part
+from harborwatch.track.border import complete_cut, cut_ends, out_of_view, outside_distance, visible_part
 
 W, H = 640, 480
 
@@ -318,3 +318,22 @@ def test_cut_ends_prefilter_changes_nothing():
         got = cut_ends(boxes, (W, H), margin)
         np.testing.assert_array_equal(got, brute)
         assert got.any(axis=(1, 2)).sum() >= 5
+
+
+def test_out_of_view_agrees_with_clipping():
+    """Wholly outside the image, decided by separating axes, is what clipping each box by the image says
+    (no area in common; touching is outside), for boxes of every angle around all four edges and corners."""
+    from harborwatch.geometry import convex_intersection_area
+
+    rng = np.random.default_rng(5)
+    n, w, h = 20000, 100, 80
+    b = np.column_stack([rng.uniform(-60, w + 60, n), rng.uniform(-60, h + 60, n), rng.uniform(1, 80, n),
+                         rng.uniform(0.5, 30, n), rng.uniform(-2, 2, n)])
+    b[:50, 4] = 0.0
+    b[:50, 0] = -b[:50, 2] / 2 - 0.5 + rng.choice([0.0, 1e-3, -1e-3], 50)      # just touching, in, out
+    frame = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]])
+    clipped = convex_intersection_area(box_corners(b), np.broadcast_to(frame, (n, 4, 2))) <= 1e-9
+    got = out_of_view(b, (w, h))
+    assert 0.2 * n < clipped.sum() < 0.8 * n
+    np.testing.assert_array_equal(got, clipped)
+    assert not out_of_view(np.array([[np.nan, 10.0, 5.0, 2.0, 0.0]]), (w, h)).any()

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from harborwatch.geometry import box_corners, min_area_box
+from harborwatch.geometry.mask import box_at_angle
 from harborwatch.sim import build_scenario
 from harborwatch.sim.truth import projected_outlines, water_velocities_at
 from harborwatch.track import Tracker
@@ -20,17 +21,22 @@ def _tilted():
     return build_scenario("moving-uav", seed=1)
 
 
-def test_outline_centre_is_the_mapped_outline_box_centre():
+def test_outline_centre_is_the_mapped_outline_rectangle_centre():
     cam = _tilted().camera
     world_pts = SHIP + [30.0, 10.0]
     a, b = cam.project(world_pts, 0.0), cam.project(world_pts, 12.0)
     H = cam.homography(12.0) @ np.linalg.inv(cam.homography(0.0))            # image at 12 s <- image at 0 s
-    box_a, box_b = min_area_box(a), min_area_box(b)
+    box_a = min_area_box(a)
     plain = transform_boxes(box_a[None], H)[0]
     exact = transform_boxes_with_outlines(box_a[None], [a], H)[0]
-    # the box centre mapped as a point misses the mapped outline's box centre; the outline's does not
-    assert np.hypot(*(plain[:2] - box_b[:2])) > 0.3
-    np.testing.assert_allclose(exact[:2], box_b[:2], atol=1e-6)
+    along = box_at_angle(b, plain[4])          # the mapped outline's rectangle at the mapped box's angle
+    # the box centre mapped as a point misses the mapped outline's rectangle centre (0.37 px); the outline's
+    # does not, and that rectangle is close to the mapped outline's minimum-area one (0.11 px, 0.09 deg away,
+    # against the point's 0.40 px)
+    assert np.hypot(*(plain[:2] - along[:2])) > 0.3
+    np.testing.assert_allclose(exact[:2], along[:2], atol=1e-6)
+    box_b = min_area_box(b)
+    assert np.hypot(*(exact[:2] - box_b[:2])) < 0.5 * np.hypot(*(plain[:2] - box_b[:2]))
     np.testing.assert_allclose(exact[2:], plain[2:])                        # sizes and angle as before
 
 
@@ -144,9 +150,10 @@ def test_tracker_measures_the_ship_not_the_perspective():
 
 
 def test_outline_shift_is_small_on_a_tie():
-    """A triangle has three minimum-area rectangles of equal area; the shift takes the mapped outline's on the
-    same edge, so it stays at the perspective's size and vanishes with it.  Each outline boxed on its own
-    minimum, the mapped triangle picked another rectangle for most of these directions: 105-147 px off."""
+    """A triangle has three minimum-area rectangles of equal area; boxed along its box's axes instead, the
+    shift stays at the perspective's size, vanishes with it, and does not depend on where the outline starts
+    or which way round it goes.  (Each outline boxed on its own minimum area, the mapped triangle picked
+    another rectangle for most of these directions: 105-147 px off.)"""
     tri = np.array([[0.0, 0.0], [500.0, 100.0], [200.0, 600.0]])
     box = min_area_box(tri)[None]
     for gx, gy in [(2e-5, -1e-5), (-2e-5, 1e-5), (1e-5, 2e-5), (-1e-5, -2e-5), (2e-5, 0.0), (-2e-5, 0.0)]:
@@ -155,4 +162,8 @@ def test_outline_shift_is_small_on_a_tie():
             P = np.array([[1.0, 0.0, 3.0], [0.0, 1.0, -2.0], [f * gx, f * gy, 1.0]])
             shifts.append(transform_boxes_with_outlines(box, [tri], P)[0, :2] - transform_boxes(box, P)[0, :2])
         assert np.hypot(*shifts[0]) < 3.0                                    # the perspective's size
-        np.testing.assert_allclose(shifts[1] * 100, shifts[0], rtol=0.05)   # and it scales with it
+        # and it scales with it, within 5 % of its length (1.2-2.3 % here: the perspective's second order)
+        assert np.hypot(*(shifts[1] * 100 - shifts[0])) < 0.05 * np.hypot(*shifts[0])
+        for other in (np.roll(tri, 1, axis=0), tri[::-1]):
+            np.testing.assert_allclose(transform_boxes_with_outlines(box, [other], P),
+                                       transform_boxes_with_outlines(box, [tri], P), atol=1e-9)

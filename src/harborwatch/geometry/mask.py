@@ -17,7 +17,8 @@ import shapely
 from .boxes import normalize_boxes
 from .polygon import polygon_signed_area
 
-__all__ = ["box_from_mask", "box_from_points", "convex_hull", "min_area_box", "min_area_centres", "box_at_angle"]
+__all__ = ["box_from_mask", "box_from_points", "convex_hull", "min_area_box", "min_area_centres", "box_at_angle",
+           "extent_centres"]
 
 
 
@@ -133,6 +134,28 @@ def min_area_centres(points: np.ndarray, edges: np.ndarray | None = None, axes: 
     k = np.asarray(edges, dtype=np.int64)
     mu, mv = 0.5 * (lo_u[m, k] + hi_u[m, k]), 0.5 * (lo_v[m, k] + hi_v[m, k])
     return ref[:, 0] + mu[:, None] * u[m, k] + mv[:, None] * v[m, k], k
+
+def extent_centres(points: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Batched :func:`box_at_angle`'s centre: for polygons ``(M, K, 2)`` (padded by repeating a vertex) and
+    directions ``(M, 2)`` (any length but zero), the centre ``(M, 2)`` of each one's smallest enclosing
+    rectangle along its direction and the perpendicular: the middle of its extents.  Non-finite where a
+    direction is zero or not finite.
+
+    >>> tri = np.array([[[0.0, 0.0], [4.0, 0.0], [0.0, 2.0]]])
+    >>> extent_centres(tri, np.array([[1.0, 0.0]])).tolist()
+    [[2.0, 1.0]]
+    """
+    a = np.asarray(axes, dtype=np.float64).reshape(-1, 2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = a / np.hypot(a[:, 0], a[:, 1])[:, None]
+    ref = points[:, 0]
+    qx, qy = points[..., 0] - ref[:, 0:1], points[..., 1] - ref[:, 1:2]    # (M, K)
+    ux, uy = u[:, 0:1], u[:, 1:2]
+    pu, pv = qx * ux + qy * uy, qy * ux - qx * uy       # along u and along v = (-uy, ux); plain products: a
+    mu = 0.5 * (pu.min(axis=1) + pu.max(axis=1))        # batched (M, K, 2) @ (M, 2, 2) took twice as long
+    mv = 0.5 * (pv.min(axis=1) + pv.max(axis=1))
+    return ref + mu[:, None] * u + mv[:, None] * np.stack([-u[:, 1], u[:, 0]], axis=1)
+
 
 def box_at_angle(hull, angle: float) -> np.ndarray:
     """Smallest box (5,) at a fixed angle (rad) that encloses a polygon (K, 2): the hull's extents.

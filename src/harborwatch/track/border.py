@@ -128,21 +128,30 @@ def visible_part(boxes, image_size, angles=None) -> tuple[np.ndarray, np.ndarray
 
 
 def out_of_view(boxes, image_size) -> np.ndarray:
-    """``(N,)`` bool: the boxes that lie wholly outside the image (no part of them inside its pixel area).
-    Boxes that are not finite are not out of view (they are nowhere).
+    """``(N,)`` bool: the boxes that lie wholly outside the image (no part of them inside its pixel area;
+    touching its edge is outside).  Boxes that are not finite are not out of view (they are nowhere).
+
+    Decided by separating axes (a box and the image are convex: they share no area exactly when, along one
+    of the image's axes or one of the box's, their extents do not overlap), not by clipping the polygons:
+    ~20 us for a few boxes against ~300 us.
 
     >>> out_of_view(np.array([[-30.0, 40.0, 40.0, 10.0, 0.0], [-10.0, 40.0, 40.0, 10.0, 0.0]]), (100, 80)).tolist()
     [True, False]
     """
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
-    corners = box_corners(b)
+    corners = box_corners(b)                                                # (N, 4, 2)
+    frame = _frame(image_size)                                              # (4, 2): lo-lo, hi-lo, hi-hi, lo-hi
     finite = np.isfinite(corners).all(axis=(1, 2))
-    out = np.zeros(len(b), bool)
-    sel = np.flatnonzero(finite)
-    if len(sel) == 0:
-        return out
-    out[sel] = convex_intersection_area(corners[sel], np.broadcast_to(_frame(image_size), (len(sel), 4, 2))) <= 1e-9
-    return out
+    x, y = corners[..., 0], corners[..., 1]
+    with np.errstate(invalid="ignore"):
+        out = (x.max(axis=1) <= frame[0, 0]) | (x.min(axis=1) >= frame[2, 0]) | \
+              (y.max(axis=1) <= frame[0, 1]) | (y.min(axis=1) >= frame[2, 1])
+        c, s = np.cos(b[:, 4])[:, None], np.sin(b[:, 4])[:, None]
+        dx, dy = frame[None, :, 0] - b[:, 0:1], frame[None, :, 1] - b[:, 1:2]   # (N, 4): the image's corners
+        pu, pv = dx * c + dy * s, dy * c - dx * s                               # in the box's axes
+        hl, hb = np.abs(b[:, 2]) / 2, np.abs(b[:, 3]) / 2
+        out |= (pu.min(axis=1) >= hl) | (pu.max(axis=1) <= -hl) | (pv.min(axis=1) >= hb) | (pv.max(axis=1) <= -hb)
+    return out & finite
 
 
 def complete_cut(boxes, sizes, cut) -> tuple[np.ndarray, np.ndarray]:

@@ -147,7 +147,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from harborwatch.geometry import box_corners, min_area_centres
+from harborwatch.geometry import box_corners, extent_centres
 from harborwatch.geometry.homography import apply, as_3x3, jacobian
 
 from .kalman import wrap_angle
@@ -266,9 +266,11 @@ def transform_boxes_with_outlines(boxes: np.ndarray, outlines, H: np.ndarray) ->
     of its middle.  Which body point the box centre stands for then moves with the perspective (the drone's
     pitch and roll sway, the vessel crossing the frame), and so does the measured velocity.  Here each
     outline goes through ``H`` point by point, and the box's centre moves by the difference between the centre
-    of the mapped outline's minimum-area rectangle and the mapped centre of the outline's own, so a detector's
-    box (refined or not) keeps its own placement relative to its mask while the perspective's part is exact.  A box without a usable outline (None, fewer than 3 points, non-finite) is
-    mapped as :func:`transform_boxes` maps it; with ``H`` the identity nothing moves.
+    of the mapped outline's rectangle along the mapped box's axes and the mapped centre of the outline's own
+    along the box's axes (:func:`outline_shifts`), so a box that is not its outline's rectangle (a refined
+    one) keeps its own placement relative to its mask while the perspective's part is exact.  A box without a
+    usable outline (None, fewer than 3 points, non-finite) is mapped as :func:`transform_boxes` maps it; with
+    ``H`` the identity nothing moves.
 
     >>> sq = np.array([[-2.0, -1.0], [2.0, -1.0], [2.0, 1.0], [-2.0, 1.0]])
     >>> H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.02, 0.0, 1.0]])   # perspective along x
@@ -289,7 +291,7 @@ def transform_boxes_with_outlines(boxes: np.ndarray, outlines, H: np.ndarray) ->
     rows_ok = np.isfinite(boxes[rows]).all(axis=1)
     pts, rows = pts[rows_ok], rows[rows_ok]
     if len(rows):
-        shift, _ = outline_shifts(pts, H)
+        shift, _ = outline_shifts(pts, H, boxes[rows, 4])
         ok = np.isfinite(shift).all(axis=1)
         out[rows[ok], :2] += shift[ok]
     return out
@@ -313,19 +315,35 @@ def pad_outlines(outlines) -> tuple[np.ndarray, np.ndarray]:
     return flat[starts[:, None] + np.minimum(np.arange(sizes.max())[None, :], sizes[:, None] - 1)], rows
 
 
-def outline_shifts(points: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For padded outlines ``(M, K, 2)`` (:func:`pad_outlines`): the shift ``(M, 2)`` from the mapped centre of
-    each one's minimum-area rectangle to the centre of its mapped version's (zero for a similarity ``H``), and
-    the mapped outlines ``(M, K, 2)``.  The mapped version's rectangle is its smallest along the image of the
-    first one's side (within 10 degrees, :func:`harborwatch.geometry.min_area_centres`): a tie between
-    rectangles of other orientations (a triangle has three) cannot make the shift jump, and a hull's long side,
-    many nearly collinear edges, still gets the mapped outline's own best fit (on the image of the very same
-    edge instead, moving-uav's heading error was 1.94 degrees against 1.62)."""
+def outline_shifts(points: np.ndarray, H: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For padded outlines ``(M, K, 2)`` (:func:`pad_outlines`) and their boxes' angles ``(M,)`` rad: the shift
+    ``(M, 2)`` from the mapped centre of each outline's rectangle along its box's axes to the centre of the
+    mapped outline's rectangle along the image of those axes (``H``'s local linear map at the first centre,
+    as :func:`transform_boxes` turns a box), zero for a similarity ``H``; and the mapped outlines ``(M, K, 2)``
+    (:func:`harborwatch.geometry.extent_centres`).  For a detector's box, or the noise model's, the first
+    rectangle is the box itself; the shift depends on the outline and the angle only, not on where the box
+    sits (a refined box keeps its offset from its mask).
+
+    Until 2026-12-25 both rectangles were minimum-area ones (batched calipers,
+    :func:`harborwatch.geometry.min_area_centres`; the mapped one the smallest within 10 degrees of the image
+    of the first one's side).  Along the boxes' own axes the shift costs two projections instead of two
+    searches over every edge, and the measured centre belongs to a rectangle of (nearly: the map is taken at
+    the rectangle's centre) the box's angle.  Moving-uav, seeds 0-4 (``python -m harborwatch.eval.table1 --seeds 0-4 --presets
+    moving-uav``; the constant-velocity vessels' median speed / heading error, seed by seed): tilt estimated,
+    calipers 1.81/3.24/2.69/4.89/2.32 % and 0.93/0.95/1.14/2.33/0.40 deg, box axes 1.81/3.29/2.68/4.99/2.32 %
+    and 0.94/1.07/1.25/2.15/0.39 deg; tilt from telemetry, calipers 1.16/2.66/1.69/4.55/1.11 % and
+    1.00/0.71/1.18/2.05/0.41 deg, box axes 1.16/2.68/1.71/4.45/1.40 % and 0.99/1.02/1.26/1.97/0.46 deg; MOTA
+    and identity switches the same, MOTP (means, estimated / telemetry) 95.11 / 95.22 against 95.11 / 95.20;
+    static-1, static-2 and occlusion (seed 0) the same to the table's digits; the 566 px ship of ``tests/track/test_perspective.py``
+    0.58 -> 0.51 %.  Within the scatter that rounding alone gives these figures (module doc).  The box's
+    rectangle with the mapped outline's calipers rectangle kept velocities as they were but lost 0.2 of
+    MOTP: its centre and the box's angle then belong to different rectangles.  The tracker's update with a
+    moving camera (``benchmarks/bench_track.py``, 50 tracks, 32-point hulls): 4.2 -> 2.5 ms with the
+    quicker :func:`harborwatch.track.border.out_of_view`, alternating in one process."""
     mapped = apply(H, points.reshape(-1, 2)).reshape(points.shape)
-    centres, edges = min_area_centres(points)
-    m = np.arange(len(points))
-    axes = mapped[m, (edges + 1) % points.shape[1]] - mapped[m, edges]
-    return min_area_centres(mapped, axes=axes)[0] - apply(H, centres), mapped
+    u = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    centres = extent_centres(points, u)
+    return extent_centres(mapped, np.einsum("nij,nj->ni", jacobian(H, centres), u)) - apply(H, centres), mapped
 
 
 def transform_box_outlines(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
@@ -337,7 +355,7 @@ def transform_box_outlines(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     ok = np.isfinite(boxes).all(axis=1)
     if not ok.any() or np.array_equal(as_3x3(H), _EYE):
         return out
-    shift, _ = outline_shifts(box_corners(boxes[ok]), as_3x3(H))      # the corners: already one padded array
+    shift, _ = outline_shifts(box_corners(boxes[ok]), as_3x3(H), boxes[ok, 4])   # the corners: one padded array
     good = np.isfinite(shift).all(axis=1)
     out[np.flatnonzero(ok)[good], :2] += shift[good]
     return out

@@ -238,7 +238,7 @@ class Tracker:
         self._next_id = 1
         self._clock: float | None = None   # internal, never decreasing
         self._offset = 0.0                 # internal clock = time_s + offset
-        self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image
+        self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image (and its inverse kept)
         self._cmc = CameraMotion(self.params.cmc)
         self._compensated = False
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
@@ -339,8 +339,20 @@ class Tracker:
         A, ok = self._cmc.step(image_bgr, self._moving_boxes(det))   # A: current <- first image
         if not ok and self.frame_count > 0:
             self.warnings["camera_motion_failed"] += 1
-        self._ref_from_cur = np.linalg.inv(A)
+        self._cur_from_ref = np.array(A, dtype=np.float64).reshape(3, 3)
+        self._ref = np.linalg.inv(self._cur_from_ref)
         self._compensated = bool(ok) or self.frame_count == 0
+
+    @property
+    def _ref_from_cur(self) -> np.ndarray:
+        """The stabilised reference frame <- the current image, 3 x 3; ``_cur_from_ref`` is its inverse, kept
+        beside it (not inverted at each of its uses)."""
+        return self._ref
+
+    @_ref_from_cur.setter
+    def _ref_from_cur(self, H: np.ndarray) -> None:
+        self._ref = np.array(H, dtype=np.float64).reshape(3, 3)
+        self._cur_from_ref = np.linalg.inv(self._ref)
 
     def _boxes_in_reference(self, det: Detections) -> np.ndarray:
         """The detections' boxes in the stabilised reference frame, ``(M, 5)``.
@@ -366,15 +378,15 @@ class Tracker:
         corners[rows] = False
         corners &= np.isfinite(det.boxes).all(axis=1)
         if len(rows):
-            shift, mapped = outline_shifts(pts, H)
+            shift, mapped = outline_shifts(pts, H, det.boxes[rows, 4])
             boxes[rows, :2] += np.where(np.isfinite(shift), shift, 0.0)
             units = _to_box_units(mapped, boxes[rows])
-            sizes = [len(hulls[r]) for r in rows.tolist()]
-            for j, (r, k) in enumerate(zip(rows.tolist(), sizes)):
-                if np.isfinite(units[j]).all():
-                    self._det_shapes[r] = (units[j, :k], float(boxes[r, 4]))
+            finite = np.isfinite(units).all(axis=(1, 2)).tolist()
+            for j, (r, a) in enumerate(zip(rows.tolist(), boxes[rows, 4].tolist())):
+                if finite[j]:
+                    self._det_shapes[r] = (units[j, :len(hulls[r])], a)
         if corners.any():
-            shift, _ = outline_shifts(box_corners(det.boxes[corners]), H)
+            shift, _ = outline_shifts(box_corners(det.boxes[corners]), H, det.boxes[corners, 4])
             boxes[corners, :2] += np.where(np.isfinite(shift), shift, 0.0)
         return boxes
 
@@ -393,17 +405,17 @@ class Tracker:
         pts = np.concatenate([corners, np.repeat(corners[:, -1:], k - 4, axis=1)], axis=1)   # (N, k, 2)
         have = np.array([sh is not None for sh in shapes])
         if have.any():
-            units = np.empty((int(have.sum()), k, 2))
-            for j, sh in enumerate(sh for sh in shapes if sh is not None):
-                units[j, :len(sh[0])] = sh[0]
-                units[j, len(sh[0]):] = sh[0][-1]
-            angles0 = np.array([sh[1] for sh in shapes if sh is not None])
+            kept = [sh for sh in shapes if sh is not None]
+            sizes = np.array([len(sh[0]) for sh in kept])
+            starts = np.r_[0, np.cumsum(sizes)[:-1]]       # each padded by repeating its last point (as pad_outlines)
+            units = np.concatenate([sh[0] for sh in kept])[starts[:, None] + np.minimum(np.arange(k), sizes[:, None] - 1)]
+            angles0 = np.array([sh[1] for sh in kept])
             placed, ok = _from_box_units(units, angles0, means[have])
             idx = np.flatnonzero(have)[ok]
             pts[idx] = placed[ok]
         good = np.isfinite(pts).all(axis=(1, 2))
         if good.any():
-            shift, _ = outline_shifts(pts[good], cur_from_ref)
+            shift, _ = outline_shifts(pts[good], cur_from_ref, means[good, 4])
             boxes[good, :2] += np.where(np.isfinite(shift), shift, 0.0)
         return boxes
 
@@ -600,7 +612,7 @@ class Tracker:
         self._cut = border.cut_ends(det.boxes, size, self.params.border_px).any(axis=(1, 2))
         if not self._cut.any() or len(self) == 0:
             return
-        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        cur_from_ref = self._cur_from_ref
         parts, clipped = border.visible_part(self._image_boxes(np.arange(len(self)), cur_from_ref), size)
         if clipped.any():
             self._visible, self._clipped = self.means.copy(), clipped
@@ -644,7 +656,7 @@ class Tracker:
         if len(sel) == 0:
             return z, None, None
         p = self.params
-        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        cur_from_ref = self._cur_from_ref
         rows = ti[sel]
         pred = self._image_boxes(rows, cur_from_ref)                           # whole hulls, state's reading
         seen = kf.align(pred, det.boxes[di[sel]], kf.measurement_std(pred, p.kalman))
@@ -773,7 +785,7 @@ class Tracker:
         static = self.confirmed & (self.misses == 0) & (speed < self.params.static_speed)
         if not static.any():
             return det.boxes
-        static_boxes = transform_boxes(self.means[static, :5], np.linalg.inv(self._ref_from_cur))
+        static_boxes = transform_boxes(self.means[static, :5], self._cur_from_ref)
         on_static = (1.0 - iou_cost(det.boxes, static_boxes)).max(axis=1) > 0.5
         return det.boxes[~on_static]
 
@@ -787,7 +799,7 @@ class Tracker:
             return (means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(),
                     covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY],
                     kf.box_stds(covs))
-        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        cur_from_ref = self._cur_from_ref
         return (self._states_to_image(idx, cur_from_ref), *state_motion_in_image(means, covs, cur_from_ref))
 
     def _headings(self, vel: np.ndarray, cv: np.ndarray) -> np.ndarray:
@@ -830,7 +842,7 @@ class Tracker:
     def _record_history(self) -> None:
         if not self.params.offline:
             return
-        cur_from_ref = np.linalg.inv(self._ref_from_cur)
+        cur_from_ref = self._cur_from_ref.copy()
         for i, tid in enumerate(self.ids.tolist()):
             h = self.history.setdefault(tid, {"time": [], "mean": [], "cov": [], "matched": [],
                                               "cur_from_ref": [], "confirmed": []})

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_3x3", "apply", "jacobian"]
+__all__ = ["as_3x3", "apply", "apply_with_jacobian", "jacobian"]
 
 
 def as_3x3(A: np.ndarray) -> np.ndarray:
@@ -36,8 +36,14 @@ def apply(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 def jacobian(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Local linear maps ``(N, 2, 2)`` of the homography ``H`` at points ``(N, 2)`` (d out / d in)."""
+    return apply_with_jacobian(H, pts)[1]
+
+
+def apply_with_jacobian(H: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`apply` and :func:`jacobian` at once: the mapped points ``(N, 2)`` and the local linear maps
+    ``(N, 2, 2)`` there, the projective divide done once."""
     H = as_3x3(H)
     pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
     w = pts @ H[2, :2] + H[2, 2]                                  # (N,)
-    q = apply(H, pts)                                             # (N, 2)
-    return (H[None, :2, :2] - q[:, :, None] * H[None, 2:3, :2]) / w[:, None, None]
+    q = (pts @ H[:2, :2].T + H[:2, 2]) / w[:, None]               # (N, 2)
+    return q, (H[None, :2, :2] - q[:, :, None] * H[None, 2:3, :2]) / w[:, None, None]

@@ -148,7 +148,7 @@ import cv2
 import numpy as np
 
 from harborwatch.geometry import box_corners, extent_centres
-from harborwatch.geometry.homography import apply, as_3x3, jacobian
+from harborwatch.geometry.homography import apply, apply_with_jacobian, as_3x3, jacobian
 
 from .kalman import wrap_angle
 
@@ -240,12 +240,11 @@ def transform_boxes(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     H = as_3x3(H)
     if len(boxes) == 0 or np.array_equal(H, _EYE):
         return boxes.copy()
-    J = jacobian(H, boxes[:, :2])
-    c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
-    e = np.einsum("nij,nj->ni", J, np.stack([c, s], axis=1))     # image of the unit long axis
-    n = np.einsum("nij,nj->ni", J, np.stack([-s, c], axis=1))
     out = np.empty_like(boxes)
-    out[:, :2] = apply(H, boxes[:, :2])
+    out[:, :2], J = apply_with_jacobian(H, boxes[:, :2])
+    c, s = np.cos(boxes[:, 4])[:, None], np.sin(boxes[:, 4])[:, None]
+    e = J[:, :, 0] * c + J[:, :, 1] * s                          # image of the unit long axis
+    n = J[:, :, 1] * c - J[:, :, 0] * s                          # and of the unit short one
     length = boxes[:, 2] * np.hypot(e[:, 0], e[:, 1])
     beam = boxes[:, 3] * np.abs(e[:, 0] * n[:, 1] - e[:, 1] * n[:, 0]) / np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-12)
     angle = np.arctan2(e[:, 1], e[:, 0])
@@ -306,7 +305,7 @@ def pad_outlines(outlines) -> tuple[np.ndarray, np.ndarray]:
     if not len(rows):
         return np.zeros((0, 3, 2)), rows
     sizes = np.array([len(polys[i]) for i in rows])
-    starts = np.r_[0, np.cumsum(sizes)[:-1]]
+    starts = np.cumsum(sizes) - sizes
     flat = np.concatenate([polys[i] for i in rows])
     good = np.add.reduceat(np.isfinite(flat).all(axis=1), starts) == sizes
     rows, starts, sizes = rows[good], starts[good], sizes[good]
@@ -343,7 +342,8 @@ def outline_shifts(points: np.ndarray, H: np.ndarray, angles: np.ndarray) -> tup
     mapped = apply(H, points.reshape(-1, 2)).reshape(points.shape)
     u = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     centres = extent_centres(points, u)
-    return extent_centres(mapped, np.einsum("nij,nj->ni", jacobian(H, centres), u)) - apply(H, centres), mapped
+    at, J = apply_with_jacobian(H, centres)
+    return extent_centres(mapped, J[:, :, 0] * u[:, :1] + J[:, :, 1] * u[:, 1:]) - at, mapped
 
 
 def transform_box_outlines(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:

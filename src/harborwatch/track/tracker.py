@@ -400,19 +400,20 @@ class Tracker:
         if not self.params.outline_centres or not len(rows):
             return boxes
         shapes = [self.shapes[r] for r in rows.tolist()]
-        k = max([4] + [len(sh[0]) for sh in shapes if sh is not None])
-        corners = box_corners(means)
-        pts = np.concatenate([corners, np.repeat(corners[:, -1:], k - 4, axis=1)], axis=1)   # (N, k, 2)
-        have = np.array([sh is not None for sh in shapes])
-        if have.any():
-            kept = [sh for sh in shapes if sh is not None]
+        kept = [sh for sh in shapes if sh is not None]
+        k = max([4] + [len(sh[0]) for sh in kept])
+        pts = np.empty((len(rows), k, 2))               # each outline padded by repeating its last point
+        use_corners = np.array([sh is None for sh in shapes], bool)
+        if kept:
             sizes = np.array([len(sh[0]) for sh in kept])
-            starts = np.r_[0, np.cumsum(sizes)[:-1]]       # each padded by repeating its last point (as pad_outlines)
+            starts = np.cumsum(sizes) - sizes
             units = np.concatenate([sh[0] for sh in kept])[starts[:, None] + np.minimum(np.arange(k), sizes[:, None] - 1)]
-            angles0 = np.array([sh[1] for sh in kept])
-            placed, ok = _from_box_units(units, angles0, means[have])
-            idx = np.flatnonzero(have)[ok]
-            pts[idx] = placed[ok]
+            have = np.flatnonzero(~use_corners)
+            pts[have], ok = _from_box_units(units, np.array([sh[1] for sh in kept]), means[have])
+            use_corners[have[~ok]] = True
+        if use_corners.any():
+            corners = box_corners(means[use_corners])
+            pts[use_corners, :4], pts[use_corners, 4:] = corners, corners[:, -1:]
         good = np.isfinite(pts).all(axis=(1, 2))
         if good.any():
             shift, _ = outline_shifts(pts[good], cur_from_ref, means[good, 4])

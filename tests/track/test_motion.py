@@ -132,6 +132,10 @@ def test_transform_boxes_homography_matches_similarity_and_jacobian():
         d[k] = eps
         num = (apply(H, boxes[:, :2] + d) - apply(H, boxes[:, :2] - d)) / (2 * eps)
         assert J[:, :, k] == pytest.approx(num, rel=1e-6, abs=1e-9)
+    from harborwatch.geometry.homography import apply_with_jacobian
+    q, J2 = apply_with_jacobian(H, boxes[:, :2])                  # both at once: the very same numbers
+    np.testing.assert_array_equal(q, apply(H, boxes[:, :2]))
+    np.testing.assert_array_equal(J2, J)
     b = transform_boxes(boxes, H)
     assert b[:, :2] == pytest.approx(apply(H, boxes[:, :2]))
     assert np.all(b[:, 2] >= b[:, 3])

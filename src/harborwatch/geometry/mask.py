@@ -135,6 +135,7 @@ def min_area_centres(points: np.ndarray, edges: np.ndarray | None = None, axes: 
     mu, mv = 0.5 * (lo_u[m, k] + hi_u[m, k]), 0.5 * (lo_v[m, k] + hi_v[m, k])
     return ref[:, 0] + mu[:, None] * u[m, k] + mv[:, None] * v[m, k], k
 
+
 def extent_centres(points: np.ndarray, axes: np.ndarray) -> np.ndarray:
     """Batched :func:`box_at_angle`'s centre: for polygons ``(M, K, 2)`` (padded by repeating a vertex) and
     directions ``(M, 2)`` (any length but zero), the centre ``(M, 2)`` of each one's smallest enclosing
@@ -151,8 +152,8 @@ def extent_centres(points: np.ndarray, axes: np.ndarray) -> np.ndarray:
     ref = points[:, 0]
     qx, qy = points[..., 0] - ref[:, 0:1], points[..., 1] - ref[:, 1:2]    # (M, K)
     ux, uy = u[:, 0:1], u[:, 1:2]
-    pu, pv = qx * ux + qy * uy, qy * ux - qx * uy       # along u and along v = (-uy, ux); plain products: a
-    mu = 0.5 * (pu.min(axis=1) + pu.max(axis=1))        # batched (M, K, 2) @ (M, 2, 2) took twice as long
+    pu, pv = qx * ux + qy * uy, qy * ux - qx * uy       # along u and along v = (-uy, ux), by plain products
+    mu = 0.5 * (pu.min(axis=1) + pu.max(axis=1))        # (a batched (M, K, 2) @ (M, 2, 2) took twice as long)
     mv = 0.5 * (pv.min(axis=1) + pv.max(axis=1))
     return ref + mu[:, None] * u + mv[:, None] * np.stack([-u[:, 1], u[:, 0]], axis=1)
 

@@ -133,7 +133,7 @@ def out_of_view(boxes, image_size) -> np.ndarray:
 
     Decided by separating axes (a box and the image are convex: they share no area exactly when, along one
     of the image's axes or one of the box's, their extents do not overlap), not by clipping the polygons:
-    ~20 us for a few boxes against ~300 us.
+    100 us for 3 boxes against 450 us (2026-12-25).
 
     >>> out_of_view(np.array([[-30.0, 40.0, 40.0, 10.0, 0.0], [-10.0, 40.0, 40.0, 10.0, 0.0]]), (100, 80)).tolist()
     [True, False]

@@ -340,19 +340,19 @@ class Tracker:
         if not ok and self.frame_count > 0:
             self.warnings["camera_motion_failed"] += 1
         self._cur_from_ref = np.array(A, dtype=np.float64).reshape(3, 3)
-        self._ref = np.linalg.inv(self._cur_from_ref)
+        self._ref_from_cur_matrix = np.linalg.inv(self._cur_from_ref)
         self._compensated = bool(ok) or self.frame_count == 0
 
     @property
     def _ref_from_cur(self) -> np.ndarray:
         """The stabilised reference frame <- the current image, 3 x 3; ``_cur_from_ref`` is its inverse, kept
         beside it (not inverted at each of its uses)."""
-        return self._ref
+        return self._ref_from_cur_matrix
 
     @_ref_from_cur.setter
     def _ref_from_cur(self, H: np.ndarray) -> None:
-        self._ref = np.array(H, dtype=np.float64).reshape(3, 3)
-        self._cur_from_ref = np.linalg.inv(self._ref)
+        self._ref_from_cur_matrix = np.array(H, dtype=np.float64).reshape(3, 3)
+        self._cur_from_ref = np.linalg.inv(self._ref_from_cur_matrix)
 
     def _boxes_in_reference(self, det: Detections) -> np.ndarray:
         """The detections' boxes in the stabilised reference frame, ``(M, 5)``.

@@ -326,19 +326,23 @@ def outline_shifts(points: np.ndarray, H: np.ndarray, angles: np.ndarray) -> tup
     Until 2026-12-25 both rectangles were minimum-area ones (batched calipers,
     :func:`harborwatch.geometry.min_area_centres`; the mapped one the smallest within 10 degrees of the image
     of the first one's side).  Along the boxes' own axes the shift costs two projections instead of two
-    searches over every edge, and the measured centre belongs to a rectangle of (nearly: the map is taken at
-    the rectangle's centre) the box's angle.  Moving-uav, seeds 0-4 (``python -m harborwatch.eval.table1 --seeds 0-4 --presets
-    moving-uav``; the constant-velocity vessels' median speed / heading error, seed by seed): tilt estimated,
-    calipers 1.81/3.24/2.69/4.89/2.32 % and 0.93/0.95/1.14/2.33/0.40 deg, box axes 1.81/3.29/2.68/4.99/2.32 %
-    and 0.94/1.07/1.25/2.15/0.39 deg; tilt from telemetry, calipers 1.16/2.66/1.69/4.55/1.11 % and
-    1.00/0.71/1.18/2.05/0.41 deg, box axes 1.16/2.68/1.71/4.45/1.40 % and 0.99/1.02/1.26/1.97/0.46 deg; MOTA
-    and identity switches the same, MOTP (means, estimated / telemetry) 95.11 / 95.22 against 95.11 / 95.20;
-    static-1, static-2 and occlusion (seed 0) the same to the table's digits; the 566 px ship of ``tests/track/test_perspective.py``
-    0.58 -> 0.51 %.  Within the scatter that rounding alone gives these figures (module doc).  The box's
-    rectangle with the mapped outline's calipers rectangle kept velocities as they were but lost 0.2 of
-    MOTP: its centre and the box's angle then belong to different rectangles.  The tracker's update with a
-    moving camera (``benchmarks/bench_track.py``, 50 tracks, 32-point hulls): 4.2 -> 2.5 ms with the
-    quicker :func:`harborwatch.track.border.out_of_view`, alternating in one process."""
+    searches over every edge, and the measured centre belongs to a rectangle at (nearly: the map is taken at
+    the rectangle's centre) the box's angle.  Moving-uav, seeds 0-4 (``python -m harborwatch.eval.table1
+    --presets moving-uav --seed S``; the constant-velocity vessels' median speed / heading error, seed by
+    seed): tilt estimated, calipers 1.81/3.24/2.69/4.89/2.32 % and 0.93/0.95/1.14/2.33/0.40 deg, box axes
+    1.81/3.29/2.68/4.99/2.32 % and 0.94/1.07/1.25/2.15/0.39 deg; tilt from telemetry, calipers
+    1.16/2.66/1.69/4.55/1.11 % and 1.00/0.71/1.18/2.05/0.41 deg, box axes 1.16/2.68/1.71/4.45/1.40 % and
+    0.99/1.02/1.26/1.97/0.46 deg; MOTA and identity switches the same, MOTP (means, estimated / telemetry)
+    95.11 / 95.22 against 95.11 / 95.20; static-1, static-2 and occlusion (seed 0) the same to the table's
+    digits; the 566 px ship of ``tests/track/test_perspective.py`` 0.58 -> 0.51 %.  The headings moved within
+    the half degree by which rounding alone once moved seed 0's (module doc).  The learned detector's
+    moving-uav detections replayed (seed 0): MOTP 94.23 -> 94.60 (tilt estimated), 93.78 -> 94.29
+    (telemetry), velocities 5.07 % / 0.95 deg -> 5.09 % / 0.92 deg and 1.92 % / 1.01 deg -> 1.94 % /
+    0.97 deg: its refined boxes are not their masks' rectangles.  The box's rectangle with the mapped
+    outline's calipers rectangle kept the velocities as they were but lost 0.2 of MOTP: its centre and the
+    box's angle then belong to different rectangles.  The tracker's update with a moving camera
+    (``benchmarks/bench_track.py``, 50 tracks, 32-point hulls; with :func:`harborwatch.track.border.out_of_view`
+    by separating axes): 6.75 -> 4.36 ms, median of 6 alternating processes in a slow phase of the machine."""
     mapped = apply(H, points.reshape(-1, 2)).reshape(points.shape)
     u = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     centres = extent_centres(points, u)

@@ -407,7 +407,8 @@ class Tracker:
         if kept:
             sizes = np.array([len(sh[0]) for sh in kept])
             starts = np.cumsum(sizes) - sizes
-            units = np.concatenate([sh[0] for sh in kept])[starts[:, None] + np.minimum(np.arange(k), sizes[:, None] - 1)]
+            gather = starts[:, None] + np.minimum(np.arange(k), sizes[:, None] - 1)
+            units = np.concatenate([sh[0] for sh in kept])[gather]
             have = np.flatnonzero(~use_corners)
             pts[have], ok = _from_box_units(units, np.array([sh[1] for sh in kept]), means[have])
             use_corners[have[~ok]] = True

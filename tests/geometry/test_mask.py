@@ -10,7 +10,7 @@ import pytest
 import shapely
 
 from harborwatch.geometry import (box_corners, box_from_mask, box_from_points, convex_hull, extent_centres,
-                                  min_area_box, min_area_centres, polygon_signed_area)
+                                  min_area_box, polygon_signed_area)
 from harborwatch.geometry.mask import box_at_angle
 
 
@@ -116,33 +116,6 @@ def test_box_from_points_min_area_against_bruteforce():
     box, hull = box_from_points(np.full((3, 2), np.nan))
     assert np.isnan(box).all() and hull.shape == (0, 2)
     assert np.isnan(min_area_box(np.zeros((0, 2)))).all()
-
-
-def test_min_area_centres_batch_matches_min_area_box():
-    """The batched calipers find the same minimum area as min_area_box on random hulls of 3-60 vertices padded
-    to one length, the same rectangle away from ties, and a given edge's rectangle on request."""
-    rng = np.random.default_rng(4)
-    hulls = [convex_hull(rng.normal(size=(int(rng.integers(3, 60)), 2)) * rng.uniform(1, 300, 2)
-                         + rng.uniform(0, 1500, 2)) for _ in range(400)]
-    k = max(len(h) for h in hulls)
-    pts = np.stack([np.vstack([h, np.repeat(h[-1:], k - len(h), axis=0)]) for h in hulls])
-    centres, edges = min_area_centres(pts)
-    same = 0
-    for h, c, e in zip(hulls, centres, edges):
-        box = min_area_box(h)
-        d = h[(e + 1) % len(h)] - h[e] if e < len(h) else h[0] - h[-1]
-        u = d / np.hypot(*d)
-        q = h - c
-        area = np.ptp(q @ u) * np.ptp(q @ np.array([-u[1], u[0]]))
-        assert area == pytest.approx(box[2] * box[3], rel=1e-9)
-        same += bool(np.allclose(c, box[:2], atol=1e-6))
-    assert same >= 0.95 * len(hulls)                     # triangles and near-square hulls tie
-    sq = np.array([[[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]]])
-    np.testing.assert_allclose(min_area_centres(sq, np.array([1]))[0], [[2.0, 1.0]])
-    tri = np.array([[[0.0, 0.0], [500.0, 100.0], [200.0, 600.0]]])       # three rectangles of equal area
-    for k in range(3):
-        axis = tri[0, (k + 1) % 3] - tri[0, k]
-        assert min_area_centres(tri, axes=axis[None])[1][0] == k             # the one along the given side
 
 
 def test_extent_centres_batch_matches_box_at_angle():

@@ -25,7 +25,7 @@ from .boxes import (
     wrap_angle,
 )
 from .iou import rotated_iou, rotated_iou_pairs
-from .mask import box_from_mask, box_from_points, convex_hull, extent_centres, min_area_box, min_area_centres
+from .mask import box_from_mask, box_from_points, convex_hull, extent_centres, min_area_box
 from .nms import rotated_nms
 from .polygon import (
     clip_convex,
@@ -54,7 +54,6 @@ __all__ = [
     "box_from_points",
     "convex_hull",
     "min_area_box",
-    "min_area_centres",
     "extent_centres",
     "rotated_nms",
     "clip_convex",

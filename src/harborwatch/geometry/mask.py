@@ -17,8 +17,7 @@ import shapely
 from .boxes import normalize_boxes
 from .polygon import polygon_signed_area
 
-__all__ = ["box_from_mask", "box_from_points", "convex_hull", "min_area_box", "min_area_centres", "box_at_angle",
-           "extent_centres"]
+__all__ = ["box_from_mask", "box_from_points", "convex_hull", "min_area_box", "box_at_angle", "extent_centres"]
 
 
 
@@ -86,54 +85,6 @@ def min_area_box(hull) -> np.ndarray:
     centre = ref + mu * u[k] + mv * v[k]
     angle = np.arctan2(u[k, 1], u[k, 0])
     return normalize_boxes([centre[0], centre[1], wu[k], wv[k], angle])[0]
-
-
-
-def min_area_centres(points: np.ndarray, edges: np.ndarray | None = None, axes: np.ndarray | None = None,
-                     tol: float = np.radians(10.0)) -> tuple[np.ndarray, np.ndarray]:
-    """Batched rotating calipers: for convex polygons ``(M, K, 2)`` (each padded to K by repeating a vertex),
-    the centre ``(M, 2)`` of each one's minimum-area enclosing rectangle and the index ``(M,)`` of the edge
-    (vertex k to k+1) that rectangle lies on.  ``edges`` given: the rectangle on that edge of each polygon
-    instead.  ``axes`` given (``(M, 2)`` directions): the smallest rectangle among the edges within ``tol``
-    rad of each one's axis (or of its perpendicular; all edges where none is), so that a polygon and its image
-    under a homography are boxed the same way round whatever the ties (a triangle has three rectangles of
-    equal area, a square two) while the image still gets its own best fit along that side.
-
-    :func:`min_area_box` does one polygon at a time and breaks near-ties towards the first edge; the area
-    found here is the same, and the edge too away from ties.
-
-    >>> sq = np.array([[[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]]])
-    >>> c, k = min_area_centres(sq); c.tolist()
-    [[2.0, 1.0]]
-    """
-    ref = points.mean(axis=1, keepdims=True)
-    q = points - ref                                                       # (M, K, 2)
-    e = np.roll(q, -1, axis=1) - q
-    lens = np.hypot(e[..., 0], e[..., 1])                                  # (M, K)
-    u = e / np.maximum(lens, 1e-300)[..., None]
-    v = np.stack([-u[..., 1], u[..., 0]], axis=-1)
-    K = points.shape[1]
-    # one product and two reductions, not two and four: 2-3x quicker for 50 polygons of 32 vertices, the
-    # whole function 1.3-1.5x for 50 of 16-60 (the same results)
-    p = q @ np.concatenate([u, v], axis=1).transpose(0, 2, 1)             # (M, K points, K edges then K normals)
-    lo, hi = p.min(axis=1), p.max(axis=1)
-    lo_u, hi_u, lo_v, hi_v = lo[:, :K], hi[:, :K], lo[:, K:], hi[:, K:]
-    m = np.arange(len(points))
-    if edges is None:
-        area = np.where(lens > 1e-12 * (1.0 + np.abs(q).max(axis=(1, 2)))[:, None], (hi_u - lo_u) * (hi_v - lo_v),
-                        np.inf)
-        if axes is not None:
-            a = np.asarray(axes, dtype=np.float64).reshape(-1, 2)
-            a = a / np.maximum(np.hypot(a[:, 0], a[:, 1]), 1e-300)[:, None]
-            turn = np.abs(np.arctan2(u[..., 1] * a[:, None, 0] - u[..., 0] * a[:, None, 1],
-                                     u[..., 0] * a[:, None, 0] + u[..., 1] * a[:, None, 1]))    # [0, pi]
-            near = np.minimum(turn % (np.pi / 2), np.pi / 2 - turn % (np.pi / 2)) <= tol
-            near &= np.isfinite(area)
-            area = np.where(near.any(axis=1, keepdims=True) & ~near, np.inf, area)
-        edges = np.argmin(area, axis=1)
-    k = np.asarray(edges, dtype=np.int64)
-    mu, mv = 0.5 * (lo_u[m, k] + hi_u[m, k]), 0.5 * (lo_v[m, k] + hi_v[m, k])
-    return ref[:, 0] + mu[:, None] * u[m, k] + mv[:, None] * v[m, k], k
 
 
 def extent_centres(points: np.ndarray, axes: np.ndarray) -> np.ndarray:

@@ -323,9 +323,8 @@ def outline_shifts(points: np.ndarray, H: np.ndarray, angles: np.ndarray) -> tup
     rectangle is the box itself; the shift depends on the outline and the angle only, not on where the box
     sits (a refined box keeps its offset from its mask).
 
-    Until 2026-12-25 both rectangles were minimum-area ones (batched calipers,
-    :func:`harborwatch.geometry.min_area_centres`; the mapped one the smallest within 10 degrees of the image
-    of the first one's side).  Along the boxes' own axes the shift costs two projections instead of two
+    Until 2026-12-25 both rectangles were minimum-area ones (batched rotating calipers over every edge; the
+    mapped one the smallest within 10 degrees of the image of the first one's side).  Along the boxes' own axes the shift costs two projections instead of two
     searches over every edge, and the measured centre belongs to a rectangle at (nearly: the map is taken at
     the rectangle's centre) the box's angle.  Moving-uav, seeds 0-4 (``python -m harborwatch.eval.table1
     --presets moving-uav --seed S``; the constant-velocity vessels' median speed / heading error, seed by

@@ -288,11 +288,7 @@ def transform_boxes_with_outlines(boxes: np.ndarray, outlines, H: np.ndarray) ->
         raise ValueError(f"{len(outlines)} outlines for {len(boxes)} boxes")
     pts, rows = pad_outlines(outlines)
     rows_ok = np.isfinite(boxes[rows]).all(axis=1)
-    pts, rows = pts[rows_ok], rows[rows_ok]
-    if len(rows):
-        shift, _ = outline_shifts(pts, H, boxes[rows, 4])
-        ok = np.isfinite(shift).all(axis=1)
-        out[rows[ok], :2] += shift[ok]
+    shift_by_outlines(out, rows[rows_ok], pts[rows_ok], H, boxes[rows[rows_ok], 4])
     return out
 
 
@@ -312,6 +308,29 @@ def pad_outlines(outlines) -> tuple[np.ndarray, np.ndarray]:
     if not len(rows):
         return np.zeros((0, 3, 2)), rows
     return flat[starts[:, None] + np.minimum(np.arange(sizes.max())[None, :], sizes[:, None] - 1)], rows
+
+
+def pad_points(points: np.ndarray, k: int) -> np.ndarray:
+    """Padded outlines ``(M, K, 2)`` to ``(M, k, 2)``, ``k >= K``, by repeating each one's last point (as
+    :func:`pad_outlines` pads; no extent changes)."""
+    points = np.asarray(points, dtype=np.float64)
+    if k <= points.shape[1]:
+        return points
+    return np.concatenate([points, np.repeat(points[:, -1:], k - points.shape[1], axis=1)], axis=1)
+
+
+def shift_by_outlines(boxes: np.ndarray, rows: np.ndarray, points: np.ndarray, H: np.ndarray, angles: np.ndarray
+                      ) -> np.ndarray:
+    """Move the centres of ``boxes[rows]`` (mapped boxes, in place) by :func:`outline_shifts` of their padded
+    outlines ``points`` at the boxes' source ``angles``, where the shift is finite (a point mapped to infinity
+    moves nothing); returns the mapped outlines."""
+    rows = np.asarray(rows, dtype=np.int64)
+    if not len(rows):
+        return np.zeros((0,) + tuple(np.shape(points)[1:]))
+    shift, mapped = outline_shifts(points, H, angles)
+    ok = np.isfinite(shift).all(axis=1)
+    boxes[rows[ok], :2] += shift[ok]
+    return mapped
 
 
 def outline_shifts(points: np.ndarray, H: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -358,9 +377,8 @@ def transform_box_outlines(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     ok = np.isfinite(boxes).all(axis=1)
     if not ok.any() or np.array_equal(as_3x3(H), _EYE):
         return out
-    shift, _ = outline_shifts(box_corners(boxes[ok]), as_3x3(H), boxes[ok, 4])   # the corners: one padded array
-    good = np.isfinite(shift).all(axis=1)
-    out[np.flatnonzero(ok)[good], :2] += shift[good]
+    rows = np.flatnonzero(ok)
+    shift_by_outlines(out, rows, box_corners(boxes[rows]), as_3x3(H), boxes[rows, 4])   # corners: one padded array
     return out
 
 
@@ -1101,7 +1119,8 @@ class CameraMotion:
 
 
 __all__ = ["CameraMotion", "CMCParams", "apply", "as_3x3", "fit_tilt", "jacobian", "linear_part",
-           "outline_shifts", "pad_outlines", "prefilter", "similarity_lsq", "similarity_wls",
+           "outline_shifts", "pad_outlines", "pad_points", "prefilter", "shift_by_outlines", "similarity_lsq",
+           "similarity_wls",
            "state_motion_in_image", "states_in_image", "structure_tensors", "thin_bright_mask",
            "tilt_rectifier", "transform_box_outlines", "transform_boxes", "transform_boxes_with_outlines",
            "wide_blur"]

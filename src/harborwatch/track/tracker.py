@@ -94,8 +94,8 @@ from . import border
 from . import kalman as kf
 from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching,
                      overlap_candidates)
-from .motion import (CameraMotion, CMCParams, jacobian, outline_shifts, pad_outlines, state_motion_in_image,
-                     transform_box_outlines, transform_boxes)
+from .motion import (CameraMotion, CMCParams, jacobian, pad_outlines, pad_points, shift_by_outlines,
+                     state_motion_in_image, transform_box_outlines, transform_boxes)
 
 _HALF_PI = np.pi / 2
 #: The border's last stage (``Tracker._associate_inside``) takes tracks missed at most this many updates.
@@ -373,21 +373,24 @@ class Tracker:
         if not self.params.outline_centres or np.array_equal(H, np.eye(3)):
             return boxes
         hulls = det.hulls if det.hulls is not None else [None] * len(det)
-        pts, rows = pad_outlines(hulls)                        # the usable hulls
-        corners = np.ones(len(det), bool)
-        corners[rows] = False
-        corners &= np.isfinite(det.boxes).all(axis=1)
+        pts, rows = pad_outlines(hulls)                        # the usable hulls, then the others' corners
+        use_corners = np.ones(len(det), bool)
+        use_corners[rows] = False
+        use_corners &= np.isfinite(det.boxes).all(axis=1)
+        if use_corners.any():
+            k = max(pts.shape[1], 4)
+            corner_rows = np.flatnonzero(use_corners)
+            pts = np.concatenate([pad_points(pts, k), pad_points(box_corners(det.boxes[corner_rows]), k)])
+            every = np.concatenate([rows, corner_rows])
+        else:
+            every = rows
+        mapped = shift_by_outlines(boxes, every, pts, H, det.boxes[every, 4])[:len(rows)]
         if len(rows):
-            shift, mapped = outline_shifts(pts, H, det.boxes[rows, 4])
-            boxes[rows, :2] += np.where(np.isfinite(shift), shift, 0.0)
             units = _to_box_units(mapped, boxes[rows])
             finite = np.isfinite(units).all(axis=(1, 2)).tolist()
             for j, (r, a) in enumerate(zip(rows.tolist(), boxes[rows, 4].tolist())):
                 if finite[j]:
                     self._det_shapes[r] = (units[j, :len(hulls[r])], a)
-        if corners.any():
-            shift, _ = outline_shifts(box_corners(det.boxes[corners]), H, det.boxes[corners, 4])
-            boxes[corners, :2] += np.where(np.isfinite(shift), shift, 0.0)
         return boxes
 
     def _states_to_image(self, rows: np.ndarray, cur_from_ref: np.ndarray) -> np.ndarray:
@@ -413,12 +416,9 @@ class Tracker:
             pts[have], ok = _from_box_units(units, np.array([sh[1] for sh in kept]), means[have])
             use_corners[have[~ok]] = True
         if use_corners.any():
-            corners = box_corners(means[use_corners])
-            pts[use_corners, :4], pts[use_corners, 4:] = corners, corners[:, -1:]
-        good = np.isfinite(pts).all(axis=(1, 2))
-        if good.any():
-            shift, _ = outline_shifts(pts[good], cur_from_ref, means[good, 4])
-            boxes[good, :2] += np.where(np.isfinite(shift), shift, 0.0)
+            pts[use_corners] = pad_points(box_corners(means[use_corners]), k)
+        good = np.flatnonzero(np.isfinite(pts).all(axis=(1, 2)))
+        shift_by_outlines(boxes, good, pts[good], cur_from_ref, means[good, 4])
         return boxes
 
     # ---------------------------------------------------------------- association

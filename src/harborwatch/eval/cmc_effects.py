@@ -106,7 +106,7 @@ def error_series(preset: str = "moving-uav", seed: int = 3, frames: int = 450, o
     params = CMCParams(**{**({"tilt": (pitch, roll)} if tilt == "telemetry" else {}), **given})
     motion = CameraMotion(params)
     rectifier = tilt_rectifier(cam.width, cam.height, cam.fov_deg, pitch, roll)
-    centre = np.array([cam.width / 2.0, cam.height / 2.0])
+    centre = apply(rectifier, np.array([[cam.width / 2.0, cam.height / 2.0]]))[0]   # the image centre, rectified
     first_inv = np.linalg.inv(cam.homography(0.0))
     moving = np.array([v.motion.speed0 > 0 for v in sc.world.vessels], bool)
     n = min(int(frames), int(sc.frames))
@@ -118,7 +118,7 @@ def error_series(preset: str = "moving-uav", seed: int = 3, frames: int = 450, o
         A, ok = motion.step(renderer.render(t, k).image, boxes[in_view])
         truth = cam.homography(t) @ first_inv                         # current <- first image, exact
         D = np.linalg.inv(A) @ truth
-        shift, rotation, scale = similarity_error(D, rectifier, apply(rectifier, centre[None])[0])
+        shift, rotation, scale = similarity_error(D, rectifier, centre)
         vessels = np.full(2, np.nan)
         if in_view.any():
             first = apply(np.linalg.inv(truth), boxes[in_view, :2])

@@ -248,8 +248,11 @@ def test_camera_tilt_given_is_recorded(scenario, run_dir, tmp_path, cli):
     assert rc == 0, err
     summary = json.loads((tmp_path / "t" / "summary.json").read_text())
     assert summary["camera_tilt_deg"] == [4.0, -2.5] and summary["camera_fov_deg"] == 65.0
+    assert summary["ttc_frame"] == "ground"
     summary = json.loads((run_dir / "summary.json").read_text())                  # the default
     assert summary["camera_tilt_deg"] == "estimated" and summary["camera_fov_deg"] == 70.0   # the scenario's
+    rc, _, err = cli(["run", str(scenario), "--out", str(tmp_path / "u"), "--no-video", "--ttc-frame", "sideways"])
+    assert rc == 2 and "--ttc-frame" in err and not (tmp_path / "u").exists()
 
 
 def test_camera_tilt_from_a_scenario_and_bad_values(scenario, tmp_path, cli):

@@ -270,7 +270,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                   hulls: bool = True, detector_scale: Any = "calibrated",
                   detector_backend: str | None = None, detector_min_aspect: float | None = None,
                   detector_flip: str | None = None, detector_refine: str | None = None,
-                  camera_tilt: Any = "estimate", camera_fov: float | None = None) -> tuple[Path, dict]:
+                  camera_tilt: Any = "estimate", camera_fov: float | None = None,
+                  ttc_frame: str = "ground") -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
@@ -335,10 +336,10 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
 
             enc = AppearanceEncoder()
         pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, cmc=cmc_params, **tracker_params),
-                        gsd=gsd, ttc_method=method, appearance=enc)
+                        gsd=gsd, ttc_method=method, appearance=enc, ttc_frame=ttc_frame)
         print(f"detector: {label}")
         hud = {"detector": hud_label, "TTC method": method}
-        info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score,
+        info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score, "ttc_frame": ttc_frame,
                 **{f"tracker_{k}": v for k, v in tracker_params.items()}, **cmc_info}
         if name == "truth-noise":
             info["detector_seed"] = seed
@@ -374,7 +375,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                  detector_scale=args.detector_scale, detector_backend=args.detector_backend,
                                  detector_min_aspect=args.detector_min_aspect, detector_flip=args.detector_flip,
                                  detector_refine=args.detector_refine, camera_tilt=args.camera_tilt,
-                                 camera_fov=args.camera_fov)
+                                 camera_fov=args.camera_fov, ttc_frame=args.ttc_frame)
     _print_run(out, summary)
     return 0
 
@@ -426,6 +427,9 @@ def add_run(sub) -> None:
                    help="the camera's horizontal field of view the tilt's rectification assumes (default: the "
                         "scenario's, else 70)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
+    p.add_argument("--ttc-frame", choices=("ground", "image"), default="ground",
+                   help="where the TTC is computed: ground (default: the tracks mapped through the camera tilt's "
+                        "rectification, where the water has no perspective) or image (its px as they are)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",
                    help="appearance descriptors (models/appearance.onnx) on the real frames for the tracker")

@@ -45,6 +45,26 @@ more missed frames per pair (each track's first half second: 385 of 3449 frames 
 ``young_interval_ratio=1`` 356, at the same worst error (a scratch run of the same pipeline; with an earlier
 tracker, whose intervals sampled only the velocities and were narrower, it gave back 42 frames instead of 29).
 
+**Tilted cameras.**  A TTC extrapolates straight, uniform motion.  Under a tilted camera a vessel at constant
+velocity on the water does not move uniformly in the image: the image's scale changes across the frame, so a
+vessel's px/s measured here and the px it has still to go (there) disagree, and the TTC is biased by about
+``(gradient of the log scale) x (half the distance to the contact)``: two vessels crossing 15 s ahead under a
+camera pitched 10 deg (``tests/test_pipeline_ground.py``) get 16.47 s in the image against the true 15.20.
+With ``ttc_frame="ground"`` (the default) the tracks' boxes, hulls, velocities and covariances are first
+mapped (:func:`to_ground`) through the tracker's ``ground_from_image``: the rectification of the camera's
+tilt (:func:`harborwatch.track.motion.tilt_rectifier`), in which the water is a similarity of the ground and
+the motions are what the TTC assumes; times (TTC, its interval, TCPA) are the same in any such frame, the
+contact point is mapped back to the image, DCPA is given in px of the image at the pair's midpoint.  The
+tracker gives the rectification only for a tilt it is GIVEN (``--camera-tilt scenario`` or ``PITCH,ROLL``,
+gimbal telemetry); with the tilt estimated, or a nadir or still camera, it is the identity and nothing changes
+(the estimate is degrees off: see :attr:`harborwatch.track.motion.CameraMotion.ground_from_image`).  Random
+traffic with a flying drone (``harborwatch simulate random -o camera=flying -o collisions=3 -o vessels=8``,
+then ``harborwatch run --camera-tilt scenario`` and ``harborwatch eval``; 2026-12-25), image -> ground: seed 0
+interval coverage 55 -> 90 %, worst pair's mean |error| 0.198 -> 0.155 s (biases +0.19, -0.20, -0.11 ->
++0.05, -0.15, +0.01 s); seed 1 57 -> 64 %, 0.328 -> 0.320 s (+0.32, -0.11, +0.16 -> +0.25, -0.09, +0.08 s).
+Mapped through the estimated tilt instead it helped less on those scenes (52 -> 58 %, 58 -> 61 %) and cost a
+hovering nadir drone's scene 95 -> 92 %: hence the given tilt only.
+
 **Stationary vessels and the corner method.**  ``corner`` takes a vessel's direction from its velocity, so a
 moored vessel's noisy near-zero velocity would turn its box at random.  For ``corner`` a track whose speed is
 below ``max(stationary_speed_px_s, stationary_sigmas * sigma)`` -- ``sigma`` the square root of the largest
@@ -77,7 +97,7 @@ import numpy as np
 
 from harborwatch.types import Collisions, Detections, Frame, Tracks
 
-__all__ = ["Pipeline", "FrameResult", "NoDetectorError", "TruthNoiseDetector", "TRUTH_NOISE_LABEL",
+__all__ = ["Pipeline", "FrameResult", "NoDetectorError", "TruthNoiseDetector", "TRUTH_NOISE_LABEL", "to_ground",
            "NO_DETECTOR_MESSAGE", "stationary_mask", "run_folder"]
 
 #: How the simulated detector is labelled in every output (summary.json, video HUD, CLI).
@@ -317,7 +337,9 @@ class Pipeline:
     ``stationary_speed_px_s`` and ``stationary_sigmas`` the speed floor of the corner method;
     ``ttc_on_coasting`` include coasting tracks; ``use_hulls`` exact TTC on the tracks' mask hulls when the
     detector gives them; ``min_track_age_s`` and ``max_interval_ratio``, ``young_interval_ratio`` the
-    young-track rule (module docstring).
+    young-track rule (module docstring); ``ttc_frame`` ``"ground"`` (default): the TTC is computed with the
+    tracks mapped into the tracker's ``ground_from_image`` frame, without the camera's tilt, or ``"image"``:
+    in the image's px as they are (module docstring, *Tilted cameras*).
     """
 
     def __init__(self, detector: Optional[Detector] = None, tracker: Any = None, gsd: Optional[float] = None,
@@ -325,9 +347,13 @@ class Pipeline:
                  interval_samples: int = 64, interval_shapes: bool = True, stationary_speed_px_s: float = 0.5,
                  stationary_sigmas: float = 2.0,
                  ttc_on_coasting: bool = True, use_hulls: bool = True, min_track_age_s: float = 0.5,
-                 max_interval_ratio: Optional[float] = None, young_interval_ratio: Optional[float] = None) -> None:
+                 max_interval_ratio: Optional[float] = None, young_interval_ratio: Optional[float] = None,
+                 ttc_frame: str = "ground") -> None:
         from harborwatch.ttc import METHODS
 
+        if ttc_frame not in ("ground", "image"):
+            raise ValueError(f"ttc_frame must be 'ground' or 'image', got {ttc_frame!r}")
+        self.ttc_frame = ttc_frame
         if ttc_method not in METHODS:
             raise ValueError(f"unknown TTC method {ttc_method!r}; expected one of {', '.join(METHODS)}")
         if gsd is not None and not (math.isfinite(float(gsd)) and float(gsd) > 0):
@@ -388,7 +414,8 @@ class Pipeline:
         t1 = time.perf_counter()
         tracks = self.tracker.update(det, frame.time, frame.image)
         t2 = time.perf_counter()
-        col = self.collisions(tracks, frame.time)
+        ground = getattr(self.tracker, "ground_from_image", None) if self.ttc_frame == "ground" else None
+        col = self.collisions(tracks, frame.time, ground_from_image=ground)
         t3 = time.perf_counter()
         timings = {"detect": 1e3 * (t1 - t0), "track": 1e3 * (t2 - t1), "ttc": 1e3 * (t3 - t2)}
         return FrameResult(frame=frame, detections=det, tracks=tracks, collisions=col, timings=timings)
@@ -479,9 +506,13 @@ class Pipeline:
             ages[k] = max(float(time_s) - t0, 0.0)
         return ages
 
-    def collisions(self, tracks: Tracks, time_s: Optional[float] = None) -> Collisions:
+    def collisions(self, tracks: Tracks, time_s: Optional[float] = None,
+                   ground_from_image: Optional[np.ndarray] = None) -> Collisions:
         """The pairs of ``tracks`` on a collision course within ``horizon_s`` (module docstring); ``time_s``
-        the frame's time (s), needed by the young-track rule's ``min_track_age_s`` (without it, no age rule)."""
+        the frame's time (s), needed by the young-track rule's ``min_track_age_s`` (without it, no age rule);
+        ``ground_from_image`` 3 x 3 (None or the identity: the image itself): the frame the TTC is computed
+        in (:func:`to_ground`); contact points come back in the image's px, DCPA in px of the image at the
+        pair's midpoint."""
         from harborwatch.ttc import ttc_interval, ttc_matrix
         from harborwatch.ttc.cpa import cpa_pairs
 
@@ -504,6 +535,12 @@ class Pipeline:
             still = stationary_mask(vel, cov, self.stationary_speed_px_s, self.stationary_sigmas)
             vel_ttc = np.where(still[:, None], 0.0, vel)
         shapes = self._hull_shapes(tracks, idx) if self.ttc_method == "exact" and self.use_hulls else None
+        G = None if ground_from_image is None else np.asarray(ground_from_image, np.float64).reshape(3, 3)
+        if G is not None and (np.allclose(G / G[2, 2], np.eye(3)) or not np.isfinite(G).all()):
+            G = None
+        if G is not None:
+            boxes, vel, vel_ttc, cov, state_cov, shape_std, shapes = to_ground(
+                G, boxes, vel, vel_ttc, cov, state_cov, shape_std, shapes)
         if shapes is not None:
             from harborwatch.ttc import ttc_polygons
 
@@ -542,6 +579,16 @@ class Pipeline:
             if not len(t):
                 return Collisions.empty(self.ttc_method)
         tcpa, dcpa = cpa_pairs(boxes[ii, :2], boxes[jj, :2], vel_ttc[ii], vel_ttc[jj])  # the kept pairs only
+        contact = res.contact[ii, jj]
+        if G is not None:                      # back to the image: the contact points, DCPA at the pair's scale
+            from harborwatch.geometry.homography import apply, apply_with_jacobian
+
+            Ginv = np.linalg.inv(G)
+            mid, J = apply_with_jacobian(Ginv, 0.5 * (boxes[ii, :2] + boxes[jj, :2]))
+            dcpa = dcpa * np.sqrt(np.abs(np.linalg.det(J)))
+            good = np.isfinite(contact).all(axis=1)
+            contact = contact.copy()
+            contact[good] = apply(Ginv, contact[good])
         d = dcpa * (self.gsd if self.gsd is not None else 1.0)
         ids = tracks.ids[idx]
         a, b = ids[ii], ids[jj]
@@ -549,8 +596,46 @@ class Pipeline:
         pairs = np.stack([np.where(swap, b, a), np.where(swap, a, b)], axis=1)
         order = np.lexsort((pairs[:, 1], pairs[:, 0]))
         return Collisions(pairs=pairs[order], ttc=t[order], ttc_low=low[order], ttc_high=high[order],
-                          tcpa=tcpa[order], dcpa=d[order], contact=res.contact[ii, jj][order],
+                          tcpa=tcpa[order], dcpa=d[order], contact=contact[order],
                           method=self.ttc_method, probability=prob[order])
+
+
+def to_ground(G: np.ndarray, boxes: np.ndarray, velocities: np.ndarray, velocities_ttc: np.ndarray,
+              covariances: Optional[np.ndarray], state_covariances: Optional[np.ndarray],
+              shape_stds: Optional[np.ndarray], shapes: Optional[list]) -> tuple:
+    """The TTC's inputs (image px) seen through the homography ``G`` (ground frame <- image): boxes ``(N, 5)``
+    (:func:`harborwatch.track.motion.transform_boxes`: centres mapped, sides by the local linear map),
+    velocities ``(N, 2)`` and ``velocities_ttc`` by the local linear map ``J`` at each centre, covariances
+    ``(N, 2, 2)`` by ``J C J^T``, state covariances ``(N, 4, 4)`` by the block-diagonal ``J``, the length and
+    beam std of ``shape_stds`` ``(N, 3)`` by ``sqrt|det J|``, and the outlines ``shapes`` point by point.  A
+    time to collision is a time: the same in any frame where the vessels' motions are what the TTC assumes
+    (straight, uniform), which under a tilted camera is the ground frame, not the image.
+
+    >>> G = np.diag([2.0, 2.0, 1.0])
+    >>> b, v, _, c, _, _, _ = to_ground(G, np.array([[10.0, 0, 4, 2, 0]]), np.array([[1.0, 0]]),
+    ...                                 np.array([[1.0, 0]]), np.eye(2)[None], None, None, None)
+    >>> b.tolist(), v.tolist(), c[0].tolist()
+    ([[20.0, 0.0, 8.0, 4.0, 0.0]], [[2.0, 0.0]], [[4.0, 0.0], [0.0, 4.0]])
+    """
+    from harborwatch.geometry.homography import apply, jacobian
+    from harborwatch.track.motion import transform_boxes
+
+    J = jacobian(G, boxes[:, :2])
+    out_boxes = transform_boxes(boxes, G)
+    vel = np.einsum("nij,nj->ni", J, velocities)
+    vel_ttc = np.einsum("nij,nj->ni", J, velocities_ttc)
+    cov = None if covariances is None else J @ covariances @ J.transpose(0, 2, 1)
+    state_cov = None
+    if state_covariances is not None:
+        T = np.zeros((len(J), 4, 4))
+        T[:, :2, :2] = T[:, 2:, 2:] = J
+        state_cov = T @ state_covariances @ T.transpose(0, 2, 1)
+    shape = None
+    if shape_stds is not None:
+        shape = np.array(shape_stds, np.float64, copy=True)
+        shape[:, :2] *= np.sqrt(np.abs(np.linalg.det(J)))[:, None]
+    mapped = None if shapes is None else [apply(G, np.asarray(sh, np.float64).reshape(-1, 2)) for sh in shapes]
+    return out_boxes, vel, vel_ttc, cov, state_cov, shape, mapped
 
 
 def _finite_rows(covs: Optional[np.ndarray], idx: np.ndarray) -> tuple[Optional[np.ndarray], np.ndarray]:

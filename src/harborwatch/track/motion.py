@@ -896,6 +896,21 @@ class CameraMotion:
         G = G / g0 / np.maximum(tr / g0 / 8.0, 1.0)[:, None, None]    # median ~ identity, none above 4x it
         return similarity_wls(src, dst, G, S, c=p.aperture_px, cut=4.0 * p.aperture_px)
 
+    @property
+    def ground_from_image(self) -> np.ndarray:
+        """3 x 3: the current image's px -> the px of a nadir camera at the same place (:func:`tilt_rectifier`
+        of the GIVEN tilt, ``CMCParams.tilt``), in which the water plane is seen without perspective: a vessel
+        at constant velocity on the water moves at constant velocity there.  The identity with a model other
+        than ``"tilted"``, before the first frame, for a tilt of zero, and for an estimated tilt: on the
+        simulator's scenes the estimate is degrees off (moving-uav: (6.8, -7.4) deg against the true (7.6,
+        -3.9)) and wanders to -4 to -7 deg of pitch over a hovering nadir camera, where it is unobservable;
+        mapping the TTC's inputs through it held the true contact in 92 % of the estimates against 95 %
+        without (random traffic with a hovering drone, seed 0), while with the tilt given it went from 55 to
+        90 % (flying, seed 0) (``harborwatch.pipeline``, *Tilted cameras*)."""
+        if self.params.model != "tilted" or not self.params.tilt or self._shape_full == (0, 0) or not any(self.tilt):
+            return np.eye(3)
+        return self._rectifier().copy()
+
     def _rectifier(self) -> np.ndarray:
         """The current tilt's :func:`tilt_rectifier` (full px; cached until the tilt changes)."""
         if self._rect is None:

@@ -861,6 +861,15 @@ class Tracker:
         return None if self._clock is None else self._clock - self._offset
 
     @property
+    def ground_from_image(self) -> np.ndarray:
+        """3 x 3 homography from the current image's px to a frame without the camera's tilt (the camera-motion
+        compensation's :attr:`~harborwatch.track.motion.CameraMotion.ground_from_image`), where constant
+        velocities on the water stay constant; the identity when camera motion is not compensated."""
+        if not self.params.camera_motion:
+            return np.eye(3)
+        return np.asarray(getattr(self._cmc, "ground_from_image", np.eye(3)), np.float64).reshape(3, 3)
+
+    @property
     def ref_from_current(self) -> np.ndarray:
         """3 x 3 homography from the current image's px to the stabilised reference frame's."""
         return self._ref_from_cur.copy()

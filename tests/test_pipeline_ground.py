@@ -115,3 +115,46 @@ def test_the_tracker_gives_the_rectifier_of_a_given_tilt_only():
     off = Tracker(camera_motion=False, cmc=CMCParams(tilt=(PITCH, ROLL)))
     off.update(Detections.empty(), 0.0, image_bgr=img)
     assert np.array_equal(off.ground_from_image, np.eye(3))
+
+
+class _StillTiltedCamera:
+    """The tracker's camera-motion compensation for a still camera whose tilt is given: no image motion, and
+    the tilt's rectification as the ground frame."""
+
+    def __init__(self, ground: np.ndarray):
+        self.ground_from_image = ground
+
+    def step(self, image, boxes=None):
+        return np.eye(3), True
+
+
+def _velocity_errors(ground: np.ndarray) -> np.ndarray:
+    """A vessel at constant velocity on the water crossing the tilted camera's view for 8 s at 30 fps, its
+    exact boxes in the image: the tracker's image velocity against the true one (the water velocity through
+    the homography's local map at the vessel), relative, over the last 5 s."""
+    cam = _tilted_camera()
+    Hm = cam.homography(0.0)
+    trk = Tracker(border_px=None)
+    trk._cmc = _StillTiltedCamera(ground)
+    image = np.zeros((H, W, 3), np.uint8)
+    v = np.array([6.0, 2.5])                                   # m/s
+    errs = []
+    for k in range(240):
+        t = k / 30.0
+        box = np.array([[-120.0 + v[0] * t, -60.0 + v[1] * t, 40.0, 9.0, np.arctan2(v[1], v[0])]])
+        d = Detections(boxes=transform_boxes(box, Hm), scores=np.array([0.9]), classes=np.zeros(1, int))
+        o = trk.update(d, t, image_bgr=image)
+        if k >= 90 and len(o):
+            true = jacobian(Hm, box[:, :2])[0] @ v
+            errs.append(np.linalg.norm(o.velocities[0] - true) / np.linalg.norm(true))
+    return np.array(errs)
+
+
+def test_the_tracker_filters_in_the_ground_frame_of_a_given_tilt():
+    """The constant-velocity filter is exact where the motion is uniform: in the ground frame of the tilt, not
+    in the tilted image, where the vessel's px/s change as it crosses the frame and the filter lags them."""
+    in_ground = _velocity_errors(tilt_rectifier(W, H, FOV, PITCH, ROLL))
+    in_image = _velocity_errors(np.eye(3))
+    assert len(in_ground) == len(in_image) == 150
+    assert np.median(in_ground) < 0.002
+    assert np.median(in_image) > 5 * np.median(in_ground)

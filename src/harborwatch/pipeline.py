@@ -63,7 +63,8 @@ then ``harborwatch run --camera-tilt scenario`` and ``harborwatch eval``; 2026-1
 interval coverage 55 -> 90 %, worst pair's mean |error| 0.198 -> 0.155 s (biases +0.19, -0.20, -0.11 ->
 +0.05, -0.15, +0.01 s); seed 1 57 -> 64 %, 0.328 -> 0.320 s (+0.32, -0.11, +0.16 -> +0.25, -0.09, +0.08 s).
 Mapped through the estimated tilt instead it helped less on those scenes (52 -> 58 %, 58 -> 61 %) and cost a
-hovering nadir drone's scene 95 -> 92 %: hence the given tilt only.
+hovering nadir drone's scene 95 -> 92 %: hence the given tilt only.  The tracker's filter runs in the same
+frame for the same reason (:class:`harborwatch.track.Tracker`, step 3).
 
 **Stationary vessels and the corner method.**  ``corner`` takes a vessel's direction from its velocity, so a
 moored vessel's noisy near-zero velocity would turn its box at random.  For ``corner`` a track whose speed is

@@ -267,7 +267,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         o = trk.update(d, t, img if cmc else None, image_size=(int(meta["width"]), int(meta["height"])))
         tracker_s += time.perf_counter() - t0
         if cmc:
-            cmc_err.append(cmc_drift(trk.ref_from_current, scenario.camera.homography(t) @ first_inv, grid))
+            cmc_err.append(cmc_drift(trk.first_from_current, scenario.camera.homography(t) @ first_inv, grid))
         for i in range(len(o)):
             rows.append((k, t, int(o.ids[i]), CLASSES[int(o.classes[i])], *o.boxes[i], *o.velocities[i],
                          float(o.scores[i])))
@@ -322,12 +322,12 @@ def cmc_grid(width: int, height: int) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
-def cmc_drift(ref_from_current: np.ndarray, current_from_first_true: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """(G, 2) px: where the tracker's stabilised frame puts the water points seen at ``grid`` (first image px)
+def cmc_drift(first_from_current: np.ndarray, current_from_first_true: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """(G, 2) px: where the tracker's compensation (``first_from_current``) puts the water points seen at ``grid`` (first image px)
     now, minus ``grid`` (zero for a perfect compensation); the truth is the water-plane homography."""
     from harborwatch.track.motion import apply
 
-    return apply(ref_from_current, apply(current_from_first_true, grid)) - grid
+    return apply(first_from_current, apply(current_from_first_true, grid)) - grid
 
 
 def cmc_summary(drift: np.ndarray, fps: float) -> dict[str, float]:

@@ -22,9 +22,11 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    ``dedup_iou`` is dropped as a duplicate.
 3. *Camera motion* (when ``image_bgr`` is given and ``camera_motion``): the image motion against the static
    scene (:mod:`.motion`: by default a similarity in the frame rectified for the camera's tilt, i.e. a
-   homography in image px) maps every image into a stabilised reference frame (the first image's); track
-   states live there, so their velocities are relative to the water (the boxes of moving detections, the
-   second stage's included, are kept out of its estimate).  A detection's box goes there with its centre from
+   homography in image px) maps every image into a stabilised reference frame (the first image's; with the
+   camera's tilt GIVEN, ``CMCParams.tilt``, the first image rectified for it, :attr:`Tracker.ground_from_image`
+   at the first frame, where a vessel at constant velocity on the water moves at constant velocity as the
+   filter assumes); track states live there, so their velocities are relative to the water (the boxes of
+   moving detections, the second stage's included, are kept out of its estimate).  A detection's box goes there with its centre from
    its outline (mask hull, else its corners) mapped point by point, and a track's box comes back through its
    last hull (``outline_centres``): under a tilted camera the box centre mapped as a point is no fixed point of
    the vessel (:meth:`Tracker._boxes_in_reference`).
@@ -240,6 +242,8 @@ class Tracker:
         self._offset = 0.0                 # internal clock = time_s + offset
         self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image (and its inverse kept)
         self._cmc = CameraMotion(self.params.cmc)
+        self._ground_ref: np.ndarray | None = None   # the reference frame <- the first image (a given tilt's rectifier)
+        self._first_from_cur = np.eye(3)   # the first image <- the current one, as the compensation gives it
         self._compensated = False
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
         self._visible: np.ndarray | None = None   # this frame: track means with their boxes' visible parts
@@ -339,8 +343,12 @@ class Tracker:
         A, ok = self._cmc.step(image_bgr, self._moving_boxes(det))   # A: current <- first image
         if not ok and self.frame_count > 0:
             self.warnings["camera_motion_failed"] += 1
-        self._cur_from_ref = np.array(A, dtype=np.float64).reshape(3, 3)
-        self._ref_from_cur_matrix = np.linalg.inv(self._cur_from_ref)
+        A = np.array(A, dtype=np.float64).reshape(3, 3)
+        if self._ground_ref is None:        # fixed at the first frame: the given tilt's ground frame, else the image
+            self._ground_ref = self.ground_from_image
+        self._first_from_cur = np.linalg.inv(A)
+        self._cur_from_ref = A @ np.linalg.inv(self._ground_ref)
+        self._ref_from_cur_matrix = self._ground_ref @ self._first_from_cur
         self._compensated = bool(ok) or self.frame_count == 0
 
     @property
@@ -868,6 +876,13 @@ class Tracker:
         if not self.params.camera_motion:
             return np.eye(3)
         return np.asarray(getattr(self._cmc, "ground_from_image", np.eye(3)), np.float64).reshape(3, 3)
+
+    @property
+    def first_from_current(self) -> np.ndarray:
+        """3 x 3 homography from the current image's px to the first image's (the camera-motion compensation's
+        estimate; the identity without it).  The stabilised reference frame is the first image itself, or,
+        with a given camera tilt, the first image rectified (:attr:`ground_from_image` at the first frame)."""
+        return self._first_from_cur.copy()
 
     @property
     def ref_from_current(self) -> np.ndarray:

@@ -61,7 +61,9 @@ gimbal telemetry); with the tilt estimated, or a nadir or still camera, it is th
 traffic with a flying drone (``harborwatch simulate random -o camera=flying -o collisions=3 -o vessels=8``,
 then ``harborwatch run --camera-tilt scenario`` and ``harborwatch eval``; 2026-12-25), image -> ground: seed 0
 interval coverage 55 -> 90 %, worst pair's mean |error| 0.198 -> 0.155 s (biases +0.19, -0.20, -0.11 ->
-+0.05, -0.15, +0.01 s); seed 1 57 -> 64 %, 0.328 -> 0.320 s (+0.32, -0.11, +0.16 -> +0.25, -0.09, +0.08 s).
++0.05, -0.15, +0.01 s); seed 1 57 -> 64 %, 0.328 -> 0.320 s (+0.32, -0.11, +0.16 -> +0.25, -0.09, +0.08 s);
+with the tracker filtering in that frame too (as it now does with a given tilt) 94 % and 0.135 s, 69 % and
+0.259 s.
 Mapped through the estimated tilt instead it helped less on those scenes (52 -> 58 %, 58 -> 61 %) and cost a
 hovering nadir drone's scene 95 -> 92 %: hence the given tilt only.  The tracker's filter runs in the same
 frame for the same reason (:class:`harborwatch.track.Tracker`, step 3).

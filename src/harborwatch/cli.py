@@ -339,7 +339,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                         gsd=gsd, ttc_method=method, appearance=enc, ttc_frame=ttc_frame)
         print(f"detector: {label}")
         hud = {"detector": hud_label, "TTC method": method}
-        info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score, "ttc_frame": ttc_frame,
+        info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score,
+                "ttc_frame": ttc_frame,
                 **{f"tracker_{k}": v for k, v in tracker_params.items()}, **cmc_info}
         if name == "truth-noise":
             info["detector_seed"] = seed

@@ -587,7 +587,7 @@ class Pipeline:
             from harborwatch.geometry.homography import apply, apply_with_jacobian
 
             Ginv = np.linalg.inv(G)
-            mid, J = apply_with_jacobian(Ginv, 0.5 * (boxes[ii, :2] + boxes[jj, :2]))
+            _, J = apply_with_jacobian(Ginv, 0.5 * (boxes[ii, :2] + boxes[jj, :2]))
             dcpa = dcpa * np.sqrt(np.abs(np.linalg.det(J)))
             good = np.isfinite(contact).all(axis=1)
             contact = contact.copy()

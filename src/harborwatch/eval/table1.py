@@ -323,8 +323,9 @@ def cmc_grid(width: int, height: int) -> np.ndarray:
 
 
 def cmc_drift(first_from_current: np.ndarray, current_from_first_true: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """(G, 2) px: where the tracker's compensation (``first_from_current``) puts the water points seen at ``grid`` (first image px)
-    now, minus ``grid`` (zero for a perfect compensation); the truth is the water-plane homography."""
+    """(G, 2) px: where the tracker's compensation (``first_from_current``) puts the water points seen at
+    ``grid`` (first image px) now, minus ``grid`` (zero for a perfect compensation); the truth is the
+    water-plane homography."""
     from harborwatch.track.motion import apply
 
     return apply(first_from_current, apply(current_from_first_true, grid)) - grid

@@ -26,10 +26,10 @@ Per frame (``update(detections, time_s, image_bgr=None, image_size=None)``):
    camera's tilt GIVEN, ``CMCParams.tilt``, the first image rectified for it, :attr:`Tracker.ground_from_image`
    at the first frame, where a vessel at constant velocity on the water moves at constant velocity as the
    filter assumes); track states live there, so their velocities are relative to the water (the boxes of
-   moving detections, the second stage's included, are kept out of its estimate).  A detection's box goes there with its centre from
-   its outline (mask hull, else its corners) mapped point by point, and a track's box comes back through its
-   last hull (``outline_centres``): under a tilted camera the box centre mapped as a point is no fixed point of
-   the vessel (:meth:`Tracker._boxes_in_reference`).
+   moving detections, the second stage's included, are kept out of its estimate).  A detection's box goes
+   there with its centre from its outline (mask hull, else its corners) mapped point by point, and a track's
+   box comes back through its last hull (``outline_centres``): under a tilted camera the box centre mapped as
+   a point is no fixed point of the vessel (:meth:`Tracker._boxes_in_reference`).
 4. *Predict* every track by ``dt``.  On a frame whose camera motion is not compensated (no image, compensation
    off, or its estimate failed) the centre's acceleration floor is raised to ``uncompensated_accel_px``: the
    drone's own motion is then in the measurements, and the low default of :class:`.kalman.KalmanParams`

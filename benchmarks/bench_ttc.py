@@ -78,6 +78,14 @@ def run(quick: bool = False) -> list[dict]:
                         median_ms(lambda: ttc_interval(boxes, vel, None, pairs=pairs, state_covariances=state,
                                                        shape_stds=shape), repeat=repeat), 5.0, 100,
                         "4-D samples, boxes resized and turned per sample: what the pipeline runs"))
+        from harborwatch.pipeline import to_ground
+        from harborwatch.track.motion import tilt_rectifier
+
+        G = tilt_rectifier(1280, 720, 70.0, np.radians(8.0), np.radians(-4.0))
+        rows.append(row("tilted camera: 200 tracks into the ground frame",
+                        median_ms(lambda: to_ground(G, boxes, vel, vel, cov, state, shape, hulls), repeat=repeat),
+                        None, 200, "pipeline.to_ground: boxes, velocities, covariances, 16-vertex hulls "
+                                   "(per frame, with a given tilt)"))
     except ImportError as exc:
         rows.append(row("uncertainty 100 pairs", float("nan"), 5.0, 100, f"MISSING: {exc}"))
 

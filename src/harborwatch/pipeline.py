@@ -637,7 +637,11 @@ def to_ground(G: np.ndarray, boxes: np.ndarray, velocities: np.ndarray, velociti
     if shape_stds is not None:
         shape = np.array(shape_stds, np.float64, copy=True)
         shape[:, :2] *= np.sqrt(np.abs(np.linalg.det(J)))[:, None]
-    mapped = None if shapes is None else [apply(G, np.asarray(sh, np.float64).reshape(-1, 2)) for sh in shapes]
+    mapped = None
+    if shapes is not None:                     # every outline through G at once, then cut back into outlines
+        polys = [np.asarray(sh, np.float64).reshape(-1, 2) for sh in shapes]
+        cuts = np.cumsum([len(p) for p in polys])[:-1]
+        mapped = np.split(apply(G, np.concatenate(polys)), cuts) if polys else []
     return out_boxes, vel, vel_ttc, cov, state_cov, shape, mapped
 
 

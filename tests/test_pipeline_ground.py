@@ -158,3 +158,9 @@ def test_the_tracker_filters_in_the_ground_frame_of_a_given_tilt():
     assert len(in_ground) == len(in_image) == 150
     assert np.median(in_ground) < 0.002
     assert np.median(in_image) > 5 * np.median(in_ground)
+
+
+@pytest.mark.parametrize("tilt", [(np.nan, 0.0), (0.1, np.inf), (2.0, 0.0), (0.1,)])
+def test_a_damaged_given_tilt_is_refused(tilt):
+    with pytest.raises(ValueError, match="CMC tilt"):
+        CMCParams(tilt=tilt)

@@ -210,8 +210,9 @@ class CMCParams:
     def __post_init__(self) -> None:
         if self.model not in ("similarity", "homography", "similarity+h", "tilted"):
             raise ValueError(f"CMC model must be similarity, homography, similarity+h or tilted, got {self.model!r}")
-        if self.tilt and len(self.tilt) != 2:
-            raise ValueError(f"CMC tilt must be () or (pitch, roll) rad, got {self.tilt!r}")
+        if self.tilt and (len(self.tilt) != 2 or not all(np.isfinite(float(v)) and abs(float(v)) < np.pi / 2
+                                                          for v in self.tilt)):
+            raise ValueError(f"CMC tilt must be () or (pitch, roll) rad, finite and within +-pi/2, got {self.tilt!r}")
         if self.background < 0 or self.tilt_baseline < 0 or self.tilt_sets < 2 or self.tilt_every < 1:
             raise ValueError("CMC background, tilt_baseline must be >= 0, tilt_sets >= 2, tilt_every >= 1")
         if self.band and (len(self.band) != 3 or not 0 < self.band[0] < self.band[1] or self.band[2] <= 0):

@@ -621,22 +621,12 @@ def to_ground(G: np.ndarray, boxes: np.ndarray, velocities: np.ndarray, velociti
     ([[20.0, 0.0, 8.0, 4.0, 0.0]], [[2.0, 0.0]], [[4.0, 0.0], [0.0, 4.0]])
     """
     from harborwatch.geometry.homography import apply, jacobian
-    from harborwatch.track.motion import transform_boxes
+    from harborwatch.track.motion import motion_through_jacobians, transform_boxes
 
     J = jacobian(G, boxes[:, :2])
     out_boxes = transform_boxes(boxes, G)
-    vel = np.einsum("nij,nj->ni", J, velocities)
-    vel_ttc = np.einsum("nij,nj->ni", J, velocities_ttc)
-    cov = None if covariances is None else J @ covariances @ J.transpose(0, 2, 1)
-    state_cov = None
-    if state_covariances is not None:
-        T = np.zeros((len(J), 4, 4))
-        T[:, :2, :2] = T[:, 2:, 2:] = J
-        state_cov = T @ state_covariances @ T.transpose(0, 2, 1)
-    shape = None
-    if shape_stds is not None:
-        shape = np.array(shape_stds, np.float64, copy=True)
-        shape[:, :2] *= np.sqrt(np.abs(np.linalg.det(J)))[:, None]
+    vel, cov, state_cov, shape = motion_through_jacobians(J, velocities, covariances, state_covariances, shape_stds)
+    vel_ttc = vel if velocities_ttc is velocities else motion_through_jacobians(J, velocities_ttc)[0]
     mapped = None
     if shapes is not None:                     # every outline through G at once, then cut back into outlines
         polys = [np.asarray(sh, np.float64).reshape(-1, 2) for sh in shapes]

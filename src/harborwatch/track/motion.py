@@ -383,23 +383,46 @@ def transform_box_outlines(boxes: np.ndarray, H: np.ndarray) -> np.ndarray:
     return out
 
 
+def motion_through_jacobians(J: np.ndarray, velocities: np.ndarray | None = None,
+                             covariances: np.ndarray | None = None, state_covariances: np.ndarray | None = None,
+                             shape_stds: np.ndarray | None = None) -> tuple:
+    """Per-box motion through local linear maps ``J`` ``(N, 2, 2)`` (a homography's :func:`jacobian` at each
+    centre): velocities ``(N, 2)`` by ``J v``, velocity covariances ``(N, 2, 2)`` by ``J C J^T``, covariances
+    of ``(cx, cy, vx, vy)`` ``(N, 4, 4)`` by the block-diagonal ``J``, and the std of length, beam (scaled by
+    ``sqrt|det J|``) and angle ``(N, 3)``; each None stays None.
+
+    >>> J = np.array([[[2.0, 0.0], [0.0, 2.0]]])
+    >>> v, c, _, s = motion_through_jacobians(J, np.array([[1.0, 0.5]]), np.eye(2)[None], None, np.ones((1, 3)))
+    >>> v.tolist(), c[0].tolist(), s.tolist()
+    ([[2.0, 1.0]], [[4.0, 0.0], [0.0, 4.0]], [[2.0, 2.0, 1.0]])
+    """
+    vel = None if velocities is None else np.einsum("nij,nj->ni", J, velocities)
+    cov = None if covariances is None else J @ covariances @ J.transpose(0, 2, 1)
+    state = None
+    if state_covariances is not None:
+        T = np.zeros((len(J), 4, 4))
+        T[:, :2, :2] = T[:, 2:, 2:] = J
+        state = T @ state_covariances @ T.transpose(0, 2, 1)
+    shape = None
+    if shape_stds is not None:
+        shape = np.array(shape_stds, dtype=np.float64, copy=True)
+        shape[:, :2] *= np.sqrt(np.abs(np.linalg.det(J)))[:, None]
+    return vel, cov, state, shape
+
+
 def state_motion_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Kalman states (:mod:`.kalman`: means ``(N, 10)``, covariances ``(N, 10, 10)``, in a reference frame)
     seen through ``H`` (image <- reference), all but the boxes: centre velocities ``(N, 2)``, their covariances
     ``(N, 2, 2)``, the covariances of ``(cx, cy, vx, vy)`` ``(N, 4, 4)`` (velocities and covariances mapped by
-    ``H``'s local linear map at each centre), and the std of the boxes' length, beam and angle ``(N, 3)`` (px,
-    px, rad; the sizes' scaled by the local map's scale, ``sqrt|det J|``)."""
+    ``H``'s local linear map at each centre, :func:`motion_through_jacobians`), and the std of the boxes'
+    length, beam and angle ``(N, 3)`` (px, px, rad; the sizes' scaled by the local map's scale,
+    ``sqrt|det J|``)."""
     from .kalman import CENTRE_VELOCITY, box_stds
 
-    sc = covs[:, CENTRE_VELOCITY[:, None], CENTRE_VELOCITY]
-    J = jacobian(H, means[:, :2])
-    T = np.zeros((len(J), 4, 4))
-    T[:, :2, :2] = T[:, 2:, 2:] = J
-    sc = T @ sc @ T.transpose(0, 2, 1)
-    shape = box_stds(covs)
-    shape[:, :2] *= np.sqrt(np.abs(np.linalg.det(J)))[:, None]
-    return np.einsum("nij,nj->ni", J, means[:, 5:7]), sc[:, 2:, 2:].copy(), sc, shape
+    vel, _, sc, shape = motion_through_jacobians(jacobian(H, means[:, :2]), means[:, 5:7], None,
+                                                 covs[:, CENTRE_VELOCITY[:, None], CENTRE_VELOCITY], box_stds(covs))
+    return vel, sc[:, 2:, 2:].copy(), sc, shape
 
 
 def states_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray, outline_centres: bool = True
@@ -1135,8 +1158,7 @@ class CameraMotion:
 
 
 __all__ = ["CameraMotion", "CMCParams", "apply", "as_3x3", "fit_tilt", "jacobian", "linear_part",
-           "outline_shifts", "pad_outlines", "pad_points", "prefilter", "shift_by_outlines", "similarity_lsq",
-           "similarity_wls",
-           "state_motion_in_image", "states_in_image", "structure_tensors", "thin_bright_mask",
-           "tilt_rectifier", "transform_box_outlines", "transform_boxes", "transform_boxes_with_outlines",
-           "wide_blur"]
+           "motion_through_jacobians", "outline_shifts", "pad_outlines", "pad_points", "prefilter",
+           "shift_by_outlines", "similarity_lsq", "similarity_wls", "state_motion_in_image", "states_in_image",
+           "structure_tensors", "thin_bright_mask", "tilt_rectifier", "transform_box_outlines", "transform_boxes",
+           "transform_boxes_with_outlines", "wide_blur"]

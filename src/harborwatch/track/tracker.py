@@ -243,6 +243,7 @@ class Tracker:
         self._ref_from_cur = np.eye(3)     # stabilised reference frame <- current image (and its inverse kept)
         self._cmc = CameraMotion(self.params.cmc)
         self._ground_ref: np.ndarray | None = None   # the reference frame <- the first image (a given tilt's rectifier)
+        self._first_from_ground_ref = np.eye(3)      # its inverse
         self._first_from_cur = np.eye(3)   # the first image <- the current one, as the compensation gives it
         self._compensated = False
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
@@ -346,8 +347,9 @@ class Tracker:
         A = np.array(A, dtype=np.float64).reshape(3, 3)
         if self._ground_ref is None:        # fixed at the first frame: the given tilt's ground frame, else the image
             self._ground_ref = self.ground_from_image
+            self._first_from_ground_ref = np.linalg.inv(self._ground_ref)
         self._first_from_cur = np.linalg.inv(A)
-        self._cur_from_ref = A @ np.linalg.inv(self._ground_ref)
+        self._cur_from_ref = A @ self._first_from_ground_ref
         self._ref_from_cur_matrix = self._ground_ref @ self._first_from_cur
         self._compensated = bool(ok) or self.frame_count == 0
 

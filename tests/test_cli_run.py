@@ -248,9 +248,10 @@ def test_camera_tilt_given_is_recorded(scenario, run_dir, tmp_path, cli):
     assert rc == 0, err
     summary = json.loads((tmp_path / "t" / "summary.json").read_text())
     assert summary["camera_tilt_deg"] == [4.0, -2.5] and summary["camera_fov_deg"] == 65.0
-    assert summary["ttc_frame"] == "ground"
+    assert summary["ttc_frame"] == "ground" and summary["ttc_in_ground_frame"] is True
     summary = json.loads((run_dir / "summary.json").read_text())                  # the default
     assert summary["camera_tilt_deg"] == "estimated" and summary["camera_fov_deg"] == 70.0   # the scenario's
+    assert summary["ttc_frame"] == "ground" and summary["ttc_in_ground_frame"] is False     # estimated: image px
     rc, _, err = cli(["run", str(scenario), "--out", str(tmp_path / "u"), "--no-video", "--ttc-frame", "sideways"])
     assert rc == 2 and "--ttc-frame" in err and not (tmp_path / "u").exists()
 

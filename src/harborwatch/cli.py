@@ -340,7 +340,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
         print(f"detector: {label}")
         hud = {"detector": hud_label, "TTC method": method}
         info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score,
-                "ttc_frame": ttc_frame,
+                "ttc_frame": ttc_frame,   # "ground" takes effect with a given, non-zero tilt only:
+                "ttc_in_ground_frame": bool(ttc_frame == "ground" and cmc_params.tilt and any(cmc_params.tilt)),
                 **{f"tracker_{k}": v for k, v in tracker_params.items()}, **cmc_info}
         if name == "truth-noise":
             info["detector_seed"] = seed
@@ -429,8 +430,9 @@ def add_run(sub) -> None:
                         "scenario's, else 70)")
     p.add_argument("--method", choices=("exact", "corner"), default="exact", help="TTC method (default exact)")
     p.add_argument("--ttc-frame", choices=("ground", "image"), default="ground",
-                   help="where the TTC is computed: ground (default: the tracks mapped through the camera tilt's "
-                        "rectification, where the water has no perspective) or image (its px as they are)")
+                   help="where the TTC is computed: ground (default: with the tilt given by --camera-tilt, the "
+                        "tracks mapped through its rectification, where the water has no perspective; with the "
+                        "tilt estimated, the image) or image (its px as they are)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--appearance", action="store_true",
                    help="appearance descriptors (models/appearance.onnx) on the real frames for the tracker")

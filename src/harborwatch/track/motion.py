@@ -927,7 +927,9 @@ class CameraMotion:
         at constant velocity on the water moves at constant velocity there.  The identity with a model other
         than ``"tilted"``, before the first frame, for a tilt of zero, and for an estimated tilt: on the
         simulator's scenes the estimate is degrees off (moving-uav: (6.8, -7.4) deg against the true (7.6,
-        -3.9)) and wanders to -4 to -7 deg of pitch over a hovering nadir camera, where it is unobservable;
+        -3.9); random traffic with a flying drone, seeds 0 and 1: (-5.3, 10.4) against (-7.4, 4.4) and (4.6,
+        -15.6) against (7.1, 4.7), the fit's rms 7-17 px) and wanders to -4 to -7 deg of pitch over a hovering
+        nadir camera, where it is unobservable;
         mapping the TTC's inputs through it held the true contact in 92 % of the estimates against 95 %
         without (random traffic with a hovering drone, seed 0), while with the tilt given it went from 55 to
         90 % (flying, seed 0) (``harborwatch.pipeline``, *Tilted cameras*)."""

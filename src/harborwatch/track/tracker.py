@@ -244,7 +244,6 @@ class Tracker:
         self._cmc = CameraMotion(self.params.cmc)
         self._ground_ref: np.ndarray | None = None   # the reference frame <- the first image (a given tilt's rectifier)
         self._first_from_ground_ref = np.eye(3)      # its inverse
-        self._first_from_cur = np.eye(3)   # the first image <- the current one, as the compensation gives it
         self._compensated = False
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
         self._visible: np.ndarray | None = None   # this frame: track means with their boxes' visible parts
@@ -348,9 +347,8 @@ class Tracker:
         if self._ground_ref is None:        # fixed at the first frame: the given tilt's ground frame, else the image
             self._ground_ref = self.ground_from_image
             self._first_from_ground_ref = np.linalg.inv(self._ground_ref)
-        self._first_from_cur = np.linalg.inv(A)
         self._cur_from_ref = A @ self._first_from_ground_ref
-        self._ref_from_cur_matrix = self._ground_ref @ self._first_from_cur
+        self._ref_from_cur_matrix = self._ground_ref @ np.linalg.inv(A)
         self._compensated = bool(ok) or self.frame_count == 0
 
     @property
@@ -884,7 +882,7 @@ class Tracker:
         """3 x 3 homography from the current image's px to the first image's (the camera-motion compensation's
         estimate; the identity without it).  The stabilised reference frame is the first image itself, or,
         with a given camera tilt, the first image rectified (:attr:`ground_from_image` at the first frame)."""
-        return self._first_from_cur.copy()
+        return self._first_from_ground_ref @ self._ref_from_cur_matrix
 
     @property
     def ref_from_current(self) -> np.ndarray:

@@ -164,3 +164,12 @@ def test_the_tracker_filters_in_the_ground_frame_of_a_given_tilt():
 def test_a_damaged_given_tilt_is_refused(tilt):
     with pytest.raises(ValueError, match="CMC tilt"):
         CMCParams(tilt=tilt)
+
+
+def test_the_params_say_beforehand_whether_there_is_a_ground_frame():
+    assert CMCParams(tilt=(PITCH, ROLL)).ground_frame
+    assert not CMCParams().ground_frame                                   # estimated
+    assert not CMCParams(tilt=(0.0, 0.0)).ground_frame                    # nadir
+    assert not CMCParams(tilt=(PITCH, ROLL), model="similarity").ground_frame
+    cm_est = Tracker()._cmc
+    assert cm_est.params.ground_frame is False

@@ -341,7 +341,7 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
         hud = {"detector": hud_label, "TTC method": method}
         info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score,
                 "ttc_frame": ttc_frame,   # "ground" takes effect with a given, non-zero tilt only:
-                "ttc_in_ground_frame": bool(ttc_frame == "ground" and cmc_params.tilt and any(cmc_params.tilt)),
+                "ttc_in_ground_frame": ttc_frame == "ground" and cmc_params.ground_frame,
                 **{f"tracker_{k}": v for k, v in tracker_params.items()}, **cmc_info}
         if name == "truth-noise":
             info["detector_seed"] = seed

@@ -207,6 +207,12 @@ class CMCParams:
     background: int = 60         # > 0: the keyframe's template is the mean of its first this many frames registered
                                  # to it, warped into it (image-space glint, shimmer and noise fade out); 0 off
 
+    @property
+    def ground_frame(self) -> bool:
+        """Whether :attr:`CameraMotion.ground_from_image` rectifies (the ``"tilted"`` model with a given, non-zero
+        tilt) rather than being the identity."""
+        return self.model == "tilted" and bool(self.tilt) and any(float(v) != 0.0 for v in self.tilt)
+
     def __post_init__(self) -> None:
         if self.model not in ("similarity", "homography", "similarity+h", "tilted"):
             raise ValueError(f"CMC model must be similarity, homography, similarity+h or tilted, got {self.model!r}")
@@ -344,10 +350,11 @@ def outline_shifts(points: np.ndarray, H: np.ndarray, angles: np.ndarray) -> tup
     sits (a refined box keeps its offset from its mask).
 
     Until 2026-12-25 both rectangles were minimum-area ones (batched rotating calipers over every edge; the
-    mapped one the smallest within 10 degrees of the image of the first one's side).  Along the boxes' own axes the shift costs two projections instead of two
-    searches over every edge, and the measured centre belongs to a rectangle at (nearly: the map is taken at
-    the rectangle's centre) the box's angle.  Moving-uav, seeds 0-4 (``python -m harborwatch.eval.table1
-    --presets moving-uav --seed S``; the constant-velocity vessels' median speed / heading error, seed by
+    mapped one the smallest within 10 degrees of the image of the first one's side).  Along the boxes' own
+    axes the shift costs two projections instead of two searches over every edge, and the measured centre
+    belongs to a rectangle at (nearly: the map is taken at the rectangle's centre) the box's angle.
+    Moving-uav, seeds 0-4 (``python -m harborwatch.eval.table1 --presets moving-uav --seed S``; the
+    constant-velocity vessels' median speed / heading error, seed by
     seed): tilt estimated, calipers 1.81/3.24/2.69/4.89/2.32 % and 0.93/0.95/1.14/2.33/0.40 deg, box axes
     1.81/3.29/2.68/4.99/2.32 % and 0.94/1.07/1.25/2.15/0.39 deg; tilt from telemetry, calipers
     1.16/2.66/1.69/4.55/1.11 % and 1.00/0.71/1.18/2.05/0.41 deg, box axes 1.16/2.68/1.71/4.45/1.40 % and
@@ -929,11 +936,11 @@ class CameraMotion:
         simulator's scenes the estimate is degrees off (moving-uav: (6.8, -7.4) deg against the true (7.6,
         -3.9); random traffic with a flying drone, seeds 0 and 1: (-5.3, 10.4) against (-7.4, 4.4) and (4.6,
         -15.6) against (7.1, 4.7), the fit's rms 7-17 px) and wanders to -4 to -7 deg of pitch over a hovering
-        nadir camera, where it is unobservable;
-        mapping the TTC's inputs through it held the true contact in 92 % of the estimates against 95 %
-        without (random traffic with a hovering drone, seed 0), while with the tilt given it went from 55 to
-        90 % (flying, seed 0) (``harborwatch.pipeline``, *Tilted cameras*)."""
-        if self.params.model != "tilted" or not self.params.tilt or self._shape_full == (0, 0) or not any(self.tilt):
+        nadir camera, where it is unobservable; mapping the TTC's inputs through it held the true contact in
+        92 % of the estimates against 95 % without (random traffic with a hovering drone, seed 0), while with
+        the tilt given it went from 55 to 90 % (flying, seed 0) (``harborwatch.pipeline``, *Tilted cameras*).
+        :attr:`CMCParams.ground_frame` says beforehand which it will be."""
+        if not self.params.ground_frame or self._shape_full == (0, 0):
             return np.eye(3)
         return self._rectifier().copy()
 

@@ -27,6 +27,9 @@ def test_report_files_and_structure(report):
     for p in table1.PRESETS:
         tracks = pd.read_csv(out / p / "tracks.csv")
         assert list(tracks.columns) == list(table1.TRACK_CSV_COLUMNS)
+        # the velocity covariance of every track: positive variances, a valid correlation
+        vx, vy, cxy = tracks["var_vx"].to_numpy(), tracks["var_vy"].to_numpy(), tracks["cov_vxvy"].to_numpy()
+        assert (vx > 0).all() and (vy > 0).all() and (cxy ** 2 < vx * vy).all()
         assert (out / p / "scenario" / "truth" / "objects.csv").is_file()
 
 
@@ -485,3 +488,35 @@ def test_velocity_error_in_px_s_beside_the_percentage():
     st = {"seed": 1, "frames": None, "camera_motion": False, "min_score": 0.0, "detections": "given"}
     md = table1.markdown({"presets": {"moving-uav": {"velocity": v}}, "combined": {}, "paper": {}, "settings": st})
     assert "0.30 (" in md
+
+
+def test_velocity_nees_tells_an_honest_covariance_from_an_overconfident_one():
+    """Velocity errors drawn from each track's own covariance score a NEES median near chi-square(2)'s 1.39 and
+    about 5 % over its 95 % bound; the same errors under a covariance a ninth of the size (an overconfident
+    track, its sigma a third of the truth's) score far above both."""
+    truth, body = _one_ship(seed=1, seconds=12.0)
+    mapping = pd.DataFrame({"frame": truth.frame, "track_id": 1, "truth_id": 4, "iou": 1.0, "required": True})
+    n = len(truth)
+    C = np.array([[0.09, 0.03], [0.03, 0.05]])                   # px^2/s^2, correlated
+    err = np.random.default_rng(7).multivariate_normal(np.zeros(2), C, size=n)
+    trk = truth[["frame", "time", "cx", "cy", "length", "beam", "angle"]].assign(id=1, **{"class": "large"})
+    trk["vx"], trk["vy"] = body[:, 0] + err[:, 0], body[:, 1] + err[:, 1]
+
+    def scored(scale: float) -> dict:
+        t = trk.assign(var_vx=C[0, 0] * scale, cov_vxvy=C[0, 1] * scale, var_vy=C[1, 1] * scale)
+        return table1.velocity_errors(t, truth, mapping, "moving-uav", 1)
+
+    honest, overconfident = scored(1.0), scored(1.0 / 9.0)
+    assert 0.9 < honest["cv_velocity_nees_median"] < 2.0
+    assert honest["cv_velocity_nees_over_95_pct"] < 12.0
+    assert overconfident["cv_velocity_nees_median"] == pytest.approx(9.0 * honest["cv_velocity_nees_median"])
+    assert overconfident["cv_velocity_nees_over_95_pct"] > 50.0
+    # without the covariance columns (tracks from elsewhere) the figures are None, the rest is scored
+    plain = table1.velocity_errors(trk, truth, mapping, "moving-uav", 1)
+    assert plain["cv_velocity_nees_median"] is None and plain["cv_median_velocity_error_px_s"] > 0
+    # a covariance that is not positive definite is no evidence either way
+    assert np.isnan(table1.velocity_nees(np.array([[1.0, 1.0]]), np.array([[[1.0, 2.0], [2.0, 1.0]]]))).all()
+    md = table1.markdown({"presets": {"moving-uav": {"velocity": honest}}, "combined": {}, "paper": {},
+                          "settings": {"seed": 1, "frames": None, "camera_motion": False, "min_score": 0.0,
+                                       "detections": "given"}})
+    assert f"{honest['cv_velocity_nees_median']:.2f} / {honest['cv_velocity_nees_over_95_pct']:.2f}" in md

@@ -38,6 +38,8 @@ FIGURES: tuple[tuple[str, tuple[str, ...], bool, str], ...] = (
     ("cv_speed_pct", ("velocity", "cv_median_speed_error_pct"), False, "CV speed error %"),
     ("cv_heading_deg", ("velocity", "cv_median_heading_error_deg"), False, "CV heading error deg"),
     ("cv_velocity_px_s", ("velocity", "cv_median_velocity_error_px_s"), False, "CV velocity error px/s"),
+    ("cv_velocity_nees_over_95_pct", ("velocity", "cv_velocity_nees_over_95_pct"), False,
+     "CV velocity NEES, % over the 95 % bound"),
     ("cmc_px", ("run", "cmc", "median_px"), False, "CMC error median px"),
     ("fake_velocity_px_s", ("run", "cmc", "median_velocity_px_s"), False, "fake water velocity px/s"),
 )

@@ -65,6 +65,7 @@ import pandas as pd
 
 from harborwatch.detect.backends import BACKENDS
 from harborwatch.detect.calibration import tracker_params as calibrated_tracker_params
+from harborwatch.track.kalman import CHI2_95_2
 
 PRESETS: tuple[str, ...] = ("static-1", "static-2", "occlusion", "moving-uav")
 
@@ -89,7 +90,15 @@ DETECTOR_LABELS: dict[str, str] = {
 DETECTION_CSV_COLUMNS = ("frame", "time", "class", "cx", "cy", "length", "beam", "angle", "score")
 
 COLUMNS = ("mota", "motp", "idf1", "hota", "tp", "fn", "fp", "idsw")
-TRACK_CSV_COLUMNS = ("frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx", "vy", "score")
+#: The tracker's output per frame and track; ``var_vx, cov_vxvy, var_vy`` its velocity covariance (px^2/s^2), what
+#: the velocity's consistency figure (:func:`velocity_errors`, ``velocity_nees``) is scored on.
+TRACK_CSV_COLUMNS = ("frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx", "vy", "score",
+                     "var_vx", "cov_vxvy", "var_vy")
+VELOCITY_COV_COLUMNS = ("var_vx", "cov_vxvy", "var_vy")
+#: The median of the chi-square distribution with 2 degrees of freedom (``2 ln 2``, 1.39): the middle of a 2-D
+#: velocity error normalised by a consistent covariance (which stays under ``kalman.CHI2_95_2``, 5.99, 95 % of
+#: the time).
+CHI2_2_MEDIAN = 2.0 * float(np.log(2.0))
 
 
 def _video_frames(path: Path) -> Iterator[np.ndarray | None]:
@@ -269,8 +278,9 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         if cmc:
             cmc_err.append(cmc_drift(trk.first_from_current, scenario.camera.homography(t) @ first_inv, grid))
         for i in range(len(o)):
+            c = o.covariances[i]
             rows.append((k, t, int(o.ids[i]), CLASSES[int(o.classes[i])], *o.boxes[i], *o.velocities[i],
-                         float(o.scores[i])))
+                         float(o.scores[i]), c[0, 0], c[0, 1], c[1, 1]))
     bar.close()
     tracks = pd.DataFrame(rows, columns=list(TRACK_CSV_COLUMNS))
     info = {"frames": n_frames, "fps": fps, "tracker_seconds": tracker_s,
@@ -370,7 +380,12 @@ def velocity_errors(tracks: pd.DataFrame, truth: pd.DataFrame, mapping: pd.DataF
     Returns medians and 90th percentiles (percent, degrees) and counts over all such pairs, and the same with a
     ``cv_`` prefix over the constant-velocity vessels only (the scenario's :class:`~harborwatch.sim.world.Motion`
     has no acceleration and no turn; issue 4's target is stated for these): ``cv_n``,
-    ``cv_median_speed_error_pct``, ...
+    ``cv_median_speed_error_pct``, ...  When ``tracks`` has the velocity covariance
+    (:data:`VELOCITY_COV_COLUMNS`), also whether it is honest: the normalised error ``e^T C^-1 e`` of each pair
+    (``e = v - v_true``; chi-square with 2 degrees of freedom for a consistent ``C``), as its median
+    (``velocity_nees_median``; :data:`CHI2_2_MEDIAN` = 1.39 if consistent, less if the covariance is
+    conservative) and the percentage of pairs above the chi-square 95 % bound (``velocity_nees_over_95_pct``; 5 %
+    if consistent, more if overconfident).
     """
     return velocity_errors_by_reference(tracks, truth, mapping, preset, seed, min_age_s, min_speed,
                                         (reference,))[reference]
@@ -389,7 +404,8 @@ def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapp
             raise ValueError(f"velocity reference must be 'body' or 'box', got {reference!r}")
     empty = {"n": 0, "median_speed_error_pct": None, "median_heading_error_deg": None,
              "cv_n": 0, "cv_median_speed_error_pct": None, "cv_median_heading_error_deg": None,
-             "cv_median_velocity_error_px_s": None, "cv_median_true_speed_px_s": None}
+             "cv_median_velocity_error_px_s": None, "cv_median_true_speed_px_s": None,
+             "cv_velocity_nees_median": None, "cv_velocity_nees_over_95_pct": None}
     m = mapping[mapping["required"].to_numpy(bool)]
     if not len(m):
         return {reference: dict(empty) for reference in references}
@@ -397,8 +413,14 @@ def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapp
     cam = scenario.camera
     constant = {int(v.id): v.motion.accel == 0.0 and v.motion.turn_rate == 0.0 for v in scenario.world.vessels}
     born = tracks.groupby("id")["time"].min()
-    tv = tracks.set_index(["frame", "id"]).loc[list(zip(m["frame"], m["track_id"])), ["time", "vx", "vy"]]
-    tv = tv.to_numpy(float)
+    has_cov = all(c in tracks.columns for c in VELOCITY_COV_COLUMNS)
+    cols = ["time", "vx", "vy"] + (list(VELOCITY_COV_COLUMNS) if has_cov else [])
+    tv = tracks.set_index(["frame", "id"]).loc[list(zip(m["frame"], m["track_id"])), cols].to_numpy(float)
+    cov = None
+    if has_cov:
+        cov = np.empty((len(tv), 2, 2))
+        cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1] = tv[:, 3], tv[:, 4], tv[:, 5]
+        cov[:, 1, 0] = cov[:, 0, 1]
     g = truth.set_index(["frame", "id"]).loc[list(zip(m["frame"], m["truth_id"])), ["time", "cx", "cy", "vx", "vy"]]
     g = g.to_numpy(float)
     truth_ids = m["truth_id"].to_numpy()
@@ -417,17 +439,35 @@ def velocity_errors_by_reference(tracks: pd.DataFrame, truth: pd.DataFrame, mapp
             else:
                 w = cam.unproject(g[rows, 1:3], t)
                 v_true[rows] = g[rows, 3:5] - (cam.project(w, t + dt) - cam.project(w, t - dt)) / (2 * dt)
-        out[reference] = _velocity_summary(tv[:, 1:], v_true, age, is_cv, min_age_s, min_speed, empty)
+        out[reference] = _velocity_summary(tv[:, 1:3], v_true, age, is_cv, min_age_s, min_speed, empty, cov)
     return out
 
 
+def velocity_nees(errors: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """``(P,)`` normalised errors ``e^T C^-1 e`` of 2-D velocity errors ``(P, 2)`` under their covariances
+    ``(P, 2, 2)``; NaN where a covariance is not finite or not positive definite.
+
+    >>> float(velocity_nees(np.array([[2.0, 0.0]]), np.array([[[4.0, 0.0], [0.0, 1.0]]]))[0])
+    1.0
+    """
+    e = np.asarray(errors, dtype=np.float64).reshape(-1, 2)
+    c = np.asarray(covariances, dtype=np.float64).reshape(-1, 2, 2)
+    a, b, d = c[:, 0, 0], 0.5 * (c[:, 0, 1] + c[:, 1, 0]), c[:, 1, 1]
+    det = a * d - b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = (d * e[:, 0] ** 2 - 2.0 * b * e[:, 0] * e[:, 1] + a * e[:, 1] ** 2) / det
+    good = np.isfinite(q) & np.isfinite(det) & (det > 0) & (a > 0)
+    return np.where(good, q, np.nan)
+
+
 def _velocity_summary(v: np.ndarray, v_true: np.ndarray, age: np.ndarray, is_cv: np.ndarray, min_age_s: float,
-                      min_speed: float, empty: dict) -> dict[str, Any]:
+                      min_speed: float, empty: dict, cov: np.ndarray | None = None) -> dict[str, Any]:
     """Medians and 90th percentiles of the speed (%) and heading (deg) errors of ``v`` against ``v_true``
     (both ``(P, 2)``), the median length of the velocity error ``|v - v_true|`` (px/s) and the median true
     speed (px/s), over the pairs at least ``min_age_s`` old and ``min_speed`` fast, and over the
     constant-velocity ones (``is_cv``) with a ``cv_`` prefix.  The same error in px/s is a larger percentage
-    of a slower vessel's speed: the absolute figure says which it is."""
+    of a slower vessel's speed: the absolute figure says which it is.  With ``cov`` ``(P, 2, 2)``, the
+    velocity's covariance, also the consistency figures of :func:`velocity_errors`."""
     sp_true = np.hypot(v_true[:, 0], v_true[:, 1])
     with np.errstate(invalid="ignore"):
         ok = (age >= min_age_s) & (sp_true >= min_speed) & np.isfinite(v).all(axis=1)
@@ -435,6 +475,7 @@ def _velocity_summary(v: np.ndarray, v_true: np.ndarray, age: np.ndarray, is_cv:
     dh = np.arctan2(v[:, 1], v[:, 0]) - np.arctan2(v_true[:, 1], v_true[:, 0])
     head_err = np.degrees(np.abs((dh + np.pi) % (2 * np.pi) - np.pi))
     vel_err = np.hypot(v[:, 0] - v_true[:, 0], v[:, 1] - v_true[:, 1])      # px/s: what a slow vessel's % hides
+    nees = None if cov is None else velocity_nees(v - v_true, cov)
     out = dict(empty)
     for prefix, sel in (("", ok), ("cv_", ok & is_cv)):
         if not sel.any():
@@ -446,6 +487,10 @@ def _velocity_summary(v: np.ndarray, v_true: np.ndarray, age: np.ndarray, is_cv:
                     f"{prefix}p90_heading_error_deg": float(np.percentile(head_err[sel], 90)),
                     f"{prefix}median_velocity_error_px_s": float(np.median(vel_err[sel])),
                     f"{prefix}median_true_speed_px_s": float(np.median(sp_true[sel]))})
+        if nees is not None and np.isfinite(nees[sel]).any():
+            q = nees[sel][np.isfinite(nees[sel])]
+            out.update({f"{prefix}velocity_nees_median": float(np.median(q)),
+                        f"{prefix}velocity_nees_over_95_pct": float(100.0 * np.mean(q > CHI2_95_2))})
     return out
 
 
@@ -660,8 +705,9 @@ def markdown(report: dict) -> str:
     lines.append("| scenario | velocity pairs | median speed error % | median heading error deg | p90 speed % | "
                  "p90 heading deg | constant-velocity pairs | CV median speed % | CV median heading deg | "
                  "CV median velocity error px/s (CV median speed px/s) | "
+                 "CV velocity NEES median / % over the 95 % bound | "
                  "CV against the box centres' derivative, % / deg |")
-    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, s in report["presets"].items():
         v = s.get("velocity", {})
         b = s.get("velocity_box_centre", {})
@@ -671,11 +717,14 @@ def markdown(report: dict) -> str:
                      f"{f(v.get('p90_heading_error_deg'))} | {v.get('cv_n', 0)} | "
                      f"{f(v.get('cv_median_speed_error_pct'))} | {f(v.get('cv_median_heading_error_deg'))} | "
                      f"{f(v.get('cv_median_velocity_error_px_s'))} ({f(v.get('cv_median_true_speed_px_s'))}) | "
+                     f"{f(v.get('cv_velocity_nees_median'))} / {f(v.get('cv_velocity_nees_over_95_pct'))} | "
                      f"{f(b.get('cv_median_speed_error_pct'))} / {f(b.get('cv_median_heading_error_deg'))} |")
     lines.append("")
     lines.append("Velocity relative to the water against the vessels' own motion (the body point under each truth "
                  "box centre); the last column against the former reference, the truth box centres' time "
-                 "derivative, which under a tilted camera slides on the hull.")
+                 "derivative, which under a tilted camera slides on the hull. NEES: each velocity error normalised "
+                 "by the track's own velocity covariance (e^T C^-1 e); a consistent covariance gives a median of "
+                 f"{CHI2_2_MEDIAN:.2f} and 5 % over the chi-square 95 % bound, an overconfident one more.")
     cmc_rows = [(name, s["run"]["cmc"]) for name, s in report["presets"].items() if s.get("run", {}).get("cmc")]
     if cmc_rows:
         lines.append("")

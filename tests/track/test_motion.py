@@ -238,3 +238,24 @@ def test_a_refused_jump_stays_out_of_the_keyframe_template():
     assert cm._acc_n == n and np.array_equal(cm._acc, acc)
     est, ok = cm.step(render(base, A))              # back in place: accepted and averaged in again
     assert ok and cm._acc_n == n + 1
+
+
+def test_the_work_image_is_larger_where_the_tilt_is_given():
+    """960 px where the compensation works in a ground frame (a given, non-zero tilt), 640 px otherwise (tilt
+    estimated, nadir, other models); ``max_side`` set wins; the frame is registered at that scale."""
+    from harborwatch.track.motion import CMCParams
+
+    tilt = (0.12, -0.05)
+    assert CMCParams(tilt=tilt).work_side == 960
+    assert CMCParams().work_side == 640                                   # estimated
+    assert CMCParams(tilt=(0.0, 0.0)).work_side == 640                    # nadir
+    assert CMCParams(tilt=tilt, model="similarity").work_side == 640
+    assert CMCParams(tilt=tilt, max_side=480).work_side == 480
+    for bad in (10, 640.5, "640"):
+        with pytest.raises(ValueError, match="max_side"):
+            CMCParams(max_side=bad)
+    frame = np.zeros((720, 1280, 3), np.uint8)
+    for params, side in ((CMCParams(tilt=tilt), 960), (CMCParams(), 640)):
+        cm = CameraMotion(params)
+        cm.step(frame)
+        assert cm._scale == pytest.approx(side / 1280)

@@ -84,10 +84,11 @@ def test_faint_water_keeps_its_keyframes():
     """moving-uav at seed 3 (calm, nearly featureless water), tilt given, 5 s: at the former RANSAC threshold
     (0.5 px) too few of the tracked corners count as inliers, the keyframes wear out early and each hand-off
     freezes an error (measured: 6 keyframes, mean 1.9 px, 5.3 px at the end); at the default 0.75 px, 3
-    keyframes, mean 1.3 px, 1.4 px at the end."""
+    keyframes, mean 1.3 px, 1.4 px at the end.  Both on the 640 px work image the threshold was chosen on (with
+    a given tilt the default work image is now 960 px, where 0.5 px keeps its keyframes too)."""
     pitch, roll = build_scenario("moving-uav", seed=3).camera.path.pose0[4:6]
-    errs, _, cm = _run("moving-uav", 150, CMCParams(tilt=(pitch, roll)), seed=3)
-    errs_05, _, cm_05 = _run("moving-uav", 150, CMCParams(tilt=(pitch, roll), ransac_px=0.5), seed=3)
+    errs, _, cm = _run("moving-uav", 150, CMCParams(tilt=(pitch, roll), max_side=640), seed=3)
+    errs_05, _, cm_05 = _run("moving-uav", 150, CMCParams(tilt=(pitch, roll), ransac_px=0.5, max_side=640), seed=3)
     assert CMCParams().ransac_px == 0.75
     assert cm.keyframes < cm_05.keyframes
     assert errs.mean() < 1.6 < errs_05.mean()

@@ -128,7 +128,19 @@ are looked for (keyframes, rekeys); the band-pass's sigma-16 blur is computed at
 (:func:`wide_blur`, within 0.25 grey levels of the full Gaussian); LK uses a 15 px window and one pyramid
 level above the work image (the last estimate is the initial flow, so the residual motion is small).
 
-Work is done on a grey image scaled to at most ``max_side`` px; the transform is returned in full-image px.
+Work is done on a grey image scaled to at most ``CMCParams.work_side`` px (640, or 960 with a given non-zero
+tilt); the transform is returned in full-image px.  The 960 px (2026-12-25, last): ``table1`` on moving-uav
+with the tilt given (``--cmc-tilt telemetry``; the constant-velocity vessels' median speed / heading errors,
+median over the seeds, and their velocity error, mean over the seeds): seeds 0-4 on 640 / 800 / 960 px
+1.78 % / 0.99 deg, 0.32 px/s; 1.62 % / 0.67 deg, 0.28 px/s; 1.48 % / 0.76 deg, 0.24 px/s; held-out seeds 5-9
+1.06 % / 0.46 deg, 0.156; 1.10 % / 0.42 deg, 0.162; 1.02 % / 0.48 deg, 0.139 px/s.  Probed alone on the five
+mp4v videos (300 frames, the velocity a tracker-like filter reads off the error): 0.306 / 0.179 / 0.182 px/s,
+1280 px 0.286 (seed 0 0.87).  With the tilt estimated, 960 px met both targets at 8 of the ten seeds against
+4 on 640 px, but took seed 3 from 4.99 % / 2.15 deg to 15.3 % / 9.5 deg: its fitted roll went to -7 to
+-9 deg (true -4.1); so the estimated mode stays on 640 px.  The hovering scenes (tilt zero) moved by -0.25 to
++0.33 % on 960 px and keep 640.  On 960 px seed 2 has a transient of a few frames (20 px at the first
+image's grid near frame 342; MOTA 99.16 -> 98.03).  A step on moving-uav (seed 3's video) takes 12.9 /
+15.8 / 21.3 ms on 640 / 800 / 960 px.
 :func:`transform_boxes` moves oriented boxes through such a transform and :func:`jacobian` gives its local
 linear map, used on velocities and their covariances.
 
@@ -157,7 +169,8 @@ from .kalman import wrap_angle
 class CMCParams:
     """Settings of :class:`CameraMotion` (px of the full image unless said otherwise)."""
 
-    max_side: int = 640          # work image's longest side, px
+    max_side: int | None = None  # work image's longest side, px; None: 960 with a given non-zero tilt (model
+                                 # "tilted"), 640 otherwise (:attr:`work_side`; measured in the module doc)
     max_corners: int = 400
     quality: float = 0.001       # goodFeaturesToTrack quality level
     min_distance: float = 8.0    # between corners, px of the work image
@@ -208,6 +221,17 @@ class CMCParams:
                                  # to it, warped into it (image-space glint, shimmer and noise fade out); 0 off
 
     @property
+    def work_side(self) -> int:
+        """The work image's longest side, px: ``max_side`` when set, else 960 where the compensation works in a
+        ground frame (:attr:`ground_frame`: the ``"tilted"`` model with a given, non-zero tilt) and 640 otherwise.
+        A flying drone's tilted view registers better on the larger image when the tilt is given; with the tilt
+        estimated, the larger image's matches bias the tilt fit on one moving-uav seed in ten, and hovering nadir
+        scenes gain nothing for the cost (module doc)."""
+        if self.max_side is not None:
+            return int(self.max_side)
+        return 960 if self.ground_frame else 640
+
+    @property
     def ground_frame(self) -> bool:
         """Whether :attr:`CameraMotion.ground_from_image` rectifies (the ``"tilted"`` model with a given, non-zero
         tilt) rather than being the identity."""
@@ -219,6 +243,8 @@ class CMCParams:
         if self.tilt and (len(self.tilt) != 2 or not all(np.isfinite(float(v)) and abs(float(v)) < np.pi / 2
                                                           for v in self.tilt)):
             raise ValueError(f"CMC tilt must be () or (pitch, roll) rad, finite and within +-pi/2, got {self.tilt!r}")
+        if self.max_side is not None and not (isinstance(self.max_side, (int, np.integer)) and self.max_side >= 64):
+            raise ValueError(f"CMC max_side must be None or an integer of at least 64 px, got {self.max_side!r}")
         if self.background < 0 or self.tilt_baseline < 0 or self.tilt_sets < 2 or self.tilt_every < 1:
             raise ValueError("CMC background, tilt_baseline must be >= 0, tilt_sets >= 2, tilt_every >= 1")
         if self.band and (len(self.band) != 3 or not 0 < self.band[0] < self.band[1] or self.band[2] <= 0):
@@ -816,7 +842,7 @@ class CameraMotion:
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img.astype(np.uint8)
         h, w = gray.shape
         self._shape_full = (h, w)
-        scale = min(1.0, self.params.max_side / max(h, w))
+        scale = min(1.0, self.params.work_side / max(h, w))
         if scale < 1.0:
             gray = cv2.resize(gray, (max(int(round(w * scale)), 1), max(int(round(h * scale)), 1)),
                               interpolation=cv2.INTER_AREA)

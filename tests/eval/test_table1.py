@@ -422,13 +422,18 @@ def test_telemetry_tilt_steadies_the_flying_drone_s_compensation(tmp_path):
     """moving-uav, 90 frames (3 s) at seed 0: the tilt is not yet estimated this early, so given as telemetry
     the compensation follows the water plane better.  Measured: the grid's median drift 3.16 px estimated,
     1.99 px with the telemetry (worst frame 6.18 / 4.07 px; with OpenCV's optimised paths off 3.00 / 2.06 px,
-    worst 5.60 / 4.06 px); asserted: at least 20 % lower, a lower worst frame, and recorded."""
+    worst 5.60 / 4.06 px); asserted: at least 20 % lower, a lower worst frame, and recorded.  Both on the 640 px
+    work image, so that only the tilt differs (with a given tilt the default is 960 px: 2.72 px here, whose gain
+    is in the velocities over whole runs, ``CMCParams.work_side``); the other settings given stay with the
+    telemetry's tilt."""
     import harborwatch as hw
     from harborwatch.sim import build_scenario
+    from harborwatch.track.motion import CMCParams
 
     sdir = hw.simulate("moving-uav", tmp_path / "s", seed=0, frames=90, progress=False)
-    _, _, est = table1.track_scenario(sdir, "moving-uav", 0)
-    _, _, tel = table1.track_scenario(sdir, "moving-uav", 0, cmc_tilt="telemetry")
+    same = {"cmc": CMCParams(max_side=640)}
+    _, _, est = table1.track_scenario(sdir, "moving-uav", 0, tracker_params=dict(same))
+    _, _, tel = table1.track_scenario(sdir, "moving-uav", 0, cmc_tilt="telemetry", tracker_params=dict(same))
     pose = build_scenario("moving-uav", seed=0).camera.path.pose0
     assert est["cmc_tilt"] == "estimate" and "cmc_tilt_deg" not in est
     assert tel["cmc_tilt_deg"] == [round(float(np.degrees(v)), 4) for v in pose[4:6]]

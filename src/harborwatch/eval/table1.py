@@ -313,15 +313,18 @@ def cmc_settings(meta: dict, cmc_tilt: str, params: dict) -> dict[str, Any]:
     """Puts the camera-motion compensation's tilt into the tracker ``params`` (``cmc``, a
     :class:`~harborwatch.track.motion.CMCParams`) for ``cmc_tilt`` (:data:`CMC_TILTS`): ``"estimate"`` leaves
     the default (the tilt fitted on the way), ``"telemetry"`` gives the scenario's gimbal tilt and field of view
-    (``meta``: its ``scenario.json``).  Returns what to record: ``cmc_tilt`` and, with telemetry,
-    ``cmc_tilt_deg`` (pitch, roll).  ``ValueError`` for another mode."""
+    (``meta``: its ``scenario.json``), on top of any other settings ``params["cmc"]`` already holds.  Returns what
+    to record: ``cmc_tilt`` and, with telemetry, ``cmc_tilt_deg`` (pitch, roll).  ``ValueError`` for another
+    mode."""
     if check_cmc_tilt(cmc_tilt) == "estimate":
         return {"cmc_tilt": cmc_tilt}
+    import dataclasses
+
     from harborwatch.io.sources import scenario_camera_tilt
     from harborwatch.track.motion import CMCParams
 
     pitch, roll, fov = scenario_camera_tilt(meta)
-    params["cmc"] = CMCParams(tilt=(pitch, roll), fov_deg=fov)
+    params["cmc"] = dataclasses.replace(params.get("cmc") or CMCParams(), tilt=(pitch, roll), fov_deg=fov)
     return {"cmc_tilt": cmc_tilt, "cmc_tilt_deg": [round(float(np.degrees(pitch)), 4),
                                                     round(float(np.degrees(roll)), 4)]}
 

@@ -129,7 +129,11 @@ are looked for (keyframes, rekeys); the band-pass's sigma-16 blur is computed at
 level above the work image (the last estimate is the initial flow, so the residual motion is small).
 
 Work is done on a grey image scaled to at most ``CMCParams.work_side`` px (640, or 960 with a given non-zero
-tilt); the transform is returned in full-image px.  The 960 px (2026-12-25, last): ``table1`` on moving-uav
+tilt); the transform is returned in full-image px.
+:func:`transform_boxes` moves oriented boxes through such a transform and :func:`jacobian` gives its local
+linear map, used on velocities and their covariances.
+
+The work image's size (2026-12-25, last): ``table1`` on moving-uav
 with the tilt given (``--cmc-tilt telemetry``; the constant-velocity vessels' median speed / heading errors,
 median over the seeds, and their velocity error, mean over the seeds): seeds 0-4 on 640 / 800 / 960 px
 1.78 % / 0.99 deg, 0.32 px/s; 1.62 % / 0.67 deg, 0.28 px/s; 1.48 % / 0.76 deg, 0.24 px/s; held-out seeds 5-9
@@ -141,8 +145,6 @@ mp4v videos (300 frames, the velocity a tracker-like filter reads off the error)
 +0.33 % on 960 px and keep 640.  On 960 px seed 2 has a transient of a few frames (20 px at the first
 image's grid near frame 342; MOTA 99.16 -> 98.03).  A step on moving-uav (seed 3's video) takes 12.9 /
 15.8 / 21.3 ms on 640 / 800 / 960 px.
-:func:`transform_boxes` moves oriented boxes through such a transform and :func:`jacobian` gives its local
-linear map, used on velocities and their covariances.
 
 Example::
 

@@ -167,6 +167,12 @@ from harborwatch.geometry.homography import apply, apply_with_jacobian, as_3x3, 
 from .kalman import wrap_angle
 
 
+#: The work image's longest side (px) by default, and where the compensation works in a given tilt's ground frame
+#: (:attr:`CMCParams.work_side`).
+WORK_SIDE_PX = 640
+WORK_SIDE_GROUND_FRAME_PX = 960
+
+
 @dataclass(frozen=True)
 class CMCParams:
     """Settings of :class:`CameraMotion` (px of the full image unless said otherwise)."""
@@ -231,7 +237,7 @@ class CMCParams:
         scenes gain nothing for the cost (module doc)."""
         if self.max_side is not None:
             return int(self.max_side)
-        return 960 if self.ground_frame else 640
+        return WORK_SIDE_GROUND_FRAME_PX if self.ground_frame else WORK_SIDE_PX
 
     @property
     def ground_frame(self) -> bool:

@@ -161,6 +161,35 @@ def test_keyframe_registration_does_not_drift():
     assert max(errs) < 0.5 and cm.keyframes <= 3
 
 
+def test_a_burned_in_display_at_the_edges_does_not_hold_the_camera_still():
+    """A drone's on-screen display (a changing time stamp on a dark strip, REC, a centre cross) is fixed in
+    the image while the scene moves 120 px in 4 s; were it to capture the compensation, the error would grow
+    with that motion.
+
+    Measured: 0.86 px at most over 40 frames (0.24 without the display); bound: 2 px."""
+    from harborwatch.track.motion import apply
+
+    base = scene(4)
+    cm = CameraMotion()
+    A0 = camera(0.0)
+    grid = np.array([[50.0, 50.0], [600.0, 400.0], [320.0, 240.0]])
+    errs = []
+    for k in range(40):
+        A = camera(k / 10)
+        img = render(base, A)
+        cv2.rectangle(img, (0, 440), (W - 1, H - 1), (10, 10, 10), -1)
+        cv2.putText(img, f"2026-12-25 10:41:{k % 60:02d}.{k % 10}  ALT 120.4 m  HS 5.{k % 10} m/s", (8, 465),
+                    cv2.FONT_HERSHEY_PLAIN, 1.0, (235, 235, 235), 1)
+        cv2.putText(img, "REC", (570, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 255), 2)
+        cv2.drawMarker(img, (W // 2, H // 2), (255, 255, 255), cv2.MARKER_CROSS, 30, 1)
+        est, ok = cm.step(img)
+        assert ok
+        errs.append(np.abs(apply(est, grid) - apply(A @ np.linalg.inv(A0), grid)).max())
+    moved = np.abs(apply(camera(3.9) @ np.linalg.inv(A0), grid) - grid).max()
+    assert moved > 100.0
+    assert max(errs) < 2.0
+
+
 def test_on_rendered_moving_uav_frames(tmp_path):
     """The simulator's flying drone, through the encoded video: compensation removes most of the image
     motion of the water plane.

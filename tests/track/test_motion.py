@@ -166,7 +166,8 @@ def test_a_burned_in_display_at_the_edges_does_not_hold_the_camera_still():
     the image while the scene moves 120 px in 4 s; were it to capture the compensation, the error would grow
     with that motion.
 
-    Measured: 0.86 px at most over 40 frames (0.24 without the display); bound: 2 px."""
+    Measured: 0.86 px at most over 40 frames; 0.24 without the display, 0.60 with the strip alone (it hides
+    part of the scene); bound: 2 px."""
     from harborwatch.track.motion import apply
 
     base = scene(4)

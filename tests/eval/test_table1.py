@@ -525,3 +525,44 @@ def test_velocity_nees_tells_an_honest_covariance_from_an_overconfident_one():
                           "settings": {"seed": 1, "frames": None, "camera_motion": False, "min_score": 0.0,
                                        "detections": "given"}})
     assert f"{honest['cv_velocity_nees_median']:.2f} / {honest['cv_velocity_nees_over_95_pct']:.2f}" in md
+
+
+def test_offline_tracks_are_the_smoother_s_at_the_online_rows(tmp_path):
+    """static-1, 300 frames (10 s) at seed 0, the same detections online and offline: the same (frame, id) rows
+    and association, the states from the whole sequence.  Measured, median speed / heading error of the moving
+    vessels: 0.71 % / 0.34 deg online, 0.33 % / 0.16 deg offline; of the constant-velocity ones 0.49 % /
+    0.29 deg and 0.26 % / 0.14 deg; asserted: each under two thirds of the online one."""
+    import harborwatch as hw
+
+    sdir = hw.simulate("static-1", tmp_path / "s", seed=0, frames=300, progress=False)
+    on, truth, info_on = table1.track_scenario(sdir, "static-1", 0)
+    off, _, info_off = table1.track_scenario(sdir, "static-1", 0, offline=True)
+    assert info_on["offline"] is False and info_off["offline"] is True
+    assert list(off.columns) == list(on.columns)
+    pd.testing.assert_frame_equal(off[["frame", "time", "id", "class", "score"]], on[["frame", "time", "id", "class",
+                                                                                       "score"]])
+    assert not np.allclose(off[["vx", "vy"]].to_numpy(), on[["vx", "vy"]].to_numpy())
+    assert (off["var_vx"] > 0).all() and (off["var_vy"] > 0).all()
+
+    from harborwatch.eval.mot import mot_metrics
+
+    def errors(tracks):
+        mapping = mot_metrics(tracks, truth, name="static-1", frames=range(info_on["frames"])).mapping
+        v = table1.velocity_errors(tracks, truth, mapping, "static-1", 0)
+        return np.array([v[k] for k in ("median_speed_error_pct", "median_heading_error_deg",
+                                        "cv_median_speed_error_pct", "cv_median_heading_error_deg")])
+
+    e_on, e_off = errors(on), errors(off)
+    print(f"online {e_on.round(2)}, offline {e_off.round(2)}")
+    assert np.all(e_off < 2 / 3 * e_on)
+
+
+def test_smoothed_rows_refuse_a_track_the_smoother_does_not_have():
+    rows = pd.DataFrame([(0, 0.0, 7, "large", 1.0, 2.0, 30.0, 8.0, 0.0, 0.0, 0.0, 0.9, 1.0, 0.0, 1.0)],
+                        columns=list(table1.TRACK_CSV_COLUMNS))
+    with pytest.raises(KeyError, match="track 7"):
+        table1.smoothed_rows(rows, {})
+    s = {"time": np.array([0.5]), "boxes": np.zeros((1, 5)), "velocities": np.zeros((1, 2)),
+         "covariances": np.eye(2)[None]}
+    with pytest.raises(KeyError, match="times"):
+        table1.smoothed_rows(rows, {7: s})

@@ -10,7 +10,7 @@ import harborwatch as hw
 from harborwatch.track import Tracker
 from harborwatch.track import kalman as kf
 from harborwatch.track.noise import NoiseModel, detections_from_truth
-from harborwatch.track.offline import rts_smooth, smoothed_tracks
+from harborwatch.track.offline import rts_smooth, smooth, smoothed_tracks
 
 _spec = importlib.util.spec_from_file_location("track_helpers", Path(__file__).with_name("helpers.py"))
 helpers = importlib.util.module_from_spec(_spec)
@@ -83,3 +83,56 @@ def test_rts_handles_angle_wrap():
     s = smoothed_tracks(trk)[1]
     assert np.all(np.abs(np.abs(s["boxes"][:, 4]) - np.pi / 2) < 0.05)
     assert s["velocities"][5:, 1] == pytest.approx(20.0, abs=1.0)
+
+
+def _turning_track(speed: float, turn_deg: float, turn_s: float, seconds: float = 16.0, fps: float = 30.0,
+                   seed: int = 3):
+    """A 120 x 25 px vessel on a straight leg for 4 s, then turning ``turn_deg`` at a constant rate over
+    ``turn_s`` s, then straight again, detected every frame with 1 px of centre noise: the tracker's history
+    and the true velocities."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(seconds * fps)) / fps
+    head = np.radians(turn_deg) * np.clip((t - 4.0) / turn_s, 0.0, 1.0)
+    v = speed * np.stack([np.cos(head), np.sin(head)], axis=1)
+    pos = np.cumsum(v / fps, axis=0) + [100.0, 100.0]
+    trk = Tracker(offline=True, n_init=1)
+    for k in range(len(t)):
+        box = [pos[k, 0] + rng.normal(0, 1.0), pos[k, 1] + rng.normal(0, 1.0), 120.0 + rng.normal(0, 1.0),
+               25.0 + rng.normal(0, 0.5), float(kf.wrap_angle(head[k] + rng.normal(0, 0.01)))]
+        trk.update(hw.Detections(boxes=[box], scores=[0.9], classes=[0]), float(t[k]))
+    return trk, t, v
+
+
+@pytest.mark.parametrize("speed, turn_deg, turn_s", [(30.0, 45.0, 9.0), (60.0, 90.0, 3.0)])
+def test_the_smoother_follows_a_turn_the_filter_s_process_noise_would_straighten(speed, turn_deg, turn_s):
+    """The online filter's low process noise, kept as it is, makes the smoother draw a turning vessel's
+    velocity from its whole track; with the noise estimated from the track (process_noise_scales) it follows
+    the turn.  Measured, median / 90th percentile velocity error after the first second, px/s: a gentle turn
+    (45 deg in 9 s at 30 px/s, 2.6 px/s^2) online 1.56 / 2.32, smoothed 0.22 / 0.38, smoothed with the
+    filter's own noise (its adaptive scale, recorded) 6.89 / 11.67; a sharp one (90 deg in 3 s at 60 px/s,
+    31 px/s^2) 0.51 / 11.81, 0.42 / 5.58 and 0.30 / 58.09."""
+    trk, t, v = _turning_track(speed, turn_deg, turn_s)
+    h = trk.history[1]
+    late = t > 1.0
+    err = {}
+    for name, vel in (("online", np.asarray(h["mean"])[:, 5:7]), ("smoothed", smooth(h)["velocities"]),
+                      ("as filtered", smooth(h, adapt=False)["velocities"])):
+        e = np.hypot(*(vel - v).T)[late]
+        err[name] = (np.median(e), np.percentile(e, 90))
+    print({k: tuple(round(float(x), 2) for x in e) for k, e in err.items()})
+    assert err["smoothed"][0] < err["online"][0] and err["smoothed"][1] < 0.6 * err["online"][1]
+    assert err["as filtered"][1] > 4.0 * err["smoothed"][1]          # what the estimated noise is for
+    assert np.max(smooth(h)["q_scale"]) > 10.0                         # the turn got the noise it needed
+
+
+def test_the_history_keeps_the_filter_s_adaptive_noise_scale():
+    trk, _, _ = _turning_track(60.0, 90.0, 3.0)
+    h = trk.history[1]
+    q = np.asarray(h["q_scale"])
+    assert len(q) == len(h["time"]) and q.min() >= 1.0 and q.max() > 10.0     # the filter opened up in the turn
+    np.testing.assert_allclose(smooth(h, adapt=False)["q_scale"], q)          # and the smoother can keep it
+    # without the adaptive scale the history records ones
+    plain = Tracker(offline=True, n_init=1, adaptive_noise=False)
+    for k in range(5):
+        plain.update(hw.Detections(boxes=[[10.0 + k, 5.0, 40.0, 10.0, 0.0]], scores=[1.0], classes=[0]), k / 10)
+    assert plain.history[1]["q_scale"] == [1.0] * 5

@@ -190,7 +190,7 @@ def detector_tracker_params(det_fn: Any) -> dict:
 def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = True, min_score: float | None = None,
                    tracker_params: dict | None = None, noise_seed: int | None = None, detector: str = "noise",
                    model: Any = None, progress: bool = False, detections_csv: Path | None = None,
-                   cmc_tilt: str = "estimate") -> tuple[pd.DataFrame, pd.DataFrame, dict]:
+                   cmc_tilt: str = "estimate", offline: bool = False) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
     """Detections of one simulated scenario through the tracker.
 
     ``detector``: ``"noise"`` (noisy truth, :mod:`harborwatch.track.noise`) or ``"model"`` (the learned
@@ -201,6 +201,9 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     (:data:`DETECTION_CSV_COLUMNS`).  ``cmc_tilt``: ``"estimate"`` (the compensation fits the camera's tilt
     on the way, :mod:`harborwatch.track.motion`) or ``"telemetry"`` (the scenario's gimbal tilt and field of
     view given to it, :func:`harborwatch.io.sources.scenario_camera_tilt`, as a drone's telemetry would).
+    ``offline``: the tracks' boxes, velocities and velocity covariances are the offline smoother's
+    (:func:`harborwatch.track.offline.smoothed_tracks`) at the frames and ids of the online output
+    (:func:`smoothed_rows`): the same association, each state from the whole sequence.
 
     Returns ``(tracks, truth, info)``: tracks with :data:`TRACK_CSV_COLUMNS`, the truth table, and run info
     (frames, seconds, tracker warnings; with the model, ``detector_ms_median`` / ``detector_ms_p90`` per frame).
@@ -249,7 +252,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     params = {"min_score": min_score, "camera_motion": cmc, **detector_tracker_params(det_fn),
               **(tracker_params or {})}
     tilt_info = cmc_settings(meta, cmc_tilt, params)
-    trk = Tracker(**params)
+    trk = Tracker(**params, offline=offline)
     rows: list[tuple] = []
     det_rows: list[tuple] = []
     det_ms: list[float] = []
@@ -283,9 +286,13 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
                          float(o.scores[i]), c[0, 0], c[0, 1], c[1, 1]))
     bar.close()
     tracks = pd.DataFrame(rows, columns=list(TRACK_CSV_COLUMNS))
+    if offline:
+        from harborwatch.track.offline import smoothed_tracks
+
+        tracks = smoothed_rows(tracks, smoothed_tracks(trk))
     info = {"frames": n_frames, "fps": fps, "tracker_seconds": tracker_s,
             "seconds": time.perf_counter() - t_start, "warnings": dict(trk.warnings), "detections": int(n_dets),
-            "detector": detector, "min_score": min_score,
+            "detector": detector, "min_score": min_score, "offline": bool(offline),
             "tracker_params": {k: v for k, v in params.items() if k not in ("min_score", "camera_motion", "cmc")},
             **tilt_info}
     if det_ms:
@@ -297,6 +304,27 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         pd.DataFrame(det_rows, columns=list(DETECTION_CSV_COLUMNS)).to_csv(detections_csv, index=False,
                                                                             float_format="%.6f")
     return tracks, truth, info
+
+
+def smoothed_rows(tracks: pd.DataFrame, smoothed: dict[int, dict[str, np.ndarray]]) -> pd.DataFrame:
+    """``tracks`` (:data:`TRACK_CSV_COLUMNS`, the online output) with each row's box, velocity and velocity
+    covariance replaced by the smoothed state of its track at its time (``smoothed``: track id -> the dict of
+    :func:`harborwatch.track.offline.smooth`).  A row whose track or time the smoother does not have raises
+    ``KeyError``: the online output and the smoother's histories come from one run."""
+    out = tracks.copy()
+    cols = ["cx", "cy", "length", "beam", "angle", "vx", "vy", *VELOCITY_COV_COLUMNS]
+    for tid, rows in out.groupby("id").groups.items():
+        s = smoothed.get(int(tid))
+        if s is None:
+            raise KeyError(f"track {tid} has no smoothed history")
+        t = out.loc[rows, "time"].to_numpy(np.float64)
+        j = np.clip(np.searchsorted(s["time"], t), 0, len(s["time"]) - 1)
+        if not np.allclose(s["time"][j], t, rtol=0.0, atol=1e-9):
+            raise KeyError(f"track {tid}: times without a smoothed state")
+        c = s["covariances"][j]
+        out.loc[rows, cols] = np.column_stack([s["boxes"][j], s["velocities"][j], c[:, 0, 0], c[:, 0, 1],
+                                               c[:, 1, 1]])
+    return out
 
 
 CMC_TILTS: tuple[str, ...] = ("estimate", "telemetry")
@@ -514,7 +542,8 @@ def _reused_scenario(scenarios: Path, preset: str, seed: int, frames: int | None
 def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = True, min_score: float | None = None,
                presets: Sequence[str] = PRESETS, progress: bool = True, detector: str = "noise",
                model: Any = None, scenarios: Path | None = None, n_init: int | None = None,
-               detector_options: dict | None = None, cmc_tilt: str = "estimate") -> dict[str, Any]:
+               detector_options: dict | None = None, cmc_tilt: str = "estimate", offline: bool = False
+               ) -> dict[str, Any]:
     """Simulate, track and score every preset; writes ``table1.json`` / ``table1.md`` into ``out``.
 
     ``detector`` ``"noise"`` / ``"model"`` and ``model`` (path or ready detector) as in :func:`track_scenario`;
@@ -524,7 +553,8 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
     ``tiles``, ``fuse``, ``backend``, ``min_aspect``, ``merge_px``, ``flip``, ``refine``), recorded in ``settings.detector_options``.
     ``cmc_tilt``: the compensation's camera tilt, estimated or the scenario's telemetry (:func:`cmc_settings`),
-    recorded in ``settings.cmc_tilt``.  The report is rewritten after every preset (``settings.complete`` false
+    recorded in ``settings.cmc_tilt``.  ``offline``: the tracks scored are the offline smoother's
+    (:func:`track_scenario`), recorded in ``settings.offline``.  The report is rewritten after every preset (``settings.complete`` false
     until the last).  The model is loaded before anything is simulated, so a bad model file fails at once
     (``ModelError``).
     """
@@ -538,7 +568,8 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tparams = with_n_init(detector_tracker_params(det_fn), n_init)
-    settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "cmc_tilt": cmc_tilt, "min_score": min_score,
+    settings = {"seed": seed, "frames": frames, "camera_motion": cmc, "cmc_tilt": cmc_tilt, "offline": bool(offline),
+                "min_score": min_score,
                 "detector": detector, "detections": DETECTOR_LABELS[detector],
                 "tracker": tracker_label(tparams),
                 "tracker_params": tparams}
@@ -576,7 +607,7 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
             sdir = hw.simulate(preset, out / preset / "scenario", seed=seed, frames=frames, progress=progress)
         return track_scenario(Path(sdir), preset, seed, cmc=cmc, min_score=min_score, detector=detector,
                               model=det_fn, progress=progress, tracker_params=tparams,
-                              detections_csv=out / preset / "detections.csv", cmc_tilt=cmc_tilt)
+                              detections_csv=out / preset / "detections.csv", cmc_tilt=cmc_tilt, offline=offline)
 
     return score_presets(out, presets, seed, settings, track, progress)
 
@@ -744,7 +775,9 @@ def markdown(report: dict) -> str:
                  + (" (camera tilt from the scenario's telemetry)" if st.get("cmc_tilt") == "telemetry" and
                     st["camera_motion"] else "")
                  + f", min score {st['min_score']}; detections: "
-                 f"{st['detections']}.")
+                 f"{st['detections']}"
+                 + ("; tracks: the offline smoother's (the same association, each state from the whole sequence)"
+                    if st.get("offline") else "") + ".")
     if st.get("tracker_params"):
         lines.append("Tracker parameters: " + ", ".join(f"{k}={v}" for k, v in st["tracker_params"].items()) + ".")
     if "detector_scale" in st:
@@ -808,6 +841,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--detector-refine", choices=("on", "off"), default=None,
                     help="--detector model: the box refiner (models/box_refiner.onnx) on the detector's boxes; "
                          "default: the model file's calibrated refine, else off")
+    ap.add_argument("--offline", action="store_true",
+                    help="score the offline smoother's tracks (harborwatch.track.offline: each state from the whole "
+                         "sequence, the same association) instead of the online filter's")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames <= 0:
@@ -867,7 +903,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     kwargs = dict(frames=args.frames, cmc=not args.no_cmc, min_score=args.min_score, presets=args.presets,
                   detector=args.detector, model=args.model, scenarios=args.scenarios, progress=not args.quiet,
-                  n_init=args.n_init, detector_options=opts or None, cmc_tilt=args.cmc_tilt)
+                  n_init=args.n_init, detector_options=opts or None, cmc_tilt=args.cmc_tilt, offline=args.offline)
     try:
         if seeds is not None:
             result = run_seeds(args.out, seeds, jobs=args.jobs, **kwargs)

@@ -6,8 +6,13 @@ the future.  :func:`rts_smooth` runs the RTS backward pass over one track's filt
 history needs only times, means and covariances).  :func:`smoothed_tracks` applies it to every track a
 ``Tracker(offline=True)`` recorded, and :func:`smooth` is the same from a history dict.
 
-Smoothed velocities are markedly more accurate than online ones early in a track's life and around
-manoeuvres (tests/track/test_offline.py measures it against truth).
+The smoother does not keep the online filter's process noise as it is: that noise is low (ships barely
+accelerate), and a smoother that keeps it draws a turning vessel's velocity from its whole track.  The
+centre's process noise is estimated from each track instead (:func:`process_noise_scales`,
+expectation-maximisation over the smoother), so that a turn gets the noise it needs and a straight leg keeps
+the filter's.  Smoothed velocities are then markedly more accurate than online ones, on straight legs, early
+in a track's life and through manoeuvres (tests/track/test_offline.py measures it against truth; Table 1's
+figures with ``--offline`` are in the README).
 
 Example::
 
@@ -36,24 +41,36 @@ _SWAP[[2, 3, 7, 8]] = [3, 2, 8, 7]
 
 
 def rts_smooth(times: np.ndarray, means: np.ndarray, covs: np.ndarray,
-               params: kf.KalmanParams = kf.KalmanParams()) -> tuple[np.ndarray, np.ndarray]:
+               params: kf.KalmanParams = kf.KalmanParams(), q_scales: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """RTS-smoothed states of one track.
 
     ``times`` ``(K,)`` s (non-decreasing), ``means`` ``(K, 10)`` and ``covs`` ``(K, 10, 10)`` the filtered
-    states at those times (after each update, or the prediction where the track coasted).  Returns smoothed
-    ``(K, 10)``, ``(K, 10, 10)``.  Angles are combined π-periodically; where the long side of the state
-    flipped between two steps the later state is re-read in the earlier one's convention.
+    states at those times (after each update, or the prediction where the track coasted).  ``q_scales``
+    ``(K,)``: the centre's process-noise scale from each state to the next (:func:`process_noise_scales`, or
+    the tracker's own adaptive scale; None: 1).  Returns smoothed ``(K, 10)``, ``(K, 10, 10)``.  Angles are
+    combined π-periodically; where the long side of the state flipped between two steps the later state is
+    re-read in the earlier one's convention.
     """
+    sm, sc, _ = _rts(times, means, covs, params, q_scales)
+    return sm, sc
+
+
+def _rts(times: np.ndarray, means: np.ndarray, covs: np.ndarray, params: kf.KalmanParams,
+         q_scales: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`rts_smooth` and its gains ``C`` ``(K - 1, 10, 10)`` (``Cov(x_{k+1}, x_k | all) = P_{k+1} C_k^T``)."""
     times = np.asarray(times, dtype=np.float64)
     means = np.asarray(means, dtype=np.float64)
     covs = np.asarray(covs, dtype=np.float64)
     k = len(times)
     if k <= 1:
-        return means.copy(), covs.copy()
+        return means.copy(), covs.copy(), np.zeros((0, 2 * kf.NDIM, 2 * kf.NDIM))
     dts = np.maximum(np.diff(times), 0.0)
-    pred_m, pred_c = kf.predict(means[:-1], covs[:-1], dts, params)   # x_{k+1|k}, P_{k+1|k}
+    q = None if q_scales is None else np.asarray(q_scales, dtype=np.float64).reshape(k)[:-1]
+    pred_m, pred_c = kf.predict(means[:-1], covs[:-1], dts, params, q)   # x_{k+1|k}, P_{k+1|k}
     F = kf.transition(dts, k - 1)
     sm, sc = means.copy(), covs.copy()
+    gains = np.zeros((k - 1, 2 * kf.NDIM, 2 * kf.NDIM))
     for i in range(k - 2, -1, -1):
         nxt_m, nxt_c = sm[i + 1], sc[i + 1]
         if abs(kf.wrap_angle(nxt_m[4] - pred_m[i, 4])) > np.pi / 4:      # long side flipped in between
@@ -61,27 +78,82 @@ def rts_smooth(times: np.ndarray, means: np.ndarray, covs: np.ndarray,
             nxt_m[4] = nxt_m[4] + np.pi / 2
             nxt_c = nxt_c[_SWAP][:, _SWAP]
         C = np.linalg.solve(pred_c[i], F[i] @ covs[i]).T          # P_k F^T P_{k+1|k}^-1 (symmetric P)
+        gains[i] = C
         diff = nxt_m - pred_m[i]
         diff[4] = kf.wrap_angle(diff[4])
         sm[i] = means[i] + C @ diff
         sm[i, 4] = kf.wrap_angle(sm[i, 4])
         c = covs[i] + C @ (nxt_c - pred_c[i]) @ C.T
         sc[i] = 0.5 * (c + c.T)
-    return sm, sc
+    return sm, sc, gains
 
 
-def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()) -> dict[str, np.ndarray]:
-    """Smooth one recorded track history (a value of ``Tracker.history``).
+def process_noise_scales(times: np.ndarray, means: np.ndarray, covs: np.ndarray,
+                         params: kf.KalmanParams = kf.KalmanParams(), q_scales: np.ndarray | None = None,
+                         iterations: int = 8, window_s: float = 1.0, max_scale: float = 1e5) -> np.ndarray:
+    """The centre's process-noise scale ``(K,)`` from each state to the next, estimated from the whole track:
+    expectation-maximisation over the RTS smoother.  Each round smooths with the current scales, takes the
+    expected squared change of the centre velocity from one state to the next (its smoothed means,
+    covariances and lag-one covariances) against what the model's process noise allows, averages that ratio
+    over ``window_s`` seconds either side, and keeps it between 1 and ``max_scale``; ``q_scales`` (the
+    tracker's own adaptive scale) is the start.
+
+    The online filter's low process noise (ships barely accelerate) makes a smoother that keeps it draw a
+    turning vessel's velocity from the whole track: a vessel turning 45° in 9 s at 30 px/s (0.25 of its
+    length per s), whose online velocity error is 1.6 px/s (median), came out at 6.9 px/s.  With the scales
+    estimated here the turn gets the noise it needs and the straight legs keep theirs: 0.22 px/s
+    (``tests/track/test_offline.py``; a straight track's 0.36 px/s online, 0.21 smoothed).  Eight rounds, each
+    one RTS pass.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    means = np.asarray(means, dtype=np.float64)
+    covs = np.asarray(covs, dtype=np.float64)
+    k = len(times)
+    q = np.ones(k) if q_scales is None else np.clip(np.asarray(q_scales, dtype=np.float64).reshape(k), 1.0, max_scale)
+    if k < 3:
+        return q
+    from scipy.ndimage import uniform_filter1d
+
+    dts = np.maximum(np.diff(times), 0.0)
+    moving = dts > 0
+    unit = kf.process_noise(means[:-1], dts, params)[:, kf.NDIM, kf.NDIM]     # q dt of one velocity axis at scale 1
+    allowed = 2.0 * unit                                                     # of both axes
+    step = float(np.median(dts[moving])) if moving.any() else 1.0
+    half = max(int(round(window_s / step)), 0) if step > 0 else 0
+    v = slice(kf.NDIM, kf.NDIM + 2)
+    for _ in range(int(iterations)):
+        sm, sc, C = _rts(times, means, covs, params, q)
+        dv = sm[1:, v] - sm[:-1, v]
+        lag = np.einsum("nij,nkj->nik", sc[1:], C)[:, v, v]                   # Cov(v_{k+1}, v_k | all)
+        change = ((dv * dv).sum(axis=1) + np.trace(sc[1:, v, v], axis1=1, axis2=2)
+                  + np.trace(sc[:-1, v, v], axis1=1, axis2=2) - 2.0 * np.trace(lag, axis1=1, axis2=2))
+        ratio = np.where(moving & (allowed > 0), change / np.where(allowed > 0, allowed, 1.0), 1.0)
+        if half > 0:
+            ratio = uniform_filter1d(ratio, size=2 * half + 1, mode="nearest")
+        q = np.clip(np.append(ratio, ratio[-1]), 1.0, max_scale)
+    return q
+
+
+def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams(), adapt: bool = True
+           ) -> dict[str, np.ndarray]:
+    """Smooth one recorded track history (a value of ``Tracker.history``): with ``adapt``, the RTS smoother
+    over the process-noise scales estimated from the track (:func:`process_noise_scales`, started from the
+    tracker's own adaptive scale ``q_scale`` when the history has it); else over the recorded scale as it is.
 
     Returns ``time`` ``(K,)`` s, ``boxes`` ``(K, 5)`` px in each frame's image, ``velocities`` ``(K, 2)`` px/s
     (relative to the stabilised scene, in each frame's image axes), ``covariances`` ``(K, 2, 2)`` px^2/s^2,
     ``state_covariances`` ``(K, 4, 4)`` of ``(cx, cy, vx, vy)`` (as ``Tracks.state_covariances``), ``box_stds``
     ``(K, 3)`` the std of length, beam (px) and angle (rad) (as ``Tracks.box_stds``), ``matched``
-    ``(K,)`` bool (frames where a detection was assigned), and ``means``/``covs`` in the
-    stabilised reference frame.
+    ``(K,)`` bool (frames where a detection was assigned), ``means``/``covs`` in the stabilised reference
+    frame, and ``q_scale`` ``(K,)`` the process-noise scales smoothed with.
     """
     t = np.asarray(history["time"], dtype=np.float64)
-    m, c = rts_smooth(t, np.asarray(history["mean"]), np.asarray(history["cov"]), params)
+    means, covs = np.asarray(history["mean"]), np.asarray(history["cov"])
+    q = history.get("q_scale")
+    q = None if q is None else np.asarray(q, dtype=np.float64)
+    if adapt:
+        q = process_noise_scales(t, means, covs, params, q)
+    m, c = rts_smooth(t, means, covs, params, q)
     cur_from_ref = history.get("cur_from_ref")
     if cur_from_ref is None:
         boxes, vel, vcov, scov, shape = states_in_image(m, c, np.eye(3))
@@ -91,7 +163,7 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
     return {"time": t, "boxes": boxes, "velocities": vel, "covariances": vcov, "state_covariances": scov,
             "box_stds": shape,
             "matched": np.asarray(history.get("matched", np.ones(len(t), bool)), dtype=bool),
-            "means": m, "covs": c}
+            "means": m, "covs": c, "q_scale": np.ones(len(t)) if q is None else q}
 
 
 def smoothed_tracks(tracker: Any) -> dict[int, dict[str, np.ndarray]]:
@@ -109,4 +181,4 @@ def smoothed_tracks(tracker: Any) -> dict[int, dict[str, np.ndarray]]:
     return out
 
 
-__all__ = ["rts_smooth", "smooth", "smoothed_tracks"]
+__all__ = ["process_noise_scales", "rts_smooth", "smooth", "smoothed_tracks"]

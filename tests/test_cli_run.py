@@ -123,6 +123,36 @@ def test_ttc_and_mot_against_truth(mode, run_dir, run_boxes, scenario, cli):
     assert wrong <= 3
 
 
+def test_run_offline_writes_the_smoothed_tracks_beside_the_online_ones(run_dir, scenario, tmp_path):
+    """``--offline``: tracks_offline.csv has tracks.csv's columns and rows (the same seed, so the same run),
+    boxes and velocities from the smoother, the knots recomputed; tracks.csv is the run's without it.
+    Measured, median velocity error against the truth from 1 s on (the camera is still): 0.16 px/s online,
+    0.07 px/s offline; asserted: under two thirds."""
+    out = tmp_path / "run"
+    assert main(["run", str(scenario), "--out", str(out), "--offline", "--no-video"]) == 0
+    on, off = pd.read_csv(out / "tracks.csv"), pd.read_csv(out / "tracks_offline.csv")
+    assert list(off.columns) == list(on.columns)
+    pd.testing.assert_frame_equal(off[["frame", "id", "class", "score"]], on[["frame", "id", "class", "score"]])
+    pd.testing.assert_frame_equal(on, pd.read_csv(run_dir / "tracks.csv"))     # the online output is untouched
+    gsd = json.loads((out / "summary.json").read_text())["gsd"]
+    assert off["speed_mps"].to_numpy() == pytest.approx(np.hypot(off.vx, off.vy).to_numpy() * gsd, rel=1e-5, abs=1e-5)
+    assert json.loads((out / "summary.json").read_text())["offline"] is True
+    truth = pd.read_csv(scenario / "truth" / "objects.csv")
+
+    def error(tracks):
+        err = []
+        for k, rows in tracks[tracks.time >= 1.0].groupby("frame"):
+            g = truth[truth.frame == k]
+            for r in rows.itertuples():
+                j = int(np.argmin(np.hypot(g.cx - r.cx, g.cy - r.cy)))
+                err.append(np.hypot(r.vx - g.vx.iloc[j], r.vy - g.vy.iloc[j]))
+        return float(np.median(err))
+
+    e_on, e_off = error(on), error(off)
+    print(f"median velocity error online {e_on:.2f} px/s, offline {e_off:.2f} px/s")
+    assert e_off < 2 / 3 * e_on
+
+
 def test_run_refuses_sources_without_a_detector(scenario, tmp_path, cli):
     if not MODEL_IS_DEFAULT:   # the learned detector is opt-in (--detector model) while experimental
         rc, _, err = cli(["run", str(scenario / "video.mp4"), "--out", str(tmp_path / "r")])

@@ -271,8 +271,10 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                   detector_backend: str | None = None, detector_min_aspect: float | None = None,
                   detector_flip: str | None = None, detector_refine: str | None = None,
                   camera_tilt: Any = "estimate", camera_fov: float | None = None,
-                  ttc_frame: str = "ground") -> tuple[Path, dict]:
-    """Open the source, build the pipeline and write the run folder; returns (folder, summary)."""
+                  ttc_frame: str = "ground", offline: bool = False) -> tuple[Path, dict]:
+    """Open the source, build the pipeline and write the run folder; returns (folder, summary).  ``offline``:
+    the tracker keeps each track's history, and once the video is over ``tracks_offline.csv`` is written from
+    the smoother (:func:`harborwatch.io.sinks.write_smoothed_tracks`)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
     from .track import Tracker
@@ -335,13 +337,15 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             from .track.appearance import AppearanceEncoder
 
             enc = AppearanceEncoder()
-        pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, cmc=cmc_params, **tracker_params),
+        pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, cmc=cmc_params, offline=offline,
+                                                      **tracker_params),
                         gsd=gsd, ttc_method=method, appearance=enc, ttc_frame=ttc_frame)
         print(f"detector: {label}")
         hud = {"detector": hud_label, "TTC method": method}
         info = {"detector": label, "appearance": bool(appearance), "tracker_min_score": min_score,
                 "ttc_frame": ttc_frame,   # "ground" takes effect with a given, non-zero tilt only:
                 "ttc_in_ground_frame": ttc_frame == "ground" and cmc_params.ground_frame,
+                "offline": bool(offline),
                 **{f"tracker_{k}": v for k, v in tracker_params.items()}, **cmc_info}
         if name == "truth-noise":
             info["detector_seed"] = seed
@@ -352,6 +356,12 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             info["detector_flip"] = det.flip              # the test-time flip
             info["detector_refine"] = det.refiner is not None   # the box refiner (detect/refine.py)
         summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True)
+        if offline:
+            from .io.sinks import write_smoothed_tracks
+            from .track.offline import smoothed_tracks
+
+            print("offline: smoothing the tracks over the whole video ...")
+            write_smoothed_tracks(out, smoothed_tracks(pipe.tracker), gsd)
     finally:
         source.close()
     return out, summary
@@ -365,7 +375,8 @@ def _print_run(out: Path, summary: dict) -> None:
     print(f"  stage medians (ms/frame): {stages}")
     for w in summary.get("warnings", []):
         print(f"  warning: {w}")
-    for name in ("tracks.csv", "tracks_mot.txt", "collisions.csv", "annotated.mp4", "summary.json"):
+    for name in ("tracks.csv", "tracks_offline.csv", "tracks_mot.txt", "collisions.csv", "annotated.mp4",
+                 "summary.json"):
         if (out / name).is_file():
             print(f"  {out / name}")
 
@@ -377,7 +388,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                  detector_scale=args.detector_scale, detector_backend=args.detector_backend,
                                  detector_min_aspect=args.detector_min_aspect, detector_flip=args.detector_flip,
                                  detector_refine=args.detector_refine, camera_tilt=args.camera_tilt,
-                                 camera_fov=args.camera_fov, ttc_frame=args.ttc_frame)
+                                 camera_fov=args.camera_fov, ttc_frame=args.ttc_frame, offline=args.offline)
     _print_run(out, summary)
     return 0
 
@@ -434,6 +445,10 @@ def add_run(sub) -> None:
                         "tracks mapped through its rectification, where the water has no perspective; with the "
                         "tilt estimated, the image) or image (its px as they are)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
+    p.add_argument("--offline", action="store_true",
+                   help="recorded video: also write tracks_offline.csv, every box and velocity smoothed over the "
+                        "whole video (the same tracks and rows as tracks.csv; collisions.csv stays the online "
+                        "warnings). Keeps each track's history in memory, about 1 kB a track a frame")
     p.add_argument("--appearance", action="store_true",
                    help="appearance descriptors (models/appearance.onnx) on the real frames for the tracker")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the truth-noise detector (default 0)")

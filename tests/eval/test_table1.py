@@ -555,14 +555,3 @@ def test_offline_tracks_are_the_smoother_s_at_the_online_rows(tmp_path):
     e_on, e_off = errors(on), errors(off)
     print(f"online {e_on.round(2)}, offline {e_off.round(2)}")
     assert np.all(e_off < 2 / 3 * e_on)
-
-
-def test_smoothed_rows_refuse_a_track_the_smoother_does_not_have():
-    rows = pd.DataFrame([(0, 0.0, 7, "large", 1.0, 2.0, 30.0, 8.0, 0.0, 0.0, 0.0, 0.9, 1.0, 0.0, 1.0)],
-                        columns=list(table1.TRACK_CSV_COLUMNS))
-    with pytest.raises(KeyError, match="track 7"):
-        table1.smoothed_rows(rows, {})
-    s = {"time": np.array([0.5]), "boxes": np.zeros((1, 5)), "velocities": np.zeros((1, 2)),
-         "covariances": np.eye(2)[None]}
-    with pytest.raises(KeyError, match="times"):
-        table1.smoothed_rows(rows, {7: s})

@@ -136,3 +136,37 @@ def test_the_history_keeps_the_filter_s_adaptive_noise_scale():
     for k in range(5):
         plain.update(hw.Detections(boxes=[[10.0 + k, 5.0, 40.0, 10.0, 0.0]], scores=[1.0], classes=[0]), k / 10)
     assert plain.history[1]["q_scale"] == [1.0] * 5
+
+
+def test_smoothed_table_replaces_the_states_and_refuses_what_it_lacks():
+    import pandas as pd
+
+    from harborwatch.track.offline import smoothed_table
+
+    rows = pd.DataFrame({"frame": [0, 1], "time": [0.0, 0.1], "id": [7, 7], "cx": [1.0, 2.0], "cy": 0.0,
+                         "length": 30.0, "beam": 8.0, "angle": 0.0, "vx": 0.0, "vy": 0.0, "score": 0.9})
+    s = {"time": np.array([0.0, 0.1]), "boxes": np.array([[1.5, 0.1, 31.0, 8.5, 0.01], [2.5, 0.2, 31.0, 8.5, 0.02]]),
+         "velocities": np.array([[10.0, 1.0], [10.0, 1.0]]), "covariances": np.tile(np.eye(2), (2, 1, 1))}
+    out = smoothed_table(rows, {7: s})
+    np.testing.assert_allclose(out[["cx", "cy", "length", "beam", "angle"]].to_numpy(), s["boxes"])
+    np.testing.assert_allclose(out[["vx", "vy"]].to_numpy(), s["velocities"])
+    assert out["score"].tolist() == [0.9, 0.9] and rows["cx"].tolist() == [1.0, 2.0]    # a copy
+    with pytest.raises(KeyError, match="track 7"):
+        smoothed_table(rows, {})
+    with pytest.raises(KeyError, match="times"):
+        smoothed_table(rows, {7: {**s, "time": np.array([0.0, 0.5])}})
+
+
+def test_smoothed_table_finds_times_read_back_rounded():
+    import pandas as pd
+
+    from harborwatch.track.offline import smoothed_table
+
+    times = np.arange(5) / 15.0
+    rows = pd.DataFrame({"time": np.round(times, 9), "id": 1, "cx": 0.0, "cy": 0.0, "length": 30.0, "beam": 8.0,
+                         "angle": 0.0, "vx": 0.0, "vy": 0.0})
+    s = {"time": times, "boxes": np.column_stack([np.arange(5.0), np.zeros((5, 4))]),
+         "velocities": np.zeros((5, 2)), "covariances": np.tile(np.eye(2), (5, 1, 1))}
+    assert smoothed_table(rows, {1: s})["cx"].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0]
+    one = {k: v[:1] for k, v in s.items()}
+    assert smoothed_table(rows.iloc[:1], {1: one})["cx"].tolist() == [0.0]

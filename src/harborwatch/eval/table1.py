@@ -203,7 +203,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     view given to it, :func:`harborwatch.io.sources.scenario_camera_tilt`, as a drone's telemetry would).
     ``offline``: the tracks' boxes, velocities and velocity covariances are the offline smoother's
     (:func:`harborwatch.track.offline.smoothed_tracks`) at the frames and ids of the online output
-    (:func:`smoothed_rows`): the same association, each state from the whole sequence.
+    (:func:`harborwatch.track.offline.smoothed_table`): the same association, each state from the whole sequence.
 
     Returns ``(tracks, truth, info)``: tracks with :data:`TRACK_CSV_COLUMNS`, the truth table, and run info
     (frames, seconds, tracker warnings; with the model, ``detector_ms_median`` / ``detector_ms_p90`` per frame).
@@ -287,9 +287,9 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     bar.close()
     tracks = pd.DataFrame(rows, columns=list(TRACK_CSV_COLUMNS))
     if offline:
-        from harborwatch.track.offline import smoothed_tracks
+        from harborwatch.track.offline import smoothed_table, smoothed_tracks
 
-        tracks = smoothed_rows(tracks, smoothed_tracks(trk))
+        tracks = smoothed_table(tracks, smoothed_tracks(trk))
     info = {"frames": n_frames, "fps": fps, "tracker_seconds": tracker_s,
             "seconds": time.perf_counter() - t_start, "warnings": dict(trk.warnings), "detections": int(n_dets),
             "detector": detector, "min_score": min_score, "offline": bool(offline),
@@ -304,27 +304,6 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         pd.DataFrame(det_rows, columns=list(DETECTION_CSV_COLUMNS)).to_csv(detections_csv, index=False,
                                                                             float_format="%.6f")
     return tracks, truth, info
-
-
-def smoothed_rows(tracks: pd.DataFrame, smoothed: dict[int, dict[str, np.ndarray]]) -> pd.DataFrame:
-    """``tracks`` (:data:`TRACK_CSV_COLUMNS`, the online output) with each row's box, velocity and velocity
-    covariance replaced by the smoothed state of its track at its time (``smoothed``: track id -> the dict of
-    :func:`harborwatch.track.offline.smooth`).  A row whose track or time the smoother does not have raises
-    ``KeyError``: the online output and the smoother's histories come from one run."""
-    out = tracks.copy()
-    cols = ["cx", "cy", "length", "beam", "angle", "vx", "vy", *VELOCITY_COV_COLUMNS]
-    for tid, rows in out.groupby("id").groups.items():
-        s = smoothed.get(int(tid))
-        if s is None:
-            raise KeyError(f"track {tid} has no smoothed history")
-        t = out.loc[rows, "time"].to_numpy(np.float64)
-        j = np.clip(np.searchsorted(s["time"], t), 0, len(s["time"]) - 1)
-        if not np.allclose(s["time"][j], t, rtol=0.0, atol=1e-9):
-            raise KeyError(f"track {tid}: times without a smoothed state")
-        c = s["covariances"][j]
-        out.loc[rows, cols] = np.column_stack([s["boxes"][j], s["velocities"][j], c[:, 0, 0], c[:, 0, 1],
-                                               c[:, 1, 1]])
-    return out
 
 
 CMC_TILTS: tuple[str, ...] = ("estimate", "telemetry")

@@ -10,6 +10,8 @@
   contact_y``: s, s, s, s, ``dcpa`` in m when a gsd is known else px (``summary.json`` ``units`` says which),
   contact point in px;
 * ``annotated.mp4`` (optional) the frames as drawn by the caller;
+* ``tracks_offline.csv`` (optional, :func:`write_smoothed_tracks`, after the run) ``tracks.csv``'s rows with the
+  offline smoother's boxes and velocities;
 * ``summary.json`` written when the writer opens (``"completed": false``) and again on :meth:`RunWriter.close`
   with ``completed`` true or false (with ``error``) and the figures: ``frames`` processed, ``seconds`` wall
   time of the run and ``fps`` = frames / seconds (end-to-end throughput), ``video_seconds`` the span of the
@@ -39,7 +41,8 @@ import numpy as np
 from harborwatch.types import CLASSES, Collisions, Tracks
 
 __all__ = ["TRACK_COLUMNS", "TRACK_GSD_COLUMNS", "COLLISION_COLUMNS", "COLLISION_EXTRA_COLUMNS", "KNOT_MPS",
-           "RUN_FILES", "RunWriter", "VideoWriter", "mot_rows", "track_rows", "collision_rows", "fmt"]
+           "RUN_FILES", "RunWriter", "VideoWriter", "mot_rows", "track_rows", "collision_rows", "fmt",
+           "write_smoothed_tracks"]
 
 TRACK_COLUMNS: tuple[str, ...] = ("frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx",
                                   "vy", "score")
@@ -88,6 +91,37 @@ def track_rows(frame: int, time_s: float, tracks: Tracks, gsd: Optional[float] =
             row += [fmt(vm[0], 6), fmt(vm[1], 6), fmt(speed, 6), fmt(speed / KNOT_MPS, 6)]
         rows.append(row)
     return rows
+
+
+def write_smoothed_tracks(out_dir: Union[str, Path], smoothed: dict, gsd: Optional[float] = None) -> Path:
+    """``out_dir/tracks_offline.csv``: the rows of the run's ``tracks.csv`` (same columns, order and formats) with
+    each box and velocity the offline smoother's at that frame (``smoothed``:
+    :func:`harborwatch.track.offline.smoothed_tracks` of the run's tracker), and the m/s and knots columns
+    recomputed where the run has a ground sample distance ``gsd``.  The file is written whole under a
+    temporary name and then renamed, so a failure leaves no partial file.  Returns its path."""
+    import pandas as pd
+
+    from harborwatch.track.offline import smoothed_table
+
+    out_dir = Path(out_dir)
+    online = pd.read_csv(out_dir / "tracks.csv", keep_default_na=False, na_values=["nan"])
+    table = smoothed_table(online, smoothed)
+    if gsd is not None and "vx_mps" in table.columns:
+        vm = table[["vx", "vy"]].to_numpy(np.float64) * float(gsd)
+        speed = np.hypot(vm[:, 0], vm[:, 1])
+        table["vx_mps"], table["vy_mps"], table["speed_mps"], table["speed_kn"] = vm[:, 0], vm[:, 1], speed, speed / KNOT_MPS
+    decimals = {"time": 9, "angle": 9}
+    path = out_dir / "tracks_offline.csv"
+    tmp = path.with_suffix(".csv.part")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(list(table.columns))
+        floats = set(online.select_dtypes("float").columns)
+        cols = [(table[c].to_numpy(), decimals.get(c, 6) if c in floats else None) for c in table.columns]
+        for i in range(len(table)):
+            w.writerow([v[i] if d is None else fmt(v[i], d) for v, d in cols])
+    os.replace(tmp, path)
+    return path
 
 
 def mot_rows(frame: int, tracks: Tracks) -> list[list[str]]:

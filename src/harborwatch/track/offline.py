@@ -181,4 +181,34 @@ def smoothed_tracks(tracker: Any) -> dict[int, dict[str, np.ndarray]]:
     return out
 
 
-__all__ = ["process_noise_scales", "rts_smooth", "smooth", "smoothed_tracks"]
+def smoothed_table(tracks: Any, smoothed: dict[int, dict[str, np.ndarray]]) -> Any:
+    """A table of online track rows (a pandas DataFrame with ``time``, ``id``, ``cx, cy, length, beam, angle``
+    and ``vx, vy``: a run's ``tracks.csv``, or ``eval.table1``'s) with each row's box and velocity replaced by
+    its track's smoothed state at its time (``smoothed``: :func:`smoothed_tracks`), and the velocity
+    covariance too where the table has ``var_vx, cov_vxvy, var_vy``; other columns stay.  A row whose track or
+    time the smoother does not have raises ``KeyError``: the rows and the histories must come from one run."""
+    out = tracks.copy()
+    cols = ["cx", "cy", "length", "beam", "angle", "vx", "vy"]
+    with_cov = all(c in out.columns for c in ("var_vx", "cov_vxvy", "var_vy"))
+    if with_cov:
+        cols += ["var_vx", "cov_vxvy", "var_vy"]
+    for tid, rows in out.groupby("id").groups.items():
+        s = smoothed.get(int(tid))
+        if s is None:
+            raise KeyError(f"track {tid} has no smoothed history")
+        t = out.loc[rows, "time"].to_numpy(np.float64)
+        j = np.clip(np.searchsorted(s["time"], t), 1, max(len(s["time"]) - 1, 1)) if len(s["time"]) > 1 else \
+            np.zeros(len(t), np.int64)
+        if len(s["time"]) > 1:                          # the nearer of the two neighbours (times read back rounded)
+            j = np.where(np.abs(s["time"][j - 1] - t) <= np.abs(s["time"][j] - t), j - 1, j)
+        if not np.allclose(s["time"][j], t, rtol=0.0, atol=1e-6):
+            raise KeyError(f"track {tid}: times without a smoothed state")
+        vals = [s["boxes"][j], s["velocities"][j]]
+        if with_cov:
+            c = s["covariances"][j]
+            vals.append(np.stack([c[:, 0, 0], c[:, 0, 1], c[:, 1, 1]], axis=1))
+        out.loc[rows, cols] = np.column_stack(vals)
+    return out
+
+
+__all__ = ["process_noise_scales", "rts_smooth", "smooth", "smoothed_table", "smoothed_tracks"]

@@ -533,8 +533,8 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     ``tiles``, ``fuse``, ``backend``, ``min_aspect``, ``merge_px``, ``flip``, ``refine``), recorded in ``settings.detector_options``.
     ``cmc_tilt``: the compensation's camera tilt, estimated or the scenario's telemetry (:func:`cmc_settings`),
     recorded in ``settings.cmc_tilt``.  ``offline``: the tracks scored are the offline smoother's
-    (:func:`track_scenario`), recorded in ``settings.offline``.  The report is rewritten after every preset (``settings.complete`` false
-    until the last).  The model is loaded before anything is simulated, so a bad model file fails at once
+    (:func:`track_scenario`), recorded in ``settings.offline``.  The report is rewritten after every preset
+    (``settings.complete`` false until the last).  The model is loaded before anything is simulated, so a bad model file fails at once
     (``ModelError``).
     """
     import harborwatch as hw

@@ -109,7 +109,8 @@ def write_smoothed_tracks(out_dir: Union[str, Path], smoothed: dict, gsd: Option
     if gsd is not None and "vx_mps" in table.columns:
         vm = table[["vx", "vy"]].to_numpy(np.float64) * float(gsd)
         speed = np.hypot(vm[:, 0], vm[:, 1])
-        table["vx_mps"], table["vy_mps"], table["speed_mps"], table["speed_kn"] = vm[:, 0], vm[:, 1], speed, speed / KNOT_MPS
+        for col, val in zip(TRACK_GSD_COLUMNS, (vm[:, 0], vm[:, 1], speed, speed / KNOT_MPS)):
+            table[col] = val
     decimals = {"time": 9, "angle": 9}
     path = out_dir / "tracks_offline.csv"
     tmp = path.with_suffix(".csv.part")

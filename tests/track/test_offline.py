@@ -170,3 +170,23 @@ def test_smoothed_table_finds_times_read_back_rounded():
     assert smoothed_table(rows, {1: s})["cx"].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0]
     one = {k: v[:1] for k, v in s.items()}
     assert smoothed_table(rows.iloc[:1], {1: one})["cx"].tolist() == [0.0]
+
+
+def test_smoothed_table_survives_time_going_back_and_repeating():
+    # a dropped-and-replayed stretch: the caller's time goes back 0.3 s, then one frame repeats; the filter's
+    # clock never goes back, the output rows carry the caller's time, and every row gets a smoothed state
+    import pandas as pd
+
+    from harborwatch.track.offline import smoothed_table
+
+    trk = Tracker(offline=True, n_init=1)
+    times = [0.0, 0.1, 0.2, 0.3, 0.4, 0.1, 0.2, 0.2, 0.3, 0.4, 0.5]
+    rows = []
+    for k, t in enumerate(times):
+        o = trk.update(hw.Detections(boxes=[[10.0 + k, 5.0, 40.0, 10.0, 0.0]], scores=[1.0], classes=[0]), t)
+        rows += [(k, t, int(i), *b, *v) for i, b, v in zip(o.ids, o.boxes, o.velocities)]
+    assert trk.warnings["time_backwards"] == 1 and trk.warnings["repeated_time"] == 1
+    table = pd.DataFrame(rows, columns=["frame", "time", "id", "cx", "cy", "length", "beam", "angle", "vx", "vy"])
+    out = smoothed_table(table, smoothed_tracks(trk))
+    assert len(out) == len(table) and np.isfinite(out[["cx", "vx"]].to_numpy()).all()
+    np.testing.assert_allclose(smoothed_tracks(trk)[1]["source_time"], times)

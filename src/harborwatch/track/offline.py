@@ -145,7 +145,9 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
     ``state_covariances`` ``(K, 4, 4)`` of ``(cx, cy, vx, vy)`` (as ``Tracks.state_covariances``), ``box_stds``
     ``(K, 3)`` the std of length, beam (px) and angle (rad) (as ``Tracks.box_stds``), ``matched``
     ``(K,)`` bool (frames where a detection was assigned), ``means``/``covs`` in the stabilised reference
-    frame, and ``q_scale`` ``(K,)`` the process-noise scales smoothed with.
+    frame, ``q_scale`` ``(K,)`` the process-noise scales smoothed with, and ``source_time`` ``(K,)`` s the
+    caller's time of each state (as the tracker's output carries it; ``time`` is the filter's own clock, which
+    does not go back when the caller's time does).
     """
     t = np.asarray(history["time"], dtype=np.float64)
     means, covs = np.asarray(history["mean"]), np.asarray(history["cov"])
@@ -163,7 +165,8 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
     return {"time": t, "boxes": boxes, "velocities": vel, "covariances": vcov, "state_covariances": scov,
             "box_stds": shape,
             "matched": np.asarray(history.get("matched", np.ones(len(t), bool)), dtype=bool),
-            "means": m, "covs": c, "q_scale": np.ones(len(t)) if q is None else q}
+            "means": m, "covs": c, "q_scale": np.ones(len(t)) if q is None else q,
+            "source_time": np.asarray(history.get("time_in", t), dtype=np.float64)}
 
 
 def smoothed_tracks(tracker: Any) -> dict[int, dict[str, np.ndarray]]:
@@ -184,9 +187,11 @@ def smoothed_tracks(tracker: Any) -> dict[int, dict[str, np.ndarray]]:
 def smoothed_table(tracks: Any, smoothed: dict[int, dict[str, np.ndarray]]) -> Any:
     """A table of online track rows (a pandas DataFrame with ``time``, ``id``, ``cx, cy, length, beam, angle``
     and ``vx, vy``: a run's ``tracks.csv``, or ``eval.table1``'s) with each row's box and velocity replaced by
-    its track's smoothed state at its time (``smoothed``: :func:`smoothed_tracks`), and the velocity
-    covariance too where the table has ``var_vx, cov_vxvy, var_vy``; other columns stay.  A row whose track or
-    time the smoother does not have raises ``KeyError``: the rows and the histories must come from one run."""
+    its track's smoothed state at its time (``smoothed``: :func:`smoothed_tracks`; the state whose caller's
+    time, ``source_time``, is nearest, to 1e-6 s), and the velocity covariance too where the table has
+    ``var_vx, cov_vxvy, var_vy``; other columns stay.  Where the caller's time repeated or went back, rows of
+    the same time get the same state.  A row whose track or time the smoother does not have raises
+    ``KeyError``: the rows and the histories must come from one run."""
     out = tracks.copy()
     cols = ["cx", "cy", "length", "beam", "angle", "vx", "vy"]
     with_cov = all(c in out.columns for c in ("var_vx", "cov_vxvy", "var_vy"))
@@ -197,12 +202,17 @@ def smoothed_table(tracks: Any, smoothed: dict[int, dict[str, np.ndarray]]) -> A
         if s is None:
             raise KeyError(f"track {tid} has no smoothed history")
         t = out.loc[rows, "time"].to_numpy(np.float64)
-        j = np.clip(np.searchsorted(s["time"], t), 1, max(len(s["time"]) - 1, 1)) if len(s["time"]) > 1 else \
-            np.zeros(len(t), np.int64)
-        if len(s["time"]) > 1:                          # the nearer of the two neighbours (times read back rounded)
-            j = np.where(np.abs(s["time"][j - 1] - t) <= np.abs(s["time"][j] - t), j - 1, j)
-        if not np.allclose(s["time"][j], t, rtol=0.0, atol=1e-6):
+        st = np.asarray(s.get("source_time", s["time"]), dtype=np.float64)
+        order = np.argsort(st, kind="stable")
+        srt = st[order]
+        if len(srt) > 1:                         # the nearer of the two sorted neighbours (times read back rounded)
+            j = np.clip(np.searchsorted(srt, t), 1, len(srt) - 1)
+            j = np.where(np.abs(srt[j - 1] - t) <= np.abs(srt[j] - t), j - 1, j)
+        else:
+            j = np.zeros(len(t), np.int64)
+        if len(srt) == 0 or not np.allclose(srt[j], t, rtol=0.0, atol=1e-6):
             raise KeyError(f"track {tid}: times without a smoothed state")
+        j = order[j]
         vals = [s["boxes"][j], s["velocities"][j]]
         if with_cov:
             c = s["covariances"][j]

@@ -855,8 +855,9 @@ class Tracker:
         cur_from_ref = self._cur_from_ref.copy()
         for i, tid in enumerate(self.ids.tolist()):
             h = self.history.setdefault(tid, {"time": [], "mean": [], "cov": [], "matched": [],
-                                              "cur_from_ref": [], "confirmed": [], "q_scale": []})
-            h["time"].append(self._clock)
+                                              "cur_from_ref": [], "confirmed": [], "q_scale": [], "time_in": []})
+            h["time"].append(self._clock)                 # the filter's clock (never backwards)
+            h["time_in"].append(self._clock - self._offset)   # the caller's time, as the output rows carry it
             h["q_scale"].append(float(self.q_scale[i]) if self.params.adaptive_noise else 1.0)   # the next predict's
             h["mean"].append(self.means[i].copy())
             h["cov"].append(self.covs[i].copy())

@@ -123,23 +123,27 @@ def test_ttc_and_mot_against_truth(mode, run_dir, run_boxes, scenario, cli):
     assert wrong <= 3
 
 
-def test_run_offline_writes_the_smoothed_tracks_beside_the_online_ones(run_dir, scenario, tmp_path):
+def test_run_offline_writes_the_smoothed_tracks_and_their_warnings(run_dir, scenario, tmp_path):
     """``--offline``: tracks_offline.csv has tracks.csv's columns and rows (the same seed, so the same run),
-    boxes and velocities from the smoother, the knots recomputed; tracks.csv is the run's without it.
-    Measured, median velocity error against the truth from 1 s on (the camera is still): 0.16 px/s online,
-    0.07 px/s offline; asserted: under two thirds."""
+    boxes and velocities from the smoother, the knots from them; collisions_offline.csv has collisions.csv's
+    columns, the warnings computed from the smoothed tracks; tracks.csv and collisions.csv are the run's
+    without it.  Measured against the truth from 1 s on (the camera is still): median velocity error
+    0.16 px/s online, 0.07 px/s offline; mean |TTC error| pooled over the four colliding pairs 0.226 s online,
+    0.134 s offline; asserted: the velocity under two thirds, the TTC lower."""
     out = tmp_path / "run"
     assert main(["run", str(scenario), "--out", str(out), "--offline", "--no-video"]) == 0
     on, off = pd.read_csv(out / "tracks.csv"), pd.read_csv(out / "tracks_offline.csv")
     assert list(off.columns) == list(on.columns)
     pd.testing.assert_frame_equal(off[["frame", "id", "class", "score"]], on[["frame", "id", "class", "score"]])
     pd.testing.assert_frame_equal(on, pd.read_csv(run_dir / "tracks.csv"))     # the online output is untouched
+    pd.testing.assert_frame_equal(pd.read_csv(out / "collisions.csv"), pd.read_csv(run_dir / "collisions.csv"))
     gsd = json.loads((out / "summary.json").read_text())["gsd"]
     assert off["speed_mps"].to_numpy() == pytest.approx(np.hypot(off.vx, off.vy).to_numpy() * gsd, rel=1e-5, abs=1e-5)
     assert json.loads((out / "summary.json").read_text())["offline"] is True
+    assert not list(out.glob("*.part"))
     truth = pd.read_csv(scenario / "truth" / "objects.csv")
 
-    def error(tracks):
+    def velocity_error(tracks):
         err = []
         for k, rows in tracks[tracks.time >= 1.0].groupby("frame"):
             g = truth[truth.frame == k]
@@ -148,9 +152,23 @@ def test_run_offline_writes_the_smoothed_tracks_beside_the_online_ones(run_dir, 
                 err.append(np.hypot(r.vx - g.vx.iloc[j], r.vy - g.vy.iloc[j]))
         return float(np.median(err))
 
-    e_on, e_off = error(on), error(off)
-    print(f"median velocity error online {e_on:.2f} px/s, offline {e_off:.2f} px/s")
+    e_on, e_off = velocity_error(on), velocity_error(off)
+    mapping = mot_metrics_dirs(out, scenario).mapping
+    ttc_truth = pd.read_csv(scenario / "truth" / "ttc.csv")
+
+    def ttc_error(name):
+        col = pd.read_csv(out / name)
+        assert list(col.columns[:10]) == list(COLLISION_COLUMNS)
+        table = match_estimates(col, ttc_truth, mapping, truth_column="ttc")
+        late = table[table["time"] >= 1.0]
+        assert {(a, b) for a, b in zip(late["truth_a"], late["truth_b"])} == COLLIDING
+        return float((late["est_ttc"] - late["truth_ttc"]).dropna().abs().mean())
+
+    t_on, t_off = ttc_error("collisions.csv"), ttc_error("collisions_offline.csv")
+    print(f"median velocity error online {e_on:.2f} px/s, offline {e_off:.2f} px/s; "
+          f"TTC error online {t_on:.3f} s, offline {t_off:.3f} s")
     assert e_off < 2 / 3 * e_on
+    assert t_off < t_on
 
 
 def test_run_refuses_sources_without_a_detector(scenario, tmp_path, cli):

@@ -273,8 +273,8 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
                   camera_tilt: Any = "estimate", camera_fov: float | None = None,
                   ttc_frame: str = "ground", offline: bool = False) -> tuple[Path, dict]:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary).  ``offline``:
-    the tracker keeps each track's history, and once the video is over ``tracks_offline.csv`` is written from
-    the smoother (:func:`harborwatch.io.sinks.write_smoothed_tracks`)."""
+    the tracker keeps each track's history, and once the video is over ``tracks_offline.csv`` and
+    ``collisions_offline.csv`` are written from the smoother (:func:`harborwatch.pipeline.offline_frames`)."""
     from .io.sources import open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
     from .track import Tracker
@@ -355,13 +355,15 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             info["detector_min_aspect"] = det.min_aspect  # 1: no box-aspect filter
             info["detector_flip"] = det.flip              # the test-time flip
             info["detector_refine"] = det.refiner is not None   # the box refiner (detect/refine.py)
-        summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True)
+        kept: list = []
+        keep = (lambda res: kept.append((res.frame.index, res.frame.time, res.tracks))) if offline else None
+        summary = run_folder(pipe, source, out, video=video, info=info, hud=hud, progress=True, on_frame=keep)
         if offline:
-            from .io.sinks import write_smoothed_tracks
-            from .track.offline import smoothed_tracks
+            from .io.sinks import write_offline_files
+            from .pipeline import offline_frames
 
-            print("offline: smoothing the tracks over the whole video ...")
-            write_smoothed_tracks(out, smoothed_tracks(pipe.tracker), gsd)
+            print("offline: smoothing the tracks over the whole video, and their warnings ...")
+            write_offline_files(out, offline_frames(pipe, kept), gsd)
     finally:
         source.close()
     return out, summary
@@ -375,8 +377,8 @@ def _print_run(out: Path, summary: dict) -> None:
     print(f"  stage medians (ms/frame): {stages}")
     for w in summary.get("warnings", []):
         print(f"  warning: {w}")
-    for name in ("tracks.csv", "tracks_offline.csv", "tracks_mot.txt", "collisions.csv", "annotated.mp4",
-                 "summary.json"):
+    for name in ("tracks.csv", "tracks_offline.csv", "tracks_mot.txt", "collisions.csv", "collisions_offline.csv",
+                 "annotated.mp4", "summary.json"):
         if (out / name).is_file():
             print(f"  {out / name}")
 
@@ -446,9 +448,10 @@ def add_run(sub) -> None:
                         "tilt estimated, the image) or image (its px as they are)")
     p.add_argument("--no-video", action="store_true", help="do not write annotated.mp4")
     p.add_argument("--offline", action="store_true",
-                   help="recorded video: also write tracks_offline.csv, every box and velocity smoothed over the "
-                        "whole video (the same tracks and rows as tracks.csv; collisions.csv stays the online "
-                        "warnings). Keeps each track's history in memory, about 1 kB a track a frame")
+                   help="recorded video: also write tracks_offline.csv (the same tracks and rows as tracks.csv, "
+                        "every box and velocity smoothed over the whole video) and collisions_offline.csv (the "
+                        "warnings from them). Keeps each track's history and each frame's tracks in memory, about "
+                        "2 kB a track a frame")
     p.add_argument("--appearance", action="store_true",
                    help="appearance descriptors (models/appearance.onnx) on the real frames for the tracker")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the truth-noise detector (default 0)")

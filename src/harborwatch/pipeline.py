@@ -94,7 +94,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Optional, Union
+from typing import Any, Callable, Iterator, Optional, Sequence, Union
 
 import numpy as np
 
@@ -685,13 +685,15 @@ def _draw(image: np.ndarray, res: FrameResult, gsd: Optional[float], hud: dict) 
 
 
 def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, video: bool = True,
-               info: Optional[dict] = None, hud: Optional[dict] = None, progress: bool = True) -> dict:
+               info: Optional[dict] = None, hud: Optional[dict] = None, progress: bool = True,
+               on_frame: Optional[Callable[[FrameResult], None]] = None) -> dict:
     """Run ``pipeline`` on ``source`` into the run folder ``out_dir`` (:class:`harborwatch.io.RunWriter`);
     returns the final summary dict.  On any failure the rows written so far stay, ``summary.json`` says
     ``"completed": false`` with the error, and the exception propagates.  ``hud`` key/values are drawn on
     every frame of ``annotated.mp4`` (e.g. the detector's label); ``info`` goes into ``summary.json``, with
     ``min_track_age_s``, ``detector_hulls`` (whether the detector gave hulls) and ``young_pairs_held_back``
-    (pair-frames the young-track rule did not report)."""
+    (pair-frames the young-track rule did not report).  ``on_frame``: called with each frame's result once it
+    is written."""
     from harborwatch.io.sinks import RunWriter
 
     source = _as_source(source)
@@ -727,6 +729,8 @@ def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, vi
             for k, v in res.timings.items():
                 writer.add_timing(k, v)
             writer.add_timing("total", sum(res.timings.values()))
+            if on_frame is not None:
+                on_frame(res)
             if bar is not None:
                 bar.update(1)
         completed = True
@@ -742,6 +746,25 @@ def run_folder(pipeline: Pipeline, source: Any, out_dir: Union[str, Path], *, vi
         writer.warnings = _warnings(source, pipeline)
         summary = writer.close(completed, error)
     return summary
+
+
+def offline_frames(pipeline: Pipeline, frames: Sequence[tuple[int, float, Tracks]]) -> Iterator[tuple]:
+    """After a run whose tracker kept its histories (``Tracker(offline=True)``): each kept frame ``(index,
+    time_s, online tracks)`` again as ``(index, time_s, tracks, collisions)``, the tracks smoothed over the
+    whole video (:func:`harborwatch.track.offline.smoothed_frame`) and the collisions computed from them by
+    the pipeline's own TTC stage (in the ground frame where the run's was).  The young-track rule keeps the
+    ages the run gave the ids; its count of held-back pairs is the run's."""
+    from harborwatch.track.offline import smoothed_frame, smoothed_tracks
+
+    smoothed = smoothed_tracks(pipeline.tracker)
+    ground = getattr(pipeline.tracker, "ground_from_image", None) if pipeline.ttc_frame == "ground" else None
+    held = pipeline.young_suppressed
+    try:
+        for index, time_s, tracks in frames:
+            s = smoothed_frame(tracks, time_s, smoothed)
+            yield index, time_s, s, pipeline.collisions(s, time_s, ground_from_image=ground)
+    finally:
+        pipeline.young_suppressed = held
 
 
 def _warnings(source: Any, pipeline: Pipeline) -> list[str]:

@@ -190,3 +190,32 @@ def test_smoothed_table_survives_time_going_back_and_repeating():
     out = smoothed_table(table, smoothed_tracks(trk))
     assert len(out) == len(table) and np.isfinite(out[["cx", "vx"]].to_numpy()).all()
     np.testing.assert_allclose(smoothed_tracks(trk)[1]["source_time"], times)
+
+
+def test_a_track_handed_to_another_object_is_smoothed_in_two_stretches():
+    # two vessels' histories joined into one at t = 3 s, as when a track is taken over at contact: the join is
+    # found, and the first vessel's states are smoothed as if its history ended there
+    from harborwatch.track.offline import discontinuities
+
+    def history(box0, vel, t0, n=90):
+        trk = Tracker(offline=True, n_init=1)
+        rng = np.random.default_rng(int(t0))
+        for k in range(n):
+            t = t0 + k / 30
+            box = [box0[0] + vel[0] * (t - t0) + rng.normal(0, 1.0), box0[1] + vel[1] * (t - t0) + rng.normal(0, 1.0),
+                   *box0[2:]]
+            trk.update(hw.Detections(boxes=[box], scores=[0.9], classes=[0]), t)
+        return trk.history[1]
+
+    a = history([100.0, 100.0, 120.0, 25.0, 0.0], (20.0, 0.0), 0.0)
+    b = history([200.0, 140.0, 220.0, 40.0, 1.2], (0.0, 0.0), 3.0)
+    joined = {k: list(a[k]) + list(b[k]) for k in a}
+    t, m, c = (np.asarray(joined[k], dtype=np.float64) for k in ("time", "mean", "cov"))
+    cuts = discontinuities(t, m, c, q_scales=np.asarray(joined["q_scale"]))
+    assert np.flatnonzero(cuts).tolist() == [89]
+    alone = smooth(a)["means"]
+    both = smooth(joined)["means"][:90]
+    np.testing.assert_allclose(both, alone, atol=1e-3)        # (the noise estimate windows over the join)
+    dragged = rts_smooth(t, m, c, q_scales=np.asarray(joined["q_scale"]))[0][:90]
+    assert np.abs(dragged[60:, 2] - 120.0).max() > 5.0           # carried across, the length leaks backwards
+    assert np.abs(both[:, 5] - 20.0)[30:].max() < 1.0

@@ -10,8 +10,8 @@
   contact_y``: s, s, s, s, ``dcpa`` in m when a gsd is known else px (``summary.json`` ``units`` says which),
   contact point in px;
 * ``annotated.mp4`` (optional) the frames as drawn by the caller;
-* ``tracks_offline.csv`` (optional, :func:`write_smoothed_tracks`, after the run) ``tracks.csv``'s rows with the
-  offline smoother's boxes and velocities;
+* ``tracks_offline.csv``, ``collisions_offline.csv`` (optional, :func:`write_offline_files`, after the run)
+  ``tracks.csv``'s rows with the offline smoother's boxes and velocities, and the warnings computed from them;
 * ``summary.json`` written when the writer opens (``"completed": false``) and again on :meth:`RunWriter.close`
   with ``completed`` true or false (with ``error``) and the figures: ``frames`` processed, ``seconds`` wall
   time of the run and ``fps`` = frames / seconds (end-to-end throughput), ``video_seconds`` the span of the
@@ -42,7 +42,7 @@ from harborwatch.types import CLASSES, Collisions, Tracks
 
 __all__ = ["TRACK_COLUMNS", "TRACK_GSD_COLUMNS", "COLLISION_COLUMNS", "COLLISION_EXTRA_COLUMNS", "KNOT_MPS",
            "RUN_FILES", "RunWriter", "VideoWriter", "mot_rows", "track_rows", "collision_rows", "fmt",
-           "write_smoothed_tracks"]
+           "write_offline_files"]
 
 TRACK_COLUMNS: tuple[str, ...] = ("frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx",
                                   "vy", "score")
@@ -93,36 +93,32 @@ def track_rows(frame: int, time_s: float, tracks: Tracks, gsd: Optional[float] =
     return rows
 
 
-def write_smoothed_tracks(out_dir: Union[str, Path], smoothed: dict, gsd: Optional[float] = None) -> Path:
-    """``out_dir/tracks_offline.csv``: the rows of the run's ``tracks.csv`` (same columns, order and formats) with
-    each box and velocity the offline smoother's at that frame (``smoothed``:
-    :func:`harborwatch.track.offline.smoothed_tracks` of the run's tracker), and the m/s and knots columns
-    recomputed where the run has a ground sample distance ``gsd``.  The file is written whole under a
-    temporary name and then renamed, so a failure leaves no partial file.  Returns its path."""
-    import pandas as pd
-
-    from harborwatch.track.offline import smoothed_table
-
+def write_offline_files(out_dir: Union[str, Path], frames: Any, gsd: Optional[float] = None) -> tuple[Path, Path]:
+    """``out_dir/tracks_offline.csv`` and ``collisions_offline.csv``: the columns and formats of ``tracks.csv``
+    and ``collisions.csv``, from ``frames`` (an iterable of ``(frame, time_s, Tracks, Collisions)``: each frame's
+    tracks smoothed over the whole video and the warnings recomputed from them; ``harborwatch run --offline``).
+    Each file is written whole under a temporary name and then renamed, so a failure leaves no partial
+    file.  Returns both paths."""
     out_dir = Path(out_dir)
-    online = pd.read_csv(out_dir / "tracks.csv", keep_default_na=False, na_values=["nan"])
-    table = smoothed_table(online, smoothed)
-    if gsd is not None and "vx_mps" in table.columns:
-        vm = table[["vx", "vy"]].to_numpy(np.float64) * float(gsd)
-        speed = np.hypot(vm[:, 0], vm[:, 1])
-        for col, val in zip(TRACK_GSD_COLUMNS, (vm[:, 0], vm[:, 1], speed, speed / KNOT_MPS)):
-            table[col] = val
-    decimals = {"time": 9, "angle": 9}
-    path = out_dir / "tracks_offline.csv"
-    tmp = path.with_suffix(".csv.part")
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(list(table.columns))
-        floats = set(online.select_dtypes("float").columns)
-        cols = [(table[c].to_numpy(), decimals.get(c, 6) if c in floats else None) for c in table.columns]
-        for i in range(len(table)):
-            w.writerow([v[i] if d is None else fmt(v[i], d) for v, d in cols])
-    os.replace(tmp, path)
-    return path
+    paths = (out_dir / "tracks_offline.csv", out_dir / "collisions_offline.csv")
+    tmps = [p.with_suffix(".csv.part") for p in paths]
+    heads = (list(TRACK_COLUMNS) + (list(TRACK_GSD_COLUMNS) if gsd is not None else []),
+             list(COLLISION_COLUMNS) + list(COLLISION_EXTRA_COLUMNS))
+    try:
+        with open(tmps[0], "w", newline="") as ft, open(tmps[1], "w", newline="") as fc:
+            wt, wc = csv.writer(ft, lineterminator="\n"), csv.writer(fc, lineterminator="\n")
+            wt.writerow(heads[0])
+            wc.writerow(heads[1])
+            for frame, time_s, tracks, collisions in frames:
+                wt.writerows(track_rows(frame, time_s, tracks, gsd))
+                wc.writerows(collision_rows(frame, time_s, collisions))
+        for tmp, path in zip(tmps, paths):
+            os.replace(tmp, path)
+    finally:
+        for tmp in tmps:
+            if tmp.exists():
+                tmp.unlink()
+    return paths
 
 
 def mot_rows(frame: int, tracks: Tracks) -> list[list[str]]:

@@ -101,16 +101,17 @@ def discontinuities(times: np.ndarray, means: np.ndarray, covs: np.ndarray,
     if len(times) < 2:
         return np.zeros(0, bool)
     pred_m, pred_c, _ = _predictions(times, means, covs, params, q_scales)
-    d2 = np.zeros(len(pred_m))
-    for i in range(len(pred_m)):
-        nxt, _ = _aligned(means[i + 1], covs[i + 1], pred_m[i, 4])
-        diff = nxt - pred_m[i]
-        diff[4] = kf.wrap_angle(diff[4])
-        try:
-            d2[i] = float(diff @ np.linalg.solve(pred_c[i], diff))
-        except np.linalg.LinAlgError:
-            d2[i] = np.inf
-    return d2 > threshold
+    nxt = means[1:].copy()
+    flip = np.abs(kf.wrap_angle(nxt[:, 4] - pred_m[:, 4])) > np.pi / 4      # as _aligned, all steps at once
+    nxt[flip] = nxt[flip][:, _SWAP]
+    nxt[flip, 4] += np.pi / 2
+    diff = nxt - pred_m
+    diff[:, 4] = kf.wrap_angle(diff[:, 4])
+    try:
+        d2 = np.einsum("ni,ni->n", diff, np.linalg.solve(pred_c, diff[..., None])[..., 0])
+    except np.linalg.LinAlgError:                   # a singular prediction (process noise makes none): step by step
+        d2 = np.array([float(d @ np.linalg.lstsq(c, d, rcond=None)[0]) for d, c in zip(diff, pred_c)])
+    return ~(d2 <= threshold)                      # NaN counts as a jump
 
 
 def _rts(times: np.ndarray, means: np.ndarray, covs: np.ndarray, params: kf.KalmanParams,

@@ -214,6 +214,12 @@ def test_run_refuses_a_foreign_folder(scenario, tmp_path, cli):
     assert rc == 2 and "refusing" in err and (mine / "thesis.tex").read_text() == "precious"
 
 
+def test_run_offline_refuses_a_live_source_before_opening_it(cli):
+    for live, kind in (("0", "camera"), ("rtsp://127.0.0.1:9/live", "stream")):
+        rc, _, err = cli(["run", live, "--offline", "--no-video"])
+        assert rc == 2 and "--offline needs a recorded video" in err and kind in err
+
+
 def test_every_command_has_help(cli):
     for cmd in ("run", "eval", "demo"):
         rc, out, _ = cli([cmd, "--help"])

@@ -275,10 +275,14 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
     """Open the source, build the pipeline and write the run folder; returns (folder, summary).  ``offline``:
     the tracker keeps each track's history, and once the video is over ``tracks_offline.csv`` and
     ``collisions_offline.csv`` are written from the smoother (:func:`harborwatch.pipeline.offline_frames`)."""
-    from .io.sources import open_source
+    from .io.sources import live_kind, open_source
     from .pipeline import TRUTH_NOISE_LABEL, Pipeline, TruthNoiseDetector, run_folder
     from .track import Tracker
 
+    live = live_kind(source_spec)
+    if offline and live is not None:
+        raise CliError(f"--offline needs a recorded video (a file, a folder of images or a scenario), not the live "
+                       f"{live} {source_spec}: it smooths once the video is over")
     source = open_source(int(source_spec) if source_spec.strip().isdigit() else source_spec, fps=fps)
     try:
         scenario = source.kind == "scenario"

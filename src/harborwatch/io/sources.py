@@ -323,6 +323,19 @@ def _open_video_file(path: Path, fps: Optional[float]) -> VideoSource:
     return VideoSource(str(path), str(path), fps, kind="video")
 
 
+def live_kind(spec: SourceSpec) -> Optional[str]:
+    """``"camera"`` for a camera index (an int or a string of digits), ``"stream"`` for a stream URL (not
+    ``file://``), else None (a recorded source: a file, a folder, a scenario), as :func:`open_source` reads
+    ``spec``; nothing is opened."""
+    if isinstance(spec, bool):
+        return None
+    if isinstance(spec, (int, np.integer)) or (isinstance(spec, str) and spec.strip().isdigit()):
+        return "camera"
+    if isinstance(spec, str) and _URL.match(spec) and not spec.lower().startswith("file://"):
+        return "stream"
+    return None
+
+
 def open_source(spec: SourceSpec, fps: Optional[float] = None) -> FrameSource:
     """Open a scenario folder, video file, image folder, camera index or stream URL (module docstring).
 
@@ -332,10 +345,11 @@ def open_source(spec: SourceSpec, fps: Optional[float] = None) -> FrameSource:
     fps = _check_fps(fps)
     if isinstance(spec, bool):
         raise SourceError(f"not a frame source: {spec!r}")
-    if isinstance(spec, (int, np.integer)) or (isinstance(spec, str) and spec.strip().isdigit()):
+    live = live_kind(spec)
+    if live == "camera":
         index = int(spec)
         return VideoSource(index, f"camera {index}", fps, kind="camera", use_container_time=False)
-    if isinstance(spec, str) and _URL.match(spec) and not spec.lower().startswith("file://"):
+    if live == "stream":
         return VideoSource(spec, spec, fps, kind="stream")
     path = Path(str(spec)[7:] if str(spec).lower().startswith("file://") else spec)
     if not path.exists():

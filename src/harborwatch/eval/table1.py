@@ -92,9 +92,9 @@ DETECTION_CSV_COLUMNS = ("frame", "time", "class", "cx", "cy", "length", "beam",
 COLUMNS = ("mota", "motp", "idf1", "hota", "tp", "fn", "fp", "idsw")
 #: The tracker's output per frame and track; ``var_vx, cov_vxvy, var_vy`` its velocity covariance (px^2/s^2), what
 #: the velocity's consistency figure (:func:`velocity_errors`, ``velocity_nees``) is scored on.
-TRACK_CSV_COLUMNS = ("frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx", "vy", "score",
-                     "var_vx", "cov_vxvy", "var_vy")
 VELOCITY_COV_COLUMNS = ("var_vx", "cov_vxvy", "var_vy")
+TRACK_CSV_COLUMNS = ("frame", "time", "id", "class", "cx", "cy", "length", "beam", "angle", "vx", "vy", "score",
+                     *VELOCITY_COV_COLUMNS)
 #: The median of the chi-square distribution with 2 degrees of freedom (``2 ln 2``, 1.39): the middle of a 2-D
 #: velocity error normalised by a consistent covariance (which stays under ``kalman.CHI2_95_2``, 5.99, 95 % of
 #: the time).
@@ -460,13 +460,15 @@ def velocity_nees(errors: np.ndarray, covariances: np.ndarray) -> np.ndarray:
     >>> float(velocity_nees(np.array([[2.0, 0.0]]), np.array([[[4.0, 0.0], [0.0, 1.0]]]))[0])
     1.0
     """
+    from harborwatch.track.kalman import quadratic_2x2
+
     e = np.asarray(errors, dtype=np.float64).reshape(-1, 2)
     c = np.asarray(covariances, dtype=np.float64).reshape(-1, 2, 2)
-    a, b, d = c[:, 0, 0], 0.5 * (c[:, 0, 1] + c[:, 1, 0]), c[:, 1, 1]
-    det = a * d - b * b
+    c = 0.5 * (c + c.transpose(0, 2, 1))
+    det = c[:, 0, 0] * c[:, 1, 1] - c[:, 0, 1] ** 2
     with np.errstate(invalid="ignore", divide="ignore"):
-        q = (d * e[:, 0] ** 2 - 2.0 * b * e[:, 0] * e[:, 1] + a * e[:, 1] ** 2) / det
-    good = np.isfinite(q) & np.isfinite(det) & (det > 0) & (a > 0)
+        q = quadratic_2x2(c, e[:, 0], e[:, 1])
+    good = np.isfinite(q) & np.isfinite(det) & (det > 0) & (c[:, 0, 0] > 0)
     return np.where(good, q, np.nan)
 
 

@@ -267,10 +267,10 @@ def _centre_distance(z_pred: np.ndarray, S: np.ndarray, boxes: np.ndarray) -> np
     (closed-form inverse: a 2 x 2 covariance is positive definite here, its measurement noise is > 0)."""
     dx = boxes[None, :, 0] - z_pred[:, 0, None]
     dy = boxes[None, :, 1] - z_pred[:, 1, None]
-    return _quadratic_2x2(S[:, None], dx, dy)
+    return quadratic_2x2(S[:, None], dx, dy)
 
 
-def _quadratic_2x2(S: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+def quadratic_2x2(S: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     """``(dx, dy) S^-1 (dx, dy)^T`` by the closed-form inverse of the leading 2 x 2 blocks ``S[..., :2, :2]``
     (broadcast against ``dx``, ``dy``); ``S`` positive definite."""
     a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
@@ -311,7 +311,7 @@ def position_nis(mean: np.ndarray, cov: np.ndarray, boxes: np.ndarray, p: Kalman
     mean 2 when the filter's noise model is right)."""
     z_pred, S = project(mean, cov, p)
     dx, dy = (np.asarray(boxes, np.float64).reshape(-1, NDIM)[:, :2] - z_pred[:, :2]).T
-    return _quadratic_2x2(S, dx, dy)
+    return quadratic_2x2(S, dx, dy)
 
 
 def adapt_noise_scale(scale: np.ndarray, nis: np.ndarray, rate: float = 0.1, max_scale: float = 100.0
@@ -343,4 +343,4 @@ def _fix_long_side(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.nd
 
 __all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "CENTRE_VELOCITY", "BOX_SHAPE", "box_stds", "wrap_angle",
            "measurement_std", "initiate", "process_noise", "transition", "predict", "project", "align", "gating_distance", "update",
-           "position_nis", "adapt_noise_scale"]
+           "position_nis", "adapt_noise_scale", "quadratic_2x2"]

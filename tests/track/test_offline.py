@@ -138,58 +138,64 @@ def test_the_history_keeps_the_filter_s_adaptive_noise_scale():
     assert plain.history[1]["q_scale"] == [1.0] * 5
 
 
-def test_smoothed_table_replaces_the_states_and_refuses_what_it_lacks():
-    import pandas as pd
+def _state(times, boxes, velocities):
+    n = len(times)
+    return {"time": np.asarray(times, float), "boxes": np.asarray(boxes, float),
+            "velocities": np.asarray(velocities, float), "covariances": np.tile(np.eye(2), (n, 1, 1)),
+            "state_covariances": np.tile(np.eye(4), (n, 1, 1)), "box_stds": np.ones((n, 3))}
 
-    from harborwatch.track.offline import smoothed_table
 
-    rows = pd.DataFrame({"frame": [0, 1], "time": [0.0, 0.1], "id": [7, 7], "cx": [1.0, 2.0], "cy": 0.0,
-                         "length": 30.0, "beam": 8.0, "angle": 0.0, "vx": 0.0, "vy": 0.0, "score": 0.9})
-    s = {"time": np.array([0.0, 0.1]), "boxes": np.array([[1.5, 0.1, 31.0, 8.5, 0.01], [2.5, 0.2, 31.0, 8.5, 0.02]]),
-         "velocities": np.array([[10.0, 1.0], [10.0, 1.0]]), "covariances": np.tile(np.eye(2), (2, 1, 1))}
-    out = smoothed_table(rows, {7: s})
-    np.testing.assert_allclose(out[["cx", "cy", "length", "beam", "angle"]].to_numpy(), s["boxes"])
-    np.testing.assert_allclose(out[["vx", "vy"]].to_numpy(), s["velocities"])
-    assert out["score"].tolist() == [0.9, 0.9] and rows["cx"].tolist() == [1.0, 2.0]    # a copy
+def _frame(ids, boxes, headings=None):
+    n = len(ids)
+    return hw.Tracks(ids=np.asarray(ids), boxes=np.asarray(boxes, float), velocities=np.zeros((n, 2)),
+                     scores=np.full(n, 0.9), headings=headings)
+
+
+def test_smoothed_frame_replaces_the_states_and_refuses_what_it_lacks():
+    from harborwatch.track.offline import smoothed_frame
+
+    s = _state([0.0, 0.1], [[1.5, 0.1, 31.0, 8.5, 0.01], [2.5, 0.2, 31.0, 8.5, 0.02]], [[10.0, 1.0], [10.0, 1.0]])
+    online = _frame([7], [[2.0, 0.0, 30.0, 8.0, 0.0]], headings=np.array([0.0]))
+    out = smoothed_frame(online, 0.1, {7: s})
+    np.testing.assert_allclose(out.boxes, s["boxes"][1:])
+    np.testing.assert_allclose(out.velocities, s["velocities"][1:])
+    assert out.headings[0] == pytest.approx(np.arctan2(1.0, 10.0))      # re-read from the smoothed velocity
+    assert out.scores.tolist() == [0.9] and online.boxes[0, 0] == 2.0     # a copy
     with pytest.raises(KeyError, match="track 7"):
-        smoothed_table(rows, {})
-    with pytest.raises(KeyError, match="times"):
-        smoothed_table(rows, {7: {**s, "time": np.array([0.0, 0.5])}})
+        smoothed_frame(online, 0.1, {})
+    with pytest.raises(KeyError, match="no smoothed state"):
+        smoothed_frame(online, 0.3, {7: s})
 
 
-def test_smoothed_table_finds_times_read_back_rounded():
-    import pandas as pd
-
-    from harborwatch.track.offline import smoothed_table
+def test_smoothed_frame_finds_times_read_back_rounded():
+    from harborwatch.track.offline import smoothed_frame
 
     times = np.arange(5) / 15.0
-    rows = pd.DataFrame({"time": np.round(times, 9), "id": 1, "cx": 0.0, "cy": 0.0, "length": 30.0, "beam": 8.0,
-                         "angle": 0.0, "vx": 0.0, "vy": 0.0})
-    s = {"time": times, "boxes": np.column_stack([np.arange(5.0), np.zeros((5, 4))]),
-         "velocities": np.zeros((5, 2)), "covariances": np.tile(np.eye(2), (5, 1, 1))}
-    assert smoothed_table(rows, {1: s})["cx"].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0]
+    s = _state(times, np.column_stack([np.arange(5.0), np.full(5, 0.0), np.full(5, 30.0), np.full(5, 8.0),
+                                        np.zeros(5)]), np.zeros((5, 2)))
+    online = _frame([1], [[0.0, 0.0, 30.0, 8.0, 0.0]])
+    assert [smoothed_frame(online, round(t, 9), {1: s}).boxes[0, 0] for t in times] == [0.0, 1.0, 2.0, 3.0, 4.0]
     one = {k: v[:1] for k, v in s.items()}
-    assert smoothed_table(rows.iloc[:1], {1: one})["cx"].tolist() == [0.0]
+    assert smoothed_frame(online, 0.0, {1: one}).boxes[0, 0] == 0.0
 
 
-def test_smoothed_table_survives_time_going_back_and_repeating():
+def test_smoothed_frame_survives_time_going_back_and_repeating():
     # a dropped-and-replayed stretch: the caller's time goes back 0.3 s, then one frame repeats; the filter's
-    # clock never goes back, the output rows carry the caller's time, and every row gets a smoothed state
-    import pandas as pd
-
-    from harborwatch.track.offline import smoothed_table
+    # clock never goes back, the output carries the caller's time, and every frame gets a smoothed state
+    from harborwatch.track.offline import smoothed_frame
 
     trk = Tracker(offline=True, n_init=1)
     times = [0.0, 0.1, 0.2, 0.3, 0.4, 0.1, 0.2, 0.2, 0.3, 0.4, 0.5]
-    rows = []
+    frames = []
     for k, t in enumerate(times):
-        o = trk.update(hw.Detections(boxes=[[10.0 + k, 5.0, 40.0, 10.0, 0.0]], scores=[1.0], classes=[0]), t)
-        rows += [(k, t, int(i), *b, *v) for i, b, v in zip(o.ids, o.boxes, o.velocities)]
+        frames.append((t, trk.update(hw.Detections(boxes=[[10.0 + k, 5.0, 40.0, 10.0, 0.0]], scores=[1.0],
+                                                   classes=[0]), t)))
     assert trk.warnings["time_backwards"] == 1 and trk.warnings["repeated_time"] == 1
-    table = pd.DataFrame(rows, columns=["frame", "time", "id", "cx", "cy", "length", "beam", "angle", "vx", "vy"])
-    out = smoothed_table(table, smoothed_tracks(trk))
-    assert len(out) == len(table) and np.isfinite(out[["cx", "vx"]].to_numpy()).all()
-    np.testing.assert_allclose(smoothed_tracks(trk)[1]["source_time"], times)
+    smoothed = smoothed_tracks(trk)
+    out = [smoothed_frame(o, t, smoothed) for t, o in frames]
+    assert sum(len(o) for o in out) == sum(len(o) for _, o in frames)
+    assert all(np.isfinite(o.boxes).all() and np.isfinite(o.velocities).all() for o in out)
+    np.testing.assert_allclose(smoothed[1]["source_time"], times)
 
 
 def test_a_track_handed_to_another_object_is_smoothed_in_two_stretches():

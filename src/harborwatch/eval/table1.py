@@ -156,6 +156,15 @@ def _own_threshold(det: Any) -> float:
     return float(s)
 
 
+def _track_rows(k: int, t: float, o) -> list[tuple]:
+    """One frame's tracks (a :class:`harborwatch.Tracks`) as rows of :data:`TRACK_CSV_COLUMNS`."""
+    from harborwatch.types import CLASSES
+
+    c = o.covariances
+    return [(k, t, int(o.ids[i]), CLASSES[int(o.classes[i])], *o.boxes[i], *o.velocities[i], float(o.scores[i]),
+             c[i, 0, 0], c[i, 0, 1], c[i, 1, 1]) for i in range(len(o))]
+
+
 def _detections_rows(k: int, t: float, d) -> list[tuple]:
     from harborwatch.types import CLASSES
 
@@ -202,8 +211,8 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     on the way, :mod:`harborwatch.track.motion`) or ``"telemetry"`` (the scenario's gimbal tilt and field of
     view given to it, :func:`harborwatch.io.sources.scenario_camera_tilt`, as a drone's telemetry would).
     ``offline``: the tracks' boxes, velocities and velocity covariances are the offline smoother's
-    (:func:`harborwatch.track.offline.smoothed_tracks`) at the frames and ids of the online output
-    (:func:`harborwatch.track.offline.smoothed_table`): the same association, each state from the whole sequence.
+    (:func:`harborwatch.track.offline.smoothed_frame`) at the frames and ids of the online output: the same
+    association, each state from the whole sequence.
 
     Returns ``(tracks, truth, info)``: tracks with :data:`TRACK_CSV_COLUMNS`, the truth table, and run info
     (frames, seconds, tracker warnings; with the model, ``detector_ms_median`` / ``detector_ms_p90`` per frame).
@@ -217,7 +226,6 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     from harborwatch.sim import build_scenario
     from harborwatch.track import Tracker
     from harborwatch.track.noise import NoiseModel, detections_from_truth
-    from harborwatch.types import CLASSES
 
     min_score = resolve_min_score(detector, min_score)
     scenario_dir = Path(scenario_dir)
@@ -253,7 +261,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
               **(tracker_params or {})}
     tilt_info = cmc_settings(meta, cmc_tilt, params)
     trk = Tracker(**params, offline=offline)
-    rows: list[tuple] = []
+    outputs: list[tuple] = []              # (frame, time, Tracks) per frame
     det_rows: list[tuple] = []
     det_ms: list[float] = []
     n_dets = 0
@@ -280,16 +288,15 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         tracker_s += time.perf_counter() - t0
         if cmc:
             cmc_err.append(cmc_drift(trk.first_from_current, scenario.camera.homography(t) @ first_inv, grid))
-        for i in range(len(o)):
-            c = o.covariances[i]
-            rows.append((k, t, int(o.ids[i]), CLASSES[int(o.classes[i])], *o.boxes[i], *o.velocities[i],
-                         float(o.scores[i]), c[0, 0], c[0, 1], c[1, 1]))
+        outputs.append((k, t, o))
     bar.close()
-    tracks = pd.DataFrame(rows, columns=list(TRACK_CSV_COLUMNS))
     if offline:
-        from harborwatch.track.offline import smoothed_table, smoothed_tracks
+        from harborwatch.track.offline import smoothed_frame, smoothed_tracks
 
-        tracks = smoothed_table(tracks, smoothed_tracks(trk))
+        smoothed = smoothed_tracks(trk)
+        outputs = [(k, t, smoothed_frame(o, t, smoothed)) for k, t, o in outputs]
+    tracks = pd.DataFrame([row for k, t, o in outputs for row in _track_rows(k, t, o)],
+                          columns=list(TRACK_CSV_COLUMNS))
     info = {"frames": n_frames, "fps": fps, "tracker_seconds": tracker_s,
             "seconds": time.perf_counter() - t_start, "warnings": dict(trk.warnings), "detections": int(n_dets),
             "detector": detector, "min_score": min_score, "offline": bool(offline),

@@ -11,9 +11,10 @@ accelerate), and a smoother that keeps it draws a turning vessel's velocity from
 centre's process noise is estimated from each track instead (:func:`process_noise_scales`,
 expectation-maximisation over the smoother), so that a turn gets the noise it needs and a straight leg keeps
 the filter's; and where a track was handed to another object (a jump far beyond the filter's prediction,
-:func:`discontinuities`) each side is smoothed on its own.  Smoothed velocities are then markedly more accurate than online ones, on straight legs, early
-in a track's life and through manoeuvres (tests/track/test_offline.py measures it against truth; Table 1's
-figures with ``--offline`` are in the README).
+:func:`discontinuities`) each side is smoothed on its own.  Smoothed velocities are then markedly more
+accurate than online ones, on straight legs, early in a track's life and through manoeuvres
+(tests/track/test_offline.py measures it against truth; Table 1's figures with ``--offline`` are in the
+README).  :func:`smoothed_frame` puts the smoothed states into a frame's online output.
 
 Example::
 
@@ -282,9 +283,8 @@ def smoothed_frame(tracks: Tracks, time_s: float, smoothed: dict[int, dict[str, 
         j = None if s is None else _nearest_states(s.get("source_time", s["time"]), np.array([time_s]))
         if j is None:
             raise KeyError(f"track {tid}: no smoothed state at {time_s} s")
-        for key, src in (("boxes", "boxes"), ("velocities", "velocities"), ("covariances", "covariances"),
-                         ("state_covariances", "state_covariances"), ("box_stds", "box_stds")):
-            out[key][i] = s[src][j[0]]
+        for key in out:
+            out[key][i] = s[key][j[0]]
     headings = tracks.headings
     if headings is not None:
         known = np.isfinite(np.asarray(headings, dtype=np.float64))
@@ -292,32 +292,5 @@ def smoothed_frame(tracks: Tracks, time_s: float, smoothed: dict[int, dict[str, 
     return replace(tracks, headings=headings, **out)
 
 
-def smoothed_table(tracks: Any, smoothed: dict[int, dict[str, np.ndarray]]) -> Any:
-    """A table of online track rows (a pandas DataFrame with ``time``, ``id``, ``cx, cy, length, beam, angle``
-    and ``vx, vy``: ``eval.table1``'s tracks, or a run's ``tracks.csv`` read back) with each row's box and
-    velocity replaced by its track's smoothed state at its time (``smoothed``: :func:`smoothed_tracks`; the
-    state whose caller's time, ``source_time``, is nearest, to 1e-6 s), and the velocity covariance too where
-    the table has ``var_vx, cov_vxvy, var_vy``; other columns stay.  Where the caller's time repeated or went
-    back, rows of the same time get the same state.  A row whose track or time the smoother does not have
-    raises ``KeyError``: the rows and the histories must come from one run."""
-    out = tracks.copy()
-    cols = ["cx", "cy", "length", "beam", "angle", "vx", "vy"]
-    with_cov = all(c in out.columns for c in ("var_vx", "cov_vxvy", "var_vy"))
-    if with_cov:
-        cols += ["var_vx", "cov_vxvy", "var_vy"]
-    for tid, rows in out.groupby("id").groups.items():
-        s = smoothed.get(int(tid))
-        if s is None:
-            raise KeyError(f"track {tid} has no smoothed history")
-        j = _nearest_states(s.get("source_time", s["time"]), out.loc[rows, "time"].to_numpy(np.float64))
-        if j is None:
-            raise KeyError(f"track {tid}: times without a smoothed state")
-        vals = [s["boxes"][j], s["velocities"][j]]
-        if with_cov:
-            c = s["covariances"][j]
-            vals.append(np.stack([c[:, 0, 0], c[:, 0, 1], c[:, 1, 1]], axis=1))
-        out.loc[rows, cols] = np.column_stack(vals)
-    return out
-
-
-__all__ = ["JUMP_D2", "discontinuities", "process_noise_scales", "rts_smooth", "smooth", "smoothed_frame", "smoothed_table", "smoothed_tracks"]
+__all__ = ["JUMP_D2", "discontinuities", "process_noise_scales", "rts_smooth", "smooth", "smoothed_frame",
+           "smoothed_tracks"]

@@ -73,6 +73,11 @@ def _col(arr: Optional[np.ndarray], n: int, fill: float = np.nan) -> np.ndarray:
     return np.full(n, fill) if arr is None else np.asarray(arr, np.float64)
 
 
+def _track_header(gsd: Optional[float]) -> list[str]:
+    """The columns of ``tracks.csv`` (and ``tracks_offline.csv``): m/s and knots with a ground sample distance."""
+    return list(TRACK_COLUMNS) + (list(TRACK_GSD_COLUMNS) if gsd is not None else [])
+
+
 def track_rows(frame: int, time_s: float, tracks: Tracks, gsd: Optional[float] = None) -> list[list[str]]:
     """Rows of ``tracks.csv`` for one frame (strings, :data:`TRACK_COLUMNS` (+ gsd columns))."""
     n = len(tracks)
@@ -102,8 +107,7 @@ def write_offline_files(out_dir: Union[str, Path], frames: Any, gsd: Optional[fl
     out_dir = Path(out_dir)
     paths = (out_dir / "tracks_offline.csv", out_dir / "collisions_offline.csv")
     tmps = [p.with_suffix(".csv.part") for p in paths]
-    heads = (list(TRACK_COLUMNS) + (list(TRACK_GSD_COLUMNS) if gsd is not None else []),
-             list(COLLISION_COLUMNS) + list(COLLISION_EXTRA_COLUMNS))
+    heads = (_track_header(gsd), list(COLLISION_COLUMNS) + list(COLLISION_EXTRA_COLUMNS))
     try:
         with open(tmps[0], "w", newline="") as ft, open(tmps[1], "w", newline="") as fc:
             wt, wc = csv.writer(ft, lineterminator="\n"), csv.writer(fc, lineterminator="\n")
@@ -209,7 +213,7 @@ class RunWriter:
         self.closed = False
         self._files = {}
         self._csv = {}
-        header = {"tracks.csv": list(TRACK_COLUMNS) + (list(TRACK_GSD_COLUMNS) if gsd is not None else []),
+        header = {"tracks.csv": _track_header(gsd),
                   "tracks_mot.txt": None,
                   "collisions.csv": list(COLLISION_COLUMNS) + list(COLLISION_EXTRA_COLUMNS)}
         for name, cols in header.items():

@@ -77,14 +77,19 @@ def _predictions(times: np.ndarray, means: np.ndarray, covs: np.ndarray, params:
     return pred_m, pred_c, dts
 
 
-def _aligned(nxt_m: np.ndarray, nxt_c: np.ndarray, pred_angle: float) -> tuple[np.ndarray, np.ndarray]:
-    """A state read in the convention of a prediction whose angle is ``pred_angle``: where the long side
-    flipped in between (angles more than 45 deg apart), length and beam and their rates swapped."""
-    if abs(kf.wrap_angle(nxt_m[4] - pred_angle)) > np.pi / 4:
-        nxt_m = nxt_m[_SWAP]
-        nxt_m[4] = nxt_m[4] + np.pi / 2
-        nxt_c = nxt_c[_SWAP][:, _SWAP]
-    return nxt_m, nxt_c
+def _aligned(means: np.ndarray, pred_angles: np.ndarray, covs: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray | None]:
+    """States ``(..., 10)`` (and covariances ``(..., 10, 10)``) read in the convention of predictions whose angles
+    are ``pred_angles`` ``(...)``: where the long side flipped in between (angles more than 45 deg apart),
+    length and beam and their rates swapped and the angle turned by 90 deg.  Copies."""
+    means = np.array(means, dtype=np.float64, copy=True)
+    flip = np.abs(kf.wrap_angle(means[..., 4] - pred_angles)) > np.pi / 4
+    means[flip] = means[flip][..., _SWAP]
+    means[flip, 4] += np.pi / 2
+    if covs is not None:
+        covs = np.array(covs, dtype=np.float64, copy=True)
+        covs[flip] = covs[flip][..., _SWAP, :][..., _SWAP]
+    return means, covs
 
 
 def discontinuities(times: np.ndarray, means: np.ndarray, covs: np.ndarray,
@@ -102,10 +107,7 @@ def discontinuities(times: np.ndarray, means: np.ndarray, covs: np.ndarray,
     if len(times) < 2:
         return np.zeros(0, bool)
     pred_m, pred_c, _ = _predictions(times, means, covs, params, q_scales)
-    nxt = means[1:].copy()
-    flip = np.abs(kf.wrap_angle(nxt[:, 4] - pred_m[:, 4])) > np.pi / 4      # as _aligned, all steps at once
-    nxt[flip] = nxt[flip][:, _SWAP]
-    nxt[flip, 4] += np.pi / 2
+    nxt, _ = _aligned(means[1:], pred_m[:, 4])
     diff = nxt - pred_m
     diff[:, 4] = kf.wrap_angle(diff[:, 4])
     try:
@@ -132,7 +134,7 @@ def _rts(times: np.ndarray, means: np.ndarray, covs: np.ndarray, params: kf.Kalm
     for i in range(k - 2, -1, -1):
         if cut[i]:
             continue                                   # the filtered state stands: a new stretch ends here
-        nxt_m, nxt_c = _aligned(sm[i + 1], sc[i + 1], pred_m[i, 4])
+        nxt_m, nxt_c = _aligned(sm[i + 1], pred_m[i, 4], sc[i + 1])
         C = np.linalg.solve(pred_c[i], F[i] @ covs[i]).T          # P_k F^T P_{k+1|k}^-1 (symmetric P)
         gains[i] = C
         diff = nxt_m - pred_m[i]

@@ -129,7 +129,7 @@ def test_run_offline_writes_the_smoothed_tracks_and_their_warnings(run_dir, scen
     columns, the warnings computed from the smoothed tracks; tracks.csv and collisions.csv are the run's
     without it.  Measured against the truth from 1 s on (the camera is still): median velocity error
     0.16 px/s online, 0.07 px/s offline; mean |TTC error| pooled over the four colliding pairs 0.226 s online,
-    0.134 s offline; asserted: the velocity under two thirds, the TTC lower."""
+    0.050 s offline (0.134 s before the hand-over cuts); asserted: the velocity under two thirds, the TTC lower."""
     out = tmp_path / "run"
     assert main(["run", str(scenario), "--out", str(out), "--offline", "--no-video"]) == 0
     on, off = pd.read_csv(out / "tracks.csv"), pd.read_csv(out / "tracks_offline.csv")

@@ -124,7 +124,7 @@ class _StillTiltedCamera:
     def __init__(self, ground: np.ndarray):
         self.ground_from_image = ground
 
-    def step(self, image, boxes=None):
+    def step(self, image, boxes=None, wake_boxes=None):
         return np.eye(3), True
 
 

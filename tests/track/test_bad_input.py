@@ -110,7 +110,7 @@ class _TiltedDrift:
     def __init__(self):
         self.k = 0
 
-    def step(self, image, boxes=None):
+    def step(self, image, boxes=None, wake_boxes=None):
         self.k += 1
         return np.array([[1.0, 0.0, 0.5 * self.k], [0.0, 1.0, -0.3 * self.k], [2e-5, 1e-5, 1.0]]), True
 

@@ -289,3 +289,96 @@ def test_the_work_image_is_larger_where_the_tilt_is_given():
         cm = CameraMotion(params)
         cm.step(frame)
         assert cm._scale == pytest.approx(side / 1280)
+
+
+def marina(seed=0, size=(900, 1200)):
+    """A marina larger than the view: faint water and rows of thin, light finger piers (3-5 px wide: thin bright
+    structure, as foam trails are, but static scene)."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    img = np.full((h, w, 3), (60, 55, 30), np.uint8)                      # sheltered, featureless water
+    for y in range(80, h - 80, 110):
+        x0, x1 = int(rng.integers(40, 200)), int(rng.integers(w - 200, w - 40))
+        cv2.rectangle(img, (x0, y), (x1, y + 4), (150, 180, 200), -1)                 # the main pier
+        for x in range(x0 + 10, x1 - 10, int(rng.integers(22, 34))):                   # its fingers
+            cv2.rectangle(img, (x, y - 28), (x + 2, y + 32), (150, 180, 200), -1)
+    return img
+
+
+def test_thin_piers_away_from_vessels_are_static_scene():
+    # the thin-bright mask (foam, Kelvin arms) applies only in the moving vessels' wake zones: a marina's piers
+    # elsewhere carry the registration; masked everywhere (bright_near 0), they are lost with the water's
+    # lack of texture
+    from harborwatch.track.motion import CMCParams, apply
+
+    base = marina(3)
+    vessel_world = np.array([900.0, 700.0, 60.0, 16.0, 0.0])      # a moving boat in the view's lower right
+    grid = np.array([[50.0, 50.0], [600.0, 400.0], [320.0, 240.0]])
+    errs = {}
+    for near in (CMCParams().bright_near, 0.0):
+        cm = CameraMotion(CMCParams(bright_near=near))
+        A0, worst, fails = camera(0.0), 0.0, 0
+        noise = np.random.default_rng(7)
+        for k in range(30):
+            A = camera(k / 10)
+            v = vessel_world + [8.0 * k, 0, 0, 0, 0]
+            img = render(base, A, v).astype(np.float32) + noise.normal(0.0, 3.0, (H, W, 1))   # sensor noise
+            img = np.clip(img, 0, 255).astype(np.uint8)
+            est, ok = cm.step(img, exclude_boxes=transform_boxes(v[None], A))
+            fails += not ok
+            worst = max(worst, float(np.abs(apply(est, grid) - apply(A @ np.linalg.inv(A0), grid)).max()))
+        errs[near] = (worst, fails, cm.keyframes)
+    assert CMCParams().bright_near > 0
+    worst, fails, keys = errs[CMCParams().bright_near]
+    assert fails == 0 and worst < 0.2 and keys <= 2, errs
+    assert errs[0.0][1] > 0 or errs[0.0][0] > 3 * worst, errs      # 0.39 against 0.07 px here
+
+
+def test_wake_zone_mask_covers_the_kelvin_wedge_at_either_end():
+    from harborwatch.track.motion import wake_zone_mask
+
+    box = np.array([[100.0, 60.0, 20.0, 6.0, 0.0]])               # a 20 px boat along x
+    m = wake_zone_mask((120, 200), box, 1.0, 3.0)   # 3 lengths (60 px) at either end, 0.36 * 60 px to each side
+    assert m[60, 100] and m[60, 100 + 10 + 59] and m[60, 100 - 10 - 59] and not m[60, 100 + 10 + 62]
+    assert m[60 + 3 + 21, 100] and m[60 - 3 - 21, 100] and not m[60 + 3 + 24, 100]
+    half = wake_zone_mask((60, 100), box, 0.5, 3.0)               # full px -> a work image at half scale
+    assert half[30, 50] and half[30, 50 + 34] and not half[30, 50 + 37] and not half[30 + 14, 50]
+    assert not wake_zone_mask((50, 50), np.array([[np.nan, 1, 1, 1, 0]]), 1.0, 3.0).any()
+
+
+def test_velocity_covariance_carries_the_compensation_s_drift():
+    # the reported velocity covariance = the filter's + (cmc_drift_fraction * the camera's image speed)^2 per
+    # axis: the same frames and detections with the term on and off; a still camera adds (almost) nothing
+    from harborwatch.track.motion import view_point_velocities
+    from harborwatch.track.tracker import TrackerParams
+
+    base = scene(2)
+    vessel0 = np.array([450.0, 520.0, 200.0, 40.0, 0.0])
+    fps, frac = 10.0, TrackerParams().cmc_drift_fraction
+    assert frac > 0
+    runs = {}
+    for still in (False, True):
+        for f in (frac, 0.0):
+            trk = Tracker(n_init=2, cmc_drift_fraction=f)
+            for k in range(30):
+                t = k / fps
+                A = camera(0.0 if still else t)
+                v = vessel0 + [20.0 * t, 0, 0, 0, 0]
+                box = transform_boxes(v[None], A)
+                o = trk.update(hw.Detections(boxes=box, scores=[0.9], classes=[1]), t, render(base, A, v))
+            runs[still, f] = (o, trk.camera_speed, trk.drift_variance)
+    # the camera's image speed: how fast the view's corners and centre slide over the first image, ~31.6 px/s
+    ref_from = [camera(0.0) @ np.linalg.inv(camera(2.9 + d)) for d in (-0.05, 0.05)]
+    true_speed = float(np.sqrt(np.mean(np.sum(view_point_velocities(*ref_from, 0.1, W, H) ** 2, axis=1))))
+    (o_on, speed, drift), (o_off, _, drift_off) = runs[False, frac], runs[False, 0.0]
+    assert speed == pytest.approx(true_speed, rel=0.05) and drift_off == 0.0
+    assert drift == pytest.approx((frac * speed) ** 2)
+    assert o_on.velocities == pytest.approx(o_off.velocities)          # the filter itself is untouched
+    added = o_on.covariances[0] - o_off.covariances[0]                 # the camera's yaw is small: ~drift * I
+    assert np.diag(added) == pytest.approx([drift, drift], rel=0.05) and abs(added[0, 1]) < 0.05 * drift
+    assert (o_on.state_covariances[0, 2:, 2:] - o_off.state_covariances[0, 2:, 2:]) == pytest.approx(added)
+    o_still, speed_still, _ = runs[True, frac]
+    assert speed_still < 0.5
+    assert o_still.covariances[0] == pytest.approx(runs[True, 0.0][0].covariances[0], rel=0.01)
+    with pytest.raises(ValueError):
+        Tracker(cmc_drift_fraction=-0.1)

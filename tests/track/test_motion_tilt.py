@@ -184,13 +184,14 @@ def test_adopted_tilt_keeps_the_keyframe():
 
 def test_hand_off_through_the_keyframes_registration():
     """``rekey_from_key``: a worn-out keyframe hands off through its own registration, not a frame-to-frame
-    one; with a keyframe every few frames (``rekey_fraction`` 0.9) the drift after 30 frames measured 0.105 px
-    against 0.146 px (RANSAC at 0.75 px; 0.11 against 0.16 px at 0.5 px, 0.065 against 0.13 px at 1 px)."""
+    one; with a keyframe every few frames (``rekey_fraction`` 0.9) the drift after 30 frames measured 0.060 px
+    against 0.098 px (0.105 against 0.146 px before 2026-12-25, latest, when the thin-bright mask still applied
+    away from any vessel and took this scene's thin bright texture from both; RANSAC at 0.75 px)."""
     kw = dict(model="tilted", tilt=(np.radians(12.0), np.radians(-5.0)), rekey_fraction=0.9, background=0)
     err, cm = _tilted_run(CMCParams(**kw), frames=30)
     err_f, cm_f = _tilted_run(CMCParams(rekey_from_key=False, **kw), frames=30)
     assert cm.keyframes >= 4 and cm_f.keyframes >= 4
-    assert err.max() < 0.125 < err_f.max()
+    assert err.max() < 0.08 < err_f.max()
 
 
 def test_set_residuals_equal_one_similarity_fit_per_set():

@@ -225,3 +225,22 @@ def test_a_track_handed_to_another_object_is_smoothed_in_two_stretches():
     dragged = rts_smooth(t, m, c, q_scales=np.asarray(joined["q_scale"]))[0][:90]
     assert np.abs(dragged[60:, 2] - 120.0).max() > 5.0           # carried across, the length leaks backwards
     assert np.abs(both[:, 5] - 20.0)[30:].max() < 1.0
+
+
+def test_smoothed_covariances_carry_the_recorded_drift_term():
+    # the tracker records the compensation's drift variance with each step; the smoother adds it to the
+    # reported velocity covariances as the online output does, and leaves its own states alone
+    trk = Tracker(offline=True, n_init=1)
+    for k in range(20):
+        trk.update(hw.Detections(boxes=[[10.0 + 2 * k, 5.0, 40.0, 10.0, 0.0]], scores=[1.0], classes=[0]), k / 10)
+    h = trk.history[1]
+    assert h["drift_var"] == [0.0] * 20                 # no image: nothing compensated, nothing added
+    drifting = {**h, "drift_var": list(np.linspace(0.1, 0.5, 20))}
+    a, b = smooth(h), smooth(drifting)
+    np.testing.assert_allclose(b["velocities"], a["velocities"])
+    np.testing.assert_allclose(b["covs"], a["covs"])
+    added = b["covariances"] - a["covariances"]
+    np.testing.assert_allclose(added[:, 0, 0], drifting["drift_var"], rtol=1e-9)
+    np.testing.assert_allclose(added[:, 1, 1], drifting["drift_var"], rtol=1e-9)
+    np.testing.assert_allclose(added[:, 0, 1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(b["state_covariances"][:, 2:, 2:] - a["state_covariances"][:, 2:, 2:], added)

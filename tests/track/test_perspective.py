@@ -114,7 +114,7 @@ class _ExactMotion:
         self.camera, self.fps, self.k = camera, fps, 0
         self.first_inv = np.linalg.inv(camera.homography(0.0))
 
-    def step(self, image, boxes=None):
+    def step(self, image, boxes=None, wake_boxes=None):
         A = self.camera.homography(self.k / self.fps) @ self.first_inv
         self.k += 1
         return A, True

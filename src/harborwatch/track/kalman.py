@@ -97,6 +97,25 @@ def box_stds(cov: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(cov[:, BOX_SHAPE, BOX_SHAPE], 0.0, None))
 
 
+def with_velocity_variance(cov: np.ndarray, variance: float) -> np.ndarray:
+    """Covariances ``(N, 10, 10)`` with ``variance`` (px^2/s^2) added to each centre velocity's two diagonal
+    terms (an independent, isotropic error of the velocity, such as the camera-motion compensation's drift);
+    a copy, or ``cov`` itself when ``variance`` is 0.
+
+    >>> c = with_velocity_variance(np.zeros((1, 10, 10)), 0.25)
+    >>> float(c[0, 5, 5]), float(c[0, 6, 6]), float(c.sum())
+    (0.25, 0.25, 0.5)
+    """
+    if variance == 0:
+        return cov
+    if not (np.isfinite(variance) and variance > 0):
+        raise ValueError(f"velocity variance must be finite and >= 0, got {variance!r}")
+    out = np.array(cov, dtype=np.float64, copy=True)
+    out[:, 5, 5] += variance
+    out[:, 6, 6] += variance
+    return out
+
+
 def _sizes(mean_or_box: np.ndarray, p: KalmanParams) -> tuple[np.ndarray, np.ndarray]:
     length = np.maximum(np.abs(mean_or_box[..., 2]), p.min_size)
     beam = np.maximum(np.abs(mean_or_box[..., 3]), p.min_size)
@@ -343,4 +362,4 @@ def _fix_long_side(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.nd
 
 __all__ = ["KalmanParams", "CHI2_95_5", "CHI2_95_2", "UNMEASURED", "CENTRE_VELOCITY", "BOX_SHAPE", "box_stds", "wrap_angle",
            "measurement_std", "initiate", "process_noise", "transition", "predict", "project", "align", "gating_distance", "update",
-           "position_nis", "adapt_noise_scale", "quadratic_2x2"]
+           "position_nis", "adapt_noise_scale", "quadratic_2x2", "with_velocity_variance"]

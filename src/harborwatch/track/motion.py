@@ -13,11 +13,17 @@ homography refit on the similarity's inliers).  Steps:
 0. a pre-filter (:func:`prefilter`): a grey opening removes small bright specks (sun glint), a band-pass
    (difference of Gaussians, 2 and 16 px of the work image, gain 20) removes the short animated water
    (shimmer, foam grain) and the image-fixed shading (vignette, glint patch); thin bright structure (foam
-   trails, Kelvin arms: :func:`thin_bright_mask`) is masked, wide bright areas (quays, hulls) are kept.
+   trails, Kelvin arms: :func:`thin_bright_mask`) is masked where a moving vessel's wake can lie
+   (``bright_near`` of its lengths from its box, :func:`wake_zone_mask`), wide bright areas (quays, hulls) are
+   kept.  Until 2026-12-25 (latest) the thin bright mask applied everywhere, and a marina's finger piers, the
+   best static structure there, were masked with the foam: on held-out static-2 seed 8 the compensation kept
+   12-25 inliers a frame, took 44 keyframes in 600 frames and drifted to 17-20 px (mean 7.7 px), the
+   constant-velocity vessels' speed error 9.8 %; with the zones, one keyframe and 0.45 px.
    On the simulator's flying-drone renders the glint speckle and shimmer scroll in image space
    (``sim/render/water.py``: 6 and 11 px/s relative to the water) and RANSAC locked onto them without it;
 1. corners (``cv2.goodFeaturesToTrack``) in a keyframe, on textured pixels only (local grey-level std above
-   ``min_texture``) and outside the moving vessels' boxes (dilated);
+   ``min_texture``) and outside the moving vessels' boxes (dilated); the wake zones of step 0 are drawn
+   around those and around the moving vessels a tracker did not detect in this frame (``wake_boxes``);
 2. pyramidal Lucas-Kanade flow from the keyframe to the current frame (``cv2.calcOpticalFlowPyrLK``, the last
    estimate as initial flow), kept where the backward flow returns within ``max_fb_error`` px and the point
    does not land in a moving vessel's box now;
@@ -186,6 +192,7 @@ class CMCParams:
                                  # band-pass's gain
     texture_window: int = 9      # px of the work image
     box_dilate: float = 1.4      # masked boxes grow by this factor (wakes, blur)
+    box_margin: float = 0.0      # and by this many px of the full image on every side
     max_fb_error: float = 1.0    # forward-backward flow consistency, px of the work image
     ransac_px: float = 0.75      # RANSAC reprojection threshold, px of the full image (0.5 before 2026-12-24, late:
                                  # on faint water too few inliers, a keyframe every 16 frames; see the module doc)
@@ -205,6 +212,10 @@ class CMCParams:
                                  # (foam, wakes, glint patches; 0 off)
     bright_dilate: int = 15      # px of the work image
     bright_wide: int = 15        # bright areas wider than this (px of the work image) are static scene, kept
+    bright_near: float = 4.5     # > 0: the thin-bright mask applies only this many of a moving vessel's lengths
+                                 # from its box, along its axis (and 0.36 of that across: the Kelvin wedge), where
+                                 # its wash, Kelvin arms and bow waves lie; thin bright structure elsewhere (piers,
+                                 # pontoons, moorings) is static scene and kept.  0: the mask applies everywhere
     lk_window: int = 15          # Lucas-Kanade window, px of the work image
     lk_levels: int = 1           # Lucas-Kanade pyramid levels above the work image
     lk_eps: float = 0.01         # Lucas-Kanade stops when an update moves less than this, px of the work image
@@ -476,6 +487,24 @@ def states_in_image(means: np.ndarray, covs: np.ndarray, H: np.ndarray, outline_
     return (boxes, *state_motion_in_image(means, covs, H))
 
 
+def view_point_velocities(ref_from_prev: np.ndarray, ref_from_cur: np.ndarray, dt: float, width: int,
+                          height: int) -> np.ndarray:
+    """``(5, 2)`` px/s: how fast the image's four corners and centre slide over the stabilised reference frame
+    between two frames ``dt`` s apart (``ref_from_prev``, ``ref_from_cur``: the reference <- each image, 3 x 3).
+    Their spread is the camera's own motion over the scene, its rotation and scale change included (the corners
+    move apart or around the centre); zero for a still camera.  ``ValueError`` for ``dt`` not > 0.
+
+    >>> S = np.array([[1.0, 0.0, 3.0], [0.0, 1.0, -4.0], [0.0, 0.0, 1.0]])   # the view slid by (3, -4) px
+    >>> view_point_velocities(np.eye(3), S, 0.5, 64, 48)[4].tolist()
+    [6.0, -8.0]
+    """
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be > 0 s, got {dt!r}")
+    w, h = float(width - 1), float(height - 1)
+    pts = np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [w / 2, h / 2]])
+    return (apply(as_3x3(ref_from_cur), pts) - apply(as_3x3(ref_from_prev), pts)) / float(dt)
+
+
 def tilt_rectifier(width: int, height: int, fov_deg: float, pitch: float, roll: float) -> np.ndarray:
     """3 x 3: px of a camera tilted by ``pitch``, ``roll`` (rad) -> px of the nadir camera at the same place.
 
@@ -683,20 +712,44 @@ def fit_tilt(sets: list[tuple], width: int, height: int, fov_deg: float,
     return float(sol.x[0]), float(sol.x[1]), float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
 
 
-def _box_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, dilate: float) -> np.ndarray:
-    """uint8 mask of the work image, 255 everywhere except inside the (scaled, dilated) boxes."""
+def _box_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, dilate: float, margin: float = 0.0
+              ) -> np.ndarray:
+    """uint8 mask of the work image, 255 everywhere except inside the (scaled, dilated) boxes, grown by
+    ``margin`` full px on every side."""
     mask = np.full(shape, 255, np.uint8)
     for cx, cy, length, beam, angle in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
         if not np.all(np.isfinite([cx, cy, length, beam, angle])):
             continue
-        rect = ((cx * scale, cy * scale), (max(length * scale * dilate, 2.0), max(beam * scale * dilate, 2.0)),
+        rect = ((cx * scale, cy * scale), (max((length * dilate + 2 * margin) * scale, 2.0),
+                                           max((beam * dilate + 2 * margin) * scale, 2.0)),
                 float(np.degrees(angle)))
         cv2.fillConvexPoly(mask, np.round(cv2.boxPoints(rect)).astype(np.int32), 0)
     return mask
 
 
-def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float) -> np.ndarray:
-    """(P,) bool: points (P, 2) inside any of the oriented boxes (K, 5) grown by ``dilate``."""
+def wake_zone_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, lengths: float) -> np.ndarray:
+    """uint8 mask of the work image (``shape``), 255 where a moving vessel's wake can lie: each box
+    ``(cx, cy, length, beam, angle)`` (full px; ``scale`` full -> work px) grown by ``lengths`` of its own length
+    at either end (the stern is not known here) and by ``0.36 * lengths * length`` to either side (the Kelvin
+    wedge's half-angle, 19.5 deg), 0 elsewhere.
+
+    >>> m = wake_zone_mask((40, 100), np.array([[50.0, 20.0, 10.0, 2.0, 0.0]]), 1.0, 2.0)
+    >>> int(m[20, 50] > 0), int(m[20, 74] > 0), int(m[20, 80] > 0), int(m[2, 50] > 0)
+    (1, 1, 0, 0)
+    """
+    mask = np.zeros(shape, np.uint8)
+    for cx, cy, length, beam, angle in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
+        if not np.all(np.isfinite([cx, cy, length, beam, angle])):
+            continue
+        size = (max(length * (1.0 + 2.0 * lengths) * scale, 2.0), max((beam + 0.72 * lengths * length) * scale, 2.0))
+        rect = ((cx * scale, cy * scale), size, float(np.degrees(angle)))
+        cv2.fillConvexPoly(mask, np.round(cv2.boxPoints(rect)).astype(np.int32), 255)
+    return mask
+
+
+def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float, margin: float = 0.0) -> np.ndarray:
+    """(P,) bool: points (P, 2) inside any of the oriented boxes (K, 5) grown by ``dilate``, then by ``margin``
+    on every side."""
     inside = np.zeros(len(pts), bool)
     for cx, cy, length, beam, angle in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
         if not np.all(np.isfinite([cx, cy, length, beam, angle])):
@@ -704,7 +757,7 @@ def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float) -> np.ndarray:
         d = pts - (cx, cy)
         c, s = np.cos(angle), np.sin(angle)
         u, v = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
-        inside |= (np.abs(u) <= 0.5 * length * dilate) & (np.abs(v) <= 0.5 * beam * dilate)
+        inside |= (np.abs(u) <= 0.5 * length * dilate + margin) & (np.abs(v) <= 0.5 * beam * dilate + margin)
     return inside
 
 
@@ -806,6 +859,7 @@ class CameraMotion:
         self._prev: np.ndarray | None = None
         self._raw: np.ndarray | None = None
         self._bright: np.ndarray | None = None
+        self._wake_boxes = np.zeros((0, 5))       # this frame's boxes whose wake zones the thin-bright mask keeps
         self._key: np.ndarray | None = None       # the keyframe's template (work image, uint8)
         self._acc: np.ndarray | None = None       # background > 0: its float32 running mean
         self._acc_n = 0                           # frames in it
@@ -869,6 +923,9 @@ class CameraMotion:
         return self._bright
 
     def _feature_mask(self, gray: np.ndarray, exclude_boxes: np.ndarray, scale: float) -> np.ndarray:
+        """Where corners may be taken: textured pixels outside the (dilated) ``exclude_boxes`` and away from
+        the thin bright structure (:meth:`_bright_mask`) that lies in the wake zones of this frame's wake boxes
+        (:func:`wake_zone_mask`, :meth:`step`'s ``wake_boxes``; everywhere when ``bright_near`` is 0)."""
         p = self.params
         g = gray.astype(np.float32)
         k = (p.texture_window, p.texture_window)
@@ -877,8 +934,10 @@ class CameraMotion:
         mask = np.where(var > thr ** 2, 255, 0).astype(np.uint8)
         bright = self._bright_mask()
         if bright is not None and bright.shape == mask.shape:
+            if p.bright_near > 0:
+                bright = cv2.bitwise_and(bright, wake_zone_mask(gray.shape, self._wake_boxes, scale, p.bright_near))
             mask[bright > 0] = 0
-        return cv2.bitwise_and(mask, _box_mask(gray.shape, exclude_boxes, scale, p.box_dilate))
+        return cv2.bitwise_and(mask, _box_mask(gray.shape, exclude_boxes, scale, p.box_dilate, p.box_margin))
 
     def _corners(self, gray: np.ndarray, boxes: np.ndarray) -> np.ndarray | None:
         p = self.params
@@ -910,7 +969,7 @@ class CameraMotion:
         good = (st.ravel() == 1) & (st2.ravel() == 1) & \
             (np.linalg.norm((back - src_pts).reshape(-1, 2), axis=1) < p.max_fb_error)
         if len(boxes):
-            good &= ~_in_boxes(dst, boxes, p.box_dilate)
+            good &= ~_in_boxes(dst, boxes, p.box_dilate, p.box_margin)
         if good.sum() < p.min_inliers:
             return None, 0, None
         matches = (src[good], dst[good])
@@ -1107,11 +1166,16 @@ class CameraMotion:
         self._key_tensors = None
         self.keyframes += 1
 
-    def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
-        """``(current_from_first 3 x 3, ok)`` for the next frame ``image_bgr`` (H, W, 3) uint8 (or grey)."""
+    def step(self, image_bgr: np.ndarray, exclude_boxes: np.ndarray | None = None,
+             wake_boxes: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """``(current_from_first 3 x 3, ok)`` for the next frame ``image_bgr`` (H, W, 3) uint8 (or grey).
+        ``exclude_boxes`` ``(K, 5)``: this frame's moving vessels, whose pixels are not used; ``wake_boxes``: the
+        vessels whose wakes may lie in the view, where thin bright structure is not used either (``bright_near``;
+        default ``exclude_boxes``; a tracker adds the moving vessels it did not detect in this frame)."""
         gray, scale = self._work_image(image_bgr)
         self._frame += 1
         boxes = np.zeros((0, 5)) if exclude_boxes is None else np.asarray(exclude_boxes, np.float64).reshape(-1, 5)
+        self._wake_boxes = boxes if wake_boxes is None else np.asarray(wake_boxes, np.float64).reshape(-1, 5)
         prev = self._prev
         self._prev = gray
         self.last_inliers = 0
@@ -1204,4 +1268,4 @@ __all__ = ["CameraMotion", "CMCParams", "apply", "as_3x3", "fit_tilt", "jacobian
            "motion_through_jacobians", "outline_shifts", "pad_outlines", "pad_points", "prefilter",
            "shift_by_outlines", "similarity_lsq", "similarity_wls", "state_motion_in_image", "states_in_image",
            "structure_tensors", "thin_bright_mask", "tilt_rectifier", "transform_box_outlines", "transform_boxes",
-           "transform_boxes_with_outlines", "wide_blur"]
+           "transform_boxes_with_outlines", "view_point_velocities", "wake_zone_mask", "wide_blur"]

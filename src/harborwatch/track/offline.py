@@ -206,7 +206,9 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
     Returns ``time`` ``(K,)`` s, ``boxes`` ``(K, 5)`` px in each frame's image, ``velocities`` ``(K, 2)`` px/s
     (relative to the stabilised scene, in each frame's image axes), ``covariances`` ``(K, 2, 2)`` px^2/s^2,
     ``state_covariances`` ``(K, 4, 4)`` of ``(cx, cy, vx, vy)`` (as ``Tracks.state_covariances``), ``box_stds``
-    ``(K, 3)`` the std of length, beam (px) and angle (rad) (as ``Tracks.box_stds``), ``matched``
+    ``(K, 3)`` the std of length, beam (px) and angle (rad) (as ``Tracks.box_stds``; the velocity's
+    covariances with the compensation's drift term the tracker recorded, ``drift_var``, added as online),
+    ``matched``
     ``(K,)`` bool (frames where a detection was assigned), ``means``/``covs`` in the stabilised reference
     frame, ``q_scale`` ``(K,)`` the process-noise scales smoothed with, ``cuts`` ``(K - 1,)`` the steps not
     smoothed across, and ``source_time`` ``(K,)`` s the
@@ -221,12 +223,15 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
     if adapt:
         q = process_noise_scales(t, means, covs, params, q, cuts=cuts)
     m, c = rts_smooth(t, means, covs, params, q, cuts)
+    drift = history.get("drift_var")         # the compensation's drift, in the reported covariances only
+    cr = c if drift is None else np.concatenate([kf.with_velocity_variance(c[i:i + 1], float(d))
+                                                 for i, d in enumerate(drift)])
     cur_from_ref = history.get("cur_from_ref")
     if cur_from_ref is None:
-        boxes, vel, vcov, scov, shape = states_in_image(m, c, np.eye(3))
+        boxes, vel, vcov, scov, shape = states_in_image(m, cr, np.eye(3))
     else:   # each frame through its own camera transform
         boxes, vel, vcov, scov, shape = (np.concatenate(a) for a in zip(*(
-            states_in_image(m[i:i + 1], c[i:i + 1], np.asarray(cur_from_ref[i])) for i in range(len(t)))))
+            states_in_image(m[i:i + 1], cr[i:i + 1], np.asarray(cur_from_ref[i])) for i in range(len(t)))))
     return {"time": t, "boxes": boxes, "velocities": vel, "covariances": vcov, "state_covariances": scov,
             "box_stds": shape,
             "matched": np.asarray(history.get("matched", np.ones(len(t), bool)), dtype=bool),

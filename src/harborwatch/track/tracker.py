@@ -79,6 +79,19 @@ stabilised scene, expressed in the current image's axes, and ``state_covariances
 together (4 x 4, for the TTC interval); ``headings`` the direction of the velocity
 (``atan2(vy, vx)``, radians, image y down) or NaN while the speed is below ``heading_min_speed`` px/s or below
 ``heading_sigmas`` standard deviations of its own uncertainty.
+
+*Velocity covariance and the compensation's drift.*  The filter's covariance knows its own errors, not the
+camera-motion compensation's: the stabilised frame drifts slowly against the water (the compensation cannot
+see it), and that drift is in every velocity.  The reported ``covariances`` and the velocity block of
+``state_covariances`` therefore add ``(cmc_drift_fraction * camera_speed)^2`` per axis (in the reference
+frame, then mapped like the rest), ``camera_speed`` the camera's own image speed over the scene
+(:attr:`Tracker.camera_speed`: 0 for a still camera, 5-15 px/s for the simulator's hovering drones, 16-22
+for the flying one).  The filter's state and the velocities themselves are untouched.  The fraction, 2 %, was
+chosen on Table 1's seeds 0-4 (the share of constant-velocity vessels' velocity errors beyond the chi-square
+95 % bound, 5 % for an honest covariance, averaged 3.4 % over the twenty runs with 2 %, against 11.2 %
+without the term; a constant 0.15 px/s instead left 29 % at moving-uav seeds 3 and 4), and measured on the
+held-out seeds 5-9 (README, *Velocity covariance*).  The TTC interval samples these covariances as they are,
+each track's independently.
 """
 
 from __future__ import annotations
@@ -97,7 +110,7 @@ from . import kalman as kf
 from .assign import (INFTY_COST, cosine_distance, gate, iou_cost, matching_cascade, min_cost_matching,
                      overlap_candidates)
 from .motion import (CameraMotion, CMCParams, jacobian, pad_outlines, pad_points, shift_by_outlines,
-                     state_motion_in_image, transform_box_outlines, transform_boxes)
+                     state_motion_in_image, transform_box_outlines, transform_boxes, view_point_velocities)
 
 _HALF_PI = np.pi / 2
 #: The border's last stage (``Tracker._associate_inside``) takes tracks missed at most this many updates.
@@ -179,7 +192,16 @@ class TrackerParams:
     uncompensated_accel_px: float = 1.0  # px/s^2: centre acceleration floor on frames whose camera motion is not
                                          # compensated (no image, compensation off or failed): the drone's own
                                          # drift and yaw are then unmodelled acceleration in image px
+    cmc_drift_fraction: float = 0.02   # the compensation's velocity error, as this fraction of the camera's own
+                                       # image speed over the scene (px/s, ``Tracker.camera_speed``), added to each
+                                       # reported velocity covariance (isotropic, in the reference frame): the filter
+                                       # cannot see the stabilised frame's drift (module doc, *Output*).  0: the
+                                       # filter's covariance alone
     cmc: CMCParams = field(default_factory=CMCParams)
+
+
+#: s: the time constant over which :attr:`Tracker.camera_speed` averages the view's motion.
+CAMERA_SPEED_TAU_S = 1.0
 
 
 def check_tentative_max_age(value: Any, upper: float | None = None, name: str = "tentative_max_age_s") -> float:
@@ -226,6 +248,10 @@ class Tracker:
                                or ln < self.params.n_init or self.params.low_score is None):
             raise ValueError(f"low_n_init must be None or an integer >= n_init ({self.params.n_init}) with "
                              f"low_score set, got {ln!r} (low_score {self.params.low_score!r})")
+        cdf = self.params.cmc_drift_fraction
+        if isinstance(cdf, bool) or not isinstance(cdf, (int, float, np.integer, np.floating)) or \
+                not (np.isfinite(cdf) and cdf >= 0):
+            raise ValueError(f"cmc_drift_fraction must be a finite number >= 0, got {cdf!r}")
         bp = self.params.border_px
         if bp is not None and not (np.isfinite(bp) and bp >= 0):
             raise ValueError(f"border_px must be None or a finite px >= 0, got {bp!r}")
@@ -245,6 +271,8 @@ class Tracker:
         self._ground_ref: np.ndarray | None = None   # the reference frame <- the first image (a given tilt's rectifier)
         self._first_from_ground_ref = np.eye(3)      # its inverse
         self._compensated = False
+        self._view_velocity: np.ndarray | None = None   # (5, 2) px/s: the view's corners and centre over the
+                                                         # reference frame, averaged (view_point_velocities)
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
         self._visible: np.ndarray | None = None   # this frame: track means with their boxes' visible parts
         self._size: tuple[int, int] | None = None   # this frame's (width, height) px, when known
@@ -337,19 +365,45 @@ class Tracker:
         return dt
 
     # ---------------------------------------------------------------- camera motion
-    def _compensate(self, image_bgr: np.ndarray | None, det: Detections) -> None:
+    def _compensate(self, image_bgr: np.ndarray | None, det: Detections, dt: float = 0.0) -> None:
         if image_bgr is None or not self.params.camera_motion:
             return
-        A, ok = self._cmc.step(image_bgr, self._moving_boxes(det))   # A: current <- first image
+        moving, wakes = self._moving_boxes(det)
+        A, ok = self._cmc.step(image_bgr, moving, wakes)             # A: current <- first image
         if not ok and self.frame_count > 0:
             self.warnings["camera_motion_failed"] += 1
         A = np.array(A, dtype=np.float64).reshape(3, 3)
         if self._ground_ref is None:        # fixed at the first frame: the given tilt's ground frame, else the image
             self._ground_ref = self.ground_from_image
             self._first_from_ground_ref = np.linalg.inv(self._ground_ref)
+        ref_from_prev = self._ref_from_cur_matrix
         self._cur_from_ref = A @ self._first_from_ground_ref
         self._ref_from_cur_matrix = self._ground_ref @ np.linalg.inv(A)
         self._compensated = bool(ok) or self.frame_count == 0
+        if dt > 0 and self.frame_count > 0:
+            h, w = image_bgr.shape[:2]
+            v = view_point_velocities(ref_from_prev, self._ref_from_cur_matrix, dt, w, h)
+            if self._view_velocity is None:
+                self._view_velocity = v
+            else:                           # exponential average over CAMERA_SPEED_TAU_S: the estimate's jitter
+                a = 1.0 - np.exp(-dt / CAMERA_SPEED_TAU_S)      # cancels, the camera's motion stays
+                self._view_velocity += a * (v - self._view_velocity)
+
+    @property
+    def camera_speed(self) -> float:
+        """px/s in the stabilised reference frame: how fast the camera's view moves over the scene (the rms
+        of the averaged velocities of the image's corners and centre, :func:`.motion.view_point_velocities`,
+        over the last ~``CAMERA_SPEED_TAU_S``; its yaw and altitude change included); 0 before two compensated
+        frames and without camera-motion compensation, about 0 for a still camera."""
+        if self._view_velocity is None or not self.params.camera_motion:
+            return 0.0
+        return float(np.sqrt(np.mean(np.sum(self._view_velocity ** 2, axis=1))))
+
+    @property
+    def drift_variance(self) -> float:
+        """px^2/s^2: the variance, per axis of the reference frame, added to each reported velocity covariance
+        for the camera-motion compensation's drift: ``(cmc_drift_fraction * camera_speed)^2``."""
+        return (self.params.cmc_drift_fraction * self.camera_speed) ** 2
 
     @property
     def _ref_from_cur(self) -> np.ndarray:
@@ -517,7 +571,7 @@ class Tracker:
         det = self._clean(detections if detections is not None else Detections.empty())
         dt = self._advance_clock(time_s)
         self._compensated = False
-        self._compensate(image_bgr, det)
+        self._compensate(image_bgr, det, dt)
         boxes_ref = self._boxes_in_reference(det)
 
         if len(self) and dt > 0:
@@ -784,27 +838,33 @@ class Tracker:
         self.shapes.extend([None] * n)
         self._add_appearance(np.arange(first, first + n), det, np.asarray(rows))
 
-    def _moving_boxes(self, det: Detections) -> np.ndarray:
-        """Boxes in the current image that move by themselves: detections except those on static tracks
-        (confirmed, seen last frame, slower than ``static_speed``; placed with the last camera transform)."""
-        if len(det) == 0:
-            return np.zeros((0, 5))
+    def _moving_boxes(self, det: Detections) -> tuple[np.ndarray, np.ndarray]:
+        """``(moving, wakes)``: boxes in the current image that move by themselves, the detections except
+        those on static tracks (confirmed, seen last frame, slower than ``static_speed``), and those plus the
+        confirmed moving tracks that no detection covers (a vessel missed in this frame still leaves its wake:
+        the compensation's ``wake_boxes``); tracks placed with the last camera transform."""
+        boxes = det.boxes if len(det) else np.zeros((0, 5))
         if len(self) == 0:
-            return det.boxes
+            return boxes, boxes
         speed = np.hypot(self.means[:, 5], self.means[:, 6])
         static = self.confirmed & (self.misses == 0) & (speed < self.params.static_speed)
-        if not static.any():
-            return det.boxes
-        static_boxes = transform_boxes(self.means[static, :5], self._cur_from_ref)
-        on_static = (1.0 - iou_cost(det.boxes, static_boxes)).max(axis=1) > 0.5
-        return det.boxes[~on_static]
+        if static.any() and len(boxes):
+            static_boxes = transform_boxes(self.means[static, :5], self._cur_from_ref)
+            boxes = boxes[(1.0 - iou_cost(boxes, static_boxes)).max(axis=1) <= 0.5]
+        moving = self.confirmed & (speed >= self.params.static_speed)
+        if not moving.any():
+            return boxes, boxes
+        track_boxes = transform_boxes(self.means[moving, :5], self._cur_from_ref)
+        if len(det):
+            track_boxes = track_boxes[(1.0 - iou_cost(track_boxes, det.boxes)).max(axis=1) < 0.5]
+        return boxes, np.concatenate([boxes, track_boxes])
 
     # ---------------------------------------------------------------- output
     def _state_in_image(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Tracks ``idx``: boxes (N, 5) in current image px, velocities (N, 2) px/s, their covariances (N, 2, 2),
         the covariances of ``(cx, cy, vx, vy)`` (N, 4, 4), both mapped by the camera transform's local linear
         map at each centre, and the std of the boxes' length, beam (px) and angle (rad) (N, 3)."""
-        means, covs = self.means[idx], self.covs[idx]
+        means, covs = self.means[idx], kf.with_velocity_variance(self.covs[idx], self.drift_variance)
         if np.array_equal(self._ref_from_cur, np.eye(3)):      # no camera motion known: ref = image
             return (means[:, :5].copy(), means[:, 5:7].copy(), covs[:, 5:7, 5:7].copy(),
                     covs[:, kf.CENTRE_VELOCITY[:, None], kf.CENTRE_VELOCITY],
@@ -853,12 +913,15 @@ class Tracker:
         if not self.params.offline:
             return
         cur_from_ref = self._cur_from_ref.copy()
+        drift = self.drift_variance
         for i, tid in enumerate(self.ids.tolist()):
             h = self.history.setdefault(tid, {"time": [], "mean": [], "cov": [], "matched": [],
-                                              "cur_from_ref": [], "confirmed": [], "q_scale": [], "time_in": []})
+                                              "cur_from_ref": [], "confirmed": [], "q_scale": [], "time_in": [],
+                                              "drift_var": []})
             h["time"].append(self._clock)                 # the filter's clock (never backwards)
             h["time_in"].append(self._clock - self._offset)   # the caller's time, as the output rows carry it
             h["q_scale"].append(float(self.q_scale[i]) if self.params.adaptive_noise else 1.0)   # the next predict's
+            h["drift_var"].append(drift)             # px^2/s^2: the reported velocity's drift term
             h["mean"].append(self.means[i].copy())
             h["cov"].append(self.covs[i].copy())
             h["matched"].append(bool(self.misses[i] == 0))
@@ -892,4 +955,4 @@ class Tracker:
         return self._ref_from_cur.copy()
 
 
-__all__ = ["Tracker", "TrackerParams", "score_floor"]
+__all__ = ["CAMERA_SPEED_TAU_S", "Tracker", "TrackerParams", "score_floor"]

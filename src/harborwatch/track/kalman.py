@@ -97,22 +97,23 @@ def box_stds(cov: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(cov[:, BOX_SHAPE, BOX_SHAPE], 0.0, None))
 
 
-def with_velocity_variance(cov: np.ndarray, variance: float) -> np.ndarray:
-    """Covariances ``(N, 10, 10)`` with ``variance`` (px^2/s^2) added to each centre velocity's two diagonal
-    terms (an independent, isotropic error of the velocity, such as the camera-motion compensation's drift);
-    a copy, or ``cov`` itself when ``variance`` is 0.
+def with_velocity_variance(cov: np.ndarray, variance) -> np.ndarray:
+    """Covariances ``(N, 10, 10)`` with ``variance`` (px^2/s^2; one for all, or ``(N,)``) added to each centre
+    velocity's two diagonal terms (an independent, isotropic error of the velocity, such as the camera-motion
+    compensation's drift); a copy, or ``cov`` itself when every variance is 0.
 
-    >>> c = with_velocity_variance(np.zeros((1, 10, 10)), 0.25)
-    >>> float(c[0, 5, 5]), float(c[0, 6, 6]), float(c.sum())
-    (0.25, 0.25, 0.5)
+    >>> c = with_velocity_variance(np.zeros((2, 10, 10)), np.array([0.25, 1.0]))
+    >>> float(c[0, 5, 5]), float(c[0, 6, 6]), float(c[1, 6, 6]), float(c.sum())
+    (0.25, 0.25, 1.0, 2.5)
     """
-    if variance == 0:
-        return cov
-    if not (np.isfinite(variance) and variance > 0):
+    v = np.asarray(variance, dtype=np.float64)
+    if not (np.all(np.isfinite(v)) and np.all(v >= 0)):
         raise ValueError(f"velocity variance must be finite and >= 0, got {variance!r}")
+    if not np.any(v):
+        return cov
     out = np.array(cov, dtype=np.float64, copy=True)
-    out[:, 5, 5] += variance
-    out[:, 6, 6] += variance
+    out[:, 5, 5] += v
+    out[:, 6, 6] += v
     return out
 
 

@@ -192,7 +192,6 @@ class CMCParams:
                                  # band-pass's gain
     texture_window: int = 9      # px of the work image
     box_dilate: float = 1.4      # masked boxes grow by this factor (wakes, blur)
-    box_margin: float = 0.0      # and by this many px of the full image on every side
     max_fb_error: float = 1.0    # forward-backward flow consistency, px of the work image
     ransac_px: float = 0.75      # RANSAC reprojection threshold, px of the full image (0.5 before 2026-12-24, late:
                                  # on faint water too few inliers, a keyframe every 16 frames; see the module doc)
@@ -712,16 +711,13 @@ def fit_tilt(sets: list[tuple], width: int, height: int, fov_deg: float,
     return float(sol.x[0]), float(sol.x[1]), float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
 
 
-def _box_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, dilate: float, margin: float = 0.0
-              ) -> np.ndarray:
-    """uint8 mask of the work image, 255 everywhere except inside the (scaled, dilated) boxes, grown by
-    ``margin`` full px on every side."""
+def _box_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, dilate: float) -> np.ndarray:
+    """uint8 mask of the work image, 255 everywhere except inside the (scaled, dilated) boxes."""
     mask = np.full(shape, 255, np.uint8)
     for cx, cy, length, beam, angle in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
         if not np.all(np.isfinite([cx, cy, length, beam, angle])):
             continue
-        rect = ((cx * scale, cy * scale), (max((length * dilate + 2 * margin) * scale, 2.0),
-                                           max((beam * dilate + 2 * margin) * scale, 2.0)),
+        rect = ((cx * scale, cy * scale), (max(length * scale * dilate, 2.0), max(beam * scale * dilate, 2.0)),
                 float(np.degrees(angle)))
         cv2.fillConvexPoly(mask, np.round(cv2.boxPoints(rect)).astype(np.int32), 0)
     return mask
@@ -747,9 +743,8 @@ def wake_zone_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, leng
     return mask
 
 
-def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float, margin: float = 0.0) -> np.ndarray:
-    """(P,) bool: points (P, 2) inside any of the oriented boxes (K, 5) grown by ``dilate``, then by ``margin``
-    on every side."""
+def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float) -> np.ndarray:
+    """(P,) bool: points (P, 2) inside any of the oriented boxes (K, 5) grown by ``dilate``."""
     inside = np.zeros(len(pts), bool)
     for cx, cy, length, beam, angle in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
         if not np.all(np.isfinite([cx, cy, length, beam, angle])):
@@ -757,7 +752,7 @@ def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float, margin: float =
         d = pts - (cx, cy)
         c, s = np.cos(angle), np.sin(angle)
         u, v = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
-        inside |= (np.abs(u) <= 0.5 * length * dilate + margin) & (np.abs(v) <= 0.5 * beam * dilate + margin)
+        inside |= (np.abs(u) <= 0.5 * length * dilate) & (np.abs(v) <= 0.5 * beam * dilate)
     return inside
 
 
@@ -937,7 +932,7 @@ class CameraMotion:
             if p.bright_near > 0:
                 bright = cv2.bitwise_and(bright, wake_zone_mask(gray.shape, self._wake_boxes, scale, p.bright_near))
             mask[bright > 0] = 0
-        return cv2.bitwise_and(mask, _box_mask(gray.shape, exclude_boxes, scale, p.box_dilate, p.box_margin))
+        return cv2.bitwise_and(mask, _box_mask(gray.shape, exclude_boxes, scale, p.box_dilate))
 
     def _corners(self, gray: np.ndarray, boxes: np.ndarray) -> np.ndarray | None:
         p = self.params
@@ -969,7 +964,7 @@ class CameraMotion:
         good = (st.ravel() == 1) & (st2.ravel() == 1) & \
             (np.linalg.norm((back - src_pts).reshape(-1, 2), axis=1) < p.max_fb_error)
         if len(boxes):
-            good &= ~_in_boxes(dst, boxes, p.box_dilate, p.box_margin)
+            good &= ~_in_boxes(dst, boxes, p.box_dilate)
         if good.sum() < p.min_inliers:
             return None, 0, None
         matches = (src[good], dst[good])

@@ -224,8 +224,7 @@ def smooth(history: dict[str, list], params: kf.KalmanParams = kf.KalmanParams()
         q = process_noise_scales(t, means, covs, params, q, cuts=cuts)
     m, c = rts_smooth(t, means, covs, params, q, cuts)
     drift = history.get("drift_var")         # the compensation's drift, in the reported covariances only
-    cr = c if drift is None else np.concatenate([kf.with_velocity_variance(c[i:i + 1], float(d))
-                                                 for i, d in enumerate(drift)])
+    cr = c if drift is None else kf.with_velocity_variance(c, np.asarray(drift, dtype=np.float64))
     cur_from_ref = history.get("cur_from_ref")
     if cur_from_ref is None:
         boxes, vel, vcov, scov, shape = states_in_image(m, cr, np.eye(3))

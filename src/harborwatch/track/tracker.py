@@ -90,7 +90,7 @@ for the flying one).  The filter's state and the velocities themselves are untou
 chosen on Table 1's seeds 0-4 (the share of constant-velocity vessels' velocity errors beyond the chi-square
 95 % bound, 5 % for an honest covariance, averaged 3.4 % over the twenty runs with 2 %, against 11.2 %
 without the term; a constant 0.15 px/s instead left 29 % at moving-uav seeds 3 and 4), and measured on the
-held-out seeds 5-9 (README, *Velocity covariance*).  The TTC interval samples these covariances as they are,
+held-out seeds 5-9 (README, *Is each track's velocity covariance honest?*).  The TTC interval samples these covariances as they are,
 each track's independently.
 """
 

@@ -96,7 +96,7 @@ class _GivenMotion:
         S = np.array([[c, -s, 15.0 * t], [s, c, -5.0 * t], [0.0, 0.0, 1.0]])
         return np.linalg.inv(self.R) @ S @ self.R
 
-    def step(self, image, boxes=None):
+    def step(self, image, boxes=None, wake_boxes=None):
         self.k += 1
         return self.at((self.k - 1) / self.fps), True
 

@@ -115,3 +115,15 @@ def test_table1_cmc_scores_a_known_drift():
     assert s["median_velocity_px_s"] == pytest.approx(2.0)
     assert s["max_px"] == pytest.approx(4.0)
     assert cmc_summary(np.zeros((5, len(grid), 2)), fps)["median_px"] == 0.0
+
+
+def test_a_marina_s_finger_piers_carry_the_hovering_registration():
+    """static-2 at seed 8, a marina under a hovering drone, 3 s rendered in memory: with the thin-bright mask in
+    the moving vessels' wake zones only (``bright_near``) the piers are static scene, one keyframe, worst frame
+    0.58 px; masked everywhere, as before 2026-12-25 (latest), 7 keyframes and 5.41 px (the held-out video of
+    this scene drifted to 17-20 px so; README, *Held-out seeds and the marina's piers*)."""
+    errs, none, cm = _run("static-2", 91, CMCParams(), seed=8)
+    assert none > 3.0                                   # the hovering drone moved the image
+    assert errs.max() < 1.0 and cm.keyframes <= 2
+    errs_all, _, cm_all = _run("static-2", 91, CMCParams(bright_near=0.0), seed=8)
+    assert errs_all.max() > 2.0 * errs.max() and cm_all.keyframes > cm.keyframes

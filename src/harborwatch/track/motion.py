@@ -23,7 +23,7 @@ homography refit on the similarity's inliers).  Steps:
    (``sim/render/water.py``: 6 and 11 px/s relative to the water) and RANSAC locked onto them without it;
 1. corners (``cv2.goodFeaturesToTrack``) in a keyframe, on textured pixels only (local grey-level std above
    ``min_texture``) and outside the moving vessels' boxes (dilated); the wake zones of step 0 are drawn
-   around those and around the moving vessels a tracker did not detect in this frame (``wake_boxes``);
+   around those and around the moving vessels a tracker follows, detected in this frame or not (``wake_boxes``);
 2. pyramidal Lucas-Kanade flow from the keyframe to the current frame (``cv2.calcOpticalFlowPyrLK``, the last
    estimate as initial flow), kept where the backward flow returns within ``max_fb_error`` px and the point
    does not land in a moving vessel's box now;
@@ -1166,7 +1166,8 @@ class CameraMotion:
         """``(current_from_first 3 x 3, ok)`` for the next frame ``image_bgr`` (H, W, 3) uint8 (or grey).
         ``exclude_boxes`` ``(K, 5)``: this frame's moving vessels, whose pixels are not used; ``wake_boxes``: the
         vessels whose wakes may lie in the view, where thin bright structure is not used either (``bright_near``;
-        default ``exclude_boxes``; a tracker adds the moving vessels it did not detect in this frame)."""
+        default ``exclude_boxes``; a tracker adds its moving tracks, so that a vessel missed in a frame keeps its
+        zone)."""
         gray, scale = self._work_image(image_bgr)
         self._frame += 1
         boxes = np.zeros((0, 5)) if exclude_boxes is None else np.asarray(exclude_boxes, np.float64).reshape(-1, 5)

@@ -90,8 +90,8 @@ for the flying one).  The filter's state and the velocities themselves are untou
 chosen on Table 1's seeds 0-4 (the share of constant-velocity vessels' velocity errors beyond the chi-square
 95 % bound, 5 % for an honest covariance, averaged 3.4 % over the twenty runs with 2 %, against 11.2 %
 without the term; a constant 0.15 px/s instead left 29 % at moving-uav seeds 3 and 4), and measured on the
-held-out seeds 5-9 (README, *Is each track's velocity covariance honest?*).  The TTC interval samples these covariances as they are,
-each track's independently.
+held-out seeds 5-9 (README, *Is each track's velocity covariance honest?*).  The TTC interval samples these
+covariances as they are, each track's independently.
 """
 
 from __future__ import annotations
@@ -841,8 +841,9 @@ class Tracker:
     def _moving_boxes(self, det: Detections) -> tuple[np.ndarray, np.ndarray]:
         """``(moving, wakes)``: boxes in the current image that move by themselves, the detections except
         those on static tracks (confirmed, seen last frame, slower than ``static_speed``), and those plus the
-        confirmed moving tracks that no detection covers (a vessel missed in this frame still leaves its wake:
-        the compensation's ``wake_boxes``); tracks placed with the last camera transform."""
+        confirmed moving tracks (the compensation's ``wake_boxes``: a vessel missed in this frame still leaves
+        its wake; a track and its own detection only draw the same zone twice); tracks placed with the last
+        camera transform."""
         boxes = det.boxes if len(det) else np.zeros((0, 5))
         if len(self) == 0:
             return boxes, boxes
@@ -854,10 +855,7 @@ class Tracker:
         moving = self.confirmed & (speed >= self.params.static_speed)
         if not moving.any():
             return boxes, boxes
-        track_boxes = transform_boxes(self.means[moving, :5], self._cur_from_ref)
-        if len(det):
-            track_boxes = track_boxes[(1.0 - iou_cost(track_boxes, det.boxes)).max(axis=1) < 0.5]
-        return boxes, np.concatenate([boxes, track_boxes])
+        return boxes, np.concatenate([boxes, transform_boxes(self.means[moving, :5], self._cur_from_ref)])
 
     # ---------------------------------------------------------------- output
     def _state_in_image(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

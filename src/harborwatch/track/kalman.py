@@ -112,8 +112,8 @@ def with_velocity_variance(cov: np.ndarray, variance) -> np.ndarray:
     if not np.any(v):
         return cov
     out = np.array(cov, dtype=np.float64, copy=True)
-    out[:, 5, 5] += v
-    out[:, 6, 6] += v
+    for i in CENTRE_VELOCITY[2:]:                       # vx, vy
+        out[:, i, i] += v
     return out
 
 

@@ -163,6 +163,7 @@ Example::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -711,16 +712,24 @@ def fit_tilt(sets: list[tuple], width: int, height: int, fov_deg: float,
     return float(sol.x[0]), float(sol.x[1]), float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
 
 
-def _box_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, dilate: float) -> np.ndarray:
-    """uint8 mask of the work image, 255 everywhere except inside the (scaled, dilated) boxes."""
-    mask = np.full(shape, 255, np.uint8)
+def _fill_boxes(mask: np.ndarray, boxes: np.ndarray, scale: float, grow: Any, value: int) -> np.ndarray:
+    """``mask`` with each finite box ``(cx, cy, length, beam, angle)`` (full px) filled with ``value`` in the
+    work image (``scale`` full -> work px), its sides ``grow(length, beam)`` -> ``(along, across)`` full px
+    (at least 2 work px); returns ``mask``."""
     for cx, cy, length, beam, angle in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
         if not np.all(np.isfinite([cx, cy, length, beam, angle])):
             continue
-        rect = ((cx * scale, cy * scale), (max(length * scale * dilate, 2.0), max(beam * scale * dilate, 2.0)),
+        along, across = grow(length, beam)
+        rect = ((cx * scale, cy * scale), (max(along * scale, 2.0), max(across * scale, 2.0)),
                 float(np.degrees(angle)))
-        cv2.fillConvexPoly(mask, np.round(cv2.boxPoints(rect)).astype(np.int32), 0)
+        cv2.fillConvexPoly(mask, np.round(cv2.boxPoints(rect)).astype(np.int32), value)
     return mask
+
+
+def _box_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, dilate: float) -> np.ndarray:
+    """uint8 mask of the work image, 255 everywhere except inside the (scaled, dilated) boxes."""
+    return _fill_boxes(np.full(shape, 255, np.uint8), boxes, scale,
+                       lambda length, beam: (length * dilate, beam * dilate), 0)
 
 
 def wake_zone_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, lengths: float) -> np.ndarray:
@@ -733,14 +742,8 @@ def wake_zone_mask(shape: tuple[int, int], boxes: np.ndarray, scale: float, leng
     >>> int(m[20, 50] > 0), int(m[20, 74] > 0), int(m[20, 80] > 0), int(m[2, 50] > 0)
     (1, 1, 0, 0)
     """
-    mask = np.zeros(shape, np.uint8)
-    for cx, cy, length, beam, angle in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
-        if not np.all(np.isfinite([cx, cy, length, beam, angle])):
-            continue
-        size = (max(length * (1.0 + 2.0 * lengths) * scale, 2.0), max((beam + 0.72 * lengths * length) * scale, 2.0))
-        rect = ((cx * scale, cy * scale), size, float(np.degrees(angle)))
-        cv2.fillConvexPoly(mask, np.round(cv2.boxPoints(rect)).astype(np.int32), 255)
-    return mask
+    return _fill_boxes(np.zeros(shape, np.uint8), boxes, scale,
+                       lambda length, beam: (length * (1.0 + 2.0 * lengths), beam + 0.72 * lengths * length), 255)
 
 
 def _in_boxes(pts: np.ndarray, boxes: np.ndarray, dilate: float) -> np.ndarray:

@@ -382,3 +382,22 @@ def test_velocity_covariance_carries_the_compensation_s_drift():
     assert o_still.covariances[0] == pytest.approx(runs[True, 0.0][0].covariances[0], rel=0.01)
     with pytest.raises(ValueError):
         Tracker(cmc_drift_fraction=-0.1)
+
+
+def test_the_view_sweep_follows_the_camera():
+    # Tracker.view_sweep: the farthest the image centre has been from where it began, in the first image's px
+    from harborwatch.geometry.homography import apply
+
+    base = scene(2)
+    centre = np.array([[(W - 1) / 2, (H - 1) / 2]])
+    for still in (False, True):
+        trk = Tracker()
+        for k in range(30):
+            t = k / 10.0
+            trk.update(None, t, render(base, camera(0.0 if still else t)))
+        true = max(float(np.linalg.norm(apply(camera(0.0) @ np.linalg.inv(camera(k / 10.0)), centre) - centre))
+                   for k in range(30))
+        if still:
+            assert trk.view_sweep < 2.0
+        else:
+            assert true > 80 and trk.view_sweep == pytest.approx(true, rel=0.05)

@@ -2,8 +2,9 @@
 
 ``Tracker(**params).update(detections, time_s, image_bgr=None, image_size=None) -> Tracks``; see :mod:`.tracker`.
 Submodules: :mod:`.kalman` (constant-velocity filter on boxes), :mod:`.assign` (costs, gating, cascade,
-Hungarian), :mod:`.motion` (camera-motion compensation), :mod:`.offline` (RTS smoother), :mod:`.border`
-(boxes cut by the image border), :mod:`.noise` (truth-to-detections simulator).  The appearance descriptor (``AppearanceEncoder``) is imported lazily, so
+Hungarian), :mod:`.motion` (camera-motion compensation), :mod:`.size_tilt` (the camera's tilt from the vessels'
+sizes), :mod:`.offline` (RTS smoother), :mod:`.border` (boxes cut by the image border), :mod:`.noise`
+(truth-to-detections simulator).  The appearance descriptor (``AppearanceEncoder``) is imported lazily, so
 ``import harborwatch.track`` never loads onnxruntime.
 """
 
@@ -24,6 +25,8 @@ _LAZY = {
     "NoiseModel": ("harborwatch.track.noise", "NoiseModel"),
     "noisy_detections": ("harborwatch.track.noise", "noisy_detections"),
     "noise": ("harborwatch.track.noise", None),
+    "fit_tilt_from_sizes": ("harborwatch.track.size_tilt", "fit_tilt_from_sizes"),
+    "size_tilt": ("harborwatch.track.size_tilt", None),
 }
 
 

@@ -103,6 +103,7 @@ from typing import Any
 import numpy as np
 
 from harborwatch.geometry import box_corners, normalize_boxes, rotated_nms
+from harborwatch.geometry.homography import apply
 from harborwatch.types import CLASSES, Detections, Tracks
 
 from . import border
@@ -182,6 +183,8 @@ class TrackerParams:
     heading_min_speed: float = 2.0     # px/s
     heading_sigmas: float = 3.0
     offline: bool = False              # keep each track's history for the RTS smoother (offline.py)
+    record_sizes: bool = False         # keep each confirmed track's whole detected boxes in image px, for the
+                                       # camera tilt from the vessels' sizes (Tracker.tilt_from_sizes, size_tilt.py)
     adaptive_noise: bool = True        # per-track process-noise scale by covariance matching (kalman.py)
     adaptive_rate: float = 0.1
     adaptive_max: float = 100.0
@@ -271,6 +274,7 @@ class Tracker:
         self._ground_ref: np.ndarray | None = None   # the reference frame <- the first image (a given tilt's rectifier)
         self._first_from_ground_ref = np.eye(3)      # its inverse
         self._compensated = False
+        self._view_sweep = 0.0             # px: the farthest the view's centre has been from where it began
         self._view_velocity: np.ndarray | None = None   # (5, 2) px/s: the view's corners and centre over the
                                                          # reference frame, averaged (view_point_velocities)
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
@@ -279,6 +283,7 @@ class Tracker:
         self._clipped = np.zeros(0, bool)  # this frame: tracks whose predicted box the border cuts
         self.frame_count = 0
         self.history: dict[int, dict[str, list]] = {}
+        self._size_obs: list[tuple] = []    # record_sizes, per frame: (track ids, frame, boxes, hulls)
         self._alloc(0)
 
     # ---------------------------------------------------------------- state arrays (one row per track)
@@ -380,8 +385,11 @@ class Tracker:
         self._cur_from_ref = A @ self._first_from_ground_ref
         self._ref_from_cur_matrix = self._ground_ref @ np.linalg.inv(A)
         self._compensated = bool(ok) or self.frame_count == 0
+        h, w = image_bgr.shape[:2]
+        centre = apply(self.first_from_current, np.array([[(w - 1) / 2, (h - 1) / 2]]))[0]
+        if np.isfinite(centre).all():      # the view's sweep over the scene, in the first image's px
+            self._view_sweep = max(self._view_sweep, float(np.hypot(*(centre - [(w - 1) / 2, (h - 1) / 2]))))
         if dt > 0 and self.frame_count > 0:
-            h, w = image_bgr.shape[:2]
             v = view_point_velocities(ref_from_prev, self._ref_from_cur_matrix, dt, w, h)
             if self._view_velocity is None:
                 self._view_velocity = v
@@ -398,6 +406,18 @@ class Tracker:
         if self._view_velocity is None or not self.params.camera_motion:
             return 0.0
         return float(np.sqrt(np.mean(np.sum(self._view_velocity ** 2, axis=1))))
+
+    @property
+    def image_size(self) -> tuple[int, int] | None:
+        """``(width, height)`` px of the last frame, when known (an image or ``image_size`` was passed)."""
+        return self._size
+
+    @property
+    def view_sweep(self) -> float:
+        """px of the first image: the farthest the image centre has been, over the scene, from where it was at
+        the first frame (the camera-motion compensation's estimate; 0 without it): a few px for a hovering
+        drone, hundreds for a flying one."""
+        return self._view_sweep
 
     @property
     def drift_variance(self) -> float:
@@ -622,6 +642,8 @@ class Tracker:
                 self.hits[r[fast]] = self.high_hits[r[fast]] = 0   # stays tentative (deleted when it misses, as above)
                 self.warnings["implausible_speed"] += int(fast.sum())
             self._add_appearance(ti, det, di)
+            if p.record_sizes:
+                self._record_sizes(ti, di, det, size)
         self.misses[unmatched_tracks] += 1
         self.last_score[unmatched_tracks] = np.nan
         dead = np.zeros(len(self), bool)
@@ -810,6 +832,57 @@ class Tracker:
             for t, d in zip(tracks.tolist(), rows.tolist()):
                 self.hulls[t] = det.hulls[d]
                 self.shapes[t] = self._det_shapes[d]
+
+    def _record_sizes(self, tracks: np.ndarray, rows: np.ndarray, det: Detections,
+                      size: tuple[int, int] | None) -> None:
+        """``record_sizes``: keep the image boxes of detections ``rows`` matched to the confirmed ``tracks`` this
+        frame, when their length is whole: finite, not cut by the border (:mod:`.border`), both ends of the
+        length axis inside the image (a known size; its corners may lie outside, as a pointed hull's box's do).
+        """
+        if size is None:
+            return
+        ok = self.confirmed[tracks] & ~self._cut[rows]
+        boxes = det.boxes[rows]
+        finite = np.isfinite(boxes).all(axis=1)
+        b = np.where(finite[:, None], boxes, 0.0)
+        half = b[:, 2:3] / 2 * np.stack([np.cos(b[:, 4]), np.sin(b[:, 4])], axis=1)
+        ends = np.stack([b[:, :2] + half, b[:, :2] - half], axis=1)             # (K, 2, 2)
+        w, h = size
+        ok &= finite & (ends[..., 0] >= 0).all(axis=1) & (ends[..., 0] <= w - 1).all(axis=1) & \
+            (ends[..., 1] >= 0).all(axis=1) & (ends[..., 1] <= h - 1).all(axis=1)
+        if ok.any():
+            hulls = [None if det.hulls is None or det.hulls[r] is None else np.asarray(det.hulls[r], np.float32)
+                     for r in rows[ok].tolist()]
+            self._size_obs.append((self.ids[tracks[ok]].copy(), self.frame_count, boxes[ok].copy(), hulls))
+
+    def size_observations(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+        """``record_sizes``: the boxes kept so far, ``(track_ids (N,), frames (N,), boxes (N, 5) image px,
+        outlines)``, ``frames`` counting updates from 0, ``outlines`` each box's detected hull (``(K, 2)``
+        float32 image px) or None."""
+        if not self._size_obs:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 5)), []
+        ids = np.concatenate([o[0] for o in self._size_obs])
+        frames = np.concatenate([np.full(len(o[0]), o[1], np.int64) for o in self._size_obs])
+        return ids, frames, np.concatenate([o[2] for o in self._size_obs]), [h for o in self._size_obs for h in o[3]]
+
+    def tilt_from_sizes(self, fov_deg: float | None = None):
+        """The camera's tilt fitted on the boxes kept so far (``record_sizes``), a
+        :class:`~harborwatch.track.size_tilt.SizeTilt`: the tilt under which each vessel keeps its length
+        across the image (:func:`~harborwatch.track.size_tilt.fit_tilt_from_sizes`; each box measured by its
+        detected hull where it has one).  ``fov_deg``: the camera's
+        horizontal field of view (default: the compensation's ``cmc.fov_deg``).  ``ValueError`` without
+        ``record_sizes``, before a frame's size is known, or with too few boxes."""
+        from .size_tilt import fit_tilt_from_sizes
+
+        if not self.params.record_sizes:
+            raise ValueError("tilt_from_sizes needs a tracker made with record_sizes=True")
+        if self._size is None:
+            raise ValueError("tilt_from_sizes: no frame size known yet (pass image_bgr or image_size to update)")
+        ids, frames, boxes, outlines = self.size_observations()
+        fov = self.params.cmc.fov_deg if fov_deg is None else float(fov_deg)
+        return fit_tilt_from_sizes(ids, frames, boxes, self._size[0], self._size[1], fov,
+                                   init=self._cmc.tilt if self.params.cmc.model == "tilted" else (0.0, 0.0),
+                                   outlines=outlines)
 
     def _spawn(self, det: Detections, boxes_ref: np.ndarray, rows: np.ndarray) -> None:
         if len(rows) == 0:

@@ -220,6 +220,36 @@ def test_run_offline_refuses_a_live_source_before_opening_it(cli):
         assert rc == 2 and "--offline needs a recorded video" in err and kind in err
 
 
+def test_camera_tilt_from_sizes_two_passes(scenario, tmp_path, cli, monkeypatch):
+    """--camera-tilt sizes: a first pass fits the tilt on the vessels' sizes, the run records it and gives it
+    to the compensation only when worth giving.  This view is still (it sweeps nothing) and nadir: measured
+    (-1.70, -0.82) deg +- (1.78, 1.50), so the run estimates it on the way; with the bounds lifted it is given."""
+    from harborwatch.track import size_tilt
+
+    rc, out, err = cli(["run", str(scenario), "--out", str(tmp_path / "sz"), "--no-video", "--camera-tilt", "sizes"])
+    assert rc == 0, err
+    summary = json.loads((tmp_path / "sz" / "summary.json").read_text())
+    assert summary["size_tilt_boxes"] > 100 and len(summary["size_tilt_deg"]) == 2
+    assert summary["camera_tilt_deg"] == "estimated" and "not given" in out
+    assert summary["view_sweep_px"] < 10 and summary["size_tilt_not_given"]
+    se = summary["size_tilt_stderr_deg"]
+    assert np.abs(summary["size_tilt_deg"]).max() < 3 * max(se) + 0.5      # the camera looks straight down
+    assert len(pd.read_csv(tmp_path / "sz" / "tracks.csv")) > 0
+    monkeypatch.setattr(size_tilt, "MAX_STDERR_DEG", 90.0)
+    monkeypatch.setattr(size_tilt, "MIN_VIEW_SWEEP", 0.0)
+    rc, out, err = cli(["run", str(scenario), "--out", str(tmp_path / "sz2"), "--no-video", "--camera-tilt",
+                        "sizes"])
+    assert rc == 0, err
+    given = json.loads((tmp_path / "sz2" / "summary.json").read_text())
+    assert given["camera_tilt_deg"] == given["size_tilt_deg"] == summary["size_tilt_deg"]
+    assert given["ttc_in_ground_frame"] is True                           # a given tilt: the ground frame
+
+
+def test_camera_tilt_sizes_refuses_a_live_source(cli):
+    rc, _, err = cli(["run", "0", "--camera-tilt", "sizes", "--no-video"])
+    assert rc == 2 and "--camera-tilt sizes needs a recorded video" in err
+
+
 def test_every_command_has_help(cli):
     for cmd in ("run", "eval", "demo"):
         rc, out, _ = cli([cmd, "--help"])

@@ -163,10 +163,10 @@ MAX_CAMERA_TILT_DEG = 60.0
 
 
 def _camera_tilt(text: str) -> Any:
-    """``--camera-tilt``: 'estimate', 'scenario', or 'PITCH,ROLL' in degrees (each within
+    """``--camera-tilt``: 'estimate', 'scenario', 'sizes', or 'PITCH,ROLL' in degrees (each within
     :data:`MAX_CAMERA_TILT_DEG`), returned as ``(pitch, roll)`` rad."""
     t = text.strip().lower()
-    if t in ("estimate", "scenario"):
+    if t in ("estimate", "scenario", "sizes"):
         return t
     parts = t.split(",")
     try:
@@ -174,8 +174,8 @@ def _camera_tilt(text: str) -> Any:
             raise ValueError
         vals = [float(v) for v in parts]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected estimate, scenario or PITCH,ROLL in degrees, got {text!r}"
-                                         ) from None
+        raise argparse.ArgumentTypeError(f"expected estimate, scenario, sizes or PITCH,ROLL in degrees, got "
+                                         f"{text!r}") from None
     if not all(abs(v) <= MAX_CAMERA_TILT_DEG for v in vals):      # also refuses NaN
         raise argparse.ArgumentTypeError(f"pitch and roll must be finite and within +-{MAX_CAMERA_TILT_DEG:g} "
                                          f"degrees, got {text!r}")
@@ -223,6 +223,50 @@ def _cmc_params(camera_tilt: Any, camera_fov: float | None, meta: dict, scenario
     info = {"camera_tilt_deg": ([round(math.degrees(v), 4) for v in params.tilt] if params.tilt else
                                 "estimated"), "camera_fov_deg": params.fov_deg}
     return params, info
+
+
+def _size_tilt_pass(source: Any, detector: Any, tracker_kwargs: dict, cmc_params: Any) -> tuple[Any, dict]:
+    """``--camera-tilt sizes``: a first pass over the recorded ``source`` (detector and tracker, the tilt
+    estimated on the way; nothing written) keeps the vessels' whole boxes, and the tilt under which they keep
+    their lengths (:mod:`harborwatch.track.size_tilt`) is given to the second pass's compensation when worth
+    giving (:func:`~harborwatch.track.size_tilt.worth_giving`: determined, over a view that swept the scene).
+    Returns ``(CMCParams, what summary.json records)``; consumes and closes ``source``."""
+    import dataclasses
+
+    from tqdm import tqdm
+
+    from .track import Tracker
+    from .track.size_tilt import worth_giving
+    from .types import Detections
+
+    trk = Tracker(cmc=cmc_params, record_sizes=True, **tracker_kwargs)
+    try:
+        for frame in tqdm(source, total=getattr(source, "total", None), unit="frame", leave=False,
+                          desc="camera tilt from the vessels' sizes (first pass)"):
+            det = detector(frame.image, frame)
+            trk.update(det if det is not None else Detections.empty(), frame.time, frame.image)
+    finally:
+        source.close()
+    try:
+        fit = trk.tilt_from_sizes()
+    except ValueError as e:
+        print(f"camera tilt from the vessels' sizes: not fitted ({e}); estimated on the way instead")
+        return cmc_params, {"camera_tilt_deg": "estimated", "size_tilt_error": str(e)}
+    deg, se = fit.degrees, fit.stderr_degrees
+    info = {"size_tilt_deg": [round(v, 4) for v in deg], "size_tilt_stderr_deg": [round(v, 4) for v in se],
+            "size_tilt_boxes": fit.observations, "view_sweep_px": round(trk.view_sweep, 1)}
+    given, why = worth_giving(fit, trk.view_sweep, max(trk.image_size or (0, 0)))
+    told = (f"pitch {deg[0]:.2f} +- {se[0]:.2f}, roll {deg[1]:.2f} +- {se[1]:.2f} deg ({fit.observations} boxes "
+            f"of {fit.tracks} vessels)")
+    if given:
+        print(f"camera tilt from the vessels' sizes: {told}")
+        cmc_params = dataclasses.replace(cmc_params, tilt=(fit.pitch, fit.roll))
+        info["camera_tilt_deg"] = info["size_tilt_deg"]
+    else:
+        print(f"camera tilt from the vessels' sizes: not given ({why}; {told}); estimated on the way instead")
+        info["camera_tilt_deg"] = "estimated"
+        info["size_tilt_not_given"] = why
+    return cmc_params, info
 
 
 def _check_run_out(out: Path) -> None:
@@ -280,6 +324,10 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
     from .track import Tracker
 
     live = live_kind(source_spec)
+    if camera_tilt == "sizes" and live is not None:
+        raise CliError(f"--camera-tilt sizes needs a recorded video (a file, a folder of images or a scenario), "
+                       f"not the live {live} {source_spec}: it fits the tilt in a first pass over the whole video; "
+                       f"fit it on a recording of the same flight and give it as PITCH,ROLL")
     if offline and live is not None:
         raise CliError(f"--offline needs a recorded video (a file, a folder of images or a scenario), not the live "
                        f"{live} {source_spec}: it smooths once the video is over")
@@ -336,6 +384,11 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             label, hud_label = TRUTH_NOISE_LABEL, "truth-noise (simulated from ground truth, not a learned detector)"
         out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"
         _check_run_out(out)
+        if camera_tilt == "sizes":
+            cmc_params, tilt_info = _size_tilt_pass(source, det, {"min_score": min_score, **tracker_params},
+                                                    cmc_params)
+            cmc_info.update(tilt_info)
+            source = open_source(int(source_spec) if source_spec.strip().isdigit() else source_spec, fps=fps)
         enc = None
         if appearance:
             from .track.appearance import AppearanceEncoder
@@ -438,10 +491,13 @@ def add_run(sub) -> None:
     p.add_argument("--detector-refine", choices=("on", "off"), default=None,
                    help="--detector model: the box refiner (models/box_refiner.onnx) re-measures each box from the "
                         "frame around it (default: the model file's, see detector.md)")
-    p.add_argument("--camera-tilt", type=_camera_tilt, default="estimate", metavar="estimate|scenario|PITCH,ROLL",
+    p.add_argument("--camera-tilt", type=_camera_tilt, default="estimate",
+                   metavar="estimate|scenario|sizes|PITCH,ROLL",
                    help="the camera's fixed tilt for the camera-motion compensation: estimate (fitted on the way, "
-                        "default), scenario (a simulated scenario's, as telemetry) or the gimbal's pitch and roll in "
-                        "degrees (camera-to-world Rz(yaw) Rx(pitch) Ry(roll), as harborwatch.sim.camera)")
+                        "default), scenario (a simulated scenario's, as telemetry), sizes (recorded video: a first "
+                        "pass fits it on the vessels' box sizes, a hull being rigid; the detector runs twice) or the "
+                        "gimbal's pitch and roll in degrees (camera-to-world Rz(yaw) Rx(pitch) Ry(roll), as "
+                        "harborwatch.sim.camera)")
     p.add_argument("--camera-fov", type=_camera_fov, default=None, metavar="DEG",
                    help="the camera's horizontal field of view the tilt's rectification assumes (default: the "
                         "scenario's, else 70)")

@@ -555,3 +555,44 @@ def test_offline_tracks_are_the_smoother_s_at_the_online_rows(tmp_path):
     e_on, e_off = errors(on), errors(off)
     print(f"online {e_on.round(2)}, offline {e_off.round(2)}")
     assert np.all(e_off < 2 / 3 * e_on)
+
+
+# ------------------------------------------------------------------ --cmc-tilt sizes
+def test_size_tilt_two_passes_give_the_fitted_tilt(tmp_path, monkeypatch):
+    """moving-uav at seed 0, 120 frames: the first pass keeps the vessels' whole boxes and hulls and fits the
+    tilt on them; the second pass is given it when worth giving.  4 s of a flying drone leave it undetermined
+    at the default bound (measured: (10.18, -2.64) deg against the true (7.59, -3.85), standard errors 1.48 /
+    1.09 deg; the view swept 100 px); with the bounds lifted the second pass runs with the fitted tilt, as the
+    telemetry's would.  The whole 20 s of the ten moving-uav seeds fit it to within 1.5 deg (README)."""
+    import harborwatch as hw
+    from harborwatch.sim import build_scenario
+    from harborwatch.track import size_tilt
+
+    sdir = hw.simulate("moving-uav", tmp_path / "s", seed=0, frames=120, progress=False)
+    _, _, info = table1.track_scenario(sdir, "moving-uav", 0, cmc_tilt="sizes")
+    assert info["cmc_tilt"] == "sizes" and info["size_tilt_boxes"] > 100 and info["view_sweep_px"] > 50
+    se = info["size_tilt_stderr_deg"]
+    assert info["cmc_tilt_deg"] is None and max(se) > size_tilt.MAX_STDERR_DEG
+    assert "standard errors" in info["size_tilt_not_given"]
+    true = np.degrees(build_scenario("moving-uav", seed=0).camera.path.pose0[4:6])
+    assert np.abs(np.array(info["size_tilt_deg"]) - true).max() < 3 * max(se) + 0.5
+    monkeypatch.setattr(size_tilt, "MAX_STDERR_DEG", 90.0)
+    monkeypatch.setattr(size_tilt, "MIN_VIEW_SWEEP", 0.0)
+    tracks, _, given = table1.track_scenario(sdir, "moving-uav", 0, cmc_tilt="sizes")
+    assert given["cmc_tilt_deg"] == given["size_tilt_deg"] == info["size_tilt_deg"]
+    assert "size_tilt_not_given" not in given
+    _, _, est = table1.track_scenario(sdir, "moving-uav", 0)
+    assert given["cmc"]["median_px"] != est["cmc"]["median_px"]          # the second pass ran with it
+    assert len(tracks) and json.dumps(given)
+    with pytest.raises(ValueError, match="camera-motion compensation"):
+        table1.track_scenario(sdir, "moving-uav", 0, cmc=False, cmc_tilt="sizes")
+
+
+def test_size_tilt_settings_without_enough_boxes(tmp_path):
+    from harborwatch.track import Tracker
+
+    params: dict = {}
+    first = Tracker(record_sizes=True)
+    first.update(None, 0.0, image_size=(1280, 720))
+    rec = table1.size_tilt_settings(first, params)
+    assert rec["cmc_tilt_deg"] is None and "too few boxes" in rec["size_tilt_error"] and params == {}

@@ -1,7 +1,7 @@
 """The paper's Table 1, reproduced: MOT accuracy of our tracker on the four tracking scenarios.
 
     python -m harborwatch.eval.table1 [--frames N] [--out DIR] [--seed S | --seeds 0-4 [--jobs 2]] [--no-cmc]
-                                      [--cmc-tilt estimate|telemetry]
+                                      [--cmc-tilt estimate|telemetry|sizes]
                                       [--min-score P]
                                       [--detector noise|model] [--model ONNX] [--n-init K] [--scenarios DIR]
 
@@ -208,8 +208,11 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     threshold).  ``tracker_params`` override the tracker's defaults and the detector's (:func:`harborwatch.detect.calibration.tracker_params`).  ``progress``: a tqdm bar over
     frames.  ``detections_csv``: where to write the detections fed to the tracker
     (:data:`DETECTION_CSV_COLUMNS`).  ``cmc_tilt``: ``"estimate"`` (the compensation fits the camera's tilt
-    on the way, :mod:`harborwatch.track.motion`) or ``"telemetry"`` (the scenario's gimbal tilt and field of
-    view given to it, :func:`harborwatch.io.sources.scenario_camera_tilt`, as a drone's telemetry would).
+    on the way, :mod:`harborwatch.track.motion`), ``"telemetry"`` (the scenario's gimbal tilt and field of
+    view given to it, :func:`harborwatch.io.sources.scenario_camera_tilt`, as a drone's telemetry would) or
+    ``"sizes"`` (recorded video: a first pass with the tilt estimated keeps the vessels' whole boxes and hulls,
+    the tilt under which they keep their lengths, :mod:`harborwatch.track.size_tilt`, is given to the second
+    pass when determined, :func:`size_tilt_settings`; the detector runs in the first pass only).
     ``offline``: the tracks' boxes, velocities and velocity covariances are the offline smoother's
     (:func:`harborwatch.track.offline.smoothed_frame`) at the frames and ids of the online output: the same
     association, each state from the whole sequence.
@@ -260,10 +263,31 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     params = {"min_score": min_score, "camera_motion": cmc, **detector_tracker_params(det_fn),
               **(tracker_params or {})}
     tilt_info = cmc_settings(meta, cmc_tilt, params)
+    det_ms: list[float] = []
+    if cmc_tilt == "sizes":                # a first pass, the tilt estimated on the way, for the vessels' sizes
+        if not cmc:
+            raise ValueError("cmc_tilt 'sizes' needs the camera-motion compensation (cmc=True)")
+        first = Tracker(**params, record_sizes=True)
+        seen = []
+        for i_frame, ((k, t), img) in enumerate(zip(tqdm(frames, desc=f"{detector} {preset} (tilt pass)",
+                                                         unit="frame", disable=not progress, leave=False),
+                                                    images)):
+            if det_fn is not None:
+                if img is None:
+                    raise ValueError(f"{video}: video ends after {k} frames, the scenario has {n_frames}")
+                t0 = time.perf_counter()
+                d = det_fn(img)
+                det_ms.append(1000 * (time.perf_counter() - t0))
+            else:
+                d = dets[i_frame][2]
+            seen.append((k, t, d))
+            first.update(d, t, img, image_size=(int(meta["width"]), int(meta["height"])))
+        tilt_info.update(size_tilt_settings(first, params))
+        dets, det_fn = seen, None           # the second pass: the same detections, the fitted tilt given
+        images = _video_frames(video)
     trk = Tracker(**params, offline=offline)
     outputs: list[tuple] = []              # (frame, time, Tracks) per frame
     det_rows: list[tuple] = []
-    det_ms: list[float] = []
     n_dets = 0
     grid = cmc_grid(int(meta["width"]), int(meta["height"]))
     first_inv = np.linalg.inv(scenario.camera.homography(0.0))
@@ -313,7 +337,35 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     return tracks, truth, info
 
 
-CMC_TILTS: tuple[str, ...] = ("estimate", "telemetry")
+CMC_TILTS: tuple[str, ...] = ("estimate", "telemetry", "sizes")
+
+
+def size_tilt_settings(first_pass, params: dict) -> dict[str, Any]:
+    """``cmc_tilt`` "sizes", after the first pass (``first_pass``: a :class:`~harborwatch.track.Tracker` made with
+    ``record_sizes``): the tilt fitted on its vessels' sizes (:meth:`~harborwatch.track.Tracker.tilt_from_sizes`)
+    goes into ``params["cmc"]`` when worth giving (:func:`harborwatch.track.size_tilt.worth_giving`: determined
+    well enough, and the view swept the scene; else the second pass estimates it on the way, as "estimate"
+    does).  Returns what to record: ``cmc_tilt_deg`` (pitch, roll: the tilt given, or None), ``size_tilt_deg``,
+    ``size_tilt_stderr_deg``, ``size_tilt_boxes``, ``view_sweep_px`` and, when not given, ``size_tilt_not_given``
+    why (``size_tilt_error`` when it could not be fitted)."""
+    import dataclasses
+
+    from harborwatch.track.motion import CMCParams
+    from harborwatch.track.size_tilt import worth_giving
+
+    sweep = round(float(first_pass.view_sweep), 1)
+    try:
+        fit = first_pass.tilt_from_sizes()
+    except ValueError as e:
+        return {"cmc_tilt_deg": None, "size_tilt_deg": None, "size_tilt_stderr_deg": None, "size_tilt_boxes": None,
+                "view_sweep_px": sweep, "size_tilt_error": str(e)}
+    given, why = worth_giving(fit, first_pass.view_sweep, max(first_pass.image_size or (0, 0)))
+    if given:
+        params["cmc"] = dataclasses.replace(params.get("cmc") or CMCParams(), tilt=(fit.pitch, fit.roll))
+    rnd = lambda v: [round(float(x), 4) for x in v]  # noqa: E731
+    return {"cmc_tilt_deg": rnd(fit.degrees) if given else None, "size_tilt_deg": rnd(fit.degrees),
+            "size_tilt_stderr_deg": rnd(fit.stderr_degrees), "size_tilt_boxes": fit.observations,
+            "view_sweep_px": sweep, **({} if given else {"size_tilt_not_given": why})}
 
 
 def check_cmc_tilt(cmc_tilt: Any) -> str:
@@ -328,9 +380,10 @@ def cmc_settings(meta: dict, cmc_tilt: str, params: dict) -> dict[str, Any]:
     :class:`~harborwatch.track.motion.CMCParams`) for ``cmc_tilt`` (:data:`CMC_TILTS`): ``"estimate"`` leaves
     the default (the tilt fitted on the way), ``"telemetry"`` gives the scenario's gimbal tilt and field of view
     (``meta``: its ``scenario.json``), on top of any other settings ``params["cmc"]`` already holds.  Returns what
-    to record: ``cmc_tilt`` and, with telemetry, ``cmc_tilt_deg`` (pitch, roll).  ``ValueError`` for another
-    mode."""
-    if check_cmc_tilt(cmc_tilt) == "estimate":
+    to record: ``cmc_tilt`` and, with telemetry, ``cmc_tilt_deg`` (pitch, roll).  ``"sizes"`` leaves ``params``
+    as "estimate" does: the tilt comes after a first pass (:func:`size_tilt_settings`).  ``ValueError`` for
+    another mode."""
+    if check_cmc_tilt(cmc_tilt) in ("estimate", "sizes"):
         return {"cmc_tilt": cmc_tilt}
     import dataclasses
 
@@ -762,6 +815,8 @@ def markdown(report: dict) -> str:
                  f"{'on' if st['camera_motion'] else 'off'}"
                  + (" (camera tilt from the scenario's telemetry)" if st.get("cmc_tilt") == "telemetry" and
                     st["camera_motion"] else "")
+                 + (" (camera tilt fitted on the vessels' sizes in a first pass: run.size_tilt_deg of each scenario "
+                    "in table1.json)" if st.get("cmc_tilt") == "sizes" and st["camera_motion"] else "")
                  + f", min score {st['min_score']}; detections: "
                  f"{st['detections']}"
                  + ("; tracks: the offline smoother's (the same association, each state from the whole sequence)"
@@ -792,8 +847,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="--seeds: run this many seeds at once, each in its own process (default 1)")
     ap.add_argument("--no-cmc", action="store_true", help="no camera-motion compensation")
     ap.add_argument("--cmc-tilt", choices=list(CMC_TILTS), default="estimate",
-                    help="the camera's tilt for the compensation: estimate (fitted on the way, default) or telemetry "
-                         "(the scenario's gimbal pitch and roll, as a drone's flight log gives them)")
+                    help="the camera's tilt for the compensation: estimate (fitted on the way, default), telemetry "
+                         "(the scenario's gimbal pitch and roll, as a drone's flight log gives them) or sizes (recorded "
+                         "video: a first pass fits it on the vessels' box sizes, a hull being rigid, and the second "
+                         "is given it; harborwatch.track.size_tilt)")
     ap.add_argument("--min-score", type=float, default=None,
                     help="detection score threshold (default: 0.5 for noise, the tracker's; for model the model "
                          "file's calibrated threshold, the detector's and the tracker's)")

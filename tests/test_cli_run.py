@@ -245,6 +245,29 @@ def test_camera_tilt_from_sizes_two_passes(scenario, tmp_path, cli, monkeypatch)
     assert given["ttc_in_ground_frame"] is True                           # a given tilt: the ground frame
 
 
+def test_camera_tilt_from_sizes_after_a_first_pass_that_fails_midway(scenario, tmp_path, cli, monkeypatch):
+    """A detector that fails at frame 60: the first pass fits on the 60 frames before it and says so, the
+    second pass, which writes the run, meets the failure there too and keeps the rows before it."""
+    from harborwatch.pipeline import TruthNoiseDetector
+
+    call = TruthNoiseDetector.__call__
+
+    def failing(self, image_bgr, frame):
+        if frame.index == 60:
+            raise RuntimeError("detector failed on frame 60")
+        return call(self, image_bgr, frame)
+
+    monkeypatch.setattr(TruthNoiseDetector, "__call__", failing)
+    rc, out, err = cli(["run", str(scenario), "--out", str(tmp_path / "f"), "--no-video", "--camera-tilt", "sizes"])
+    assert rc != 0 and "frame 60" in err
+    summary = json.loads((tmp_path / "f" / "summary.json").read_text())
+    assert summary["size_tilt_pass_frames"] == 60 and "frame 60" in summary["size_tilt_pass_error"]
+    assert "stopped after 60 frames" in out
+    assert summary["size_tilt_boxes"] > 50 and summary["camera_tilt_deg"] == "estimated"
+    assert summary["completed"] is False and "frame 60" in summary["error"]
+    assert pd.read_csv(tmp_path / "f" / "tracks.csv")["frame"].max() == 59
+
+
 def test_camera_tilt_sizes_refuses_a_live_source(cli):
     rc, _, err = cli(["run", "0", "--camera-tilt", "sizes", "--no-video"])
     assert rc == 2 and "--camera-tilt sizes needs a recorded video" in err

@@ -229,44 +229,48 @@ def _size_tilt_pass(source: Any, detector: Any, tracker_kwargs: dict, cmc_params
     """``--camera-tilt sizes``: a first pass over the recorded ``source`` (detector and tracker, the tilt
     estimated on the way; nothing written) keeps the vessels' whole boxes, and the tilt under which they keep
     their lengths (:mod:`harborwatch.track.size_tilt`) is given to the second pass's compensation when worth
-    giving (:func:`~harborwatch.track.size_tilt.worth_giving`: determined, over a view that swept the scene).
+    giving (:func:`~harborwatch.track.size_tilt.decide`: determined, over a view that swept the scene).  A video
+    that fails partway (an unreadable frame) is fitted on the frames before it, and the second pass, which
+    writes the run, meets the failure where the first did (and records it in ``summary.json``).
     Returns ``(CMCParams, what summary.json records)``; consumes and closes ``source``."""
     import dataclasses
 
     from tqdm import tqdm
 
     from .track import Tracker
-    from .track.size_tilt import worth_giving
+    from .track.size_tilt import decide
     from .types import Detections
 
     trk = Tracker(cmc=cmc_params, record_sizes=True, **tracker_kwargs)
+    info: dict = {}
+    frames = 0
     try:
         for frame in tqdm(source, total=getattr(source, "total", None), unit="frame", leave=False,
                           desc="camera tilt from the vessels' sizes (first pass)"):
             det = detector(frame.image, frame)
             trk.update(det if det is not None else Detections.empty(), frame.time, frame.image)
+            frames += 1
+    except Exception as e:      # noqa: BLE001 -- the second pass meets it again, and records it
+        info["size_tilt_pass_error"] = f"after {frames} frames: {type(e).__name__}: {e}"
+        print(f"camera tilt from the vessels' sizes: the first pass stopped after {frames} frames ({e}); "
+              f"fitting on those")
     finally:
         source.close()
-    try:
-        fit = trk.tilt_from_sizes()
-    except ValueError as e:
-        print(f"camera tilt from the vessels' sizes: not fitted ({e}); estimated on the way instead")
-        return cmc_params, {"camera_tilt_deg": "estimated", "size_tilt_error": str(e)}
-    deg, se = fit.degrees, fit.stderr_degrees
-    info = {"size_tilt_deg": [round(v, 4) for v in deg], "size_tilt_stderr_deg": [round(v, 4) for v in se],
-            "size_tilt_boxes": fit.observations, "view_sweep_px": round(trk.view_sweep, 1)}
-    given, why = worth_giving(fit, trk.view_sweep, max(trk.image_size or (0, 0)))
-    told = (f"pitch {deg[0]:.2f} +- {se[0]:.2f}, roll {deg[1]:.2f} +- {se[1]:.2f} deg ({fit.observations} boxes "
-            f"of {fit.tracks} vessels)")
-    if given:
+    fit, rec = decide(trk)
+    info.update(rec, size_tilt_pass_frames=frames)
+    if fit is None and "size_tilt_error" in rec:
+        print(f"camera tilt from the vessels' sizes: not fitted ({rec['size_tilt_error']}); estimated on the way "
+              f"instead")
+        return cmc_params, {**info, "camera_tilt_deg": "estimated"}
+    deg, se = rec["size_tilt_deg"], rec["size_tilt_stderr_deg"]
+    told = (f"pitch {deg[0]:.2f} +- {se[0]:.2f}, roll {deg[1]:.2f} +- {se[1]:.2f} deg ({rec['size_tilt_boxes']} "
+            f"boxes of {rec['size_tilt_vessels']} vessels, the view swept {rec['view_sweep_px']:.0f} px)")
+    if fit is not None:
         print(f"camera tilt from the vessels' sizes: {told}")
-        cmc_params = dataclasses.replace(cmc_params, tilt=(fit.pitch, fit.roll))
-        info["camera_tilt_deg"] = info["size_tilt_deg"]
-    else:
-        print(f"camera tilt from the vessels' sizes: not given ({why}; {told}); estimated on the way instead")
-        info["camera_tilt_deg"] = "estimated"
-        info["size_tilt_not_given"] = why
-    return cmc_params, info
+        return dataclasses.replace(cmc_params, tilt=(fit.pitch, fit.roll)), {**info, "camera_tilt_deg": deg}
+    print(f"camera tilt from the vessels' sizes: not given ({rec['size_tilt_not_given']}; {told}); estimated on "
+          f"the way instead")
+    return cmc_params, {**info, "camera_tilt_deg": "estimated"}
 
 
 def _check_run_out(out: Path) -> None:

@@ -30,9 +30,10 @@ def _image_boxes(ground: np.ndarray, pitch: float, roll: float, scale: float = 1
     return np.column_stack([c, length, g[:, 3] * length / g[:, 2], np.arctan2(d[:, 1], d[:, 0])])
 
 
-def _crossing_fleet(pitch: float, roll: float, frames: int = 120, jitter: float = 0.0, seed: int = 0):
+def _crossing_fleet(pitch: float, roll: float, frames: int = 120, jitter: float = 0.0, seed: int = 0,
+                    climb: float = 0.05):
     """Four ships of different headings under a drone that flies (the view sweeps them diagonally across the
-    image), yaws (by 18 deg) and climbs (the view's scale shrinks by 5 %), seen by a camera tilted by
+    image), yaws (by 18 deg) and climbs (the view's scale shrinks by ``climb``, 5 %), seen by a camera tilted by
     ``pitch``, ``roll``: ``(track_ids, frames, boxes)`` of the whole boxes inside the image."""
     rng = np.random.default_rng(seed)
     # x, y (nadir px at frame 0), length, beam, heading, speed (px/frame along the heading)
@@ -47,7 +48,7 @@ def _crossing_fleet(pitch: float, roll: float, frames: int = 120, jitter: float 
         rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
         g[:, :2] = centre + (g[:, :2] - centre) @ rot.T + np.array([-3.0, -1.5]) * (k - frames / 2)
         g[:, 4] += yaw
-        b = _image_boxes(g, pitch, roll, scale=1.0 - 0.05 * k / frames)
+        b = _image_boxes(g, pitch, roll, scale=1.0 - climb * k / frames)
         b[:, 2] *= 1.0 + jitter * rng.standard_normal(len(b))
         c = box_corners(b)
         inside = (c[..., 0] >= 0).all(1) & (c[..., 0] <= W - 1).all(1) & (c[..., 1] >= 0).all(1) & \
@@ -121,6 +122,18 @@ def test_two_way_residuals_are_the_least_squares_fit():
     A[np.arange(60), 4 + b] = 1
     dense = y - A @ np.linalg.lstsq(A, y, rcond=None)[0]
     np.testing.assert_allclose(two_way_residuals(y, a, b), dense, atol=1e-10)
+    # weighted: the weighted least-squares fit's residuals
+    w = rng.uniform(0.1, 5.0, 60)
+    sw = np.sqrt(w)
+    dense_w = y - A @ np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)[0]
+    np.testing.assert_allclose(two_way_residuals(y, a, b, w), dense_w, atol=1e-10)
+    # groups that do not connect (vessels 0-1 only in frames 0-2, vessels 2-3 only in 3-6)
+    a2 = np.where(b < 3, a % 2, 2 + a % 2)
+    A2 = np.zeros((60, 11))
+    A2[np.arange(60), a2] = 1
+    A2[np.arange(60), 4 + b] = 1
+    np.testing.assert_allclose(two_way_residuals(y, a2, b, w),
+                               y - A2 @ np.linalg.lstsq(A2 * sw[:, None], y * sw, rcond=None)[0], atol=1e-10)
     # a sum of the two kinds of constant is explained exactly
     np.testing.assert_allclose(two_way_residuals(np.array([1.0, 2, 5, 7])[a] + np.arange(7.0)[b], a, b), 0,
                                atol=1e-10)
@@ -212,8 +225,18 @@ def test_outliers_and_bad_rows_are_left_out():
 def test_too_little_to_fit_is_a_clear_error_and_a_still_view_is_undetermined():
     ids, fr, bx = _crossing_fleet(np.radians(8.0), np.radians(-4.0), jitter=0.005)
     one = ids == 0
-    with pytest.raises(ValueError, match="two or more"):          # one vessel a frame: its size is the frame's
+    with pytest.raises(ValueError, match="0 usable"):             # one vessel a frame: its size is the frame's
         fit_tilt_from_sizes(ids[one], fr[one], bx[one], W, H, FOV)
+    # many short tracks: every box is explained by the per-vessel and per-frame constants, nothing is left to
+    # tell the tilt (or its standard error) by
+    k = np.arange(60)
+    short_ids = np.stack([k, k + 1]).T.reshape(-1)                # vessel k in frames k and k + 1 ...
+    short_fr = np.repeat(k, 2)                                    # ... and so two vessels a frame
+    short_bx = np.tile(bx[:1], (120, 1))
+    short_bx[:, 2] *= 1.0 + 0.01 * np.random.default_rng(2).standard_normal(120)
+    keep = short_ids < 60
+    with pytest.raises(ValueError, match="beyond the per-vessel and per-frame constants"):
+        fit_tilt_from_sizes(short_ids[keep], short_fr[keep], short_bx[keep], W, H, FOV)
     with pytest.raises(ValueError, match="too few boxes"):
         fit_tilt_from_sizes(ids[:10], fr[:10], bx[:10], W, H, FOV)
     with pytest.raises(ValueError, match="one row per box"):
@@ -267,25 +290,18 @@ def test_worth_giving_needs_a_determined_fit_and_a_sweeping_view():
     assert not worth_giving(blind, 300.0, 1280)[0] and not worth_giving(good, float("nan"), 1280)[0]
 
 
-def test_no_image_no_sweep():
-    still = Tracker()
-    assert still.view_sweep == 0.0 and still.image_size is None
-    still.update(None, 0.0, image_size=(W, H))
-    assert still.image_size == (W, H) and still.view_sweep == 0.0        # no image, no compensation
-
-
 def test_tracker_size_record_is_off_by_default_and_needs_a_frame_size():
     ids, fr, bx = _crossing_fleet(np.radians(8.0), np.radians(-4.0), frames=10)
     trk = Tracker(camera_motion=False)
     for k in range(10):
         trk.update(_dets(bx[fr == k]), k / 30.0, image_size=(W, H))
-    assert len(trk.size_observations()[0]) == 0
+    assert len(trk.size_observations()[0]) == 0 and trk.image_size == (W, H)
     with pytest.raises(ValueError, match="record_sizes"):
         trk.tilt_from_sizes()
     blind = Tracker(record_sizes=True, camera_motion=False)
     for k in range(10):
         blind.update(_dets(bx[fr == k]), k / 30.0)                 # no image, no size: nothing is whole
-    assert len(blind.size_observations()[0]) == 0
+    assert len(blind.size_observations()[0]) == 0 and blind.image_size is None
     with pytest.raises(ValueError, match="frame size"):
         blind.tilt_from_sizes()
     # a box whose length reaches past the image, or that the border cuts, is not recorded; one whose corners
@@ -298,3 +314,46 @@ def test_tracker_size_record_is_off_by_default_and_needs_a_frame_size():
             cut.update(_dets(edge), k / 30.0, image_size=(W, H))
         kept = cut.size_observations()[2]
         assert set(kept[:, 0].tolist()) == {640.0, 1000.0} and set(kept[:, 1].round().tolist()) == {360.0, 710.0}
+
+
+def test_a_climb_beyond_the_outlier_screen_keeps_every_box():
+    """The screen takes the drone's altitude out first: a climb that shrinks the view by 30 % (past the
+    screen's 16 %) loses no box, and the fit stays exact."""
+    from harborwatch.track import size_tilt
+
+    ids, fr, bx = _crossing_fleet(np.radians(8.0), np.radians(-4.0), climb=0.3)
+    fit = fit_tilt_from_sizes(ids, fr, bx, W, H, FOV)
+    np.testing.assert_allclose(fit.degrees, (8.0, -4.0), atol=0.01)
+    loose = size_tilt._usable(ids, fr, bx)
+    assert fit.observations == int(loose.sum()) == len(ids)
+    # and a box off by a fifth is still screened out, climb or not
+    bad = bx.copy()
+    bad[::40, 2] *= 0.8
+    kept = size_tilt._usable(ids, fr, bad)
+    alone = sum(int((fr == f).sum() == 2) for f in fr[::40])     # their frame partners, left alone, go too
+    assert not kept[::40].any() and kept.sum() == len(ids) - len(bad[::40]) - alone
+
+
+def test_a_degenerate_hull_falls_back_to_its_vessel_s_boxes():
+    """A hull that does not measure its own box (no extent along it, or twice its length) is no hull: its
+    vessel is measured by its boxes throughout, and the fit stays finite."""
+    ids, fr, bx, outl = _hulled_fleet(np.radians(8.0), np.radians(-4.0))
+    k = int(np.flatnonzero(ids == 1)[2])
+    across = np.array([-np.sin(bx[k, 4]), np.cos(bx[k, 4])])
+    centre = outl[k].mean(axis=0)
+    without = fit_tilt_from_sizes(ids, fr, bx, W, H, FOV, outlines=[None if i == 1 else o for i, o in zip(ids, outl)])
+    for broken in (np.tile(outl[k][:1], (5, 1)),                        # every point the same
+                   centre + np.outer(np.linspace(-20, 20, 5), across),  # a line across the box's axis
+                   centre + 2.0 * (outl[k] - centre)):                  # twice the box's length
+        bad = list(outl)
+        bad[k] = broken
+        fit = fit_tilt_from_sizes(ids, fr, bx, W, H, FOV, outlines=bad)
+        np.testing.assert_allclose(fit.degrees, without.degrees, atol=1e-9)
+    assert np.isfinite(without.degrees).all() and np.isfinite(without.stderr_degrees).all()
+
+
+def test_a_tilt_at_the_search_bound_is_not_determined():
+    ids, fr, bx = _crossing_fleet(np.radians(8.0), np.radians(-4.0), jitter=0.002)
+    fit = fit_tilt_from_sizes(ids, fr, bx, W, H, FOV, max_tilt_deg=3.0)     # the truth lies beyond the search
+    assert abs(fit.degrees[0]) == pytest.approx(3.0, abs=1e-3)
+    assert not fit.determined(90.0) and fit.stderr_degrees == (np.inf, np.inf)

@@ -264,11 +264,13 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
               **(tracker_params or {})}
     tilt_info = cmc_settings(meta, cmc_tilt, params)
     det_ms: list[float] = []
+    det_model = det_fn
     if cmc_tilt == "sizes":                # a first pass, the tilt estimated on the way, for the vessels' sizes
         if not cmc:
             raise ValueError("cmc_tilt 'sizes' needs the camera-motion compensation (cmc=True)")
         first = Tracker(**params, record_sizes=True)
         seen = []
+        t_first = time.perf_counter()
         for i_frame, ((k, t), img) in enumerate(zip(tqdm(frames, desc=f"{detector} {preset} (tilt pass)",
                                                          unit="frame", disable=not progress, leave=False),
                                                     images)):
@@ -282,8 +284,10 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
                 d = dets[i_frame][2]
             seen.append((k, t, d))
             first.update(d, t, img, image_size=(int(meta["width"]), int(meta["height"])))
-        tilt_info.update(size_tilt_settings(first, params))
-        dets, det_fn = seen, None           # the second pass: the same detections, the fitted tilt given
+        tilt_info.update(size_tilt_settings(first, params),
+                         size_tilt_pass_seconds=round(time.perf_counter() - t_first, 3))
+        # the second pass: the same detections (timed in the first), the fitted tilt given
+        dets, det_model, det_fn = seen, det_fn, None
         images = _video_frames(video)
     trk = Tracker(**params, offline=offline)
     outputs: list[tuple] = []              # (frame, time, Tracks) per frame
@@ -328,7 +332,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
             **tilt_info}
     if det_ms:
         info.update(detector_ms_median=float(np.median(det_ms)), detector_ms_p90=float(np.percentile(det_ms, 90)),
-                    detector_model=str(getattr(det_fn, "path", type(det_fn).__name__)))
+                    detector_model=str(getattr(det_model, "path", type(det_model).__name__)))
     if cmc_err:
         info["cmc"] = cmc_summary(np.stack(cmc_err), fps)
     if detections_csv is not None:
@@ -342,30 +346,19 @@ CMC_TILTS: tuple[str, ...] = ("estimate", "telemetry", "sizes")
 
 def size_tilt_settings(first_pass, params: dict) -> dict[str, Any]:
     """``cmc_tilt`` "sizes", after the first pass (``first_pass``: a :class:`~harborwatch.track.Tracker` made with
-    ``record_sizes``): the tilt fitted on its vessels' sizes (:meth:`~harborwatch.track.Tracker.tilt_from_sizes`)
-    goes into ``params["cmc"]`` when worth giving (:func:`harborwatch.track.size_tilt.worth_giving`: determined
-    well enough, and the view swept the scene; else the second pass estimates it on the way, as "estimate"
-    does).  Returns what to record: ``cmc_tilt_deg`` (pitch, roll: the tilt given, or None), ``size_tilt_deg``,
-    ``size_tilt_stderr_deg``, ``size_tilt_boxes``, ``view_sweep_px`` and, when not given, ``size_tilt_not_given``
-    why (``size_tilt_error`` when it could not be fitted)."""
+    ``record_sizes``): the tilt fitted on its vessels' sizes goes into ``params["cmc"]`` when worth giving
+    (:func:`harborwatch.track.size_tilt.decide`: determined well enough, and the view swept the scene; else the
+    second pass estimates it on the way, as "estimate" does).  Returns what to record: ``cmc_tilt_deg`` (pitch,
+    roll: the tilt given, or None) and :func:`~harborwatch.track.size_tilt.decide`'s record."""
     import dataclasses
 
     from harborwatch.track.motion import CMCParams
-    from harborwatch.track.size_tilt import worth_giving
+    from harborwatch.track.size_tilt import decide
 
-    sweep = round(float(first_pass.view_sweep), 1)
-    try:
-        fit = first_pass.tilt_from_sizes()
-    except ValueError as e:
-        return {"cmc_tilt_deg": None, "size_tilt_deg": None, "size_tilt_stderr_deg": None, "size_tilt_boxes": None,
-                "view_sweep_px": sweep, "size_tilt_error": str(e)}
-    given, why = worth_giving(fit, first_pass.view_sweep, max(first_pass.image_size or (0, 0)))
-    if given:
+    fit, rec = decide(first_pass)
+    if fit is not None:
         params["cmc"] = dataclasses.replace(params.get("cmc") or CMCParams(), tilt=(fit.pitch, fit.roll))
-    rnd = lambda v: [round(float(x), 4) for x in v]  # noqa: E731
-    return {"cmc_tilt_deg": rnd(fit.degrees) if given else None, "size_tilt_deg": rnd(fit.degrees),
-            "size_tilt_stderr_deg": rnd(fit.stderr_degrees), "size_tilt_boxes": fit.observations,
-            "view_sweep_px": sweep, **({} if given else {"size_tilt_not_given": why})}
+    return {"cmc_tilt_deg": rec["size_tilt_deg"] if fit is not None else None, **rec}
 
 
 def check_cmc_tilt(cmc_tilt: Any) -> str:
@@ -593,8 +586,8 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     ``<preset>/scenario`` already rendered for this seed and frame count (checked), used instead of rendering.
     ``detector_options``: more :class:`harborwatch.detect.Detector` keywords for ``model`` (``scale``,
     ``tiles``, ``fuse``, ``backend``, ``min_aspect``, ``merge_px``, ``flip``, ``refine``), recorded in ``settings.detector_options``.
-    ``cmc_tilt``: the compensation's camera tilt, estimated or the scenario's telemetry (:func:`cmc_settings`),
-    recorded in ``settings.cmc_tilt``.  ``offline``: the tracks scored are the offline smoother's
+    ``cmc_tilt``: the compensation's camera tilt, estimated, the scenario's telemetry or fitted on the vessels'
+    sizes in a first pass (:func:`cmc_settings`, :func:`track_scenario`), recorded in ``settings.cmc_tilt``.  ``offline``: the tracks scored are the offline smoother's
     (:func:`track_scenario`), recorded in ``settings.offline``.  The report is rewritten after every preset
     (``settings.complete`` false until the last).  The model is loaded before anything is simulated, so a bad model file fails at once
     (``ModelError``).
@@ -602,6 +595,9 @@ def run_table1(out: Path, frames: int | None = None, seed: int = 0, cmc: bool = 
     import harborwatch as hw
 
     check_cmc_tilt(cmc_tilt)
+    if cmc_tilt == "sizes" and not cmc:   # before any scenario is rendered
+        raise ValueError("cmc_tilt 'sizes' needs the camera-motion compensation (cmc=True): its first pass fits "
+                         "the tilt, the compensation uses it")
     min_score = resolve_min_score(detector, min_score)
     det_fn = load_detector(model, min_score, detector_options) if detector == "model" else None
     if det_fn is not None and min_score is None:
@@ -941,6 +937,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError as exc:
             print(f"table1: --seeds: {exc}", file=sys.stderr)
             return 2
+    if args.no_cmc and args.cmc_tilt == "sizes":
+        print("table1: --cmc-tilt sizes needs the camera-motion compensation (not with --no-cmc)", file=sys.stderr)
+        return 2
     if args.jobs < 1 or (args.jobs > 1 and seeds is None):
         print("table1: --jobs must be >= 1, and more than 1 only with --seeds", file=sys.stderr)
         return 2

@@ -36,6 +36,9 @@ from harborwatch.geometry.homography import apply
 #: A box whose log length departs by more than this from its track's median is left out of the fit (a
 #: length / beam flip, a box cut by another vessel, a merged detection): ``log(1.16)``.
 OUTLIER_LOG = 0.15
+#: Frames over which the outlier screen takes the drone's altitude as constant (a running median of the boxes'
+#: log-length departures from their vessels' medians): 1.5 s at the simulator's 20 frames/s.
+ALTITUDE_WINDOW = 31
 #: deg: a fitted tilt is worth giving the camera-motion compensation (``harborwatch run --camera-tilt sizes``,
 #: ``eval.table1 --cmc-tilt sizes``) when both its standard errors are at most this; else the tilt is left to
 #: the compensation's own estimate on the way (itself 0.1-3.5 deg off on the flying drone's ten seeds).  The
@@ -50,6 +53,9 @@ MAX_STDERR_DEG = 1.0
 #: five of seven hovering scenes checked (up to 3.9 deg, the truth nadir), where on the flying drone it lay
 #: within 2 of them.  A hovering camera's tilt matters little to the compensation either way.
 MIN_VIEW_SWEEP = 0.1
+#: The least number of boxes beyond the fitted constants (one per vessel and per frame) and the tilt: fewer
+#: leave the residual scale, and so the standard errors, unfounded.
+MIN_DOF = 20
 #: The first fit's robust loss scale (log units: 1 % of length), of the order of a ship's box jitter.
 LOSS_SCALE = 0.01
 #: deg: the coarse grid the fit is also started from (:func:`_grid_starts`): its step, half-span and the number
@@ -109,6 +115,26 @@ def worth_giving(fit: SizeTilt, view_sweep_px: float, image_side_px: float) -> t
     return True, ""
 
 
+def decide(tracker) -> tuple[SizeTilt | None, dict]:
+    """After a first pass over a recorded video with ``tracker`` (a :class:`~harborwatch.track.Tracker` made
+    with ``record_sizes``): the tilt fitted on its vessels' sizes (:meth:`~harborwatch.track.Tracker.tilt_from_sizes`)
+    when :func:`worth_giving`, else None, and what to record of it, the same for ``harborwatch run`` and
+    ``eval.table1``: ``size_tilt_deg`` (pitch, roll), ``size_tilt_stderr_deg``, ``size_tilt_boxes``,
+    ``size_tilt_vessels``, ``view_sweep_px`` (None where not fitted), and when not given, ``size_tilt_not_given``
+    (why) or ``size_tilt_error`` (why it could not be fitted)."""
+    rec: dict = {"size_tilt_deg": None, "size_tilt_stderr_deg": None, "size_tilt_boxes": None,
+                 "size_tilt_vessels": None, "view_sweep_px": round(float(tracker.view_sweep), 1)}
+    try:
+        fit = tracker.tilt_from_sizes()
+    except ValueError as e:
+        return None, {**rec, "size_tilt_error": str(e)}
+    rnd = lambda v: [round(float(x), 4) for x in v]  # noqa: E731
+    rec.update(size_tilt_deg=rnd(fit.degrees), size_tilt_stderr_deg=rnd(fit.stderr_degrees),
+               size_tilt_boxes=fit.observations, size_tilt_vessels=fit.tracks)
+    given, why = worth_giving(fit, tracker.view_sweep, max(tracker.image_size or (0, 0)))
+    return (fit, rec) if given else (None, {**rec, "size_tilt_not_given": why})
+
+
 def rectified_log_lengths(boxes: np.ndarray, rectifier: np.ndarray, outlines=None) -> np.ndarray:
     """``(N,)`` log of each box's length after the homography ``rectifier``: the distance between the images of
     the two ends of its length axis (exact for that segment; the perspective varies along a 500 px ship).
@@ -160,15 +186,48 @@ def two_way_residuals(y: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray
     return y - u[a] - v[b]
 
 
+def _group_medians(x: np.ndarray, g: np.ndarray, n: int) -> np.ndarray:
+    """``(n,)`` the median of ``x`` over each group of labels ``g`` (0..n-1; NaN for an empty group)."""
+    order = np.lexsort((x, g))
+    counts = np.bincount(g, minlength=n)
+    starts = np.cumsum(counts) - counts
+    xs = x[order]
+    has = counts > 0
+    lo = starts[has] + (counts[has] - 1) // 2
+    hi = starts[has] + counts[has] // 2
+    out = np.full(n, np.nan)
+    out[has] = (xs[lo] + xs[hi]) / 2
+    return out
+
+
+def _running_medians(x: np.ndarray, frames: np.ndarray, half: int) -> np.ndarray:
+    """``(N,)`` for each row, the median of ``x`` over the rows whose frame lies within ``half`` frames of its
+    own (a window cut short at the sequence's ends, not padded)."""
+    order = np.argsort(frames, kind="stable")
+    fs, xs = frames[order], x[order]
+    uf = np.unique(fs)
+    lo = np.searchsorted(fs, uf - half, side="left")
+    hi = np.searchsorted(fs, uf + half, side="right")
+    per_frame = np.array([np.median(xs[i:j]) for i, j in zip(lo, hi)])
+    return per_frame[np.searchsorted(uf, frames)]
+
+
 def _usable(track_ids: np.ndarray, frames: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Rows worth fitting: finite, positive sizes, within :data:`OUTLIER_LOG` of their track's median log
-    length, and (repeatedly, as dropping rows can empty a frame) in a frame with two such boxes or more and a
-    track with two or more."""
+    length once the drone's altitude is taken out (the median departure from the track medians of every box
+    within :data:`ALTITUDE_WINDOW` frames: a flying drone's 20 s can change its altitude by more than the
+    screen, and a frame of two boxes cannot tell which one is off), and (repeatedly, as dropping rows can empty
+    a frame) in a frame with two such boxes or more and a track with two or more."""
     keep = np.isfinite(boxes).all(axis=1) & (boxes[:, 2] > 0) & (boxes[:, 3] > 0)
-    logl = np.log(np.where(keep, boxes[:, 2], 1.0))
-    for t in np.unique(track_ids[keep]):
-        rows = keep & (track_ids == t)
-        keep[rows] &= np.abs(logl[rows] - np.median(logl[rows])) <= OUTLIER_LOG
+    if keep.any():
+        logl = np.log(boxes[keep, 2])
+        fk = frames[keep]
+        _, ti = np.unique(track_ids[keep], return_inverse=True)
+        altitude = np.zeros(len(logl))
+        for _ in range(2):
+            size = _group_medians(logl - altitude, ti, int(ti.max()) + 1)
+            altitude = _running_medians(logl - size[ti], fk, ALTITUDE_WINDOW // 2)
+        keep[np.flatnonzero(keep)] = np.abs(logl - size[ti] - altitude) <= OUTLIER_LOG
     while True:
         _, fi, fc = np.unique(frames[keep], return_inverse=True, return_counts=True)
         _, ti, tc = np.unique(track_ids[keep], return_inverse=True, return_counts=True)
@@ -186,7 +245,7 @@ def _grid_starts(boxes: np.ndarray, ti: np.ndarray, fi: np.ndarray, width: int, 
     from harborwatch.track.motion import tilt_rectifier
 
     span = min(np.degrees(bound), GRID_SPAN_DEG)
-    ax = np.radians(np.arange(-span, span + 1e-9, step_deg))
+    ax = np.clip(np.radians(np.arange(-span, span + 1e-9, step_deg)), -bound, bound)
     cost = np.empty((len(ax), len(ax)))
     none = (np.zeros((0, 3, 2)), np.zeros(0, np.int64))
     for i, p in enumerate(ax):
@@ -216,9 +275,10 @@ def fit_tilt_from_sizes(track_ids, frames, boxes, width: int, height: int, fov_d
     by the perspective, so a vessel is measured one way throughout).
 
     Raises ``ValueError`` for inputs of mismatched shapes, a field of view outside (0, 180) or too little
-    to fit: fewer than 20 usable boxes, or no frame with two vessels.  A tilt that the boxes do not tell (a
-    hovering camera over vessels that barely move) comes back with large ``stderr``: check
-    :meth:`SizeTilt.determined`."""
+    to fit: fewer than 20 usable boxes (a box is usable in a frame with another and on a vessel seen twice),
+    or fewer than :data:`MIN_DOF` beyond the per-vessel and per-frame constants.  A tilt that the boxes do not
+    tell (a hovering camera over vessels that barely move) comes back with large ``stderr``, and one at the
+    bound ``max_tilt_deg`` with an infinite one: check :meth:`SizeTilt.determined`."""
     from scipy.optimize import least_squares
 
     from harborwatch.track.motion import tilt_rectifier
@@ -235,17 +295,26 @@ def fit_tilt_from_sizes(track_ids, frames, boxes, width: int, height: int, fov_d
                          f"{width} x {height}, {fov_deg}")
     keep = _usable(track_ids, frames, boxes)
     n = int(keep.sum())
-    if n < 20:
+    _, ti = np.unique(track_ids[keep], return_inverse=True)
+    _, fi = np.unique(frames[keep], return_inverse=True)
+    nt, nf = (int(ti.max()) + 1, int(fi.max()) + 1) if n else (0, 0)
+    dof = n - nt - nf - 2 + 1       # the boxes less the fitted constants (one of them free) and the tilt
+    if n < 20 or dof < MIN_DOF:
         raise ValueError(f"too few boxes to fit the tilt from vessel sizes: {n} usable (whole boxes of vessels "
-                         f"seen twice or more, in frames that hold two or more), 20 needed")
+                         f"seen twice or more, in frames that hold two or more) of {nt} vessels in {nf} frames, "
+                         f"{max(dof, 0)} beyond the per-vessel and per-frame constants; at least 20 boxes and "
+                         f"{MIN_DOF} beyond needed")
     boxes = boxes[keep]
     from harborwatch.track.motion import pad_outlines
 
     pts, rows = (pad_outlines([outlines[i] for i in np.flatnonzero(keep)]) if outlines is not None else
                  (np.zeros((0, 3, 2)), np.zeros(0, np.int64)))
-    _, ti = np.unique(track_ids[keep], return_inverse=True)
-    _, fi = np.unique(frames[keep], return_inverse=True)
-    nt, nf = int(ti.max()) + 1, int(fi.max()) + 1
+    if len(rows):        # a hull that does not measure its own box (degenerate, or a different object) is none
+        along = np.einsum("mkj,mj->mk", pts, np.stack([np.cos(boxes[rows, 4]), np.sin(boxes[rows, 4])], axis=1))
+        extent = along.max(axis=1) - along.min(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sane = np.isfinite(extent) & (extent > 0) & (np.abs(np.log(extent / boxes[rows, 2])) <= OUTLIER_LOG)
+        pts, rows = pts[sane], rows[sane]
     if len(rows):        # one measure per vessel: the outlines only for a vessel whose every box has one
         whole = np.bincount(ti[rows], minlength=nt) == np.bincount(ti, minlength=nt)
         pts, rows = pts[whole[ti[rows]]], rows[whole[ti[rows]]]
@@ -273,9 +342,11 @@ def fit_tilt_from_sizes(track_ids, frames, boxes, width: int, height: int, fov_d
     w = 1.0 / np.maximum(scale_k, TRACK_SCALE_FLOOR)[ti] ** 2
     out = least_squares(residuals, x0=first.x, args=(w,), f_scale=2.0, **kw)
     scale = 1.4826 * float(np.median(np.abs(out.fun)))         # in units of each vessel's own jitter: about 1
-    dof = max(n - nt - nf - 2, 1)
+    # scipy's ``jac`` carries the robust loss's weights (below 1), so for Gaussian jitter this covariance is
+    # about 13 % wider than the sandwich estimate: conservative, as the guard wants
     JtJ = out.jac.T @ out.jac
-    if np.linalg.cond(JtJ) > 1e12:
+    at_bound = bool(np.any(np.abs(out.x) >= bound * (1 - 1e-6)))   # the minimum lies beyond the search
+    if at_bound or np.linalg.cond(JtJ) > 1e12:
         stderr = (float("inf"), float("inf"))
     else:
         cov = scale ** 2 * np.linalg.inv(JtJ) * n / dof

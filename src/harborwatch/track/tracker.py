@@ -387,7 +387,8 @@ class Tracker:
         self._compensated = bool(ok) or self.frame_count == 0
         h, w = image_bgr.shape[:2]
         centre = apply(self.first_from_current, np.array([[(w - 1) / 2, (h - 1) / 2]]))[0]
-        if np.isfinite(centre).all():      # the view's sweep over the scene, in the first image's px
+        if ok and np.isfinite(centre).all():   # the view's sweep over the scene, in the first image's px (from
+                                               # registered frames only: a failed one's motion is a guess)
             self._view_sweep = max(self._view_sweep, float(np.hypot(*(centre - [(w - 1) / 2, (h - 1) / 2]))))
         if dt > 0 and self.frame_count > 0:
             v = view_point_velocities(ref_from_prev, self._ref_from_cur_matrix, dt, w, h)

@@ -100,7 +100,16 @@ def _simulate(scenario: str, out: Path, seed: int, frames: int | None, preview: 
     return simulate(scenario, out, seed=seed, frames=frames, preview=preview, coco=coco, **options)
 
 
+#: ``simulate``'s own settings, which ``-o KEY=VALUE`` must not pass again (the flag that sets each).
+_SIMULATE_FLAGS = {"frames": "--frames N", "seed": "--seed N", "preview": "--preview", "coco": "--coco",
+                   "progress": None, "render_options": None, "out_dir": "--out DIR", "preset": "the scenario argument"}
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    for key, _ in args.option or []:
+        if key in _SIMULATE_FLAGS:
+            flag = _SIMULATE_FLAGS[key]
+            raise CliError(f"-o {key}=...: not a preset option" + (f"; use {flag}" if flag else ""))
     out = Path(args.out) if args.out else Path("runs") / f"{args.scenario}-s{args.seed}"
     path = _simulate(args.scenario, out, args.seed, args.frames, args.preview, args.coco, dict(args.option or []))
     print(f"scenario written to {path}")
@@ -264,9 +273,9 @@ def _size_tilt_pass(source: Any, detector: Any, tracker_kwargs: dict, cmc_params
         return cmc_params, {**info, "camera_tilt_deg": "estimated"}
     deg, se = rec["size_tilt_deg"], rec["size_tilt_stderr_deg"]
     told = (f"pitch {deg[0]:.2f} +- {se[0]:.2f}, roll {deg[1]:.2f} +- {se[1]:.2f} deg ({rec['size_tilt_boxes']} "
-            f"boxes of {rec['size_tilt_vessels']} vessels, the view swept {rec['view_sweep_px']:.0f} px)")
+            f"boxes of {rec['size_tilt_vessels']} vessels)")
     if fit is not None:
-        print(f"camera tilt from the vessels' sizes: {told}")
+        print(f"camera tilt from the vessels' sizes: {told}, the view swept {rec['view_sweep_px']:.0f} px")
         return dataclasses.replace(cmc_params, tilt=(fit.pitch, fit.roll)), {**info, "camera_tilt_deg": deg}
     print(f"camera tilt from the vessels' sizes: not given ({rec['size_tilt_not_given']}; {told}); estimated on "
           f"the way instead")

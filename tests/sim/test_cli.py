@@ -59,6 +59,8 @@ def test_simulate_writes_the_folder(tmp_path, cli):
     ["simulate", "all-vs-all", "-o", "colour=blue"],
     ["simulate", "all-vs-all", "-o", "width=nan"],
     ["simulate", "random", "-o", "moored_kinds=barge=1"],
+    ["simulate", "moving-uav", "-o", "frames=200"],          # simulate's own flag, not a preset option
+    ["simulate", "all-vs-all", "-o", "seed=3"],
 ])
 def test_bad_input_is_one_line_nonzero_and_writes_nothing(argv, tmp_path, cli):
     out = tmp_path / "out"

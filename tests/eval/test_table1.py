@@ -563,7 +563,7 @@ def test_size_tilt_two_passes_give_the_fitted_tilt(tmp_path, monkeypatch):
     tilt on them; the second pass is given it when worth giving.  4 s of a flying drone leave it undetermined
     at the default bound (measured: (10.18, -2.64) deg against the true (7.59, -3.85), standard errors 1.48 /
     1.09 deg; the view swept 100 px); with the bounds lifted the second pass runs with the fitted tilt, as the
-    telemetry's would.  The whole 20 s of the ten moving-uav seeds fit it to within 1.5 deg (README)."""
+    telemetry's would.  The whole 20 s of the ten moving-uav seeds fit it to within 1.4 deg where given (README)."""
     import harborwatch as hw
     from harborwatch.sim import build_scenario
     from harborwatch.track import size_tilt

@@ -9,17 +9,17 @@ at the same place) gives every vessel a constant length.  :func:`fit_tilt_from_s
 sequence's detections of tracked vessels: the log of each box's length, its axis segment mapped through the
 rectification, is modelled as one constant per vessel (its size) plus one per frame (the drone's altitude,
 common to all vessels of a frame), and the (pitch, roll) that leave the smallest robust residual is the
-estimate, each vessel's residuals weighed by its own jitter (a second fit, after a first with one scale).  The per-frame constant makes the fit blind to the drone's climbs and descents, and also means a
-frame teaches nothing unless it holds two vessels or more.
+estimate, each vessel's residuals weighed by its own jitter (a second fit, after a first with one scale).
+The per-frame constant makes the fit blind to the drone's climbs and descents, and also means a frame teaches
+nothing unless it holds two vessels or more.
 
-Measured on the simulator's ``moving-uav`` scenes (the noise model's boxes, 600 frames, seeds 0-9): the fit
-lies 0.3-2.8 deg from the true tilt (median 0.8 deg; the compensation's own estimate from the water's motion
-ends 0.1-3.5 deg off, the two being independent), and with it given to the tracker as the telemetry's would be
+Measured on the simulator's ``moving-uav`` scenes (the noise model's boxes and hulls, 600 frames, seeds 0-9;
+README, *The tilt from the vessels' sizes*): the fit lies 0.1-1.4 deg from the true tilt where it is given
+(nine seeds; the tenth's roll has a standard error of 3 deg and is left to the compensation's own estimate,
+itself 0.1-3.5 deg off over the seeds), and with it given to the tracker as the telemetry's would be
 (:mod:`harborwatch.eval.table1` ``--cmc-tilt sizes``) the constant-velocity vessels' velocity meets issue 4's
 <= 2 % / <= 1 deg on 8 of the 10 seeds, as with the true tilt (4 of 10 with the tilt estimated on the way).
 It needs the whole sequence: after 150 frames the fit was still 1-21 deg off, after 300 frames 0.1-7.7 deg.
-The learned detector's masks give boxes about half as noisy (robust residual 0.46 % against 0.9 %; seed 0:
-0.24 / 0.42 deg off).
 
 Pure numpy / scipy, no I/O.  Boxes are ``(cx, cy, length, beam, angle)`` in image px, the angle that of the
 length axis (rad).
@@ -33,7 +33,8 @@ import numpy as np
 
 from harborwatch.geometry.homography import apply
 
-#: A box whose log length departs by more than this from its track's median is left out of the fit (a
+#: A box whose log length departs by more than this from its track's median, the drone's altitude taken out
+#: (:func:`_usable`), is left out of the fit (a
 #: length / beam flip, a box cut by another vessel, a merged detection): ``log(1.16)``.
 OUTLIER_LOG = 0.15
 #: Frames over which the outlier screen takes the drone's altitude as constant (a running median of the boxes'
@@ -41,17 +42,15 @@ OUTLIER_LOG = 0.15
 ALTITUDE_WINDOW = 31
 #: deg: a fitted tilt is worth giving the camera-motion compensation (``harborwatch run --camera-tilt sizes``,
 #: ``eval.table1 --cmc-tilt sizes``) when both its standard errors are at most this; else the tilt is left to
-#: the compensation's own estimate on the way (itself 0.1-3.5 deg off on the flying drone's ten seeds).  The
-#: standard errors count the boxes' jitter only, and on the simulator the errors ran to 1-3 of them (4 s of
-#: moving-uav at seed 0: 2.6 deg off at 1.5 deg of standard error); the whole 20 s of moving-uav gave 0.1-1.0
-#: deg on nine seeds of ten (the tenth 3.0 deg in roll: left to the estimate).
+#: the compensation's own estimate on the way.  The standard errors count the boxes' jitter only; on the flying
+#: drone's ten seeds the given fits lay within 2 of them but one (2.7), at 0.13-0.77 deg.
 MAX_STDERR_DEG = 1.0
 #: A fitted tilt is given only when the view swept at least this share of the image's longer side over the
 #: scene (:func:`worth_giving`).  The sizes tell the tilt through the perspective's change across the image,
-#: which a flying camera's sweep brings to every vessel (moving-uav: 228-456 px of a 1280 px image); a hovering
-#: one (6-23 px) leaves it to the vessels' own motion, and there the fit lay 2.4-3.3 standard errors off on
-#: five of seven hovering scenes checked (up to 3.9 deg, the truth nadir), where on the flying drone it lay
-#: within 2 of them.  A hovering camera's tilt matters little to the compensation either way.
+#: which a flying camera's sweep brings to every vessel (moving-uav: 152-456 px of a 1280 px image); a hovering
+#: one (5-23 px) leaves it to the vessels' own motion, and there 13 of 30 hovering runs (seeds 0-9) had standard
+#: errors under 1 deg yet lay up to 3.35 deg off, six of them beyond 2 standard errors (the truth nadir).  A
+#: hovering camera's tilt matters little to the compensation either way.
 MIN_VIEW_SWEEP = 0.1
 #: The least number of boxes beyond the fitted constants (one per vessel and per frame) and the tilt: fewer
 #: leave the residual scale, and so the standard errors, unfounded.
@@ -111,7 +110,8 @@ def worth_giving(fit: SizeTilt, view_sweep_px: float, image_side_px: float) -> t
         return False, f"standard errors {se[0]:.2f} / {se[1]:.2f} deg, over {MAX_STDERR_DEG:g}"
     if not view_sweep_px >= MIN_VIEW_SWEEP * image_side_px:
         return False, (f"the view swept {view_sweep_px:.0f} px, under {MIN_VIEW_SWEEP:g} of the image's "
-                       f"{image_side_px:.0f} px (a hovering camera: the sizes barely tell its tilt)")
+                       f"{image_side_px:.0f} px: too little of the perspective seen (a hovering camera, or too "
+                       f"short a video)")
     return True, ""
 
 

@@ -232,6 +232,7 @@ def test_camera_tilt_from_sizes_two_passes(scenario, tmp_path, cli, monkeypatch)
     assert summary["size_tilt_boxes"] > 100 and len(summary["size_tilt_deg"]) == 2
     assert summary["camera_tilt_deg"] == "estimated" and "not given" in out
     assert summary["view_sweep_px"] < 10 and summary["size_tilt_not_given"]
+    assert summary["size_tilt_replay_frames"] == 150 and "detections replayed" in out
     se = summary["size_tilt_stderr_deg"]
     assert np.abs(summary["size_tilt_deg"]).max() < 3 * max(se) + 0.5      # the camera looks straight down
     assert len(pd.read_csv(tmp_path / "sz" / "tracks.csv")) > 0
@@ -251,8 +252,10 @@ def test_camera_tilt_from_sizes_after_a_first_pass_that_fails_midway(scenario, t
     from harborwatch.pipeline import TruthNoiseDetector
 
     call = TruthNoiseDetector.__call__
+    calls = []
 
     def failing(self, image_bgr, frame):
+        calls.append(frame.index)
         if frame.index == 60:
             raise RuntimeError("detector failed on frame 60")
         return call(self, image_bgr, frame)
@@ -266,6 +269,8 @@ def test_camera_tilt_from_sizes_after_a_first_pass_that_fails_midway(scenario, t
     assert summary["size_tilt_boxes"] > 50 and summary["camera_tilt_deg"] == "estimated"
     assert summary["completed"] is False and "frame 60" in summary["error"]
     assert pd.read_csv(tmp_path / "f" / "tracks.csv")["frame"].max() == 59
+    # the second pass replays the first pass's detections: only frame 60 is detected again
+    assert calls == [*range(61), 60] and summary["size_tilt_replay_frames"] == 60
 
 
 def test_camera_tilt_sizes_refuses_a_live_source(cli):

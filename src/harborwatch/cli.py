@@ -234,16 +234,53 @@ def _cmc_params(camera_tilt: Any, camera_fov: float | None, meta: dict, scenario
     return params, info
 
 
-def _size_tilt_pass(source: Any, detector: Any, tracker_kwargs: dict, cmc_params: Any) -> tuple[Any, dict]:
+#: bytes of detections (boxes, masks, hulls) ``--camera-tilt sizes`` keeps from its first pass for the second
+#: (:class:`_ReplayedDetector`); frames beyond it are detected again.
+DETECTION_CACHE_BYTES = 1 << 30
+
+
+def _detections_nbytes(det: Any) -> int:
+    import numpy as np
+
+    n = det.boxes.nbytes + det.scores.nbytes + det.classes.nbytes
+    for seq in (det.masks, det.hulls):
+        n += sum(np.asarray(m).nbytes for m in seq or [] if m is not None)
+    return n + (0 if det.mask_origins is None else det.mask_origins.nbytes)
+
+
+class _ReplayedDetector:
+    """The first pass's detections of ``--camera-tilt sizes``, given again to the second pass by frame (index and
+    time); a frame the first pass did not keep goes to ``detector``.  Its attributes are the detector's."""
+
+    def __init__(self, detector: Any, recorded: dict) -> None:
+        self._detector, self._recorded = detector, recorded
+        self.replayed = 0
+
+    def __call__(self, image_bgr: Any, frame: Any) -> Any:
+        det = self._recorded.pop((frame.index, frame.time), None)
+        if det is None:
+            return self._detector(image_bgr, frame)
+        self.replayed += 1
+        return det
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._detector, name)
+
+
+def _size_tilt_pass(source: Any, detector: Any, tracker_kwargs: dict, cmc_params: Any) -> tuple[Any, dict, dict]:
     """``--camera-tilt sizes``: a first pass over the recorded ``source`` (detector and tracker, the tilt
     estimated on the way; nothing written) keeps the vessels' whole boxes, and the tilt under which they keep
     their lengths (:mod:`harborwatch.track.size_tilt`) is given to the second pass's compensation when worth
     giving (:func:`~harborwatch.track.size_tilt.decide`: determined, over a view that swept the scene).  A video
     that fails partway (an unreadable frame) is fitted on the frames before it, and the second pass, which
     writes the run, meets the failure where the first did (and records it in ``summary.json``).
-    Returns ``(CMCParams, what summary.json records)``; consumes and closes ``source``."""
+    Returns ``(CMCParams, what summary.json records, the detections by (frame index, time))``, the detections
+    up to :data:`DETECTION_CACHE_BYTES`, for the second pass (:class:`_ReplayedDetector`); consumes and closes
+    ``source``."""
     import dataclasses
+    import time
 
+    import numpy as np
     from tqdm import tqdm
 
     from .track import Tracker
@@ -252,12 +289,19 @@ def _size_tilt_pass(source: Any, detector: Any, tracker_kwargs: dict, cmc_params
 
     trk = Tracker(cmc=cmc_params, record_sizes=True, **tracker_kwargs)
     info: dict = {}
-    frames = 0
+    frames, kept_bytes, det_ms = 0, 0, []
+    recorded: dict = {}
     try:
         for frame in tqdm(source, total=getattr(source, "total", None), unit="frame", leave=False,
                           desc="camera tilt from the vessels' sizes (first pass)"):
+            t0 = time.perf_counter()
             det = detector(frame.image, frame)
-            trk.update(det if det is not None else Detections.empty(), frame.time, frame.image)
+            det_ms.append(1000 * (time.perf_counter() - t0))
+            det = det if det is not None else Detections.empty()
+            if isinstance(det, Detections) and kept_bytes < DETECTION_CACHE_BYTES:
+                recorded[(frame.index, frame.time)] = det
+                kept_bytes += _detections_nbytes(det)
+            trk.update(det, frame.time, frame.image)
             frames += 1
     except Exception as e:      # noqa: BLE001 -- the second pass meets it again, and records it
         info["size_tilt_pass_error"] = f"after {frames} frames: {type(e).__name__}: {e}"
@@ -266,20 +310,21 @@ def _size_tilt_pass(source: Any, detector: Any, tracker_kwargs: dict, cmc_params
     finally:
         source.close()
     fit, rec = decide(trk)
-    info.update(rec, size_tilt_pass_frames=frames)
+    info.update(rec, size_tilt_pass_frames=frames,
+                size_tilt_pass_detect_ms_median=round(float(np.median(det_ms)), 3) if det_ms else None)
     if fit is None and "size_tilt_error" in rec:
         print(f"camera tilt from the vessels' sizes: not fitted ({rec['size_tilt_error']}); estimated on the way "
               f"instead")
-        return cmc_params, {**info, "camera_tilt_deg": "estimated"}
+        return cmc_params, {**info, "camera_tilt_deg": "estimated"}, recorded
     deg, se = rec["size_tilt_deg"], rec["size_tilt_stderr_deg"]
     told = (f"pitch {deg[0]:.2f} +- {se[0]:.2f}, roll {deg[1]:.2f} +- {se[1]:.2f} deg ({rec['size_tilt_boxes']} "
             f"boxes of {rec['size_tilt_vessels']} vessels)")
     if fit is not None:
         print(f"camera tilt from the vessels' sizes: {told}, the view swept {rec['view_sweep_px']:.0f} px")
-        return dataclasses.replace(cmc_params, tilt=(fit.pitch, fit.roll)), {**info, "camera_tilt_deg": deg}
+        return dataclasses.replace(cmc_params, tilt=(fit.pitch, fit.roll)), {**info, "camera_tilt_deg": deg}, recorded
     print(f"camera tilt from the vessels' sizes: not given ({rec['size_tilt_not_given']}; {told}); estimated on "
           f"the way instead")
-    return cmc_params, {**info, "camera_tilt_deg": "estimated"}
+    return cmc_params, {**info, "camera_tilt_deg": "estimated"}, recorded
 
 
 def _check_run_out(out: Path) -> None:
@@ -397,17 +442,21 @@ def _run_pipeline(source_spec: str, out: Path | None, *, gsd: float | None, fps:
             label, hud_label = TRUTH_NOISE_LABEL, "truth-noise (simulated from ground truth, not a learned detector)"
         out = out if out is not None else Path("runs") / f"run-{Path(source.name).name}"
         _check_run_out(out)
+        pipe_det = det
         if camera_tilt == "sizes":
-            cmc_params, tilt_info = _size_tilt_pass(source, det, {"min_score": min_score, **tracker_params},
-                                                    cmc_params)
-            cmc_info.update(tilt_info)
+            cmc_params, tilt_info, recorded = _size_tilt_pass(source, det, {"min_score": min_score,
+                                                                            **tracker_params}, cmc_params)
+            # the second pass: the same detections, not detected again (the detect stage's time in summary.json
+            # is then the replay's; the detector's own is size_tilt_pass_detect_ms_median)
+            cmc_info.update(tilt_info, size_tilt_replay_frames=len(recorded))
+            pipe_det = _ReplayedDetector(det, recorded)
             source = open_source(int(source_spec) if source_spec.strip().isdigit() else source_spec, fps=fps)
         enc = None
         if appearance:
             from .track.appearance import AppearanceEncoder
 
             enc = AppearanceEncoder()
-        pipe = Pipeline(detector=det, tracker=Tracker(min_score=min_score, cmc=cmc_params, offline=offline,
+        pipe = Pipeline(detector=pipe_det, tracker=Tracker(min_score=min_score, cmc=cmc_params, offline=offline,
                                                       **tracker_params),
                         gsd=gsd, ttc_method=method, appearance=enc, ttc_frame=ttc_frame)
         print(f"detector: {label}")
@@ -445,6 +494,9 @@ def _print_run(out: Path, summary: dict) -> None:
     print(f"run written to {out}: {summary['frames']} frames in {summary.get('seconds', 0):.2f} s "
           f"({summary.get('fps') or 0:.1f} frames/s end to end), {summary.get('collision_rows', 0)} collision rows")
     print(f"  stage medians (ms/frame): {stages}")
+    if summary.get("size_tilt_replay_frames"):
+        print(f"  detections replayed from the camera-tilt pass ({summary['size_tilt_replay_frames']} frames); the "
+              f"detector took {summary.get('size_tilt_pass_detect_ms_median') or 0:.2f} ms/frame there")
     for w in summary.get("warnings", []):
         print(f"  warning: {w}")
     for name in ("tracks.csv", "tracks_offline.csv", "tracks_mot.txt", "collisions.csv", "collisions_offline.csv",

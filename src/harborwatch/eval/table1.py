@@ -265,6 +265,18 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     tilt_info = cmc_settings(meta, cmc_tilt, params)
     det_ms: list[float] = []
     det_model = det_fn
+
+    def frame_detections(i_frame: int, k: int, img: Any):
+        """Frame ``i_frame``'s detections: the model's on ``img`` (timed into ``det_ms``), else ``dets``'."""
+        if det_fn is None:
+            return dets[i_frame][2]
+        if img is None:
+            raise ValueError(f"{video}: video ends after {k} frames, the scenario has {n_frames}")
+        t0 = time.perf_counter()
+        d = det_fn(img)
+        det_ms.append(1000 * (time.perf_counter() - t0))
+        return d
+
     if cmc_tilt == "sizes":                # a first pass, the tilt estimated on the way, for the vessels' sizes
         if not cmc:
             raise ValueError("cmc_tilt 'sizes' needs the camera-motion compensation (cmc=True)")
@@ -274,14 +286,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
         for i_frame, ((k, t), img) in enumerate(zip(tqdm(frames, desc=f"{detector} {preset} (tilt pass)",
                                                          unit="frame", disable=not progress, leave=False),
                                                     images)):
-            if det_fn is not None:
-                if img is None:
-                    raise ValueError(f"{video}: video ends after {k} frames, the scenario has {n_frames}")
-                t0 = time.perf_counter()
-                d = det_fn(img)
-                det_ms.append(1000 * (time.perf_counter() - t0))
-            else:
-                d = dets[i_frame][2]
+            d = frame_detections(i_frame, k, img)
             seen.append((k, t, d))
             first.update(d, t, img, image_size=(int(meta["width"]), int(meta["height"])))
         tilt_info.update(size_tilt_settings(first, params),
@@ -300,14 +305,7 @@ def track_scenario(scenario_dir: Path, preset: str, seed: int, *, cmc: bool = Tr
     t_start = time.perf_counter()
     bar = tqdm(frames, desc=f"{detector} {preset}", unit="frame", disable=not progress, leave=False)
     for i_frame, ((k, t), img) in enumerate(zip(bar, images)):
-        if det_fn is not None:
-            if img is None:
-                raise ValueError(f"{video}: video ends after {k} frames, the scenario has {n_frames}")
-            t0 = time.perf_counter()
-            d = det_fn(img)
-            det_ms.append(1000 * (time.perf_counter() - t0))
-        else:
-            d = dets[i_frame][2]
+        d = frame_detections(i_frame, k, img)
         n_dets += len(d)
         if detections_csv is not None:
             det_rows.extend(_detections_rows(k, t, d))

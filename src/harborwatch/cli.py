@@ -254,14 +254,10 @@ class _ReplayedDetector:
 
     def __init__(self, detector: Any, recorded: dict) -> None:
         self._detector, self._recorded = detector, recorded
-        self.replayed = 0
 
     def __call__(self, image_bgr: Any, frame: Any) -> Any:
         det = self._recorded.pop((frame.index, frame.time), None)
-        if det is None:
-            return self._detector(image_bgr, frame)
-        self.replayed += 1
-        return det
+        return self._detector(image_bgr, frame) if det is None else det
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._detector, name)
@@ -560,8 +556,8 @@ def add_run(sub) -> None:
                    metavar="estimate|scenario|sizes|PITCH,ROLL",
                    help="the camera's fixed tilt for the camera-motion compensation: estimate (fitted on the way, "
                         "default), scenario (a simulated scenario's, as telemetry), sizes (recorded video: a first "
-                        "pass fits it on the vessels' box sizes, a hull being rigid; the detector runs twice) or the "
-                        "gimbal's pitch and roll in degrees (camera-to-world Rz(yaw) Rx(pitch) Ry(roll), as "
+                        "pass fits it on the vessels' box sizes, a hull being rigid; the second replays its "
+                        "detections) or the gimbal's pitch and roll in degrees (camera-to-world Rz(yaw) Rx(pitch) Ry(roll), as "
                         "harborwatch.sim.camera)")
     p.add_argument("--camera-fov", type=_camera_fov, default=None, metavar="DEG",
                    help="the camera's horizontal field of view the tilt's rectification assumes (default: the "

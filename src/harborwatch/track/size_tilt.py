@@ -120,8 +120,8 @@ def decide(tracker) -> tuple[SizeTilt | None, dict]:
     with ``record_sizes``): the tilt fitted on its vessels' sizes (:meth:`~harborwatch.track.Tracker.tilt_from_sizes`)
     when :func:`worth_giving`, else None, and what to record of it, the same for ``harborwatch run`` and
     ``eval.table1``: ``size_tilt_deg`` (pitch, roll), ``size_tilt_stderr_deg``, ``size_tilt_boxes``,
-    ``size_tilt_vessels``, ``view_sweep_px`` (None where not fitted), and when not given, ``size_tilt_not_given``
-    (why) or ``size_tilt_error`` (why it could not be fitted)."""
+    ``size_tilt_vessels`` (each None where not fitted), ``view_sweep_px``, and when not given,
+    ``size_tilt_not_given`` (why) or ``size_tilt_error`` (why it could not be fitted)."""
     rec: dict = {"size_tilt_deg": None, "size_tilt_stderr_deg": None, "size_tilt_boxes": None,
                  "size_tilt_vessels": None, "view_sweep_px": round(float(tracker.view_sweep), 1)}
     try:

@@ -134,6 +134,10 @@ def test_two_way_residuals_are_the_least_squares_fit():
     A2[np.arange(60), 4 + b] = 1
     np.testing.assert_allclose(two_way_residuals(y, a2, b, w),
                                y - A2 @ np.linalg.lstsq(A2 * sw[:, None], y * sw, rcond=None)[0], atol=1e-10)
+    # many columns at once: each as on its own
+    Y = np.column_stack([y, 2 * y + 1, rng.normal(size=60)])
+    np.testing.assert_allclose(two_way_residuals(Y, a, b, w),
+                               np.column_stack([two_way_residuals(c, a, b, w) for c in Y.T]), atol=1e-10)
     # a sum of the two kinds of constant is explained exactly
     np.testing.assert_allclose(two_way_residuals(np.array([1.0, 2, 5, 7])[a] + np.arange(7.0)[b], a, b), 0,
                                atol=1e-10)
@@ -357,3 +361,22 @@ def test_a_tilt_at_the_search_bound_is_not_determined():
     fit = fit_tilt_from_sizes(ids, fr, bx, W, H, FOV, max_tilt_deg=3.0)     # the truth lies beyond the search
     assert abs(fit.degrees[0]) == pytest.approx(3.0, abs=1e-3)
     assert not fit.determined(90.0) and fit.stderr_degrees == (np.inf, np.inf)
+
+
+def test_the_start_grid_is_the_same_in_batches(monkeypatch):
+    """The grid of starting tilts is evaluated in batches of GRID_BATCH boxes x tilts (bounded memory on a
+    long video); batches of a few tilts give the same starts as one batch, and the same costs as one tilt at
+    a time."""
+    from harborwatch.track import size_tilt
+
+    ids, fr, bx = _crossing_fleet(np.radians(8.0), np.radians(-4.0), jitter=0.002)
+    keep = size_tilt._usable(ids, fr, bx)
+    _, ti = np.unique(ids[keep], return_inverse=True)
+    _, fi = np.unique(fr[keep], return_inverse=True)
+    args = (bx[keep], ti, fi, W, H, FOV, np.radians(30.0))
+    one = size_tilt._grid_starts(*args)
+    monkeypatch.setattr(size_tilt, "GRID_BATCH", 5 * int(keep.sum()))
+    np.testing.assert_allclose(size_tilt._grid_starts(*args), one)
+    R = np.stack([tilt_rectifier(W, H, FOV, p, r) for p, r in one])
+    np.testing.assert_allclose(size_tilt._grid_log_lengths(bx[keep], R),
+                               np.column_stack([rectified_log_lengths(bx[keep], r) for r in R]), atol=1e-12)

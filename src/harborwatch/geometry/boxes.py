@@ -94,6 +94,18 @@ def box_axes(angle) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([c, s], axis=-1), np.stack([-s, c], axis=-1)
 
 
+def box_axis_ends(boxes) -> np.ndarray:
+    """The two ends of each box's length axis, ``(N, 5) -> (N, 2, 2)`` px: ``c + (L/2) e`` and ``c - (L/2) e``.
+
+    >>> box_axis_ends(np.array([[10.0, 5.0, 4.0, 2.0, 0.0]])).tolist()
+    [[[12.0, 5.0], [8.0, 5.0]]]
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    with np.errstate(invalid="ignore", over="ignore"):
+        half = b[:, 2:3] / 2 * box_axes(b[:, 4])[0]
+        return np.stack([b[:, :2] + half, b[:, :2] - half], axis=1)
+
+
 def box_patch_transforms(boxes, size: tuple[int, int], along_px, across_px) -> np.ndarray:
     """(N, 2, 3) affine maps from patch pixel (u, v) to image pixel (x, y): patches of ``size`` (H, W) px
     aligned with oriented ``boxes`` (N, 5), each spanning ``along_px`` image px along its box's long axis

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from harborwatch.geometry.boxes import box_axes, box_axis_ends
 from harborwatch.geometry.homography import apply
 
 #: A box whose log length departs by more than this from its track's median, the drone's altitude taken out
@@ -62,6 +63,8 @@ LOSS_SCALE = 0.01
 GRID_STEP_DEG = 2.0
 GRID_SPAN_DEG = 20.0
 GRID_STARTS = 3
+#: Boxes x tilts of the grid evaluated in one batch (its homogeneous end points: about 50 MB).
+GRID_BATCH = 1_000_000
 #: The least relative jitter a vessel's boxes are weighed with (0.3 %): a track of a few nearly identical boxes
 #: must not take the whole fit.
 TRACK_SCALE_FLOOR = 0.003
@@ -153,10 +156,8 @@ def rectified_log_lengths(boxes: np.ndarray, rectifier: np.ndarray, outlines=Non
 
 def _log_lengths(boxes: np.ndarray, rectifier: np.ndarray, pts: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """:func:`rectified_log_lengths` with the outlines already padded: ``pts`` ``(M, K, 2)`` of boxes ``rows``."""
-    half = boxes[:, 2:3] / 2 * np.stack([np.cos(boxes[:, 4]), np.sin(boxes[:, 4])], axis=1)
-    ends = apply(rectifier, np.concatenate([boxes[:, :2] + half, boxes[:, :2] - half]))
-    n = len(boxes)
-    axis = ends[:n] - ends[n:]
+    ends = apply(rectifier, box_axis_ends(boxes).reshape(-1, 2)).reshape(-1, 2, 2)
+    axis = ends[:, 0] - ends[:, 1]
     length = np.linalg.norm(axis, axis=1)
     if len(rows):
         u = axis[rows] / length[rows, None]
@@ -170,19 +171,24 @@ def _log_lengths(boxes: np.ndarray, rectifier: np.ndarray, pts: np.ndarray, rows
 def two_way_residuals(y: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
     """``y`` less its (``w``-weighted) least-squares fit ``u[a] + v[b]`` (one constant per group of ``a``, one
     per group of ``b``; ``a``, ``b`` integer labels 0..n-1), solved exactly: the ``b`` constants eliminated, the
-    ``a`` ones from the small reduced system (its one free constant by least norm; disconnected groups too)."""
+    ``a`` ones from the small reduced system (its one free constant by least norm; disconnected groups too).
+    ``y`` ``(N,)``, or ``(N, G)``: G columns fitted at once, each on its own."""
+    from scipy.sparse import csr_matrix
+
     y = np.asarray(y, dtype=np.float64)
-    w = np.ones_like(y) if w is None else np.asarray(w, dtype=np.float64)
+    w = np.ones(len(y)) if w is None else np.asarray(w, dtype=np.float64)
     na, nb = int(a.max()) + 1, int(b.max()) + 1
-    N = np.zeros((na, nb))
-    np.add.at(N, (a, b), w)
-    sb = np.bincount(b, w * y, nb)
-    sa = np.bincount(a, w * y, na)
+    N = np.bincount(a * nb + b, w, na * nb).reshape(na, nb)
+    if y.ndim == 1:
+        sa, sb = np.bincount(a, w * y, na), np.bincount(b, w * y, nb)
+    else:                           # many columns: the weighted group sums as sparse products
+        rows = np.arange(len(y))
+        sa = csr_matrix((w, (a, rows)), shape=(na, len(y))) @ y
+        sb = csr_matrix((w, (b, rows)), shape=(nb, len(y))) @ y
     inv_nb = 1.0 / np.maximum(N.sum(axis=0), 1e-300)
     M = np.diag(N.sum(axis=1)) - (N * inv_nb) @ N.T
-    rhs = sa - N @ (sb * inv_nb)
-    u = np.linalg.lstsq(M, rhs, rcond=None)[0]
-    v = (sb - N.T @ u) * inv_nb
+    u = np.linalg.lstsq(M, sa - N @ (sb.T * inv_nb).T, rcond=None)[0]
+    v = ((sb - N.T @ u).T * inv_nb).T
     return y - u[a] - v[b]
 
 
@@ -238,6 +244,15 @@ def _usable(track_ids: np.ndarray, frames: np.ndarray, boxes: np.ndarray) -> np.
         keep[idx[drop]] = False
 
 
+def _grid_log_lengths(boxes: np.ndarray, rectifiers: np.ndarray) -> np.ndarray:
+    """``(N, G)``: :func:`rectified_log_lengths` of ``boxes`` (their axes, no outlines) under each of the ``G``
+    homographies ``rectifiers`` ``(G, 3, 3)``, in one call."""
+    ends = box_axis_ends(boxes).reshape(-1, 2)                                  # (2N, 2): +e, -e ends
+    q = np.column_stack([ends, np.ones(len(ends))]) @ rectifiers.transpose(0, 2, 1)     # (G, 2N, 3)
+    p = q[..., :2] / q[..., 2:]                                                 # (G, 2N, 2)
+    return np.log(np.linalg.norm(p[:, 0::2] - p[:, 1::2], axis=2)).T
+
+
 def _grid_starts(boxes: np.ndarray, ti: np.ndarray, fi: np.ndarray, width: int, height: int, fov_deg: float,
                  bound: float, step_deg: float = GRID_STEP_DEG, starts: int = GRID_STARTS) -> list[np.ndarray]:
     """Starting tilts for the fit: the ``starts`` lowest robust costs (the boxes' axes only, the fit's first
@@ -246,13 +261,13 @@ def _grid_starts(boxes: np.ndarray, ti: np.ndarray, fi: np.ndarray, width: int, 
 
     span = min(np.degrees(bound), GRID_SPAN_DEG)
     ax = np.clip(np.radians(np.arange(-span, span + 1e-9, step_deg)), -bound, bound)
-    cost = np.empty((len(ax), len(ax)))
-    none = (np.zeros((0, 3, 2)), np.zeros(0, np.int64))
-    for i, p in enumerate(ax):
-        for j, r in enumerate(ax):
-            res = two_way_residuals(_log_lengths(boxes, tilt_rectifier(width, height, fov_deg, p, r), *none), ti, fi)
-            z = res / LOSS_SCALE
-            cost[i, j] = np.sum(np.sqrt(1.0 + z * z) - 1.0)
+    rectifiers = np.stack([tilt_rectifier(width, height, fov_deg, p, r) for p in ax for r in ax])
+    step = max(1, GRID_BATCH // max(len(boxes), 1))                 # tilts per batch: bounded memory
+    cost = np.empty(len(rectifiers))
+    for k in range(0, len(rectifiers), step):
+        z = two_way_residuals(_grid_log_lengths(boxes, rectifiers[k:k + step]), ti, fi) / LOSS_SCALE
+        cost[k:k + step] = np.sum(np.sqrt(1.0 + z * z) - 1.0, axis=0)
+    cost = cost.reshape(len(ax), len(ax))
     pad = np.pad(cost, 1, constant_values=np.inf)
     neighbours = np.stack([pad[1 + di:1 + di + len(ax), 1 + dj:1 + dj + len(ax)]
                            for di in (-1, 0, 1) for dj in (-1, 0, 1) if di or dj])
@@ -310,7 +325,7 @@ def fit_tilt_from_sizes(track_ids, frames, boxes, width: int, height: int, fov_d
     pts, rows = (pad_outlines([outlines[i] for i in np.flatnonzero(keep)]) if outlines is not None else
                  (np.zeros((0, 3, 2)), np.zeros(0, np.int64)))
     if len(rows):        # a hull that does not measure its own box (degenerate, or a different object) is none
-        along = np.einsum("mkj,mj->mk", pts, np.stack([np.cos(boxes[rows, 4]), np.sin(boxes[rows, 4])], axis=1))
+        along = np.einsum("mkj,mj->mk", pts, box_axes(boxes[rows, 4])[0])
         extent = along.max(axis=1) - along.min(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             sane = np.isfinite(extent) & (extent > 0) & (np.abs(np.log(extent / boxes[rows, 2])) <= OUTLIER_LOG)

@@ -103,6 +103,7 @@ from typing import Any
 import numpy as np
 
 from harborwatch.geometry import box_corners, normalize_boxes, rotated_nms
+from harborwatch.geometry.boxes import box_axis_ends
 from harborwatch.geometry.homography import apply
 from harborwatch.types import CLASSES, Detections, Tracks
 
@@ -386,10 +387,11 @@ class Tracker:
         self._ref_from_cur_matrix = self._ground_ref @ np.linalg.inv(A)
         self._compensated = bool(ok) or self.frame_count == 0
         h, w = image_bgr.shape[:2]
-        centre = apply(self.first_from_current, np.array([[(w - 1) / 2, (h - 1) / 2]]))[0]
-        if ok and np.isfinite(centre).all():   # the view's sweep over the scene, in the first image's px (from
-                                               # registered frames only: a failed one's motion is a guess)
-            self._view_sweep = max(self._view_sweep, float(np.hypot(*(centre - [(w - 1) / 2, (h - 1) / 2]))))
+        if ok:      # the view's sweep over the scene, in the first image's px (registered frames only)
+            middle = np.array([(w - 1) / 2, (h - 1) / 2])
+            moved = float(np.hypot(*(apply(self.first_from_current, middle[None])[0] - middle)))
+            if np.isfinite(moved):
+                self._view_sweep = max(self._view_sweep, moved)
         if dt > 0 and self.frame_count > 0:
             v = view_point_velocities(ref_from_prev, self._ref_from_cur_matrix, dt, w, h)
             if self._view_velocity is None:
@@ -845,12 +847,8 @@ class Tracker:
         ok = self.confirmed[tracks] & ~self._cut[rows]
         boxes = det.boxes[rows]
         finite = np.isfinite(boxes).all(axis=1)
-        b = np.where(finite[:, None], boxes, 0.0)
-        half = b[:, 2:3] / 2 * np.stack([np.cos(b[:, 4]), np.sin(b[:, 4])], axis=1)
-        ends = np.stack([b[:, :2] + half, b[:, :2] - half], axis=1)             # (K, 2, 2)
-        w, h = size
-        ok &= finite & (ends[..., 0] >= 0).all(axis=1) & (ends[..., 0] <= w - 1).all(axis=1) & \
-            (ends[..., 1] >= 0).all(axis=1) & (ends[..., 1] <= h - 1).all(axis=1)
+        ends = box_axis_ends(np.where(finite[:, None], boxes, 0.0))              # (K, 2, 2)
+        ok &= finite & (border.outside_distance(ends, size) <= -0.5).all(axis=1)     # on a pixel centre or in
         if ok.any():
             hulls = [None if det.hulls is None or det.hulls[r] is None else np.asarray(det.hulls[r], np.float32)
                      for r in rows[ok].tolist()]

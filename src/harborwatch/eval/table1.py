@@ -935,9 +935,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError as exc:
             print(f"table1: --seeds: {exc}", file=sys.stderr)
             return 2
-    if args.no_cmc and args.cmc_tilt == "sizes":
-        print("table1: --cmc-tilt sizes needs the camera-motion compensation (not with --no-cmc)", file=sys.stderr)
-        return 2
     if args.jobs < 1 or (args.jobs > 1 and seeds is None):
         print("table1: --jobs must be >= 1, and more than 1 only with --seeds", file=sys.stderr)
         return 2

@@ -337,3 +337,180 @@ def test_out_of_view_agrees_with_clipping():
     assert 0.2 * n < clipped.sum() < 0.8 * n
     np.testing.assert_array_equal(got, clipped)
     assert not out_of_view(np.array([[np.nan, 10.0, 5.0, 2.0, 0.0]]), (w, h)).any()
+
+
+# ---------------------------------------------------------------- masks on the border; pointed hulls leaving
+def pointed_hull(box, taper=0.3):
+    """The outline (5, 2) px of a hull in ``box`` whose +length end tapers to a point over ``taper`` of its
+    length (a bow), its other end square."""
+    cx, cy, length, beam, a = box
+    u = np.array([[0.5, 0.0], [0.5 - taper, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5 - taper, -0.5]])
+    u = u * [length, beam]
+    c, s = np.cos(a), np.sin(a)
+    return np.column_stack([cx + u[:, 0] * c - u[:, 1] * s, cy + u[:, 0] * s + u[:, 1] * c])
+
+
+def segmented(outline, size=(W, H), with_masks=True):
+    """A segmenter's detection of a hull ``outline``: its mask inside the image (cropped, with origin), box
+    and hull by rotating calipers; an empty Detections when fewer than 20 px are in view."""
+    full = np.zeros((size[1], size[0]), np.uint8)
+    cv2.fillPoly(full, [np.round(outline * 8).astype(np.int32)], 1, shift=3)
+    if full.sum() < 20:
+        return hw.Detections.empty()
+    ys, xs = np.nonzero(full)
+    crop = full[ys.min():ys.max() + 1, xs.min():xs.max() + 1].astype(bool)
+    box, hull = box_from_mask(crop, (int(xs.min()), int(ys.min())))
+    return hw.Detections(boxes=box[None], scores=np.array([0.9]), classes=np.zeros(1, int),
+                         masks=[crop] if with_masks else None,
+                         mask_origins=np.array([[xs.min(), ys.min()]]) if with_masks else None, hulls=[hull])
+
+
+def test_touches_border():
+    from harborwatch.track.border import touches_border
+
+    m = np.ones((4, 6), bool)
+    ring = m.copy()
+    ring[:, 0] = False                                     # its first column empty: at x0 = 0 it does not touch
+    got = touches_border([m, m, m, ring, None, m, m], np.array([[0, 10], [20, 0], [W - 6, 30], [0, 30], [0, 0],
+                                                                [10, 10], [-3, 10]]), (W, H))
+    assert got.tolist() == [True, True, True, False, False, False, True]
+    assert touches_border([], np.zeros((0, 2)), (W, H)).shape == (0,)
+    with pytest.raises(ValueError, match="origins"):
+        touches_border([m], np.zeros((2, 2)), (W, H))
+    with pytest.raises(ValueError, match="2-D"):
+        touches_border([np.ones(4, bool)], np.zeros((1, 2)), (W, H))
+
+
+def test_hidden_ends_of_a_prediction_leaving_at_an_angle():
+    from harborwatch.track.border import hidden_ends
+
+    a = np.deg2rad(40.0)
+    box = np.array([300.0, H - 40.0, 157.0, 31.0, a])        # its +length end reaches past the bottom edge
+    got = hidden_ends(box[None], (W, H))[0]
+    assert got.tolist() == [[True, False], [False, False]]   # the length's + end; the beam whole (both sides seen)
+    side = np.array([[320.0, H - 5.0, 100.0, 30.0, 0.0]])    # half its beam below the bottom edge
+    # the + side; the ends' outer corners lie beyond the border too: both ends read hidden, which completes
+    # nothing along the length (complete_cut lengthens an axis cut at exactly one end)
+    assert hidden_ends(side, (W, H))[0].tolist() == [[True, True], [True, False]]
+    inside = np.array([[320.0, 240.0, 100.0, 30.0, 0.3], [np.nan, 0, 1, 1, 0], [-300.0, 240.0, 100.0, 30.0, 0.0]])
+    assert not hidden_ends(inside, (W, H)).any()
+    with pytest.raises(ValueError, match="margin"):
+        hidden_ends(box[None], (W, H), margin=np.nan)
+
+
+def _leave_pointed(with_masks, heading_deg=40.0, steps=80, speed=40.0, fps=10.0):
+    """A 157 x 31 px pointed hull leaving bow first through the bottom edge at ``heading_deg`` to it."""
+    a = np.deg2rad(heading_deg)
+    trk = Tracker(n_init=2)
+    out = []
+    for k in range(steps):
+        t = k / fps
+        truth = np.array([300.0 + speed * t * np.cos(a), H - 120.0 + speed * t * np.sin(a), 157.0, 31.0, a])
+        d = segmented(pointed_hull(truth), with_masks=with_masks)
+        out.append((truth, d, trk.update(d, t, image_size=(W, H))))
+    return out
+
+
+def test_a_pointed_hull_leaving_at_an_angle_keeps_its_length():
+    """Its cut end has no corner on the border (the visible part's farthest point lies on the border midway
+    along the end): the box rule misses the cut while the mask touching the border sees it, and the track
+    keeps the hull's length instead of shrinking with the visible part."""
+    missed, lengths, ious, ids = 0, [], [], set()
+    for truth, d, tracks in _leave_pointed(with_masks=True):
+        ids.update(tracks.ids.tolist())
+        if len(d) and not cut_ends(d.boxes, (W, H)).any() and d.boxes[0, 2] < truth[2] - 6:
+            missed += 1                                      # the box rule alone sees no cut here
+        vis = visible_part(truth[None], (W, H))[0][0, 2] / truth[2]
+        if 0.3 <= vis < 0.97 and len(tracks):
+            lengths.append(tracks.boxes[0, 2])
+            ious.append(rotated_iou(tracks.boxes[:1], truth[None])[0, 0])
+    assert missed >= 5                                       # the case this handles
+    assert ids == {1}
+    assert len(lengths) > 20 and np.min(lengths) > 0.97 * 157.0 and np.max(lengths) < 1.03 * 157.0
+    assert np.median(ious) > 0.85
+    # the same detections without their masks: the track's length follows the visible part down
+    short = [tr.boxes[0, 2] for truth, d, tr in _leave_pointed(with_masks=False)
+             if len(tr) and 0.3 <= visible_part(truth[None], (W, H))[0][0, 2] / truth[2] < 0.97]
+    assert short and min(short) < 0.93 * 157.0
+
+
+@pytest.mark.parametrize("gap_s, joins", [(0.3, True), (0.8, False)])
+def test_a_hull_corner_unseen_for_a_moment_rejoins_its_track(gap_s, joins):
+    """The last part of a hull leaving the frame, undetected for a moment (the learned detector missed a
+    ferry's last corner for 0.1 s at static-1 seed 3) and then seen again where only the border stage can
+    place it (inside the track's predicted hull; too small for the IoU and appearance-free gates), joins its
+    track if that was seen within ``INSIDE_MAX_UNSEEN_S``: no new track is born on it, whose corner-sized
+    state the old one would then take over."""
+    from harborwatch.track.tracker import INSIDE_MAX_UNSEEN_S
+
+    assert (gap_s < INSIDE_MAX_UNSEEN_S) is joins
+    trk = Tracker(n_init=2)
+    fps, speed = 10.0, 40.0
+    t, k = 0.0, 0
+    while True:                                             # a 200 x 30 px hull sails out through the right edge
+        t = k / fps
+        truth = np.array([500.0 + speed * t, 240.0, 200.0, 30.0, 0.0])
+        if truth[0] - 100.0 > W - 80.0:                      # its last 80 px in view
+            break
+        trk.update(hw.Detections(boxes=seen_box(truth)[None], scores=np.array([0.9]), classes=np.zeros(1, int)),
+                   t, image_size=(W, H))
+        k += 1
+    ids = set(trk.ids.tolist())
+    assert ids == {1}
+    for j in range(1, 5):                                   # unseen for gap_s, then a 16 px piece at the edge
+        t2 = t + gap_s + (j - 1) / fps
+        tail = 500.0 + speed * t2 - 100.0                   # the hull's stern, px
+        piece = np.array([[W - 8.5, 240.0, 16.0, 16.0, 0.0]]) if tail < W - 16.0 else np.zeros((0, 5))
+        assert len(piece) and cut_ends(piece, (W, H)).any()
+        out = trk.update(hw.Detections(boxes=piece, scores=np.array([0.9]), classes=np.zeros(1, int)), t2,
+                         image_size=(W, H))
+        ids.update(out.ids.tolist())
+    assert (ids == {1}) is joins
+
+
+def _leave_turning(snap_boxes, omega, squat_aspect=None):
+    """A 300 x 50 px hull turning at ``omega`` rad/s as it leaves through the left edge; with ``snap_boxes``
+    the squat cut boxes lie along the image axes (the learned detector's, its mask blurred at the cut).
+    Returns the track's IoU with the whole hull while 8-40 % of it is in view."""
+    import harborwatch.track.tracker as tracker_module
+    from harborwatch.geometry import normalize_boxes
+
+    old = tracker_module.SQUAT_CUT_ASPECT
+    if squat_aspect is not None:
+        tracker_module.SQUAT_CUT_ASPECT = squat_aspect
+    try:
+        trk = Tracker(n_init=2)
+        th, x, y, fps, speed = np.pi + 0.3, 260.0, 330.0, 10.0, 30.0
+        ious = []
+        for k in range(300):
+            truth = np.array([x, y, 300.0, 50.0, th])
+            s = seen_box(truth)
+            if s is not None and snap_boxes and s[2] < 2 * s[3] and cut_ends(s[None], (W, H)).any():
+                c = box_corners(s[None])[0]
+                lo, hi = np.maximum(c.min(axis=0), -0.5), c.max(axis=0)
+                s = normalize_boxes(np.array([[(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[0] - lo[0],
+                                               hi[1] - lo[1], 0.0]]))[0]
+            d = hw.Detections(boxes=np.zeros((0, 5)) if s is None else s[None],
+                              scores=np.full(0 if s is None else 1, 0.9), classes=np.zeros(0 if s is None else 1, int))
+            tracks = trk.update(d, k / fps, image_size=(W, H))
+            if not out_of_view(truth[None], (W, H))[0] and len(tracks):
+                vis = visible_part(truth[None], (W, H))[0][0, 2] / truth[2]
+                if 0.08 <= vis < 0.4:
+                    ious.append(rotated_iou(tracks.boxes[:1], truth[None])[0, 0])
+            x, y, th = x + speed / fps * np.cos(th), y + speed / fps * np.sin(th), th - omega / fps
+        return np.array(ious)
+    finally:
+        tracker_module.SQUAT_CUT_ASPECT = old
+
+
+@pytest.mark.parametrize("omega", [0.02, 0.04])
+def test_a_turning_hull_leaving_is_not_turned_by_boxes_lying_along_the_border(omega):
+    """Squat cut boxes lying along the image axes give only their position: the track keeps turning with the
+    hull (without the rule the border's angle turned the whole 300 px hull the track holds: IoU down to
+    0.28-0.73), and clean boxes, which follow the hull's sides, are measured as before."""
+    snapped = _leave_turning(True, omega)
+    clean = _leave_turning(False, omega)
+    off = _leave_turning(True, omega, squat_aspect=0.0)
+    assert len(snapped) > 25 and len(clean) > 25
+    assert snapped.min() > 0.9 and clean.min() > 0.85
+    assert off.min() < 0.8

@@ -91,6 +91,89 @@ def cut_ends(boxes, image_size, margin: float = 3.0) -> np.ndarray:
     return out
 
 
+def touches_border(masks, origins, image_size) -> np.ndarray:
+    """``(N,)`` bool: the instance masks with a pixel on the image's outermost rows or columns (``masks``
+    boolean, cropped at ``origins`` ``(N, 2)`` (x0, y0), as :class:`harborwatch.types.Detections` carries
+    them; a None mask touches nothing, and pixels of a mask beyond the image are not the image's).
+
+    >>> m = np.ones((3, 4), bool)
+    >>> touches_border([m, m, None], np.array([[0, 5], [3, 3], [0, 0]]), (20, 8)).tolist()
+    [True, False, False]
+    """
+    w, h = (int(v) for v in _image_size(image_size))
+    out = np.zeros(len(masks), bool)
+    if len(origins) != len(masks):
+        raise ValueError(f"touches_border: {len(masks)} masks, {len(origins)} origins")
+    for i, (m, o) in enumerate(zip(masks, origins)):
+        if m is None:
+            continue
+        m = np.asarray(m, dtype=bool)
+        if m.ndim != 2:
+            raise ValueError(f"touches_border: a mask must be 2-D, got shape {m.shape}")
+        x0, y0 = (int(v) for v in np.asarray(o).reshape(2))
+        mh, mw = m.shape
+        if x0 > 0 and y0 > 0 and x0 + mw < w and y0 + mh < h:
+            continue                                   # its extent reaches no outer row or column
+        rows, cols = slice(max(0, -y0), min(mh, h - y0)), slice(max(0, -x0), min(mw, w - x0))   # inside the image
+        for c in (-x0, w - 1 - x0):                    # the image's first and last columns, in mask columns
+            if 0 <= c < mw and m[rows, c].any():
+                out[i] = True
+        for r in (-y0, h - 1 - y0):
+            if 0 <= r < mh and m[r, cols].any():
+                out[i] = True
+    return out
+
+
+def _visible_extents(boxes: np.ndarray, image_size, angles) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """For the finite boxes that reach past the border: their rows ``sel`` ``(K,)``, a validity mask ``(K,)``
+    and the extents of their parts inside the image along the axes at ``angles`` (``(lo_e, hi_e, lo_n, hi_n)``
+    px from each box's centre, the axes ``e``, ``n`` and their angles)."""
+    corners = box_corners(boxes)
+    finite = np.isfinite(corners).all(axis=(1, 2))
+    o = np.where(finite[:, None], outside_distance(np.where(finite[:, None, None], corners, 0.0), image_size), -1.0)
+    sel = np.flatnonzero(finite & (o.max(axis=1) > 0))              # reaches past the border somewhere
+    if len(sel) == 0:
+        return sel, np.zeros(0, bool), ()
+    frame = np.broadcast_to(_frame(image_size), (len(sel), 4, 2))
+    poly, count = clip_convex(corners[sel], frame)
+    ang = boxes[sel, 4] if angles is None else np.asarray(angles, dtype=np.float64).reshape(len(boxes))[sel]
+    e, n = box_axes(ang)
+    rel = poly - boxes[sel, None, :2]
+    se, sn = np.einsum("pkd,pd->pk", rel, e), np.einsum("pkd,pd->pk", rel, n)   # padding repeats a vertex
+    ok = (count >= 3) & np.isfinite(ang)
+    return sel, ok, (se.min(axis=1), se.max(axis=1), sn.min(axis=1), sn.max(axis=1), e, n, ang)
+
+
+def hidden_ends(boxes, image_size, margin: float = 3.0) -> np.ndarray:
+    """Which ends of each whole box (a vessel's predicted hull) the image border may hide: ``(N, 2, 2)`` bool
+    as for :func:`cut_ends`.  Along the length, an end whose edge has a corner more than ``margin`` px beyond
+    the border: a bow or stern tapers, so the hull's end may cross the border anywhere along the box's end,
+    not only at its corners (and a small craft moored along the border, its prediction's corner a pixel past
+    it, hides nothing).  Along the beam, a side that the part of the box inside the image
+    falls more than ``margin`` px short of: a hull's sides run straight, so the beam shows wherever any of
+    them is in view (a hull leaving through the border at an angle has its length hidden at the one end and
+    its beam whole).  Boxes wholly inside the image, wholly outside it or not finite hide nothing.  For a detection whose mask touches the border (:func:`touches_border`), the tracker takes its
+    track's prediction's hidden ends as the detection's cut ones.
+
+    >>> hidden_ends(np.array([[9.5, 40.0, 40.0, 10.0, 0.0], [50.0, 40.0, 40.0, 10.0, 0.0]]), (100, 80)).tolist()
+    [[[False, True], [False, False]], [[False, False], [False, False]]]
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    if margin < 0 or not np.isfinite(margin):
+        raise ValueError(f"margin must be a finite px >= 0, got {margin!r}")
+    out = np.zeros((len(b), 2, 2), bool)
+    some = np.isfinite(b).all(axis=1) & ~out_of_view(b, image_size)
+    if some.any():
+        o = outside_distance(box_corners(b[some]), image_size)[:, _EDGES[0]]      # (K, end, corner)
+        out[some, 0] = o.max(axis=2) > margin
+    sel, ok, ext = _visible_extents(b, image_size, None)
+    if len(sel):
+        lo_n, hi_n = ext[2], ext[3]
+        half_b = 0.5 * b[sel, 3]
+        out[sel[ok], 1] = np.stack([hi_n < half_b - margin, lo_n > -half_b + margin], axis=1)[ok]
+    return out
+
+
 def visible_part(boxes, image_size, angles=None) -> tuple[np.ndarray, np.ndarray]:
     """The part of each box inside the image, as a box: the extent of the box clipped to the image along
     the axes at ``angles`` ``(N,)`` rad (None: each box's own angle).  A detector's box of a hull's last
@@ -104,20 +187,10 @@ def visible_part(boxes, image_size, angles=None) -> tuple[np.ndarray, np.ndarray
     """
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
     out = b.copy()
-    corners = box_corners(b)
-    finite = np.isfinite(corners).all(axis=(1, 2))
-    o = np.where(finite[:, None], outside_distance(np.where(finite[:, None, None], corners, 0.0), image_size), -1.0)
-    sel = np.flatnonzero(finite & (o.max(axis=1) > 0))              # reaches past the border somewhere
+    sel, ok, ext = _visible_extents(b, image_size, angles)
     if len(sel) == 0:
         return out, np.zeros(len(b), bool)
-    frame = np.broadcast_to(_frame(image_size), (len(sel), 4, 2))
-    poly, count = clip_convex(corners[sel], frame)
-    ang = b[sel, 4] if angles is None else np.asarray(angles, dtype=np.float64).reshape(len(b))[sel]
-    e, n = box_axes(ang)
-    rel = poly - b[sel, None, :2]
-    se, sn = np.einsum("pkd,pd->pk", rel, e), np.einsum("pkd,pd->pk", rel, n)   # padding repeats a vertex
-    lo_e, hi_e, lo_n, hi_n = se.min(axis=1), se.max(axis=1), sn.min(axis=1), sn.max(axis=1)
-    ok = (count >= 3) & np.isfinite(ang)
+    lo_e, hi_e, lo_n, hi_n, e, n, ang = ext
     ce, cn = 0.5 * (lo_e + hi_e), 0.5 * (lo_n + hi_n)
     part = np.column_stack([b[sel, 0] + ce * e[:, 0] + cn * n[:, 0], b[sel, 1] + ce * e[:, 1] + cn * n[:, 1],
                             hi_e - lo_e, hi_n - lo_n, ang])
@@ -185,4 +258,4 @@ def complete_cut(boxes, sizes, cut) -> tuple[np.ndarray, np.ndarray]:
     return out, filled
 
 
-__all__ = ["outside_distance", "cut_ends", "visible_part", "complete_cut"]
+__all__ = ["outside_distance", "cut_ends", "touches_border", "hidden_ends", "visible_part", "complete_cut"]

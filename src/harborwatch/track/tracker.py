@@ -115,8 +115,19 @@ from .motion import (CameraMotion, CMCParams, jacobian, pad_outlines, pad_points
                      state_motion_in_image, transform_box_outlines, transform_boxes, view_point_velocities)
 
 _HALF_PI = np.pi / 2
-#: The border's last stage (``Tracker._associate_inside``) takes tracks missed at most this many updates.
-INSIDE_MAX_MISSES = 2
+#: The border's last stage (``Tracker._associate_inside``) takes tracks unseen at most this long, s.  A hull's
+#: last corner in view can go undetected for a few frames (static-1 at seed 3: a ferry's, 0.1 s at 30 fps);
+#: born again as a new track, it then handed that track's corner-sized state to the old one.
+INSIDE_MAX_UNSEEN_S = 0.5
+#: A box the border cut that is shorter than ``SQUAT_CUT_ASPECT`` times its beam and than ``SQUAT_CUT_SHARE``
+#: of its track's length, and whose axes lie along the image's (within ``SNAPPED_CUT_RAD``), gives only its
+#: position, as one that turned does (``Tracker._complete_cut``).  Such a box is the border's more than the
+#: hull's: the learned detector's mask of a hull's last part in view, blurred at the cut, gave boxes lying
+#: along the cut (moving-uav at seed 3: a 340 px ship leaving through the left edge while turning, its last
+#: 60-90 px read at 0.000 rad against the true 0.08-0.16; its angle turned the whole hull the track held, the
+#: far end 50 px off, 112 false positives).  A clean mask's box follows the hull's sides, not the image axes,
+#: and keeps its angle.
+SQUAT_CUT_ASPECT, SQUAT_CUT_SHARE, SNAPPED_CUT_RAD = 2.0, 0.8, 0.02
 
 
 def _to_box_units(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
@@ -667,13 +678,17 @@ class Tracker:
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The border's last stage: a cut detection still unmatched whose centre lies inside the whole
         predicted box of a confirmed track that the border cuts too, and that was seen in the last
-        :data:`INSIDE_MAX_MISSES` + 1 updates, joins that track (the nearest visible part first).  It is the
+        :data:`INSIDE_MAX_UNSEEN_S` seconds and whose predicted box lies mostly out of view (its visible part
+        under half its length: not a craft moored along the border), joins that track (the nearest visible
+        part first).  It is the
         last corner of a hull leaving the frame, which overlaps the prediction's visible part too little for
         the IoU stage.  Returns the matches, tracks and detections left."""
         if self._visible is None or len(tracks) == 0 or len(dets) == 0:
             return matches, tracks, dets
         cand_d = dets[self._cut[dets]]
-        cand_t = tracks[self.confirmed[tracks] & self._clipped[tracks] & (self.misses[tracks] <= INSIDE_MAX_MISSES)]
+        recent = self._clock - self.last_seen[tracks] <= INSIDE_MAX_UNSEEN_S
+        cand_t = tracks[self.confirmed[tracks] & self._clipped[tracks] & recent]
+        cand_t = cand_t[self._visible[cand_t, 2] < 0.5 * self.means[cand_t, 2]]     # mostly out of view
         if len(cand_d) == 0 or len(cand_t) == 0:
             return matches, tracks, dets
         m = self.means[cand_t]
@@ -696,9 +711,12 @@ class Tracker:
         means with their predicted boxes replaced by the parts inside the image (``self._visible``; the
         tracks whose prediction the border cuts: ``self._clipped``)."""
         self._cut, self._visible, self._clipped = np.zeros(len(det), bool), None, np.zeros(len(self), bool)
+        self._touch = np.zeros(len(det), bool)
         if size is None or self.params.border_px is None or len(det) == 0:
             return
         self._cut = border.cut_ends(det.boxes, size, self.params.border_px).any(axis=(1, 2))
+        if det.masks is not None and det.mask_origins is not None:
+            self._touch = border.touches_border(det.masks, det.mask_origins, size)
         if not self._cut.any() or len(self) == 0:
             return
         cur_from_ref = self._cur_from_ref
@@ -739,19 +757,33 @@ class Tracker:
         cut axis to the track's size (:func:`.border.complete_cut`).  One that turned (the last triangle of a
         hull crossing the border at an angle gives a box lying along the border) gives only its position:
         the track's whole box, moved by the offset between the cut box and the prediction's visible part
-        measured at the cut box's angle, with length, beam and angle unmeasured."""
+        measured at the cut box's angle, with length, beam and angle unmeasured; so does a squat cut box much
+        shorter than its track whose axes lie along the image's (:data:`SQUAT_CUT_ASPECT`).  A detection whose
+        mask touches the border (:func:`.border.touches_border`) counts as cut at the ends its track's
+        prediction hides (:func:`.border.hidden_ends`) even where no corner of its box lies on the border: a
+        pointed hull crossing the border at an angle."""
         z = boxes_ref[di]
-        sel = np.flatnonzero(self._cut[di])
+        sel = np.flatnonzero(self._cut[di] | self._touch[di])
         if len(sel) == 0:
             return z, None, None
         p = self.params
         cur_from_ref = self._cur_from_ref
+        pred = self._image_boxes(ti[sel], cur_from_ref)                        # whole hulls, state's reading
+        hidden = self._touch[di[sel], None, None] & border.hidden_ends(pred, size, p.border_px)
+        keep = self._cut[di[sel]] | hidden.any(axis=(1, 2))    # a mask on the border where the hull goes on past it
+        if not keep.all():
+            sel, pred, hidden = sel[keep], pred[keep], hidden[keep]
+            if len(sel) == 0:
+                return z, None, None
         rows = ti[sel]
-        pred = self._image_boxes(rows, cur_from_ref)                           # whole hulls, state's reading
         seen = kf.align(pred, det.boxes[di[sel]], kf.measurement_std(pred, p.kalman))
         _, S = kf.project(self.means[rows], self.covs[rows], p.kalman)
         turned = np.abs(seen[:, 4] - pred[:, 4]) > 3.0 * np.sqrt(S[:, 4, 4])
-        done, filled = border.complete_cut(seen, pred[:, 2:4], border.cut_ends(seen, size, p.border_px))
+        snapped = np.abs((seen[:, 4] + np.pi / 4) % (np.pi / 2) - np.pi / 4) < SNAPPED_CUT_RAD   # along the image axes
+        turned |= snapped & (seen[:, 2] < SQUAT_CUT_ASPECT * seen[:, 3]) & (seen[:, 2] < SQUAT_CUT_SHARE * pred[:, 2])
+        cut = border.cut_ends(seen, size, p.border_px)
+        cut |= hidden
+        done, filled = border.complete_cut(seen, pred[:, 2:4], cut)
         if turned.any():
             part, clipped = border.visible_part(pred[turned], size, angles=seen[turned, 4])   # like with like
             t = np.flatnonzero(turned)[clipped]   # (a prediction wholly in view gives no offset to take)
@@ -839,12 +871,12 @@ class Tracker:
     def _record_sizes(self, tracks: np.ndarray, rows: np.ndarray, det: Detections,
                       size: tuple[int, int] | None) -> None:
         """``record_sizes``: keep the image boxes of detections ``rows`` matched to the confirmed ``tracks`` this
-        frame, when their length is whole: finite, not cut by the border (:mod:`.border`), both ends of the
+        frame, when their length is whole: finite, not cut by the border (:mod:`.border`; no mask on it), both ends of the
         length axis inside the image (a known size; its corners may lie outside, as a pointed hull's box's do).
         """
         if size is None:
             return
-        ok = self.confirmed[tracks] & ~self._cut[rows]
+        ok = self.confirmed[tracks] & ~self._cut[rows] & ~self._touch[rows]
         boxes = det.boxes[rows]
         finite = np.isfinite(boxes).all(axis=1)
         ends = box_axis_ends(np.where(finite[:, None], boxes, 0.0))              # (K, 2, 2)

@@ -119,6 +119,11 @@ _HALF_PI = np.pi / 2
 #: last corner in view can go undetected for a few frames (static-1 at seed 3: a ferry's, 0.1 s at 30 fps);
 #: born again as a new track, it then handed that track's corner-sized state to the old one.
 INSIDE_MAX_UNSEEN_S = 0.5
+#: ... and whose predicted box's part in view is under this share of its length (not a craft moored along the
+#: border, its prediction a few px past it: static-1 at seed 0, whose top-edge craft joined its track through
+#: this stage and lost 0.18 MOTA; at 0.5, static-2 seed 3's craft leaving through the top, still half in view,
+#: did not, and a new track born on its corner took over, 38 false positives).
+INSIDE_MAX_VISIBLE = 0.8
 #: A box the border cut that is shorter than ``SQUAT_CUT_ASPECT`` times its beam and than ``SQUAT_CUT_SHARE``
 #: of its track's length, and whose axes lie along the image's (within ``SNAPPED_CUT_RAD``), gives only its
 #: position, as one that turned does (``Tracker._complete_cut``).  Such a box is the border's more than the
@@ -678,9 +683,9 @@ class Tracker:
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The border's last stage: a cut detection still unmatched whose centre lies inside the whole
         predicted box of a confirmed track that the border cuts too, and that was seen in the last
-        :data:`INSIDE_MAX_UNSEEN_S` seconds and whose predicted box lies mostly out of view (its visible part
-        under half its length: not a craft moored along the border), joins that track (the nearest visible
-        part first).  It is the
+        :data:`INSIDE_MAX_UNSEEN_S` seconds and whose predicted box lies partly out of view (its visible part
+        under :data:`INSIDE_MAX_VISIBLE` of its length: not a craft moored along the border), joins that track
+        (the nearest visible part first).  It is the
         last corner of a hull leaving the frame, which overlaps the prediction's visible part too little for
         the IoU stage.  Returns the matches, tracks and detections left."""
         if self._visible is None or len(tracks) == 0 or len(dets) == 0:
@@ -688,7 +693,7 @@ class Tracker:
         cand_d = dets[self._cut[dets]]
         recent = self._clock - self.last_seen[tracks] <= INSIDE_MAX_UNSEEN_S
         cand_t = tracks[self.confirmed[tracks] & self._clipped[tracks] & recent]
-        cand_t = cand_t[self._visible[cand_t, 2] < 0.5 * self.means[cand_t, 2]]     # mostly out of view
+        cand_t = cand_t[self._visible[cand_t, 2] < INSIDE_MAX_VISIBLE * self.means[cand_t, 2]]   # partly out of view
         if len(cand_d) == 0 or len(cand_t) == 0:
             return matches, tracks, dets
         m = self.means[cand_t]

@@ -149,11 +149,12 @@ def hidden_ends(boxes, image_size, margin: float = 3.0) -> np.ndarray:
     as for :func:`cut_ends`.  Along the length, an end whose edge has a corner more than ``margin`` px beyond
     the border: a bow or stern tapers, so the hull's end may cross the border anywhere along the box's end,
     not only at its corners (and a small craft moored along the border, its prediction's corner a pixel past
-    it, hides nothing).  Along the beam, a side that the part of the box inside the image
-    falls more than ``margin`` px short of: a hull's sides run straight, so the beam shows wherever any of
-    them is in view (a hull leaving through the border at an angle has its length hidden at the one end and
-    its beam whole).  Boxes wholly inside the image, wholly outside it or not finite hide nothing.  For a detection whose mask touches the border (:func:`touches_border`), the tracker takes its
-    track's prediction's hidden ends as the detection's cut ones.
+    it, hides nothing).  Along the beam, a side that the part of the box inside the image falls more than
+    ``margin`` px short of: a hull's sides run straight, so the beam shows wherever any of them is in view (a
+    hull leaving through the border at an angle has its length hidden at the one end and its beam whole).
+    Boxes wholly inside the image, wholly outside it or not finite hide nothing.  For a detection whose mask
+    touches the border (:func:`touches_border`), the tracker takes its track's prediction's hidden ends as
+    the detection's cut ones.
 
     >>> hidden_ends(np.array([[9.5, 40.0, 40.0, 10.0, 0.0], [50.0, 40.0, 40.0, 10.0, 0.0]]), (100, 80)).tolist()
     [[[False, True], [False, False]], [[False, False], [False, False]]]

@@ -295,6 +295,7 @@ class Tracker:
         self._view_velocity: np.ndarray | None = None   # (5, 2) px/s: the view's corners and centre over the
                                                          # reference frame, averaged (view_point_velocities)
         self._cut = np.zeros(0, bool)      # this frame: detections cut by the image border
+        self._touch = np.zeros(0, bool)    # this frame: detections whose mask has a pixel on the image border
         self._visible: np.ndarray | None = None   # this frame: track means with their boxes' visible parts
         self._size: tuple[int, int] | None = None   # this frame's (width, height) px, when known
         self._clipped = np.zeros(0, bool)  # this frame: tracks whose predicted box the border cuts
@@ -685,9 +686,9 @@ class Tracker:
         predicted box of a confirmed track that the border cuts too, and that was seen in the last
         :data:`INSIDE_MAX_UNSEEN_S` seconds and whose predicted box lies partly out of view (its visible part
         under :data:`INSIDE_MAX_VISIBLE` of its length: not a craft moored along the border), joins that track
-        (the nearest visible part first).  It is the
-        last corner of a hull leaving the frame, which overlaps the prediction's visible part too little for
-        the IoU stage.  Returns the matches, tracks and detections left."""
+        (the nearest visible part first).  It is the last corner of a hull leaving the frame, which overlaps
+        the prediction's visible part too little for the IoU stage.  Returns the matches, tracks and detections
+        left."""
         if self._visible is None or len(tracks) == 0 or len(dets) == 0:
             return matches, tracks, dets
         cand_d = dets[self._cut[dets]]
@@ -876,8 +877,9 @@ class Tracker:
     def _record_sizes(self, tracks: np.ndarray, rows: np.ndarray, det: Detections,
                       size: tuple[int, int] | None) -> None:
         """``record_sizes``: keep the image boxes of detections ``rows`` matched to the confirmed ``tracks`` this
-        frame, when their length is whole: finite, not cut by the border (:mod:`.border`; no mask on it), both ends of the
-        length axis inside the image (a known size; its corners may lie outside, as a pointed hull's box's do).
+        frame, when their length is whole: finite, not cut by the border (:mod:`.border`; no mask pixel on it),
+        both ends of the length axis inside the image (a known size; its corners may lie outside, as a pointed
+        hull's box's do).
         """
         if size is None:
             return

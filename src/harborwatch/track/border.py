@@ -124,16 +124,17 @@ def touches_border(masks, origins, image_size) -> np.ndarray:
     return out
 
 
-def _visible_extents(boxes: np.ndarray, image_size, angles) -> tuple[np.ndarray, np.ndarray, tuple]:
+def _visible_extents(boxes: np.ndarray, image_size, angles) -> tuple[np.ndarray, np.ndarray, tuple, np.ndarray]:
     """For the finite boxes that reach past the border: their rows ``sel`` ``(K,)``, a validity mask ``(K,)``
-    and the extents of their parts inside the image along the axes at ``angles`` (``(lo_e, hi_e, lo_n, hi_n)``
-    px from each box's centre, the axes ``e``, ``n`` and their angles)."""
+    (some area in view), the extents of their parts inside the image along the axes at ``angles``
+    (``(lo_e, hi_e, lo_n, hi_n)`` px from each box's centre, the axes ``e``, ``n`` and their angles) and how
+    far their corners lie outside the image ``(K, 4)`` px (:func:`outside_distance`)."""
     corners = box_corners(boxes)
     finite = np.isfinite(corners).all(axis=(1, 2))
     o = np.where(finite[:, None], outside_distance(np.where(finite[:, None, None], corners, 0.0), image_size), -1.0)
     sel = np.flatnonzero(finite & (o.max(axis=1) > 0))              # reaches past the border somewhere
     if len(sel) == 0:
-        return sel, np.zeros(0, bool), ()
+        return sel, np.zeros(0, bool), (), np.zeros((0, 4))
     frame = np.broadcast_to(_frame(image_size), (len(sel), 4, 2))
     poly, count = clip_convex(corners[sel], frame)
     ang = boxes[sel, 4] if angles is None else np.asarray(angles, dtype=np.float64).reshape(len(boxes))[sel]
@@ -141,7 +142,7 @@ def _visible_extents(boxes: np.ndarray, image_size, angles) -> tuple[np.ndarray,
     rel = poly - boxes[sel, None, :2]
     se, sn = np.einsum("pkd,pd->pk", rel, e), np.einsum("pkd,pd->pk", rel, n)   # padding repeats a vertex
     ok = (count >= 3) & np.isfinite(ang)
-    return sel, ok, (se.min(axis=1), se.max(axis=1), sn.min(axis=1), sn.max(axis=1), e, n, ang)
+    return sel, ok, (se.min(axis=1), se.max(axis=1), sn.min(axis=1), sn.max(axis=1), e, n, ang), o[sel]
 
 
 def hidden_ends(boxes, image_size, margin: float = 3.0) -> np.ndarray:
@@ -163,14 +164,11 @@ def hidden_ends(boxes, image_size, margin: float = 3.0) -> np.ndarray:
     if margin < 0 or not np.isfinite(margin):
         raise ValueError(f"margin must be a finite px >= 0, got {margin!r}")
     out = np.zeros((len(b), 2, 2), bool)
-    some = np.isfinite(b).all(axis=1) & ~out_of_view(b, image_size)
-    if some.any():
-        o = outside_distance(box_corners(b[some]), image_size)[:, _EDGES[0]]      # (K, end, corner)
-        out[some, 0] = o.max(axis=2) > margin
-    sel, ok, ext = _visible_extents(b, image_size, None)
+    sel, ok, ext, o = _visible_extents(b, image_size, None)      # boxes past the border (ok: some area in view)
     if len(sel):
         lo_n, hi_n = ext[2], ext[3]
         half_b = 0.5 * b[sel, 3]
+        out[sel[ok], 0] = o[ok][:, _EDGES[0]].max(axis=2) > margin                  # (K, end, corner)
         out[sel[ok], 1] = np.stack([hi_n < half_b - margin, lo_n > -half_b + margin], axis=1)[ok]
     return out
 
@@ -188,7 +186,7 @@ def visible_part(boxes, image_size, angles=None) -> tuple[np.ndarray, np.ndarray
     """
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
     out = b.copy()
-    sel, ok, ext = _visible_extents(b, image_size, angles)
+    sel, ok, ext, _ = _visible_extents(b, image_size, angles)
     if len(sel) == 0:
         return out, np.zeros(len(b), bool)
     lo_e, hi_e, lo_n, hi_n, e, n, ang = ext

@@ -775,7 +775,10 @@ class Tracker:
         p = self.params
         cur_from_ref = self._cur_from_ref
         pred = self._image_boxes(ti[sel], cur_from_ref)                        # whole hulls, state's reading
-        hidden = self._touch[di[sel], None, None] & border.hidden_ends(pred, size, p.border_px)
+        hidden = np.zeros((len(sel), 2, 2), bool)
+        touch = np.flatnonzero(self._touch[di[sel]])                           # (none without masks)
+        if len(touch):
+            hidden[touch] = border.hidden_ends(pred[touch], size, p.border_px)
         keep = self._cut[di[sel]] | hidden.any(axis=(1, 2))    # a mask on the border where the hull goes on past it
         if not keep.all():
             sel, pred, hidden = sel[keep], pred[keep], hidden[keep]

@@ -468,49 +468,45 @@ def test_a_hull_corner_unseen_for_a_moment_rejoins_its_track(gap_s, joins):
     assert (ids == {1}) is joins
 
 
-def _leave_turning(snap_boxes, omega, squat_aspect=None):
+def _leave_turning(snap_boxes, omega):
     """A 300 x 50 px hull turning at ``omega`` rad/s as it leaves through the left edge; with ``snap_boxes``
     the squat cut boxes lie along the image axes (the learned detector's, its mask blurred at the cut).
     Returns the track's IoU with the whole hull while 8-40 % of it is in view."""
-    import harborwatch.track.tracker as tracker_module
     from harborwatch.geometry import normalize_boxes
 
-    old = tracker_module.SQUAT_CUT_ASPECT
-    if squat_aspect is not None:
-        tracker_module.SQUAT_CUT_ASPECT = squat_aspect
-    try:
-        trk = Tracker(n_init=2)
-        th, x, y, fps, speed = np.pi + 0.3, 260.0, 330.0, 10.0, 30.0
-        ious = []
-        for k in range(300):
-            truth = np.array([x, y, 300.0, 50.0, th])
-            s = seen_box(truth)
-            if s is not None and snap_boxes and s[2] < 2 * s[3] and cut_ends(s[None], (W, H)).any():
-                c = box_corners(s[None])[0]
-                lo, hi = np.maximum(c.min(axis=0), -0.5), c.max(axis=0)
-                s = normalize_boxes(np.array([[(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[0] - lo[0],
-                                               hi[1] - lo[1], 0.0]]))[0]
-            d = hw.Detections(boxes=np.zeros((0, 5)) if s is None else s[None],
-                              scores=np.full(0 if s is None else 1, 0.9), classes=np.zeros(0 if s is None else 1, int))
-            tracks = trk.update(d, k / fps, image_size=(W, H))
-            if not out_of_view(truth[None], (W, H))[0] and len(tracks):
-                vis = visible_part(truth[None], (W, H))[0][0, 2] / truth[2]
-                if 0.08 <= vis < 0.4:
-                    ious.append(rotated_iou(tracks.boxes[:1], truth[None])[0, 0])
-            x, y, th = x + speed / fps * np.cos(th), y + speed / fps * np.sin(th), th - omega / fps
-        return np.array(ious)
-    finally:
-        tracker_module.SQUAT_CUT_ASPECT = old
+    trk = Tracker(n_init=2)
+    th, x, y, fps, speed = np.pi + 0.3, 260.0, 330.0, 10.0, 30.0
+    ious = []
+    for k in range(300):
+        truth = np.array([x, y, 300.0, 50.0, th])
+        s = seen_box(truth)
+        if s is not None and snap_boxes and s[2] < 2 * s[3] and cut_ends(s[None], (W, H)).any():
+            c = box_corners(s[None])[0]
+            lo, hi = np.maximum(c.min(axis=0), -0.5), c.max(axis=0)
+            s = normalize_boxes(np.array([[(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[0] - lo[0],
+                                           hi[1] - lo[1], 0.0]]))[0]
+        d = hw.Detections(boxes=np.zeros((0, 5)) if s is None else s[None],
+                          scores=np.full(0 if s is None else 1, 0.9), classes=np.zeros(0 if s is None else 1, int))
+        tracks = trk.update(d, k / fps, image_size=(W, H))
+        if not out_of_view(truth[None], (W, H))[0] and len(tracks):
+            vis = visible_part(truth[None], (W, H))[0][0, 2] / truth[2]
+            if 0.08 <= vis < 0.4:
+                ious.append(rotated_iou(tracks.boxes[:1], truth[None])[0, 0])
+        x, y, th = x + speed / fps * np.cos(th), y + speed / fps * np.sin(th), th - omega / fps
+    return np.array(ious)
 
 
 @pytest.mark.parametrize("omega", [0.02, 0.04])
-def test_a_turning_hull_leaving_is_not_turned_by_boxes_lying_along_the_border(omega):
+def test_a_turning_hull_leaving_is_not_turned_by_boxes_lying_along_the_border(omega, monkeypatch):
     """Squat cut boxes lying along the image axes give only their position: the track keeps turning with the
     hull (without the rule the border's angle turned the whole 300 px hull the track holds: IoU down to
     0.28-0.73), and clean boxes, which follow the hull's sides, are measured as before."""
+    import harborwatch.track.tracker as tracker_module
+
     snapped = _leave_turning(True, omega)
     clean = _leave_turning(False, omega)
-    off = _leave_turning(True, omega, squat_aspect=0.0)
+    monkeypatch.setattr(tracker_module, "SQUAT_CUT_ASPECT", 0.0)          # the rule off
+    off = _leave_turning(True, omega)
     assert len(snapped) > 25 and len(clean) > 25
     assert snapped.min() > 0.9 and clean.min() > 0.85
     assert off.min() < 0.8
